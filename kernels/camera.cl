@@ -1,0 +1,29 @@
+/* Primary rays: the pinhole camera of the spec ("Camera and pixels"). */
+#ifndef PR_CAMERA_CL
+#define PR_CAMERA_CL
+
+#include "common.h"
+
+typedef struct {
+    real3 o;   /* origin */
+    real3 d;   /* unit direction */
+} pr_ray;
+
+/* Sample `sample` (0 .. k*k-1, row-major within the pixel) of pixel (px, py):
+ * u = (x + (i + 0.5)/k) / width, v = (y + (j + 0.5)/k) / height. */
+PR_INLINE pr_ray pr_primary_ray(__global const pr_frame* frame, int px, int py, int sample)
+{
+    const int si = sample % PR_SAMPLES_K;
+    const int sj = sample / PR_SAMPLES_K;
+    const real u = ((real)px + ((real)si + (real)0.5) / (real)PR_SAMPLES_K) / (real)frame->width;
+    const real v = ((real)py + ((real)sj + (real)0.5) / (real)PR_SAMPLES_K) / (real)frame->height;
+    /* Image plane at distance 1; right and up already carry the half extents. */
+    const real3 toward = frame->forward.xyz + ((real)2 * u - (real)1) * frame->right.xyz
+                       + ((real)1 - (real)2 * v) * frame->up.xyz;
+    pr_ray ray;
+    ray.o = frame->eye.xyz;
+    ray.d = normalize(toward);
+    return ray;
+}
+
+#endif

@@ -1,0 +1,114 @@
+/* Structs shared with the host and the precision switch.
+ *
+ * Every struct here is mirrored field for field by pycl_render/layout.py;
+ * tests/test_layout.py runs probe.cl on the device to prove sizes and offsets
+ * agree. Vectors in structs are always 4-wide (real4): a 3-vector would be
+ * padded to 4 anyway, and stating it keeps host and device in step.
+ */
+#ifndef PR_COMMON_H
+#define PR_COMMON_H
+
+/* Every flag is set by pycl_render/features.py; a missing one is a host bug. */
+#if !defined(PR_FP64) || !defined(PR_HAS_SPHERES) || !defined(PR_HAS_PLANES) || \
+    !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
+    !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
+    !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER)
+#error "a PR_ feature flag is missing from the build options"
+#endif
+
+/* No fused multiply-add contraction: the watertight triangle test relies on
+ * a shared edge giving the same edge function, negated, in both triangles. */
+#pragma OPENCL FP_CONTRACT OFF
+
+#if PR_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double real;
+typedef double3 real3;
+typedef double4 real4;
+typedef long3 sint3;         /* same width as real, for ulp arithmetic */
+#define as_sint3 as_long3
+#define as_real3 as_double3
+#define convert_sint3 convert_long3
+/* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
+#define PR_FAR 1.0e300
+#define PR_OFFSET_ULPS 256.0
+#define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the scene scale */
+#else
+typedef float real;
+typedef float3 real3;
+typedef float4 real4;
+typedef int3 sint3;
+#define as_sint3 as_int3
+#define as_real3 as_float3
+#define convert_sint3 convert_int3
+#define PR_FAR 1.0e30f
+#define PR_OFFSET_ULPS 256.0f
+#define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the scene scale */
+#endif
+
+/* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
+ * then passes private structs through memory: inlining measured 2-3x faster. */
+#define PR_INLINE inline __attribute__((always_inline))
+
+#define PR_LIGHT_POINT 0
+#define PR_LIGHT_SPOT 1
+#define PR_LIGHT_DIRECTIONAL 2
+
+typedef struct {
+    real4 diffuse;             /* kd (xyz) */
+    real4 ambient;             /* ka (xyz) */
+    real4 specular;            /* ks (xyz) */
+    real4 emission_shininess;  /* xyz = Ke, w = shininess n */
+} pr_material;
+
+typedef struct {
+    real4 center_radius;       /* xyz = centre, w = radius */
+    int material;
+} pr_sphere;
+
+typedef struct {
+    real4 point;               /* xyz = a point on the plane */
+    real4 normal;              /* xyz = unit normal */
+    int material;
+} pr_plane;
+
+typedef struct {
+    real4 v0, v1, v2;          /* corners (xyz) */
+    real4 normal;              /* xyz = unit geometric normal, (v1-v0)x(v2-v0) */
+    int material;
+    int smooth;                /* index into the vertex-normal array, -1 if flat */
+} pr_triangle;
+
+typedef struct {
+    real4 n0, n1, n2;          /* unit vertex normals of one smooth triangle */
+} pr_vertex_normals;
+
+typedef struct {
+    real4 position;            /* xyz, point and spot */
+    real4 direction;           /* xyz = unit direction the light travels */
+    real4 intensity;           /* xyz = Isource (RGB) */
+    real4 attenuation;         /* xyz = c, l, q */
+    real4 spot;                /* x = cos(cutoff), y = falloff exponent */
+    int kind;                  /* PR_LIGHT_* */
+} pr_light;
+
+typedef struct {
+    real4 eye;                 /* camera position */
+    real4 forward;             /* unit view direction */
+    real4 right;               /* unit right * half image-plane width */
+    real4 up;                  /* unit up * half image-plane height */
+    real4 background;
+    real4 ambient;             /* Ia */
+    real scene_scale;          /* largest coordinate magnitude; sizes ray offsets */
+    int width, height;
+    int n_spheres, n_planes, n_triangles, n_lights;
+} pr_frame;
+
+/* One primary-ray hit, written by pr_trace_primary, read by pr_shade. */
+typedef struct {
+    real t;                    /* ray parameter; PR_FAR when nothing is hit */
+    real u, v;                 /* barycentric weights of v1 and v2 (triangles) */
+    int prim;                  /* spheres, then planes, then triangles; -1: miss */
+} pr_hit;
+
+#endif

@@ -1,0 +1,83 @@
+"""Choosing an OpenCL device (`--device`, `PYOPENCL_CTX`) and describing devices."""
+
+from __future__ import annotations
+
+import os
+
+import pyopencl as cl
+
+from .errors import UserError
+
+
+def all_devices() -> list[tuple[int, int, cl.Device]]:
+    """(platform index, device index, device) for every device of every platform."""
+    out = []
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error:
+        return out
+    for p, platform in enumerate(platforms):
+        try:
+            devices = platform.get_devices()
+        except cl.Error:
+            continue
+        out.extend((p, d, device) for d, device in enumerate(devices))
+    return out
+
+
+def choose_device(spec: str | None = None) -> cl.Device:
+    """The device named by `spec`, else by PYOPENCL_CTX, else the default.
+
+    A spec is `P:D` (platform and device index, as `pycl-render devices`
+    lists them), `P` (device 0 of platform P), or a case-insensitive
+    substring of "platform name / device name". The default is the first
+    GPU, else the first device of any type.
+    """
+    devices = all_devices()
+    if not devices:
+        raise UserError("no OpenCL device found (install pyopencl[pocl] for the CPU device)")
+    origin = "--device"
+    if spec is None and os.environ.get("PYOPENCL_CTX"):
+        spec, origin = os.environ["PYOPENCL_CTX"], "PYOPENCL_CTX"
+    if spec is None:
+        gpus = [d for _, _, d in devices if d.type & cl.device_type.GPU]
+        return gpus[0] if gpus else devices[0][2]
+    spec = spec.strip()
+    parts = spec.split(":")
+    if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
+        p = int(parts[0])
+        d = int(parts[1]) if len(parts) == 2 and parts[1] else 0
+        for pi, di, device in devices:
+            if (pi, di) == (p, d):
+                return device
+        raise UserError(f"{origin}: no OpenCL device {p}:{d} (see 'pycl-render devices')")
+    for _, _, device in devices:
+        if spec.lower() in f"{device.platform.name} / {device.name}".lower():
+            return device
+    raise UserError(f"{origin}: no OpenCL device matches {spec!r} (see 'pycl-render devices')")
+
+
+def has_fp64(device: cl.Device) -> bool:
+    return "cl_khr_fp64" in device.extensions.split() and bool(device.double_fp_config)
+
+
+def device_label(device: cl.Device) -> str:
+    return f"{device.platform.name.strip()} / {device.name.strip()}"
+
+
+def describe_devices() -> list[str]:
+    """One block of lines per platform, for `pycl-render devices`."""
+    lines = []
+    last_platform = None
+    for p, d, device in all_devices():
+        if p != last_platform:
+            lines.append(f"platform {p}: {device.platform.name.strip()} ({device.platform.version.strip()})")
+            last_platform = p
+        kind = cl.device_type.to_string(device.type)
+        lines.append(
+            f"  {p}:{d}  {device.name.strip()} [{kind}]  {device.version.strip()}  "
+            f"compute units {device.max_compute_units}  "
+            f"global memory {device.global_mem_size / 2**30:.1f} GiB  "
+            f"max work-group {device.max_work_group_size}  "
+            f"fp64 {'yes' if has_fp64(device) else 'no'}")
+    return lines or ["no OpenCL platforms found"]

@@ -1,0 +1,67 @@
+"""Writing images: PNG (8-bit, gamma), .npy and .pfm (linear float32), atomically."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+
+FORMATS = (".png", ".npy", ".pfm")
+
+
+def encode_8bit(image: np.ndarray, gamma: float) -> np.ndarray:
+    """stored = floor(255 * clamp(c, 0, 1)^(1/gamma) + 0.5), as uint8."""
+    clamped = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
+    return np.floor(255.0 * clamped ** (1.0 / gamma) + 0.5).astype(np.uint8)
+
+
+def _pfm_bytes(image: np.ndarray) -> bytes:
+    height, width, _ = image.shape
+    header = f"PF\n{width} {height}\n-1.0\n".encode("ascii")
+    # PFM rows run bottom to top; -1.0 says little-endian.
+    return header + np.ascontiguousarray(image[::-1], dtype="<f4").tobytes()
+
+
+def read_pfm(path: str | Path) -> np.ndarray:
+    """Read a PFM file written by `write_image` (for tests and tools)."""
+    data = Path(path).read_bytes()
+    parts = data.split(b"\n", 3)
+    assert parts[0] == b"PF", "not a colour PFM"
+    width, height = (int(x) for x in parts[1].split())
+    scale = float(parts[2])
+    dtype = "<f4" if scale < 0 else ">f4"
+    pixels = np.frombuffer(parts[3], dtype=dtype, count=width * height * 3)
+    return pixels.reshape(height, width, 3)[::-1].astype(np.float32)
+
+
+def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
+    """Write the (H, W, 3) linear image to `path`; the suffix picks the format.
+
+    The file appears complete or not at all: it is written to a temporary
+    file in the same folder and renamed over the target.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    linear = np.asarray(image, dtype=np.float32)
+    if suffix == ".png":
+        payload = iio.imwrite("<bytes>", encode_8bit(linear, gamma), extension=".png")
+    elif suffix == ".npy":
+        payload = None
+    elif suffix == ".pfm":
+        payload = _pfm_bytes(linear)
+    else:
+        raise ValueError(f"unsupported image format {suffix!r}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            if payload is None:
+                np.save(f, linear)
+            else:
+                f.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

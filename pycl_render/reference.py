@@ -1,0 +1,371 @@
+"""The NumPy float64 reference renderer of the same contract.
+
+It mirrors the kernels step by step and by name, vectorised over rays
+instead of one work-item per ray:
+
+    kernels/camera.cl     primary_ray
+    kernels/intersect.cl  intersect_sphere, intersect_plane, intersect_triangle,
+                          nearest_hit, any_hit
+    kernels/shade.cl      surface_at, offset_origin, specular, shade_hit
+
+Used to test the kernels, and by `pycl-render render --reference`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .layout import camera_basis, scene_scale, scene_triangles
+from .scene import Plane, Scene, Sphere
+
+RAYS_PER_CHUNK = 1 << 16
+FAR = 1e300
+OFFSET_ULPS = 256
+OFFSET_NEAR_ORIGIN = 2.0 ** -40
+
+
+@dataclass
+class Geometry:
+    """The scene's primitives as float64 arrays, numbered like the kernels':
+    spheres, then planes, then triangles."""
+
+    centers: np.ndarray      # (S, 3)
+    radii: np.ndarray        # (S,)
+    points: np.ndarray       # (P, 3)
+    normals: np.ndarray      # (P, 3) unit
+    corners: np.ndarray      # (T, 3, 3)
+    tri_normals: np.ndarray  # (T, 3) unit geometric
+    smooth_index: np.ndarray  # (T,) into vertex_normals, -1 flat
+    vertex_normals: np.ndarray  # (V, 3, 3)
+    material: np.ndarray     # (S + P + T,)
+    moller: bool
+
+    @property
+    def n_spheres(self) -> int:
+        return len(self.radii)
+
+    @property
+    def n_planes(self) -> int:
+        return len(self.points)
+
+
+def geometry_of(scene: Scene) -> Geometry:
+    spheres = [o for o in scene.objects if isinstance(o, Sphere)]
+    planes = [o for o in scene.objects if isinstance(o, Plane)]
+    corners, tri_material, smooth_index, vertex_normals = scene_triangles(scene)
+    tri_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    if len(corners):
+        tri_normals /= np.linalg.norm(tri_normals, axis=1, keepdims=True)
+    plane_normals = np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3)
+    if len(planes):
+        plane_normals /= np.linalg.norm(plane_normals, axis=1, keepdims=True)
+    material = np.concatenate([[s.material for s in spheres], [p.material for p in planes],
+                               tri_material]).astype(np.int64)
+    return Geometry(
+        centers=np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3),
+        radii=np.array([s.radius for s in spheres], dtype=np.float64),
+        points=np.array([p.point for p in planes], dtype=np.float64).reshape(-1, 3),
+        normals=plane_normals, corners=corners, tri_normals=tri_normals,
+        smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
+        moller=scene.render.triangle_test == "moller")
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...k,...k->...", a, b)
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+# --------------------------------------------------------------------------
+# camera.cl
+
+
+def primary_ray(scene: Scene, pixels: np.ndarray, sample: int) -> tuple[np.ndarray, np.ndarray]:
+    """Origins and unit directions (N, 3) of sample `sample` of `pixels` (flat indices)."""
+    eye, forward, right, up = camera_basis(scene)
+    k = scene.render.samples_per_axis
+    si, sj = sample % k, sample // k
+    px, py = pixels % scene.render.width, pixels // scene.render.width
+    u = (px + (si + 0.5) / k) / scene.render.width
+    v = (py + (sj + 0.5) / k) / scene.render.height
+    toward = forward + (2 * u - 1)[:, None] * right + (1 - 2 * v)[:, None] * up
+    return np.broadcast_to(eye, toward.shape), _normalize(toward)
+
+
+# --------------------------------------------------------------------------
+# intersect.cl: each test returns t in (0, tmax), or -1 for a miss
+
+
+def intersect_sphere(center, radius, o, d, tmax):
+    f = o - center
+    r2 = radius * radius
+    b = -_dot(f, d)
+    perp = f + b[:, None] * d
+    disc = r2 - _dot(perp, perp)
+    ok = disc >= 0
+    q = b + np.copysign(np.sqrt(np.where(ok, disc, 0.0)), b)
+    ok &= q != 0
+    q = np.where(ok, q, 1.0)
+    t_far = q
+    t_near = (_dot(f, f) - r2) / q
+    t0, t1 = np.minimum(t_near, t_far), np.maximum(t_near, t_far)
+    t = np.where(t0 > 0, t0, t1)
+    return np.where(ok & (t > 0) & (t < tmax), t, -1.0)
+
+
+def intersect_plane(point, normal, o, d, tmax):
+    denom = d @ normal
+    ok = denom != 0
+    t = _dot(point - o, normal) / np.where(ok, denom, 1.0)
+    return np.where(ok & (t > 0) & (t < tmax), t, -1.0)
+
+
+def triangle_setup(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of the watertight ray-space shear (Woop et al. 2013), per ray."""
+    ad = np.abs(d)
+    kz = np.where(ad[:, 0] > ad[:, 1], np.where(ad[:, 0] > ad[:, 2], 0, 2),
+                  np.where(ad[:, 1] > ad[:, 2], 1, 2))
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    rows = np.arange(len(d))
+    dz = d[rows, kz]
+    kx, ky = np.where(dz < 0, ky, kx), np.where(dz < 0, kx, ky)
+    eye = np.eye(3)
+    sz = 1.0 / dz
+    shear_x = eye[kx] - (d[rows, kx] * sz)[:, None] * eye[kz]
+    shear_y = eye[ky] - (d[rows, ky] * sz)[:, None] * eye[kz]
+    shear_z = sz[:, None] * eye[kz]
+    return shear_x, shear_y, shear_z
+
+
+def intersect_triangle(corners, o, d, tmax, shear, moller):
+    """Rays (N) against triangles (T): t (N, T) with -1 for a miss, u, v weights of v1, v2."""
+    v0, v1, v2 = (corners[None, :, k] for k in range(3))
+    o, d = o[:, None], d[:, None]
+    tmax = np.asarray(tmax)[:, None] if np.ndim(tmax) else tmax
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if moller:
+            e1, e2 = v1 - v0, v2 - v0
+            p = np.cross(d, e2)
+            det = _dot(e1, p)
+            inv = 1.0 / det
+            s = o - v0
+            u = _dot(s, p) * inv
+            q = np.cross(s, e1)
+            v = _dot(d, q) * inv
+            t = _dot(e2, q) * inv
+            ok = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1)
+        else:
+            sx, sy, sz = (row[:, None] for row in shear)
+            a, b, c = v0 - o, v1 - o, v2 - o
+            ax, ay, bx, by, cx, cy = (_dot(p, s) for p in (a, b, c) for s in (sx, sy))
+            eu = cx * by - cy * bx
+            ev = ax * cy - ay * cx
+            ew = bx * ay - by * ax
+            mixed = ((eu < 0) | (ev < 0) | (ew < 0)) & ((eu > 0) | (ev > 0) | (ew > 0))
+            det = eu + ev + ew
+            t = (eu * _dot(a, sz) + ev * _dot(b, sz) + ew * _dot(c, sz)) / det
+            u, v = ev / det, ew / det
+            ok = ~mixed & (det != 0)
+        ok &= (t > 0) & (t < tmax)
+    return np.where(ok, t, -1.0), u, v
+
+
+def _triangle_blocks(geo: Geometry, n_rays: int):
+    """Triangle index ranges that keep (rays x triangles) temporaries small."""
+    step = max(1, (1 << 21) // max(n_rays, 1))
+    for start in range(0, len(geo.corners), step):
+        yield start, min(start + step, len(geo.corners))
+
+
+def nearest_hit(geo: Geometry, o, d):
+    """(t, prim, u, v) per ray; prim -1 and t = FAR on a miss."""
+    n = len(d)
+    t_best = np.full(n, FAR)
+    prim = np.full(n, -1, dtype=np.int64)
+    u_best, v_best = np.zeros(n), np.zeros(n)
+    for i in range(geo.n_spheres):
+        t = intersect_sphere(geo.centers[i], geo.radii[i], o, d, t_best)
+        closer = t > 0
+        t_best[closer], prim[closer] = t[closer], i
+    for i in range(geo.n_planes):
+        t = intersect_plane(geo.points[i], geo.normals[i], o, d, t_best)
+        closer = t > 0
+        t_best[closer], prim[closer] = t[closer], geo.n_spheres + i
+    if len(geo.corners):
+        shear = triangle_setup(d)
+        first = geo.n_spheres + geo.n_planes
+        for start, stop in _triangle_blocks(geo, n):
+            t, u, v = intersect_triangle(geo.corners[start:stop], o, d, t_best, shear, geo.moller)
+            t = np.where(t > 0, t, np.inf)
+            j = np.argmin(t, axis=1)
+            rows = np.arange(n)
+            tj = t[rows, j]
+            closer = tj < t_best
+            t_best[closer] = tj[closer]
+            prim[closer] = first + start + j[closer]
+            u_best[closer], v_best[closer] = u[rows, j][closer], v[rows, j][closer]
+    return t_best, prim, u_best, v_best
+
+
+def any_hit(geo: Geometry, o, d, tmax, skip):
+    """Whether anything but primitive `skip` (per ray) lies within (0, tmax)."""
+    blocked = np.zeros(len(d), dtype=bool)
+    for i in range(geo.n_spheres):
+        blocked |= (intersect_sphere(geo.centers[i], geo.radii[i], o, d, tmax) > 0) & (skip != i)
+    for i in range(geo.n_planes):
+        p = geo.n_spheres + i
+        blocked |= (intersect_plane(geo.points[i], geo.normals[i], o, d, tmax) > 0) & (skip != p)
+    if len(geo.corners):
+        shear = triangle_setup(d)
+        first = geo.n_spheres + geo.n_planes
+        for start, stop in _triangle_blocks(geo, len(d)):
+            t, _, _ = intersect_triangle(geo.corners[start:stop], o, d, tmax, shear, geo.moller)
+            ids = first + np.arange(start, stop)
+            blocked |= ((t > 0) & (ids[None, :] != skip[:, None])).any(axis=1)
+    return blocked
+
+
+# --------------------------------------------------------------------------
+# shade.cl
+
+
+def surface_at(geo: Geometry, o, d, t, prim, u, v):
+    """Hit point snapped onto its primitive, shading normal facing the viewer,
+    geometric normal, material index."""
+    p = o + t[:, None] * d
+    n = np.zeros_like(p)
+    ng = np.zeros_like(p)
+    sph = prim < geo.n_spheres
+    if sph.any():
+        c, r = geo.centers[prim[sph]], geo.radii[prim[sph]]
+        ng[sph] = _normalize(p[sph] - c)
+        p[sph] = c + r[:, None] * ng[sph]
+    pl = (prim >= geo.n_spheres) & (prim < geo.n_spheres + geo.n_planes)
+    if pl.any():
+        k = prim[pl] - geo.n_spheres
+        ng[pl] = geo.normals[k]
+        p[pl] = p[pl] - _dot(p[pl] - geo.points[k], ng[pl])[:, None] * ng[pl]
+    tri = prim >= geo.n_spheres + geo.n_planes
+    n[:] = ng
+    if tri.any():
+        k = prim[tri] - geo.n_spheres - geo.n_planes
+        w = (1 - u[tri] - v[tri])[:, None]
+        cs = geo.corners[k]
+        p[tri] = w * cs[:, 0] + u[tri, None] * cs[:, 1] + v[tri, None] * cs[:, 2]
+        ng[tri] = geo.tri_normals[k]
+        n[tri] = ng[tri]
+        smooth = geo.smooth_index[k]
+        has = smooth >= 0
+        if has.any():
+            vn = geo.vertex_normals[smooth[has]]
+            rows = np.flatnonzero(tri)[has]
+            interp = (w[has] * vn[:, 0] + u[rows, None] * vn[:, 1] + v[rows, None] * vn[:, 2])
+            length2 = _dot(interp, interp)
+            good = length2 > 1e-20
+            n[rows[good]] = interp[good] / np.sqrt(length2[good])[:, None]
+    n = np.where((_dot(n, d) > 0)[:, None], -n, n)
+    return p, n, ng, geo.material[prim]
+
+
+def power(base, n):
+    """base^n for base in (0, 1], n >= 0 (1 for n = 0)."""
+    return np.power(np.minimum(base, 1.0), n)
+
+
+def offset_origin(p, n, scale):
+    """Waechter & Binder's offset: 256 ulps along n, or 2^-40 of the scene
+    scale near the origin (the double-precision constants of common.h)."""
+    of_i = np.trunc(OFFSET_ULPS * n).astype(np.int64)
+    bits = p.view(np.int64)
+    p_i = (bits + np.where(p < 0, -of_i, of_i)).view(np.float64)
+    p_f = p + OFFSET_NEAR_ORIGIN * scale * n
+    return np.where(np.abs(p) < scale / 32.0, p_f, p_i)
+
+
+def specular(model, n, l, v, ndotl, shininess):
+    if model == "blinn":
+        h = l + v
+        hh = _dot(h, h)
+        ok = hh > 1e-20
+        base = np.where(ok, _dot(n, h) / np.sqrt(np.where(ok, hh, 1.0)), 0.0)
+    else:
+        r = 2 * ndotl[:, None] * n - l
+        base = _dot(r, v)
+    return np.where(base > 0, power(np.where(base > 0, base, 1.0), shininess), 0.0)
+
+
+def shade_hit(scene: Scene, geo: Geometry, scale: float, o, d, t, prim, u, v):
+    p, n, ng, mat = surface_at(geo, o, d, t, prim, u, v)
+    mats = scene.materials
+    kd = np.array([m.diffuse for m in mats])[mat]
+    ka = np.array([m.ambient for m in mats])[mat]
+    ks = np.array([m.specular for m in mats])[mat]
+    ke = np.array([m.emission for m in mats])[mat]
+    shininess = np.array([m.shininess for m in mats])[mat]
+    view = -d
+    color = ke + np.asarray(scene.ambient) * ka
+    for light in scene.lights:
+        factor = np.ones(len(d))
+        if light.kind == "directional":
+            l = np.broadcast_to(-_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
+            dist = np.full(len(d), FAR)
+            lit = np.ones(len(d), dtype=bool)
+        else:
+            to_light = np.asarray(light.position) - p
+            dist = np.linalg.norm(to_light, axis=1)
+            lit = dist > 0
+            l = to_light / np.where(lit, dist, 1.0)[:, None]
+            c, lin, q = light.attenuation
+            denom = c + (lin + q * dist) * dist
+            factor = np.where(denom > 1, 1.0 / np.where(denom > 1, denom, 1.0), 1.0)
+            if light.kind == "spot":
+                axis = _normalize(np.asarray(light.direction, dtype=np.float64))
+                cos_angle = -(l @ axis)
+                inside = cos_angle > math.cos(math.radians(light.cutoff))
+                lit &= inside
+                factor = factor * np.where(inside, power(np.where(inside, cos_angle, 1.0),
+                                                         light.falloff), 0.0)
+        ndotl = _dot(n, l)
+        lit &= ndotl > 0
+        if scene.render.shadows and lit.any():
+            side = np.where((_dot(ng, l) < 0)[:, None], -ng, ng)
+            origin = offset_origin(p[lit], side[lit], scale)
+            blocked = any_hit(geo, origin, np.ascontiguousarray(l[lit]), dist[lit], prim[lit])
+            lit[np.flatnonzero(lit)[blocked]] = False
+        spec = specular(scene.render.model, n, l, view, ndotl, shininess)
+        term = factor[:, None] * np.asarray(light.intensity) * (
+            kd * ndotl[:, None] + ks * spec[:, None])
+        color += np.where(lit[:, None], term, 0.0)
+    return color
+
+
+# --------------------------------------------------------------------------
+# render.cl
+
+
+def render_reference(scene: Scene) -> np.ndarray:
+    """The (H, W, 3) float64 linear image of a static scene."""
+    geo = geometry_of(scene)
+    scale = scene_scale(scene, geo.corners)
+    width, height, samples = scene.render.width, scene.render.height, scene.render.samples
+    pixels = width * height
+    image = np.zeros((pixels, 3))
+    background = np.asarray(scene.render.background, dtype=np.float64)
+    for first in range(0, pixels, RAYS_PER_CHUNK):
+        idx = np.arange(first, min(first + RAYS_PER_CHUNK, pixels))
+        for sample in range(samples):
+            o, d = primary_ray(scene, idx, sample)
+            t, prim, u, v = nearest_hit(geo, o, d)
+            color = np.broadcast_to(background, (len(idx), 3)).copy()
+            hit = prim >= 0
+            if hit.any():
+                color[hit] = shade_hit(scene, geo, scale, o[hit], d[hit], t[hit], prim[hit],
+                                       u[hit], v[hit])
+            image[idx] += color
+    return (image / samples).reshape(height, width, 3)

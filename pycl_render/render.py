@@ -1,0 +1,107 @@
+"""The OpenCL renderer: upload a packed scene, launch the kernels, read the image."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from .device import choose_device, device_label, has_fp64
+from .errors import UserError
+from .features import Features, features_for
+from .layout import pack_scene, real_dtype, struct_dtype
+from .program import build_program
+from .scene import Scene
+
+LOCAL_SIZE = 64               # one size for every launch: PoCL compiles per local size
+MAX_BAND_PIXELS = 1 << 20     # bounds device memory: hits + accum for 1 Mpixel
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray                  # (H, W, 3), float32 or float64 (the precision)
+    build_s: float = 0.0               # program build (0 when it was cached)
+    render_s: float = 0.0              # uploads, launches, read-back
+    stage_s: dict[str, float] = field(default_factory=dict)  # kernel time per stage
+
+
+_contexts: dict[int, tuple[cl.Context, cl.CommandQueue]] = {}
+
+
+class Renderer:
+    """Renders scenes on one OpenCL device.
+
+    `device` is a pyopencl Device or a `--device` spec string (None: the
+    default choice, see device.choose_device).
+    """
+
+    def __init__(self, device: cl.Device | str | None = None):
+        if not isinstance(device, cl.Device):
+            device = choose_device(device)
+        self.device = device
+        if device.int_ptr not in _contexts:
+            context = cl.Context([device])
+            queue = cl.CommandQueue(
+                context, properties=cl.command_queue_properties.PROFILING_ENABLE)
+            _contexts[device.int_ptr] = (context, queue)
+        self.context, self.queue = _contexts[device.int_ptr]
+
+    @property
+    def label(self) -> str:
+        return device_label(self.device)
+
+    def program(self, features: Features) -> tuple[cl.Program, float]:
+        """The built program for `features` and the seconds the build took."""
+        if features.precision == "fp64" and not has_fp64(self.device):
+            raise UserError(f"device {self.label} has no fp64 support (cl_khr_fp64); "
+                            "use --precision fp32")
+        start = time.perf_counter()
+        program = build_program(self.context, "render.cl", features.build_options())
+        return program, time.perf_counter() - start
+
+    def render(self, scene: Scene, features: Features | None = None) -> RenderResult:
+        """Render a static scene (one animation frame: `scene.at_frame(n)`).
+
+        `features` defaults to what the scene needs; a superset (e.g. the
+        all-on `Features()`) renders the same image with generic kernels.
+        """
+        features = features or features_for(scene)
+        program, build_s = self.program(features)
+        start = time.perf_counter()
+        packed = pack_scene(scene, features.precision)
+        mf = cl.mem_flags
+        scene_buffers = [
+            cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
+            for array in (packed.frame, packed.spheres, packed.planes, packed.triangles,
+                          packed.vertex_normals, packed.materials, packed.lights)
+        ]
+        width, height = scene.render.width, scene.render.height
+        samples = scene.render.samples
+        pixels = width * height
+        band = min(pixels, MAX_BAND_PIXELS)
+        real = real_dtype(features.precision)
+        hits = cl.Buffer(self.context, mf.READ_WRITE, band * struct_dtype("pr_hit", features.precision).itemsize)
+        accum = cl.Buffer(self.context, mf.READ_WRITE, band * 4 * real.itemsize)
+        trace = cl.Kernel(program, "pr_trace_primary")
+        shade = cl.Kernel(program, "pr_shade")
+        image = np.empty((pixels, 4), real)
+        events: dict[str, list[cl.Event]] = {"primary": [], "shade": []}
+        for first in range(0, pixels, band):
+            count = min(band, pixels - first)
+            global_size = (-(-count // LOCAL_SIZE) * LOCAL_SIZE,)
+            for sample in range(samples):
+                tail = (np.int32(first), np.int32(count), np.int32(sample))
+                trace.set_args(*scene_buffers, *tail, hits)
+                events["primary"].append(cl.enqueue_nd_range_kernel(
+                    self.queue, trace, global_size, (LOCAL_SIZE,)))
+                shade.set_args(*scene_buffers, *tail, hits, accum)
+                events["shade"].append(cl.enqueue_nd_range_kernel(
+                    self.queue, shade, global_size, (LOCAL_SIZE,)))
+            cl.enqueue_copy(self.queue, image[first:first + count], accum, is_blocking=True)
+        render_s = time.perf_counter() - start
+        stage_s = {name: sum((e.profile.end - e.profile.start) * 1e-9 for e in evs)
+                   for name, evs in events.items()}
+        result = image[:, :3].reshape(height, width, 3) / real.type(samples)
+        return RenderResult(result, build_s, render_s, stage_s)

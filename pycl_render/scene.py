@@ -1,0 +1,613 @@
+"""Scene files -> validated, immutable `Scene` objects.
+
+The format and every default are defined in the spec (scene-format.md) and
+restated in the README. Everything is checked here, before any rendering, and
+every problem is a `SceneError` whose message names the file and the key path
+(``scene.toml: lights[2].cutoff: must be in (0, 90], got 120``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+Vec3 = tuple[float, float, float]
+
+MAX_SIZE = 16384
+MAX_SAMPLES = 1024
+MAX_FRAMES = 100000
+MODELS = ("phong", "blinn")
+PRECISIONS = ("fp32", "fp64")
+TRIANGLE_TESTS = ("watertight", "moller")
+LIGHT_KINDS = ("point", "spot", "directional")
+OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
+
+
+class SceneError(ValueError):
+    """A user mistake in a scene; the message is one line naming file and key."""
+
+
+# --------------------------------------------------------------------------
+# The scene model
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    width: int = 640
+    height: int = 480
+    samples: int = 1
+    background: Vec3 = (0.0, 0.0, 0.0)
+    model: str = "phong"
+    shadows: bool = True
+    gamma: float = 1.0
+    precision: str = "fp32"
+    fast_math: bool = False
+    triangle_test: str = "watertight"
+
+    @property
+    def samples_per_axis(self) -> int:
+        return math.isqrt(self.samples)
+
+
+@dataclass(frozen=True)
+class Camera:
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = 45.0
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    diffuse: Vec3 = (0.8, 0.8, 0.8)
+    ambient: Vec3 = (0.8, 0.8, 0.8)
+    specular: Vec3 = (0.0, 0.0, 0.0)
+    shininess: float = 1.0
+    emission: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Light:
+    kind: str
+    position: Vec3 | None = None
+    direction: Vec3 | None = None
+    intensity: Vec3 = (1.0, 1.0, 1.0)
+    attenuation: Vec3 = (1.0, 0.0, 0.0)
+    cutoff: float | None = None  # degrees, spot only
+    falloff: float = 0.0
+
+
+@dataclass(frozen=True)
+class Sphere:
+    center: Vec3
+    radius: float
+    material: int
+
+
+@dataclass(frozen=True)
+class Plane:
+    point: Vec3
+    normal: Vec3
+    material: int
+
+
+@dataclass(frozen=True)
+class Triangle:
+    vertices: tuple[Vec3, Vec3, Vec3]
+    material: int
+
+
+@dataclass(frozen=True)
+class Transform:
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    rotate: Vec3 = (0.0, 0.0, 0.0)  # degrees about x, then y, then z
+    translate: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    file: Path
+    material: int
+    smooth: bool = False
+    transform: Transform = Transform()
+    # Filled by the loader: float64 (T, 3, 3) world-space corners, and
+    # (T, 3, 3) unit vertex normals when smooth.
+    corners: Any = None
+    normals: Any = None
+
+
+@dataclass(frozen=True)
+class Animation:
+    frames: int
+    # (frame, {path: value}) sorted by frame
+    keys: tuple[tuple[int, tuple[tuple[str, Any], ...]], ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    source: str  # the file as the user named it, for messages
+    render: RenderSettings
+    camera: Camera
+    ambient: Vec3 = (0.0, 0.0, 0.0)
+    materials: tuple[Material, ...] = ()
+    lights: tuple[Light, ...] = ()
+    objects: tuple[Sphere | Plane | Triangle | Mesh, ...] = ()
+    animation: Animation | None = None
+    warnings: tuple[str, ...] = field(default=(), compare=False)
+
+    @property
+    def stem(self) -> str:
+        return Path(self.source).stem
+
+    @property
+    def frame_count(self) -> int:
+        return self.animation.frames if self.animation else 1
+
+    def with_render(self, **changes: Any) -> "Scene":
+        """A copy with some render settings replaced (command-line overrides)."""
+        return dataclasses.replace(self, render=dataclasses.replace(self.render, **changes))
+
+    def at_frame(self, frame: int) -> "Scene":
+        """The static scene of animation frame `frame` (1-based)."""
+        if self.animation is None:
+            return self
+        values = _interpolate(self.animation, frame)
+        return _apply_values(self, values)
+
+
+# --------------------------------------------------------------------------
+# Public entry points
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a `.toml` or `.json` scene file."""
+    path = Path(path)
+    name = str(path)
+    if path.suffix.lower() not in (".toml", ".json"):
+        raise SceneError(f"{name}: unsupported scene file type (use .toml or .json)")
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise SceneError(f"{name}: no such file") from None
+    except OSError as exc:
+        raise SceneError(f"{name}: cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SceneError(f"{name}: not UTF-8 text") from None
+    try:
+        if path.suffix.lower() == ".toml":
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{name}: invalid TOML: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"{name}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
+    return scene_from_dict(data, source=name, base_dir=path.parent)
+
+
+def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".") -> Scene:
+    """Validate a scene given as a plain dict (the parsed form of a scene file)."""
+    return _Reader(source, Path(base_dir)).scene(data)
+
+
+# --------------------------------------------------------------------------
+# Validation
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e16:
+        return str(int(value))
+    if isinstance(value, str):
+        return repr(value)
+    return str(value)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class _Reader:
+    def __init__(self, source: str, base_dir: Path):
+        self.source = source
+        self.base_dir = base_dir
+        self.warnings: list[str] = []
+
+    def fail(self, path: str, message: str) -> SceneError:
+        prefix = f"{self.source}: {path}: " if path else f"{self.source}: "
+        return SceneError(prefix + message)
+
+    # ---- generic checks -------------------------------------------------
+
+    def table(self, value: Any, path: str, allowed: tuple[str, ...]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(path, f"must be a table, got {type(value).__name__}")
+        for key in value:
+            if key not in allowed:
+                where = f"{path}.{key}" if path else str(key)
+                raise self.fail(where, "unknown key")
+        return value
+
+    def require(self, table: dict, key: str, path: str) -> Any:
+        if key not in table:
+            raise self.fail(_join(path, key), "missing required key")
+        return table[key]
+
+    def number(self, value: Any, path: str, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False, hi_open: bool = False) -> float:
+        if not _is_number(value):
+            raise self.fail(path, f"must be a number, got {_type_name(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(path, f"must be finite, got {_fmt(value)}")
+        bad_lo = lo is not None and (value <= lo if lo_open else value < lo)
+        bad_hi = hi is not None and (value >= hi if hi_open else value > hi)
+        if bad_lo or bad_hi:
+            if lo is not None and hi is not None:
+                interval = f"{'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}{')' if hi_open else ']'}"
+                raise self.fail(path, f"must be in {interval}, got {_fmt(value)}")
+            if lo is not None:
+                raise self.fail(path, f"must be {'>' if lo_open else '>='} {_fmt(lo)}, got {_fmt(value)}")
+            raise self.fail(path, f"must be {'<' if hi_open else '<='} {_fmt(hi)}, got {_fmt(value)}")
+        return value
+
+    def integer(self, value: Any, path: str, lo: int, hi: int) -> int:
+        if not _is_number(value) or (isinstance(value, float) and not value.is_integer()):
+            raise self.fail(path, f"must be an integer, got {_fmt(value) if _is_number(value) else _type_name(value)}")
+        if not lo <= value <= hi:
+            raise self.fail(path, f"must be in [{lo}, {hi}], got {_fmt(value)}")
+        return int(value)
+
+    def boolean(self, value: Any, path: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(path, f"must be true or false, got {_type_name(value)}")
+        return value
+
+    def choice(self, value: Any, path: str, options: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in options:
+            listed = " | ".join(f'"{o}"' for o in options)
+            raise self.fail(path, f"must be one of {listed}, got {_fmt(value)}")
+        return value
+
+    def vec3(self, value: Any, path: str, nonneg: bool = False, nonzero: bool = False) -> Vec3:
+        if not isinstance(value, (list, tuple)) or len(value) != 3:
+            raise self.fail(path, f"must be a list of 3 numbers, got {_fmt(value) if not isinstance(value, dict) else 'a table'}")
+        out = []
+        for i, item in enumerate(value):
+            out.append(self.number(item, f"{path}[{i}]", lo=0.0 if nonneg else None))
+        if nonzero and not any(out):
+            raise self.fail(path, "must not be the zero vector")
+        if nonzero and math.isclose(math.hypot(*out), 0.0, abs_tol=0.0):
+            raise self.fail(path, "must not be the zero vector")
+        return tuple(out)  # type: ignore[return-value]
+
+    def color(self, value: Any, path: str) -> Vec3:
+        return self.vec3(value, path, nonneg=True)
+
+    # ---- sections -------------------------------------------------------
+
+    def scene(self, data: Any) -> Scene:
+        data = self.table(data, "", ("render", "camera", "ambient", "materials", "lights",
+                                     "objects", "animation"))
+        render = self.render(data.get("render", {}))
+        camera = self.camera(self.require(data, "camera", ""))
+        ambient_t = self.table(data.get("ambient", {}), "ambient", ("intensity",))
+        ambient = self.color(ambient_t.get("intensity", [0, 0, 0]), "ambient.intensity")
+        materials, names = self.materials(data.get("materials", {}))
+        lights = self.lights(data.get("lights", []))
+        objects = self.objects(data.get("objects", []), names)
+        scene = Scene(self.source, render, camera, ambient, materials, lights, objects)
+        if "animation" in data:
+            animation = self.animation(data["animation"], scene)
+            scene = dataclasses.replace(scene, animation=animation)
+            for frame in range(1, animation.frames + 1):
+                self.check_frame(scene.at_frame(frame), f"animation: frame {frame}: ")
+        else:
+            self.check_frame(scene, "")
+        return dataclasses.replace(scene, warnings=tuple(self.warnings))
+
+    def render(self, value: Any) -> RenderSettings:
+        t = self.table(value, "render", tuple(f.name for f in dataclasses.fields(RenderSettings)))
+        d = RenderSettings()
+        samples = self.integer(t.get("samples", d.samples), "render.samples", 1, MAX_SAMPLES)
+        if math.isqrt(samples) ** 2 != samples:
+            raise self.fail("render.samples", f"must be a perfect square (1, 4, 9, 16, ...), got {samples}")
+        return RenderSettings(
+            width=self.integer(t.get("width", d.width), "render.width", 1, MAX_SIZE),
+            height=self.integer(t.get("height", d.height), "render.height", 1, MAX_SIZE),
+            samples=samples,
+            background=self.color(t.get("background", list(d.background)), "render.background"),
+            model=self.choice(t.get("model", d.model), "render.model", MODELS),
+            shadows=self.boolean(t.get("shadows", d.shadows), "render.shadows"),
+            gamma=self.number(t.get("gamma", d.gamma), "render.gamma", lo=0.0, lo_open=True),
+            precision=self.choice(t.get("precision", d.precision), "render.precision", PRECISIONS),
+            fast_math=self.boolean(t.get("fast_math", d.fast_math), "render.fast_math"),
+            triangle_test=self.choice(t.get("triangle_test", d.triangle_test),
+                                      "render.triangle_test", TRIANGLE_TESTS),
+        )
+
+    def camera(self, value: Any) -> Camera:
+        t = self.table(value, "camera", ("position", "look_at", "up", "fov"))
+        return Camera(
+            position=self.vec3(self.require(t, "position", "camera"), "camera.position"),
+            look_at=self.vec3(self.require(t, "look_at", "camera"), "camera.look_at"),
+            up=self.vec3(t.get("up", [0, 1, 0]), "camera.up", nonzero=True),
+            fov=self.number(t.get("fov", 45), "camera.fov", 0.0, 180.0, lo_open=True, hi_open=True),
+        )
+
+    def materials(self, value: Any) -> tuple[tuple[Material, ...], dict[str, int]]:
+        if not isinstance(value, dict):
+            raise self.fail("materials", f"must be a table of named materials, got {_type_name(value)}")
+        out: list[Material] = []
+        names: dict[str, int] = {}
+        for name, body in value.items():
+            path = f"materials.{name}"
+            t = self.table(body, path, ("diffuse", "ambient", "specular", "shininess", "emission"))
+            diffuse = self.color(t.get("diffuse", [0.8, 0.8, 0.8]), f"{path}.diffuse")
+            out.append(Material(
+                name=name,
+                diffuse=diffuse,
+                ambient=self.color(t.get("ambient", list(diffuse)), f"{path}.ambient"),
+                specular=self.color(t.get("specular", [0, 0, 0]), f"{path}.specular"),
+                shininess=self.number(t.get("shininess", 1), f"{path}.shininess", lo=0.0),
+                emission=self.color(t.get("emission", [0, 0, 0]), f"{path}.emission"),
+            ))
+            names[name] = len(out) - 1
+        return tuple(out), names
+
+    def lights(self, value: Any) -> tuple[Light, ...]:
+        if not isinstance(value, list):
+            raise self.fail("lights", f"must be an array of tables, got {_type_name(value)}")
+        keys = {
+            "point": ("type", "position", "intensity", "attenuation"),
+            "spot": ("type", "position", "direction", "intensity", "attenuation", "cutoff", "falloff"),
+            "directional": ("type", "direction", "intensity"),
+        }
+        out = []
+        for i, body in enumerate(value):
+            path = f"lights[{i}]"
+            if not isinstance(body, dict):
+                raise self.fail(path, f"must be a table, got {_type_name(body)}")
+            kind = self.choice(self.require(body, "type", path), f"{path}.type", LIGHT_KINDS)
+            t = self.table(body, path, keys[kind])
+            light = Light(kind=kind,
+                          intensity=self.color(t.get("intensity", [1, 1, 1]), f"{path}.intensity"))
+            if kind in ("point", "spot"):
+                light = dataclasses.replace(
+                    light,
+                    position=self.vec3(self.require(t, "position", path), f"{path}.position"),
+                    attenuation=self.vec3(t.get("attenuation", [1, 0, 0]), f"{path}.attenuation",
+                                          nonneg=True))
+            if kind in ("spot", "directional"):
+                light = dataclasses.replace(
+                    light, direction=self.vec3(self.require(t, "direction", path),
+                                               f"{path}.direction", nonzero=True))
+            if kind == "spot":
+                light = dataclasses.replace(
+                    light,
+                    cutoff=self.number(self.require(t, "cutoff", path), f"{path}.cutoff", 0.0, 90.0,
+                                       lo_open=True),
+                    falloff=self.number(t.get("falloff", 0), f"{path}.falloff", lo=0.0))
+            out.append(light)
+        return tuple(out)
+
+    def objects(self, value: Any, materials: dict[str, int]) -> tuple:
+        if not isinstance(value, list):
+            raise self.fail("objects", f"must be an array of tables, got {_type_name(value)}")
+        keys = {
+            "sphere": ("type", "center", "radius", "material"),
+            "plane": ("type", "point", "normal", "material"),
+            "triangle": ("type", "vertices", "material"),
+            "mesh": ("type", "file", "smooth", "transform", "material"),
+        }
+        out = []
+        for i, body in enumerate(value):
+            path = f"objects[{i}]"
+            if not isinstance(body, dict):
+                raise self.fail(path, f"must be a table, got {_type_name(body)}")
+            kind = self.choice(self.require(body, "type", path), f"{path}.type", OBJECT_KINDS)
+            t = self.table(body, path, keys[kind])
+            name = self.require(t, "material", path)
+            if not isinstance(name, str):
+                raise self.fail(f"{path}.material", f"must be a material name, got {_type_name(name)}")
+            if name not in materials:
+                known = ", ".join(sorted(materials)) or "none defined"
+                raise self.fail(f"{path}.material", f"unknown material {name!r} (materials: {known})")
+            material = materials[name]
+            if kind == "sphere":
+                out.append(Sphere(
+                    center=self.vec3(self.require(t, "center", path), f"{path}.center"),
+                    radius=self.number(self.require(t, "radius", path), f"{path}.radius",
+                                       lo=0.0, lo_open=True),
+                    material=material))
+            elif kind == "plane":
+                out.append(Plane(
+                    point=self.vec3(self.require(t, "point", path), f"{path}.point"),
+                    normal=self.vec3(self.require(t, "normal", path), f"{path}.normal", nonzero=True),
+                    material=material))
+            elif kind == "triangle":
+                out.append(Triangle(self.triangle(self.require(t, "vertices", path),
+                                                  f"{path}.vertices"), material))
+            else:
+                out.append(self.mesh(t, path, material))
+        return tuple(out)
+
+    def triangle(self, value: Any, path: str) -> tuple[Vec3, Vec3, Vec3]:
+        if not isinstance(value, (list, tuple)) or len(value) != 3:
+            raise self.fail(path, "must be a list of 3 vertices [[x,y,z], [x,y,z], [x,y,z]]")
+        v = [self.vec3(item, f"{path}[{k}]") for k, item in enumerate(value)]
+        e1 = [v[1][k] - v[0][k] for k in range(3)]
+        e2 = [v[2][k] - v[0][k] for k in range(3)]
+        cross = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                 e1[0] * e2[1] - e1[1] * e2[0])
+        # Relative test: a sliver whose edges are within 1e-12 of parallel
+        # has no usable normal in any precision.
+        if math.hypot(*cross) <= 1e-12 * math.hypot(*e1) * math.hypot(*e2):
+            raise self.fail(path, "degenerate triangle (zero area)")
+        return tuple(v)  # type: ignore[return-value]
+
+    def mesh(self, t: dict, path: str, material: int) -> Mesh:
+        from . import obj  # OBJ parsing is only needed by mesh scenes
+
+        file = self.require(t, "file", path)
+        if not isinstance(file, str) or not file:
+            raise self.fail(f"{path}.file", f"must be a file path, got {_type_name(file)}")
+        smooth = self.boolean(t.get("smooth", False), f"{path}.smooth")
+        transform = self.transform(t.get("transform", {}), f"{path}.transform")
+        full = self.base_dir / file
+        try:
+            corners, normals, dropped = obj.load_mesh(full, transform, smooth)
+        except obj.ObjError as exc:
+            raise self.fail(f"{path}.file", str(exc)) from None
+        if dropped:
+            self.warnings.append(f"{self.source}: {path}.file: {file}: dropped {dropped} "
+                                 f"degenerate face{'s' if dropped != 1 else ''}")
+        return Mesh(full, material, smooth, transform, corners, normals)
+
+    def transform(self, value: Any, path: str) -> Transform:
+        t = self.table(value, path, ("scale", "rotate", "translate"))
+        scale = t.get("scale", 1.0)
+        if _is_number(scale):
+            s = self.number(scale, f"{path}.scale", lo=0.0, lo_open=True)
+            scale3 = (s, s, s)
+        else:
+            scale3 = self.vec3(scale, f"{path}.scale")
+            for k, s in enumerate(scale3):
+                self.number(s, f"{path}.scale[{k}]", lo=0.0, lo_open=True)
+        return Transform(scale3, self.vec3(t.get("rotate", [0, 0, 0]), f"{path}.rotate"),
+                         self.vec3(t.get("translate", [0, 0, 0]), f"{path}.translate"))
+
+    def animation(self, value: Any, scene: Scene) -> Animation:
+        t = self.table(value, "animation", ("frames", "keys"))
+        frames = self.integer(self.require(t, "frames", "animation"), "animation.frames",
+                              1, MAX_FRAMES)
+        keys = t.get("keys", [])
+        if not isinstance(keys, list):
+            raise self.fail("animation.keys", f"must be an array of tables, got {_type_name(keys)}")
+        out: dict[int, tuple] = {}
+        for i, body in enumerate(keys):
+            kpath = f"animation.keys[{i}]"
+            if not isinstance(body, dict):
+                raise self.fail(kpath, f"must be a table, got {_type_name(body)}")
+            frame = self.integer(self.require(body, "frame", kpath), f"{kpath}.frame", 1, frames)
+            if frame in out:
+                raise self.fail(f"{kpath}.frame", f"frame {frame} is keyed twice")
+            values = []
+            for name, v in body.items():
+                if name == "frame":
+                    continue
+                values.append((name, self.animated_value(scene, name, v, f'{kpath}."{name}"')))
+            out[frame] = tuple(values)
+        return Animation(frames, tuple(sorted(out.items())))
+
+    def animated_value(self, scene: Scene, name: str, value: Any, path: str) -> Any:
+        m = re.fullmatch(r"(camera)\.(position|look_at|fov)|(lights|objects)\[(\d+)\]\.(\w+)", name)
+        if not m:
+            raise self.fail(path, "unknown animated path (camera.position, camera.look_at, "
+                                  "camera.fov, lights[i].position|direction|intensity, "
+                                  "objects[i].center)")
+        if m.group(1):
+            if m.group(2) == "fov":
+                return self.number(value, path, 0.0, 180.0, lo_open=True, hi_open=True)
+            return self.vec3(value, path)
+        group, index, attr = m.group(3), int(m.group(4)), m.group(5)
+        items = scene.lights if group == "lights" else scene.objects
+        if index >= len(items):
+            raise self.fail(path, f"no {group}[{index}]: the scene has {len(items)}")
+        item = items[index]
+        if group == "lights":
+            if attr not in ("position", "direction", "intensity") or getattr(item, attr) is None:
+                raise self.fail(path, f"a {item.kind} light has no animated {attr!r}")
+            if attr == "intensity":
+                return self.color(value, path)
+            return self.vec3(value, path, nonzero=attr == "direction")
+        if attr != "center" or not isinstance(item, Sphere):
+            raise self.fail(path, "only objects[i].center of a sphere can be animated")
+        return self.vec3(value, path)
+
+    def check_frame(self, scene: Scene, prefix: str) -> None:
+        """Checks that depend on several keys (and so on each animation frame)."""
+        cam = scene.camera
+        view = [cam.look_at[k] - cam.position[k] for k in range(3)]
+        if not any(view):
+            raise self.fail("camera.look_at", prefix + "must differ from camera.position")
+        vlen, ulen = math.hypot(*view), math.hypot(*cam.up)
+        cross = (view[1] * cam.up[2] - view[2] * cam.up[1], view[2] * cam.up[0] - view[0] * cam.up[2],
+                 view[0] * cam.up[1] - view[1] * cam.up[0])
+        if math.hypot(*cross) <= 1e-9 * vlen * ulen:
+            raise self.fail("camera.up", prefix + "must not be parallel to the view direction")
+        for i, light in enumerate(scene.lights):
+            if light.direction is not None and not any(light.direction):
+                raise self.fail(f"lights[{i}].direction", prefix + "must not be the zero vector")
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return "a list"
+    if _is_number(value):
+        return _fmt(value)
+    return type(value).__name__
+
+
+# --------------------------------------------------------------------------
+# Animation
+
+
+def _interpolate(animation: Animation, frame: int) -> dict[str, Any]:
+    """Every keyed path's value at `frame`, linear between keys, held outside."""
+    paths: dict[str, list[tuple[int, Any]]] = {}
+    for key_frame, values in animation.keys:
+        for name, value in values:
+            paths.setdefault(name, []).append((key_frame, value))
+    out = {}
+    for name, points in paths.items():
+        if frame <= points[0][0]:
+            out[name] = points[0][1]
+            continue
+        if frame >= points[-1][0]:
+            out[name] = points[-1][1]
+            continue
+        for (f0, a), (f1, b) in zip(points, points[1:]):
+            if f0 <= frame <= f1:
+                w = (frame - f0) / (f1 - f0)
+                if isinstance(a, tuple):
+                    out[name] = tuple(x + (y - x) * w for x, y in zip(a, b))
+                else:
+                    out[name] = a + (b - a) * w
+                break
+    return out
+
+
+def _apply_values(scene: Scene, values: dict[str, Any]) -> Scene:
+    camera = scene.camera
+    lights = list(scene.lights)
+    objects = list(scene.objects)
+    for name, value in values.items():
+        if name.startswith("camera."):
+            camera = dataclasses.replace(camera, **{name.split(".", 1)[1]: value})
+            continue
+        m = re.fullmatch(r"(lights|objects)\[(\d+)\]\.(\w+)", name)
+        assert m, name  # paths were validated at load time
+        items = lights if m.group(1) == "lights" else objects
+        index = int(m.group(2))
+        items[index] = dataclasses.replace(items[index], **{m.group(3): value})
+    return dataclasses.replace(scene, camera=camera, lights=tuple(lights), objects=tuple(objects),
+                               animation=None)
