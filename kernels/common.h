@@ -32,7 +32,7 @@ typedef long3 sint3;         /* same width as real, for ulp arithmetic */
 /* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
 #define PR_FAR 1.0e300
 #define PR_OFFSET_ULPS 256.0
-#define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the scene scale */
+#define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the local scale */
 #else
 typedef float real;
 typedef float3 real3;
@@ -43,7 +43,7 @@ typedef int3 sint3;
 #define convert_sint3 convert_int3
 #define PR_FAR 1.0e30f
 #define PR_OFFSET_ULPS 256.0f
-#define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the scene scale */
+#define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the local scale */
 #endif
 
 /* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
@@ -99,7 +99,6 @@ typedef struct {
     real4 up;                  /* unit up * half image-plane height */
     real4 background;
     real4 ambient;             /* Ia */
-    real scene_scale;          /* largest coordinate magnitude; sizes ray offsets */
     int width, height;
     int n_spheres, n_planes, n_triangles, n_lights;
 } pr_frame;

@@ -28,7 +28,7 @@ __kernel void pr_probe_layout(__global int *out, __global const char *base)
     PR_SIZE(pr_frame);
     PR_FIELD(pr_frame, eye); PR_FIELD(pr_frame, forward); PR_FIELD(pr_frame, right);
     PR_FIELD(pr_frame, up); PR_FIELD(pr_frame, background); PR_FIELD(pr_frame, ambient);
-    PR_FIELD(pr_frame, scene_scale); PR_FIELD(pr_frame, width); PR_FIELD(pr_frame, height);
+    PR_FIELD(pr_frame, width); PR_FIELD(pr_frame, height);
     PR_FIELD(pr_frame, n_spheres); PR_FIELD(pr_frame, n_planes); PR_FIELD(pr_frame, n_triangles);
     PR_FIELD(pr_frame, n_lights);
     PR_SIZE(pr_hit);

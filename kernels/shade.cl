@@ -7,11 +7,17 @@
 #include "common.h"
 #include "intersect.cl"
 
+PR_INLINE real pr_max3(real3 v)
+{
+    return fmax(v.x, fmax(v.y, v.z));
+}
+
 /* Surface data at a hit, with the point snapped back onto the primitive. */
 typedef struct {
     real3 p;          /* hit point */
     real3 n;          /* unit shading normal, facing the viewer */
     real3 ng;         /* unit geometric normal (either side) */
+    real scale;       /* largest coordinate of the primitive and p: bounds p's error */
     int material;
 } pr_surface;
 
@@ -29,6 +35,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.ng = normalize(p - cr.xyz);
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
+        s.scale = pr_max3(fabs(cr.xyz)) + cr.w;
         s.material = scene->spheres[prim].material;
     }
 #endif
@@ -39,6 +46,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.ng = pl.normal.xyz;
         s.n = s.ng;
         s.p = p - dot(p - pl.point.xyz, s.ng) * s.ng;
+        s.scale = pr_max3(fmax(fabs(s.p), fabs(pl.point.xyz)));
         s.material = pl.material;
     }
 #endif
@@ -48,6 +56,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         __global const pr_triangle* tri = scene->triangles + prim;
         const real w = (real)1 - hit.u - hit.v;
         s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
+        s.scale = pr_max3(fmax(fabs(tri->v0.xyz), fmax(fabs(tri->v1.xyz), fabs(tri->v2.xyz))));
         s.ng = tri->normal.xyz;
         s.n = s.ng;
 #if PR_HAS_SMOOTH
@@ -77,14 +86,16 @@ PR_INLINE real pr_power(real base, real n)
 }
 
 /* Waechter & Binder, Ray Tracing Gems ch. 6: move p off the surface by a
- * fixed number of ulps along n, and by a fixed fraction of the scene scale
- * near the origin where ulps vanish. Both scale with the scene. */
-PR_INLINE real3 pr_offset_origin(real3 p, real3 n, real scene_scale)
+ * fixed number of ulps along n, and, near the origin where ulps vanish, by
+ * a fixed fraction of `scale`, the magnitude that bounds p's rounding error
+ * (the hit primitive's own coordinates: p is re-derived from them). Both
+ * parts scale with the scene, so no acne or leaks at 1e-4 or 1e6. */
+PR_INLINE real3 pr_offset_origin(real3 p, real3 n, real scale)
 {
     const sint3 of_i = convert_sint3(PR_OFFSET_ULPS * n);
     const real3 p_i = as_real3(as_sint3(p) + select(of_i, -of_i, p < (real)0));
-    const real3 p_f = p + (PR_OFFSET_NEAR_ORIGIN * scene_scale) * n;
-    return select(p_i, p_f, fabs(p) < scene_scale * (real)(1.0 / 32.0));
+    const real3 p_f = p + (PR_OFFSET_NEAR_ORIGIN * scale) * n;
+    return select(p_i, p_f, fabs(p) < scale * (real)(1.0 / 32.0));
 }
 
 PR_INLINE real pr_specular(real3 n, real3 l, real3 v, real ndotl, real shininess)
@@ -157,7 +168,7 @@ PR_INLINE real3 pr_shade_hit(const pr_scene* scene, __global const pr_frame* fra
 
 #if PR_SHADOWS
         pr_ray shadow;
-        shadow.o = pr_offset_origin(s.p, dot(s.ng, l) < (real)0 ? -s.ng : s.ng, frame->scene_scale);
+        shadow.o = pr_offset_origin(s.p, dot(s.ng, l) < (real)0 ? -s.ng : s.ng, s.scale);
         shadow.d = l;
         if (pr_any_hit(scene, shadow, dist, hit.prim))
             continue;

@@ -27,8 +27,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),
-                 ("background", "real4"), ("ambient", "real4"), ("scene_scale", "real"),
-                 ("width", "int"), ("height", "int"), ("n_spheres", "int"), ("n_planes", "int"),
+                 ("background", "real4"), ("ambient", "real4"), ("width", "int"), ("height", "int"), ("n_spheres", "int"), ("n_planes", "int"),
                  ("n_triangles", "int"), ("n_lights", "int")],
     "pr_hit": [("t", "real"), ("u", "real"), ("v", "real"), ("prim", "int")],
 }
@@ -131,23 +130,6 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.concatenate(smooth_index), np.concatenate(smooth) if smooth else np.zeros((0, 3, 3)))
 
 
-def scene_scale(scene: Scene, corners: np.ndarray) -> float:
-    """The largest coordinate magnitude of the scene's geometry and camera.
-
-    Ray-origin offsets are relative to it, so a scene scaled by 1e-4 or 1e6
-    gets offsets scaled alike (no acne, no leaks at any scale).
-    """
-    extent = [abs(c) for c in scene.camera.position]
-    for obj in scene.objects:
-        if isinstance(obj, Sphere):
-            extent.append(max(abs(c) for c in obj.center) + obj.radius)
-        elif isinstance(obj, Plane):
-            extent.extend(abs(c) for c in obj.point)
-    if len(corners):
-        extent.append(float(np.abs(corners).max()))
-    return max(extent) or 1.0
-
-
 def pack_scene(scene: Scene, precision: str) -> PackedScene:
     """Scene (one frame) -> arrays of the dtypes above, in `precision`."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
@@ -193,7 +175,6 @@ def pack_scene(scene: Scene, precision: str) -> PackedScene:
     eye, forward, right, up = camera_basis(scene)
     frame = np.zeros(1, dt["pr_frame"])
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
-                _vec4(scene.render.background), _vec4(scene.ambient),
-                scene_scale(scene, corners), scene.render.width, scene.render.height,
+                _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width, scene.render.height,
                 len(spheres), len(planes), len(corners), len(scene.lights))
     return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, normals_arr, light_arr)

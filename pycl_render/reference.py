@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import camera_basis, scene_scale, scene_triangles
+from .layout import camera_basis, scene_triangles
 from .scene import Plane, Scene, Sphere
 
 RAYS_PER_CHUNK = 1 << 16
@@ -237,20 +237,23 @@ def any_hit(geo: Geometry, o, d, tmax, skip):
 
 def surface_at(geo: Geometry, o, d, t, prim, u, v):
     """Hit point snapped onto its primitive, shading normal facing the viewer,
-    geometric normal, material index."""
+    geometric normal, local scale (bounds the point's error), material index."""
     p = o + t[:, None] * d
     n = np.zeros_like(p)
     ng = np.zeros_like(p)
+    scale = np.zeros(len(p))
     sph = prim < geo.n_spheres
     if sph.any():
         c, r = geo.centers[prim[sph]], geo.radii[prim[sph]]
         ng[sph] = _normalize(p[sph] - c)
         p[sph] = c + r[:, None] * ng[sph]
+        scale[sph] = np.abs(c).max(axis=1) + r
     pl = (prim >= geo.n_spheres) & (prim < geo.n_spheres + geo.n_planes)
     if pl.any():
         k = prim[pl] - geo.n_spheres
         ng[pl] = geo.normals[k]
         p[pl] = p[pl] - _dot(p[pl] - geo.points[k], ng[pl])[:, None] * ng[pl]
+        scale[pl] = np.maximum(np.abs(p[pl]), np.abs(geo.points[k])).max(axis=1)
     tri = prim >= geo.n_spheres + geo.n_planes
     n[:] = ng
     if tri.any():
@@ -258,6 +261,7 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
         w = (1 - u[tri] - v[tri])[:, None]
         cs = geo.corners[k]
         p[tri] = w * cs[:, 0] + u[tri, None] * cs[:, 1] + v[tri, None] * cs[:, 2]
+        scale[tri] = np.abs(cs).max(axis=(1, 2))
         ng[tri] = geo.tri_normals[k]
         n[tri] = ng[tri]
         smooth = geo.smooth_index[k]
@@ -270,7 +274,7 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
             good = length2 > 1e-20
             n[rows[good]] = interp[good] / np.sqrt(length2[good])[:, None]
     n = np.where((_dot(n, d) > 0)[:, None], -n, n)
-    return p, n, ng, geo.material[prim]
+    return p, n, ng, scale, geo.material[prim]
 
 
 def power(base, n):
@@ -279,13 +283,13 @@ def power(base, n):
 
 
 def offset_origin(p, n, scale):
-    """Waechter & Binder's offset: 256 ulps along n, or 2^-40 of the scene
+    """Waechter & Binder's offset: 256 ulps along n, or 2^-40 of the local
     scale near the origin (the double-precision constants of common.h)."""
     of_i = np.trunc(OFFSET_ULPS * n).astype(np.int64)
     bits = p.view(np.int64)
     p_i = (bits + np.where(p < 0, -of_i, of_i)).view(np.float64)
-    p_f = p + OFFSET_NEAR_ORIGIN * scale * n
-    return np.where(np.abs(p) < scale / 32.0, p_f, p_i)
+    p_f = p + OFFSET_NEAR_ORIGIN * scale[:, None] * n
+    return np.where(np.abs(p) < scale[:, None] / 32.0, p_f, p_i)
 
 
 def specular(model, n, l, v, ndotl, shininess):
@@ -300,8 +304,8 @@ def specular(model, n, l, v, ndotl, shininess):
     return np.where(base > 0, power(np.where(base > 0, base, 1.0), shininess), 0.0)
 
 
-def shade_hit(scene: Scene, geo: Geometry, scale: float, o, d, t, prim, u, v):
-    p, n, ng, mat = surface_at(geo, o, d, t, prim, u, v)
+def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
+    p, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
     mats = scene.materials
     kd = np.array([m.diffuse for m in mats])[mat]
     ka = np.array([m.ambient for m in mats])[mat]
@@ -335,7 +339,7 @@ def shade_hit(scene: Scene, geo: Geometry, scale: float, o, d, t, prim, u, v):
         lit &= ndotl > 0
         if scene.render.shadows and lit.any():
             side = np.where((_dot(ng, l) < 0)[:, None], -ng, ng)
-            origin = offset_origin(p[lit], side[lit], scale)
+            origin = offset_origin(p[lit], side[lit], scale[lit])
             blocked = any_hit(geo, origin, np.ascontiguousarray(l[lit]), dist[lit], prim[lit])
             lit[np.flatnonzero(lit)[blocked]] = False
         spec = specular(scene.render.model, n, l, view, ndotl, shininess)
@@ -352,7 +356,6 @@ def shade_hit(scene: Scene, geo: Geometry, scale: float, o, d, t, prim, u, v):
 def render_reference(scene: Scene) -> np.ndarray:
     """The (H, W, 3) float64 linear image of a static scene."""
     geo = geometry_of(scene)
-    scale = scene_scale(scene, geo.corners)
     width, height, samples = scene.render.width, scene.render.height, scene.render.samples
     pixels = width * height
     image = np.zeros((pixels, 3))
@@ -365,7 +368,7 @@ def render_reference(scene: Scene) -> np.ndarray:
             color = np.broadcast_to(background, (len(idx), 3)).copy()
             hit = prim >= 0
             if hit.any():
-                color[hit] = shade_hit(scene, geo, scale, o[hit], d[hit], t[hit], prim[hit],
+                color[hit] = shade_hit(scene, geo, o[hit], d[hit], t[hit], prim[hit],
                                        u[hit], v[hit])
             image[idx] += color
     return (image / samples).reshape(height, width, 3)

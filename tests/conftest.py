@@ -1,0 +1,40 @@
+"""Shared fixtures: one OpenCL renderer per session, scene helpers, image metrics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SCENES = REPO / "scenes"
+
+
+@pytest.fixture(scope="session")
+def renderer():
+    from pycl_render.render import Renderer
+
+    return Renderer()
+
+
+def base_scene(**render) -> dict:
+    """A minimal valid scene dict to modify in tests (Mitsuba-style dict scenes)."""
+    return {
+        "render": {"width": 32, "height": 24, **render},
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+        "materials": {"m": {}},
+        "lights": [{"type": "point", "position": [0, 0, 5]}],
+        "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "material": "m"}],
+    }
+
+
+def psnr(image: np.ndarray, reference: np.ndarray) -> float:
+    """PSNR in dB of the displayed (clamped to [0, 1]) images."""
+    mse = np.mean((np.clip(image, 0, 1) - np.clip(reference, 0, 1)) ** 2)
+    return float("inf") if mse == 0 else float(10 * np.log10(1.0 / mse))
+
+
+def fraction_off(image: np.ndarray, reference: np.ndarray, limit: float = 1 / 255) -> float:
+    """Fraction of pixels with any channel more than `limit` away."""
+    return float(np.mean(np.any(np.abs(image - reference) > limit, axis=-1)))

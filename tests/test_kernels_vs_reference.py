@@ -1,0 +1,89 @@
+"""OpenCL kernels against the NumPy float64 reference on every feature scene.
+
+Tolerances, and why:
+- fp64 kernel: the same algorithm in the same precision, so the only
+  differences are operation order and libm (ulps); every pixel agrees to
+  1e-9, and at most 0.05 % of pixels may differ more, where a rounding
+  decides a silhouette or a shadow edge.
+- fp32 and fp32 with fast math: PSNR >= 60 dB, and at most 0.1 % of pixels
+  off by more than 1/255 (a silhouette or shadow-edge sample that single
+  precision decides the other way flips a whole sample).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from conftest import SCENES, fraction_off, psnr
+from pycl_render import load_scene
+from pycl_render.reference import render_reference
+
+FEATURE_SCENES = ["showcase.toml", "point_attenuation.toml", "blinn.toml", "spot.toml",
+                  "directional.toml", "triangles.toml", "emission_ambient.toml",
+                  "supersample.toml", "animated.toml", "mesh_smooth.toml", "json_scene.json"]
+
+
+def small(name: str, **changes):
+    scene = load_scene(SCENES / name)
+    r = scene.render
+    # A quarter of the pixels keeps the reference quick; the structure stays.
+    scale = 0.5 if r.width * r.height > 160 * 120 else 1.0
+    scene = scene.with_render(width=max(16, int(r.width * scale)),
+                              height=max(12, int(r.height * scale)), **changes)
+    return scene.at_frame(5) if scene.animation else scene
+
+
+@cache
+def reference(name: str, changes: tuple = ()) -> np.ndarray:
+    return render_reference(small(name, **dict(changes)))
+
+
+def check_fp32(image, ref):
+    assert np.isfinite(image).all() and (image >= 0).all()
+    assert psnr(image, ref) >= 60.0
+    assert fraction_off(image, ref) <= 0.001
+
+
+@pytest.mark.parametrize("name", FEATURE_SCENES)
+def test_fp64_matches_reference(renderer, name):
+    image = renderer.render(small(name, precision="fp64")).image
+    assert image.dtype == np.float64
+    diff = np.abs(image - reference(name)).max(axis=-1)
+    assert np.mean(diff > 1e-9) <= 0.0005
+    assert np.median(diff) <= 1e-12
+
+
+@pytest.mark.parametrize("name", FEATURE_SCENES)
+def test_fp32_matches_reference(renderer, name):
+    check_fp32(renderer.render(small(name, precision="fp32")).image.astype(np.float64),
+               reference(name))
+
+
+@pytest.mark.parametrize("name", FEATURE_SCENES)
+def test_fast_math_matches_reference(renderer, name):
+    check_fp32(renderer.render(small(name, fast_math=True)).image.astype(np.float64),
+               reference(name))
+
+
+@pytest.mark.parametrize("changes", [(("model", "blinn"),), (("shadows", False),),
+                                     (("samples", 1),)], ids=["blinn", "no-shadows", "1spp"])
+def test_showcase_variants(renderer, changes):
+    image = renderer.render(small("showcase.toml", **dict(changes))).image.astype(np.float64)
+    check_fp32(image, reference("showcase.toml", changes))
+
+
+@pytest.mark.parametrize("precision", ["fp32", "fp64"])
+def test_moller_trumbore_matches_reference(renderer, precision):
+    changes = (("triangle_test", "moller"),)
+    image = renderer.render(small("triangles.toml", precision=precision, **dict(changes))).image
+    check_fp32(image.astype(np.float64), reference("triangles.toml", changes))
+
+
+def test_every_animation_frame_differs_and_matches(renderer):
+    scene = load_scene(SCENES / "animated.toml").with_render(width=48, height=36)
+    first, last = (renderer.render(scene.at_frame(f)).image for f in (1, scene.frame_count))
+    assert psnr(first, last) < 30  # the camera really moved
+    check_fp32(last.astype(np.float64), render_reference(scene.at_frame(scene.frame_count)))
