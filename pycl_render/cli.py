@@ -5,14 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from .errors import SceneError, UserError
-from .image import FORMATS, write_image
+from .image import FORMATS, atomic_write, write_image
 from .scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, Scene, load_scene
 
 
@@ -104,14 +102,6 @@ def _targets(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path]]]:
     return targets
 
 
-def _write_json(path: Path, data) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
-
-
 def cmd_render(args: argparse.Namespace) -> int:
     changes = _overrides(args)
     timings_path = Path(args.timings) if args.timings else None
@@ -157,7 +147,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             timings.append(entry)
             load_s = 0.0  # a scene is loaded once for all its frames
     if timings_path:
-        _write_json(timings_path, timings)
+        text = json.dumps(timings, indent=2) + "\n"
+        atomic_write(timings_path, lambda f: f.write(text.encode()))
     return 0
 
 

@@ -40,8 +40,7 @@ def read_pfm(path: str | Path) -> np.ndarray:
 def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
     """Write the (H, W, 3) linear image to `path`; the suffix picks the format.
 
-    The file appears complete or not at all: it is written to a temporary
-    file in the same folder and renamed over the target.
+    The file appears complete or not at all (see `atomic_write`).
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -54,13 +53,23 @@ def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None
         payload = _pfm_bytes(linear)
     else:
         raise ValueError(f"unsupported image format {suffix!r}")
+    if payload is None:
+        atomic_write(path, lambda f: np.save(f, linear))
+    else:
+        atomic_write(path, lambda f: f.write(payload))
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call write(binary file) on a temporary file beside `path`, then rename
+    it over `path`: readers see the old file or the complete new one."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            if payload is None:
-                np.save(f, linear)
-            else:
-                f.write(payload)
+            write(f)
+        # mkstemp makes the file private (0600); give it the usual mode.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
