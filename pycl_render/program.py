@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 from functools import cache
-from importlib import resources
 from pathlib import Path
 
 import pyopencl as cl
@@ -16,18 +15,13 @@ class BuildError(RuntimeError):
 
 @cache
 def kernel_dir() -> Path:
-    """The folder of .cl/.h sources: pycl_render/kernels in a wheel, or the
-    repository's top-level kernels/ when running from a checkout."""
-    try:
-        installed = Path(str(resources.files("pycl_render.kernels")))
-        if (installed / "common.h").is_file():
-            return installed
-    except (ModuleNotFoundError, TypeError):
-        pass
-    checkout = Path(__file__).resolve().parent.parent / "kernels"
-    if (checkout / "common.h").is_file():
-        return checkout
-    raise BuildError("kernel sources not found (pycl_render/kernels is missing from the install)")
+    """The folder of .cl/.h sources: pycl_render/kernels in an installed
+    package, or the repository's top-level kernels/ in a checkout."""
+    package = Path(__file__).resolve().parent
+    for folder in (package / "kernels", package.parent / "kernels"):
+        if (folder / "common.h").is_file():
+            return folder
+    raise BuildError(f"kernel sources not found beside {package} (a broken install?)")
 
 
 @cache
