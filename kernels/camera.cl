@@ -22,7 +22,7 @@ PR_INLINE pr_ray pr_primary_ray(__global const pr_frame* frame, int px, int py, 
                        + ((real)1 - (real)2 * v) * frame->up.xyz;
     pr_ray ray;
     ray.o = frame->eye.xyz;
-    ray.d = normalize(toward);
+    ray.d = pr_normalize(toward);
     return ray;
 }
 

@@ -25,10 +25,6 @@
 typedef double real;
 typedef double3 real3;
 typedef double4 real4;
-typedef long3 sint3;         /* same width as real, for ulp arithmetic */
-#define as_sint3 as_long3
-#define as_real3 as_double3
-#define convert_sint3 convert_long3
 /* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
 #define PR_FAR 1.0e300
 #define PR_OFFSET_ULPS 256.0
@@ -37,10 +33,6 @@ typedef long3 sint3;         /* same width as real, for ulp arithmetic */
 typedef float real;
 typedef float3 real3;
 typedef float4 real4;
-typedef int3 sint3;
-#define as_sint3 as_int3
-#define as_real3 as_float3
-#define convert_sint3 convert_int3
 #define PR_FAR 1.0e30f
 #define PR_OFFSET_ULPS 256.0f
 #define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the local scale */
@@ -49,6 +41,58 @@ typedef int3 sint3;
 /* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
  * then passes private structs through memory: inlining measured 2-3x faster. */
 #define PR_INLINE inline __attribute__((always_inline))
+
+/* Vector math used on hot paths. PoCL compiles OpenCL builtins (dot, fmin,
+ * fabs, sqrt, normalize, ...) as out-of-line library calls; these inline
+ * forms measured 1.4x faster there and are the same arithmetic anywhere.
+ * No NaN ever reaches them, so the NaN rules of fmin/fmax do not matter. */
+#if defined(__clang__) && PR_FP64
+#define pr_sqrt(x) __builtin_sqrt(x)
+#elif defined(__clang__)
+#define pr_sqrt(x) __builtin_sqrtf(x)
+#else
+#define pr_sqrt(x) sqrt(x)
+#endif
+
+PR_INLINE real pr_dot(real3 a, real3 b)
+{
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+
+PR_INLINE real pr_min(real a, real b)
+{
+    return a < b ? a : b;
+}
+
+PR_INLINE real pr_max(real a, real b)
+{
+    return a > b ? a : b;
+}
+
+PR_INLINE real pr_abs(real a)
+{
+    return a < (real)0 ? -a : a;
+}
+
+PR_INLINE real3 pr_abs3(real3 v)
+{
+    return (real3)(pr_abs(v.x), pr_abs(v.y), pr_abs(v.z));
+}
+
+PR_INLINE real pr_length(real3 v)
+{
+    return pr_sqrt(pr_dot(v, v));
+}
+
+PR_INLINE real3 pr_normalize(real3 v)
+{
+    return v * ((real)1 / pr_length(v));
+}
+
+PR_INLINE real3 pr_cross(real3 a, real3 b)
+{
+    return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
+}
 
 #define PR_LIGHT_POINT 0
 #define PR_LIGHT_SPOT 1

@@ -34,9 +34,9 @@ PR_INLINE pr_tri_ray pr_triangle_setup(pr_ray ray)
 #if !PR_TRIANGLE_MOLLER
     /* Woop, Benthin, Wald 2013: permute so z is the largest direction axis
      * (keeping the winding), then shear the ray onto +z. A row like
-     * (1, 0, -Sx) applied with dot() is exactly A[kx] - Sx*A[kz]: the zero
+     * (1, 0, -Sx) applied with pr_dot() is exactly A[kx] - Sx*A[kz]: the zero
      * products add nothing, so the test stays bit-for-bit the paper's. */
-    const real3 ad = fabs(ray.d);
+    const real3 ad = pr_abs3(ray.d);
     const int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);
     /* Unit axes kx, ky, kz and the direction's components along them;
      * branches, not select chains: measured 1.7x faster on PoCL. */
@@ -73,28 +73,29 @@ PR_INLINE real pr_intersect_sphere(real4 center_radius, pr_ray ray, real tmax)
      * cancellation of the textbook formula. */
     const real3 f = ray.o - center_radius.xyz;
     const real r2 = center_radius.w * center_radius.w;
-    const real b = -dot(f, ray.d);
+    const real b = -pr_dot(f, ray.d);
     const real3 perp = f + b * ray.d;
-    const real disc = r2 - dot(perp, perp);
+    const real disc = r2 - pr_dot(perp, perp);
     if (disc < (real)0)
         return (real)-1;
-    const real q = b + copysign(sqrt(disc), b);
+    const real root = pr_sqrt(disc);
+    const real q = b < (real)0 ? b - root : b + root;
     if (q == (real)0)
         return (real)-1;
     const real t_far = q;
-    const real t_near = (dot(f, f) - r2) / q;
-    const real t0 = fmin(t_near, t_far);
-    const real t1 = fmax(t_near, t_far);
+    const real t_near = (pr_dot(f, f) - r2) / q;
+    const real t0 = pr_min(t_near, t_far);
+    const real t1 = pr_max(t_near, t_far);
     const real t = t0 > (real)0 ? t0 : t1;
     return (t > (real)0 && t < tmax) ? t : (real)-1;
 }
 
 PR_INLINE real pr_intersect_plane(real4 point, real4 normal, pr_ray ray, real tmax)
 {
-    const real denom = dot(ray.d, normal.xyz);
+    const real denom = pr_dot(ray.d, normal.xyz);
     if (denom == (real)0)
         return (real)-1;
-    const real t = dot(point.xyz - ray.o, normal.xyz) / denom;
+    const real t = pr_dot(point.xyz - ray.o, normal.xyz) / denom;
     return (t > (real)0 && t < tmax) ? t : (real)-1;
 }
 
@@ -105,20 +106,20 @@ PR_INLINE real pr_intersect_triangle(__global const pr_triangle* tri, const pr_t
 #if PR_TRIANGLE_MOLLER
     const real3 e1 = tri->v1.xyz - tri->v0.xyz;
     const real3 e2 = tri->v2.xyz - tri->v0.xyz;
-    const real3 p = cross(tr->d, e2);
-    const real det = dot(e1, p);
+    const real3 p = pr_cross(tr->d, e2);
+    const real det = pr_dot(e1, p);
     if (det == (real)0)
         return (real)-1;
     const real inv = (real)1 / det;
     const real3 s = tr->o - tri->v0.xyz;
-    const real bu = dot(s, p) * inv;
+    const real bu = pr_dot(s, p) * inv;
     if (bu < (real)0 || bu > (real)1)
         return (real)-1;
-    const real3 q = cross(s, e1);
-    const real bv = dot(tr->d, q) * inv;
+    const real3 q = pr_cross(s, e1);
+    const real bv = pr_dot(tr->d, q) * inv;
     if (bv < (real)0 || bu + bv > (real)1)
         return (real)-1;
-    const real t = dot(e2, q) * inv;
+    const real t = pr_dot(e2, q) * inv;
     if (!(t > (real)0 && t < tmax))
         return (real)-1;
     *u = bu;
@@ -128,9 +129,9 @@ PR_INLINE real pr_intersect_triangle(__global const pr_triangle* tri, const pr_t
     const real3 a = tri->v0.xyz - tr->o;
     const real3 b = tri->v1.xyz - tr->o;
     const real3 c = tri->v2.xyz - tr->o;
-    const real ax = dot(a, tr->shear_x), ay = dot(a, tr->shear_y);
-    const real bx = dot(b, tr->shear_x), by = dot(b, tr->shear_y);
-    const real cx = dot(c, tr->shear_x), cy = dot(c, tr->shear_y);
+    const real ax = pr_dot(a, tr->shear_x), ay = pr_dot(a, tr->shear_y);
+    const real bx = pr_dot(b, tr->shear_x), by = pr_dot(b, tr->shear_y);
+    const real cx = pr_dot(c, tr->shear_x), cy = pr_dot(c, tr->shear_y);
     /* Edge functions: U is the weight of v0, V of v1, W of v2. */
     const real eu = cx * by - cy * bx;
     const real ev = ax * cy - ay * cx;
@@ -141,7 +142,7 @@ PR_INLINE real pr_intersect_triangle(__global const pr_triangle* tri, const pr_t
     const real det = eu + ev + ew;
     if (det == (real)0)
         return (real)-1;
-    const real az = dot(a, tr->shear_z), bz = dot(b, tr->shear_z), cz = dot(c, tr->shear_z);
+    const real az = pr_dot(a, tr->shear_z), bz = pr_dot(b, tr->shear_z), cz = pr_dot(c, tr->shear_z);
     const real inv_det = (real)1 / det;
     const real t = (eu * az + ev * bz + ew * cz) * inv_det;
     if (!(t > (real)0 && t < tmax))

@@ -9,7 +9,7 @@
 
 PR_INLINE real pr_max3(real3 v)
 {
-    return fmax(v.x, fmax(v.y, v.z));
+    return pr_max(v.x, pr_max(v.y, v.z));
 }
 
 /* Surface data at a hit, with the point snapped back onto the primitive. */
@@ -32,10 +32,10 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #if PR_HAS_SPHERES
     if (prim < scene->n_spheres) {
         const real4 cr = scene->spheres[prim].center_radius;
-        s.ng = normalize(p - cr.xyz);
+        s.ng = pr_normalize(p - cr.xyz);
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
-        s.scale = pr_max3(fabs(cr.xyz)) + cr.w;
+        s.scale = pr_max3(pr_abs3(cr.xyz)) + cr.w;
         s.material = scene->spheres[prim].material;
     }
 #endif
@@ -45,8 +45,8 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         const pr_plane pl = scene->planes[prim];
         s.ng = pl.normal.xyz;
         s.n = s.ng;
-        s.p = p - dot(p - pl.point.xyz, s.ng) * s.ng;
-        s.scale = pr_max3(fmax(fabs(s.p), fabs(pl.point.xyz)));
+        s.p = p - pr_dot(p - pl.point.xyz, s.ng) * s.ng;
+        s.scale = pr_max(pr_max3(pr_abs3(s.p)), pr_max3(pr_abs3(pl.point.xyz)));
         s.material = pl.material;
     }
 #endif
@@ -56,33 +56,52 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         __global const pr_triangle* tri = scene->triangles + prim;
         const real w = (real)1 - hit.u - hit.v;
         s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
-        s.scale = pr_max3(fmax(fabs(tri->v0.xyz), fmax(fabs(tri->v1.xyz), fabs(tri->v2.xyz))));
+        s.scale = pr_max(pr_max3(pr_abs3(tri->v0.xyz)),
+                         pr_max(pr_max3(pr_abs3(tri->v1.xyz)), pr_max3(pr_abs3(tri->v2.xyz))));
         s.ng = tri->normal.xyz;
         s.n = s.ng;
 #if PR_HAS_SMOOTH
         if (tri->smooth >= 0) {
             __global const pr_vertex_normals* vn = scene->vertex_normals + tri->smooth;
             const real3 n = w * vn->n0.xyz + hit.u * vn->n1.xyz + hit.v * vn->n2.xyz;
-            if (dot(n, n) > (real)1e-20)
-                s.n = normalize(n);
+            if (pr_dot(n, n) > (real)1e-20)
+                s.n = pr_normalize(n);
         }
 #endif
         s.material = tri->material;
     }
 #endif
     /* Lit on the side the viewer sees. */
-    if (dot(s.n, ray.d) > (real)0)
+    if (pr_dot(s.n, ray.d) > (real)0)
         s.n = -s.n;
     return s;
 }
 
 /* base^n for base in (0, 1] (callers test base > 0), any n >= 0: finite, in
- * [0, 1], and exactly 1 for n = 0 or base = 1 (log2(1) = 0). Written as
- * exp2(n log2 b): the exponent is <= 0, so no overflow, and PoCL's pow()
- * measured 4x slower (it handles signs, inf and NaN that cannot occur here). */
+ * [0, 1], and exactly 1 for n = 0 or base = 1. Integer n (the usual
+ * shininess and falloff) by repeated squaring: about log2(n) ulps, and 3x
+ * faster than PoCL's pow(). Other n as exp2(n log2 b), whose exponent is
+ * <= 0: no overflow. Once the running square is below 2^-64 the rest of the
+ * product is too (as is the answer): stop before denormals, which stall CPUs. */
 PR_INLINE real pr_power(real base, real n)
 {
-    return exp2(n * log2(fmin(base, (real)1)));
+    real b = pr_min(base, (real)1);
+    if (n <= (real)1048576 && (real)(int)n == n) {
+        int k = (int)n;
+        real result = (real)1;
+        while (k != 0) {
+            if (k & 1)
+                result *= b;
+            k >>= 1;
+            if (k == 0)
+                break;
+            b *= b;
+            if (b < (real)5.421010862427522e-20)  /* 2^-64 */
+                return (real)0;
+        }
+        return result;
+    }
+    return exp2(n * log2(b));
 }
 
 /* Waechter & Binder, Ray Tracing Gems ch. 6: move p off the surface by a
@@ -90,25 +109,38 @@ PR_INLINE real pr_power(real base, real n)
  * a fixed fraction of `scale`, the magnitude that bounds p's rounding error
  * (the hit primitive's own coordinates: p is re-derived from them). Both
  * parts scale with the scene, so no acne or leaks at 1e-4 or 1e6. */
+PR_INLINE real pr_offset_coordinate(real p, real n, real near_origin, real near_offset)
+{
+    if (pr_abs(p) < near_origin)
+        return p + near_offset * n;
+    const long ulps = (long)(PR_OFFSET_ULPS * n);  /* truncates toward zero */
+#if PR_FP64
+    return as_double(as_long(p) + (p < (real)0 ? -ulps : ulps));
+#else
+    return as_float(as_int(p) + (int)(p < (real)0 ? -ulps : ulps));
+#endif
+}
+
 PR_INLINE real3 pr_offset_origin(real3 p, real3 n, real scale)
 {
-    const sint3 of_i = convert_sint3(PR_OFFSET_ULPS * n);
-    const real3 p_i = as_real3(as_sint3(p) + select(of_i, -of_i, p < (real)0));
-    const real3 p_f = p + (PR_OFFSET_NEAR_ORIGIN * scale) * n;
-    return select(p_i, p_f, fabs(p) < scale * (real)(1.0 / 32.0));
+    const real near_origin = scale * (real)(1.0 / 32.0);
+    const real near_offset = PR_OFFSET_NEAR_ORIGIN * scale;
+    return (real3)(pr_offset_coordinate(p.x, n.x, near_origin, near_offset),
+                   pr_offset_coordinate(p.y, n.y, near_origin, near_offset),
+                   pr_offset_coordinate(p.z, n.z, near_origin, near_offset));
 }
 
 PR_INLINE real pr_specular(real3 n, real3 l, real3 v, real ndotl, real shininess)
 {
 #if PR_MODEL_BLINN
     const real3 h = l + v;
-    const real hh = dot(h, h);
+    const real hh = pr_dot(h, h);
     if (!(hh > (real)1e-20))   /* L + V = 0: no half vector, spec = 0 */
         return (real)0;
-    const real base = dot(n, h) / sqrt(hh);
+    const real base = pr_dot(n, h) / pr_sqrt(hh);
 #else
     const real3 r = (real)2 * ndotl * n - l;
-    const real base = dot(r, v);
+    const real base = pr_dot(r, v);
 #endif
     return base > (real)0 ? pr_power(base, shininess) : (real)0;
 }
@@ -143,7 +175,7 @@ PR_INLINE real3 pr_shade_hit(const pr_scene* scene, __global const pr_frame* fra
                 continue;
 #endif
             const real3 to_light = light.position.xyz - s.p;
-            dist = length(to_light);
+            dist = pr_length(to_light);
             if (!(dist > (real)0))
                 continue;  /* a light on the surface point has no direction */
             l = to_light / dist;
@@ -154,7 +186,7 @@ PR_INLINE real3 pr_shade_hit(const pr_scene* scene, __global const pr_frame* fra
             factor = denom > (real)1 ? (real)1 / denom : (real)1;
 #if PR_HAS_SPOT
             if (light.kind == PR_LIGHT_SPOT) {
-                const real cos_angle = -dot(l, light.direction.xyz);
+                const real cos_angle = -pr_dot(l, light.direction.xyz);
                 if (!(cos_angle > light.spot.x))
                     continue;
                 factor *= pr_power(cos_angle, light.spot.y);
@@ -162,13 +194,13 @@ PR_INLINE real3 pr_shade_hit(const pr_scene* scene, __global const pr_frame* fra
 #endif
         }
 
-        const real ndotl = dot(s.n, l);
+        const real ndotl = pr_dot(s.n, l);
         if (!(ndotl > (real)0))
             continue;  /* no diffuse, and lum = 0 gates the specular */
 
 #if PR_SHADOWS
         pr_ray shadow;
-        shadow.o = pr_offset_origin(s.p, dot(s.ng, l) < (real)0 ? -s.ng : s.ng, s.scale);
+        shadow.o = pr_offset_origin(s.p, pr_dot(s.ng, l) < (real)0 ? -s.ng : s.ng, s.scale);
         shadow.d = l;
         if (pr_any_hit(scene, shadow, dist, hit.prim))
             continue;
