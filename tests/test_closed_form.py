@@ -28,27 +28,43 @@ def head_on(shininess: float, model: str = "phong", **light) -> dict:
     }
 
 
-def expected_head_on(fat: float = 1 / (0.5 + 0.1 * 4 + 0.02 * 16), spot: float = 1.0):
+def expected_head_on(fat: float = 1 / (0.5 + 0.1 * 4 + 0.02 * 16), spot: float = 1.0, spec: float = 1.0):
     return (np.array(KE) + np.array(IA) * KA
-            + spot * fat * np.array([1.5, 1.0, 0.5]) * (np.array(KD) + np.array(KS)))
+            + spot * fat * np.array([1.5, 1.0, 0.5]) * (np.array(KD) + np.array(KS) * spec))
 
 
 def renders(renderer, data):
+    """(label, image, rtol): float64 to 1e-12; fp32 to a few ulps (the
+    geometry here is exact in fp32, so only the final sums round)."""
     scene = scene_from_dict(data)
     yield "reference", render_reference(scene), 1e-12
     yield "fp64", renderer.render(scene.with_render(precision="fp64")).image, 1e-12
     yield "fp32", renderer.render(scene).image, 2e-6
-    yield "fast-math", renderer.render(scene.with_render(fast_math=True)).image, 2e-6
+
+
+def fast(renderer, data):
+    return renderer.render(scene_from_dict(data).with_render(fast_math=True)).image
+
+
+def assert_fast_math_within(renderer, data, shininess, **expected):
+    # Fast math approximates division and square roots, so the specular base
+    # (exactly 1 here) may come out as 1 - delta with delta up to ~1e-6, and
+    # base^n loses up to n * delta: the pixel lies between the two bounds.
+    image = renderer.render(scene_from_dict(data).with_render(fast_math=True)).image
+    low = expected_head_on(spec=(1 - 1e-6) ** shininess, **expected)
+    high = expected_head_on(spec=1.0, **expected)
+    assert np.all(image[3, 4] >= low * (1 - 1e-5)) and np.all(image[3, 4] <= high * (1 + 1e-5))
 
 
 @pytest.mark.parametrize("shininess", [0, 1, 32, 1e6])
 @pytest.mark.parametrize("model", ["phong", "blinn"])
 def test_sphere_centre_pixel(renderer, shininess, model):
     want = expected_head_on()
+    assert_fast_math_within(renderer, head_on(shininess, model), shininess)
     for label, image, tol in renders(renderer, head_on(shininess, model)):
         np.testing.assert_allclose(image[3, 4], want, rtol=tol, err_msg=label)
-        np.testing.assert_array_equal(image[0, 0], np.float32([0.3, 0.2, 0.1]) if label in (
-            "fp32", "fast-math") else [0.3, 0.2, 0.1], err_msg=label)  # background, no ambient
+        expected_background = np.array([0.3, 0.2, 0.1], dtype=image.dtype)
+        np.testing.assert_array_equal(image[0, 0], expected_background, err_msg=label)  # no ambient
 
 
 def test_spot_centre_and_cutoff(renderer):
@@ -62,7 +78,8 @@ def test_spot_centre_and_cutoff(renderer):
     for label, image, tol in renders(renderer, inside):
         np.testing.assert_allclose(image[3, 4], expected_head_on(spot=math.cos(tilt) ** 3), rtol=tol,
                                    err_msg=label)
-    for label, image, tol in renders(renderer, outside):
+    assert_fast_math_within(renderer, inside, 8, spot=math.cos(tilt) ** 3)
+    for label, image, tol in [*renders(renderer, outside), ("fast-math", fast(renderer, outside), 2e-6)]:
         np.testing.assert_allclose(image[3, 4], np.array(KE) + np.array(IA) * KA, rtol=tol,
                                    err_msg=label)
 
@@ -72,6 +89,7 @@ def test_directional_and_unattenuated(renderer):
     data["lights"] = [{"type": "directional", "direction": [0, 0, -3], "intensity": [1.5, 1.0, 0.5]}]
     for label, image, tol in renders(renderer, data):
         np.testing.assert_allclose(image[3, 4], expected_head_on(fat=1.0), rtol=tol, err_msg=label)
+    assert_fast_math_within(renderer, data, 16, fat=1.0)
 
 
 def test_shadowed_point_gets_ambient_only(renderer):
@@ -87,7 +105,7 @@ def test_shadowed_point_gets_ambient_only(renderer):
                     {"type": "sphere", "center": [0, 2.5, 0], "radius": 0.5, "material": "m"}],
     }
     data["camera"] = {"position": [0, 1, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov": 90}
-    for label, image, tol in renders(renderer, data):
+    for label, image, tol in [*renders(renderer, data), ("fast-math", fast(renderer, data), 2e-6)]:
         np.testing.assert_allclose(image[10, 10], np.array(IA) * KA, rtol=tol, err_msg=label)
 
 
@@ -95,5 +113,5 @@ def test_light_on_the_surface_is_finite(renderer):
     # L is undefined where the light sits on the hit point: no contribution, no NaN.
     data = head_on(10)
     data["lights"][0]["position"] = [0, 0, 1]
-    for label, image, _ in renders(renderer, data):
+    for label, image, _ in [*renders(renderer, data), ("fast-math", fast(renderer, data), 0)]:
         assert np.isfinite(image).all(), label
