@@ -27,6 +27,17 @@ typedef double3 real3;
 typedef double4 real4;
 /* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
 #define PR_FAR 1.0e300
+typedef double8 realN;       /* one value per lane of a ray packet */
+typedef long8 maskN;         /* lane masks (-1 true) and lane integers: same width as realN */
+#define as_maskN as_long8
+#define as_realN as_double8
+#define convert_maskN convert_long8
+#define convert_realN convert_double8
+#define vloadN vload8
+#define vstoreN vstore8
+typedef long mask_t;
+typedef long4 mask4_t;
+typedef long2 mask2_t;
 #define PR_OFFSET_ULPS 256.0
 #define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the local scale */
 #else
@@ -34,6 +45,17 @@ typedef float real;
 typedef float3 real3;
 typedef float4 real4;
 #define PR_FAR 1.0e30f
+typedef float8 realN;
+typedef int8 maskN;
+#define as_maskN as_int8
+#define as_realN as_float8
+#define convert_maskN convert_int8
+#define convert_realN convert_float8
+#define vloadN vload8
+#define vstoreN vstore8
+typedef int mask_t;
+typedef int4 mask4_t;
+typedef int2 mask2_t;
 #define PR_OFFSET_ULPS 256.0f
 #define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the local scale */
 #endif
@@ -93,6 +115,42 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 {
     return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
 }
+
+/* Rays are traced in packets of PR_LANES, one per vector lane, so each
+ * work-item's arithmetic is SIMD on CPUs (PoCL does not vectorise the
+ * divergent loops of a ray tracer across work-items). */
+#define PR_LANES 8
+
+/* Lane-wise choice: b where mask m is set (-1), else a, as select() does;
+ * the vector ?: compiles inline where PoCL's select() is a library call. */
+#define pr_select(a, b, m) ((m) ? (b) : (a))
+
+/* Whether any / every lane of a mask is set (inline; any() and all() are
+ * library calls on PoCL). */
+PR_INLINE bool pr_any(maskN m)
+{
+    const mask4_t m4 = m.lo | m.hi;
+    const mask2_t m2 = m4.lo | m4.hi;
+    return (m2.x | m2.y) != 0;
+}
+
+PR_INLINE bool pr_all(maskN m)
+{
+    const mask4_t m4 = m.lo & m.hi;
+    const mask2_t m2 = m4.lo & m4.hi;
+    return (m2.x & m2.y) != 0;
+}
+
+/* A packet value with per-lane access, for gathering and scattering. */
+typedef union {
+    realN v;
+    real s[PR_LANES];
+} pr_lanes;
+
+typedef union {
+    maskN v;
+    mask_t s[PR_LANES];
+} pr_mask_lanes;
 
 #define PR_LIGHT_POINT 0
 #define PR_LIGHT_SPOT 1

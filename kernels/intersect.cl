@@ -1,11 +1,11 @@
-/* Ray/primitive tests, nearest hit (primary rays) and any hit (shadow rays).
- * Each test returns the ray parameter of its nearest hit in (0, tmax), or a
- * negative value for a miss. */
+/* Ray/primitive tests for packets of PR_LANES rays, nearest hit (primary
+ * rays) and any hit (shadow rays). Each test returns, per lane, the ray
+ * parameter of the nearest hit in (0, tmax), or -1 for a miss. The
+ * primitive is the same for every lane (uniform); the rays differ. */
 #ifndef PR_INTERSECT_CL
 #define PR_INTERSECT_CL
 
 #include "common.h"
-#include "camera.cl"
 
 /* The scene's device buffers, gathered so helpers take one argument. */
 typedef struct {
@@ -18,209 +18,266 @@ typedef struct {
     int n_spheres, n_planes, n_triangles, n_lights;
 } pr_scene;
 
-/* Per-ray constants of the triangle test, computed once per ray. */
+/* A 3-vector per lane, stored by component (SoA). */
 typedef struct {
-    real3 o, d;
-#if !PR_TRIANGLE_MOLLER
-    real3 shear_x, shear_y, shear_z;   /* rows of the watertight ray-space transform */
-#endif
-} pr_tri_ray;
+    realN x, y, z;
+} pr_vec;
 
-PR_INLINE pr_tri_ray pr_triangle_setup(pr_ray ray)
-{
-    pr_tri_ray tr;
-    tr.o = ray.o;
-    tr.d = ray.d;
+typedef struct {
+    pr_vec o;   /* origins */
+    pr_vec d;   /* unit directions */
+} pr_rays;
+
+/* Per-ray constants of the triangle test, computed once per packet. */
+typedef struct {
+    pr_vec o, d;
 #if !PR_TRIANGLE_MOLLER
-    /* Woop, Benthin, Wald 2013: permute so z is the largest direction axis
-     * (keeping the winding), then shear the ray onto +z. A row like
-     * (1, 0, -Sx) applied with pr_dot() is exactly A[kx] - Sx*A[kz]: the zero
-     * products add nothing, so the test stays bit-for-bit the paper's. */
-    const real3 ad = pr_abs3(ray.d);
-    const int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);
-    /* Unit axes kx, ky, kz and the direction's components along them;
-     * branches, not select chains: measured 1.7x faster on PoCL. */
-    real3 ex, ey, ez;
-    real dx, dy, dz;
-    if (kz == 0) {
-        ex = (real3)(0, 1, 0); ey = (real3)(0, 0, 1); ez = (real3)(1, 0, 0);
-        dx = ray.d.y; dy = ray.d.z; dz = ray.d.x;
-    } else if (kz == 1) {
-        ex = (real3)(0, 0, 1); ey = (real3)(1, 0, 0); ez = (real3)(0, 1, 0);
-        dx = ray.d.z; dy = ray.d.x; dz = ray.d.y;
-    } else {
-        ex = (real3)(1, 0, 0); ey = (real3)(0, 1, 0); ez = (real3)(0, 0, 1);
-        dx = ray.d.x; dy = ray.d.y; dz = ray.d.z;
-    }
-    if (dz < (real)0) {  /* keep the winding: swap kx and ky */
-        const real3 e = ex; ex = ey; ey = e;
-        const real t = dx; dx = dy; dy = t;
-    }
+    pr_vec shear_x, shear_y, shear_z;  /* rows of the watertight ray-space transform */
+#endif
+} pr_tri_rays;
+
+/* Every lane's hit: t (PR_FAR on a miss), barycentrics, primitive (-1). */
+typedef struct {
+    realN t, u, v;
+    maskN prim;
+} pr_hits;
+
+PR_INLINE realN pr_vdot(pr_vec a, pr_vec b)
+{
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+
+/* Uniform point minus per-lane point. */
+PR_INLINE pr_vec pr_vfrom(real3 a, pr_vec b)
+{
+    pr_vec r = {a.x - b.x, a.y - b.y, a.z - b.z};
+    return r;
+}
+
+PR_INLINE realN pr_vdot_u(pr_vec a, real3 b)
+{
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+
+PR_INLINE realN pr_vabs(realN a)
+{
+    return pr_select(a, -a, a < (realN)0);
+}
+
+PR_INLINE realN pr_vmin(realN a, realN b)
+{
+    return pr_select(b, a, a < b);
+}
+
+PR_INLINE realN pr_vmax(realN a, realN b)
+{
+    return pr_select(b, a, a > b);
+}
+
+/* 1.0 where the mask is set, else 0.0. */
+PR_INLINE realN pr_vone(maskN m)
+{
+    return pr_select((realN)0, (realN)1, m);
+}
+
+PR_INLINE pr_tri_rays pr_triangle_setup(const pr_rays* rays)
+{
+    pr_tri_rays tr;
+    tr.o = rays->o;
+    tr.d = rays->d;
+#if !PR_TRIANGLE_MOLLER
+    /* Woop, Benthin, Wald 2013: per lane, permute so z is the largest
+     * direction axis (keeping the winding), then shear the ray onto +z. A
+     * row like (1, 0, -Sx) applied as a dot product is exactly
+     * A[kx] - Sx*A[kz]: the zero products add nothing, so the test stays
+     * bit-for-bit the paper's while every lane has its own permutation. */
+    const realN ax = pr_vabs(rays->d.x), ay = pr_vabs(rays->d.y), az = pr_vabs(rays->d.z);
+    const maskN x_gt_y = ax > ay;
+    const maskN k0 = x_gt_y & (ax > az);          /* kz = 0 */
+    const maskN k1 = ~x_gt_y & (ay > az);         /* kz = 1 */
+    const maskN k2 = ~(k0 | k1);                  /* kz = 2 */
+    const realN dz = pr_select(pr_select(rays->d.z, rays->d.y, k1), rays->d.x, k0);
+    /* kx = kz + 1 and ky = kz + 2 (mod 3), swapped where dz < 0. */
+    const maskN flip = dz < (realN)0;
+    const maskN kx0 = pr_select(k2, k1, flip), kx1 = pr_select(k0, k2, flip), kx2 = pr_select(k1, k0, flip);
+    const maskN ky0 = pr_select(k1, k2, flip), ky1 = pr_select(k2, k0, flip), ky2 = pr_select(k0, k1, flip);
+    const realN dx = pr_select(pr_select(rays->d.z, rays->d.y, kx1), rays->d.x, kx0);
+    const realN dy = pr_select(pr_select(rays->d.z, rays->d.y, ky1), rays->d.x, ky0);
     /* One division per ray; every triangle sees the same constants, so a
      * shared edge still gives the same edge function in both triangles. */
-    const real sz = (real)1 / dz;
-    tr.shear_x = ex - (dx * sz) * ez;
-    tr.shear_y = ey - (dy * sz) * ez;
-    tr.shear_z = sz * ez;
+    const realN sz = (realN)1 / dz;
+    const realN sx = dx * sz, sy = dy * sz;
+    const pr_vec ez = {pr_vone(k0), pr_vone(k1), pr_vone(k2)};
+    tr.shear_x.x = pr_vone(kx0) - sx * ez.x;
+    tr.shear_x.y = pr_vone(kx1) - sx * ez.y;
+    tr.shear_x.z = pr_vone(kx2) - sx * ez.z;
+    tr.shear_y.x = pr_vone(ky0) - sy * ez.x;
+    tr.shear_y.y = pr_vone(ky1) - sy * ez.y;
+    tr.shear_y.z = pr_vone(ky2) - sy * ez.z;
+    tr.shear_z.x = sz * ez.x;
+    tr.shear_z.y = sz * ez.y;
+    tr.shear_z.z = sz * ez.z;
 #endif
     return tr;
 }
 
-PR_INLINE real pr_intersect_sphere(real4 center_radius, pr_ray ray, real tmax)
+PR_INLINE realN pr_intersect_sphere(real4 center_radius, const pr_rays* rays, realN tmax)
 {
     /* Ray Tracing Gems ch. 7: the discriminant from the perpendicular
      * distance, and the smaller root from the larger one, avoid the
      * cancellation of the textbook formula. */
-    const real3 f = ray.o - center_radius.xyz;
+    const pr_vec f = {rays->o.x - center_radius.x, rays->o.y - center_radius.y,
+                      rays->o.z - center_radius.z};
     const real r2 = center_radius.w * center_radius.w;
-    const real b = -pr_dot(f, ray.d);
-    const real3 perp = f + b * ray.d;
-    const real disc = r2 - pr_dot(perp, perp);
-    if (disc < (real)0)
-        return (real)-1;
-    const real root = pr_sqrt(disc);
-    const real q = b < (real)0 ? b - root : b + root;
-    if (q == (real)0)
-        return (real)-1;
-    const real t_far = q;
-    const real t_near = (pr_dot(f, f) - r2) / q;
-    const real t0 = pr_min(t_near, t_far);
-    const real t1 = pr_max(t_near, t_far);
-    const real t = t0 > (real)0 ? t0 : t1;
-    return (t > (real)0 && t < tmax) ? t : (real)-1;
+    const realN b = -pr_vdot(f, rays->d);
+    const pr_vec perp = {f.x + b * rays->d.x, f.y + b * rays->d.y, f.z + b * rays->d.z};
+    const realN disc = (realN)r2 - pr_vdot(perp, perp);
+    const maskN real_roots = disc >= (realN)0;
+    if (!pr_any(real_roots))
+        return (realN)-1;
+    const realN root = sqrt(pr_vmax(disc, (realN)0));
+    realN q = b + pr_select(root, -root, b < (realN)0);
+    const maskN ok = real_roots & (q != (realN)0);
+    q = pr_select((realN)1, q, ok);  /* no division by zero in masked lanes */
+    const realN t_near = (pr_vdot(f, f) - (realN)r2) / q;
+    const realN t0 = pr_vmin(t_near, q), t1 = pr_vmax(t_near, q);
+    const realN t = pr_select(t1, t0, t0 > (realN)0);
+    return pr_select((realN)-1, t, ok & (t > (realN)0) & (t < tmax));
 }
 
-PR_INLINE real pr_intersect_plane(real4 point, real4 normal, pr_ray ray, real tmax)
+PR_INLINE realN pr_intersect_plane(real4 point, real4 normal, const pr_rays* rays, realN tmax)
 {
-    const real denom = pr_dot(ray.d, normal.xyz);
-    if (denom == (real)0)
-        return (real)-1;
-    const real t = pr_dot(point.xyz - ray.o, normal.xyz) / denom;
-    return (t > (real)0 && t < tmax) ? t : (real)-1;
+    const realN denom = pr_vdot_u(rays->d, normal.xyz);
+    const maskN ok = denom != (realN)0;
+    const realN t = pr_vdot_u(pr_vfrom(point.xyz, rays->o), normal.xyz) / pr_select((realN)1, denom, ok);
+    return pr_select((realN)-1, t, ok & (t > (realN)0) & (t < tmax));
 }
 
-/* Both sides. On a hit, *u and *v are the barycentric weights of v1 and v2. */
-PR_INLINE real pr_intersect_triangle(__global const pr_triangle* tri, const pr_tri_ray* tr,
-                                  real tmax, real* u, real* v)
+/* Both sides. *u and *v receive the barycentric weights of v1 and v2. */
+PR_INLINE realN pr_intersect_triangle(__global const pr_triangle* tri, const pr_tri_rays* tr,
+                                      realN tmax, realN* u, realN* v)
 {
+    const real3 v0 = tri->v0.xyz;
 #if PR_TRIANGLE_MOLLER
-    const real3 e1 = tri->v1.xyz - tri->v0.xyz;
-    const real3 e2 = tri->v2.xyz - tri->v0.xyz;
-    const real3 p = pr_cross(tr->d, e2);
-    const real det = pr_dot(e1, p);
-    if (det == (real)0)
-        return (real)-1;
-    const real inv = (real)1 / det;
-    const real3 s = tr->o - tri->v0.xyz;
-    const real bu = pr_dot(s, p) * inv;
-    if (bu < (real)0 || bu > (real)1)
-        return (real)-1;
-    const real3 q = pr_cross(s, e1);
-    const real bv = pr_dot(tr->d, q) * inv;
-    if (bv < (real)0 || bu + bv > (real)1)
-        return (real)-1;
-    const real t = pr_dot(e2, q) * inv;
-    if (!(t > (real)0 && t < tmax))
-        return (real)-1;
+    const real3 e1 = tri->v1.xyz - v0;
+    const real3 e2 = tri->v2.xyz - v0;
+    const pr_vec p = {tr->d.y * e2.z - tr->d.z * e2.y, tr->d.z * e2.x - tr->d.x * e2.z,
+                      tr->d.x * e2.y - tr->d.y * e2.x};
+    const realN det = pr_vdot_u(p, e1);
+    const maskN nonzero = det != (realN)0;
+    const realN inv = (realN)1 / pr_select((realN)1, det, nonzero);
+    const pr_vec s = {tr->o.x - v0.x, tr->o.y - v0.y, tr->o.z - v0.z};
+    const realN bu = pr_vdot(s, p) * inv;
+    const pr_vec q = {s.y * e1.z - s.z * e1.y, s.z * e1.x - s.x * e1.z, s.x * e1.y - s.y * e1.x};
+    const realN bv = pr_vdot(tr->d, q) * inv;
+    const realN t = pr_vdot_u(q, e2) * inv;
+    const maskN hit = nonzero & (bu >= (realN)0) & (bu <= (realN)1) & (bv >= (realN)0) &
+                      (bu + bv <= (realN)1) & (t > (realN)0) & (t < tmax);
     *u = bu;
     *v = bv;
-    return t;
+    return pr_select((realN)-1, t, hit);
 #else
-    const real3 a = tri->v0.xyz - tr->o;
-    const real3 b = tri->v1.xyz - tr->o;
-    const real3 c = tri->v2.xyz - tr->o;
-    const real ax = pr_dot(a, tr->shear_x), ay = pr_dot(a, tr->shear_y);
-    const real bx = pr_dot(b, tr->shear_x), by = pr_dot(b, tr->shear_y);
-    const real cx = pr_dot(c, tr->shear_x), cy = pr_dot(c, tr->shear_y);
+    const pr_vec a = pr_vfrom(v0, tr->o);
+    const pr_vec b = pr_vfrom(tri->v1.xyz, tr->o);
+    const pr_vec c = pr_vfrom(tri->v2.xyz, tr->o);
+    const realN ax = pr_vdot(a, tr->shear_x), ay = pr_vdot(a, tr->shear_y);
+    const realN bx = pr_vdot(b, tr->shear_x), by = pr_vdot(b, tr->shear_y);
+    const realN cx = pr_vdot(c, tr->shear_x), cy = pr_vdot(c, tr->shear_y);
     /* Edge functions: U is the weight of v0, V of v1, W of v2. */
-    const real eu = cx * by - cy * bx;
-    const real ev = ax * cy - ay * cx;
-    const real ew = bx * ay - by * ax;
-    if ((eu < (real)0 || ev < (real)0 || ew < (real)0) &&
-        (eu > (real)0 || ev > (real)0 || ew > (real)0))
-        return (real)-1;
-    const real det = eu + ev + ew;
-    if (det == (real)0)
-        return (real)-1;
-    const real az = pr_dot(a, tr->shear_z), bz = pr_dot(b, tr->shear_z), cz = pr_dot(c, tr->shear_z);
-    const real inv_det = (real)1 / det;
-    const real t = (eu * az + ev * bz + ew * cz) * inv_det;
-    if (!(t > (real)0 && t < tmax))
-        return (real)-1;
+    const realN eu = cx * by - cy * bx;
+    const realN ev = ax * cy - ay * cx;
+    const realN ew = bx * ay - by * ax;
+    const maskN negative = (eu < (realN)0) | (ev < (realN)0) | (ew < (realN)0);
+    const maskN positive = (eu > (realN)0) | (ev > (realN)0) | (ew > (realN)0);
+    const realN det = eu + ev + ew;
+    const maskN inside = ~(negative & positive) & (det != (realN)0);
+    if (!pr_any(inside))
+        return (realN)-1;
+    const realN az = pr_vdot(a, tr->shear_z), bz = pr_vdot(b, tr->shear_z), cz = pr_vdot(c, tr->shear_z);
+    const realN inv_det = (realN)1 / pr_select((realN)1, det, inside);
+    const realN t = (eu * az + ev * bz + ew * cz) * inv_det;
     *u = ev * inv_det;
     *v = ew * inv_det;
-    return t;
+    return pr_select((realN)-1, t, inside & (t > (realN)0) & (t < tmax));
 #endif
 }
 
-/* The nearest hit over every primitive, as a pr_hit (prim -1 on a miss). */
-PR_INLINE pr_hit pr_nearest_hit(const pr_scene* scene, pr_ray ray)
+/* The nearest hit of every lane over every primitive. */
+PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
 {
-    pr_hit hit;
-    hit.t = PR_FAR;
-    hit.u = hit.v = (real)0;
-    hit.prim = -1;
+    pr_hits hit;
+    hit.t = (realN)PR_FAR;
+    hit.u = hit.v = (realN)0;
+    hit.prim = (maskN)-1;
 #if PR_HAS_SPHERES
     for (int i = 0; i < scene->n_spheres; ++i) {
-        const real t = pr_intersect_sphere(scene->spheres[i].center_radius, ray, hit.t);
-        if (t > (real)0) {
-            hit.t = t;
-            hit.prim = i;
-        }
+        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, hit.t);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.prim = pr_select(hit.prim, (maskN)i, closer);
     }
 #endif
 #if PR_HAS_PLANES
     for (int i = 0; i < scene->n_planes; ++i) {
-        const real t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, ray, hit.t);
-        if (t > (real)0) {
-            hit.t = t;
-            hit.prim = scene->n_spheres + i;
-        }
+        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, hit.t);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.prim = pr_select(hit.prim, (maskN)(scene->n_spheres + i), closer);
     }
 #endif
 #if PR_HAS_TRIANGLES
-    const pr_tri_ray tr = pr_triangle_setup(ray);
+    const pr_tri_rays tr = pr_triangle_setup(rays);
     const int first = scene->n_spheres + scene->n_planes;
     for (int i = 0; i < scene->n_triangles; ++i) {
-        real u, v;
-        const real t = pr_intersect_triangle(scene->triangles + i, &tr, hit.t, &u, &v);
-        if (t > (real)0) {
-            hit.t = t;
-            hit.u = u;
-            hit.v = v;
-            hit.prim = first + i;
-        }
+        realN u, v;
+        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, hit.t, &u, &v);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.u = pr_select(hit.u, u, closer);
+        hit.v = pr_select(hit.v, v, closer);
+        hit.prim = pr_select(hit.prim, (maskN)(first + i), closer);
     }
 #endif
     return hit;
 }
 
-/* Whether anything lies on the ray within (0, tmax), ignoring primitive
- * `skip` (the surface the ray leaves: a sphere, plane or triangle cannot
- * shadow a point of itself toward a light on its lit side). */
-PR_INLINE bool pr_any_hit(const pr_scene* scene, pr_ray ray, real tmax, int skip)
+/* Per lane, whether anything lies on the ray within (0, tmax), ignoring
+ * the lane's primitive `skip` (the surface the ray leaves: a sphere, plane
+ * or triangle cannot shadow a point of itself toward a light on its lit
+ * side). Lanes outside `active` count as blocked; the search stops once
+ * every lane is. */
+PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
+                           maskN active)
 {
+    maskN blocked = ~active;
 #if PR_HAS_SPHERES
-    for (int i = 0; i < scene->n_spheres; ++i)
-        if (i != skip && pr_intersect_sphere(scene->spheres[i].center_radius, ray, tmax) > (real)0)
-            return true;
-#endif
-#if PR_HAS_PLANES
-    for (int i = 0; i < scene->n_planes; ++i)
-        if (scene->n_spheres + i != skip &&
-            pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, ray, tmax) > (real)0)
-            return true;
-#endif
-#if PR_HAS_TRIANGLES
-    const pr_tri_ray tr = pr_triangle_setup(ray);
-    const int first = scene->n_spheres + scene->n_planes;
-    for (int i = 0; i < scene->n_triangles; ++i) {
-        real u, v;
-        if (first + i != skip && pr_intersect_triangle(scene->triangles + i, &tr, tmax, &u, &v) > (real)0)
-            return true;
+    for (int i = 0; i < scene->n_spheres; ++i) {
+        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)i);
+        if (pr_all(blocked))
+            return blocked;
     }
 #endif
-    return false;
+#if PR_HAS_PLANES
+    for (int i = 0; i < scene->n_planes; ++i) {
+        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)(scene->n_spheres + i));
+        if (pr_all(blocked))
+            return blocked;
+    }
+#endif
+#if PR_HAS_TRIANGLES
+    const pr_tri_rays tr = pr_triangle_setup(rays);
+    const int first = scene->n_spheres + scene->n_planes;
+    for (int i = 0; i < scene->n_triangles; ++i) {
+        realN u, v;
+        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, tmax, &u, &v);
+        blocked |= (t > (realN)0) & (skip != (maskN)(first + i));
+        if (pr_all(blocked))
+            return blocked;
+    }
+#endif
+    return blocked;
 }
 
 #endif

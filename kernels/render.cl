@@ -1,8 +1,9 @@
 /* Kernel entry points. A render runs, for each pass (one sample index per
  * pixel, k*k passes) and each band of pixels:
- *   pr_trace_primary  primary ray -> nearest hit     (hits[])
- *   pr_shade          hit -> colour with shadow rays (accum[] += colour)
- * Two kernels, so profiling events time intersection and shading apart. */
+ *   pr_trace_primary  primary rays -> nearest hits     (hits[])
+ *   pr_shade          hits -> colour with shadow rays  (accum[] += colour)
+ * Two kernels, so profiling events time intersection and shading apart.
+ * Each work-item handles PR_LANES consecutive pixels as one ray packet. */
 #include "common.h"
 #include "camera.cl"
 #include "intersect.cl"
@@ -32,34 +33,104 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 
 #define PR_MAKE_SCENE pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights)
 
+/* Lane `lane` of the packet starting at `first`; lanes past the end repeat
+ * the last pixel, so every lane holds a valid ray, and are not written. */
+PR_INLINE int pr_lane_pixel(int first, int lane, int count)
+{
+    return first + lane < count ? first + lane : count - 1;
+}
+
 __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                                __global pr_hit *restrict hits)
 {
-    const int i = get_global_id(0);
-    if (i >= count)
+    const int first = get_global_id(0) * PR_LANES;
+    if (first >= count)
         return;
-    const int pixel = first_pixel + i;
     const pr_scene scene = PR_MAKE_SCENE;
-    const pr_ray ray = pr_primary_ray(frame, pixel % frame->width, pixel / frame->width, sample);
-    hits[i] = pr_nearest_hit(&scene, ray);
+    pr_lanes ox, oy, oz, dx, dy, dz;
+    /* Unrolled, so lanes are assembled in registers: a vector load after
+     * eight scalar stores would stall on store forwarding. */
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const int pixel = first_pixel + pr_lane_pixel(first, lane, count);
+        const pr_ray ray = pr_primary_ray(frame, pixel % frame->width, pixel / frame->width, sample);
+        ox.s[lane] = ray.o.x; oy.s[lane] = ray.o.y; oz.s[lane] = ray.o.z;
+        dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
+    }
+    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    const pr_hits hit = pr_nearest_hit(&scene, &rays);
+    const pr_lanes t = {hit.t}, u = {hit.u}, v = {hit.v};
+    const pr_mask_lanes prim = {hit.prim};
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
+        pr_hit h;
+        h.t = t.s[lane];
+        h.u = u.s[lane];
+        h.v = v.s[lane];
+        h.prim = (int)prim.s[lane];
+        hits[first + lane] = h;
+    }
 }
 
 __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                        __global const pr_hit *restrict hits, __global real4 *restrict accum)
 {
-    const int i = get_global_id(0);
-    if (i >= count)
+    const int first = get_global_id(0) * PR_LANES;
+    if (first >= count)
         return;
-    const int pixel = first_pixel + i;
     const pr_scene scene = PR_MAKE_SCENE;
-    const pr_hit hit = hits[i];
-    real3 color;
-    if (hit.prim < 0) {
-        color = frame->background.xyz;  /* no ambient, no emission */
-    } else {
-        const pr_ray ray = pr_primary_ray(frame, pixel % frame->width, pixel / frame->width, sample);
-        color = pr_shade_hit(&scene, frame, ray, hit);
+
+    /* Gather each lane's surface and material; lanes that hit nothing take
+     * the background (no ambient, no emission) and a harmless dummy surface. */
+    pr_lanes px, py, pz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, shininess;
+    pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
+    pr_mask_lanes prim, active;
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const int i = pr_lane_pixel(first, lane, count);
+        const pr_hit hit = hits[i];
+        real3 color;
+        if (hit.prim < 0) {
+            color = frame->background.xyz;
+            px.s[lane] = py.s[lane] = pz.s[lane] = (real)0;
+            nx.s[lane] = ny.s[lane] = gx.s[lane] = gy.s[lane] = vx.s[lane] = vy.s[lane] = (real)0;
+            nz.s[lane] = gz.s[lane] = vz.s[lane] = (real)1;
+            scale.s[lane] = shininess.s[lane] = (real)1;
+            kdr.s[lane] = kdg.s[lane] = kdb.s[lane] = (real)0;
+            ksr.s[lane] = ksg.s[lane] = ksb.s[lane] = (real)0;
+            prim.s[lane] = -1;
+            active.s[lane] = 0;
+        } else {
+            const int pixel = first_pixel + i;
+            const pr_ray ray = pr_primary_ray(frame, pixel % frame->width, pixel / frame->width, sample);
+            const pr_surface s = pr_surface_at(&scene, ray, hit);
+            __global const pr_material* m = scene.materials + s.material;
+            color = m->emission_shininess.xyz + frame->ambient.xyz * m->ambient.xyz;
+            px.s[lane] = s.p.x; py.s[lane] = s.p.y; pz.s[lane] = s.p.z;
+            nx.s[lane] = s.n.x; ny.s[lane] = s.n.y; nz.s[lane] = s.n.z;
+            gx.s[lane] = s.ng.x; gy.s[lane] = s.ng.y; gz.s[lane] = s.ng.z;
+            vx.s[lane] = -ray.d.x; vy.s[lane] = -ray.d.y; vz.s[lane] = -ray.d.z;
+            scale.s[lane] = s.scale;
+            shininess.s[lane] = m->emission_shininess.w;
+            kdr.s[lane] = m->diffuse.x; kdg.s[lane] = m->diffuse.y; kdb.s[lane] = m->diffuse.z;
+            ksr.s[lane] = m->specular.x; ksg.s[lane] = m->specular.y; ksb.s[lane] = m->specular.z;
+            prim.s[lane] = hit.prim;
+            active.s[lane] = -1;
+        }
+        cr.s[lane] = color.x; cg.s[lane] = color.y; cb.s[lane] = color.z;
     }
-    const real4 previous = sample == 0 ? (real4)((real)0) : accum[i];
-    accum[i] = previous + (real4)(color, (real)0);
+
+    pr_vec color = {cr.v, cg.v, cb.v};
+    const pr_shading s = {{px.v, py.v, pz.v}, {nx.v, ny.v, nz.v}, {gx.v, gy.v, gz.v},
+                          {vx.v, vy.v, vz.v}, scale.v, {kdr.v, kdg.v, kdb.v}, {ksr.v, ksg.v, ksb.v},
+                          shininess.v, prim.v, active.v};
+    if (pr_any(s.active))
+        pr_add_lights(&scene, &s, &color);
+
+    cr.v = color.x;
+    cg.v = color.y;
+    cb.v = color.z;
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
+        const real4 previous = sample == 0 ? (real4)((real)0) : accum[first + lane];
+        accum[first + lane] = previous + (real4)(cr.s[lane], cg.s[lane], cb.s[lane], (real)0);
+    }
 }

@@ -5,6 +5,7 @@
 #define PR_SHADE_CL
 
 #include "common.h"
+#include "camera.cl"
 #include "intersect.cl"
 
 PR_INLINE real pr_max3(real3 v)
@@ -12,7 +13,8 @@ PR_INLINE real pr_max3(real3 v)
     return pr_max(v.x, pr_max(v.y, v.z));
 }
 
-/* Surface data at a hit, with the point snapped back onto the primitive. */
+/* Surface data at one lane's hit, with the point snapped back onto the
+ * primitive (gathered per lane: each lane may hit another primitive). */
 typedef struct {
     real3 p;          /* hit point */
     real3 n;          /* unit shading normal, facing the viewer */
@@ -77,27 +79,26 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     return s;
 }
 
-/* base^n for base in (0, 1] (callers test base > 0), any n >= 0: finite, in
- * [0, 1], and exactly 1 for n = 0 or base = 1. Integer n (the usual
- * shininess and falloff) by repeated squaring: about log2(n) ulps, and 3x
- * faster than PoCL's pow(). Other n as exp2(n log2 b), whose exponent is
- * <= 0: no overflow. Once the running square is below 2^-64 the rest of the
- * product is too (as is the answer): stop before denormals, which stall CPUs. */
-PR_INLINE real pr_power(real base, real n)
+/* base^n per lane for base in (0, 1] (callers mask base > 0), any n >= 0:
+ * finite, in [0, 1], and exactly 1 for n = 0 or base = 1. When every lane
+ * has an integer n (the usual shininess and falloff), by repeated squaring:
+ * about log2(n) ulps, and 3x faster than PoCL's pow(). Otherwise as
+ * exp2(n log2 b), whose exponent is <= 0: no overflow. Squares and products
+ * below 2^-64 are flushed to 0 (the answer is below that too) before they
+ * become denormals, which stall CPUs. */
+PR_INLINE realN pr_power(realN base, realN n)
 {
-    real b = pr_min(base, (real)1);
-    if (n <= (real)1048576 && (real)(int)n == n) {
-        int k = (int)n;
-        real result = (real)1;
-        while (k != 0) {
-            if (k & 1)
-                result *= b;
+    realN b = pr_vmin(base, (realN)1);
+    maskN k = convert_maskN(pr_vmin(n, (realN)2097152));  /* in range for the conversion */
+    if (pr_all((n <= (realN)1048576) & (convert_realN(k) == n))) {
+        const realN tiny = (realN)5.421010862427522e-20;  /* 2^-64 */
+        realN result = (realN)1;
+        while (pr_any(k != (maskN)0)) {
+            result = pr_select(result, result * b, (k & (maskN)1) != (maskN)0);
+            result = pr_select(result, (realN)0, result < tiny);
             k >>= 1;
-            if (k == 0)
-                break;
             b *= b;
-            if (b < (real)5.421010862427522e-20)  /* 2^-64 */
-                return (real)0;
+            b = pr_select(b, (realN)0, b < tiny);
         }
         return result;
     }
@@ -109,106 +110,123 @@ PR_INLINE real pr_power(real base, real n)
  * a fixed fraction of `scale`, the magnitude that bounds p's rounding error
  * (the hit primitive's own coordinates: p is re-derived from them). Both
  * parts scale with the scene, so no acne or leaks at 1e-4 or 1e6. */
-PR_INLINE real pr_offset_coordinate(real p, real n, real near_origin, real near_offset)
+PR_INLINE realN pr_offset_coordinate(realN p, realN n, realN near_origin, realN near_offset)
 {
-    if (pr_abs(p) < near_origin)
-        return p + near_offset * n;
-    const long ulps = (long)(PR_OFFSET_ULPS * n);  /* truncates toward zero */
-#if PR_FP64
-    return as_double(as_long(p) + (p < (real)0 ? -ulps : ulps));
-#else
-    return as_float(as_int(p) + (int)(p < (real)0 ? -ulps : ulps));
-#endif
+    const maskN ulps = convert_maskN((realN)PR_OFFSET_ULPS * n);  /* truncates toward zero */
+    const realN p_i = as_realN(as_maskN(p) + pr_select(ulps, -ulps, p < (realN)0));
+    return pr_select(p_i, p + near_offset * n, pr_vabs(p) < near_origin);
 }
 
-PR_INLINE real3 pr_offset_origin(real3 p, real3 n, real scale)
+PR_INLINE pr_vec pr_offset_origin(pr_vec p, pr_vec n, realN scale)
 {
-    const real near_origin = scale * (real)(1.0 / 32.0);
-    const real near_offset = PR_OFFSET_NEAR_ORIGIN * scale;
-    return (real3)(pr_offset_coordinate(p.x, n.x, near_origin, near_offset),
-                   pr_offset_coordinate(p.y, n.y, near_origin, near_offset),
-                   pr_offset_coordinate(p.z, n.z, near_origin, near_offset));
+    const realN near_origin = scale * (real)(1.0 / 32.0);
+    const realN near_offset = (real)PR_OFFSET_NEAR_ORIGIN * scale;
+    pr_vec r = {pr_offset_coordinate(p.x, n.x, near_origin, near_offset),
+                pr_offset_coordinate(p.y, n.y, near_origin, near_offset),
+                pr_offset_coordinate(p.z, n.z, near_origin, near_offset)};
+    return r;
 }
 
-PR_INLINE real pr_specular(real3 n, real3 l, real3 v, real ndotl, real shininess)
+PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shininess)
 {
 #if PR_MODEL_BLINN
-    const real3 h = l + v;
-    const real hh = pr_dot(h, h);
-    if (!(hh > (real)1e-20))   /* L + V = 0: no half vector, spec = 0 */
-        return (real)0;
-    const real base = pr_dot(n, h) / pr_sqrt(hh);
+    const pr_vec h = {l.x + v.x, l.y + v.y, l.z + v.z};
+    const realN hh = pr_vdot(h, h);
+    const maskN has_half = hh > (realN)1e-20;  /* L + V = 0: no half vector, spec = 0 */
+    const realN base = pr_vdot(n, h) / sqrt(pr_select((realN)1, hh, has_half));
+    const maskN lit = has_half & (base > (realN)0);
 #else
-    const real3 r = (real)2 * ndotl * n - l;
-    const real base = pr_dot(r, v);
+    const pr_vec r = {(realN)2 * ndotl * n.x - l.x, (realN)2 * ndotl * n.y - l.y,
+                      (realN)2 * ndotl * n.z - l.z};
+    const realN base = pr_vdot(r, v);
+    const maskN lit = base > (realN)0;
 #endif
-    return base > (real)0 ? pr_power(base, shininess) : (real)0;
+    return pr_select((realN)0, pr_power(pr_select((realN)1, base, lit), shininess), lit);
 }
 
-PR_INLINE real3 pr_shade_hit(const pr_scene* scene, __global const pr_frame* frame, pr_ray ray,
-                          pr_hit hit)
+/* A packet's shading inputs, each lane gathered from its own hit. */
+typedef struct {
+    pr_vec p, n, ng, v;       /* point, shading normal, geometric normal, toward the eye */
+    realN scale;              /* see pr_offset_origin */
+    pr_vec kd, ks;
+    realN shininess;
+    maskN prim;
+    maskN active;             /* lanes with a hit to shade */
+} pr_shading;
+
+/* Adds every light's term of the contract to `color`:
+ *   sum_i S_i * spot_i * fat_i * Isource_i * [kd max(L.N, 0) + lum_i ks spec_i] */
+PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec* color)
 {
-    const pr_surface s = pr_surface_at(scene, ray, hit);
-    const pr_material m = scene->materials[s.material];
-    const real3 v = -ray.d;
-    real3 color = m.emission_shininess.xyz + frame->ambient.xyz * m.ambient.xyz;
-
     for (int i = 0; i < scene->n_lights; ++i) {
-        const pr_light light = scene->lights[i];
-        real3 l;
-        real dist = PR_FAR;
-        real factor = (real)1;  /* spot_i * fat_i */
+        __global const pr_light* light = scene->lights + i;
+        pr_vec l;
+        realN dist = (realN)PR_FAR;
+        realN factor = (realN)1;  /* spot_i * fat_i */
+        maskN lit = s->active;
 
-        if (light.kind == PR_LIGHT_DIRECTIONAL) {
+        if (light->kind == PR_LIGHT_DIRECTIONAL) {
 #if PR_HAS_DIRECTIONAL
-            l = -light.direction.xyz;
+            l.x = (realN)-light->direction.x;
+            l.y = (realN)-light->direction.y;
+            l.z = (realN)-light->direction.z;
 #else
             continue;
 #endif
         } else {
 #if !PR_HAS_SPOT
-            if (light.kind == PR_LIGHT_SPOT)
+            if (light->kind == PR_LIGHT_SPOT)
                 continue;  /* this build has no spot code */
 #endif
 #if !PR_HAS_POINT
-            if (light.kind == PR_LIGHT_POINT)
+            if (light->kind == PR_LIGHT_POINT)
                 continue;
 #endif
-            const real3 to_light = light.position.xyz - s.p;
-            dist = pr_length(to_light);
-            if (!(dist > (real)0))
-                continue;  /* a light on the surface point has no direction */
-            l = to_light / dist;
+            const pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
+            dist = sqrt(pr_vdot(to_light, to_light));
+            lit &= dist > (realN)0;  /* a light on the surface point has no direction */
+            const realN inv = (realN)1 / pr_select((realN)1, dist, lit);
+            l.x = to_light.x * inv;
+            l.y = to_light.y * inv;
+            l.z = to_light.z * inv;
             /* fat = min(1, 1/(c + l d + q d^2)), with 1/0 read as infinity:
              * written without inf, which fast math may not honour. */
-            const real4 att = light.attenuation;
-            const real denom = att.x + (att.y + att.z * dist) * dist;
-            factor = denom > (real)1 ? (real)1 / denom : (real)1;
+            const real4 att = light->attenuation;
+            const realN denom = (realN)att.x + ((realN)att.y + (realN)att.z * dist) * dist;
+            factor = pr_select((realN)1, (realN)1 / pr_select((realN)1, denom, denom > (realN)1),
+                            denom > (realN)1);
 #if PR_HAS_SPOT
-            if (light.kind == PR_LIGHT_SPOT) {
-                const real cos_angle = -pr_dot(l, light.direction.xyz);
-                if (!(cos_angle > light.spot.x))
-                    continue;
-                factor *= pr_power(cos_angle, light.spot.y);
+            if (light->kind == PR_LIGHT_SPOT) {
+                const realN cos_angle = -pr_vdot_u(l, light->direction.xyz);
+                const maskN inside = cos_angle > (realN)light->spot.x;
+                lit &= inside;
+                factor *= pr_power(pr_select((realN)1, cos_angle, inside), (realN)light->spot.y);
             }
 #endif
         }
 
-        const real ndotl = pr_dot(s.n, l);
-        if (!(ndotl > (real)0))
-            continue;  /* no diffuse, and lum = 0 gates the specular */
+        const realN ndotl = pr_vdot(s->n, l);
+        lit &= ndotl > (realN)0;  /* no diffuse, and lum = 0 gates the specular */
+        if (!pr_any(lit))
+            continue;
 
 #if PR_SHADOWS
-        pr_ray shadow;
-        shadow.o = pr_offset_origin(s.p, pr_dot(s.ng, l) < (real)0 ? -s.ng : s.ng, s.scale);
+        const maskN flip = pr_vdot(s->ng, l) < (realN)0;
+        const pr_vec side = {pr_select(s->ng.x, -s->ng.x, flip), pr_select(s->ng.y, -s->ng.y, flip),
+                             pr_select(s->ng.z, -s->ng.z, flip)};
+        pr_rays shadow;
+        shadow.o = pr_offset_origin(s->p, side, s->scale);
         shadow.d = l;
-        if (pr_any_hit(scene, shadow, dist, hit.prim))
+        lit &= ~pr_any_hit(scene, &shadow, dist, s->prim, lit);
+        if (!pr_any(lit))
             continue;
 #endif
-        const real spec = pr_specular(s.n, l, v, ndotl, m.emission_shininess.w);
-        color += factor * light.intensity.xyz * (m.diffuse.xyz * ndotl + m.specular.xyz * spec);
+        const realN spec = pr_specular(s->n, l, s->v, ndotl, s->shininess);
+        const realN w = pr_select((realN)0, factor, lit);
+        color->x += w * (realN)light->intensity.x * (s->kd.x * ndotl + s->ks.x * spec);
+        color->y += w * (realN)light->intensity.y * (s->kd.y * ndotl + s->ks.y * spec);
+        color->z += w * (realN)light->intensity.z * (s->kd.z * ndotl + s->ks.z * spec);
     }
-    return color;
 }
 
 #endif

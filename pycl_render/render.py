@@ -16,6 +16,7 @@ from .program import build_program
 from .scene import Scene
 
 LOCAL_SIZE = 64               # one size for every launch: PoCL compiles per local size
+LANES = 8                     # rays per work-item: PR_LANES in kernels/common.h
 MAX_BAND_PIXELS = 1 << 20     # bounds device memory: hits + accum for 1 Mpixel
 
 
@@ -90,7 +91,8 @@ class Renderer:
         events: dict[str, list[cl.Event]] = {"primary": [], "shade": []}
         for first in range(0, pixels, band):
             count = min(band, pixels - first)
-            global_size = (-(-count // LOCAL_SIZE) * LOCAL_SIZE,)
+            packets = -(-count // LANES)
+            global_size = (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
             for sample in range(samples):
                 tail = (np.int32(first), np.int32(count), np.int32(sample))
                 trace.set_args(*scene_buffers, *tail, hits)
