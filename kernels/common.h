@@ -111,11 +111,6 @@ PR_INLINE real3 pr_normalize(real3 v)
     return v * ((real)1 / pr_length(v));
 }
 
-PR_INLINE real3 pr_cross(real3 a, real3 b)
-{
-    return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
-}
-
 /* Rays are traced in packets of PR_LANES, one per vector lane, so each
  * work-item's arithmetic is SIMD on CPUs (PoCL does not vectorise the
  * divergent loops of a ray tracer across work-items). */

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from .errors import SceneError, UserError
 from .image import FORMATS, atomic_write, write_image
+from .program import BuildError
 from .scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, Scene, load_scene
 
 
@@ -182,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, UserError) as exc:
         print(f"pycl-render: {exc}", file=sys.stderr)
         return 2
+    except BuildError as exc:  # not the user's doing: the device's compiler refused the kernels
+        print(f"pycl-render: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

@@ -97,14 +97,13 @@ def test_shadowed_point_gets_ambient_only(renderer):
     # the sphere's centre is in shadow; a far point is fully lit (L.N = cos).
     data = {
         "render": {"width": 21, "height": 21},
-        "camera": {"position": [0, 10, 0.001], "look_at": [0, 0, 0], "fov": 60},
+        "camera": {"position": [0, 1, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov": 90},
         "ambient": {"intensity": IA},
         "materials": {"m": {"diffuse": KD, "ambient": KA}},
         "lights": [{"type": "point", "position": [0, 5, 0]}],
         "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0], "material": "m"},
                     {"type": "sphere", "center": [0, 2.5, 0], "radius": 0.5, "material": "m"}],
     }
-    data["camera"] = {"position": [0, 1, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov": 90}
     for label, image, tol in [*renders(renderer, data), ("fast-math", fast(renderer, data), 2e-6)]:
         np.testing.assert_allclose(image[10, 10], np.array(IA) * KA, rtol=tol, err_msg=label)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from conftest import SCENES, base_scene
 from pycl_render import load_scene, scene_from_dict
@@ -57,3 +58,22 @@ def test_programs_are_built_once_per_options(renderer):
     first, _ = renderer.program(features)
     again, seconds = renderer.program(features)
     assert again is first and seconds < 0.01
+
+
+def test_fp64_on_a_device_without_it_is_a_user_error(renderer, monkeypatch):
+    import pycl_render.render as render_module
+    from pycl_render import UserError
+
+    monkeypatch.setattr(render_module, "has_fp64", lambda device: False)
+    with pytest.raises(UserError, match="has no fp64 support .*use --precision fp32"):
+        renderer.render(spot_scene().with_render(precision="fp64"))
+
+
+def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
+    import pycl_render.program as program
+
+    (tmp_path / "broken.cl").write_text("__kernel void k(void) { this is not C; }\n")
+    monkeypatch.setattr(program, "kernel_dir", lambda: tmp_path)
+    monkeypatch.setattr(program, "source_hash", lambda: "0")
+    with pytest.raises(program.BuildError, match="building broken.cl failed with options"):
+        program.build_program(renderer.context, "broken.cl", ["-DPR_TEST=1"])
