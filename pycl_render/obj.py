@@ -24,12 +24,13 @@ def load_mesh(path: Path, transform, smooth: bool):
     """Returns (corners (T,3,3) float64, normals (T,3,3) or None, dropped faces)."""
     positions, normals, faces, face_normals = _parse(path)
     world_from_object = _matrix(transform)
-    corners_obj = positions[faces]  # (T, 3, 3)
-    corners = corners_obj @ world_from_object[:3, :3].T + world_from_object[:3, 3]
-    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    e1 = np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1)
-    e2 = np.linalg.norm(corners[:, 2] - corners[:, 0], axis=1)
-    keep = np.linalg.norm(cross, axis=1) > 1e-12 * e1 * e2
+    if not np.array_equal(world_from_object, np.eye(4)):
+        positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
+    corners = positions[faces]  # (T, 3, 3)
+    e1 = corners[:, 1] - corners[:, 0]
+    e2 = corners[:, 2] - corners[:, 0]
+    cross = _cross(e1, e2)
+    keep = _length2(cross) > 1e-24 * _length2(e1) * _length2(e2)
     dropped = int(np.count_nonzero(~keep))
     faces, face_normals, corners, cross = faces[keep], face_normals[keep], corners[keep], cross[keep]
     if len(faces) == 0:
@@ -38,9 +39,8 @@ def load_mesh(path: Path, transform, smooth: bool):
         return corners, None, dropped
     # Area-weighted vertex normals, taken after the transform: each face adds
     # its unnormalised cross product (twice its area times its normal).
-    accumulated = np.zeros((len(positions), 3))
-    for k in range(3):
-        np.add.at(accumulated, faces[:, k], cross)
+    accumulated = np.stack([np.bincount(faces.ravel(), weights=np.repeat(cross[:, c], 3),
+                                        minlength=len(positions)) for c in range(3)], axis=1)
     computed = accumulated[faces]  # (T, 3, 3)
     if len(normals):
         # File normals transform by the inverse transpose.
@@ -48,11 +48,21 @@ def load_mesh(path: Path, transform, smooth: bool):
         given = normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
-    length = np.linalg.norm(computed, axis=2, keepdims=True)
-    face_unit = cross / np.linalg.norm(cross, axis=1, keepdims=True)
+    length = np.sqrt(_length2(computed))[..., None]
+    face_unit = cross / np.sqrt(_length2(cross))[:, None]
     # A corner whose normal vanished (opposite faces cancelled) takes the face's.
     unit = np.where(length > 0, computed / np.where(length > 0, length, 1), face_unit[:, None, :])
     return corners, unit, dropped
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def _length2(v: np.ndarray) -> np.ndarray:
+    return np.einsum("...k,...k->...", v, v)
 
 
 def _matrix(transform) -> np.ndarray:
@@ -68,13 +78,143 @@ def _matrix(transform) -> np.ndarray:
 
 
 def _parse(path: Path):
-    name = path.name
     try:
-        text = path.read_text(encoding="utf-8", errors="strict")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise ObjError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ObjError(f"{path}: cannot read: {exc}") from None
+    except OSError as exc:
+        raise ObjError(f"{path}: cannot read: {exc.strerror}") from None
+    parsed = _parse_fast(data)
+    if parsed is not None:
+        return parsed
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ObjError(f"{path.name}: not UTF-8 text") from None
+    return _parse_exact(text, path.name)
+
+
+_SPACE, _NEWLINE, _SLASH = 32, 10, 47
+
+
+def _parse_fast(data: bytes):
+    """Vectorised parse of a regular file, over its bytes with no per-line
+    Python: `v` and `vn` lines of exactly 3 finite numbers, faces whose
+    corners all have one form, statements separated by spaces. Returns None
+    for anything else, which the exact parser then reads (or reports with
+    its line number)."""
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n")
+    if b"\t" in data or b"\r" in data or b"#" in data and _has_inline_comment(data):
+        return None
+    arr = np.frombuffer(data, np.uint8)
+    newlines = np.flatnonzero(arr == _NEWLINE)
+    starts = np.concatenate([np.zeros(1, np.int64), newlines + 1])
+    ends = np.concatenate([newlines, [len(arr)]])
+    lengths = ends - starts + 1  # with the newline (one past the end for the last line)
+    padded = np.concatenate([arr, np.zeros(3, np.uint8)])
+    c0, c1, c2 = padded[starts], padded[starts + 1], padded[starts + 2]
+    is_v = (c0 == ord("v")) & (c1 == _SPACE)
+    is_vn = (c0 == ord("v")) & (c1 == ord("n")) & (c2 == _SPACE)
+    is_f = (c0 == ord("f")) & (c1 == _SPACE)
+    if not is_f.any():
+        return None
+    rest = np.flatnonzero(~(is_v | is_vn | is_f) & (starts != ends))
+    for k in rest:  # comments and ignored statements: few lines, checked one by one
+        word = data[starts[k]:ends[k]].split(maxsplit=1)[0]
+        if not (word.startswith(b"#") or word.decode("latin-1") in IGNORED):
+            return None
+    buf = arr.copy()
+    buf[starts[is_v]] = _SPACE
+    buf[starts[is_vn]] = _SPACE
+    buf[starts[is_vn] + 1] = _SPACE
+    buf[starts[is_f]] = _SPACE
+    buf = np.concatenate([buf, np.array([_NEWLINE], np.uint8)])  # the last line ends too
+    positions = _floats(buf, is_v, lengths)
+    normals = _floats(buf, is_vn, lengths)
+    if positions is None or normals is None:
+        return None
+    face_bytes = buf[np.repeat(is_f, lengths)]
+    corners_per_line = _tokens_per_line(face_bytes, int(is_f.sum()))
+    total = int(corners_per_line.sum())
+    slash = face_bytes == _SLASH
+    double = slash[1:] & slash[:-1]
+    # One corner form for the whole file, read off the first corner.
+    first = data[starts[is_f][0]:ends[is_f][0]].split()[1]
+    slashes, has_double = first.count(b"/"), b"//" in first
+    if corners_per_line.min() < 3 or slashes > 2 or int(slash.sum()) != total * slashes or \
+            int(double.sum()) != (total if has_double else 0):
+        return None
+    per_corner = slashes + 1 - has_double
+    face_bytes[slash] = _SPACE
+    values = np.fromstring(face_bytes.tobytes(), dtype=np.int64, sep=" ")
+    if values.size != total * per_corner:
+        return None
+    values = values.reshape(total, per_corner)
+    # Negative indices count back from the elements defined before the line.
+    v_index = _resolve(values[:, 0], np.repeat(np.cumsum(is_v)[is_f], corners_per_line))
+    vn_index = None
+    if slashes == 2:
+        vn_index = _resolve(values[:, -1], np.repeat(np.cumsum(is_vn)[is_f], corners_per_line))
+        if vn_index is None:
+            return None
+    if v_index is None:
+        return None
+    # Fan-triangulate: polygon corners (0, j, j+1) for j = 1 .. n-2.
+    tris_per_line = corners_per_line - 2
+    fan0 = np.repeat(np.cumsum(corners_per_line) - corners_per_line, tris_per_line)
+    step = np.arange(int(tris_per_line.sum())) - np.repeat(np.cumsum(tris_per_line) - tris_per_line,
+                                                           tris_per_line)
+    corner_ids = np.stack([fan0, fan0 + step + 1, fan0 + step + 2], axis=1)
+    tri_faces = v_index[corner_ids]
+    tri_normals = vn_index[corner_ids] if vn_index is not None else np.full_like(tri_faces, -1)
+    return positions, normals, tri_faces, tri_normals
+
+
+def _has_inline_comment(data: bytes) -> bool:
+    """A '#' anywhere but at the start of a line (the fast path cannot cut it)."""
+    at = data.find(b"#")
+    while at >= 0:
+        if at > 0 and data[at - 1] != _NEWLINE:
+            return True
+        at = data.find(b"#", at + 1)
+    return False
+
+
+def _tokens_per_line(region: np.ndarray, n_lines: int) -> np.ndarray:
+    """Whitespace-separated tokens on each of the newline-terminated lines of `region`."""
+    word = (region != _SPACE) & (region != _NEWLINE)
+    begins = np.flatnonzero(word[1:] & ~word[:-1]) + 1
+    if word[0]:
+        begins = np.concatenate([np.zeros(1, np.int64), begins])
+    line_ends = np.flatnonzero(region == _NEWLINE)[:n_lines]
+    return np.diff(np.searchsorted(begins, line_ends), prepend=0)
+
+
+def _floats(buf: np.ndarray, is_kind: np.ndarray, lengths: np.ndarray):
+    """(N, 3) floats from the lines of one kind, each exactly 3 finite numbers; else None."""
+    n = int(is_kind.sum())
+    if n == 0:
+        return np.zeros((0, 3))
+    region = buf[np.repeat(is_kind, lengths)]
+    if not (_tokens_per_line(region, n) == 3).all():
+        return None
+    values = np.fromstring(region.tobytes(), dtype=np.float64, sep=" ")
+    if values.size != 3 * n or not np.isfinite(values).all():
+        return None
+    return values.reshape(n, 3)
+
+
+def _resolve(index: np.ndarray, defined_before: np.ndarray):
+    """1-based and negative OBJ indices -> 0-based, or None if any is out of range."""
+    resolved = np.where(index > 0, index - 1, defined_before + index)
+    if (index == 0).any() or (resolved < 0).any() or (resolved >= defined_before).any():
+        return None
+    return resolved
+
+
+def _parse_exact(text: str, name: str):
+    """Line by line: slow, but names the line of any error."""
     positions: list[list[float]] = []
     normals: list[list[float]] = []
     faces: list[tuple[int, int, int]] = []
