@@ -12,7 +12,8 @@
 #if !defined(PR_FP64) || !defined(PR_HAS_SPHERES) || !defined(PR_HAS_PLANES) || \
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
-    !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER)
+    !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER) || \
+    !defined(PR_HAS_BVH)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 

@@ -1,7 +1,6 @@
-/* Ray/primitive tests for packets of PR_LANES rays, nearest hit (primary
- * rays) and any hit (shadow rays). Each test returns, per lane, the ray
- * parameter of the nearest hit in (0, tmax), or -1 for a miss. The
- * primitive is the same for every lane (uniform); the rays differ. */
+/* Ray/primitive tests for packets of PR_LANES rays. Each test returns, per
+ * lane, the ray parameter of the nearest hit in (0, tmax), or -1 for a
+ * miss. The primitive is the same for every lane (uniform); the rays differ. */
 #ifndef PR_INTERSECT_CL
 #define PR_INTERSECT_CL
 
@@ -15,6 +14,8 @@ typedef struct {
     __global const pr_vertex_normals* vertex_normals;
     __global const pr_material* materials;
     __global const pr_light* lights;
+    __global const float4* bvh_nodes;  /* two float4 per node, see bvh.cl */
+    __global const int* bvh_items;
     int n_spheres, n_planes, n_triangles, n_lights;
 } pr_scene;
 
@@ -200,84 +201,6 @@ PR_INLINE realN pr_intersect_triangle(__global const pr_triangle* tri, const pr_
     *v = ew * inv_det;
     return pr_select((realN)-1, t, inside & (t > (realN)0) & (t < tmax));
 #endif
-}
-
-/* The nearest hit of every lane over every primitive. */
-PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
-{
-    pr_hits hit;
-    hit.t = (realN)PR_FAR;
-    hit.u = hit.v = (realN)0;
-    hit.prim = (maskN)-1;
-#if PR_HAS_SPHERES
-    for (int i = 0; i < scene->n_spheres; ++i) {
-        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, hit.t);
-        const maskN closer = t > (realN)0;
-        hit.t = pr_select(hit.t, t, closer);
-        hit.prim = pr_select(hit.prim, (maskN)i, closer);
-    }
-#endif
-#if PR_HAS_PLANES
-    for (int i = 0; i < scene->n_planes; ++i) {
-        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, hit.t);
-        const maskN closer = t > (realN)0;
-        hit.t = pr_select(hit.t, t, closer);
-        hit.prim = pr_select(hit.prim, (maskN)(scene->n_spheres + i), closer);
-    }
-#endif
-#if PR_HAS_TRIANGLES
-    const pr_tri_rays tr = pr_triangle_setup(rays);
-    const int first = scene->n_spheres + scene->n_planes;
-    for (int i = 0; i < scene->n_triangles; ++i) {
-        realN u, v;
-        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, hit.t, &u, &v);
-        const maskN closer = t > (realN)0;
-        hit.t = pr_select(hit.t, t, closer);
-        hit.u = pr_select(hit.u, u, closer);
-        hit.v = pr_select(hit.v, v, closer);
-        hit.prim = pr_select(hit.prim, (maskN)(first + i), closer);
-    }
-#endif
-    return hit;
-}
-
-/* Per lane, whether anything lies on the ray within (0, tmax), ignoring
- * the lane's primitive `skip` (the surface the ray leaves: a sphere, plane
- * or triangle cannot shadow a point of itself toward a light on its lit
- * side). Lanes outside `active` count as blocked; the search stops once
- * every lane is. */
-PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
-                           maskN active)
-{
-    maskN blocked = ~active;
-#if PR_HAS_SPHERES
-    for (int i = 0; i < scene->n_spheres; ++i) {
-        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, tmax);
-        blocked |= (t > (realN)0) & (skip != (maskN)i);
-        if (pr_all(blocked))
-            return blocked;
-    }
-#endif
-#if PR_HAS_PLANES
-    for (int i = 0; i < scene->n_planes; ++i) {
-        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, tmax);
-        blocked |= (t > (realN)0) & (skip != (maskN)(scene->n_spheres + i));
-        if (pr_all(blocked))
-            return blocked;
-    }
-#endif
-#if PR_HAS_TRIANGLES
-    const pr_tri_rays tr = pr_triangle_setup(rays);
-    const int first = scene->n_spheres + scene->n_planes;
-    for (int i = 0; i < scene->n_triangles; ++i) {
-        realN u, v;
-        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, tmax, &u, &v);
-        blocked |= (t > (realN)0) & (skip != (maskN)(first + i));
-        if (pr_all(blocked))
-            return blocked;
-    }
-#endif
-    return blocked;
 }
 
 #endif

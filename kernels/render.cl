@@ -7,13 +7,15 @@
 #include "common.h"
 #include "camera.cl"
 #include "intersect.cl"
+#include "trace.cl"
 #include "shade.cl"
 
 #define PR_SCENE_PARAMS                                                              \
     __global const pr_frame *restrict frame, __global const pr_sphere *restrict spheres, \
     __global const pr_plane *restrict planes, __global const pr_triangle *restrict triangles, \
     __global const pr_vertex_normals *restrict vertex_normals,                      \
-    __global const pr_material *restrict materials, __global const pr_light *restrict lights
+    __global const pr_material *restrict materials, __global const pr_light *restrict lights, \
+    __global const float4 *restrict bvh_nodes, __global const int *restrict bvh_items
 
 PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 {
@@ -24,6 +26,8 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.vertex_normals = vertex_normals;
     s.materials = materials;
     s.lights = lights;
+    s.bvh_nodes = bvh_nodes;
+    s.bvh_items = bvh_items;
     s.n_spheres = frame->n_spheres;
     s.n_planes = frame->n_planes;
     s.n_triangles = frame->n_triangles;
@@ -31,7 +35,8 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     return s;
 }
 
-#define PR_MAKE_SCENE pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights)
+#define PR_MAKE_SCENE \
+    pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, bvh_items)
 
 /* Lane `lane` of the packet starting at `first`; lanes past the end repeat
  * the last pixel, so every lane holds a valid ray, and are not written. */

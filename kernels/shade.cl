@@ -7,6 +7,7 @@
 #include "common.h"
 #include "camera.cl"
 #include "intersect.cl"
+#include "trace.cl"
 
 PR_INLINE real pr_max3(real3 v)
 {

@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 
+# Spheres and triangles go through a BVH from this many on; below it a
+# linear loop is as fast and needs no build.
+BVH_MIN_PRIMITIVES = 8
+
 
 @dataclass(frozen=True)
 class Features:
@@ -27,6 +31,7 @@ class Features:
     shadows: bool = True
     samples_per_axis: int = 1
     triangle_test: str = "watertight"
+    bvh: bool = True
 
     def defines(self) -> dict[str, int]:
         return {
@@ -42,6 +47,7 @@ class Features:
             "PR_SHADOWS": int(self.shadows),
             "PR_SAMPLES_K": self.samples_per_axis,
             "PR_TRIANGLE_MOLLER": int(self.triangle_test == "moller"),
+            "PR_HAS_BVH": int(self.bvh),
         }
 
     def build_options(self) -> list[str]:
@@ -60,6 +66,8 @@ def features_for(scene: Scene) -> Features:
     kinds = {type(o) for o in scene.objects}
     lights = {light.kind for light in scene.lights}
     meshes = [o for o in scene.objects if isinstance(o, Mesh)]
+    bounded = sum(isinstance(o, (Sphere, Triangle)) for o in scene.objects) + \
+        sum(len(m.corners) for m in meshes)
     r = scene.render
     return Features(
         precision=r.precision,
@@ -75,4 +83,5 @@ def features_for(scene: Scene) -> Features:
         shadows=r.shadows and bool(lights),
         samples_per_axis=r.samples_per_axis,
         triangle_test=r.triangle_test,
+        bvh=bounded >= BVH_MIN_PRIMITIVES,
     )

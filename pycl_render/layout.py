@@ -78,6 +78,9 @@ class PackedScene:
     triangles: np.ndarray
     vertex_normals: np.ndarray
     lights: np.ndarray
+    bvh_nodes: np.ndarray  # float32 (M, 8): see bvh.py
+    bvh_items: np.ndarray  # int32 (N,)
+    accel_s: float = 0.0   # BVH build time
 
 
 def _vec4(values, w: float = 0.0) -> list[float]:
@@ -130,8 +133,21 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.concatenate(smooth_index), np.concatenate(smooth) if smooth else np.zeros((0, 3, 3)))
 
 
-def pack_scene(scene: Scene, precision: str) -> PackedScene:
-    """Scene (one frame) -> arrays of the dtypes above, in `precision`."""
+def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
+    """The BVH over spheres and triangles, items numbered as in the kernels."""
+    from .bvh import build
+
+    centers = np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3)
+    radii = np.array([s.radius for s in spheres], dtype=np.float64)[:, None]
+    lo = np.concatenate([centers - radii, corners.min(axis=1)])
+    hi = np.concatenate([centers + radii, corners.max(axis=1)])
+    ids = np.concatenate([np.arange(len(spheres)), first_triangle + np.arange(len(corners))])
+    return build(lo, hi, ids)
+
+
+def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedScene:
+    """Scene (one frame) -> arrays of the dtypes above, in `precision`, and
+    the BVH over its spheres and triangles when `with_bvh`."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
@@ -177,4 +193,13 @@ def pack_scene(scene: Scene, precision: str) -> PackedScene:
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width, scene.render.height,
                 len(spheres), len(planes), len(corners), len(scene.lights))
-    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, normals_arr, light_arr)
+    nodes, items, accel_s = np.zeros((1, 8), np.float32), np.zeros(1, np.int32), 0.0
+    if with_bvh and len(spheres) + len(corners):
+        tree = scene_bvh(spheres, corners, len(spheres) + len(planes))
+        nodes, items, accel_s = tree.nodes, tree.items, tree.build_s
+    elif with_bvh:
+        # An empty tree: a root whose box nothing meets (lo > hi), one empty leaf.
+        nodes[0, :3], nodes[0, 4:7] = 1.0, -1.0
+        nodes[0, 7] = np.int32(0).view(np.float32)
+    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, normals_arr, light_arr,
+                       nodes, items, accel_s)

@@ -24,7 +24,8 @@ MAX_BAND_PIXELS = 1 << 20     # bounds device memory: hits + accum for 1 Mpixel
 class RenderResult:
     image: np.ndarray                  # (H, W, 3), float32 or float64 (the precision)
     build_s: float = 0.0               # program build (0 when it was cached)
-    render_s: float = 0.0              # uploads, launches, read-back
+    accel_s: float = 0.0               # BVH build (part of render_s)
+    render_s: float = 0.0              # scene packing, BVH, uploads, launches, read-back
     stage_s: dict[str, float] = field(default_factory=dict)  # kernel time per stage
 
 
@@ -71,12 +72,13 @@ class Renderer:
         features = features or features_for(scene)
         program, build_s = self.program(features)
         start = time.perf_counter()
-        packed = pack_scene(scene, features.precision)
+        packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
         mf = cl.mem_flags
         scene_buffers = [
             cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
             for array in (packed.frame, packed.spheres, packed.planes, packed.triangles,
-                          packed.vertex_normals, packed.materials, packed.lights)
+                          packed.vertex_normals, packed.materials, packed.lights,
+                          packed.bvh_nodes, packed.bvh_items)
         ]
         width, height = scene.render.width, scene.render.height
         samples = scene.render.samples
@@ -106,4 +108,4 @@ class Renderer:
         stage_s = {name: sum((e.profile.end - e.profile.start) * 1e-9 for e in evs)
                    for name, evs in events.items()}
         result = image[:, :3].reshape(height, width, 3) / real.type(samples)
-        return RenderResult(result, build_s, render_s, stage_s)
+        return RenderResult(result, build_s, packed.accel_s, render_s, stage_s)

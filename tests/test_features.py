@@ -19,11 +19,12 @@ def test_flags_follow_the_scene():
     assert showcase.samples_per_axis == 2 and not showcase.smooth
     spheres_only = features_for(scene_from_dict(base_scene()))
     assert spheres_only == Features(planes=False, triangles=False, smooth=False, spot=False,
-                                    directional=False)
+                                    directional=False, bvh=False)
     options = spheres_only.build_options()
     assert "-DPR_HAS_SPOT=0" in options and "-DPR_HAS_PLANES=0" in options
     assert "-cl-fast-relaxed-math" not in options
-    assert features_for(load_scene(SCENES / "mesh_smooth.toml")).smooth
+    mesh = features_for(load_scene(SCENES / "mesh_smooth.toml"))
+    assert mesh.smooth and mesh.bvh and "-DPR_HAS_BVH=1" in mesh.build_options()
 
 
 def spot_scene():

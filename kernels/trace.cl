@@ -1,0 +1,95 @@
+/* Nearest hit (primary rays) and any hit (shadow rays) of a packet over
+ * the whole scene: planes in a linear loop; spheres and triangles through
+ * the BVH when the build has one (PR_HAS_BVH), else in linear loops too. */
+#ifndef PR_TRACE_CL
+#define PR_TRACE_CL
+
+#include "common.h"
+#include "intersect.cl"
+#include "bvh.cl"
+
+/* The nearest hit of every lane over every primitive. */
+PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
+{
+    pr_hits hit;
+    hit.t = (realN)PR_FAR;
+    hit.u = hit.v = (realN)0;
+    hit.prim = (maskN)-1;
+#if PR_HAS_SPHERES && !PR_HAS_BVH
+    for (int i = 0; i < scene->n_spheres; ++i) {
+        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, hit.t);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.prim = pr_select(hit.prim, (maskN)i, closer);
+    }
+#endif
+#if PR_HAS_PLANES
+    for (int i = 0; i < scene->n_planes; ++i) {
+        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, hit.t);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.prim = pr_select(hit.prim, (maskN)(scene->n_spheres + i), closer);
+    }
+#endif
+#if PR_HAS_BVH
+    const pr_tri_rays tr = pr_triangle_setup(rays);
+    pr_bvh_nearest(scene, rays, &tr, &hit);
+#elif PR_HAS_TRIANGLES
+    const pr_tri_rays tr = pr_triangle_setup(rays);
+    const int first = scene->n_spheres + scene->n_planes;
+    for (int i = 0; i < scene->n_triangles; ++i) {
+        realN u, v;
+        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, hit.t, &u, &v);
+        const maskN closer = t > (realN)0;
+        hit.t = pr_select(hit.t, t, closer);
+        hit.u = pr_select(hit.u, u, closer);
+        hit.v = pr_select(hit.v, v, closer);
+        hit.prim = pr_select(hit.prim, (maskN)(first + i), closer);
+    }
+#endif
+    return hit;
+}
+
+/* Per lane, whether anything lies on the ray within (0, tmax), ignoring
+ * the lane's primitive `skip` (the surface the ray leaves: a sphere, plane
+ * or triangle cannot shadow a point of itself toward a light on its lit
+ * side). Lanes outside `active` count as blocked; the search stops once
+ * every lane is. */
+PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
+                           maskN active)
+{
+    maskN blocked = ~active;
+#if PR_HAS_SPHERES && !PR_HAS_BVH
+    for (int i = 0; i < scene->n_spheres; ++i) {
+        const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)i);
+        if (pr_all(blocked))
+            return blocked;
+    }
+#endif
+#if PR_HAS_PLANES
+    for (int i = 0; i < scene->n_planes; ++i) {
+        const realN t = pr_intersect_plane(scene->planes[i].point, scene->planes[i].normal, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)(scene->n_spheres + i));
+        if (pr_all(blocked))
+            return blocked;
+    }
+#endif
+#if PR_HAS_BVH
+    const pr_tri_rays tr = pr_triangle_setup(rays);
+    blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked);
+#elif PR_HAS_TRIANGLES
+    const pr_tri_rays tr = pr_triangle_setup(rays);
+    const int first = scene->n_spheres + scene->n_planes;
+    for (int i = 0; i < scene->n_triangles; ++i) {
+        realN u, v;
+        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, tmax, &u, &v);
+        blocked |= (t > (realN)0) & (skip != (maskN)(first + i));
+        if (pr_all(blocked))
+            return blocked;
+    }
+#endif
+    return blocked;
+}
+
+#endif
