@@ -7,9 +7,11 @@
  * the nearer one (by the first lane's direction on the split axis) is taken
  * first and the other is pushed. Slab tests follow Ize, "Robust BVH Ray
  * Traversal" (JCGT 2013): the far distance is enlarged by 1 + 2 gamma(3) so
- * rounding never loses a hit, and a zero direction component is replaced
- * by a tiny one of either sign, which keeps every product finite (fast
- * math assumes no inf) and still decides the slab correctly. */
+ * rounding never loses a hit. Inverse directions stay finite (fast math
+ * assumes no inf): a zero component becomes a tiny one, and packets with
+ * such a lane take the exact rule for it, inside the slab: the whole line,
+ * outside: nothing (a tiny direction would decide a ray lying on a box
+ * face by its sign). */
 #ifndef PR_BVH_CL
 #define PR_BVH_CL
 
@@ -31,17 +33,50 @@ PR_INLINE realN pr_safe_inverse(realN d)
     return (realN)1 / pr_select(d, tiny, pr_vabs(d) < tiny);
 }
 
+/* Per-packet constants of the box test. */
+typedef struct {
+    pr_vec inv;                /* finite inverse directions */
+    maskN flat_x, flat_y, flat_z;  /* lanes whose direction component is zero */
+    bool any_flat;             /* uniform: whether any lane needs the exact rule */
+} pr_box_rays;
+
+PR_INLINE pr_box_rays pr_box_setup(const pr_rays* rays)
+{
+    pr_box_rays b;
+    b.inv.x = pr_safe_inverse(rays->d.x);
+    b.inv.y = pr_safe_inverse(rays->d.y);
+    b.inv.z = pr_safe_inverse(rays->d.z);
+    b.flat_x = rays->d.x == (realN)0;
+    b.flat_y = rays->d.y == (realN)0;
+    b.flat_z = rays->d.z == (realN)0;
+    b.any_flat = pr_any(b.flat_x | b.flat_y | b.flat_z);
+    return b;
+}
+
+/* The slab [t0, t1] of one axis; for a lane moving parallel to it, all or nothing. */
+PR_INLINE void pr_slab(real lo, real hi, realN o, realN inv, maskN flat, bool any_flat,
+                       realN* t0, realN* t1)
+{
+    const realN a = ((realN)lo - o) * inv, b = ((realN)hi - o) * inv;
+    *t0 = pr_vmin(a, b);
+    *t1 = pr_vmax(a, b);
+    if (any_flat) {
+        const maskN inside = ((realN)lo <= o) & (o <= (realN)hi);
+        *t0 = pr_select(*t0, pr_select((realN)PR_FAR, (realN)-PR_FAR, inside), flat);
+        *t1 = pr_select(*t1, pr_select((realN)-PR_FAR, (realN)PR_FAR, inside), flat);
+    }
+}
+
 /* Lanes whose rays meet the box within (0, tmax); *near gets their entry distance. */
-PR_INLINE maskN pr_box_hit(float4 lo, float4 hi, const pr_rays* rays, const pr_vec* inv,
+PR_INLINE maskN pr_box_hit(float4 lo, float4 hi, const pr_rays* rays, const pr_box_rays* br,
                            realN tmax, realN* near)
 {
-    const realN x0 = ((realN)lo.x - rays->o.x) * inv->x, x1 = ((realN)hi.x - rays->o.x) * inv->x;
-    const realN y0 = ((realN)lo.y - rays->o.y) * inv->y, y1 = ((realN)hi.y - rays->o.y) * inv->y;
-    const realN z0 = ((realN)lo.z - rays->o.z) * inv->z, z1 = ((realN)hi.z - rays->o.z) * inv->z;
-    const realN t_in = pr_vmax(pr_vmax(pr_vmin(x0, x1), pr_vmin(y0, y1)),
-                               pr_vmax(pr_vmin(z0, z1), (realN)0));
-    const realN t_out = pr_vmin(pr_vmin(pr_vmax(x0, x1), pr_vmax(y0, y1)),
-                                pr_vmin(pr_vmax(z0, z1), tmax)) * (realN)PR_BOX_GROW;
+    realN x0, x1, y0, y1, z0, z1;
+    pr_slab(lo.x, hi.x, rays->o.x, br->inv.x, br->flat_x, br->any_flat, &x0, &x1);
+    pr_slab(lo.y, hi.y, rays->o.y, br->inv.y, br->flat_y, br->any_flat, &y0, &y1);
+    pr_slab(lo.z, hi.z, rays->o.z, br->inv.z, br->flat_z, br->any_flat, &z0, &z1);
+    const realN t_in = pr_vmax(pr_vmax(x0, y0), pr_vmax(z0, (realN)0));
+    const realN t_out = pr_vmin(pr_vmin(x1, y1), pr_vmin(z1, tmax)) * (realN)PR_BOX_GROW;
     *near = t_in;
     return t_in <= t_out;
 }
@@ -55,8 +90,7 @@ PR_INLINE real pr_lane0(realN v)
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit)
 {
-    const pr_vec inv = {pr_safe_inverse(rays->d.x), pr_safe_inverse(rays->d.y),
-                        pr_safe_inverse(rays->d.z)};
+    const pr_box_rays inv = pr_box_setup(rays);
     const int first_triangle = scene->n_spheres + scene->n_planes;
     realN near;
     if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, hit->t, &near)))
@@ -113,8 +147,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                            realN tmax, maskN skip, maskN blocked)
 {
-    const pr_vec inv = {pr_safe_inverse(rays->d.x), pr_safe_inverse(rays->d.y),
-                        pr_safe_inverse(rays->d.z)};
+    const pr_box_rays inv = pr_box_setup(rays);
     const int first_triangle = scene->n_spheres + scene->n_planes;
     realN near;
     if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, tmax, &near) & ~blocked))

@@ -139,3 +139,56 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
         accum[first + lane] = previous + (real4)(cr.s[lane], cg.s[lane], cb.s[lane], (real)0);
     }
 }
+
+/* Arbitrary rays, for tests and benchmarks: the nearest hit of each ray
+ * (directions need not be unit; t is in their units). */
+__kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
+                            __global const real4 *restrict directions, __global pr_hit *restrict hits)
+{
+    const int first = get_global_id(0) * PR_LANES;
+    if (first >= count)
+        return;
+    const pr_scene scene = PR_MAKE_SCENE;
+    pr_lanes ox, oy, oz, dx, dy, dz;
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const int i = pr_lane_pixel(first, lane, count);
+        ox.s[lane] = origins[i].x; oy.s[lane] = origins[i].y; oz.s[lane] = origins[i].z;
+        dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
+    }
+    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    const pr_hits hit = pr_nearest_hit(&scene, &rays);
+    const pr_lanes t = {hit.t}, u = {hit.u}, v = {hit.v};
+    const pr_mask_lanes prim = {hit.prim};
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
+        pr_hit h;
+        h.t = t.s[lane];
+        h.u = u.s[lane];
+        h.v = v.s[lane];
+        h.prim = (int)prim.s[lane];
+        hits[first + lane] = h;
+    }
+}
+
+/* Arbitrary shadow rays: 1 where anything lies within (0, tmax). */
+__kernel void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
+                               __global const real4 *restrict directions,
+                               __global const real *restrict tmax, __global int *restrict occluded)
+{
+    const int first = get_global_id(0) * PR_LANES;
+    if (first >= count)
+        return;
+    const pr_scene scene = PR_MAKE_SCENE;
+    pr_lanes ox, oy, oz, dx, dy, dz, far;
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const int i = pr_lane_pixel(first, lane, count);
+        ox.s[lane] = origins[i].x; oy.s[lane] = origins[i].y; oz.s[lane] = origins[i].z;
+        dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
+        far.s[lane] = tmax[i];
+    }
+    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1)};
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane)
+        occluded[first + lane] = blocked.s[lane] != 0;
+}

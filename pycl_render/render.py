@@ -32,6 +32,12 @@ class RenderResult:
 _contexts: dict[int, tuple[cl.Context, cl.CommandQueue]] = {}
 
 
+def _global_size(rays: int) -> tuple[int]:
+    """Work-items for `rays` rays: one per packet, rounded up to the local size."""
+    packets = -(-rays // LANES)
+    return (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
+
+
 class Renderer:
     """Renders scenes on one OpenCL device.
 
@@ -72,14 +78,8 @@ class Renderer:
         features = features or features_for(scene)
         program, build_s = self.program(features)
         start = time.perf_counter()
-        packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
+        packed, scene_buffers = self._upload(scene, features)
         mf = cl.mem_flags
-        scene_buffers = [
-            cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
-            for array in (packed.frame, packed.spheres, packed.planes, packed.triangles,
-                          packed.vertex_normals, packed.materials, packed.lights,
-                          packed.bvh_nodes, packed.bvh_items)
-        ]
         width, height = scene.render.width, scene.render.height
         samples = scene.render.samples
         pixels = width * height
@@ -93,8 +93,7 @@ class Renderer:
         events: dict[str, list[cl.Event]] = {"primary": [], "shade": []}
         for first in range(0, pixels, band):
             count = min(band, pixels - first)
-            packets = -(-count // LANES)
-            global_size = (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
+            global_size = _global_size(count)
             for sample in range(samples):
                 tail = (np.int32(first), np.int32(count), np.int32(sample))
                 trace.set_args(*scene_buffers, *tail, hits)
@@ -109,3 +108,56 @@ class Renderer:
                    for name, evs in events.items()}
         result = image[:, :3].reshape(height, width, 3) / real.type(samples)
         return RenderResult(result, build_s, packed.accel_s, render_s, stage_s)
+
+    def _upload(self, scene: Scene, features: Features):
+        packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
+        mf = cl.mem_flags
+        buffers = [cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
+                   for array in (packed.frame, packed.spheres, packed.planes, packed.triangles,
+                                 packed.vertex_normals, packed.materials, packed.lights,
+                                 packed.bvh_nodes, packed.bvh_items)]
+        return packed, buffers
+
+    def _ray_launch(self, scene, features, origins, directions):
+        features = features or features_for(scene)
+        program, _ = self.program(features)
+        _, buffers = self._upload(scene, features)
+        real = real_dtype(features.precision)
+        mf = cl.mem_flags
+        count = len(origins)
+        rays = []
+        for array in (origins, directions):
+            padded = np.zeros((count, 4), real)
+            padded[:, :3] = array
+            rays.append(cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=padded))
+        return program, buffers, rays, real, count, _global_size(count)
+
+    def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
+                   features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
+        for a miss. Primitives are numbered spheres, planes, then triangles."""
+        program, buffers, rays, real, count, global_size = self._ray_launch(
+            scene, features, origins, directions)
+        hit_dtype = struct_dtype("pr_hit", "fp64" if real == np.float64 else "fp32")
+        hits = np.zeros(count, hit_dtype)
+        out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, hits.nbytes)
+        kernel = cl.Kernel(program, "pr_trace_rays")
+        kernel.set_args(*buffers, np.int32(count), *rays, out)
+        event = cl.enqueue_nd_range_kernel(self.queue, kernel, global_size, (LOCAL_SIZE,))
+        cl.enqueue_copy(self.queue, hits, out, wait_for=[event], is_blocking=True)
+        return hits["t"], hits["prim"], (event.profile.end - event.profile.start) * 1e-9
+
+    def occluded_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
+                      tmax: np.ndarray, features: Features | None = None) -> tuple[np.ndarray, float]:
+        """Whether anything lies on each ray within (0, tmax), and kernel seconds."""
+        program, buffers, rays, real, count, global_size = self._ray_launch(
+            scene, features, origins, directions)
+        far = cl.Buffer(self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                        hostbuf=np.ascontiguousarray(tmax, real))
+        flags = np.zeros(count, np.int32)
+        out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, flags.nbytes)
+        kernel = cl.Kernel(program, "pr_occluded_rays")
+        kernel.set_args(*buffers, np.int32(count), *rays, far, out)
+        event = cl.enqueue_nd_range_kernel(self.queue, kernel, global_size, (LOCAL_SIZE,))
+        cl.enqueue_copy(self.queue, flags, out, wait_for=[event], is_blocking=True)
+        return flags.astype(bool), (event.profile.end - event.profile.start) * 1e-9

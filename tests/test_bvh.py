@@ -1,0 +1,127 @@
+"""The BVH: same nearest hits as the linear loops and the reference, any hit
+consistent with nearest hit, on rays chosen to be hard (starting inside
+boxes, parallel to axes, grazing faces, through shared edges)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pycl_render import bvh, scene_from_dict
+from pycl_render.features import features_for
+from pycl_render.reference import geometry_of, nearest_hit
+
+
+def grid_obj(path, n: int, rng) -> None:
+    """An n x n height field with shared edges, some faces exactly flat (y = 0)."""
+    g = np.linspace(-1, 1, n)
+    xx, zz = np.meshgrid(g, g, indexing="ij")
+    yy = np.where(xx < 0, 0.0, 0.2 * np.sin(3 * xx) * np.cos(2 * zz) + 0.01 * rng.standard_normal(xx.shape))
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in zip(xx.ravel(), yy.ravel(), zz.ravel())]
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j + 1, (i + 1) * n + j + 1, (i + 1) * n + j + 2, i * n + j + 2
+            lines += [f"f {a} {b} {c}", f"f {a} {c} {d}"]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    rng = np.random.default_rng(7)
+    folder = tmp_path_factory.mktemp("bvh")
+    grid_obj(folder / "grid.obj", 24, rng)
+    soup = [{"type": "triangle", "vertices": (rng.uniform(-1.2, 1.2, (3, 3))).round(3).tolist(),
+             "material": "m"} for _ in range(40)]
+    spheres = [{"type": "sphere", "center": rng.uniform(-1, 1, 3).round(3).tolist(),
+                "radius": float(rng.uniform(0.02, 0.2)), "material": "m"} for _ in range(12)]
+    data = {"camera": {"position": [0, 2, 4], "look_at": [0, 0, 0]}, "materials": {"m": {}},
+            "objects": [{"type": "mesh", "file": "grid.obj", "material": "m"},
+                        {"type": "plane", "point": [0, -1.5, 0], "normal": [0, 1, 0], "material": "m"},
+                        *soup, *spheres]}
+    return scene_from_dict(data, source="bvh.toml", base_dir=folder)
+
+
+def hard_rays(rng, n: int = 6000):
+    origins = rng.uniform(-1.3, 1.3, (n, 3))              # many start inside boxes
+    directions = rng.standard_normal((n, 3))
+    k = n // 6
+    axes = np.eye(3)[rng.integers(0, 3, k)] * rng.choice([-1.0, 1.0], (k, 1))
+    directions[:k] = axes                                 # parallel to an axis
+    directions[k:2 * k, 1] = 0.0                          # grazing the flat half (y = 0)...
+    origins[k:2 * k, 1] = rng.choice([0.0, 1e-7, -1e-7], k)  # ...from on, above and below it
+    g = np.linspace(-1, 1, 24)
+    origins[2 * k:3 * k] = [0, 3, 0]                      # aimed at grid vertices (shared edges)
+    target = np.stack([rng.choice(g, k), np.zeros(k), rng.choice(g, k)], axis=1)
+    target[:, 1] = np.where(target[:, 0] < 0, 0.0, target[:, 1])
+    directions[2 * k:3 * k] = target - origins[2 * k:3 * k]
+    return origins, directions / np.linalg.norm(directions, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("precision", ["fp32", "fp64"])
+def test_bvh_matches_linear_loops(renderer, scene, precision):
+    scene = scene.with_render(precision=precision)
+    origins, directions = hard_rays(np.random.default_rng(1))
+    with_tree = features_for(scene)
+    assert with_tree.bvh
+    t_bvh, prim_bvh, _ = renderer.trace_rays(scene, origins, directions, with_tree)
+    t_lin, prim_lin, _ = renderer.trace_rays(scene, origins, directions,
+                                             dataclasses.replace(with_tree, bvh=False))
+    # The same primitive tests in another order: identical t. The primitive
+    # may differ only where two are hit at exactly the same t (a shared edge
+    # or vertex), which both orders resolve by whichever came first.
+    np.testing.assert_array_equal(t_bvh, t_lin)
+    differ = prim_bvh != prim_lin
+    assert differ.mean() < 0.01
+    hit_rate = np.mean(prim_bvh >= 0)
+    assert 0.3 < hit_rate < 0.99
+
+
+def test_bvh_matches_reference(renderer, scene):
+    origins, directions = hard_rays(np.random.default_rng(2), 3000)
+    t, prim, _ = renderer.trace_rays(scene.with_render(precision="fp64"), origins, directions)
+    t_ref, prim_ref, _, _ = nearest_hit(geometry_of(scene), origins, directions)
+    hit = prim_ref >= 0
+    assert np.array_equal(prim >= 0, hit)
+    np.testing.assert_allclose(t[hit], t_ref[hit], rtol=1e-9)
+    assert np.mean(prim[hit] != prim_ref[hit]) < 0.01  # ties at shared edges only
+
+
+def test_any_hit_agrees_with_nearest_hit(renderer, scene):
+    origins, directions = hard_rays(np.random.default_rng(3))
+    t, prim, _ = renderer.trace_rays(scene, origins, directions)
+    hit = prim >= 0
+    far = np.where(hit, t * (1 + 1e-5), 1e30)
+    near = np.where(hit, t * (1 - 1e-5), 1e30)
+    blocked_far, _ = renderer.occluded_rays(scene, origins, directions, far)
+    blocked_near, _ = renderer.occluded_rays(scene, origins, directions, near)
+    assert np.array_equal(blocked_far, hit)
+    assert not blocked_near[hit].any()
+
+
+def test_build_quality_and_layout():
+    rng = np.random.default_rng(4)
+    centres = rng.uniform(-1, 1, (20000, 3))
+    lo, hi = centres - 0.01, centres + 0.01
+    ids = np.arange(len(lo))
+    sah, median = bvh.build(lo, hi, ids), bvh.build(lo, hi, ids, split="median")
+    assert sah.sah_cost() < median.sah_cost()
+    assert sah.depth <= 64
+    count = sah.nodes[:, 7].view(np.int32)
+    child = sah.nodes[:, 3].view(np.int32)
+    leaf = count > 0
+    # Every item in exactly one leaf, leaves hold at most LEAF_MAX, boxes contain children.
+    covered = np.zeros(len(ids), int)
+    for first, n in zip(child[leaf], count[leaf]):
+        covered[first:first + n] += 1
+    assert (covered == 1).all() and count[leaf].max() <= bvh.LEAF_MAX
+    assert sorted(sah.items.tolist()) == ids.tolist()
+    inner = np.flatnonzero(~leaf)
+    for c in (child[inner], child[inner] + 1):
+        assert (sah.nodes[inner, :3] <= sah.nodes[c, :3]).all()
+        assert (sah.nodes[inner, 4:7] >= sah.nodes[c, 4:7]).all()
+    leaf_nodes = np.flatnonzero(leaf)
+    for node in leaf_nodes[:200]:
+        members = sah.items[child[node]:child[node] + count[node]]
+        assert (sah.nodes[node, :3] <= lo[members]).all() and (sah.nodes[node, 4:7] >= hi[members]).all()
