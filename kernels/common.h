@@ -28,17 +28,8 @@ typedef double3 real3;
 typedef double4 real4;
 /* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
 #define PR_FAR 1.0e300
-typedef double8 realN;       /* one value per lane of a ray packet */
-typedef long8 maskN;         /* lane masks (-1 true) and lane integers: same width as realN */
-#define as_maskN as_long8
-#define as_realN as_double8
-#define convert_maskN convert_long8
-#define convert_realN convert_double8
-#define vloadN vload8
-#define vstoreN vstore8
-typedef long mask_t;
-typedef long4 mask4_t;
-typedef long2 mask2_t;
+#define PR_REAL_T double
+#define PR_MASK_T long
 #define PR_OFFSET_ULPS 256.0
 #define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the local scale */
 #else
@@ -46,17 +37,8 @@ typedef float real;
 typedef float3 real3;
 typedef float4 real4;
 #define PR_FAR 1.0e30f
-typedef float8 realN;
-typedef int8 maskN;
-#define as_maskN as_int8
-#define as_realN as_float8
-#define convert_maskN convert_int8
-#define convert_realN convert_float8
-#define vloadN vload8
-#define vstoreN vstore8
-typedef int mask_t;
-typedef int4 mask4_t;
-typedef int2 mask2_t;
+#define PR_REAL_T float
+#define PR_MASK_T int
 #define PR_OFFSET_ULPS 256.0f
 #define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the local scale */
 #endif
@@ -112,10 +94,33 @@ PR_INLINE real3 pr_normalize(real3 v)
     return v * ((real)1 / pr_length(v));
 }
 
-/* Rays are traced in packets of PR_LANES, one per vector lane, so each
- * work-item's arithmetic is SIMD on CPUs (PoCL does not vectorise the
- * divergent loops of a ray tracer across work-items). */
-#define PR_LANES 8
+/* Rays are traced in packets of PR_LANES (8 or 16: the host matches the
+ * device's native vector width), one per vector lane, so each work-item's
+ * arithmetic is SIMD on CPUs (PoCL does not vectorise the divergent loops of
+ * a ray tracer across work-items). */
+#if !defined(PR_LANES) || (PR_LANES != 8 && PR_LANES != 16)
+#error "PR_LANES must be set to 8 or 16 by the host"
+#endif
+#define PR_CAT_(a, b) a##b
+#define PR_CAT(a, b) PR_CAT_(a, b)  /* expands a and b first */
+#define PR_VEC(t, n) PR_CAT(t, n)
+typedef PR_VEC(PR_REAL_T, PR_LANES) realN;  /* one value per lane of a ray packet */
+typedef PR_VEC(PR_MASK_T, PR_LANES) maskN;  /* lane masks (-1 true) and lane integers */
+typedef PR_MASK_T mask_t;
+typedef PR_VEC(PR_MASK_T, 8) mask8_t;
+typedef PR_VEC(PR_MASK_T, 4) mask4_t;
+typedef PR_VEC(PR_MASK_T, 2) mask2_t;
+#define as_maskN PR_CAT(as_, PR_VEC(PR_MASK_T, PR_LANES))
+#define as_realN PR_CAT(as_, PR_VEC(PR_REAL_T, PR_LANES))
+#define convert_maskN PR_CAT(convert_, PR_VEC(PR_MASK_T, PR_LANES))
+#define convert_realN PR_CAT(convert_, PR_VEC(PR_REAL_T, PR_LANES))
+
+/* Halve a mask down to 8 lanes with `op`. */
+#if PR_LANES == 16
+#define PR_TO8(m, op) ((m).lo op (m).hi)
+#else
+#define PR_TO8(m, op) (m)
+#endif
 
 /* Lane-wise choice: b where mask m is set (-1), else a, as select() does;
  * the vector ?: compiles inline where PoCL's select() is a library call. */
@@ -125,16 +130,27 @@ PR_INLINE real3 pr_normalize(real3 v)
  * library calls on PoCL). */
 PR_INLINE bool pr_any(maskN m)
 {
-    const mask4_t m4 = m.lo | m.hi;
+    const mask8_t m8 = PR_TO8(m, |);
+    const mask4_t m4 = m8.lo | m8.hi;
     const mask2_t m2 = m4.lo | m4.hi;
     return (m2.x | m2.y) != 0;
 }
 
 PR_INLINE bool pr_all(maskN m)
 {
-    const mask4_t m4 = m.lo & m.hi;
+    const mask8_t m8 = PR_TO8(m, &);
+    const mask4_t m4 = m8.lo & m8.hi;
     const mask2_t m2 = m4.lo & m4.hi;
     return (m2.x & m2.y) != 0;
+}
+
+/* How many lanes of a mask are set. */
+PR_INLINE int pr_count(maskN m)
+{
+    const mask8_t m8 = PR_TO8(m, +);
+    const mask4_t m4 = m8.lo + m8.hi;
+    const mask2_t m2 = m4.lo + m4.hi;
+    return (int)-(m2.x + m2.y);
 }
 
 /* A packet value with per-lane access, for gathering and scattering. */

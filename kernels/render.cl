@@ -77,7 +77,8 @@ __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int 
 }
 
 __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
-                       __global const pr_hit *restrict hits, __global real4 *restrict accum)
+                       __global const pr_hit *restrict hits, __global real4 *restrict accum,
+                       __global int *restrict shadow_rays)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -128,8 +129,11 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
     const pr_shading s = {{px.v, py.v, pz.v}, {nx.v, ny.v, nz.v}, {gx.v, gy.v, gz.v},
                           {vx.v, vy.v, vz.v}, scale.v, {kdr.v, kdg.v, kdb.v}, {ksr.v, ksg.v, ksb.v},
                           shininess.v, prim.v, active.v};
+    int traced = 0;
     if (pr_any(s.active))
-        pr_add_lights(&scene, &s, &color);
+        pr_add_lights(&scene, &s, &color, &traced);
+    if (traced)
+        atomic_add(shadow_rays + sample, traced);  /* one counter per sample pass */
 
     cr.v = color.x;
     cg.v = color.y;

@@ -156,8 +156,10 @@ typedef struct {
 } pr_shading;
 
 /* Adds every light's term of the contract to `color`:
- *   sum_i S_i * spot_i * fat_i * Isource_i * [kd max(L.N, 0) + lum_i ks spec_i] */
-PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec* color)
+ *   sum_i S_i * spot_i * fat_i * Isource_i * [kd max(L.N, 0) + lum_i ks spec_i]
+ * and the number of shadow rays traced to *shadow_rays. */
+PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec* color,
+                             int* shadow_rays)
 {
     for (int i = 0; i < scene->n_lights; ++i) {
         __global const pr_light* light = scene->lights + i;
@@ -215,6 +217,7 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
         const maskN flip = pr_vdot(s->ng, l) < (realN)0;
         const pr_vec side = {pr_select(s->ng.x, -s->ng.x, flip), pr_select(s->ng.y, -s->ng.y, flip),
                              pr_select(s->ng.z, -s->ng.z, flip)};
+        *shadow_rays += pr_count(lit);
         pr_rays shadow;
         shadow.o = pr_offset_origin(s->p, side, s->scale);
         shadow.d = l;

@@ -42,6 +42,22 @@ def _parser() -> argparse.ArgumentParser:
     validate.add_argument("scenes", nargs="+", metavar="SCENE")
 
     sub.add_parser("devices", help="list OpenCL platforms and devices")
+
+    bench = sub.add_parser("bench", help="time each stage and ray throughput")
+    bench.add_argument("scenes", nargs="+", metavar="SCENE")
+    bench.add_argument("--repeat", type=int, default=5, metavar="N",
+                       help="timed renders per scene, after one warm-up (default 5)")
+    bench.add_argument("--json", metavar="PATH", help="write the results as JSON")
+    bench.add_argument("--device", metavar="SPEC", help="as for render")
+    bench.add_argument("--precision", choices=PRECISIONS)
+    bench.add_argument("--fast-math", action="store_true", default=None)
+    bench.add_argument("--width", type=int)
+    bench.add_argument("--height", type=int)
+    bench.add_argument("--samples", type=int)
+    bench.add_argument("--model", choices=MODELS)
+    bench.add_argument("--no-shadows", action="store_true")
+    bench.add_argument("--compare-embree", action="store_true",
+                       help="also trace the same primary rays with Embree (pip install '.[bench]')")
     return parser
 
 
@@ -153,6 +169,30 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import bench_scene, format_result
+    from .render import Renderer
+
+    if args.repeat < 1:
+        raise UserError(f"--repeat: must be >= 1, got {args.repeat}")
+    changes = _overrides(args)
+    json_path = Path(args.json) if args.json else None
+    if json_path and not json_path.parent.is_dir():
+        raise UserError(f"{json_path}: directory {json_path.parent} does not exist")
+    for name in args.scenes:  # every scene is checked before any is timed
+        load_scene(name)
+    renderer = Renderer(args.device)
+    results = []
+    for name in args.scenes:
+        result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree)
+        print("\n".join(format_result(result)), flush=True)
+        results.append(result)
+    if json_path:
+        text = json.dumps(results, indent=2) + "\n"
+        atomic_write(json_path, lambda f: f.write(text.encode()))
+    return 0
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     status = 0
     for name in args.scenes:
@@ -177,7 +217,8 @@ def cmd_devices(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    command = {"render": cmd_render, "validate": cmd_validate, "devices": cmd_devices}[args.command]
+    command = {"render": cmd_render, "validate": cmd_validate, "devices": cmd_devices,
+               "bench": cmd_bench}[args.command]
     try:
         return command(args)
     except (SceneError, UserError) as exc:

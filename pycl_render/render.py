@@ -16,7 +16,6 @@ from .program import build_program
 from .scene import Scene
 
 LOCAL_SIZE = 64               # one size for every launch: PoCL compiles per local size
-LANES = 8                     # rays per work-item: PR_LANES in kernels/common.h
 MAX_BAND_PIXELS = 1 << 20     # bounds device memory: hits + accum for 1 Mpixel
 
 
@@ -27,15 +26,24 @@ class RenderResult:
     accel_s: float = 0.0               # BVH build (part of render_s)
     render_s: float = 0.0              # scene packing, BVH, uploads, launches, read-back
     stage_s: dict[str, float] = field(default_factory=dict)  # kernel time per stage
+    rays: dict[str, int] = field(default_factory=dict)       # primary and shadow rays traced
 
 
 _contexts: dict[int, tuple[cl.Context, cl.CommandQueue]] = {}
 
 
-def _global_size(rays: int) -> tuple[int]:
+def _global_size(rays: int, lanes: int) -> tuple[int]:
     """Work-items for `rays` rays: one per packet, rounded up to the local size."""
-    packets = -(-rays // LANES)
+    packets = -(-rays // lanes)
     return (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
+
+
+def packet_lanes(device: cl.Device, precision: str) -> int:
+    """Rays per packet: 16 where the device's native vectors hold 16 of the
+    precision's numbers (AVX-512 in fp32), else 8. Measured on the showcase
+    and a 1M-triangle mesh: 16 lanes 1.07-1.25x faster on AVX-512."""
+    width = device.native_vector_width_double if precision == "fp64" else device.native_vector_width_float
+    return 16 if width >= 16 else 8
 
 
 class Renderer:
@@ -66,7 +74,9 @@ class Renderer:
             raise UserError(f"device {self.label} has no fp64 support (cl_khr_fp64); "
                             "use --precision fp32")
         start = time.perf_counter()
-        program = build_program(self.context, "render.cl", features.build_options())
+        lanes = packet_lanes(self.device, features.precision)
+        program = build_program(self.context, "render.cl",
+                                [*features.build_options(), f"-DPR_LANES={lanes}"])
         return program, time.perf_counter() - start
 
     def render(self, scene: Scene, features: Features | None = None) -> RenderResult:
@@ -87,27 +97,34 @@ class Renderer:
         real = real_dtype(features.precision)
         hits = cl.Buffer(self.context, mf.READ_WRITE, band * struct_dtype("pr_hit", features.precision).itemsize)
         accum = cl.Buffer(self.context, mf.READ_WRITE, band * 4 * real.itemsize)
+        counts = np.zeros(samples, np.int32)  # shadow rays of one band, per sample pass
+        counter = cl.Buffer(self.context, mf.READ_WRITE, counts.nbytes)
+        shadow_rays = 0
         trace = cl.Kernel(program, "pr_trace_primary")
         shade = cl.Kernel(program, "pr_shade")
         image = np.empty((pixels, 4), real)
         events: dict[str, list[cl.Event]] = {"primary": [], "shade": []}
         for first in range(0, pixels, band):
             count = min(band, pixels - first)
-            global_size = _global_size(count)
+            cl.enqueue_copy(self.queue, counter, np.zeros_like(counts))
+            global_size = _global_size(count, packet_lanes(self.device, features.precision))
             for sample in range(samples):
                 tail = (np.int32(first), np.int32(count), np.int32(sample))
                 trace.set_args(*scene_buffers, *tail, hits)
                 events["primary"].append(cl.enqueue_nd_range_kernel(
                     self.queue, trace, global_size, (LOCAL_SIZE,)))
-                shade.set_args(*scene_buffers, *tail, hits, accum)
+                shade.set_args(*scene_buffers, *tail, hits, accum, counter)
                 events["shade"].append(cl.enqueue_nd_range_kernel(
                     self.queue, shade, global_size, (LOCAL_SIZE,)))
-            cl.enqueue_copy(self.queue, image[first:first + count], accum, is_blocking=True)
+            cl.enqueue_copy(self.queue, image[first:first + count], accum)
+            cl.enqueue_copy(self.queue, counts, counter, is_blocking=True)
+            shadow_rays += int(counts.astype(np.int64).sum())
         render_s = time.perf_counter() - start
         stage_s = {name: sum((e.profile.end - e.profile.start) * 1e-9 for e in evs)
                    for name, evs in events.items()}
         result = image[:, :3].reshape(height, width, 3) / real.type(samples)
-        return RenderResult(result, build_s, packed.accel_s, render_s, stage_s)
+        rays = {"primary": pixels * samples, "shadow": shadow_rays}
+        return RenderResult(result, build_s, packed.accel_s, render_s, stage_s, rays)
 
     def _upload(self, scene: Scene, features: Features):
         packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
@@ -130,7 +147,8 @@ class Renderer:
             padded = np.zeros((count, 4), real)
             padded[:, :3] = array
             rays.append(cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=padded))
-        return program, buffers, rays, real, count, _global_size(count)
+        return program, buffers, rays, real, count, _global_size(
+            count, packet_lanes(self.device, features.precision))
 
     def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                    features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:

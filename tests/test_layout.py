@@ -23,7 +23,8 @@ def expected(precision: str) -> list[int]:
 def test_probe_matches_dtypes(renderer, precision):
     if precision == "fp64" and not has_fp64(renderer.device):
         pytest.fail("the test device lacks fp64; PoCL always has it")
-    program = build_program(renderer.context, "probe.cl", Features(precision=precision).build_options())
+    program = build_program(renderer.context, "probe.cl",
+                            [*Features(precision=precision).build_options(), "-DPR_LANES=8"])
     want = expected(precision)
     out = np.full(len(want) + 8, -7, np.int32)
     mf = cl.mem_flags
