@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import statistics
+from pathlib import Path
 
 import pyopencl as cl
 
@@ -31,7 +34,8 @@ def choose_device(spec: str | None = None) -> cl.Device:
     A spec is `P:D` (platform and device index, as `pycl-render devices`
     lists them), `P` (device 0 of platform P), or a case-insensitive
     substring of "platform name / device name". The default is the first
-    GPU, else the first device of any type.
+    GPU; else, of several CPU devices (two PoCL builds, say), the fastest
+    by `calibrate`, remembered per set of devices; else the only one.
     """
     devices = all_devices()
     if not devices:
@@ -41,7 +45,9 @@ def choose_device(spec: str | None = None) -> cl.Device:
         spec, origin = os.environ["PYOPENCL_CTX"], "PYOPENCL_CTX"
     if spec is None:
         gpus = [d for _, _, d in devices if d.type & cl.device_type.GPU]
-        return gpus[0] if gpus else devices[0][2]
+        if gpus:
+            return gpus[0]
+        return fastest_device([d for _, _, d in devices])
     spec = spec.strip()
     parts = spec.split(":")
     if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
@@ -55,6 +61,66 @@ def choose_device(spec: str | None = None) -> cl.Device:
         if spec.lower() in f"{device.platform.name} / {device.name}".lower():
             return device
     raise UserError(f"{origin}: no OpenCL device matches {spec!r} (see 'pycl-render devices')")
+
+
+def _signature(device: cl.Device) -> str:
+    return f"{device.platform.name.strip()} | {device.platform.version.strip()} | {device.name.strip()}"
+
+
+def _cache_file() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "pycl-render" / "fastest-device.json"
+
+
+def fastest_device(devices: list[cl.Device]) -> cl.Device:
+    """The device that renders the calibration scene fastest. The answer is
+    kept in ~/.cache/pycl-render, keyed by the set of devices, so it is
+    measured once per machine and installation, not at every start."""
+    if len(devices) == 1:
+        return devices[0]
+    key = " || ".join(sorted(_signature(d) for d in devices))
+    path = _cache_file()
+    try:
+        cached = json.loads(path.read_text())
+        if cached.get("devices") == key:
+            for device in devices:
+                if _signature(device) == cached.get("fastest"):
+                    return device
+    except (OSError, ValueError, AttributeError):
+        pass
+    seconds = [calibrate(device) for device in devices]
+    best = devices[seconds.index(min(seconds))]
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"devices": key, "fastest": _signature(best),
+                                    "seconds": dict(zip(map(_signature, devices), seconds))}, indent=2))
+    except OSError:
+        pass  # a read-only home only costs a calibration per start
+    return best
+
+
+CALIBRATION_SCENE = {
+    # Small, and using what renders spend time on: a BVH of spheres, a
+    # plane, shadows from two lights.
+    "render": {"width": 640, "height": 360},
+    "camera": {"position": [0, 2, 6], "look_at": [0, 0.5, 0]},
+    "materials": {"m": {"specular": [0.5, 0.5, 0.5], "shininess": 20}},
+    "lights": [{"type": "point", "position": [3, 5, 4]}, {"type": "directional", "direction": [-1, -2, -1]}],
+    "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0], "material": "m"},
+                *({"type": "sphere", "center": [(i % 5) - 2.0, 0.3 + (i // 5) * 0.6, -(i % 3) * 1.0],
+                   "radius": 0.3, "material": "m"} for i in range(20))],
+}
+
+
+def calibrate(device: cl.Device) -> float:
+    """Median kernel seconds of three renders of CALIBRATION_SCENE (after a warm-up)."""
+    from .render import Renderer
+    from .scene import scene_from_dict
+
+    scene = scene_from_dict(CALIBRATION_SCENE, source="<calibration>")
+    renderer = Renderer(device)
+    renderer.render(scene)
+    return statistics.median(sum(renderer.render(scene).stage_s.values()) for _ in range(3))
 
 
 def has_fp64(device: cl.Device) -> bool:

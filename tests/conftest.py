@@ -11,11 +11,19 @@ REPO = Path(__file__).resolve().parent.parent
 SCENES = REPO / "scenes"
 
 
-@pytest.fixture(scope="session")
-def renderer():
+def _device_specs() -> list[str]:
+    from pycl_render.device import all_devices
+
+    return [f"{p}:{d}" for p, d, _ in all_devices()] or ["none"]
+
+
+@pytest.fixture(scope="session", params=_device_specs())
+def renderer(request):
+    """A renderer on each OpenCL device present (two PoCL builds in CI:
+    two implementations of the same kernels, one portability check)."""
     from pycl_render.render import Renderer
 
-    return Renderer()
+    return Renderer(request.param)
 
 
 def base_scene(**render) -> dict:

@@ -78,3 +78,22 @@ def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
     monkeypatch.setattr(program, "source_hash", lambda: "0")
     with pytest.raises(program.BuildError, match="building broken.cl failed with options"):
         program.build_program(renderer.context, "broken.cl", ["-DPR_TEST=1"])
+
+
+def test_default_device_is_the_fastest_and_remembered(monkeypatch, tmp_path):
+    from types import SimpleNamespace
+
+    import pycl_render.device as device
+
+    def fake(version):
+        return SimpleNamespace(platform=SimpleNamespace(name="Test CL", version=version), name="cpu")
+
+    slow, fast = fake("1.0"), fake("2.0")
+    seconds = {id(slow): 0.2, id(fast): 0.1}
+    calls = []
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(device, "calibrate", lambda d: calls.append(d) or seconds.get(id(d), 0.3))
+    assert device.fastest_device([slow, fast]) is fast and len(calls) == 2
+    assert (tmp_path / "pycl-render" / "fastest-device.json").is_file()
+    assert device.fastest_device([slow, fast]) is fast and len(calls) == 2  # remembered
+    assert device.fastest_device([fast, slow, fake("3.0")]) is not None and len(calls) == 5  # new set
