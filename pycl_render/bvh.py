@@ -110,7 +110,9 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
         level += 1
 
     # Number the nodes breadth first; children of a node are consecutive.
-    offsets = np.cumsum([0] + [len(s) for s in node_start])
+    # Node 1 is padding, so each child pair (2 x 32 bytes) fills one 64-byte
+    # cache line instead of straddling two.
+    offsets = np.cumsum([0, 2] + [len(s) for s in node_start[1:]])
     total = int(offsets[-1])
     node_lo = np.empty((total, 3))
     node_hi = np.empty((total, 3))
@@ -135,10 +137,12 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
             extent = node_hi[idx[inner]] - node_lo[idx[inner]]
             cnt[idx[inner]] = -1 - np.argmax(extent, axis=1)
 
+    node_lo[1], node_hi[1] = np.inf, -np.inf  # the padding node: an empty box, never visited
     nodes = np.empty((total, 8), np.float32)
     # Outward rounding: a float32 box always contains its float64 contents.
-    nodes[:, :3] = _round_down(node_lo)
-    nodes[:, 4:7] = _round_up(node_hi)
+    with np.errstate(invalid="ignore"):
+        nodes[:, :3] = _round_down(node_lo)
+        nodes[:, 4:7] = _round_up(node_hi)
     nodes[:, 3] = child.astype(np.int32).view(np.float32)
     nodes[:, 7] = cnt.astype(np.int32).view(np.float32)
     items = ids[order].astype(np.int32)

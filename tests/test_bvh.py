@@ -117,7 +117,8 @@ def test_build_quality_and_layout():
         covered[first:first + n] += 1
     assert (covered == 1).all() and count[leaf].max() <= bvh.LEAF_MAX
     assert sorted(sah.items.tolist()) == ids.tolist()
-    inner = np.flatnonzero(~leaf)
+    inner = np.flatnonzero(count < 0)  # count 0: node 1, the padding node
+    assert count[1] == 0 and (child[inner] % 2 == 0).all()  # pairs on 64-byte lines
     for c in (child[inner], child[inner] + 1):
         assert (sah.nodes[inner, :3] <= sah.nodes[c, :3]).all()
         assert (sah.nodes[inner, 4:7] >= sah.nodes[c, 4:7]).all()
