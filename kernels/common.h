@@ -94,6 +94,11 @@ PR_INLINE real3 pr_normalize(real3 v)
     return v * ((real)1 / pr_length(v));
 }
 
+PR_INLINE real3 pr_cross(real3 a, real3 b)
+{
+    return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
+}
+
 /* Rays are traced in packets of PR_LANES (8 or 16: the host matches the
  * device's native vector width), one per vector lane, so each work-item's
  * arithmetic is SIMD on CPUs (PoCL does not vectorise the divergent loops of
@@ -186,12 +191,21 @@ typedef struct {
     int material;
 } pr_plane;
 
+/* 48 bytes in fp32: the corners, with two integers in the spare w slots
+ * (their bits, as_int / as_long; see pr_triangle_material). */
 typedef struct {
-    real4 v0, v1, v2;          /* corners (xyz) */
-    real4 normal;              /* xyz = unit geometric normal, (v1-v0)x(v2-v0) */
-    int material;
-    int smooth;                /* index into the vertex-normal array, -1 if flat */
+    real4 v0;                  /* xyz = corner 0, w = material index */
+    real4 v1;                  /* xyz = corner 1, w = vertex-normal index, -1 if flat */
+    real4 v2;                  /* xyz = corner 2 */
 } pr_triangle;
+
+#if PR_FP64
+#define pr_w_int(v) ((int)as_long((v).w))
+#else
+#define pr_w_int(v) as_int((v).w)
+#endif
+#define pr_triangle_material(tri) pr_w_int((tri)->v0)
+#define pr_triangle_smooth(tri) pr_w_int((tri)->v1)
 
 typedef struct {
     real4 n0, n1, n2;          /* unit vertex normals of one smooth triangle */

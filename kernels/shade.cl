@@ -61,17 +61,18 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
         s.scale = pr_max(pr_max3(pr_abs3(tri->v0.xyz)),
                          pr_max(pr_max3(pr_abs3(tri->v1.xyz)), pr_max3(pr_abs3(tri->v2.xyz))));
-        s.ng = tri->normal.xyz;
+        s.ng = pr_normalize(pr_cross(tri->v1.xyz - tri->v0.xyz, tri->v2.xyz - tri->v0.xyz));
         s.n = s.ng;
 #if PR_HAS_SMOOTH
-        if (tri->smooth >= 0) {
-            __global const pr_vertex_normals* vn = scene->vertex_normals + tri->smooth;
+        const int smooth = pr_triangle_smooth(tri);
+        if (smooth >= 0) {
+            __global const pr_vertex_normals* vn = scene->vertex_normals + smooth;
             const real3 n = w * vn->n0.xyz + hit.u * vn->n1.xyz + hit.v * vn->n2.xyz;
             if (pr_dot(n, n) > (real)1e-20)
                 s.n = pr_normalize(n);
         }
 #endif
-        s.material = tri->material;
+        s.material = pr_triangle_material(tri);
     }
 #endif
     /* Lit on the side the viewer sees. */

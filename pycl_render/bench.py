@@ -11,10 +11,11 @@ import numpy as np
 
 from .errors import UserError
 from .features import features_for
-from .layout import scene_triangles
+from . import bvh
+from .layout import pack_scene, primitive_boxes, scene_triangles
 from .reference import primary_ray
 from .render import Renderer
-from .scene import Mesh, Scene, Triangle, load_scene
+from .scene import Mesh, Plane, Scene, Sphere, Triangle, load_scene
 
 
 def _median(values) -> float:
@@ -32,6 +33,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     load_s = time.perf_counter() - start
     features = features_for(scene)
     _, program_s = renderer.program(features)
+    packed = pack_scene(scene, features.precision, with_bvh=features.bvh)  # builds the BVH once
     warm = renderer.render(scene, features)
     runs = [renderer.render(scene, features) for _ in range(repeat)]
     primary_s = _median(r.stage_s["primary"] for r in runs)
@@ -47,7 +49,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         "samples": scene.render.samples,
         "triangles": triangles,
         "rays": dict(rays),
-        "build_s": {"load": load_s, "program": program_s, "accel": warm.accel_s},
+        "build_s": {"load": load_s, "program": program_s, "accel": packed.accel_s},
         "stage_s": {"primary": primary_s, "shade": shade_s, "total": total_s},
         "mrays_per_s": {
             "primary": rays["primary"] / primary_s / 1e6,
@@ -55,6 +57,17 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
             "total": (rays["primary"] + rays["shadow"]) / total_s / 1e6,
         },
     }
+    if packed.bvh is not None:
+        spheres = [o for o in scene.objects if isinstance(o, Sphere)]
+        n_planes = sum(isinstance(o, Plane) for o in scene.objects)
+        lo, hi, ids = primitive_boxes(spheres, scene_triangles(scene)[0], len(spheres) + n_planes)
+        result["accel"] = {
+            "nodes": packed.bvh.node_count,
+            "depth": packed.bvh.depth,
+            "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
+            "sah_cost": packed.bvh.sah_cost(),
+            "sah_cost_median_split": bvh.build(lo, hi, ids, split="median").sah_cost(),
+        }
     if compare_embree:
         result["embree"] = compare_with_embree(renderer, scene, repeat)
     return result
@@ -124,6 +137,11 @@ def format_result(r: dict) -> list[str]:
         f"  rays    primary {r['rays']['primary']}  shadow {r['rays']['shadow']}",
         f"  Mrays/s primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  total {m['total']:.1f}",
     ]
+    if "accel" in r:
+        a = r["accel"]
+        per_triangle = f"{a['bytes_per_triangle']:.1f} B/triangle, " if a["bytes_per_triangle"] else ""
+        lines.append(f"  bvh     {a['nodes']} nodes, depth {a['depth']}, {per_triangle}SAH cost "
+                     f"{a['sah_cost']:.1f} (median split: {a['sah_cost_median_split']:.1f})")
     if "embree" in r:
         e = r["embree"]
         lines.append(

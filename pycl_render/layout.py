@@ -8,6 +8,8 @@ in OpenCL C. tests/test_layout.py proves this on the device with probe.cl.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 from dataclasses import dataclass
 
@@ -21,8 +23,8 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                     ("emission_shininess", "real4")],
     "pr_sphere": [("center_radius", "real4"), ("material", "int")],
     "pr_plane": [("point", "real4"), ("normal", "real4"), ("material", "int")],
-    "pr_triangle": [("v0", "real4"), ("v1", "real4"), ("v2", "real4"), ("normal", "real4"),
-                    ("material", "int"), ("smooth", "int")],
+    # w of v0: material index, w of v1: vertex-normal index (-1 flat), as bits
+    "pr_triangle": [("v0", "real4"), ("v1", "real4"), ("v2", "real4")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
@@ -37,6 +39,18 @@ LIGHT_KIND = {"point": 0, "spot": 1, "directional": 2}
 
 def real_dtype(precision: str) -> np.dtype:
     return np.dtype(np.float64 if precision == "fp64" else np.float32)
+
+
+def int_bits(values: np.ndarray, precision: str) -> np.ndarray:
+    """Integers as the reals with their bit pattern (as_int / as_long in C)."""
+    if precision == "fp64":
+        return np.asarray(values, np.int64).view(np.float64)
+    return np.asarray(values, np.int32).view(np.float32)
+
+
+def w_ints(values: np.ndarray) -> np.ndarray:
+    """The integers stored by `int_bits`."""
+    return values.view(np.int64 if values.dtype == np.float64 else np.int32)
 
 
 def struct_dtype(name: str, precision: str) -> np.dtype:
@@ -81,6 +95,15 @@ class PackedScene:
     bvh_nodes: np.ndarray  # float32 (M, 8): see bvh.py
     bvh_items: np.ndarray  # int32 (N,)
     accel_s: float = 0.0   # BVH build time
+    bvh: object = None     # the bvh.BVH, when there is one
+
+    def triangle_bytes(self) -> int:
+        """Device bytes of triangle data: the triangles, their vertex normals,
+        and the BVH (nodes and items)."""
+        n = int(self.frame["n_triangles"][0])
+        smooth = w_ints(np.ascontiguousarray(self.triangles["v1"][:n, 3])) >= 0
+        used = self.triangles.itemsize * n + self.vertex_normals.itemsize * int(smooth.sum())
+        return used + (self.bvh.nbytes() if self.bvh is not None else 0)
 
 
 def _vec4(values, w: float = 0.0) -> list[float]:
@@ -133,16 +156,37 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.concatenate(smooth_index), np.concatenate(smooth) if smooth else np.zeros((0, 3, 3)))
 
 
-def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
-    """The BVH over spheres and triangles, items numbered as in the kernels."""
-    from .bvh import build
+_bvh_cache: dict[bytes, object] = {}
 
+
+def primitive_boxes(spheres: list, corners: np.ndarray, first_triangle: int):
+    """Boxes (lo, hi) of spheres and triangles, and their kernel ids."""
     centers = np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3)
     radii = np.array([s.radius for s in spheres], dtype=np.float64)[:, None]
     lo = np.concatenate([centers - radii, corners.min(axis=1)])
     hi = np.concatenate([centers + radii, corners.max(axis=1)])
     ids = np.concatenate([np.arange(len(spheres)), first_triangle + np.arange(len(corners))])
-    return build(lo, hi, ids)
+    return lo, hi, ids
+
+
+def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
+    """The BVH over spheres and triangles, items numbered as in the kernels.
+
+    Trees are kept for the last few geometries (keyed by a hash of every
+    box), so repeated renders and animation frames that move nothing reuse
+    theirs; `build_s` is 0 for a reused tree.
+    """
+    from .bvh import build
+
+    lo, hi, ids = primitive_boxes(spheres, corners, first_triangle)
+    key = hashlib.blake2b(lo.tobytes() + hi.tobytes() + ids.tobytes(), digest_size=16).digest()
+    if key in _bvh_cache:
+        return dataclasses.replace(_bvh_cache[key], build_s=0.0)
+    tree = build(lo, hi, ids)
+    if len(_bvh_cache) >= 4:
+        _bvh_cache.pop(next(iter(_bvh_cache)))
+    _bvh_cache[key] = tree
+    return tree
 
 
 def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedScene:
@@ -169,13 +213,10 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
 
     tri_arr = np.zeros(max(len(corners), 1), dt["pr_triangle"])
     if len(corners):
-        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         for k, field in enumerate(("v0", "v1", "v2")):
             tri_arr[field][: len(corners), :3] = corners[:, k]
-        tri_arr["normal"][: len(corners), :3] = normal
-        tri_arr["material"][: len(corners)] = tri_material
-        tri_arr["smooth"][: len(corners)] = smooth_index
+        tri_arr["v0"][: len(corners), 3] = int_bits(tri_material, precision)
+        tri_arr["v1"][: len(corners), 3] = int_bits(smooth_index, precision)
     normals_arr = np.zeros(max(len(smooth_normals), 1), dt["pr_vertex_normals"])
     for k, field in enumerate(("n0", "n1", "n2")):
         normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
@@ -193,7 +234,7 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width, scene.render.height,
                 len(spheres), len(planes), len(corners), len(scene.lights))
-    nodes, items, accel_s = np.zeros((1, 8), np.float32), np.zeros(1, np.int32), 0.0
+    nodes, items, accel_s, tree = np.zeros((1, 8), np.float32), np.zeros(1, np.int32), 0.0, None
     if with_bvh and len(spheres) + len(corners):
         tree = scene_bvh(spheres, corners, len(spheres) + len(planes))
         nodes, items, accel_s = tree.nodes, tree.items, tree.build_s
@@ -202,4 +243,4 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
         nodes[0, :3], nodes[0, 4:7] = 1.0, -1.0
         nodes[0, 7] = np.int32(0).view(np.float32)
     return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, normals_arr, light_arr,
-                       nodes, items, accel_s)
+                       nodes, items, accel_s, tree)
