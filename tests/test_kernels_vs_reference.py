@@ -87,3 +87,26 @@ def test_every_animation_frame_differs_and_matches(renderer):
     first, last = (renderer.render(scene.at_frame(f)).image for f in (1, scene.frame_count))
     assert psnr(first, last) < 30  # the camera really moved
     check_fp32(last.astype(np.float64), render_reference(scene.at_frame(scene.frame_count)))
+
+
+@cache
+def mesh_scene():
+    scene = load_scene(SCENES / "mesh_torus.toml").with_render(width=80, height=50)
+    return scene, render_reference(scene)
+
+
+@pytest.mark.slow
+def test_mesh_scene_through_the_bvh_matches_reference(renderer):
+    # 7,000 triangles (smooth torus with file normals, flat fan-triangulated
+    # quads) through the BVH; the reference tests every triangle, hence the
+    # small image.
+    from pycl_render.features import features_for
+
+    scene, ref = mesh_scene()
+    assert features_for(scene).bvh and features_for(scene).smooth
+    for changes in ({"precision": "fp64"}, {}, {"fast_math": True}):
+        image = renderer.render(scene.with_render(**changes)).image.astype(np.float64)
+        if changes.get("precision") == "fp64":
+            assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.0005
+        else:
+            check_fp32(image, ref)

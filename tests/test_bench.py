@@ -1,0 +1,70 @@
+"""pycl-render bench: the JSON the issue specifies, with consistent numbers."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import SCENES
+from pycl_render.cli import main
+
+
+def test_bench_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", str(SCENES / "mesh_smooth.toml"), str(SCENES / "showcase.toml"),
+                 "--repeat", "2", "--width", "64", "--height", "48", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "Mrays/s" in printed and "SAH cost" in printed
+    mesh, showcase = json.loads(out.read_text())
+    for r in (mesh, showcase):
+        assert {"scene", "device", "width", "height", "triangles", "rays", "build_s", "stage_s",
+                "mrays_per_s"} <= set(r)
+        assert set(r["rays"]) == {"primary", "shadow"}
+        assert set(r["build_s"]) == {"load", "program", "accel"}
+        assert set(r["stage_s"]) == {"primary", "shade", "total"}
+        assert set(r["mrays_per_s"]) == {"primary", "shadow", "total"}
+        assert r["stage_s"]["total"] > 0 and r["mrays_per_s"]["primary"] > 0
+        assert (r["width"], r["height"]) == (64, 48)
+    assert showcase["rays"]["primary"] == 64 * 48 * 4           # 4 samples per pixel
+    assert 0 < showcase["rays"]["shadow"] <= 3 * 64 * 48 * 4    # at most one per light and sample
+    assert mesh["triangles"] == 160 and mesh["accel"]["bytes_per_triangle"] > 0
+    assert mesh["accel"]["sah_cost"] <= mesh["accel"]["sah_cost_median_split"]
+
+
+def test_bench_shadow_rays_are_counted_exactly(renderer):
+    # One point light, no occluders in the way of nothing: every lit pixel
+    # with L.N > 0 casts exactly one shadow ray.
+    from pycl_render import scene_from_dict
+
+    scene = scene_from_dict({
+        "render": {"width": 16, "height": 16},
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov": 20},
+        "materials": {"m": {}},
+        "lights": [{"type": "point", "position": [0, 0, 5]}],
+        "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "material": "m"}]})
+    assert renderer.render(scene).rays == {"primary": 256, "shadow": 256}
+
+
+def test_compare_embree_without_the_extra_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_embree(name, *args, **kwargs):
+        if name.startswith("embreex"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_embree)
+    assert main(["bench", str(SCENES / "mesh_smooth.toml"), "--repeat", "1", "--width", "16",
+                 "--height", "16", "--compare-embree"]) == 2
+    assert "pip install '.[bench]'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_compare_embree_hit_counts_match(capsys):
+    assert main(["bench", str(SCENES / "mesh_torus.toml"), "--repeat", "1", "--compare-embree"]) == 0
+    line = [l for l in capsys.readouterr().out.splitlines() if "embree" in l][0]
+    ours, theirs = (int(x) for x in line.split("hits ")[1].split(" vs "))
+    assert abs(ours - theirs) <= 3  # rays through exact edges may go either way
