@@ -14,7 +14,7 @@ from .features import features_for
 from . import bvh
 from .layout import pack_scene, primitive_boxes, scene_triangles
 from .reference import primary_ray
-from .render import Renderer
+from .render import Renderer, Tiles
 from .scene import Mesh, Plane, Scene, Sphere, Triangle, load_scene
 
 
@@ -86,7 +86,14 @@ def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
     corners, _, _, _ = scene_triangles(triangles_only)
     if not len(corners):
         raise UserError(f"{scene.source}: --compare-embree needs triangles in the scene")
-    pixels = np.arange(scene.render.width * scene.render.height)
+    # Pixel centres in the renderer's tile order (packets of nearby rays);
+    # Embree gets the very same array.
+    w, h = scene.render.width, scene.render.height
+    tiles = Tiles(w, h, 16)
+    tw, th = tiles.shape
+    y, x = np.divmod(np.arange(w * h), w)
+    pixels = np.argsort(((y // th) * -(-w // tw) + x // tw) * (tw * th) + (y % th) * tw + x % tw,
+                        kind="stable")
     origins, directions = primary_ray(triangles_only, pixels, 0)
     origins, directions = np.ascontiguousarray(origins), np.ascontiguousarray(directions)
 

@@ -38,6 +38,33 @@ def _global_size(rays: int, lanes: int) -> tuple[int]:
     return (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
 
 
+@dataclass(frozen=True)
+class Tiles:
+    """The order of primary rays: packets are tiles of 4 x (lanes / 4)
+    pixels, tiles row by row over the image padded to whole tiles (the
+    mapping of pr_tile_pixel in kernels/render.cl)."""
+
+    width: int
+    height: int
+    lanes: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return 4, self.lanes // 4
+
+    @property
+    def padded_pixels(self) -> int:
+        tw, th = self.shape
+        return -(-self.width // tw) * tw * -(-self.height // th) * th
+
+    def to_image(self, values: np.ndarray) -> np.ndarray:
+        """(padded_pixels, C) values in tile order -> (height, width, C)."""
+        tw, th = self.shape
+        tiles_x, tiles_y = -(-self.width // tw), -(-self.height // th)
+        grid = values.reshape(tiles_y, tiles_x, th, tw, -1).transpose(0, 2, 1, 3, 4)
+        return grid.reshape(tiles_y * th, tiles_x * tw, -1)[: self.height, : self.width]
+
+
 def packet_lanes(device: cl.Device, precision: str) -> int:
     """Rays per packet: 16 where the device's native vectors hold 16 of the
     precision's numbers (AVX-512 in fp32), else 8. Measured on the showcase
@@ -92,7 +119,9 @@ class Renderer:
         mf = cl.mem_flags
         width, height = scene.render.width, scene.render.height
         samples = scene.render.samples
-        pixels = width * height
+        lanes = packet_lanes(self.device, features.precision)
+        tiles = Tiles(width, height, lanes)
+        pixels = tiles.padded_pixels  # whole tiles; the padding is cropped below
         band = min(pixels, MAX_BAND_PIXELS)
         real = real_dtype(features.precision)
         hits = cl.Buffer(self.context, mf.READ_WRITE, band * struct_dtype("pr_hit", features.precision).itemsize)
@@ -107,7 +136,7 @@ class Renderer:
         for first in range(0, pixels, band):
             count = min(band, pixels - first)
             cl.enqueue_copy(self.queue, counter, np.zeros_like(counts))
-            global_size = _global_size(count, packet_lanes(self.device, features.precision))
+            global_size = _global_size(count, lanes)
             for sample in range(samples):
                 tail = (np.int32(first), np.int32(count), np.int32(sample))
                 trace.set_args(*scene_buffers, *tail, hits)
@@ -122,8 +151,8 @@ class Renderer:
         render_s = time.perf_counter() - start
         stage_s = {name: sum((e.profile.end - e.profile.start) * 1e-9 for e in evs)
                    for name, evs in events.items()}
-        result = image[:, :3].reshape(height, width, 3) / real.type(samples)
-        rays = {"primary": pixels * samples, "shadow": shadow_rays}
+        result = tiles.to_image(image[:, :3]) / real.type(samples)
+        rays = {"primary": width * height * samples, "shadow": shadow_rays}
         return RenderResult(result, build_s, packed.accel_s, render_s, stage_s, rays)
 
     def _upload(self, scene: Scene, features: Features):
