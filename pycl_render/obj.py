@@ -32,19 +32,27 @@ def load_mesh(path: Path, transform, smooth: bool):
     cross = _cross(e1, e2)
     keep = _length2(cross) > 1e-24 * _length2(e1) * _length2(e2)
     dropped = int(np.count_nonzero(~keep))
-    faces, face_normals, corners, cross = faces[keep], face_normals[keep], corners[keep], cross[keep]
+    if dropped:
+        faces, face_normals, corners, cross = faces[keep], face_normals[keep], corners[keep], cross[keep]
     if len(faces) == 0:
         raise ObjError(f"{path.name}: no usable triangles")
     if not smooth:
         return corners, None, dropped
+    # File normals transform by the inverse transpose.
+    normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
+    if len(normals) and (face_normals >= 0).all():
+        # Every corner has a file normal (the usual case): normalise each
+        # file normal once, then gather; no computed normals are needed.
+        given = normals @ normal_from_object.T
+        length = np.sqrt(_length2(given))
+        if (length > 0).all():
+            return corners, (given / length[:, None])[face_normals], dropped
     # Area-weighted vertex normals, taken after the transform: each face adds
     # its unnormalised cross product (twice its area times its normal).
     accumulated = np.stack([np.bincount(faces.ravel(), weights=np.repeat(cross[:, c], 3),
                                         minlength=len(positions)) for c in range(3)], axis=1)
     computed = accumulated[faces]  # (T, 3, 3)
     if len(normals):
-        # File normals transform by the inverse transpose.
-        normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
         given = normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]

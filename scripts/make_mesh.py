@@ -31,7 +31,9 @@ def terrain(n_tris: int, rng: np.random.Generator):
     side = max(2, int(np.sqrt(n_tris / 2)) + 1)
     g = np.linspace(-1, 1, side)
     xx, zz = np.meshgrid(g, g, indexing="ij")
-    height = 0.15 * np.sin(4 * xx) * np.cos(3 * zz) + 0.02 * rng.standard_normal(xx.shape)
+    # Roughness of a fraction of the grid spacing: a height field, not needles.
+    spacing = 2.0 / (side - 1)
+    height = 0.15 * np.sin(4 * xx) * np.cos(3 * zz) + 0.3 * spacing * rng.standard_normal(xx.shape)
     normals = np.zeros(xx.shape + (3,))
     normals[..., 1] = 1.0
     return np.stack([xx, height, zz], -1).reshape(-1, 3), normals.reshape(-1, 3), side, side, False
