@@ -81,6 +81,19 @@ PR_INLINE maskN pr_box_hit(float4 lo, float4 hi, const pr_rays* rays, const pr_b
     return t_in <= t_out;
 }
 
+/* The packet against one item of a leaf: a sphere or a triangle. */
+PR_INLINE realN pr_intersect_item(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
+                                  int prim, realN tmax, realN* u, realN* v)
+{
+    *u = *v = (realN)0;
+#if PR_HAS_SPHERES
+    if (prim < scene->n_spheres)
+        return pr_intersect_sphere(scene->spheres[prim].center_radius, rays, tmax);
+#endif
+    const int first_triangle = scene->n_spheres + scene->n_planes;
+    return pr_intersect_triangle(scene->triangles + (prim - first_triangle), tr, tmax, u, v);
+}
+
 PR_INLINE real pr_lane0(realN v)
 {
     return v.s0;
@@ -91,7 +104,6 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
                               pr_hits* hit)
 {
     const pr_box_rays inv = pr_box_setup(rays);
-    const int first_triangle = scene->n_spheres + scene->n_planes;
     realN near;
     if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, hit->t, &near)))
         return;
@@ -104,13 +116,8 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
         if (count > 0) {
             for (int k = child; k < child + count; ++k) {
                 const int prim = scene->bvh_items[k];
-                realN t, u = (realN)0, v = (realN)0;
-#if PR_HAS_SPHERES
-                if (prim < scene->n_spheres)
-                    t = pr_intersect_sphere(scene->spheres[prim].center_radius, rays, hit->t);
-                else
-#endif
-                    t = pr_intersect_triangle(scene->triangles + (prim - first_triangle), tr, hit->t, &u, &v);
+                realN u, v;
+                const realN t = pr_intersect_item(scene, rays, tr, prim, hit->t, &u, &v);
                 const maskN closer = t > (realN)0;
                 hit->t = pr_select(hit->t, t, closer);
                 hit->u = pr_select(hit->u, u, closer);
@@ -148,7 +155,6 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
                            realN tmax, maskN skip, maskN blocked)
 {
     const pr_box_rays inv = pr_box_setup(rays);
-    const int first_triangle = scene->n_spheres + scene->n_planes;
     realN near;
     if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, tmax, &near) & ~blocked))
         return blocked;
@@ -161,13 +167,8 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
         if (count > 0) {
             for (int k = child; k < child + count; ++k) {
                 const int prim = scene->bvh_items[k];
-                realN t, u, v;
-#if PR_HAS_SPHERES
-                if (prim < scene->n_spheres)
-                    t = pr_intersect_sphere(scene->spheres[prim].center_radius, rays, tmax);
-                else
-#endif
-                    t = pr_intersect_triangle(scene->triangles + (prim - first_triangle), tr, tmax, &u, &v);
+                realN u, v;
+                const realN t = pr_intersect_item(scene, rays, tr, prim, tmax, &u, &v);
                 blocked |= (t > (realN)0) & (skip != (maskN)prim);
             }
             if (pr_all(blocked))

@@ -69,6 +69,21 @@ PR_INLINE int pr_lane_pixel(int first, int lane, int count)
     return first + lane < count ? first + lane : count - 1;
 }
 
+/* Scatter a packet's hits to hits[first ...], lanes below `count` only. */
+PR_INLINE void pr_store_hits(pr_hits packet, __global pr_hit* hits, int first, int count)
+{
+    const pr_lanes t = {packet.t}, u = {packet.u}, v = {packet.v};
+    const pr_mask_lanes prim = {packet.prim};
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
+        pr_hit h;
+        h.t = t.s[lane];
+        h.u = u.s[lane];
+        h.v = v.s[lane];
+        h.prim = (int)prim.s[lane];
+        hits[first + lane] = h;
+    }
+}
+
 __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                                __global pr_hit *restrict hits)
 {
@@ -89,17 +104,7 @@ __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int 
         dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-    const pr_hits hit = pr_nearest_hit(&scene, &rays);
-    const pr_lanes t = {hit.t}, u = {hit.u}, v = {hit.v};
-    const pr_mask_lanes prim = {hit.prim};
-    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
-        pr_hit h;
-        h.t = t.s[lane];
-        h.u = u.s[lane];
-        h.v = v.s[lane];
-        h.prim = (int)prim.s[lane];
-        hits[first + lane] = h;
-    }
+    pr_store_hits(pr_nearest_hit(&scene, &rays), hits, first, count);
 }
 
 __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
@@ -188,17 +193,7 @@ __kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *re
         dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-    const pr_hits hit = pr_nearest_hit(&scene, &rays);
-    const pr_lanes t = {hit.t}, u = {hit.u}, v = {hit.v};
-    const pr_mask_lanes prim = {hit.prim};
-    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
-        pr_hit h;
-        h.t = t.s[lane];
-        h.u = u.s[lane];
-        h.v = v.s[lane];
-        h.prim = (int)prim.s[lane];
-        hits[first + lane] = h;
-    }
+    pr_store_hits(pr_nearest_hit(&scene, &rays), hits, first, count);
 }
 
 /* Arbitrary shadow rays: 1 where anything lies within (0, tmax). */
