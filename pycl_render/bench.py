@@ -88,12 +88,7 @@ def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
         raise UserError(f"{scene.source}: --compare-embree needs triangles in the scene")
     # Pixel centres in the renderer's tile order (packets of nearby rays);
     # Embree gets the very same array.
-    w, h = scene.render.width, scene.render.height
-    tiles = Tiles(w, h, 16)
-    tw, th = tiles.shape
-    y, x = np.divmod(np.arange(w * h), w)
-    pixels = np.argsort(((y // th) * -(-w // tw) + x // tw) * (tw * th) + (y % th) * tw + x % tw,
-                        kind="stable")
+    pixels = Tiles(scene.render.width, scene.render.height, 16).pixel_order()
     origins, directions = primary_ray(triangles_only, pixels, 0)
     origins, directions = np.ascontiguousarray(origins), np.ascontiguousarray(directions)
 

@@ -57,6 +57,16 @@ class Tiles:
         tw, th = self.shape
         return -(-self.width // tw) * tw * -(-self.height // th) * th
 
+    def pixel_order(self) -> np.ndarray:
+        """Row-major indices of the image's pixels, in tile order (padding left out)."""
+        tw, th = self.shape
+        index = np.arange(self.padded_pixels)
+        tile, lane = np.divmod(index, self.lanes)
+        tile_y, tile_x = np.divmod(tile, -(-self.width // tw))
+        px, py = tile_x * tw + lane % tw, tile_y * th + lane // tw
+        inside = (px < self.width) & (py < self.height)
+        return (py * self.width + px)[inside]
+
     def to_image(self, values: np.ndarray) -> np.ndarray:
         """(padded_pixels, C) values in tile order -> (height, width, C)."""
         tw, th = self.shape

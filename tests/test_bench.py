@@ -68,3 +68,31 @@ def test_compare_embree_hit_counts_match(capsys):
     line = [l for l in capsys.readouterr().out.splitlines() if "embree" in l][0]
     ours, theirs = (int(x) for x in line.split("hits ")[1].split(" vs "))
     assert abs(ours - theirs) <= 3  # rays through exact edges may go either way
+
+
+
+@pytest.mark.parametrize("width,height,lanes", [(7, 5, 16), (16, 8, 16), (9, 3, 8), (1, 1, 8)])
+def test_tile_order_round_trips(width, height, lanes):
+    import numpy as np
+
+    from pycl_render.render import Tiles
+
+    tiles = Tiles(width, height, lanes)
+    order = tiles.pixel_order()
+    assert sorted(order.tolist()) == list(range(width * height))
+    # Lay each pixel's own index out in tile order (padding as -1): to_image
+    # must give back the row-major image.
+    padded = np.full(tiles.padded_pixels, -1)
+    inside = np.ones(tiles.padded_pixels, bool)
+    tw, th = tiles.shape
+    for i in range(tiles.padded_pixels):  # the mapping of pr_tile_pixel, one sample at a time
+        tile, lane = divmod(i, lanes)
+        ty, tx = divmod(tile, -(-width // tw))
+        px, py = tx * tw + lane % tw, ty * th + lane // tw
+        if px < width and py < height:
+            padded[i] = py * width + px
+        else:
+            inside[i] = False
+    assert np.array_equal(padded[inside], order)
+    image = tiles.to_image(padded[:, None])[..., 0]
+    assert np.array_equal(image, np.arange(width * height).reshape(height, width))
