@@ -127,7 +127,7 @@ def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return eye, forward, right * half_w, up * half_h
 
 
-def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All triangles, single and mesh, in float64.
 
     Returns corners (T,3,3), material (T,), smooth index (T,) into the vertex
