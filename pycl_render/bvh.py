@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-LEAF_MAX = 8         # primitives per leaf at most
+LEAF_MAX = 16         # primitives per leaf at most
 CANDIDATES = 16      # split positions tried per node (SAH along the Morton order)
 SAH_MIN = 16         # smaller nodes split at their Morton median: SAH gains little there
 TRAVERSAL_COST = 1.0  # SAH: cost of a node visit relative to one primitive test
