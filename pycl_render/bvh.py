@@ -26,6 +26,8 @@ import numpy as np
 LEAF_MAX = 16         # primitives per leaf at most
 CANDIDATES = 16      # split positions tried per node (SAH along the Morton order)
 SAH_MIN = 16         # smaller nodes split at their Morton median: SAH gains little there
+SAH_LEVELS = 40      # deeper levels split at the median, which halves: depth <= 40 + log2(n)
+MAX_DEPTH = 64       # the traversal stack of kernels/bvh.cl
 TRAVERSAL_COST = 1.0  # SAH: cost of a node visit relative to one primitive test
 
 
@@ -93,7 +95,7 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
         count = ends - starts
         split_here = count > LEAF_MAX
         pos = (starts[split_here] + ends[split_here]) // 2
-        if split == "sah":
+        if split == "sah" and level < SAH_LEVELS:
             big = (count[split_here] > SAH_MIN)
             if big.any():
                 pos[big] = _sah_splits(lo_axes, hi_axes, starts[split_here][big], ends[split_here][big])
@@ -146,6 +148,8 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
     nodes[:, 3] = child.astype(np.int32).view(np.float32)
     nodes[:, 7] = cnt.astype(np.int32).view(np.float32)
     items = ids[order].astype(np.int32)
+    if len(node_start) > MAX_DEPTH:  # cannot happen below 2^24 primitives; the kernels rely on it
+        raise RuntimeError(f"BVH depth {len(node_start)} exceeds {MAX_DEPTH}")
     return BVH(nodes, items, time.perf_counter() - start_time, len(node_start))
 
 

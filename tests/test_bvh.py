@@ -126,3 +126,15 @@ def test_build_quality_and_layout():
     for node in leaf_nodes[:200]:
         members = sah.items[child[node]:child[node] + count[node]]
         assert (sah.nodes[node, :3] <= lo[members]).all() and (sah.nodes[node, 4:7] >= hi[members]).all()
+
+
+def test_depth_stays_within_the_kernel_stack(monkeypatch):
+    # Nested boxes shrinking geometrically: SAH splits off the biggest few
+    # at every level (1:15 splits), which alone would go 120 levels deep.
+    n = 20000
+    size = 0.9 ** np.arange(n)
+    lo, hi = np.zeros((n, 3)), np.stack([size, size, size], axis=1)
+    assert bvh.build(lo, hi, np.arange(n)).depth <= bvh.MAX_DEPTH
+    monkeypatch.setattr(bvh, "SAH_LEVELS", 10**6)  # without the median fallback:
+    with pytest.raises(RuntimeError, match="exceeds 64"):
+        bvh.build(lo, hi, np.arange(n))
