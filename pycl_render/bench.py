@@ -33,7 +33,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     load_s = time.perf_counter() - start
     features = features_for(scene)
     _, program_s = renderer.program(features)
-    packed = pack_scene(scene, features.precision, with_bvh=features.bvh)  # builds the BVH once
+    # The BVH is built here (or found in the cache) and reused by the renders.
+    packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
     warm = renderer.render(scene, features)
     runs = [renderer.render(scene, features) for _ in range(repeat)]
     primary_s = _median(r.stage_s["primary"] for r in runs)
@@ -49,7 +50,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         "samples": scene.render.samples,
         "triangles": triangles,
         "rays": dict(rays),
-        "build_s": {"load": load_s, "program": program_s, "accel": packed.accel_s},
+        "build_s": {"load": load_s, "program": program_s,
+                    "accel": packed.bvh.build_s if packed.bvh is not None else 0.0},
         "stage_s": {"primary": primary_s, "shade": shade_s, "total": total_s},
         "mrays_per_s": {
             "primary": rays["primary"] / primary_s / 1e6,

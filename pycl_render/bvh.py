@@ -37,6 +37,7 @@ class BVH:
     items: np.ndarray   # (N,) int32 primitive ids in leaf order
     build_s: float
     depth: int
+    reused: bool = False  # served from layout's cache: built earlier, build_s ago
 
     @property
     def node_count(self) -> int:
@@ -88,7 +89,6 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
     node_start = [np.array([0])]
     node_end = [np.array([n])]
     children_of = []          # per level: index of first child in the next level, -1 for leaves
-    axis_of = []
     level = 0
     while True:
         starts, ends = node_start[level], node_end[level]
@@ -103,7 +103,6 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
         first_child = np.full(len(starts), -1)
         first_child[split_here] = 2 * np.arange(k)
         children_of.append(first_child)
-        axis_of.append(np.zeros(len(starts), np.int64))
         if k == 0:
             break
         s, e = starts[split_here], ends[split_here]

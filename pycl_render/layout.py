@@ -94,7 +94,7 @@ class PackedScene:
     lights: np.ndarray
     bvh_nodes: np.ndarray  # float32 (M, 8): see bvh.py
     bvh_items: np.ndarray  # int32 (N,)
-    accel_s: float = 0.0   # BVH build time
+    accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: object = None     # the bvh.BVH, when there is one
 
     def triangle_bytes(self) -> int:
@@ -174,14 +174,14 @@ def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
 
     Trees are kept for the last few geometries (keyed by a hash of every
     box), so repeated renders and animation frames that move nothing reuse
-    theirs; `build_s` is 0 for a reused tree.
+    theirs (marked `reused`; `build_s` stays the time it took to build).
     """
     from .bvh import build
 
     lo, hi, ids = primitive_boxes(spheres, corners, first_triangle)
     key = hashlib.blake2b(lo.tobytes() + hi.tobytes() + ids.tobytes(), digest_size=16).digest()
     if key in _bvh_cache:
-        return dataclasses.replace(_bvh_cache[key], build_s=0.0)
+        return dataclasses.replace(_bvh_cache[key], reused=True)
     tree = build(lo, hi, ids)
     if len(_bvh_cache) >= 4:
         _bvh_cache.pop(next(iter(_bvh_cache)))
@@ -237,7 +237,8 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
     nodes, items, accel_s, tree = np.zeros((1, 8), np.float32), np.zeros(1, np.int32), 0.0, None
     if with_bvh and len(spheres) + len(corners):
         tree = scene_bvh(spheres, corners, len(spheres) + len(planes))
-        nodes, items, accel_s = tree.nodes, tree.items, tree.build_s
+        nodes, items = tree.nodes, tree.items
+        accel_s = 0.0 if tree.reused else tree.build_s
     elif with_bvh:
         # An empty tree: a root whose box nothing meets (lo > hi), one empty leaf.
         nodes[0, :3], nodes[0, 4:7] = 1.0, -1.0

@@ -285,8 +285,6 @@ class _Reader:
             out.append(self.number(item, f"{path}[{i}]", lo=0.0 if nonneg else None))
         if nonzero and not any(out):
             raise self.fail(path, "must not be the zero vector")
-        if nonzero and math.isclose(math.hypot(*out), 0.0, abs_tol=0.0):
-            raise self.fail(path, "must not be the zero vector")
         return tuple(out)  # type: ignore[return-value]
 
     def color(self, value: Any, path: str) -> Vec3:

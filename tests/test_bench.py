@@ -96,3 +96,16 @@ def test_tile_order_round_trips(width, height, lanes):
     assert np.array_equal(padded[inside], order)
     image = tiles.to_image(padded[:, None])[..., 0]
     assert np.array_equal(image, np.arange(width * height).reshape(height, width))
+
+
+def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
+    # The second bench of the same scene finds its BVH in the cache: it must
+    # still report what the build took, while the render does not pay it.
+    from pycl_render.bench import bench_scene
+    from pycl_render.render import Renderer
+
+    renderer = Renderer()
+    first = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
+    again = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
+    assert first["build_s"]["accel"] > 0
+    assert again["build_s"]["accel"] == first["build_s"]["accel"]
