@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from .errors import UserError
-from .features import features_for
+from .features import Features, features_for
 from . import bvh
 from .layout import pack_scene, primitive_boxes, scene_triangles
 from .reference import primary_ray
@@ -23,8 +23,13 @@ def _median(values) -> float:
 
 
 def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
-                compare_embree: bool = False) -> dict:
-    """Render `path` once to warm up, then `repeat` times; medians of kernel time."""
+                compare_embree: bool = False, generic: bool = False) -> dict:
+    """Render `path` once to warm up, then `repeat` times; medians of kernel time.
+
+    generic=True builds every feature in (all primitives, lights, smooth
+    normals, BVH) instead of only what the scene uses: the baseline for the
+    gain of specialisation.
+    """
     start = time.perf_counter()
     scene = load_scene(path)
     if changes:
@@ -32,6 +37,11 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     scene = scene.at_frame(1)
     load_s = time.perf_counter() - start
     features = features_for(scene)
+    if generic:
+        features = Features(precision=features.precision, fast_math=features.fast_math,
+                            model=features.model, shadows=features.shadows,
+                            samples_per_axis=features.samples_per_axis,
+                            triangle_test=features.triangle_test)
     _, program_s = renderer.program(features)
     # The BVH is built here (or found in the cache) and reused by the renders.
     packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
@@ -48,6 +58,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         "width": scene.render.width,
         "height": scene.render.height,
         "samples": scene.render.samples,
+        "build": "generic" if generic else "specialised",
         "triangles": triangles,
         "rays": dict(rays),
         "build_s": {"load": load_s, "program": program_s,

@@ -56,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--samples", type=int)
     bench.add_argument("--model", choices=MODELS)
     bench.add_argument("--no-shadows", action="store_true")
+    bench.add_argument("--generic", action="store_true",
+                       help="compile every feature in, not only what the scene uses")
     bench.add_argument("--compare-embree", action="store_true",
                        help="also trace the same primary rays with Embree (pip install '.[bench]')")
     return parser
@@ -184,7 +186,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     renderer = Renderer(args.device)
     results = []
     for name in args.scenes:
-        result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree)
+        result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree, args.generic)
         print("\n".join(format_result(result)), flush=True)
         results.append(result)
     if json_path:

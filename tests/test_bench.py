@@ -109,3 +109,13 @@ def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     again = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
     assert first["build_s"]["accel"] > 0
     assert again["build_s"]["accel"] == first["build_s"]["accel"]
+
+
+def test_generic_build_renders_the_same_rays(tmp_path):
+    out = tmp_path / "b.json"
+    args = [str(SCENES / "blinn.toml"), "--repeat", "1", "--width", "32", "--height", "16"]
+    assert main(["bench", *args, "--json", str(out)]) == 0
+    assert main(["bench", *args, "--generic", "--json", str(out.with_suffix(".g.json"))]) == 0
+    (specialised,), (generic,) = json.loads(out.read_text()), json.loads(out.with_suffix(".g.json").read_text())
+    assert (specialised["build"], generic["build"]) == ("specialised", "generic")
+    assert specialised["rays"] == generic["rays"]
