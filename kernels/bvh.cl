@@ -1,17 +1,22 @@
-/* BVH traversal for ray packets (compiled in when PR_HAS_BVH): spheres and
- * triangles sit in the tree (pycl_render/bvh.py documents the layout);
- * planes are unbounded and stay in the linear loop.
+/* Traversal of the 8-wide BVH for ray packets (compiled in when
+ * PR_HAS_BVH): spheres and triangles sit in the tree (pycl_render/bvh.py
+ * builds it and documents the layout); planes are unbounded and stay in
+ * trace.cl's linear loop.
  *
- * The packet descends into a node when any lane's ray meets its box. Both
- * children are tested at the parent, so a missed child is never fetched;
- * the nearer one (by the first lane's direction on the split axis) is taken
- * first and the other is pushed. Slab tests follow Ize, "Robust BVH Ray
- * Traversal" (JCGT 2013): the far distance is enlarged by 1 + 2 gamma(3) so
- * rounding never loses a hit. Inverse directions stay finite (fast math
- * assumes no inf): a zero component becomes a tiny one, and packets with
- * such a lane take the exact rule for it, inside the slab: the whole line,
- * outside: nothing (a tiny direction would decide a ray lying on a box
- * face by its sign). */
+ * A node holds the boxes of up to eight children. Each child is tested
+ * against every lane of the packet (realN arithmetic), so one node fetch
+ * serves PR_LANES rays; the packet takes a child when any lane meets it,
+ * nearest first by the least entry distance of its lanes. A leaf is up to
+ * eight consecutive triangles (or spheres), each tested against the whole
+ * packet. Measured on 1M-triangle meshes, this beat one ray at a
+ * time through the same tree with real8 box tests by 1.5-1.7x on PoCL.
+ *
+ * Slab tests follow Ize, "Robust BVH Ray Traversal" (JCGT 2013): the far
+ * distance is enlarged by 1 + 2 gamma(3) so rounding never loses a hit.
+ * Inverse directions stay finite (fast math assumes no inf): a zero
+ * component becomes a tiny one, and packets with such a lane take the
+ * exact rule for it, inside the slab: the whole line, outside: nothing (a
+ * tiny direction would decide a ray lying on a box face by its sign). */
 #ifndef PR_BVH_CL
 #define PR_BVH_CL
 
@@ -20,12 +25,19 @@
 
 #if PR_HAS_BVH
 
-#define PR_BVH_STACK 64  /* bvh.py refuses deeper trees */
+#define PR_BVH_STACK 128  /* bvh.py never builds a tree that could need more */
 #if PR_FP64
 #define PR_BOX_GROW 1.0000000000000007  /* 1 + 2 gamma(3), double */
 #else
 #define PR_BOX_GROW 1.0000004f         /* 1 + 2 gamma(3), float, rounded up */
 #endif
+
+/* A leaf's child code c < 0 holds, in L = -1 - c: bit 0 the kind, bits 1-3
+ * the number of primitives minus one, the rest the first one's index (in
+ * triangles[], or bvh_items[] for spheres). */
+#define PR_LEAF_SPHERES(L) ((L) & 1)
+#define PR_LEAF_COUNT(L) ((((L) >> 1) & 7) + 1)
+#define PR_LEAF_FIRST(L) ((L) >> 4)
 
 PR_INLINE realN pr_safe_inverse(realN d)
 {
@@ -67,132 +79,169 @@ PR_INLINE void pr_slab(real lo, real hi, realN o, realN inv, maskN flat, bool an
     }
 }
 
-/* Lanes whose rays meet the box within (0, tmax); *near gets their entry distance. */
-PR_INLINE maskN pr_box_hit(float4 lo, float4 hi, const pr_rays* rays, const pr_box_rays* br,
-                           realN tmax, realN* near)
+#define pr_node_float(node, field, k) (((__global const float*)&(node)->field)[k])
+
+/* Lanes whose rays meet child k's box within (0, tmax); *near gets their entry distance. */
+PR_INLINE maskN pr_child_hit(__global const pr_node8* node, int k, const pr_rays* rays,
+                             const pr_box_rays* br, realN tmax, realN* near)
 {
     realN x0, x1, y0, y1, z0, z1;
-    pr_slab(lo.x, hi.x, rays->o.x, br->inv.x, br->flat_x, br->any_flat, &x0, &x1);
-    pr_slab(lo.y, hi.y, rays->o.y, br->inv.y, br->flat_y, br->any_flat, &y0, &y1);
-    pr_slab(lo.z, hi.z, rays->o.z, br->inv.z, br->flat_z, br->any_flat, &z0, &z1);
+    pr_slab(pr_node_float(node, lo_x, k), pr_node_float(node, hi_x, k), rays->o.x, br->inv.x,
+            br->flat_x, br->any_flat, &x0, &x1);
+    pr_slab(pr_node_float(node, lo_y, k), pr_node_float(node, hi_y, k), rays->o.y, br->inv.y,
+            br->flat_y, br->any_flat, &y0, &y1);
+    pr_slab(pr_node_float(node, lo_z, k), pr_node_float(node, hi_z, k), rays->o.z, br->inv.z,
+            br->flat_z, br->any_flat, &z0, &z1);
     const realN t_in = pr_vmax(pr_vmax(x0, y0), pr_vmax(z0, (realN)0));
     const realN t_out = pr_vmin(pr_vmin(x1, y1), pr_vmin(z1, tmax)) * (realN)PR_BOX_GROW;
     *near = t_in;
     return t_in <= t_out;
 }
 
-/* The packet against one item of a leaf: a sphere or a triangle. */
-PR_INLINE realN pr_intersect_item(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                                  int prim, realN tmax, realN* u, realN* v)
+/* The least of a packet value's lanes. */
+PR_INLINE real pr_hmin(realN v)
 {
-    *u = *v = (realN)0;
-#if PR_HAS_SPHERES
-    if (prim < scene->n_spheres)
-        return pr_intersect_sphere(scene->spheres[prim].center_radius, rays, tmax);
+#if PR_LANES == 16
+    const PR_VEC(PR_REAL_T, 8) v8 = pr_select(v.lo, v.hi, v.hi < v.lo);
+#else
+    const PR_VEC(PR_REAL_T, 8) v8 = v;
 #endif
-    const int first_triangle = scene->n_spheres + scene->n_planes;
-    return pr_intersect_triangle(scene->triangles + (prim - first_triangle), tr, tmax, u, v);
+    const PR_VEC(PR_REAL_T, 4) v4 = pr_select(v8.lo, v8.hi, v8.hi < v8.lo);
+    const PR_VEC(PR_REAL_T, 2) v2 = pr_select(v4.lo, v4.hi, v4.hi < v4.lo);
+    return pr_min(v2.x, v2.y);
 }
 
-PR_INLINE real pr_lane0(realN v)
+PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
+                               int code, pr_hits* hit)
 {
-    return v.s0;
+    const int leaf = -1 - code;
+    const int first = PR_LEAF_FIRST(leaf), end = first + PR_LEAF_COUNT(leaf);
+    if (!PR_LEAF_SPHERES(leaf)) {
+        const int first_triangle = scene->n_spheres + scene->n_planes;
+        for (int i = first; i < end; ++i) {
+            __global const pr_triangle* tri = scene->triangles + i;
+            realN u, v;
+            const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u, &v);
+            const maskN closer = t > (realN)0;
+            hit->t = pr_select(hit->t, t, closer);
+            hit->u = pr_select(hit->u, u, closer);
+            hit->v = pr_select(hit->v, v, closer);
+            hit->prim = pr_select(hit->prim, (maskN)(first_triangle + i), closer);
+        }
+    }
+#if PR_HAS_SPHERES
+    else {
+        for (int k = first; k < end; ++k) {
+            const int sphere = scene->bvh_items[k];
+            const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, hit->t);
+            const maskN closer = t > (realN)0;
+            hit->t = pr_select(hit->t, t, closer);
+            hit->u = pr_select(hit->u, (realN)0, closer);
+            hit->v = pr_select(hit->v, (realN)0, closer);
+            hit->prim = pr_select(hit->prim, (maskN)sphere, closer);
+        }
+    }
+#endif
 }
 
 /* Nearest hits of the packet over the tree, merged into *hit. */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit)
 {
-    const pr_box_rays inv = pr_box_setup(rays);
-    realN near;
-    if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, hit->t, &near)))
-        return;
-    int stack[PR_BVH_STACK];
+    const pr_box_rays br = pr_box_setup(rays);
+    int stack_node[PR_BVH_STACK];
+    real stack_t[PR_BVH_STACK];
     int top = 0;
     int node = 0;
     for (;;) {
-        const float4 lo = scene->bvh_nodes[2 * node], hi = scene->bvh_nodes[2 * node + 1];
-        const int count = as_int(hi.w), child = as_int(lo.w);
-        if (count > 0) {
-            for (int k = child; k < child + count; ++k) {
-                const int prim = scene->bvh_items[k];
-                realN u, v;
-                const realN t = pr_intersect_item(scene, rays, tr, prim, hit->t, &u, &v);
-                const maskN closer = t > (realN)0;
-                hit->t = pr_select(hit->t, t, closer);
-                hit->u = pr_select(hit->u, u, closer);
-                hit->v = pr_select(hit->v, v, closer);
-                hit->prim = pr_select(hit->prim, (maskN)prim, closer);
-            }
-        } else {
-            realN near_a, near_b;
-            const maskN a = pr_box_hit(scene->bvh_nodes[2 * child], scene->bvh_nodes[2 * child + 1],
-                                       rays, &inv, hit->t, &near_a);
-            const maskN b = pr_box_hit(scene->bvh_nodes[2 * child + 2], scene->bvh_nodes[2 * child + 3],
-                                       rays, &inv, hit->t, &near_b);
-            const bool any_a = pr_any(a), any_b = pr_any(b);
-            if (any_a && any_b) {
-                const int axis = -1 - count;
-                const real d = axis == 0 ? pr_lane0(rays->d.x) : (axis == 1 ? pr_lane0(rays->d.y)
-                                                                              : pr_lane0(rays->d.z));
-                stack[top++] = d < (real)0 ? child : child + 1;
-                node = d < (real)0 ? child + 1 : child;
+        __global const pr_node8* n = scene->bvh_nodes + node;
+        const int base = top;
+        for (int k = 0; k < 8; ++k) {
+            const int c = ((__global const int*)&n->child)[k];
+            if (c == 0)
+                break;  /* slots are filled from the front */
+            realN near;
+            const maskN m = pr_child_hit(n, k, rays, &br, hit->t, &near);
+            if (!pr_any(m))
                 continue;
+            const real t = pr_hmin(pr_select((realN)PR_FAR, near, m));
+            int j = top++;
+            for (; j > base && stack_t[j - 1] < t; --j) {
+                stack_t[j] = stack_t[j - 1];
+                stack_node[j] = stack_node[j - 1];
             }
-            if (any_a || any_b) {
-                node = any_a ? child : child + 1;
-                continue;
-            }
+            stack_t[j] = t;
+            stack_node[j] = c;
         }
-        if (top == 0)
+        node = 0;
+        while (top > 0) {
+            const int c = stack_node[--top];
+            if (c > 0) {
+                node = c;
+                break;
+            }
+            pr_leaf_nearest(scene, rays, tr, c, hit);
+        }
+        if (node == 0)
             return;
-        node = stack[--top];
     }
+}
+
+/* Lanes blocked by a primitive of a leaf other than their own `skip`. */
+PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
+                            realN tmax, maskN skip, maskN blocked)
+{
+    const int leaf = -1 - code;
+    const int first = PR_LEAF_FIRST(leaf), end = first + PR_LEAF_COUNT(leaf);
+    if (!PR_LEAF_SPHERES(leaf)) {
+        const int first_triangle = scene->n_spheres + scene->n_planes;
+        for (int i = first; i < end; ++i) {
+            __global const pr_triangle* tri = scene->triangles + i;
+            realN u, v;
+            const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v);
+            blocked |= (t > (realN)0) & (skip != (maskN)(first_triangle + i));
+        }
+    }
+#if PR_HAS_SPHERES
+    else {
+        for (int k = first; k < end; ++k) {
+            const int sphere = scene->bvh_items[k];
+            const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
+            blocked |= (t > (realN)0) & (skip != (maskN)sphere);
+        }
+    }
+#endif
+    return blocked;
 }
 
 /* Lanes blocked by a primitive of the tree other than their own `skip`. */
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                            realN tmax, maskN skip, maskN blocked)
 {
-    const pr_box_rays inv = pr_box_setup(rays);
-    realN near;
-    if (!pr_any(pr_box_hit(scene->bvh_nodes[0], scene->bvh_nodes[1], rays, &inv, tmax, &near) & ~blocked))
-        return blocked;
-    int stack[PR_BVH_STACK];
+    const pr_box_rays br = pr_box_setup(rays);
+    int stack_node[PR_BVH_STACK];
     int top = 0;
     int node = 0;
     for (;;) {
-        const float4 lo = scene->bvh_nodes[2 * node], hi = scene->bvh_nodes[2 * node + 1];
-        const int count = as_int(hi.w), child = as_int(lo.w);
-        if (count > 0) {
-            for (int k = child; k < child + count; ++k) {
-                const int prim = scene->bvh_items[k];
-                realN u, v;
-                const realN t = pr_intersect_item(scene, rays, tr, prim, tmax, &u, &v);
-                blocked |= (t > (realN)0) & (skip != (maskN)prim);
+        __global const pr_node8* n = scene->bvh_nodes + node;
+        for (int k = 0; k < 8; ++k) {
+            const int c = ((__global const int*)&n->child)[k];
+            if (c == 0)
+                break;
+            realN near;
+            if (!pr_any(pr_child_hit(n, k, rays, &br, tmax, &near) & ~blocked))
+                continue;
+            if (c > 0) {
+                stack_node[top++] = c;
+                continue;
             }
+            blocked = pr_leaf_any(scene, rays, tr, c, tmax, skip, blocked);
             if (pr_all(blocked))
                 return blocked;
-        } else {
-            realN near_a, near_b;
-            const maskN a = pr_box_hit(scene->bvh_nodes[2 * child], scene->bvh_nodes[2 * child + 1],
-                                       rays, &inv, tmax, &near_a) & ~blocked;
-            const maskN b = pr_box_hit(scene->bvh_nodes[2 * child + 2], scene->bvh_nodes[2 * child + 3],
-                                       rays, &inv, tmax, &near_b) & ~blocked;
-            const bool any_a = pr_any(a), any_b = pr_any(b);
-            if (any_a && any_b) {
-                stack[top++] = child + 1;
-                node = child;
-                continue;
-            }
-            if (any_a || any_b) {
-                node = any_a ? child : child + 1;
-                continue;
-            }
         }
         if (top == 0)
             return blocked;
-        node = stack[--top];
+        node = stack_node[--top];
     }
 }
 

@@ -207,6 +207,14 @@ typedef struct {
 #define pr_triangle_material(tri) pr_w_int((tri)->v0)
 #define pr_triangle_smooth(tri) pr_w_int((tri)->v1)
 
+/* One node of the 8-wide BVH (fp32 in every precision; boxes rounded
+ * outward): the boxes of up to eight children, by component, and what each
+ * child is (bvh.py documents the codes). */
+typedef struct {
+    float8 lo_x, hi_x, lo_y, hi_y, lo_z, hi_z;
+    int8 child;
+} pr_node8;
+
 typedef struct {
     real4 n0, n1, n2;          /* unit vertex normals of one smooth triangle */
 } pr_vertex_normals;

@@ -10,12 +10,12 @@
 typedef struct {
     __global const pr_sphere* spheres;
     __global const pr_plane* planes;
-    __global const pr_triangle* triangles;
+    __global const pr_triangle* triangles;   /* in the BVH's leaf order when there is one */
     __global const pr_vertex_normals* vertex_normals;
     __global const pr_material* materials;
     __global const pr_light* lights;
-    __global const float4* bvh_nodes;  /* two float4 per node, see bvh.cl */
-    __global const int* bvh_items;
+    __global const pr_node8* bvh_nodes;  /* see bvh.cl */
+    __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
     int n_spheres, n_planes, n_triangles, n_lights;
 } pr_scene;
 
@@ -155,13 +155,12 @@ PR_INLINE realN pr_intersect_plane(real4 point, real4 normal, const pr_rays* ray
 }
 
 /* Both sides. *u and *v receive the barycentric weights of v1 and v2. */
-PR_INLINE realN pr_intersect_triangle(__global const pr_triangle* tri, const pr_tri_rays* tr,
+PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr,
                                       realN tmax, realN* u, realN* v)
 {
-    const real3 v0 = tri->v0.xyz;
 #if PR_TRIANGLE_MOLLER
-    const real3 e1 = tri->v1.xyz - v0;
-    const real3 e2 = tri->v2.xyz - v0;
+    const real3 e1 = v1 - v0;
+    const real3 e2 = v2 - v0;
     const pr_vec p = {tr->d.y * e2.z - tr->d.z * e2.y, tr->d.z * e2.x - tr->d.x * e2.z,
                       tr->d.x * e2.y - tr->d.y * e2.x};
     const realN det = pr_vdot_u(p, e1);
@@ -179,8 +178,8 @@ PR_INLINE realN pr_intersect_triangle(__global const pr_triangle* tri, const pr_
     return pr_select((realN)-1, t, hit);
 #else
     const pr_vec a = pr_vfrom(v0, tr->o);
-    const pr_vec b = pr_vfrom(tri->v1.xyz, tr->o);
-    const pr_vec c = pr_vfrom(tri->v2.xyz, tr->o);
+    const pr_vec b = pr_vfrom(v1, tr->o);
+    const pr_vec c = pr_vfrom(v2, tr->o);
     const realN ax = pr_vdot(a, tr->shear_x), ay = pr_vdot(a, tr->shear_y);
     const realN bx = pr_vdot(b, tr->shear_x), by = pr_vdot(b, tr->shear_y);
     const realN cx = pr_vdot(c, tr->shear_x), cy = pr_vdot(c, tr->shear_y);

@@ -19,6 +19,10 @@ __kernel void pr_probe_layout(__global int *out, __global const char *base)
     PR_FIELD(pr_plane, point); PR_FIELD(pr_plane, normal); PR_FIELD(pr_plane, material);
     PR_SIZE(pr_triangle);
     PR_FIELD(pr_triangle, v0); PR_FIELD(pr_triangle, v1); PR_FIELD(pr_triangle, v2);
+    PR_SIZE(pr_node8);
+    PR_FIELD(pr_node8, lo_x); PR_FIELD(pr_node8, hi_x); PR_FIELD(pr_node8, lo_y);
+    PR_FIELD(pr_node8, hi_y); PR_FIELD(pr_node8, lo_z); PR_FIELD(pr_node8, hi_z);
+    PR_FIELD(pr_node8, child);
     PR_SIZE(pr_vertex_normals);
     PR_FIELD(pr_vertex_normals, n0); PR_FIELD(pr_vertex_normals, n1); PR_FIELD(pr_vertex_normals, n2);
     PR_SIZE(pr_light);

@@ -15,7 +15,7 @@
     __global const pr_plane *restrict planes, __global const pr_triangle *restrict triangles, \
     __global const pr_vertex_normals *restrict vertex_normals,                      \
     __global const pr_material *restrict materials, __global const pr_light *restrict lights, \
-    __global const float4 *restrict bvh_nodes, __global const int *restrict bvh_items
+    __global const pr_node8 *restrict bvh_nodes, __global const int *restrict bvh_items
 
 PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 {

@@ -38,8 +38,9 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
     const pr_tri_rays tr = pr_triangle_setup(rays);
     const int first = scene->n_spheres + scene->n_planes;
     for (int i = 0; i < scene->n_triangles; ++i) {
+        __global const pr_triangle* tri = scene->triangles + i;
         realN u, v;
-        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, hit.t, &u, &v);
+        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, &tr, hit.t, &u, &v);
         const maskN closer = t > (realN)0;
         hit.t = pr_select(hit.t, t, closer);
         hit.u = pr_select(hit.u, u, closer);
@@ -82,8 +83,9 @@ PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tma
     const pr_tri_rays tr = pr_triangle_setup(rays);
     const int first = scene->n_spheres + scene->n_planes;
     for (int i = 0; i < scene->n_triangles; ++i) {
+        __global const pr_triangle* tri = scene->triangles + i;
         realN u, v;
-        const realN t = pr_intersect_triangle(scene->triangles + i, &tr, tmax, &u, &v);
+        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, &tr, tmax, &u, &v);
         blocked |= (t > (realN)0) & (skip != (maskN)(first + i));
         if (pr_all(blocked))
             return blocked;

@@ -72,14 +72,14 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     }
     if packed.bvh is not None:
         spheres = [o for o in scene.objects if isinstance(o, Sphere)]
-        n_planes = sum(isinstance(o, Plane) for o in scene.objects)
-        lo, hi, ids = primitive_boxes(spheres, scene_triangles(scene)[0], len(spheres) + n_planes)
+        boxes = primitive_boxes(spheres, scene_triangles(scene)[0])
         result["accel"] = {
             "nodes": packed.bvh.node_count,
-            "depth": packed.bvh.depth,
+            "depth": packed.bvh.wide_depth,
+            "binary_depth": packed.bvh.depth,
             "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
-            "sah_cost": packed.bvh.sah_cost(),
-            "sah_cost_median_split": bvh.build(lo, hi, ids, split="median").sah_cost(),
+            "sah_cost": packed.bvh.sah_cost,
+            "sah_cost_median_split": bvh.build(*boxes, split="median").sah_cost,
         }
     if compare_embree:
         result["embree"] = compare_with_embree(renderer, scene, repeat)

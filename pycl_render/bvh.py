@@ -1,53 +1,75 @@
-"""Bounding volume hierarchy over spheres and triangles, built in NumPy.
+"""8-wide bounding volume hierarchy over spheres and triangles, built in NumPy.
 
-Method: primitives are sorted by the 63-bit Morton code of their box
-centre; then the tree is split top-down, one level of nodes at a time
-(vectorised over every node of the level), each node's split chosen by the
-surface area heuristic (SAH) among 16 candidate positions along the Morton
-order. The candidates' boxes come from `reduceat` over chunks, so a level
-costs a few passes over the primitives. Node boxes are then computed
-exactly, bottom up, and rounded outward to float32.
+Method, vectorised over whole levels of nodes:
 
-Layout (mirrored by kernels/bvh.cl): node i is two float4,
-    lo = (min x, min y, min z, as_float(child or first item))
-    hi = (max x, max y, max z, as_float(count, or -1 - split axis))
-A leaf (count > 0) covers items[first : first + count], each a primitive id
-as the kernels number them (spheres, then planes, then triangles); an inner
-node's children are nodes child and child + 1.
+1. Primitives are sorted by the 63-bit Morton code of their box centre
+   (triangles first, then spheres: the root splits the kinds, so every
+   leaf holds one kind).
+2. A binary tree, top-down, one level of nodes at a time, each node split
+   by the surface area heuristic (SAH) along the Morton order: big nodes
+   among CANDIDATES positions (on multiples of a power-of-four unit, with
+   the boxes of the chunks between them from pre-reduced rows, see _unit),
+   nodes of up to 16 CANDIDATES among MID_CANDIDATES, nodes of up to
+   SAH_MIN at every position, counting leaf cost in whole groups of four.
+   Leaves hold up to LEAF_MAX primitives. Levels are shared between two
+   threads. Boxes are computed exactly, bottom up, from the primitives'
+   boxes rounded outward to float32.
+3. Collapse to 8-wide nodes minimising the SAH cost of the wide tree
+   (Ylitie, Karras and Laine's dynamic programme, HPG 2017), or greedily
+   (Embree's BVH8: open the child of largest area) where the optimum could
+   overflow the traversal stack.
+
+Layout (kernels/common.h pr_node8, read by kernels/bvh.cl): node 0 is the
+root; a child code c > 0 is inner node c, 0 an empty slot (slots fill from
+the front), c < 0 a leaf with L = -1 - c: bit 0 the kind (1: spheres),
+bits 1-3 the primitive count minus one, L >> 4 the first primitive, in the
+triangles (stored in `triangle_order`) or in the sphere items.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
+import os
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-LEAF_MAX = 16         # primitives per leaf at most
-CANDIDATES = 16      # split positions tried per node (SAH along the Morton order)
-SAH_MIN = 16         # smaller nodes split at their Morton median: SAH gains little there
-SAH_LEVELS = 40      # deeper levels split at the median, which halves: depth <= 40 + log2(n)
-MAX_DEPTH = 64       # the traversal stack of kernels/bvh.cl
-TRAVERSAL_COST = 1.0  # SAH: cost of a node visit relative to one primitive test
+GROUP = 4             # SAH of small nodes counts leaves in groups of this many
+LEAF_MAX = 8          # primitives per leaf at most (the kernels' limit: 8)
+WIDTH = 8             # children per node: one real8 box test
+CANDIDATES = 32       # split positions tried per big binary node (SAH along the Morton order)
+MID_CANDIDATES = 16   # ... in nodes of up to 16 CANDIDATES primitives (their chunks are tiny)
+MAX_UNIT = 1024       # the coarsest spacing of split candidates (see _unit)
+SAH_MIN = 16          # smaller nodes try every split position, leaf cost in whole groups
+SAH_LEVELS = 40       # deeper levels split at the median, which halves: depth <= 40 + log2(n)
+STACK = 128           # the traversal stack of kernels/bvh.cl
+MAX_BINARY_DEPTH = 64  # SAH_LEVELS + log2 of the most primitives (2^24)
+TRAVERSAL_COST = 1.0  # binary SAH: cost of a node visit relative to one primitive test
+NODE_COST = 1.0       # wide SAH: cost of a node visit (the collapse minimises node areas:
+LEAF_COST = 1.0       # the leaves are fixed) and of a primitive test
+PARALLEL_MIN = 2048   # nodes in a level worth splitting over two threads
 
 
 @dataclass
 class BVH:
-    nodes: np.ndarray   # (M, 8) float32: lo.xyzw, hi.xyzw (w: int bits)
-    items: np.ndarray   # (N,) int32 primitive ids in leaf order
+    nodes: np.ndarray           # (M,) structured: layout's pr_node8
+    triangle_order: np.ndarray  # (T,) the triangles in leaf order
+    sphere_items: np.ndarray    # (S,) int32 the spheres in leaf order
     build_s: float
-    depth: int
-    reused: bool = False  # served from layout's cache: built earlier, build_s ago
+    depth: int                  # levels of the binary tree
+    wide_depth: int             # levels of the 8-wide tree
+    stack_need: int             # most traversal stack entries any ray can use
+    sah_cost: float             # of the binary tree, see binary_sah_cost
+    reused: bool = False        # served from layout's cache: built earlier, build_s ago
 
     @property
     def node_count(self) -> int:
         return len(self.nodes)
 
     def nbytes(self) -> int:
-        return self.nodes.nbytes + self.items.nbytes
-
-    def sah_cost(self) -> float:
-        return sah_cost(self.nodes)
+        """Device bytes of the tree itself (nodes and sphere items)."""
+        return self.nodes.nbytes + self.sphere_items.nbytes
 
 
 def _spread_bits(x: np.ndarray) -> np.ndarray:
@@ -72,33 +94,80 @@ def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
 
 
-def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -> BVH:
-    """BVH over primitives with boxes lo/hi (N, 3) and kernel ids `ids`.
+def build(tri_lo: np.ndarray, tri_hi: np.ndarray, sphere_lo: np.ndarray | None = None,
+          sphere_hi: np.ndarray | None = None, split: str = "sah") -> BVH:
+    """The tree over triangles and spheres with boxes (N, 3) lo/hi.
 
-    split="median" splits every node in the middle of its Morton range (an
-    LBVH-like object median), for comparison of SAH cost.
+    split="median" splits every binary node in the middle of its Morton
+    range (an LBVH-like object median), for comparison of SAH cost.
     """
     start_time = time.perf_counter()
+    if sphere_lo is None:
+        sphere_lo = sphere_hi = np.zeros((0, 3))
+    n_tri = len(tri_lo)
+    # Boxes rounded outward to float32 once: every box built from them
+    # contains its primitives, and the build moves half the bytes.
+    lo = _round_down(np.concatenate([tri_lo, sphere_lo]))
+    hi = _round_up(np.concatenate([tri_hi, sphere_hi]))
+    if not len(lo):
+        raise ValueError("a BVH needs at least one primitive")
+    tree = _binary_tree(lo, hi, n_tri, split)
+
+    # Leaves are ranges of `order`, which lists the triangles first: the
+    # kernels' triangles (and sphere items) are stored in that order.
+    order, leaf = tree["order"], tree["left"] < 0
+    start, count = tree["start"][leaf], tree["count"][leaf]
+    spheres = start >= n_tri
+    first = np.where(spheres, start - n_tri, start)
+    leaf_code = np.zeros(len(tree["left"]), np.int64)
+    leaf_code[leaf] = -1 - ((first << 4) | ((count - 1) << 1) | spheres.astype(np.int64))
+
+    nodes, wide_depth, stack_need = _collapse(tree, leaf_code)
+    if tree["depth"] > MAX_BINARY_DEPTH or stack_need > STACK:  # only past 2^24 primitives
+        raise RuntimeError(f"BVH depth {tree['depth']} (stack {stack_need}) exceeds what the "
+                           f"kernels allow ({MAX_BINARY_DEPTH}, {STACK})")
+    sphere_items = (order[n_tri:] - n_tri).astype(np.int32)
+    if not len(sphere_items):
+        sphere_items = np.full(1, -1, np.int32)  # OpenCL has no empty buffers
+    return BVH(nodes, order[:n_tri], sphere_items, time.perf_counter() - start_time,
+               tree["depth"], wide_depth, stack_need, binary_sah_cost(tree))
+
+
+def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict:
+    """Binary tree over the primitives (triangles first, then spheres),
+    leaves of up to GROUP of one kind. Nodes are numbered breadth first, the
+    children of node i at left[i], left[i] + 1 (left -1: a leaf of
+    order[start[i] : start[i] + count[i]]); boxes lo, hi in float32."""
     n = len(lo)
-    order = np.argsort(morton_codes((lo + hi) * 0.5), kind="stable")
+    codes = morton_codes((lo + hi) * 0.5)
+    codes[n_tri:] |= np.uint64(1 << 63)  # spheres after triangles: the root splits the kinds
+    order = np.argsort(codes, kind="stable")
     # Per-axis rows (3, N) in Morton order: reduceat runs on contiguous memory.
     lo_axes = np.ascontiguousarray(lo[order].T)
     hi_axes = np.ascontiguousarray(hi[order].T)
 
-    # Level by level: the active segments [start, end) of the sorted order.
-    node_start = [np.array([0])]
-    node_end = [np.array([n])]
-    children_of = []          # per level: index of first child in the next level, -1 for leaves
+    # Per kind, the rows at every power-of-two coarseness (cells of 2^k
+    # consecutive primitives): split candidates are cell boundaries.
+    kinds = [(0, n_tri), (n_tri, n)]
+    pyramids = [_pyramid(lo_axes[:, b:e], hi_axes[:, b:e]) for b, e in kinds]
+
+    node_start, node_end, children_of = [np.array([0])], [np.array([n])], []
     level = 0
     while True:
         starts, ends = node_start[level], node_end[level]
         count = ends - starts
         split_here = count > LEAF_MAX
-        pos = (starts[split_here] + ends[split_here]) // 2
-        if split == "sah" and level < SAH_LEVELS:
-            big = (count[split_here] > SAH_MIN)
-            if big.any():
-                pos[big] = _sah_splits(lo_axes, hi_axes, starts[split_here][big], ends[split_here][big])
+        if level == 0 and 0 < n_tri < n:
+            split_here[:] = True
+            pos = np.array([n_tri])
+        else:
+            s, e = starts[split_here], ends[split_here]
+            pos = _group_median(s, e)
+            if split == "sah" and level < SAH_LEVELS:
+                for (base, _), pyramid in zip(kinds, pyramids):
+                    mine = s >= base if base else s < n_tri
+                    if mine.any():
+                        pos[mine] = base + _in_parallel(_sah_splits, pyramid, s[mine] - base, e[mine] - base)
         k = int(split_here.sum())
         first_child = np.full(len(starts), -1)
         first_child[split_here] = 2 * np.arange(k)
@@ -110,15 +179,12 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
         node_end.append(np.stack([pos, e], axis=1).ravel())
         level += 1
 
-    # Number the nodes breadth first; children of a node are consecutive.
-    # Node 1 is padding, so each child pair (2 x 32 bytes) fills one 64-byte
-    # cache line instead of straddling two.
-    offsets = np.cumsum([0, 2] + [len(s) for s in node_start[1:]])
+    offsets = np.cumsum([0] + [len(s) for s in node_start])
     total = int(offsets[-1])
-    node_lo = np.empty((total, 3))
-    node_hi = np.empty((total, 3))
-    child = np.zeros(total, np.int64)
-    cnt = np.zeros(total, np.int64)
+    node_lo, node_hi = np.empty((total, 3), np.float32), np.empty((total, 3), np.float32)
+    left = np.full(total, -1, np.int64)
+    start = np.concatenate(node_start)
+    count = np.concatenate(node_end) - start
     for lv in range(len(node_start) - 1, -1, -1):
         base = offsets[lv]
         starts, ends, first_child = node_start[lv], node_end[lv], children_of[lv]
@@ -127,29 +193,199 @@ def build(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray, split: str = "sah") -
         if leaf.any():
             node_lo[idx[leaf]] = _range_reduce(np.minimum, lo_axes, starts[leaf], ends[leaf])
             node_hi[idx[leaf]] = _range_reduce(np.maximum, hi_axes, starts[leaf], ends[leaf])
-            child[idx[leaf]] = starts[leaf]
-            cnt[idx[leaf]] = ends[leaf] - starts[leaf]
         inner = ~leaf
         if inner.any():
             c = offsets[lv + 1] + first_child[inner]
             node_lo[idx[inner]] = np.minimum(node_lo[c], node_lo[c + 1])
             node_hi[idx[inner]] = np.maximum(node_hi[c], node_hi[c + 1])
-            child[idx[inner]] = c
-            extent = node_hi[idx[inner]] - node_lo[idx[inner]]
-            cnt[idx[inner]] = -1 - np.argmax(extent, axis=1)
+            left[idx[inner]] = c
+    return {"lo": node_lo, "hi": node_hi, "left": left, "start": start, "count": count,
+            "order": order, "depth": len(node_start), "offsets": offsets}
 
-    node_lo[1], node_hi[1] = np.inf, -np.inf  # the padding node: an empty box, never visited
-    nodes = np.empty((total, 8), np.float32)
-    # Outward rounding: a float32 box always contains its float64 contents.
-    with np.errstate(invalid="ignore"):
-        nodes[:, :3] = _round_down(node_lo)
-        nodes[:, 4:7] = _round_up(node_hi)
-    nodes[:, 3] = child.astype(np.int32).view(np.float32)
-    nodes[:, 7] = cnt.astype(np.int32).view(np.float32)
-    items = ids[order].astype(np.int32)
-    if len(node_start) > MAX_DEPTH:  # cannot happen below 2^24 primitives; the kernels rely on it
-        raise RuntimeError(f"BVH depth {len(node_start)} exceeds {MAX_DEPTH}")
-    return BVH(nodes, items, time.perf_counter() - start_time, len(node_start))
+
+def _group_median(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """The middle of each range, rounded to whole groups from its start."""
+    groups = -(-(ends - starts) // GROUP)
+    return np.minimum(starts + (groups + 1) // 2 * GROUP, ends - 1)
+
+
+def _collapse(tree: dict, leaf_code: np.ndarray):
+    """8-wide nodes from the binary tree: (pr_node8 array, depth, stack need).
+    The SAH-optimal collapse, or where a ray could need more stack than the
+    kernels have (deeply nested geometry), the greedy one with a budget."""
+    levels = _optimal_children(tree)
+    nodes, depth, need = _emit(tree, levels, leaf_code)
+    if need > STACK:
+        nodes, depth, need = _emit(tree, _greedy_children(tree), leaf_code)
+    return nodes, depth, need
+
+
+def _optimal_children(tree: dict) -> list:
+    """Per wide level, the (K, WIDTH) binary ids of each wide node's
+    children (-1 empty), chosen to minimise the SAH cost of the wide tree
+    (Ylitie, Karras, Laine, "Efficient incoherent ray traversal on GPUs
+    through compressed wide BVHs", HPG 2017, here without leaf merging):
+    bottom up, cost[n, j] is the least cost of n's subtree given to at most
+    j + 1 slots of its wide parent; a node kept as one slot costs
+    area * NODE_COST plus the best split of WIDTH slots between its
+    children, a leaf area * LEAF_COST."""
+    left, offsets = tree["left"], tree["offsets"]
+    area = _half_area(tree["lo"], tree["hi"])
+    total = len(left)
+    cost = np.empty((total, WIDTH))
+    fewer = np.zeros((total, WIDTH), bool)       # cost[n, j] is cost[n, j - 1]'s choice
+    split = np.zeros((total, WIDTH), np.int8)    # slots (minus one) given to the left child
+    for lv in range(len(offsets) - 2, -1, -1):
+        idx = np.arange(offsets[lv], offsets[lv + 1])
+        leaf = left[idx] < 0
+        cost[idx[leaf]] = (area[idx[leaf]] * LEAF_COST)[:, None]
+        n = idx[~leaf]
+        if not len(n):
+            continue
+        cl, cr = cost[left[n]], cost[left[n] + 1]
+        # dist[:, j]: j + 2 slots split between the children, k + 1 to the left.
+        dist = np.full((len(n), WIDTH), np.inf)
+        best = np.zeros((len(n), WIDTH), np.int8)
+        for j in range(1, WIDTH):
+            for k in range(j):
+                c = cl[:, k] + cr[:, j - 1 - k]
+                better = c < dist[:, j]
+                dist[better, j] = c[better]
+                best[better, j] = k
+        single = area[n] * NODE_COST + dist[:, WIDTH - 1]
+        node_cost = np.empty((len(n), WIDTH))
+        node_cost[:, 0] = single
+        node_fewer = np.zeros((len(n), WIDTH), bool)
+        for j in range(1, WIDTH):
+            use_fewer = node_cost[:, j - 1] <= dist[:, j]
+            node_cost[:, j] = np.where(use_fewer, node_cost[:, j - 1], dist[:, j])
+            node_fewer[:, j] = use_fewer
+        cost[n], fewer[n], split[n] = node_cost, node_fewer, best
+    # Top down: each wide node spreads WIDTH slots over its binary subtree.
+    levels = []
+    current = np.array([0]) if left[0] >= 0 else np.zeros(0, np.int64)
+    if left[0] < 0:
+        slots = np.full((1, WIDTH), -1)
+        slots[0, 0] = 0
+        levels.append(slots)
+    while len(current):
+        rows = len(current)
+        owner = np.arange(rows)
+        k = split[current, WIDTH - 1].astype(np.int64)
+        task_row = np.concatenate([owner, owner])
+        task_node = np.concatenate([left[current], left[current] + 1])
+        task_j = np.concatenate([k, WIDTH - 2 - k])  # slots - 1
+        done_row, done_node = [], []
+        while len(task_node):
+            j = task_j.copy()
+            inner = left[task_node] >= 0
+            for _ in range(WIDTH):  # drop to the fewest slots the choice needs
+                step = inner & (j > 0) & fewer[task_node, np.maximum(j, 0)]
+                if not step.any():
+                    break
+                j[step] -= 1
+            slot = ~inner | (j == 0)
+            done_row.append(task_row[slot])
+            done_node.append(task_node[slot])
+            r, n, jj = task_row[~slot], task_node[~slot], j[~slot]
+            kk = split[n, jj].astype(np.int64)
+            task_row = np.concatenate([r, r])
+            task_node = np.concatenate([left[n], left[n] + 1])
+            task_j = np.concatenate([kk, jj - 1 - kk])
+        rows_all, nodes_all = np.concatenate(done_row), np.concatenate(done_node)
+        order = np.argsort(rows_all, kind="stable")
+        rows_all, nodes_all = rows_all[order], nodes_all[order]
+        position = np.arange(len(rows_all)) - np.searchsorted(rows_all, rows_all)
+        slots = np.full((rows, WIDTH), -1)
+        slots[rows_all, position] = nodes_all
+        levels.append(slots)
+        is_inner = (slots >= 0) & (left[np.maximum(slots, 0)] >= 0)
+        current = slots[is_inner]
+    return levels
+
+
+def _greedy_children(tree: dict) -> list:
+    """Per wide level, the children of each wide node: its binary node's
+    two, then repeatedly the child of largest area opened (as Embree's
+    BVH8). The traversal stack a ray can need grows along a path by
+    (children - 1) per node; past a budget, nodes keep two children, so the
+    need grows by at most one per binary level from there: with the binary
+    depth below MAX_BINARY_DEPTH, it always fits STACK."""
+    left, lo, hi = tree["left"], tree["lo"], tree["hi"]
+    area = _half_area(lo, hi)
+    inner_bin = left >= 0
+    levels = []
+    if inner_bin[0]:
+        current, need = np.array([0]), np.ones(1, np.int64)
+    else:                 # a single leaf: a root with one child
+        slots = np.full((1, WIDTH), -1)
+        slots[0, 0] = 0
+        levels.append(slots)
+        current, need = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    while len(current):
+        slots = np.full((len(current), WIDTH), -1)
+        slots[:, 0], slots[:, 1] = left[current], left[current] + 1
+        rows = np.arange(len(current))
+        wide = need + WIDTH - 1 <= STACK - MAX_BINARY_DEPTH
+        for k in range(2, WIDTH):
+            used = slots[:, :k]
+            openable = np.where(inner_bin[used], area[used], -1.0)
+            pick = np.argmax(openable, axis=1)
+            can = (openable[rows, pick] >= 0) & wide
+            r, p = rows[can], pick[can]
+            b = slots[r, p]
+            slots[r, p], slots[r, k] = left[b], left[b] + 1
+        levels.append(slots)
+        after = need - 1 + (slots >= 0).sum(axis=1)
+        is_inner = (slots >= 0) & inner_bin[np.maximum(slots, 0)]
+        need = np.repeat(after, is_inner.sum(axis=1))
+        current = slots[is_inner]  # row-major: the next level's order
+    return levels
+
+
+def _emit(tree: dict, levels: list, leaf_code: np.ndarray):
+    """The pr_node8 array of a wide tree given per level as binary ids;
+    with its depth and the most stack entries a traversal can need
+    (visiting a node pops it and pushes up to its child count)."""
+    from .layout import struct_dtype
+
+    left, lo, hi = tree["left"], tree["lo"], tree["hi"]
+    total = sum(len(s) for s in levels)
+    nodes = np.zeros(total, struct_dtype("pr_node8", "fp32"))
+    base, need, stack_need = 0, np.ones(len(levels[0]), np.int64), 1
+    for slots in levels:
+        k_count = len(slots)
+        valid = slots >= 0
+        safe = np.maximum(slots, 0)
+        is_inner = valid & (left[safe] >= 0)
+        # Inner children are the next level's nodes, in row-major order.
+        code = np.zeros(slots.shape, np.int64)
+        code[is_inner] = base + k_count + np.arange(int(is_inner.sum()))
+        leaf = valid & ~is_inner
+        code[leaf] = leaf_code[slots[leaf]]
+        rows = slice(base, base + k_count)
+        with np.errstate(invalid="ignore"):
+            for axis, name in enumerate("xyz"):
+                nodes[f"lo_{name}"][rows] = np.where(valid, _round_down(lo[safe, axis]), 0)
+                nodes[f"hi_{name}"][rows] = np.where(valid, _round_up(hi[safe, axis]), 0)
+        nodes["child"][rows] = code
+        after = need - 1 + valid.sum(axis=1)
+        stack_need = max(stack_need, int(after.max()))
+        need = np.repeat(after, is_inner.sum(axis=1))
+        base += k_count
+    return nodes, len(levels), stack_need
+
+
+def _round_down(x: np.ndarray) -> np.ndarray:
+    """x rounded to float32 toward -inf (float32 input is returned as is)."""
+    f = x.astype(np.float32)
+    return np.where(f > x, np.nextafter(f, np.float32(-np.inf)), f)
+
+
+def _round_up(x: np.ndarray) -> np.ndarray:
+    """x rounded to float32 toward +inf."""
+    f = x.astype(np.float32)
+    return np.where(f < x, np.nextafter(f, np.float32(np.inf)), f)
 
 
 def _range_reduce(ufunc, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -161,35 +397,91 @@ def _range_reduce(ufunc, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray)
     return ufunc.reduceat(rows, bounds, axis=1)[:, ::2].T
 
 
-def _round_down(x: np.ndarray) -> np.ndarray:
-    f = x.astype(np.float32)
-    return np.where(f > x, np.nextafter(f, np.float32(-np.inf)), f)
+_pool = None
 
 
-def _round_up(x: np.ndarray) -> np.ndarray:
-    f = x.astype(np.float32)
-    return np.where(f < x, np.nextafter(f, np.float32(np.inf)), f)
+def _in_parallel(function, shared, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """function(shared, starts, ends) over halves of the nodes in two threads
+    (NumPy releases the GIL inside its loops: 1.xx faster on two cores)."""
+    global _pool
+    if len(starts) < PARALLEL_MIN or (os.cpu_count() or 1) < 2:
+        return function(shared, starts, ends)
+    if _pool is None:
+        _pool = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="pycl-render-bvh")
+    half = len(starts) // 2
+    parts = [_pool.submit(function, shared, starts[a:b], ends[a:b]) for a, b in ((0, half), (half, None))]
+    return np.concatenate([p.result() for p in parts])
 
 
-def _sah_splits(lo_axes, hi_axes, starts, ends):
-    """For each segment, the SAH-best split position among CANDIDATES
-    positions along the Morton order (nodes split down to LEAF_MAX)."""
+def _pyramid(lo_rows: np.ndarray, hi_rows: np.ndarray) -> dict:
+    """{unit: (lo, hi)}: the (3, ceil(N / unit)) boxes of cells of `unit`
+    consecutive primitives, for unit = 1, 4, 16, ... MAX_UNIT."""
+    levels = {1: (lo_rows, hi_rows)}
+    unit = 4
+    while unit <= MAX_UNIT and lo_rows.shape[1] >= 4 * unit:
+        fine_lo, fine_hi = levels[unit // 4]
+        bounds = np.arange(0, fine_lo.shape[1], 4)
+        levels[unit] = (np.minimum.reduceat(fine_lo, bounds, axis=1),
+                        np.maximum.reduceat(fine_hi, bounds, axis=1))
+        unit *= 4
+    return levels
+
+
+def _unit(count: np.ndarray) -> np.ndarray:
+    """The spacing of a node's split candidates: the largest power of four
+    up to a quarter of its chunk (count / CANDIDATES), so a candidate moves
+    by at most a quarter of a chunk. It only shrinks from parent to child,
+    and splits fall on multiples of it, so every node starts on a multiple
+    of its unit."""
+    unit = np.ones(len(count), np.int64)
+    for _ in range(MAX_UNIT.bit_length() // 2):
+        grow = (unit * 4 * 4 * CANDIDATES <= count) & (unit < MAX_UNIT)
+        unit = np.where(grow, unit * 4, unit)
+    return unit
+
+
+def _sah_splits(pyramid: dict, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """For each range, the SAH-best split position: among CANDIDATES
+    positions evenly spaced along the Morton order (on multiples of the
+    node's unit), or MID_CANDIDATES below 16 CANDIDATES primitives, or
+    every position in nodes of up to SAH_MIN primitives, which count their
+    leaf cost in whole groups of GROUP, as their leaves will hold them."""
     count = ends - starts
-    chunks = np.minimum(CANDIDATES, count)
-    j = np.arange(CANDIDATES)
-    # Chunk boundaries: start + floor(j * n / chunks), padded past `chunks`.
-    cut = starts[:, None] + (j[None, :] * count[:, None]) // chunks[:, None]
+    units = _unit(count)
+    out = np.empty(len(count), np.int64)
+    small = count <= SAH_MIN
+    if small.any():
+        out[small] = _sah_chunks(*pyramid[1], starts[small], ends[small], SAH_MIN, GROUP)
+    for u in np.unique(units[~small]):
+        sel = ~small & (units == u)
+        out[sel] = _sah_chunks(*pyramid[int(u)], starts[sel], ends[sel],
+                               CANDIDATES if u > 1 else MID_CANDIDATES, unit=int(u))
+    return out
+
+
+def _sah_chunks(lo_axes, hi_axes, starts, ends, candidates: int, leaf_group: int = 1, unit: int = 1):
+    """_sah_splits for nodes that share a candidate count and unit; the rows
+    hold boxes of `unit` consecutive primitives."""
+    c_start, c_end = starts // unit, -(-ends // unit)
+    c_count = c_end - c_start
+    chunks = np.minimum(candidates, c_count)
+    j = np.arange(candidates)
+    # Chunk boundaries (in units): start + floor(j * n / chunks), padded past `chunks`.
+    cut = c_start[:, None] + (j[None, :] * c_count[:, None]) // chunks[:, None]
     valid = j[None, :] < chunks[:, None]
     cut_end = np.where(j[None, :] + 1 < chunks[:, None],
-                       starts[:, None] + ((j[None, :] + 1) * count[:, None]) // chunks[:, None],
-                       ends[:, None])
-    flat_start = cut[valid]
-    flat_end = cut_end[valid]
-    box_lo = np.full((len(starts), CANDIDATES, 3), np.inf)
-    box_hi = np.full((len(starts), CANDIDATES, 3), -np.inf)
-    box_lo[valid] = _range_reduce(np.minimum, lo_axes, flat_start, flat_end)
-    box_hi[valid] = _range_reduce(np.maximum, hi_axes, flat_start, flat_end)
-    sizes = np.where(valid, cut_end - cut, 0)
+                       c_start[:, None] + ((j[None, :] + 1) * c_count[:, None]) // chunks[:, None],
+                       c_end[:, None])
+    box_lo = np.full((len(starts), candidates, 3), np.inf, np.float32)
+    box_hi = np.full((len(starts), candidates, 3), -np.inf, np.float32)
+    if unit == 1 and (c_count <= candidates).all():  # one primitive per chunk: a gather
+        box_lo[valid] = lo_axes[:, cut[valid]].T
+        box_hi[valid] = hi_axes[:, cut[valid]].T
+    else:
+        box_lo[valid] = _range_reduce(np.minimum, lo_axes, cut[valid], cut_end[valid])
+        box_hi[valid] = _range_reduce(np.maximum, hi_axes, cut[valid], cut_end[valid])
+    count = ends - starts
+    sizes = np.where(valid, np.minimum(cut_end * unit, ends[:, None]) - cut * unit, 0)
     # Prefix (left) and suffix (right) boxes and counts over the chunks.
     left_lo = np.minimum.accumulate(box_lo, axis=1)
     left_hi = np.maximum.accumulate(box_hi, axis=1)
@@ -197,20 +489,38 @@ def _sah_splits(lo_axes, hi_axes, starts, ends):
     right_hi = np.maximum.accumulate(box_hi[:, ::-1], axis=1)[:, ::-1]
     left_n = np.cumsum(sizes, axis=1)
     right_n = count[:, None] - left_n
+    if leaf_group > 1:
+        left_cost, right_cost = -(-left_n // leaf_group), -(-right_n // leaf_group)
+    else:
+        left_cost, right_cost = left_n, right_n
     with np.errstate(invalid="ignore"):
-        cost = (_half_area(left_lo[:, :-1], left_hi[:, :-1]) * left_n[:, :-1] +
-                _half_area(right_lo[:, 1:], right_hi[:, 1:]) * right_n[:, :-1])
+        cost = (_half_area(left_lo[:, :-1], left_hi[:, :-1]) * left_cost[:, :-1] +
+                _half_area(right_lo[:, 1:], right_hi[:, 1:]) * right_cost[:, :-1])
     cost = np.where((j[None, :-1] + 1 < chunks[:, None]) & (right_n[:, :-1] > 0), cost, np.inf)
     best = np.argmin(cost, axis=1)
     return starts + left_n[np.arange(len(starts)), best]
 
 
-def sah_cost(nodes: np.ndarray) -> float:
-    """SAH cost of a tree, relative to its root's area: sum over inner nodes
-    of area * traversal cost plus over leaves of area * primitive count."""
-    lo = nodes[:, :3].astype(np.float64)
-    hi = nodes[:, 4:7].astype(np.float64)
-    area = _half_area(lo, hi)
-    count = nodes[:, 7].view(np.int32)
-    leaf = count > 0
-    return float((area[~leaf].sum() * TRAVERSAL_COST + (area[leaf] * count[leaf]).sum()) / area[0])
+def wide_sah_cost(tree: dict, levels: list) -> float:
+    """SAH cost of a wide tree given as `levels` (see _optimal_children),
+    relative to the root's area: the areas of its nodes (NODE_COST each)
+    plus its leaves' (LEAF_COST per primitive)."""
+    area = _half_area(tree["lo"], tree["hi"])
+    left = tree["left"]
+    inner = [0] if left[0] >= 0 else []
+    leaf_cost = 0.0
+    for slots in levels:
+        filled = slots[slots >= 0]
+        inner.extend(filled[left[filled] >= 0].tolist())
+        leaves = filled[left[filled] < 0]
+        leaf_cost += float((area[leaves] * tree["count"][leaves]).sum())
+    return float(area[inner].sum() * NODE_COST + leaf_cost * LEAF_COST) / float(area[0])
+
+
+def binary_sah_cost(tree: dict) -> float:
+    """SAH cost of the binary tree relative to its root's area: the sum over
+    inner nodes of area * traversal cost, plus over leaves of area * their
+    primitives."""
+    area = _half_area(tree["lo"], tree["hi"])
+    leaf = tree["left"] < 0
+    return float((area[~leaf].sum() * TRAVERSAL_COST + (area[leaf] * tree["count"][leaf]).sum()) / area[0])

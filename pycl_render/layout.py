@@ -17,7 +17,8 @@ import numpy as np
 
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 
-# (name, kind) with kind "real4", "real" or "int", in C declaration order.
+# (name, kind) in C declaration order; kind "real4", "real", "int", or
+# "float8" / "int8" (fp32 in every precision).
 STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
                     ("emission_shininess", "real4")],
@@ -25,6 +26,8 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_plane": [("point", "real4"), ("normal", "real4"), ("material", "int")],
     # w of v0: material index, w of v1: vertex-normal index (-1 flat), as bits
     "pr_triangle": [("v0", "real4"), ("v1", "real4"), ("v2", "real4")],
+    "pr_node8": [(f"{end}_{axis}", "float8") for axis in "xyz" for end in ("lo", "hi")] +
+                [("child", "int8")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
@@ -64,6 +67,10 @@ def struct_dtype(name: str, precision: str) -> np.dtype:
             fmt, size = (real, (4,)), 4 * real.itemsize
         elif kind == "real":
             fmt, size = real, real.itemsize
+        elif kind == "int8":
+            fmt, size = (np.int32, (8,)), 32
+        elif kind == "float8":
+            fmt, size = (np.float32, (8,)), 32
         else:
             fmt, size = np.int32, 4
         align = size  # power-of-two sized, so its own alignment
@@ -89,21 +96,34 @@ class PackedScene:
     materials: np.ndarray
     spheres: np.ndarray
     planes: np.ndarray
-    triangles: np.ndarray
+    triangles: np.ndarray       # in the BVH's leaf order when there is one
+    triangle_order: np.ndarray  # scene triangle index of each entry of `triangles`
     vertex_normals: np.ndarray
     lights: np.ndarray
-    bvh_nodes: np.ndarray  # float32 (M, 8): see bvh.py
-    bvh_items: np.ndarray  # int32 (N,)
+    bvh_nodes: np.ndarray  # pr_node8 (see bvh.py)
+    bvh_items: np.ndarray  # int32 sphere ids of the sphere leaves
     accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: object = None     # the bvh.BVH, when there is one
 
     def triangle_bytes(self) -> int:
-        """Device bytes of triangle data: the triangles, their vertex normals,
-        and the BVH (nodes and items)."""
-        n = int(self.frame["n_triangles"][0])
+        """Device bytes of the triangles and the BVH (the intersection data;
+        vertex normals, shading data, are `normal_bytes`)."""
+        n = len(self.triangle_order)
+        return self.triangles.itemsize * n + (self.bvh.nbytes() if self.bvh is not None else 0)
+
+    def normal_bytes(self) -> int:
+        n = len(self.triangle_order)
         smooth = w_ints(np.ascontiguousarray(self.triangles["v1"][:n, 3])) >= 0
-        used = self.triangles.itemsize * n + self.vertex_normals.itemsize * int(smooth.sum())
-        return used + (self.bvh.nbytes() if self.bvh is not None else 0)
+        return self.vertex_normals.itemsize * int(smooth.sum())
+
+    def scene_prims(self, prims: np.ndarray) -> np.ndarray:
+        """Kernel primitive ids (triangles in leaf order) -> the scene's numbering:
+        spheres, planes, then triangles in scene order; -1 stays -1."""
+        first = int(self.frame["n_spheres"][0] + self.frame["n_planes"][0])
+        out = np.array(prims, np.int64)
+        tri = out >= first
+        out[tri] = first + self.triangle_order[out[tri] - first]
+        return out
 
 
 def _vec4(values, w: float = 0.0) -> list[float]:
@@ -159,18 +179,15 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 _bvh_cache: dict[bytes, object] = {}
 
 
-def primitive_boxes(spheres: list, corners: np.ndarray, first_triangle: int):
-    """Boxes (lo, hi) of spheres and triangles, and their kernel ids."""
+def primitive_boxes(spheres: list, corners: np.ndarray):
+    """Boxes of triangles and of spheres: (tri_lo, tri_hi, sphere_lo, sphere_hi)."""
     centers = np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3)
     radii = np.array([s.radius for s in spheres], dtype=np.float64)[:, None]
-    lo = np.concatenate([centers - radii, corners.min(axis=1)])
-    hi = np.concatenate([centers + radii, corners.max(axis=1)])
-    ids = np.concatenate([np.arange(len(spheres)), first_triangle + np.arange(len(corners))])
-    return lo, hi, ids
+    return corners.min(axis=1), corners.max(axis=1), centers - radii, centers + radii
 
 
-def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
-    """The BVH over spheres and triangles, items numbered as in the kernels.
+def scene_bvh(spheres: list, corners: np.ndarray):
+    """The BVH over spheres and triangles.
 
     Trees are kept for the last few geometries (keyed by a hash of every
     box), so repeated renders and animation frames that move nothing reuse
@@ -178,11 +195,12 @@ def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
     """
     from .bvh import build
 
-    lo, hi, ids = primitive_boxes(spheres, corners, first_triangle)
-    key = hashlib.blake2b(lo.tobytes() + hi.tobytes() + ids.tobytes(), digest_size=16).digest()
+    boxes = primitive_boxes(spheres, corners)
+    key = hashlib.blake2b(b"".join(b.tobytes() + bytes(str(b.shape), "ascii") for b in boxes),
+                          digest_size=16).digest()
     if key in _bvh_cache:
         return dataclasses.replace(_bvh_cache[key], reused=True)
-    tree = build(lo, hi, ids)
+    tree = build(*boxes)
     if len(_bvh_cache) >= 4:
         _bvh_cache.pop(next(iter(_bvh_cache)))
     _bvh_cache[key] = tree
@@ -191,7 +209,8 @@ def scene_bvh(spheres: list, corners: np.ndarray, first_triangle: int):
 
 def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedScene:
     """Scene (one frame) -> arrays of the dtypes above, in `precision`, and
-    the BVH over its spheres and triangles when `with_bvh`."""
+    the BVH over its spheres and triangles when `with_bvh` (the triangles
+    then in the order the tree's leaves hold them)."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
@@ -211,12 +230,23 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
     for i, p in enumerate(planes):
         plane_arr[i] = (_vec4(p.point), _vec4(_normalize(p.normal)), p.material)
 
-    tri_arr = np.zeros(max(len(corners), 1), dt["pr_triangle"])
-    if len(corners):
+    tree, accel_s = None, 0.0
+    nodes = np.zeros(1, dt["pr_node8"])  # no tree, or an empty one: a root of empty slots
+    items = np.full(4, -1, np.int32)
+    if with_bvh and len(spheres) + len(corners):
+        tree = scene_bvh(spheres, corners)
+        nodes, items = tree.nodes, tree.sphere_items
+        accel_s = 0.0 if tree.reused else tree.build_s
+        order = tree.triangle_order
+    else:
+        order = np.arange(len(corners))
+    tri_arr = np.zeros(max(len(order), 1), dt["pr_triangle"])
+    if len(order):
         for k, field in enumerate(("v0", "v1", "v2")):
-            tri_arr[field][: len(corners), :3] = corners[:, k]
-        tri_arr["v0"][: len(corners), 3] = int_bits(tri_material, precision)
-        tri_arr["v1"][: len(corners), 3] = int_bits(smooth_index, precision)
+            tri_arr[field][: len(order), :3] = corners[order, k]
+        tri_arr["v0"][: len(order), 3] = int_bits(tri_material[order], precision)
+        tri_arr["v1"][: len(order), 3] = int_bits(smooth_index[order], precision)
+
     normals_arr = np.zeros(max(len(smooth_normals), 1), dt["pr_vertex_normals"])
     for k, field in enumerate(("n0", "n1", "n2")):
         normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
@@ -233,15 +263,6 @@ def pack_scene(scene: Scene, precision: str, with_bvh: bool = False) -> PackedSc
     frame = np.zeros(1, dt["pr_frame"])
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width, scene.render.height,
-                len(spheres), len(planes), len(corners), len(scene.lights))
-    nodes, items, accel_s, tree = np.zeros((1, 8), np.float32), np.zeros(1, np.int32), 0.0, None
-    if with_bvh and len(spheres) + len(corners):
-        tree = scene_bvh(spheres, corners, len(spheres) + len(planes))
-        nodes, items = tree.nodes, tree.items
-        accel_s = 0.0 if tree.reused else tree.build_s
-    elif with_bvh:
-        # An empty tree: a root whose box nothing meets (lo > hi), one empty leaf.
-        nodes[0, :3], nodes[0, 4:7] = 1.0, -1.0
-        nodes[0, 7] = np.int32(0).view(np.float32)
-    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, normals_arr, light_arr,
+                len(spheres), len(planes), len(order), len(scene.lights))
+    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr, light_arr,
                        nodes, items, accel_s, tree)

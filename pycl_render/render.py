@@ -177,7 +177,7 @@ class Renderer:
     def _ray_launch(self, scene, features, origins, directions):
         features = features or features_for(scene)
         program, _ = self.program(features)
-        _, buffers = self._upload(scene, features)
+        packed, buffers = self._upload(scene, features)
         real = real_dtype(features.precision)
         mf = cl.mem_flags
         count = len(origins)
@@ -186,14 +186,14 @@ class Renderer:
             padded = np.zeros((count, 4), real)
             padded[:, :3] = array
             rays.append(cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=padded))
-        return program, buffers, rays, real, count, _global_size(
+        return program, packed, buffers, rays, real, count, _global_size(
             count, packet_lanes(self.device, features.precision))
 
     def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                    features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
         for a miss. Primitives are numbered spheres, planes, then triangles."""
-        program, buffers, rays, real, count, global_size = self._ray_launch(
+        program, packed, buffers, rays, real, count, global_size = self._ray_launch(
             scene, features, origins, directions)
         hit_dtype = struct_dtype("pr_hit", "fp64" if real == np.float64 else "fp32")
         hits = np.zeros(count, hit_dtype)
@@ -202,12 +202,12 @@ class Renderer:
         kernel.set_args(*buffers, np.int32(count), *rays, out)
         event = cl.enqueue_nd_range_kernel(self.queue, kernel, global_size, (LOCAL_SIZE,))
         cl.enqueue_copy(self.queue, hits, out, wait_for=[event], is_blocking=True)
-        return hits["t"], hits["prim"], (event.profile.end - event.profile.start) * 1e-9
+        return hits["t"], packed.scene_prims(hits["prim"]), (event.profile.end - event.profile.start) * 1e-9
 
     def occluded_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                       tmax: np.ndarray, features: Features | None = None) -> tuple[np.ndarray, float]:
         """Whether anything lies on each ray within (0, tmax), and kernel seconds."""
-        program, buffers, rays, real, count, global_size = self._ray_launch(
+        program, _, buffers, rays, real, count, global_size = self._ray_launch(
             scene, features, origins, directions)
         far = cl.Buffer(self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                         hostbuf=np.ascontiguousarray(tmax, real))

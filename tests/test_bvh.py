@@ -100,41 +100,98 @@ def test_any_hit_agrees_with_nearest_hit(renderer, scene):
     assert not blocked_near[hit].any()
 
 
+def _walk(tree: bvh.BVH):
+    """Every (node, slot, child code) of the wide tree, and each node's
+    number of references."""
+    child = tree.nodes["child"]
+    refs = np.zeros(len(child), int)
+    for node in range(len(child)):
+        codes = child[node]
+        filled = np.flatnonzero(codes != 0)
+        assert filled.tolist() == list(range(len(filled)))  # slots are filled from the front
+        for slot in filled:
+            if codes[slot] > 0:
+                refs[codes[slot]] += 1
+            yield node, slot, int(codes[slot])
+    assert refs[0] == 0 and (refs[1:] == 1).all()  # a tree: one parent each, the root none
+
+
+def _box(tree, node, slot):
+    n = tree.nodes[node]
+    return (np.array([n["lo_x"][slot], n["lo_y"][slot], n["lo_z"][slot]]),
+            np.array([n["hi_x"][slot], n["hi_y"][slot], n["hi_z"][slot]]))
+
+
 def test_build_quality_and_layout():
     rng = np.random.default_rng(4)
     centres = rng.uniform(-1, 1, (20000, 3))
     lo, hi = centres - 0.01, centres + 0.01
-    ids = np.arange(len(lo))
-    sah, median = bvh.build(lo, hi, ids), bvh.build(lo, hi, ids, split="median")
-    assert sah.sah_cost() < median.sah_cost()
-    assert sah.depth <= 64
-    count = sah.nodes[:, 7].view(np.int32)
-    child = sah.nodes[:, 3].view(np.int32)
-    leaf = count > 0
-    # Every item in exactly one leaf, leaves hold at most LEAF_MAX, boxes contain children.
-    covered = np.zeros(len(ids), int)
-    for first, n in zip(child[leaf], count[leaf]):
-        covered[first:first + n] += 1
-    assert (covered == 1).all() and count[leaf].max() <= bvh.LEAF_MAX
-    assert sorted(sah.items.tolist()) == ids.tolist()
-    inner = np.flatnonzero(count < 0)  # count 0: node 1, the padding node
-    assert count[1] == 0 and (child[inner] % 2 == 0).all()  # pairs on 64-byte lines
-    for c in (child[inner], child[inner] + 1):
-        assert (sah.nodes[inner, :3] <= sah.nodes[c, :3]).all()
-        assert (sah.nodes[inner, 4:7] >= sah.nodes[c, 4:7]).all()
-    leaf_nodes = np.flatnonzero(leaf)
-    for node in leaf_nodes[:200]:
-        members = sah.items[child[node]:child[node] + count[node]]
-        assert (sah.nodes[node, :3] <= lo[members]).all() and (sah.nodes[node, 4:7] >= hi[members]).all()
+    s_centres = rng.uniform(-1, 1, (300, 3))
+    s_lo, s_hi = s_centres - 0.05, s_centres + 0.05
+    tree = bvh.build(lo, hi, s_lo, s_hi)
+    assert tree.sah_cost < bvh.build(lo, hi, s_lo, s_hi, split="median").sah_cost
+    assert sorted(tree.triangle_order.tolist()) == list(range(len(lo)))
+    assert sorted(tree.sphere_items.tolist()) == list(range(len(s_lo)))
+    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= bvh.STACK
+    covered = {0: np.zeros(len(lo), int), 1: np.zeros(len(s_lo), int)}
+    for node, slot, code in _walk(tree):
+        box_lo, box_hi = _box(tree, node, slot)
+        if code > 0:  # the box holds every box of the child node
+            inner = tree.nodes[code]
+            filled = inner["child"] != 0
+            for axis in "xyz":
+                assert (inner[f"lo_{axis}"][filled] >= box_lo["xyz".index(axis)]).all()
+                assert (inner[f"hi_{axis}"][filled] <= box_hi["xyz".index(axis)]).all()
+            continue
+        leaf = -1 - code
+        kind, count, first = leaf & 1, ((leaf >> 1) & 7) + 1, leaf >> 4
+        assert count <= bvh.LEAF_MAX
+        covered[kind][first:first + count] += 1
+        members = (tree.sphere_items if kind else tree.triangle_order)[first:first + count]
+        member_lo, member_hi = (s_lo, s_hi) if kind else (lo, hi)
+        assert (member_lo[members] >= box_lo).all() and (member_hi[members] <= box_hi).all()
+    assert (covered[0] == 1).all() and (covered[1] == 1).all()  # every primitive in one leaf
 
 
-def test_depth_stays_within_the_kernel_stack(monkeypatch):
+def test_optimal_collapse_beats_greedy():
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(-1, 1, (30000, 3))
+    tree = bvh._binary_tree(centres.astype(np.float32) - 0.01, centres.astype(np.float32) + 0.01,
+                            len(centres), "sah")
+    optimal, greedy = bvh._optimal_children(tree), bvh._greedy_children(tree)
+    assert bvh.wide_sah_cost(tree, optimal) < bvh.wide_sah_cost(tree, greedy)
+    assert sum(map(len, optimal)) < sum(map(len, greedy))
+
+
+def test_deep_nesting_stays_within_the_kernel_stack(monkeypatch):
     # Nested boxes shrinking geometrically: SAH splits off the biggest few
-    # at every level (1:15 splits), which alone would go 120 levels deep.
+    # at every level, which alone would go hundreds of levels deep, and a
+    # ray in the smallest box meets every box.
     n = 20000
     size = 0.9 ** np.arange(n)
     lo, hi = np.zeros((n, 3)), np.stack([size, size, size], axis=1)
-    assert bvh.build(lo, hi, np.arange(n)).depth <= bvh.MAX_DEPTH
+    tree = bvh.build(lo, hi)
+    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= bvh.STACK
     monkeypatch.setattr(bvh, "SAH_LEVELS", 10**6)  # without the median fallback:
-    with pytest.raises(RuntimeError, match="exceeds 64"):
-        bvh.build(lo, hi, np.arange(n))
+    with pytest.raises(RuntimeError, match="exceeds"):
+        bvh.build(lo, hi)
+
+
+def test_nested_spheres_through_the_kernels(renderer):
+    # 400 concentric spheres, rays from the centre: every ray passes every
+    # box, the traversal's deepest stack; the tree must give the linear answer.
+    spheres = [{"type": "sphere", "center": [0, 0, 0], "radius": 1.02 ** k, "material": "m"}
+               for k in range(400)]
+    scene = scene_from_dict({"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+                             "materials": {"m": {}}, "objects": spheres}, source="nested.toml")
+    rng = np.random.default_rng(6)
+    directions = rng.standard_normal((2000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    origins = rng.uniform(-0.5, 0.5, (2000, 3))
+    with_tree = features_for(scene)
+    assert with_tree.bvh
+    t_bvh, prim_bvh, _ = renderer.trace_rays(scene, origins, directions, with_tree)
+    t_lin, prim_lin, _ = renderer.trace_rays(scene, origins, directions,
+                                             dataclasses.replace(with_tree, bvh=False))
+    np.testing.assert_array_equal(t_bvh, t_lin)
+    np.testing.assert_array_equal(prim_bvh, prim_lin)
