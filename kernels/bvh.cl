@@ -8,8 +8,9 @@
  * serves PR_LANES rays; the packet takes a child when any lane meets it,
  * nearest first by the least entry distance of its lanes. A leaf is up to
  * eight consecutive triangles (or spheres), each tested against the whole
- * packet. Measured on 1M-triangle meshes, this beat one ray at a
- * time through the same tree with real8 box tests by 1.5-1.7x on PoCL.
+ * packet. Measured on 1M-triangle meshes, this beat tracing one ray at a
+ * time through the same tree (all eight boxes in one real8 test, two rays
+ * in flight) by 1.45-1.7x on PoCL.
  *
  * Slab tests follow Ize, "Robust BVH Ray Traversal" (JCGT 2013): the far
  * distance is enlarged by 1 + 2 gamma(3) so rounding never loses a hit.

@@ -15,7 +15,7 @@ from . import bvh
 from .layout import pack_scene, primitive_boxes, scene_triangles
 from .reference import primary_ray
 from .render import Renderer, Tiles
-from .scene import Mesh, Plane, Scene, Sphere, Triangle, load_scene
+from .scene import Mesh, Scene, Sphere, Triangle, load_scene
 
 
 def _median(values) -> float:
@@ -78,6 +78,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
             "depth": packed.bvh.wide_depth,
             "binary_depth": packed.bvh.depth,
             "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
+            "normal_bytes_per_triangle": packed.normal_bytes() / triangles if triangles else None,
             "sah_cost": packed.bvh.sah_cost,
             "sah_cost_median_split": bvh.build(*boxes, split="median").sah_cost,
         }
@@ -154,8 +155,9 @@ def format_result(r: dict) -> list[str]:
     ]
     if "accel" in r:
         a = r["accel"]
-        per_triangle = f"{a['bytes_per_triangle']:.1f} B/triangle, " if a["bytes_per_triangle"] else ""
-        lines.append(f"  bvh     {a['nodes']} nodes, depth {a['depth']}, {per_triangle}SAH cost "
+        per_triangle = (f"{a['bytes_per_triangle']:.1f} B/triangle (+{a['normal_bytes_per_triangle']:.1f} "
+                        f"vertex normals), " if a["bytes_per_triangle"] else "")
+        lines.append(f"  bvh     {a['nodes']} 8-wide nodes, depth {a['depth']}, {per_triangle}SAH cost "
                      f"{a['sah_cost']:.1f} (median split: {a['sah_cost_median_split']:.1f})")
     if "embree" in r:
         e = r["embree"]

@@ -6,14 +6,14 @@ Method, vectorised over whole levels of nodes:
    (triangles first, then spheres: the root splits the kinds, so every
    leaf holds one kind).
 2. A binary tree, top-down, one level of nodes at a time, each node split
-   by the surface area heuristic (SAH) along the Morton order: big nodes
-   among CANDIDATES positions (on multiples of a power-of-four unit, with
-   the boxes of the chunks between them from pre-reduced rows, see _unit),
-   nodes of up to 16 CANDIDATES among MID_CANDIDATES, nodes of up to
-   SAH_MIN at every position, counting leaf cost in whole groups of four.
-   Leaves hold up to LEAF_MAX primitives. Levels are shared between two
-   threads. Boxes are computed exactly, bottom up, from the primitives'
-   boxes rounded outward to float32.
+   by the surface area heuristic (SAH) along the Morton order, at the
+   boundaries of cells of 2^k consecutive primitives whose boxes come
+   pre-reduced (a pyramid over the sorted boxes): up to CANDIDATES cells in
+   big nodes, MID_CANDIDATES in smaller ones, every position in nodes of up
+   to SAH_MIN, which count leaf cost in whole groups of four. Leaves hold
+   up to LEAF_MAX primitives. Levels are shared between two threads. Boxes
+   are computed exactly, bottom up, from the primitives' boxes rounded
+   outward to float32.
 3. Collapse to 8-wide nodes minimising the SAH cost of the wide tree
    (Ylitie, Karras and Laine's dynamic programme, HPG 2017), or greedily
    (Embree's BVH8: open the child of largest area) where the optimum could
@@ -38,10 +38,9 @@ import numpy as np
 GROUP = 4             # SAH of small nodes counts leaves in groups of this many
 LEAF_MAX = 8          # primitives per leaf at most (the kernels' limit: 8)
 WIDTH = 8             # children per node: one real8 box test
-CANDIDATES = 32       # split positions tried per big binary node (SAH along the Morton order)
-MID_CANDIDATES = 16   # ... in nodes of up to 16 CANDIDATES primitives (their chunks are tiny)
-MAX_UNIT = 1024       # the coarsest spacing of split candidates (see _unit)
-SAH_MIN = 16          # smaller nodes try every split position, leaf cost in whole groups
+CANDIDATES = 32       # split positions tried per big binary node, at most (SAH along the Morton order)
+MID_CANDIDATES = 16   # ... in nodes of up to 64 MID_CANDIDATES primitives
+SAH_MIN = 16          # nodes this small try every position, leaf cost in whole groups
 SAH_LEVELS = 40       # deeper levels split at the median, which halves: depth <= 40 + log2(n)
 STACK = 128           # the traversal stack of kernels/bvh.cl
 MAX_BINARY_DEPTH = 64  # SAH_LEVELS + log2 of the most primitives (2^24)
@@ -413,90 +412,76 @@ def _in_parallel(function, shared, starts: np.ndarray, ends: np.ndarray) -> np.n
     return np.concatenate([p.result() for p in parts])
 
 
-def _pyramid(lo_rows: np.ndarray, hi_rows: np.ndarray) -> dict:
-    """{unit: (lo, hi)}: the (3, ceil(N / unit)) boxes of cells of `unit`
-    consecutive primitives, for unit = 1, 4, 16, ... MAX_UNIT."""
-    levels = {1: (lo_rows, hi_rows)}
-    unit = 4
-    while unit <= MAX_UNIT and lo_rows.shape[1] >= 4 * unit:
-        fine_lo, fine_hi = levels[unit // 4]
-        bounds = np.arange(0, fine_lo.shape[1], 4)
-        levels[unit] = (np.minimum.reduceat(fine_lo, bounds, axis=1),
-                        np.maximum.reduceat(fine_hi, bounds, axis=1))
-        unit *= 4
+def _pyramid(lo_rows: np.ndarray, hi_rows: np.ndarray) -> list:
+    """[(lo, hi)]: level k the (3, ceil(N / 2^k)) boxes of cells of 2^k
+    consecutive primitives (the last cell may be short)."""
+    levels = [(lo_rows, hi_rows)]
+    while levels[-1][0].shape[1] > 1:
+        lo_k, hi_k = levels[-1]
+        if lo_k.shape[1] % 2:  # an odd tail: its own cell
+            lo_k = np.concatenate([lo_k, lo_k[:, -1:]], axis=1)
+            hi_k = np.concatenate([hi_k, hi_k[:, -1:]], axis=1)
+        levels.append((np.minimum(lo_k[:, 0::2], lo_k[:, 1::2]), np.maximum(hi_k[:, 0::2], hi_k[:, 1::2])))
     return levels
 
 
-def _unit(count: np.ndarray) -> np.ndarray:
-    """The spacing of a node's split candidates: the largest power of four
-    up to a quarter of its chunk (count / CANDIDATES), so a candidate moves
-    by at most a quarter of a chunk. It only shrinks from parent to child,
-    and splits fall on multiples of it, so every node starts on a multiple
-    of its unit."""
-    unit = np.ones(len(count), np.int64)
-    for _ in range(MAX_UNIT.bit_length() // 2):
-        grow = (unit * 4 * 4 * CANDIDATES <= count) & (unit < MAX_UNIT)
-        unit = np.where(grow, unit * 4, unit)
-    return unit
+def _cell_level(count: np.ndarray) -> np.ndarray:
+    """log2 of a node's cell size: the smallest power of two that cuts it
+    into at most MID_CANDIDATES cells, or above MID_CANDIDATES * 64
+    primitives into at most CANDIDATES (the two rules meet there, so the
+    size only shrinks from parent to child: splits fall on multiples of a
+    node's cell size, so every node starts on a multiple of its own)."""
+    per_cell = np.where(count > MID_CANDIDATES * 64, -(-count // CANDIDATES), -(-count // MID_CANDIDATES))
+    level = np.zeros(len(count), np.int64)
+    while True:
+        grow = (1 << level) < per_cell
+        if not grow.any():
+            return level
+        level += grow
 
 
-def _sah_splits(pyramid: dict, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """For each range, the SAH-best split position: among CANDIDATES
-    positions evenly spaced along the Morton order (on multiples of the
-    node's unit), or MID_CANDIDATES below 16 CANDIDATES primitives, or
-    every position in nodes of up to SAH_MIN primitives, which count their
-    leaf cost in whole groups of GROUP, as their leaves will hold them."""
-    count = ends - starts
-    units = _unit(count)
-    out = np.empty(len(count), np.int64)
-    small = count <= SAH_MIN
-    if small.any():
-        out[small] = _sah_chunks(*pyramid[1], starts[small], ends[small], SAH_MIN, GROUP)
-    for u in np.unique(units[~small]):
-        sel = ~small & (units == u)
-        out[sel] = _sah_chunks(*pyramid[int(u)], starts[sel], ends[sel],
-                               CANDIDATES if u > 1 else MID_CANDIDATES, unit=int(u))
+def _sah_splits(pyramid: list, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """For each range, the SAH-best split position among the boundaries of
+    its cells (see _cell_level): up to CANDIDATES positions evenly spaced
+    along the Morton order in big nodes, up to MID_CANDIDATES in smaller
+    ones, every position in nodes of up to SAH_MIN primitives, which count
+    their leaf cost in whole groups of GROUP, as their leaves will hold
+    them."""
+    levels = _cell_level(ends - starts)
+    out = np.empty(len(starts), np.int64)
+    for level in np.unique(levels):
+        sel = levels == level
+        out[sel] = _sah_cells(*pyramid[int(level)], 1 << int(level), starts[sel], ends[sel])
     return out
 
 
-def _sah_chunks(lo_axes, hi_axes, starts, ends, candidates: int, leaf_group: int = 1, unit: int = 1):
-    """_sah_splits for nodes that share a candidate count and unit; the rows
-    hold boxes of `unit` consecutive primitives."""
-    c_start, c_end = starts // unit, -(-ends // unit)
-    c_count = c_end - c_start
-    chunks = np.minimum(candidates, c_count)
-    j = np.arange(candidates)
-    # Chunk boundaries (in units): start + floor(j * n / chunks), padded past `chunks`.
-    cut = c_start[:, None] + (j[None, :] * c_count[:, None]) // chunks[:, None]
-    valid = j[None, :] < chunks[:, None]
-    cut_end = np.where(j[None, :] + 1 < chunks[:, None],
-                       c_start[:, None] + ((j[None, :] + 1) * c_count[:, None]) // chunks[:, None],
-                       c_end[:, None])
-    box_lo = np.full((len(starts), candidates, 3), np.inf, np.float32)
-    box_hi = np.full((len(starts), candidates, 3), -np.inf, np.float32)
-    if unit == 1 and (c_count <= candidates).all():  # one primitive per chunk: a gather
-        box_lo[valid] = lo_axes[:, cut[valid]].T
-        box_hi[valid] = hi_axes[:, cut[valid]].T
-    else:
-        box_lo[valid] = _range_reduce(np.minimum, lo_axes, cut[valid], cut_end[valid])
-        box_hi[valid] = _range_reduce(np.maximum, hi_axes, cut[valid], cut_end[valid])
+def _sah_cells(lo_rows, hi_rows, cell: int, starts, ends):
+    """_sah_splits for nodes sharing a cell size; the rows hold cell boxes."""
+    c_start, c_end = starts // cell, -(-ends // cell)
+    width = int((c_end - c_start).max())
+    j = np.arange(width)
+    index = c_start[:, None] + j[None, :]
+    valid = index < c_end[:, None]
+    index = np.where(valid, index, c_start[:, None])
+    box_lo = np.where(valid[..., None], lo_rows[:, index].transpose(1, 2, 0), np.float32(np.inf))
+    box_hi = np.where(valid[..., None], hi_rows[:, index].transpose(1, 2, 0), np.float32(-np.inf))
     count = ends - starts
-    sizes = np.where(valid, np.minimum(cut_end * unit, ends[:, None]) - cut * unit, 0)
-    # Prefix (left) and suffix (right) boxes and counts over the chunks.
+    sizes = np.where(valid, np.minimum((index + 1) * cell, ends[:, None]) -
+                     np.maximum(index * cell, starts[:, None]), 0)
+    # Prefix (left) and suffix (right) boxes and counts over the cells.
     left_lo = np.minimum.accumulate(box_lo, axis=1)
     left_hi = np.maximum.accumulate(box_hi, axis=1)
     right_lo = np.minimum.accumulate(box_lo[:, ::-1], axis=1)[:, ::-1]
     right_hi = np.maximum.accumulate(box_hi[:, ::-1], axis=1)[:, ::-1]
     left_n = np.cumsum(sizes, axis=1)
     right_n = count[:, None] - left_n
-    if leaf_group > 1:
-        left_cost, right_cost = -(-left_n // leaf_group), -(-right_n // leaf_group)
-    else:
-        left_cost, right_cost = left_n, right_n
+    small = (count <= SAH_MIN)[:, None]
+    left_cost = np.where(small, -(-left_n // GROUP), left_n)
+    right_cost = np.where(small, -(-right_n // GROUP), right_n)
     with np.errstate(invalid="ignore"):
         cost = (_half_area(left_lo[:, :-1], left_hi[:, :-1]) * left_cost[:, :-1] +
                 _half_area(right_lo[:, 1:], right_hi[:, 1:]) * right_cost[:, :-1])
-    cost = np.where((j[None, :-1] + 1 < chunks[:, None]) & (right_n[:, :-1] > 0), cost, np.inf)
+    cost = np.where(valid[:, 1:] & (right_n[:, :-1] > 0), cost, np.inf)
     best = np.argmin(cost, axis=1)
     return starts + left_n[np.arange(len(starts)), best]
 

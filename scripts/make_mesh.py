@@ -1,12 +1,16 @@
 """Write test meshes as Wavefront OBJ: a displaced torus or a height-field
 terrain of about N triangles (the shapes of the peers' benchmark meshes).
 
-    python scripts/make_mesh.py torus 1000000 out.obj [--normals] [--quads]
+    python scripts/make_mesh.py torus 1000000 out.obj [--normals] [--quads] [--scene out.toml]
+
+--scene also writes the benchmark scene the README's figures use: the mesh
+(smooth) at 1280x720 under one point light, seen from above at an angle.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 
 import numpy as np
 
@@ -64,6 +68,41 @@ def write(path: str, positions, vertex_normals, rows: int, cols: int, wrap: bool
         f.write("\n")
 
 
+CAMERAS = {"torus": "[0, 2.2, 3.2]", "terrain": "[0, 1.4, 1.9]"}
+
+
+def write_scene(path: str, mesh: str, shape: str) -> None:
+    relative = os.path.relpath(os.path.abspath(mesh), os.path.dirname(os.path.abspath(path)))
+    with open(path, "w") as f:
+        f.write(f"""[render]
+width = 1280
+height = 720
+
+[camera]
+position = {CAMERAS[shape]}
+look_at = [0, 0, 0]
+fov = 50
+
+[ambient]
+intensity = [0.1, 0.1, 0.1]
+
+[materials.m]
+diffuse = [0.7, 0.5, 0.3]
+specular = [0.3, 0.3, 0.3]
+shininess = 20
+
+[[lights]]
+type = "point"
+position = [2, 4, 3]
+
+[[objects]]
+type = "mesh"
+file = "{relative}"
+smooth = true
+material = "m"
+""")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("shape", choices=["torus", "terrain"])
@@ -72,11 +111,14 @@ def main():
     parser.add_argument("--normals", action="store_true", help="write vn and v//vn corners")
     parser.add_argument("--quads", action="store_true", help="write quads (fan-triangulated on load)")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--scene", metavar="TOML", help="also write a benchmark scene using the mesh")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     positions, vertex_normals, rows, cols, wrap = (torus if args.shape == "torus" else terrain)(
         args.triangles, rng)
     write(args.output, positions, vertex_normals, rows, cols, wrap, args.normals, args.quads)
+    if args.scene:
+        write_scene(args.scene, args.output, args.shape)
 
 
 if __name__ == "__main__":

@@ -122,16 +122,12 @@ def _box(tree, node, slot):
             np.array([n["hi_x"][slot], n["hi_y"][slot], n["hi_z"][slot]]))
 
 
-def test_build_quality_and_layout():
-    rng = np.random.default_rng(4)
-    centres = rng.uniform(-1, 1, (20000, 3))
-    lo, hi = centres - 0.01, centres + 0.01
-    s_centres = rng.uniform(-1, 1, (300, 3))
-    s_lo, s_hi = s_centres - 0.05, s_centres + 0.05
-    tree = bvh.build(lo, hi, s_lo, s_hi)
-    assert tree.sah_cost < bvh.build(lo, hi, s_lo, s_hi, split="median").sah_cost
+def _check_layout(tree, lo, hi, s_lo, s_hi):
+    """Every primitive in exactly one leaf of its kind, leaves within
+    LEAF_MAX, every box holding what is below it."""
     assert sorted(tree.triangle_order.tolist()) == list(range(len(lo)))
-    assert sorted(tree.sphere_items.tolist()) == list(range(len(s_lo)))
+    if len(s_lo):
+        assert sorted(tree.sphere_items.tolist()) == list(range(len(s_lo)))
     assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= bvh.STACK
     covered = {0: np.zeros(len(lo), int), 1: np.zeros(len(s_lo), int)}
     for node, slot, code in _walk(tree):
@@ -150,7 +146,28 @@ def test_build_quality_and_layout():
         members = (tree.sphere_items if kind else tree.triangle_order)[first:first + count]
         member_lo, member_hi = (s_lo, s_hi) if kind else (lo, hi)
         assert (member_lo[members] >= box_lo).all() and (member_hi[members] <= box_hi).all()
-    assert (covered[0] == 1).all() and (covered[1] == 1).all()  # every primitive in one leaf
+    assert (covered[0] == 1).all() and (covered[1] == 1).all()
+
+
+def test_build_quality_and_layout():
+    rng = np.random.default_rng(4)
+    centres = rng.uniform(-1, 1, (20000, 3))
+    lo, hi = centres - 0.01, centres + 0.01
+    s_centres = rng.uniform(-1, 1, (300, 3))
+    s_lo, s_hi = s_centres - 0.05, s_centres + 0.05
+    tree = bvh.build(lo, hi, s_lo, s_hi)
+    assert tree.sah_cost < bvh.build(lo, hi, s_lo, s_hi, split="median").sah_cost
+    _check_layout(tree, lo, hi, s_lo, s_hi)
+
+
+@pytest.mark.parametrize("triangles, spheres", [(1, 0), (0, 1), (3, 2), (9, 0), (17, 5), (1031, 0),
+                                                (5000, 4097)])
+def test_layout_at_any_size(triangles, spheres):
+    rng = np.random.default_rng(triangles + 7 * spheres)
+    lo = rng.uniform(-1, 1, (triangles, 3))
+    s_lo = rng.uniform(-1, 1, (spheres, 3))
+    hi, s_hi = lo + rng.uniform(0, 0.1, lo.shape), s_lo + 0.05
+    _check_layout(bvh.build(lo, hi, s_lo, s_hi), lo, hi, s_lo, s_hi)
 
 
 def test_optimal_collapse_beats_greedy():
