@@ -40,6 +40,15 @@
 #define PR_LEAF_COUNT(L) ((((L) >> 1) & 7) + 1)
 #define PR_LEAF_FIRST(L) ((L) >> 4)
 
+/* A leaf's primitives [*first, *end); true for spheres, false for triangles. */
+PR_INLINE bool pr_leaf_range(int code, int* first, int* end)
+{
+    const int leaf = -1 - code;
+    *first = PR_LEAF_FIRST(leaf);
+    *end = *first + PR_LEAF_COUNT(leaf);
+    return PR_LEAF_SPHERES(leaf);
+}
+
 PR_INLINE realN pr_safe_inverse(realN d)
 {
     const realN tiny = (realN)1e-30;
@@ -115,9 +124,8 @@ PR_INLINE real pr_hmin(realN v)
 PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                                int code, pr_hits* hit)
 {
-    const int leaf = -1 - code;
-    const int first = PR_LEAF_FIRST(leaf), end = first + PR_LEAF_COUNT(leaf);
-    if (!PR_LEAF_SPHERES(leaf)) {
+    int first, end;
+    if (!pr_leaf_range(code, &first, &end)) {
         const int first_triangle = scene->n_spheres + scene->n_planes;
         for (int i = first; i < end; ++i) {
             __global const pr_triangle* tri = scene->triangles + i;
@@ -188,9 +196,8 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
 PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
                             realN tmax, maskN skip, maskN blocked)
 {
-    const int leaf = -1 - code;
-    const int first = PR_LEAF_FIRST(leaf), end = first + PR_LEAF_COUNT(leaf);
-    if (!PR_LEAF_SPHERES(leaf)) {
+    int first, end;
+    if (!pr_leaf_range(code, &first, &end)) {
         const int first_triangle = scene->n_spheres + scene->n_planes;
         for (int i = first; i < end; ++i) {
             __global const pr_triangle* tri = scene->triangles + i;

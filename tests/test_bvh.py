@@ -59,15 +59,21 @@ def hard_rays(rng, n: int = 6000):
     return origins, directions / np.linalg.norm(directions, axis=1, keepdims=True)
 
 
-@pytest.mark.parametrize("precision", ["fp32", "fp64"])
-def test_bvh_matches_linear_loops(renderer, scene, precision):
-    scene = scene.with_render(precision=precision)
-    origins, directions = hard_rays(np.random.default_rng(1))
+def _tree_and_linear(renderer, scene, origins, directions):
+    """(t, prim) of the rays through the BVH and through the linear loops."""
     with_tree = features_for(scene)
     assert with_tree.bvh
     t_bvh, prim_bvh, _ = renderer.trace_rays(scene, origins, directions, with_tree)
     t_lin, prim_lin, _ = renderer.trace_rays(scene, origins, directions,
                                              dataclasses.replace(with_tree, bvh=False))
+    return (t_bvh, prim_bvh), (t_lin, prim_lin)
+
+
+@pytest.mark.parametrize("precision", ["fp32", "fp64"])
+def test_bvh_matches_linear_loops(renderer, scene, precision):
+    scene = scene.with_render(precision=precision)
+    origins, directions = hard_rays(np.random.default_rng(1))
+    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(renderer, scene, origins, directions)
     # The same primitive tests in another order: identical t. The primitive
     # may differ only where two are hit at exactly the same t (a shared edge
     # or vertex), which both orders resolve by whichever came first.
@@ -205,10 +211,6 @@ def test_nested_spheres_through_the_kernels(renderer):
     directions = rng.standard_normal((2000, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     origins = rng.uniform(-0.5, 0.5, (2000, 3))
-    with_tree = features_for(scene)
-    assert with_tree.bvh
-    t_bvh, prim_bvh, _ = renderer.trace_rays(scene, origins, directions, with_tree)
-    t_lin, prim_lin, _ = renderer.trace_rays(scene, origins, directions,
-                                             dataclasses.replace(with_tree, bvh=False))
+    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(renderer, scene, origins, directions)
     np.testing.assert_array_equal(t_bvh, t_lin)
     np.testing.assert_array_equal(prim_bvh, prim_lin)
