@@ -141,7 +141,7 @@ def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict
     codes = morton_codes((lo + hi) * 0.5)
     codes[n_tri:] |= np.uint64(1 << 63)  # spheres after triangles: the root splits the kinds
     order = np.argsort(codes, kind="stable")
-    # Per-axis rows (3, N) in Morton order: reduceat runs on contiguous memory.
+    # Per-axis rows (3, N) in Morton order: gathers and scans run on contiguous memory.
     lo_axes = np.ascontiguousarray(lo[order].T)
     hi_axes = np.ascontiguousarray(hi[order].T)
 
@@ -190,8 +190,7 @@ def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict
         leaf = first_child < 0
         idx = base + np.arange(len(starts))
         if leaf.any():
-            node_lo[idx[leaf]] = _range_reduce(np.minimum, lo_axes, starts[leaf], ends[leaf])
-            node_hi[idx[leaf]] = _range_reduce(np.maximum, hi_axes, starts[leaf], ends[leaf])
+            node_lo[idx[leaf]], node_hi[idx[leaf]] = _leaf_boxes(lo_axes, hi_axes, starts[leaf], ends[leaf])
         inner = ~leaf
         if inner.any():
             c = offsets[lv + 1] + first_child[inner]
@@ -219,6 +218,11 @@ def _collapse(tree: dict, leaf_code: np.ndarray):
     return nodes, depth, need
 
 
+# The splits (k to the left, j - 1 - k to the right) of j = 1 .. WIDTH - 1, j by j.
+_SPLIT_LEFT = np.array([k for j in range(1, WIDTH) for k in range(j)])
+_SPLIT_RIGHT = np.array([j - 1 - k for j in range(1, WIDTH) for k in range(j)])
+
+
 def _optimal_children(tree: dict) -> list:
     """Per wide level, the (K, WIDTH) binary ids of each wide node's
     children (-1 empty), chosen to minimise the SAH cost of the wide tree
@@ -241,16 +245,17 @@ def _optimal_children(tree: dict) -> list:
         n = idx[~leaf]
         if not len(n):
             continue
-        cl, cr = cost[left[n]], cost[left[n] + 1]
-        # dist[:, j]: j + 2 slots split between the children, k + 1 to the left.
+        # dist[:, j]: j + 1 slots split between the children, k + 1 to the
+        # left (best[:, j] = k); every split of every j at once.
+        every = cost[left[n]][:, _SPLIT_LEFT] + cost[left[n] + 1][:, _SPLIT_RIGHT]
         dist = np.full((len(n), WIDTH), np.inf)
         best = np.zeros((len(n), WIDTH), np.int8)
+        rows = np.arange(len(n))
         for j in range(1, WIDTH):
-            for k in range(j):
-                c = cl[:, k] + cr[:, j - 1 - k]
-                better = c < dist[:, j]
-                dist[better, j] = c[better]
-                best[better, j] = k
+            first = j * (j - 1) // 2
+            k = np.argmin(every[:, first:first + j], axis=1)
+            best[:, j] = k
+            dist[:, j] = every[rows, first + k]
         single = area[n] * NODE_COST + dist[:, WIDTH - 1]
         node_cost = np.empty((len(n), WIDTH))
         node_cost[:, 0] = single
@@ -377,23 +382,31 @@ def _emit(tree: dict, levels: list, leaf_code: np.ndarray):
 
 def _round_down(x: np.ndarray) -> np.ndarray:
     """x rounded to float32 toward -inf (float32 input is returned as is)."""
+    if x.dtype == np.float32:
+        return x
     f = x.astype(np.float32)
     return np.where(f > x, np.nextafter(f, np.float32(-np.inf)), f)
 
 
 def _round_up(x: np.ndarray) -> np.ndarray:
-    """x rounded to float32 toward +inf."""
+    """x rounded to float32 toward +inf (float32 input is returned as is)."""
+    if x.dtype == np.float32:
+        return x
     f = x.astype(np.float32)
     return np.where(f < x, np.nextafter(f, np.float32(np.inf)), f)
 
 
-def _range_reduce(ufunc, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """(k, 3): ufunc.reduce of the per-axis rows (3, N) over [starts[i], ends[i])
-    for non-empty, sorted, disjoint ranges."""
-    bounds = np.stack([starts, ends], axis=1).ravel()
-    if bounds[-1] == rows.shape[1]:
-        bounds = bounds[:-1]
-    return ufunc.reduceat(rows, bounds, axis=1)[:, ::2].T
+def _leaf_boxes(lo_axes, hi_axes, starts, ends):
+    """Boxes (k, 3) of short ranges [starts, ends) of the per-axis rows:
+    element by element (at most LEAF_MAX gathers), the last one repeated
+    where a range is shorter."""
+    last = ends - 1
+    lo, hi = lo_axes[:, starts], hi_axes[:, starts]
+    for j in range(1, int((ends - starts).max())):
+        at = np.minimum(starts + j, last)
+        lo = np.minimum(lo, lo_axes[:, at])
+        hi = np.maximum(hi, hi_axes[:, at])
+    return lo.T, hi.T
 
 
 _pool = None
