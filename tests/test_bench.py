@@ -28,7 +28,10 @@ def test_bench_json(tmp_path, capsys):
         assert (r["width"], r["height"]) == (64, 48)
     assert showcase["rays"]["primary"] == 64 * 48 * 4           # 4 samples per pixel
     assert 0 < showcase["rays"]["shadow"] <= 3 * 64 * 48 * 4    # at most one per light and sample
-    assert mesh["triangles"] == 160 and mesh["accel"]["bytes_per_triangle"] > 0
+    # 48-byte triangles plus the tree's share; one of the two meshes smooth: 48 bytes of
+    # vertex normals for each of its triangles.
+    assert mesh["triangles"] == 160 and 48 < mesh["accel"]["bytes_per_triangle"] < 64
+    assert mesh["accel"]["normal_bytes_per_triangle"] == 48 / 2
     assert mesh["accel"]["sah_cost"] <= mesh["accel"]["sah_cost_median_split"]
 
 
