@@ -125,19 +125,8 @@ PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const
                                int code, pr_hits* hit)
 {
     int first, end;
-    if (!pr_leaf_range(code, &first, &end)) {
-        const int first_triangle = scene->n_spheres + scene->n_planes;
-        for (int i = first; i < end; ++i) {
-            __global const pr_triangle* tri = scene->triangles + i;
-            realN u, v;
-            const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u, &v);
-            const maskN closer = t > (realN)0;
-            hit->t = pr_select(hit->t, t, closer);
-            hit->u = pr_select(hit->u, u, closer);
-            hit->v = pr_select(hit->v, v, closer);
-            hit->prim = pr_select(hit->prim, (maskN)(first_triangle + i), closer);
-        }
-    }
+    if (!pr_leaf_range(code, &first, &end))
+        pr_triangles_nearest(scene, tr, first, end, hit);
 #if PR_HAS_SPHERES
     else {
         for (int k = first; k < end; ++k) {
@@ -197,22 +186,13 @@ PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr
                             realN tmax, maskN skip, maskN blocked)
 {
     int first, end;
-    if (!pr_leaf_range(code, &first, &end)) {
-        const int first_triangle = scene->n_spheres + scene->n_planes;
-        for (int i = first; i < end; ++i) {
-            __global const pr_triangle* tri = scene->triangles + i;
-            realN u, v;
-            const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v);
-            blocked |= (t > (realN)0) & (skip != (maskN)(first_triangle + i));
-        }
-    }
+    if (!pr_leaf_range(code, &first, &end))
+        return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked);
 #if PR_HAS_SPHERES
-    else {
-        for (int k = first; k < end; ++k) {
-            const int sphere = scene->bvh_items[k];
-            const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
-            blocked |= (t > (realN)0) & (skip != (maskN)sphere);
-        }
+    for (int k = first; k < end; ++k) {
+        const int sphere = scene->bvh_items[k];
+        const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)sphere);
     }
 #endif
     return blocked;

@@ -202,4 +202,39 @@ PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri
 #endif
 }
 
+/* Triangles [first, end) of the scene against the packet: merged into
+ * *hit (kernel ids: first_triangle + index), nearest-hit form ... */
+PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr, int first, int end,
+                                    pr_hits* hit)
+{
+    const int first_triangle = scene->n_spheres + scene->n_planes;
+    for (int i = first; i < end; ++i) {
+        __global const pr_triangle* tri = scene->triangles + i;
+        realN u, v;
+        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u, &v);
+        const maskN closer = t > (realN)0;
+        hit->t = pr_select(hit->t, t, closer);
+        hit->u = pr_select(hit->u, u, closer);
+        hit->v = pr_select(hit->v, v, closer);
+        hit->prim = pr_select(hit->prim, (maskN)(first_triangle + i), closer);
+    }
+}
+
+/* ... and any-hit form: lanes blocked within (0, tmax) by a triangle other
+ * than their `skip`, stopping once every lane is. */
+PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, int first, int end,
+                                 realN tmax, maskN skip, maskN blocked)
+{
+    const int first_triangle = scene->n_spheres + scene->n_planes;
+    for (int i = first; i < end; ++i) {
+        __global const pr_triangle* tri = scene->triangles + i;
+        realN u, v;
+        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v);
+        blocked |= (t > (realN)0) & (skip != (maskN)(first_triangle + i));
+        if (pr_all(blocked))
+            break;
+    }
+    return blocked;
+}
+
 #endif

@@ -36,17 +36,7 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
     pr_bvh_nearest(scene, rays, &tr, &hit);
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    const int first = scene->n_spheres + scene->n_planes;
-    for (int i = 0; i < scene->n_triangles; ++i) {
-        __global const pr_triangle* tri = scene->triangles + i;
-        realN u, v;
-        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, &tr, hit.t, &u, &v);
-        const maskN closer = t > (realN)0;
-        hit.t = pr_select(hit.t, t, closer);
-        hit.u = pr_select(hit.u, u, closer);
-        hit.v = pr_select(hit.v, v, closer);
-        hit.prim = pr_select(hit.prim, (maskN)(first + i), closer);
-    }
+    pr_triangles_nearest(scene, &tr, 0, scene->n_triangles, &hit);
 #endif
     return hit;
 }
@@ -81,15 +71,7 @@ PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tma
     blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked);
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    const int first = scene->n_spheres + scene->n_planes;
-    for (int i = 0; i < scene->n_triangles; ++i) {
-        __global const pr_triangle* tri = scene->triangles + i;
-        realN u, v;
-        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, &tr, tmax, &u, &v);
-        blocked |= (t > (realN)0) & (skip != (maskN)(first + i));
-        if (pr_all(blocked))
-            return blocked;
-    }
+    blocked = pr_triangles_any(scene, &tr, 0, scene->n_triangles, tmax, skip, blocked);
 #endif
     return blocked;
 }
