@@ -12,7 +12,7 @@ import numpy as np
 from .errors import UserError
 from .features import Features, features_for
 from . import bvh
-from .layout import pack_scene, primitive_boxes, scene_triangles
+from .layout import primitive_boxes, scene_triangles
 from .reference import primary_ray
 from .render import Renderer, Tiles
 from .scene import Mesh, Scene, Sphere, Triangle, load_scene
@@ -43,15 +43,15 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
                             samples_per_axis=features.samples_per_axis,
                             triangle_test=features.triangle_test)
     _, program_s = renderer.program(features)
-    # The BVH is built here (or found in the cache) and reused by the renders.
-    packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
+    # Packed and uploaded once (the BVH built or found in the cache), reused by the renders.
+    packed, _, _ = renderer.upload(scene, features)
     warm = renderer.render(scene, features)
     runs = [renderer.render(scene, features) for _ in range(repeat)]
     primary_s = _median(r.stage_s["primary"] for r in runs)
     shade_s = _median(r.stage_s["shade"] for r in runs)
     total_s = _median(r.stage_s["primary"] + r.stage_s["shade"] for r in runs)
     rays = warm.rays
-    triangles = len(scene_triangles(scene)[0])
+    triangles = len(packed.triangle_order)
     result = {
         "scene": str(path),
         "device": renderer.label,
@@ -72,7 +72,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     }
     if packed.bvh is not None:
         spheres = [o for o in scene.objects if isinstance(o, Sphere)]
-        boxes = primitive_boxes(spheres, scene_triangles(scene)[0])
+        boxes = primitive_boxes(spheres, scene_triangles(scene)[0])  # for the comparison build only
         result["accel"] = {
             "nodes": packed.bvh.node_count,
             "depth": packed.bvh.wide_depth,

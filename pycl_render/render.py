@@ -100,6 +100,7 @@ class Renderer:
                 context, properties=cl.command_queue_properties.PROFILING_ENABLE)
             _contexts[device.int_ptr] = (context, queue)
         self.context, self.queue = _contexts[device.int_ptr]
+        self._uploaded = None  # (scene, features, packed, buffers) of the last upload
 
     @property
     def label(self) -> str:
@@ -125,7 +126,7 @@ class Renderer:
         features = features or features_for(scene)
         program, build_s = self.program(features)
         start = time.perf_counter()
-        packed, scene_buffers = self._upload(scene, features)
+        packed, scene_buffers, fresh = self.upload(scene, features)
         mf = cl.mem_flags
         width, height = scene.render.width, scene.render.height
         samples = scene.render.samples
@@ -163,21 +164,29 @@ class Renderer:
                    for name, evs in events.items()}
         result = tiles.to_image(image[:, :3]) / real.type(samples)
         rays = {"primary": width * height * samples, "shadow": shadow_rays}
-        return RenderResult(result, build_s, packed.accel_s, render_s, stage_s, rays)
+        return RenderResult(result, build_s, packed.accel_s if fresh else 0.0, render_s, stage_s, rays)
 
-    def _upload(self, scene: Scene, features: Features):
+    def upload(self, scene: Scene, features: Features):
+        """The scene packed for `features` and its device buffers, and whether
+        this call made them: the last scene's are kept, so rendering the same
+        (immutable) Scene again neither packs nor sends 48 MB per million
+        triangles again."""
+        if self._uploaded is not None and self._uploaded[0] is scene and self._uploaded[1] == features:
+            return self._uploaded[2], self._uploaded[3], False
+        self._uploaded = None  # free the previous scene's buffers first
         packed = pack_scene(scene, features.precision, with_bvh=features.bvh)
         mf = cl.mem_flags
         buffers = [cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
                    for array in (packed.frame, packed.spheres, packed.planes, packed.triangles,
                                  packed.vertex_normals, packed.materials, packed.lights,
                                  packed.bvh_nodes, packed.bvh_items)]
-        return packed, buffers
+        self._uploaded = (scene, features, packed, buffers)
+        return packed, buffers, True
 
     def _ray_launch(self, scene, features, origins, directions):
         features = features or features_for(scene)
         program, _ = self.program(features)
-        packed, buffers = self._upload(scene, features)
+        packed, buffers, _ = self.upload(scene, features)
         real = real_dtype(features.precision)
         mf = cl.mem_flags
         count = len(origins)

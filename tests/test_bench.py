@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from conftest import SCENES
@@ -76,8 +77,6 @@ def test_compare_embree_hit_counts_match(capsys):
 
 @pytest.mark.parametrize("width,height,lanes", [(7, 5, 16), (16, 8, 16), (9, 3, 8), (1, 1, 8)])
 def test_tile_order_round_trips(width, height, lanes):
-    import numpy as np
-
     from pycl_render.render import Tiles
 
     tiles = Tiles(width, height, lanes)
@@ -112,6 +111,27 @@ def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     again = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
     assert first["build_s"]["accel"] > 0
     assert again["build_s"]["accel"] == first["build_s"]["accel"]
+
+
+def test_render_reuses_the_upload_of_the_same_scene(renderer):
+    # The same Scene object renders again without packing or uploading (so
+    # without a BVH build to report); another one, or other features, repack.
+    import dataclasses
+
+    from pycl_render.features import features_for
+    from pycl_render.scene import load_scene
+
+    scene = load_scene(SCENES / "mesh_smooth.toml").with_render(width=16, height=12).at_frame(1)
+    features = features_for(scene)
+    first_packed, _, fresh = renderer.upload(scene, features)
+    assert fresh
+    first = renderer.render(scene, features)
+    again = renderer.render(scene, features)
+    assert again.accel_s == 0.0
+    assert np.array_equal(first.image, again.image)
+    assert renderer.upload(scene, features)[0] is first_packed
+    assert renderer.upload(scene, dataclasses.replace(features, bvh=False))[2]
+    assert renderer.upload(scene.with_render(width=16, height=12), features)[2]
 
 
 def test_generic_build_renders_the_same_rays(tmp_path):
