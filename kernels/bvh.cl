@@ -26,19 +26,20 @@
 
 #if PR_HAS_BVH
 
-#define PR_BVH_STACK 128  /* bvh.py never builds a tree that could need more */
+/* PR_BVH_STACK entries of traversal stack: bvh.py never builds a tree that
+ * could need more. */
 #if PR_FP64
 #define PR_BOX_GROW 1.0000000000000007  /* 1 + 2 gamma(3), double */
 #else
 #define PR_BOX_GROW 1.0000004f         /* 1 + 2 gamma(3), float, rounded up */
 #endif
 
-/* A leaf's child code c < 0 holds, in L = -1 - c: bit 0 the kind, bits 1-3
- * the number of primitives minus one, the rest the first one's index (in
- * triangles[], or bvh_items[] for spheres). */
+/* A leaf's child code c < 0 holds, in L = -1 - c: bit 0 the kind, the next
+ * PR_LEAF_COUNT_BITS bits the number of primitives minus one, the rest the
+ * first one's index (in triangles[], or bvh_items[] for spheres). */
 #define PR_LEAF_SPHERES(L) ((L) & 1)
-#define PR_LEAF_COUNT(L) ((((L) >> 1) & 7) + 1)
-#define PR_LEAF_FIRST(L) ((L) >> 4)
+#define PR_LEAF_COUNT(L) ((((L) >> 1) & ((1 << PR_LEAF_COUNT_BITS) - 1)) + 1)
+#define PR_LEAF_FIRST(L) ((L) >> (1 + PR_LEAF_COUNT_BITS))
 
 /* A leaf's primitives [*first, *end); true for spheres, false for triangles. */
 PR_INLINE bool pr_leaf_range(int code, int* first, int* end)

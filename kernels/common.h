@@ -8,13 +8,25 @@
 #ifndef PR_COMMON_H
 #define PR_COMMON_H
 
-/* Every flag is set by pycl_render/features.py; a missing one is a host bug. */
+/* Every flag and shared constant is set by pycl_render/features.py (the
+ * constants' one definition is pycl_render/constants.py); the sources never
+ * define them. A missing one is a host bug. */
 #if !defined(PR_FP64) || !defined(PR_HAS_SPHERES) || !defined(PR_HAS_PLANES) || \
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
     !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER) || \
     !defined(PR_HAS_BVH)
 #error "a PR_ feature flag is missing from the build options"
+#endif
+#if !defined(PR_BVH_STACK) || !defined(PR_LEAF_COUNT_BITS) || !defined(PR_TILE_W)
+#error "PR_BVH_STACK, PR_LEAF_COUNT_BITS and PR_TILE_W must be set by the host"
+#endif
+#if !defined(PR_FAR) || !defined(PR_OFFSET_ULPS) || !defined(PR_OFFSET_NEAR_ORIGIN) || \
+    !defined(PR_NEAR_ORIGIN_ZONE)
+#error "PR_FAR and the shadow-ray offset constants must be set by the host"
+#endif
+#if !defined(PR_LIGHT_POINT) || !defined(PR_LIGHT_SPOT) || !defined(PR_LIGHT_DIRECTIONAL)
+#error "the PR_LIGHT_ kind codes must be set by the host"
 #endif
 
 /* No fused multiply-add contraction: the watertight triangle test relies on
@@ -26,21 +38,14 @@
 typedef double real;
 typedef double3 real3;
 typedef double4 real4;
-/* Far is finite on purpose: -cl-fast-relaxed-math assumes no inf. */
-#define PR_FAR 1.0e300
 #define PR_REAL_T double
 #define PR_MASK_T long
-#define PR_OFFSET_ULPS 256.0
-#define PR_OFFSET_NEAR_ORIGIN 9.094947017729282e-13 /* 2^-40 of the local scale */
 #else
 typedef float real;
 typedef float3 real3;
 typedef float4 real4;
-#define PR_FAR 1.0e30f
 #define PR_REAL_T float
 #define PR_MASK_T int
-#define PR_OFFSET_ULPS 256.0f
-#define PR_OFFSET_NEAR_ORIGIN 1.52587890625e-05f /* 2^-16 of the local scale */
 #endif
 
 /* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
@@ -106,6 +111,9 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 #if !defined(PR_LANES) || (PR_LANES != 8 && PR_LANES != 16)
 #error "PR_LANES must be set to 8 or 16 by the host"
 #endif
+#if PR_LANES % PR_TILE_W != 0
+#error "PR_TILE_W must divide PR_LANES"
+#endif
 #define PR_CAT_(a, b) a##b
 #define PR_CAT(a, b) PR_CAT_(a, b)  /* expands a and b first */
 #define PR_VEC(t, n) PR_CAT(t, n)
@@ -168,10 +176,6 @@ typedef union {
     maskN v;
     mask_t s[PR_LANES];
 } pr_mask_lanes;
-
-#define PR_LIGHT_POINT 0
-#define PR_LIGHT_SPOT 1
-#define PR_LIGHT_DIRECTIONAL 2
 
 typedef struct {
     real4 diffuse;             /* kd (xyz) */

@@ -38,12 +38,12 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 #define PR_MAKE_SCENE \
     pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, bvh_items)
 
-/* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels,
+/* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
+ * (PR_TILE_W from the host: pycl_render/tiles.py maps pixels the same way),
  * one tile per packet: a tile's rays stay closer together through the BVH
  * than a row's (measured 1.3x on a 1M-triangle mesh). Sample index i of a
  * pass is lane i % PR_LANES of tile i / PR_LANES, tiles row by row over the
  * image padded to whole tiles; the host crops the padding. */
-#define PR_TILE_W 4
 #define PR_TILE_H (PR_LANES / PR_TILE_W)
 
 /* Top-left pixel of the tile whose first sample index is `index` (a

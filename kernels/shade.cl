@@ -121,7 +121,7 @@ PR_INLINE realN pr_offset_coordinate(realN p, realN n, realN near_origin, realN 
 
 PR_INLINE pr_vec pr_offset_origin(pr_vec p, pr_vec n, realN scale)
 {
-    const realN near_origin = scale * (real)(1.0 / 32.0);
+    const realN near_origin = scale * (real)PR_NEAR_ORIGIN_ZONE;
     const realN near_offset = (real)PR_OFFSET_NEAR_ORIGIN * scale;
     pr_vec r = {pr_offset_coordinate(p.x, n.x, near_origin, near_offset),
                 pr_offset_coordinate(p.y, n.y, near_origin, near_offset),

@@ -9,13 +9,15 @@ import time
 
 import numpy as np
 
-from .errors import UserError
-from .features import Features, features_for
 from . import bvh
-from .layout import primitive_boxes, scene_triangles
+from .constants import TILE_WIDTH
+from .errors import UserError
+from .features import features_for
 from .reference import primary_ray
-from .render import Renderer, Tiles
+from .render import Renderer
 from .scene import Mesh, Scene, Sphere, Triangle, load_scene
+from .scene_arrays import primitive_boxes, scene_triangles
+from .tiles import Tiles
 
 
 def _median(values) -> float:
@@ -38,10 +40,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     load_s = time.perf_counter() - start
     features = features_for(scene)
     if generic:
-        features = Features(precision=features.precision, fast_math=features.fast_math,
-                            model=features.model, shadows=features.shadows,
-                            samples_per_axis=features.samples_per_axis,
-                            triangle_test=features.triangle_test)
+        features = features.generic()
     _, program_s = renderer.program(features)
     # Packed and uploaded once (the BVH built or found in the cache), reused by the renders.
     packed, _, _ = renderer.upload(scene, features)
@@ -80,7 +79,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
             "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
             "normal_bytes_per_triangle": packed.normal_bytes() / triangles if triangles else None,
             "sah_cost": packed.bvh.sah_cost,
-            "sah_cost_median_split": bvh.build(*boxes, split="median").sah_cost,
+            "sah_cost_median_split": bvh.build(*boxes,
+                                               params=bvh.BvhParams(split="median")).sah_cost,
         }
     if compare_embree:
         result["embree"] = compare_with_embree(renderer, scene, repeat)
@@ -102,7 +102,7 @@ def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
         raise UserError(f"{scene.source}: --compare-embree needs triangles in the scene")
     # Pixel centres in the renderer's tile order (packets of nearby rays);
     # Embree gets the very same array.
-    pixels = Tiles(scene.render.width, scene.render.height, 16).pixel_order()
+    pixels = Tiles(scene.render.width, scene.render.height, 16, TILE_WIDTH).pixel_order()
     origins, directions = primary_ray(triangles_only, pixels, 0)
     origins, directions = np.ascontiguousarray(origins), np.ascontiguousarray(directions)
 
@@ -146,24 +146,28 @@ def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
 def format_result(r: dict) -> list[str]:
     b, s, m = r["build_s"], r["stage_s"], r["mrays_per_s"]
     lines = [
-        f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, {r['triangles']} triangles, "
-        f"{r['device']}",
+        f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, "
+        f"{r['triangles']} triangles, {r['device']}",
         f"  build   load {b['load']:.3f} s  program {b['program']:.3f} s  accel {b['accel']:.3f} s",
-        f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  total {s['total']:.4f} s",
+        f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  "
+        f"total {s['total']:.4f} s",
         f"  rays    primary {r['rays']['primary']}  shadow {r['rays']['shadow']}",
         f"  Mrays/s primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  total {m['total']:.1f}",
     ]
     if "accel" in r:
         a = r["accel"]
-        per_triangle = (f"{a['bytes_per_triangle']:.1f} B/triangle (+{a['normal_bytes_per_triangle']:.1f} "
-                        f"vertex normals), " if a["bytes_per_triangle"] else "")
-        lines.append(f"  bvh     {a['nodes']} 8-wide nodes, depth {a['depth']}, {per_triangle}SAH cost "
-                     f"{a['sah_cost']:.1f} (median split: {a['sah_cost_median_split']:.1f})")
+        per_triangle = (f"{a['bytes_per_triangle']:.1f} B/triangle "
+                        f"(+{a['normal_bytes_per_triangle']:.1f} vertex normals), "
+                        if a["bytes_per_triangle"] else "")
+        lines.append(f"  bvh     {a['nodes']} 8-wide nodes, depth {a['depth']}, "
+                     f"{per_triangle}SAH cost {a['sah_cost']:.1f} "
+                     f"(median split: {a['sah_cost_median_split']:.1f})")
     if "embree" in r:
         e = r["embree"]
         lines.append(
-            f"  embree  ours {e['mrays_per_s']:.1f} Mrays/s, Embree {e['embree_mrays_per_s']['1']:.1f} "
-            f"(1 thread) / {e['embree_mrays_per_s']['2']:.1f} (2 threads): ratio {e['ratio']:.2f}x; "
+            f"  embree  ours {e['mrays_per_s']:.1f} Mrays/s, "
+            f"Embree {e['embree_mrays_per_s']['1']:.1f} (1 thread) / "
+            f"{e['embree_mrays_per_s']['2']:.1f} (2 threads): ratio {e['ratio']:.2f}x; "
             f"hits {e['hits']} vs {e['embree_hits']}")
     return lines
 

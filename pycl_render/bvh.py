@@ -8,12 +8,12 @@ Method, vectorised over whole levels of nodes:
 2. A binary tree, top-down, one level of nodes at a time, each node split
    by the surface area heuristic (SAH) along the Morton order, at the
    boundaries of cells of 2^k consecutive primitives whose boxes come
-   pre-reduced (a pyramid over the sorted boxes): up to CANDIDATES cells in
-   big nodes, MID_CANDIDATES in smaller ones, every position in nodes of up
-   to SAH_MIN, which count leaf cost in whole groups of four. Leaves hold
-   up to LEAF_MAX primitives. Levels are shared between two threads. Boxes
-   are computed exactly, bottom up, from the primitives' boxes rounded
-   outward to float32.
+   pre-reduced (a pyramid over the sorted boxes): up to `candidates` cells
+   in big nodes, `mid_candidates` in smaller ones, every position in nodes
+   of up to `sah_min`, which count leaf cost in whole groups of `group`
+   (BvhParams). Leaves hold up to `leaf_max` primitives. Levels are shared
+   between two threads. Boxes are computed exactly, bottom up, from the
+   primitives' boxes rounded outward to float32.
 3. Collapse to 8-wide nodes minimising the SAH cost of the wide tree
    (Ylitie, Karras and Laine's dynamic programme, HPG 2017), or greedily
    (Embree's BVH8: open the child of largest area) where the optimum could
@@ -22,32 +22,85 @@ Method, vectorised over whole levels of nodes:
 Layout (kernels/common.h pr_node8, read by kernels/bvh.cl): node 0 is the
 root; a child code c > 0 is inner node c, 0 an empty slot (slots fill from
 the front), c < 0 a leaf with L = -1 - c: bit 0 the kind (1: spheres),
-bits 1-3 the primitive count minus one, L >> 4 the first primitive, in the
-triangles (stored in `triangle_order`) or in the sphere items.
+the next LEAF_COUNT_BITS bits the primitive count minus one, the rest the
+first primitive, in the triangles (stored in `triangle_order`) or in the
+sphere items (`leaf_code`, `decode_leaf`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import os
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-GROUP = 4             # SAH of small nodes counts leaves in groups of this many
-LEAF_MAX = 8          # primitives per leaf at most (the kernels' limit: 8)
-WIDTH = 8             # children per node: one real8 box test
-CANDIDATES = 32       # split positions tried per big binary node, at most (SAH along the Morton order)
-MID_CANDIDATES = 16   # ... in nodes of up to 64 MID_CANDIDATES primitives
-SAH_MIN = 16          # nodes this small try every position, leaf cost in whole groups
-SAH_LEVELS = 40       # deeper levels split at the median, which halves: depth <= 40 + log2(n)
-STACK = 128           # the traversal stack of kernels/bvh.cl
-MAX_BINARY_DEPTH = 64  # SAH_LEVELS + log2 of the most primitives (2^24)
-TRAVERSAL_COST = 1.0  # binary SAH: cost of a node visit relative to one primitive test
-NODE_COST = 1.0       # wide SAH: cost of a node visit (the collapse minimises node areas:
-LEAF_COST = 1.0       # the leaves are fixed) and of a primitive test
-PARALLEL_MIN = 2048   # nodes in a level worth splitting over two threads
+from .constants import BVH_STACK, LEAF_COUNT_BITS, LEAF_MAX_PRIMITIVES
+from .layout import struct_dtype
+
+WIDTH = 8              # children per node: pr_node8's one real8 box test
+MAX_BINARY_DEPTH = 64  # sah_levels (40) + log2 of the most primitives (2^24)
+TRAVERSAL_COST = 1.0   # binary SAH cost (a report): a node visit against one primitive test
+PARALLEL_MIN = 2048    # nodes in a level worth splitting over two threads
+LEAF_FIRST_SHIFT = 1 + LEAF_COUNT_BITS  # a leaf code's bits: kind, count - 1, first
+
+
+@dataclass(frozen=True)
+class BvhParams:
+    """The knobs of the build (defaults: the measured choices, see README).
+
+    Part of the BVH cache key: a tree is reused only for the same geometry
+    built with the same parameters.
+    """
+
+    leaf_max: int = 8         # primitives per leaf at most (kernels: LEAF_MAX_PRIMITIVES)
+    group: int = 4            # small nodes count their leaves' cost in groups of this many
+    candidates: int = 32      # split positions tried in big nodes (more than 64 mid_candidates
+    mid_candidates: int = 16  # primitives), and in smaller ones, along the Morton order
+    sah_min: int = 16         # nodes of at most this many try every position
+    sah_levels: int = 40      # deeper levels split at the median: depth <= sah_levels + log2(n)
+    node_cost: float = 1.0    # wide SAH: cost of a node visit (the collapse minimises node
+    leaf_cost: float = 1.0    # areas: the leaves are fixed) and of a primitive test
+    split: str = "sah"        # "median": every node at the middle of its Morton range (LBVH-like)
+
+    def __post_init__(self):
+        if not 1 <= self.leaf_max <= LEAF_MAX_PRIMITIVES:
+            raise ValueError(f"leaf_max must be in [1, {LEAF_MAX_PRIMITIVES}], got {self.leaf_max}")
+        for name in ("group", "candidates", "mid_candidates", "sah_min"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.sah_levels < 0 or self.node_cost < 0 or self.leaf_cost <= 0:
+            raise ValueError("sah_levels and node_cost must be >= 0, leaf_cost > 0")
+        if self.split not in ("sah", "median"):
+            raise ValueError(f"split must be 'sah' or 'median', got {self.split!r}")
+
+
+def leaf_code(first: np.ndarray, count: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+    """Child codes (< 0) of leaves of `count` primitives from `first` of a kind."""
+    return -1 - ((first << LEAF_FIRST_SHIFT) | ((count - 1) << 1) | spheres.astype(np.int64))
+
+
+def decode_leaf(code: int) -> tuple[bool, int, int]:
+    """(spheres, count, first) of a leaf's child code, as kernels/bvh.cl reads it."""
+    leaf = -1 - int(code)
+    return bool(leaf & 1), ((leaf >> 1) & (LEAF_MAX_PRIMITIVES - 1)) + 1, leaf >> LEAF_FIRST_SHIFT
+
+
+@dataclass
+class BinaryTree:
+    """The binary SAH tree, nodes numbered breadth first by level."""
+
+    lo: np.ndarray        # (N, 3) float32 boxes
+    hi: np.ndarray
+    left: np.ndarray      # first child (the second is left + 1), -1 for a leaf
+    start: np.ndarray     # a leaf's primitives: order[start : start + count]
+    count: np.ndarray
+    order: np.ndarray     # primitive ids (triangles, then spheres + n_tri) in leaf order
+    depth: int            # levels
+    offsets: np.ndarray   # first node of each level (and the total)
 
 
 @dataclass
@@ -60,7 +113,8 @@ class BVH:
     wide_depth: int             # levels of the 8-wide tree
     stack_need: int             # most traversal stack entries any ray can use
     sah_cost: float             # of the binary tree, see binary_sah_cost
-    reused: bool = False        # served from layout's cache: built earlier, build_s ago
+    params: BvhParams = field(default_factory=BvhParams)
+    reused: bool = False        # served from a BvhCache: built earlier, build_s ago
 
     @property
     def node_count(self) -> int:
@@ -94,12 +148,8 @@ def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def build(tri_lo: np.ndarray, tri_hi: np.ndarray, sphere_lo: np.ndarray | None = None,
-          sphere_hi: np.ndarray | None = None, split: str = "sah") -> BVH:
-    """The tree over triangles and spheres with boxes (N, 3) lo/hi.
-
-    split="median" splits every binary node in the middle of its Morton
-    range (an LBVH-like object median), for comparison of SAH cost.
-    """
+          sphere_hi: np.ndarray | None = None, params: BvhParams = BvhParams()) -> BVH:
+    """The tree over triangles and spheres with boxes (N, 3) lo/hi."""
     start_time = time.perf_counter()
     if sphere_lo is None:
         sphere_lo = sphere_hi = np.zeros((0, 3))
@@ -110,33 +160,33 @@ def build(tri_lo: np.ndarray, tri_hi: np.ndarray, sphere_lo: np.ndarray | None =
     hi = _round_up(np.concatenate([tri_hi, sphere_hi]))
     if not len(lo):
         raise ValueError("a BVH needs at least one primitive")
-    tree = _binary_tree(lo, hi, n_tri, split)
+    tree = _binary_tree(lo, hi, n_tri, params)
 
     # Leaves are ranges of `order`, which lists the triangles first: the
     # kernels' triangles (and sphere items) are stored in that order.
-    order, leaf = tree["order"], tree["left"] < 0
-    start, count = tree["start"][leaf], tree["count"][leaf]
+    order, leaf = tree.order, tree.left < 0
+    start, count = tree.start[leaf], tree.count[leaf]
     spheres = start >= n_tri
     first = np.where(spheres, start - n_tri, start)
-    leaf_code = np.zeros(len(tree["left"]), np.int64)
-    leaf_code[leaf] = -1 - ((first << 4) | ((count - 1) << 1) | spheres.astype(np.int64))
+    codes = np.zeros(len(tree.left), np.int64)
+    codes[leaf] = leaf_code(first, count, spheres)
 
-    nodes, wide_depth, stack_need = _collapse(tree, leaf_code)
-    if tree["depth"] > MAX_BINARY_DEPTH or stack_need > STACK:  # only past 2^24 primitives
-        raise RuntimeError(f"BVH depth {tree['depth']} (stack {stack_need}) exceeds what the "
-                           f"kernels allow ({MAX_BINARY_DEPTH}, {STACK})")
+    nodes, wide_depth, stack_need = _collapse(tree, codes, params)
+    if tree.depth > MAX_BINARY_DEPTH or stack_need > BVH_STACK:  # only past 2^24 primitives
+        raise RuntimeError(f"BVH depth {tree.depth} (stack {stack_need}) exceeds what the "
+                           f"kernels allow ({MAX_BINARY_DEPTH}, {BVH_STACK})")
     sphere_items = (order[n_tri:] - n_tri).astype(np.int32)
     if not len(sphere_items):
         sphere_items = np.full(1, -1, np.int32)  # OpenCL has no empty buffers
     return BVH(nodes, order[:n_tri], sphere_items, time.perf_counter() - start_time,
-               tree["depth"], wide_depth, stack_need, binary_sah_cost(tree))
+               tree.depth, wide_depth, stack_need, binary_sah_cost(tree), params)
 
 
-def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict:
+def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, params: BvhParams) -> BinaryTree:
     """Binary tree over the primitives (triangles first, then spheres),
-    leaves of up to GROUP of one kind. Nodes are numbered breadth first, the
-    children of node i at left[i], left[i] + 1 (left -1: a leaf of
-    order[start[i] : start[i] + count[i]]); boxes lo, hi in float32."""
+    leaves of up to params.leaf_max of one kind. Nodes are numbered breadth
+    first, the children of node i at left[i], left[i] + 1 (left -1: a leaf
+    of order[start[i] : start[i] + count[i]]); boxes lo, hi in float32."""
     n = len(lo)
     codes = morton_codes((lo + hi) * 0.5)
     codes[n_tri:] |= np.uint64(1 << 63)  # spheres after triangles: the root splits the kinds
@@ -155,18 +205,20 @@ def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict
     while True:
         starts, ends = node_start[level], node_end[level]
         count = ends - starts
-        split_here = count > LEAF_MAX
+        split_here = count > params.leaf_max
         if level == 0 and 0 < n_tri < n:
             split_here[:] = True
             pos = np.array([n_tri])
         else:
             s, e = starts[split_here], ends[split_here]
-            pos = _group_median(s, e)
-            if split == "sah" and level < SAH_LEVELS:
-                for (base, _), pyramid in zip(kinds, pyramids):
+            pos = _group_median(s, e, params.group)
+            if params.split == "sah" and level < params.sah_levels:
+                splits = functools.partial(_sah_splits, params=params)
+                for (base, _), pyramid in zip(kinds, pyramids, strict=True):
                     mine = s >= base if base else s < n_tri
                     if mine.any():
-                        pos[mine] = base + _in_parallel(_sah_splits, pyramid, s[mine] - base, e[mine] - base)
+                        pos[mine] = base + _in_parallel(splits, pyramid, s[mine] - base,
+                                                        e[mine] - base)
         k = int(split_here.sum())
         first_child = np.full(len(starts), -1)
         first_child[split_here] = 2 * np.arange(k)
@@ -190,31 +242,31 @@ def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, split: str) -> dict
         leaf = first_child < 0
         idx = base + np.arange(len(starts))
         if leaf.any():
-            node_lo[idx[leaf]], node_hi[idx[leaf]] = _leaf_boxes(lo_axes, hi_axes, starts[leaf], ends[leaf])
+            node_lo[idx[leaf]], node_hi[idx[leaf]] = _leaf_boxes(lo_axes, hi_axes,
+                                                                 starts[leaf], ends[leaf])
         inner = ~leaf
         if inner.any():
             c = offsets[lv + 1] + first_child[inner]
             node_lo[idx[inner]] = np.minimum(node_lo[c], node_lo[c + 1])
             node_hi[idx[inner]] = np.maximum(node_hi[c], node_hi[c + 1])
             left[idx[inner]] = c
-    return {"lo": node_lo, "hi": node_hi, "left": left, "start": start, "count": count,
-            "order": order, "depth": len(node_start), "offsets": offsets}
+    return BinaryTree(node_lo, node_hi, left, start, count, order, len(node_start), offsets)
 
 
-def _group_median(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+def _group_median(starts: np.ndarray, ends: np.ndarray, group: int) -> np.ndarray:
     """The middle of each range, rounded to whole groups from its start."""
-    groups = -(-(ends - starts) // GROUP)
-    return np.minimum(starts + (groups + 1) // 2 * GROUP, ends - 1)
+    groups = -(-(ends - starts) // group)
+    return np.minimum(starts + (groups + 1) // 2 * group, ends - 1)
 
 
-def _collapse(tree: dict, leaf_code: np.ndarray):
+def _collapse(tree: BinaryTree, codes: np.ndarray, params: BvhParams):
     """8-wide nodes from the binary tree: (pr_node8 array, depth, stack need).
     The SAH-optimal collapse, or where a ray could need more stack than the
     kernels have (deeply nested geometry), the greedy one with a budget."""
-    levels = _optimal_children(tree)
-    nodes, depth, need = _emit(tree, levels, leaf_code)
-    if need > STACK:
-        nodes, depth, need = _emit(tree, _greedy_children(tree), leaf_code)
+    levels = _optimal_children(tree, params)
+    nodes, depth, need = _emit(tree, levels, codes)
+    if need > BVH_STACK:
+        nodes, depth, need = _emit(tree, _greedy_children(tree), codes)
     return nodes, depth, need
 
 
@@ -223,18 +275,18 @@ _SPLIT_LEFT = np.array([k for j in range(1, WIDTH) for k in range(j)])
 _SPLIT_RIGHT = np.array([j - 1 - k for j in range(1, WIDTH) for k in range(j)])
 
 
-def _optimal_children(tree: dict) -> list:
+def _optimal_children(tree: BinaryTree, params: BvhParams = BvhParams()) -> list:
     """Per wide level, the (K, WIDTH) binary ids of each wide node's
     children (-1 empty), chosen to minimise the SAH cost of the wide tree
     (Ylitie, Karras, Laine, "Efficient incoherent ray traversal on GPUs
     through compressed wide BVHs", HPG 2017, here without leaf merging):
     bottom up, cost[n, j] is the least cost of n's subtree given to at most
     j + 1 slots of its wide parent; a node kept as one slot costs
-    area * NODE_COST plus the best split of WIDTH slots between its
-    children, a leaf area * primitives * LEAF_COST (the same in every
+    area * node_cost plus the best split of WIDTH slots between its
+    children, a leaf area * primitives * leaf_cost (the same in every
     choice: the leaves are fixed, so the collapse minimises node areas)."""
-    left, offsets = tree["left"], tree["offsets"]
-    area = _half_area(tree["lo"], tree["hi"])
+    left, offsets = tree.left, tree.offsets
+    area = _half_area(tree.lo, tree.hi)
     total = len(left)
     cost = np.empty((total, WIDTH))
     fewer = np.zeros((total, WIDTH), bool)       # cost[n, j] is cost[n, j - 1]'s choice
@@ -242,7 +294,7 @@ def _optimal_children(tree: dict) -> list:
     for lv in range(len(offsets) - 2, -1, -1):
         idx = np.arange(offsets[lv], offsets[lv + 1])
         leaf = left[idx] < 0
-        cost[idx[leaf]] = (area[idx[leaf]] * tree["count"][idx[leaf]] * LEAF_COST)[:, None]
+        cost[idx[leaf]] = (area[idx[leaf]] * tree.count[idx[leaf]] * params.leaf_cost)[:, None]
         n = idx[~leaf]
         if not len(n):
             continue
@@ -257,7 +309,7 @@ def _optimal_children(tree: dict) -> list:
             k = np.argmin(every[:, first:first + j], axis=1)
             best[:, j] = k
             dist[:, j] = every[rows, first + k]
-        single = area[n] * NODE_COST + dist[:, WIDTH - 1]
+        single = area[n] * params.node_cost + dist[:, WIDTH - 1]
         node_cost = np.empty((len(n), WIDTH))
         node_cost[:, 0] = single
         node_fewer = np.zeros((len(n), WIDTH), bool)
@@ -309,14 +361,14 @@ def _optimal_children(tree: dict) -> list:
     return levels
 
 
-def _greedy_children(tree: dict) -> list:
+def _greedy_children(tree: BinaryTree) -> list:
     """Per wide level, the children of each wide node: its binary node's
     two, then repeatedly the child of largest area opened (as Embree's
     BVH8). The traversal stack a ray can need grows along a path by
     (children - 1) per node; past a budget, nodes keep two children, so the
     need grows by at most one per binary level from there: with the binary
-    depth below MAX_BINARY_DEPTH, it always fits STACK."""
-    left, lo, hi = tree["left"], tree["lo"], tree["hi"]
+    depth below MAX_BINARY_DEPTH, it always fits BVH_STACK."""
+    left, lo, hi = tree.left, tree.lo, tree.hi
     area = _half_area(lo, hi)
     inner_bin = left >= 0
     levels = []
@@ -331,7 +383,7 @@ def _greedy_children(tree: dict) -> list:
         slots = np.full((len(current), WIDTH), -1)
         slots[:, 0], slots[:, 1] = left[current], left[current] + 1
         rows = np.arange(len(current))
-        wide = need + WIDTH - 1 <= STACK - MAX_BINARY_DEPTH
+        wide = need + WIDTH - 1 <= BVH_STACK - MAX_BINARY_DEPTH
         for k in range(2, WIDTH):
             used = slots[:, :k]
             openable = np.where(inner_bin[used], area[used], -1.0)
@@ -348,13 +400,11 @@ def _greedy_children(tree: dict) -> list:
     return levels
 
 
-def _emit(tree: dict, levels: list, leaf_code: np.ndarray):
+def _emit(tree: BinaryTree, levels: list, codes: np.ndarray):
     """The pr_node8 array of a wide tree given per level as binary ids;
     with its depth and the most stack entries a traversal can need
     (visiting a node pops it and pushes up to its child count)."""
-    from .layout import struct_dtype
-
-    left, lo, hi = tree["left"], tree["lo"], tree["hi"]
+    left, lo, hi = tree.left, tree.lo, tree.hi
     total = sum(len(s) for s in levels)
     nodes = np.zeros(total, struct_dtype("pr_node8", "fp32"))
     base, need, stack_need = 0, np.ones(len(levels[0]), np.int64), 1
@@ -367,7 +417,7 @@ def _emit(tree: dict, levels: list, leaf_code: np.ndarray):
         code = np.zeros(slots.shape, np.int64)
         code[is_inner] = base + k_count + np.arange(int(is_inner.sum()))
         leaf = valid & ~is_inner
-        code[leaf] = leaf_code[slots[leaf]]
+        code[leaf] = codes[slots[leaf]]
         rows = slice(base, base + k_count)
         with np.errstate(invalid="ignore"):
             for axis, name in enumerate("xyz"):
@@ -399,7 +449,7 @@ def _round_up(x: np.ndarray) -> np.ndarray:
 
 def _leaf_boxes(lo_axes, hi_axes, starts, ends):
     """Boxes (k, 3) of short ranges [starts, ends) of the per-axis rows:
-    element by element (at most LEAF_MAX gathers), the last one repeated
+    element by element (at most leaf_max gathers), the last one repeated
     where a range is shorter."""
     last = ends - 1
     lo, hi = lo_axes[:, starts], hi_axes[:, starts]
@@ -410,20 +460,29 @@ def _leaf_boxes(lo_axes, hi_axes, starts, ends):
     return lo.T, hi.T
 
 
-_pool = None
+_pool_lock = threading.Lock()
+_pools: list[concurrent.futures.ThreadPoolExecutor] = []
+
+
+def _pool() -> concurrent.futures.ThreadPoolExecutor:
+    """The build's two threads, started at the first big build and shared by
+    every build (also by builds in several threads at once)."""
+    with _pool_lock:
+        if not _pools:
+            _pools.append(concurrent.futures.ThreadPoolExecutor(
+                2, thread_name_prefix="pycl-render-bvh"))
+        return _pools[0]
 
 
 def _in_parallel(function, shared, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """function(shared, starts, ends) over halves of the nodes in two threads
     (NumPy releases the GIL inside its loops: the 1M-triangle build takes
     0.77 s instead of 0.88 s on two cores)."""
-    global _pool
     if len(starts) < PARALLEL_MIN or (os.cpu_count() or 1) < 2:
         return function(shared, starts, ends)
-    if _pool is None:
-        _pool = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="pycl-render-bvh")
     half = len(starts) // 2
-    parts = [_pool.submit(function, shared, starts[a:b], ends[a:b]) for a, b in ((0, half), (half, None))]
+    parts = [_pool().submit(function, shared, starts[a:b], ends[a:b])
+             for a, b in ((0, half), (half, None))]
     return np.concatenate([p.result() for p in parts])
 
 
@@ -436,17 +495,20 @@ def _pyramid(lo_rows: np.ndarray, hi_rows: np.ndarray) -> list:
         if lo_k.shape[1] % 2:  # an odd tail: its own cell
             lo_k = np.concatenate([lo_k, lo_k[:, -1:]], axis=1)
             hi_k = np.concatenate([hi_k, hi_k[:, -1:]], axis=1)
-        levels.append((np.minimum(lo_k[:, 0::2], lo_k[:, 1::2]), np.maximum(hi_k[:, 0::2], hi_k[:, 1::2])))
+        levels.append((np.minimum(lo_k[:, 0::2], lo_k[:, 1::2]),
+                       np.maximum(hi_k[:, 0::2], hi_k[:, 1::2])))
     return levels
 
 
-def _cell_level(count: np.ndarray) -> np.ndarray:
+def _cell_level(count: np.ndarray, params: BvhParams) -> np.ndarray:
     """log2 of a node's cell size: the smallest power of two that cuts it
-    into at most MID_CANDIDATES cells, or above MID_CANDIDATES * 64
-    primitives into at most CANDIDATES (the two rules meet there, so the
-    size only shrinks from parent to child: splits fall on multiples of a
-    node's cell size, so every node starts on a multiple of its own)."""
-    per_cell = np.where(count > MID_CANDIDATES * 64, -(-count // CANDIDATES), -(-count // MID_CANDIDATES))
+    into at most mid_candidates cells, or above mid_candidates * 64
+    primitives into at most `candidates` (with the defaults the two rules
+    meet there, so the size only shrinks from parent to child: splits fall
+    on multiples of a node's cell size, so every node starts on a multiple
+    of its own)."""
+    mid, big = params.mid_candidates, params.candidates
+    per_cell = np.where(count > mid * 64, -(-count // big), -(-count // mid))
     level = np.zeros(len(count), np.int64)
     while True:
         grow = (1 << level) < per_cell
@@ -455,22 +517,23 @@ def _cell_level(count: np.ndarray) -> np.ndarray:
         level += grow
 
 
-def _sah_splits(pyramid: list, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+def _sah_splits(pyramid: list, starts: np.ndarray, ends: np.ndarray,
+                params: BvhParams) -> np.ndarray:
     """For each range, the SAH-best split position among the boundaries of
-    its cells (see _cell_level): up to CANDIDATES positions evenly spaced
-    along the Morton order in big nodes, up to MID_CANDIDATES in smaller
-    ones, every position in nodes of up to SAH_MIN primitives, which count
-    their leaf cost in whole groups of GROUP, as their leaves will hold
-    them."""
-    levels = _cell_level(ends - starts)
+    its cells (see _cell_level): up to `candidates` positions evenly spaced
+    along the Morton order in big nodes, up to `mid_candidates` in smaller
+    ones (so every position in nodes of up to mid_candidates primitives);
+    nodes of up to sah_min primitives count their leaf cost in whole groups
+    of `group`, as their leaves will hold them."""
+    levels = _cell_level(ends - starts, params)
     out = np.empty(len(starts), np.int64)
     for level in np.unique(levels):
         sel = levels == level
-        out[sel] = _sah_cells(*pyramid[int(level)], 1 << int(level), starts[sel], ends[sel])
+        out[sel] = _sah_cells(*pyramid[int(level)], 1 << int(level), starts[sel], ends[sel], params)
     return out
 
 
-def _sah_cells(lo_rows, hi_rows, cell: int, starts, ends):
+def _sah_cells(lo_rows, hi_rows, cell: int, starts, ends, params: BvhParams):
     """_sah_splits for nodes sharing a cell size; the rows hold cell boxes."""
     c_start, c_end = starts // cell, -(-ends // cell)
     width = int((c_end - c_start).max())
@@ -490,9 +553,10 @@ def _sah_cells(lo_rows, hi_rows, cell: int, starts, ends):
     right_hi = np.maximum.accumulate(box_hi[:, ::-1], axis=1)[:, ::-1]
     left_n = np.cumsum(sizes, axis=1)
     right_n = count[:, None] - left_n
-    small = (count <= SAH_MIN)[:, None]
-    left_cost = np.where(small, -(-left_n // GROUP), left_n)
-    right_cost = np.where(small, -(-right_n // GROUP), right_n)
+    small = (count <= params.sah_min)[:, None]
+    group = params.group
+    left_cost = np.where(small, -(-left_n // group), left_n)
+    right_cost = np.where(small, -(-right_n // group), right_n)
     with np.errstate(invalid="ignore"):
         cost = (_half_area(left_lo[:, :-1], left_hi[:, :-1]) * left_cost[:, :-1] +
                 _half_area(right_lo[:, 1:], right_hi[:, 1:]) * right_cost[:, :-1])
@@ -501,26 +565,28 @@ def _sah_cells(lo_rows, hi_rows, cell: int, starts, ends):
     return starts + left_n[np.arange(len(starts)), best]
 
 
-def wide_sah_cost(tree: dict, levels: list) -> float:
+def wide_sah_cost(tree: BinaryTree, levels: list, params: BvhParams = BvhParams()) -> float:
     """SAH cost of a wide tree given as `levels` (see _optimal_children),
-    relative to the root's area: the areas of its nodes (NODE_COST each)
-    plus its leaves' (LEAF_COST per primitive)."""
-    area = _half_area(tree["lo"], tree["hi"])
-    left = tree["left"]
+    relative to the root's area: the areas of its nodes (node_cost each)
+    plus its leaves' (leaf_cost per primitive)."""
+    area = _half_area(tree.lo, tree.hi)
+    left = tree.left
     inner = [0] if left[0] >= 0 else []
     leaf_cost = 0.0
     for slots in levels:
         filled = slots[slots >= 0]
         inner.extend(filled[left[filled] >= 0].tolist())
         leaves = filled[left[filled] < 0]
-        leaf_cost += float((area[leaves] * tree["count"][leaves]).sum())
-    return float(area[inner].sum() * NODE_COST + leaf_cost * LEAF_COST) / float(area[0])
+        leaf_cost += float((area[leaves] * tree.count[leaves]).sum())
+    return float(area[inner].sum() * params.node_cost
+                 + leaf_cost * params.leaf_cost) / float(area[0])
 
 
-def binary_sah_cost(tree: dict) -> float:
+def binary_sah_cost(tree: BinaryTree) -> float:
     """SAH cost of the binary tree relative to its root's area: the sum over
     inner nodes of area * traversal cost, plus over leaves of area * their
     primitives."""
-    area = _half_area(tree["lo"], tree["hi"])
-    leaf = tree["left"] < 0
-    return float((area[~leaf].sum() * TRAVERSAL_COST + (area[leaf] * tree["count"][leaf]).sum()) / area[0])
+    area = _half_area(tree.lo, tree.hi)
+    leaf = tree.left < 0
+    return float((area[~leaf].sum() * TRAVERSAL_COST
+                  + (area[leaf] * tree.count[leaf]).sum()) / area[0])

@@ -1,11 +1,8 @@
-"""Choosing an OpenCL device (`--device`, `PYOPENCL_CTX`) and describing devices."""
+"""Finding OpenCL devices (`--device`, `PYOPENCL_CTX`) and describing them."""
 
 from __future__ import annotations
 
-import json
 import os
-import statistics
-from pathlib import Path
 
 import pyopencl as cl
 
@@ -28,14 +25,14 @@ def all_devices() -> list[tuple[int, int, cl.Device]]:
     return out
 
 
-def choose_device(spec: str | None = None) -> cl.Device:
-    """The device named by `spec`, else by PYOPENCL_CTX, else the default.
+def device_candidates(spec: str | None = None) -> list[cl.Device]:
+    """The device named by `spec`, else by PYOPENCL_CTX, as a list of one;
+    without either, the first GPU; else every device (the caller picks the
+    fastest of several CPU devices, see calibration.py).
 
     A spec is `P:D` (platform and device index, as `pycl-render devices`
     lists them), `P` (device 0 of platform P), or a case-insensitive
-    substring of "platform name / device name". The default is the first
-    GPU; else, of several CPU devices (two PoCL builds, say), the fastest
-    by `calibrate`, remembered per set of devices; else the only one.
+    substring of "platform name / device name".
     """
     devices = all_devices()
     if not devices:
@@ -45,9 +42,7 @@ def choose_device(spec: str | None = None) -> cl.Device:
         spec, origin = os.environ["PYOPENCL_CTX"], "PYOPENCL_CTX"
     if spec is None:
         gpus = [d for _, _, d in devices if d.type & cl.device_type.GPU]
-        if gpus:
-            return gpus[0]
-        return fastest_device([d for _, _, d in devices])
+        return gpus[:1] or [d for _, _, d in devices]
     spec = spec.strip()
     parts = spec.split(":")
     if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
@@ -55,72 +50,18 @@ def choose_device(spec: str | None = None) -> cl.Device:
         d = int(parts[1]) if len(parts) == 2 and parts[1] else 0
         for pi, di, device in devices:
             if (pi, di) == (p, d):
-                return device
+                return [device]
         raise UserError(f"{origin}: no OpenCL device {p}:{d} (see 'pycl-render devices')")
     for _, _, device in devices:
-        if spec.lower() in f"{device.platform.name} / {device.name}".lower():
-            return device
+        if spec.lower() in device_label(device).lower():
+            return [device]
     raise UserError(f"{origin}: no OpenCL device matches {spec!r} (see 'pycl-render devices')")
 
 
-def _signature(device: cl.Device) -> str:
-    return f"{device.platform.name.strip()} | {device.platform.version.strip()} | {device.name.strip()}"
-
-
-def _cache_file() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "pycl-render" / "fastest-device.json"
-
-
-def fastest_device(devices: list[cl.Device]) -> cl.Device:
-    """The device that renders the calibration scene fastest. The answer is
-    kept in ~/.cache/pycl-render, keyed by the set of devices, so it is
-    measured once per machine and installation, not at every start."""
-    if len(devices) == 1:
-        return devices[0]
-    key = " || ".join(sorted(_signature(d) for d in devices))
-    path = _cache_file()
-    try:
-        cached = json.loads(path.read_text())
-        if cached.get("devices") == key:
-            for device in devices:
-                if _signature(device) == cached.get("fastest"):
-                    return device
-    except (OSError, ValueError, AttributeError):
-        pass
-    seconds = [calibrate(device) for device in devices]
-    best = devices[seconds.index(min(seconds))]
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"devices": key, "fastest": _signature(best),
-                                    "seconds": dict(zip(map(_signature, devices), seconds))}, indent=2))
-    except OSError:
-        pass  # a read-only home only costs a calibration per start
-    return best
-
-
-CALIBRATION_SCENE = {
-    # Small, and using what renders spend time on: a BVH of spheres, a
-    # plane, shadows from two lights.
-    "render": {"width": 640, "height": 360},
-    "camera": {"position": [0, 2, 6], "look_at": [0, 0.5, 0]},
-    "materials": {"m": {"specular": [0.5, 0.5, 0.5], "shininess": 20}},
-    "lights": [{"type": "point", "position": [3, 5, 4]}, {"type": "directional", "direction": [-1, -2, -1]}],
-    "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0], "material": "m"},
-                *({"type": "sphere", "center": [(i % 5) - 2.0, 0.3 + (i // 5) * 0.6, -(i % 3) * 1.0],
-                   "radius": 0.3, "material": "m"} for i in range(20))],
-}
-
-
-def calibrate(device: cl.Device) -> float:
-    """Median kernel seconds of three renders of CALIBRATION_SCENE (after a warm-up)."""
-    from .render import Renderer
-    from .scene import scene_from_dict
-
-    scene = scene_from_dict(CALIBRATION_SCENE, source="<calibration>")
-    renderer = Renderer(device)
-    renderer.render(scene)
-    return statistics.median(sum(renderer.render(scene).stage_s.values()) for _ in range(3))
+def signature(device: cl.Device) -> str:
+    """Platform, its version and the device: what tells two PoCL builds apart."""
+    return (f"{device.platform.name.strip()} | {device.platform.version.strip()} | "
+            f"{device.name.strip()}")
 
 
 def has_fp64(device: cl.Device) -> bool:
@@ -137,7 +78,8 @@ def describe_devices() -> list[str]:
     last_platform = None
     for p, d, device in all_devices():
         if p != last_platform:
-            lines.append(f"platform {p}: {device.platform.name.strip()} ({device.platform.version.strip()})")
+            lines.append(f"platform {p}: {device.platform.name.strip()} "
+                         f"({device.platform.version.strip()})")
             last_platform = p
         kind = cl.device_type.to_string(device.type)
         lines.append(

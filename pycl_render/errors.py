@@ -1,10 +1,19 @@
-"""Errors a user can cause; the CLI prints their message in one line and exits 2."""
+"""Errors the CLI reports in one line: the user's (exit 2) and the device compiler's (exit 1).
 
-from .scene import SceneError
+Nothing here imports from the package, so every module can raise them.
+"""
+
+
+class SceneError(ValueError):
+    """A user mistake in a scene; the message is one line naming file and key."""
 
 
 class UserError(Exception):
     """A mistake in how the tool was asked to run (device, option, output path)."""
 
 
-__all__ = ["SceneError", "UserError"]
+class BuildError(RuntimeError):
+    """An OpenCL build failed; carries the options and the compiler log."""
+
+
+__all__ = ["BuildError", "SceneError", "UserError"]

@@ -1,19 +1,26 @@
 """What a scene needs -> the kernels' build options, decided in one place.
 
 A scene without spot lights compiles no spot code, one without spheres no
-sphere loop, and so on: every flag in kernels/common.h is set here (common.h
-refuses to compile if one is missing).
+sphere loop, and so on. Every -D option the kernels read is set here: the
+feature flags, the packet and tile shape, and the constants shared with the
+host (constants.py); kernels/common.h refuses to compile if one is missing.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import re
 from dataclasses import dataclass
 
+from . import constants
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 
 # Spheres and triangles go through a BVH from this many on; below it a
 # linear loop is as fast and needs no build.
 BVH_MIN_PRIMITIVES = 8
+
+PACKET_LANES = (8, 16)
+_NAME = re.compile(r"[A-Za-z_]\w*")
 
 
 @dataclass(frozen=True)
@@ -32,29 +39,85 @@ class Features:
     samples_per_axis: int = 1
     triangle_test: str = "watertight"
     bvh: bool = True
+    # Rays per packet, 8 or 16; None: the device's native vector width,
+    # filled in by Renderer.resolve before a build.
+    lanes: int | None = None
+    # Primary-ray tiles are tile_width pixels wide, lanes / tile_width high.
+    tile_width: int = constants.TILE_WIDTH
+    # Further -D NAME=VALUE options, for experiments that switch code in the
+    # kernels (scripts/ab_kernels.py); they may not set a name set above.
+    extra_defines: tuple[tuple[str, str], ...] = ()
 
-    def defines(self) -> dict[str, int]:
-        return {
-            "PR_FP64": int(self.precision == "fp64"),
-            "PR_HAS_SPHERES": int(self.spheres),
-            "PR_HAS_PLANES": int(self.planes),
-            "PR_HAS_TRIANGLES": int(self.triangles),
-            "PR_HAS_SMOOTH": int(self.smooth),
-            "PR_HAS_POINT": int(self.point),
-            "PR_HAS_SPOT": int(self.spot),
-            "PR_HAS_DIRECTIONAL": int(self.directional),
-            "PR_MODEL_BLINN": int(self.model == "blinn"),
-            "PR_SHADOWS": int(self.shadows),
-            "PR_SAMPLES_K": self.samples_per_axis,
-            "PR_TRIANGLE_MOLLER": int(self.triangle_test == "moller"),
-            "PR_HAS_BVH": int(self.bvh),
+    def __post_init__(self):
+        if self.precision not in ("fp32", "fp64"):
+            raise ValueError(f"precision must be 'fp32' or 'fp64', got {self.precision!r}")
+        if self.lanes is not None:
+            if self.lanes not in PACKET_LANES:
+                raise ValueError(f"lanes must be one of {PACKET_LANES}, got {self.lanes}")
+            if self.tile_width < 1 or self.lanes % self.tile_width:
+                raise ValueError(f"tile_width must divide lanes ({self.lanes}), "
+                                 f"got {self.tile_width}")
+        own = self._own_defines()
+        for name, value in self.extra_defines:
+            if not _NAME.fullmatch(name) or not str(value) or re.search(r"\s", str(value)):
+                raise ValueError(f"extra define {name}={value!r}: need NAME=VALUE without spaces")
+            if name in own:
+                raise ValueError(f"extra define {name}: set by Features itself (use its field)")
+
+    def _own_defines(self) -> dict[str, str]:
+        real = "" if self.precision == "fp64" else "f"  # C literal suffix of a `real`
+
+        def literal(value: float) -> str:
+            return f"{float(value)!r}{real}"
+
+        flags = {
+            "PR_FP64": self.precision == "fp64",
+            "PR_HAS_SPHERES": self.spheres,
+            "PR_HAS_PLANES": self.planes,
+            "PR_HAS_TRIANGLES": self.triangles,
+            "PR_HAS_SMOOTH": self.smooth,
+            "PR_HAS_POINT": self.point,
+            "PR_HAS_SPOT": self.spot,
+            "PR_HAS_DIRECTIONAL": self.directional,
+            "PR_MODEL_BLINN": self.model == "blinn",
+            "PR_SHADOWS": self.shadows,
+            "PR_TRIANGLE_MOLLER": self.triangle_test == "moller",
+            "PR_HAS_BVH": self.bvh,
         }
+        defines = {name: str(int(value)) for name, value in flags.items()}
+        defines.update({
+            "PR_SAMPLES_K": str(self.samples_per_axis),
+            "PR_LANES": str(self.lanes),
+            "PR_TILE_W": str(self.tile_width),
+            "PR_BVH_STACK": str(constants.BVH_STACK),
+            "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
+            "PR_FAR": literal(constants.FAR[self.precision]),
+            "PR_OFFSET_ULPS": literal(constants.OFFSET_ULPS),
+            "PR_OFFSET_NEAR_ORIGIN": literal(constants.OFFSET_NEAR_ORIGIN[self.precision]),
+            "PR_NEAR_ORIGIN_ZONE": literal(constants.NEAR_ORIGIN_ZONE),
+        })
+        defines.update({f"PR_LIGHT_{kind.upper()}": str(code)
+                        for kind, code in constants.LIGHT_KINDS.items()})
+        return defines
+
+    def defines(self) -> dict[str, str]:
+        """Every -D NAME=VALUE of the build (lanes must be resolved)."""
+        if self.lanes is None:
+            raise ValueError("Features.lanes is unresolved (Renderer.resolve sets the device's)")
+        return {**self._own_defines(), **dict(self.extra_defines)}
 
     def build_options(self) -> list[str]:
         options = [f"-D{name}={value}" for name, value in self.defines().items()]
         if self.fast_math:
             options.append("-cl-fast-relaxed-math")
         return options
+
+    def generic(self) -> Features:
+        """The same render settings with every primitive, light kind, smooth
+        normals and the BVH compiled in: a superset of any scene's needs (the
+        baseline of the specialisation gain)."""
+        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
+        return dataclasses.replace(self, **dict.fromkeys(kinds, True))
 
 
 def features_for(scene: Scene) -> Features:

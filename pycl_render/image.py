@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -26,12 +26,21 @@ def _pfm_bytes(image: np.ndarray) -> bytes:
 
 
 def read_pfm(path: str | Path) -> np.ndarray:
-    """Read a PFM file written by `write_image` (for tests and tools)."""
+    """Read a colour PFM file as `write_image` writes it (for tests and
+    tools); ValueError names what is wrong with any other."""
     data = Path(path).read_bytes()
     parts = data.split(b"\n", 3)
-    assert parts[0] == b"PF", "not a colour PFM"
-    width, height = (int(x) for x in parts[1].split())
-    scale = float(parts[2])
+    if len(parts) < 4 or parts[0] != b"PF":
+        raise ValueError(f"{path}: not a colour PFM file (no 'PF' header)")
+    try:
+        width, height = (int(x) for x in parts[1].split())
+        scale = float(parts[2])
+    except ValueError:
+        raise ValueError(f"{path}: bad PFM header (width, height, scale)") from None
+    if width < 1 or height < 1 or scale == 0:
+        raise ValueError(f"{path}: bad PFM header: {width}x{height}, scale {scale}")
+    if len(parts[3]) < width * height * 12:
+        raise ValueError(f"{path}: PFM pixel data too short for {width}x{height}")
     dtype = "<f4" if scale < 0 else ">f4"
     pixels = np.frombuffer(parts[3], dtype=dtype, count=width * height * 3)
     return pixels.reshape(height, width, 3)[::-1].astype(np.float32)
@@ -61,16 +70,27 @@ def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None
 
 def atomic_write(path: Path, write) -> None:
     """Call write(binary file) on a temporary file beside `path`, then rename
-    it over `path`: readers see the old file or the complete new one."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    it over `path`: readers see the old file or the complete new one.
+
+    The file gets the usual mode, 0666 less the umask, applied by the OS as it
+    creates the file (reading the umask means setting it, which races
+    between threads).
+    """
+    path = Path(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(16):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            fd = os.open(tmp, flags, 0o666)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"{path.parent}: no free temporary name for {path.name}")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
-        # mkstemp makes the file private (0600); give it the usual mode.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise

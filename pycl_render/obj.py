@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .geometry import edges_and_normals, is_degenerate, length2
+
 IGNORED = {"vt", "vp", "o", "g", "s", "usemtl", "mtllib", "l", "p"}
 
 
@@ -27,13 +29,12 @@ def load_mesh(path: Path, transform, smooth: bool):
     if not np.array_equal(world_from_object, np.eye(4)):
         positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
     corners = positions[faces]  # (T, 3, 3)
-    e1 = corners[:, 1] - corners[:, 0]
-    e2 = corners[:, 2] - corners[:, 0]
-    cross = _cross(e1, e2)
-    keep = _length2(cross) > 1e-24 * _length2(e1) * _length2(e2)
+    e1, e2, cross = edges_and_normals(corners)
+    keep = ~is_degenerate(e1, e2, cross)  # dropped, and counted in a warning
     dropped = int(np.count_nonzero(~keep))
     if dropped:
-        faces, face_normals, corners, cross = faces[keep], face_normals[keep], corners[keep], cross[keep]
+        faces, face_normals, corners, cross = (faces[keep], face_normals[keep], corners[keep],
+                                               cross[keep])
     if len(faces) == 0:
         raise ObjError(f"{path.name}: no usable triangles")
     if not smooth:
@@ -44,7 +45,7 @@ def load_mesh(path: Path, transform, smooth: bool):
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
         given = normals @ normal_from_object.T
-        length = np.sqrt(_length2(given))
+        length = np.sqrt(length2(given))
         if (length > 0).all():
             return corners, (given / length[:, None])[face_normals], dropped
     # Area-weighted vertex normals, taken after the transform: each face adds
@@ -56,26 +57,17 @@ def load_mesh(path: Path, transform, smooth: bool):
         given = normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
-    length = np.sqrt(_length2(computed))[..., None]
-    face_unit = cross / np.sqrt(_length2(cross))[:, None]
+    length = np.sqrt(length2(computed))[..., None]
+    face_unit = cross / np.sqrt(length2(cross))[:, None]
     # A corner whose normal vanished (opposite faces cancelled) takes the face's.
     unit = np.where(length > 0, computed / np.where(length > 0, length, 1), face_unit[:, None, :])
     return corners, unit, dropped
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
-def _length2(v: np.ndarray) -> np.ndarray:
-    return np.einsum("...k,...k->...", v, v)
-
-
 def _matrix(transform) -> np.ndarray:
     rx, ry, rz = (math.radians(a) for a in transform.rotate)
-    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
+    cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
+                              math.cos(rz), math.sin(rz))
     rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rot_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
@@ -260,7 +252,8 @@ def _parse_exact(text: str, name: str):
             np.array(faces, dtype=np.int64), np.array(face_normals, dtype=np.int64))
 
 
-def _corner(token: str, n_positions: int, n_normals: int, name: str, lineno: int) -> tuple[int, int]:
+def _corner(token: str, n_positions: int, n_normals: int, name: str,
+            lineno: int) -> tuple[int, int]:
     fields = token.split("/")
     if len(fields) > 3 or not fields[0]:
         raise ObjError(f"{name}: line {lineno}: bad face corner {token!r}")

@@ -1,16 +1,19 @@
-"""Finding kernels/, building programs once per (device, options)."""
+"""Finding kernels/, and building programs once per (context, entry file, options)."""
 
 from __future__ import annotations
 
 import hashlib
+import threading
+import time
+from collections import OrderedDict
 from functools import cache
 from pathlib import Path
 
 import pyopencl as cl
 
+from .errors import BuildError
 
-class BuildError(RuntimeError):
-    """An OpenCL build failed; carries the options and the compiler log."""
+__all__ = ["BuildError", "ProgramCache", "build_program", "kernel_dir", "source_hash"]
 
 
 @cache
@@ -35,21 +38,46 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
-_programs: dict[tuple, cl.Program] = {}
-
-
 def build_program(context: cl.Context, entry: str, options: list[str]) -> cl.Program:
-    """Build kernels/`entry` for the context's devices with `options`, once."""
+    """Build kernels/`entry` for the context's devices with `options` (no caching)."""
     folder = kernel_dir()
-    key = (context.int_ptr, entry, tuple(options))
-    program = _programs.get(key)
-    if program is not None:
-        return program
     full = ["-cl-std=CL1.2", f"-I{folder}", f"-DPR_SOURCE_HASH=0x{source_hash()}", *options]
     source = (folder / entry).read_text()
     try:
-        program = cl.Program(context, source).build(options=full)
+        return cl.Program(context, source).build(options=full)
     except cl.RuntimeError as exc:
         raise BuildError(f"building {entry} failed with options {' '.join(full)}:\n{exc}") from None
-    _programs[key] = program
-    return program
+
+
+class ProgramCache:
+    """The programs built for one context, by (entry file, options): at most
+    `capacity`, the least recently used dropped first (each keeps its
+    device binaries in memory; 32 hold every mode combination of a few
+    scenes). Safe to share between threads: a program is built once even
+    when several ask for it at the same time."""
+
+    def __init__(self, context: cl.Context, capacity: int = 32):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.context = context
+        self.capacity = capacity
+        self._programs: OrderedDict[tuple, cl.Program] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._programs)
+
+    def get(self, entry: str, options: list[str]) -> tuple[cl.Program, float]:
+        """The program and the seconds this call spent building it (0 when cached)."""
+        key = (entry, tuple(options))
+        with self._lock:  # builds are serialised; PoCL builds one at a time anyway
+            program = self._programs.get(key)
+            if program is not None:
+                self._programs.move_to_end(key)
+                return program, 0.0
+            start = time.perf_counter()
+            program = build_program(self.context, entry, options)
+            self._programs[key] = program
+            while len(self._programs) > self.capacity:
+                self._programs.popitem(last=False)
+            return program, time.perf_counter() - start

@@ -14,17 +14,21 @@ Used to test the kernels, and by `pycl-render render --reference`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import camera_basis, scene_triangles
+from . import constants
+from .result import RenderResult
 from .scene import Plane, Scene, Sphere
+from .scene_arrays import camera_basis, scene_triangles
 
 RAYS_PER_CHUNK = 1 << 16
-FAR = 1e300
-OFFSET_ULPS = 256
-OFFSET_NEAR_ORIGIN = 2.0 ** -40
+FAR = constants.FAR["fp64"]
+OFFSET_ULPS = constants.OFFSET_ULPS
+OFFSET_NEAR_ORIGIN = constants.OFFSET_NEAR_ORIGIN["fp64"]
+NEAR_ORIGIN_ZONE = constants.NEAR_ORIGIN_ZONE
 
 
 @dataclass
@@ -283,23 +287,23 @@ def power(base, n):
 
 
 def offset_origin(p, n, scale):
-    """Waechter & Binder's offset: 256 ulps along n, or 2^-40 of the local
-    scale near the origin (the double-precision constants of common.h)."""
+    """Waechter & Binder's offset: OFFSET_ULPS ulps along n, or near the
+    origin a fraction of the local scale (the kernels' fp64 constants)."""
     of_i = np.trunc(OFFSET_ULPS * n).astype(np.int64)
     bits = p.view(np.int64)
     p_i = (bits + np.where(p < 0, -of_i, of_i)).view(np.float64)
     p_f = p + OFFSET_NEAR_ORIGIN * scale[:, None] * n
-    return np.where(np.abs(p) < scale[:, None] / 32.0, p_f, p_i)
+    return np.where(np.abs(p) < scale[:, None] * NEAR_ORIGIN_ZONE, p_f, p_i)
 
 
-def specular(model, n, l, v, ndotl, shininess):
+def specular(model, n, to_light_dir, v, ndotl, shininess):
     if model == "blinn":
-        h = l + v
+        h = to_light_dir + v
         hh = _dot(h, h)
         ok = hh > 1e-20
         base = np.where(ok, _dot(n, h) / np.sqrt(np.where(ok, hh, 1.0)), 0.0)
     else:
-        r = 2 * ndotl[:, None] * n - l
+        r = 2 * ndotl[:, None] * n - to_light_dir
         base = _dot(r, v)
     return np.where(base > 0, power(np.where(base > 0, base, 1.0), shininess), 0.0)
 
@@ -317,32 +321,34 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     for light in scene.lights:
         factor = np.ones(len(d))
         if light.kind == "directional":
-            l = np.broadcast_to(-_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
+            to_light_dir = np.broadcast_to(
+                -_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
             dist = np.full(len(d), FAR)
             lit = np.ones(len(d), dtype=bool)
         else:
             to_light = np.asarray(light.position) - p
             dist = np.linalg.norm(to_light, axis=1)
             lit = dist > 0
-            l = to_light / np.where(lit, dist, 1.0)[:, None]
+            to_light_dir = to_light / np.where(lit, dist, 1.0)[:, None]
             c, lin, q = light.attenuation
             denom = c + (lin + q * dist) * dist
             factor = np.where(denom > 1, 1.0 / np.where(denom > 1, denom, 1.0), 1.0)
             if light.kind == "spot":
                 axis = _normalize(np.asarray(light.direction, dtype=np.float64))
-                cos_angle = -(l @ axis)
+                cos_angle = -(to_light_dir @ axis)
                 inside = cos_angle > math.cos(math.radians(light.cutoff))
                 lit &= inside
                 factor = factor * np.where(inside, power(np.where(inside, cos_angle, 1.0),
                                                          light.falloff), 0.0)
-        ndotl = _dot(n, l)
+        ndotl = _dot(n, to_light_dir)
         lit &= ndotl > 0
         if scene.render.shadows and lit.any():
-            side = np.where((_dot(ng, l) < 0)[:, None], -ng, ng)
+            side = np.where((_dot(ng, to_light_dir) < 0)[:, None], -ng, ng)
             origin = offset_origin(p[lit], side[lit], scale[lit])
-            blocked = any_hit(geo, origin, np.ascontiguousarray(l[lit]), dist[lit], prim[lit])
+            blocked = any_hit(geo, origin, np.ascontiguousarray(to_light_dir[lit]), dist[lit],
+                              prim[lit])
             lit[np.flatnonzero(lit)[blocked]] = False
-        spec = specular(scene.render.model, n, l, view, ndotl, shininess)
+        spec = specular(scene.render.model, n, to_light_dir, view, ndotl, shininess)
         term = factor[:, None] * np.asarray(light.intensity) * (
             kd * ndotl[:, None] + ks * spec[:, None])
         color += np.where(lit[:, None], term, 0.0)
@@ -372,3 +378,16 @@ def render_reference(scene: Scene) -> np.ndarray:
                                        u[hit], v[hit])
             image[idx] += color
     return (image / samples).reshape(height, width, 3)
+
+
+class ReferenceRenderer:
+    """render_reference behind the Renderer interface (`kind`, `label`,
+    `render(scene) -> RenderResult`), for the job loop and `--reference`."""
+
+    kind = "reference"
+    label = "numpy float64 reference (CPU)"
+
+    def render(self, scene: Scene) -> RenderResult:
+        start = time.perf_counter()
+        image = render_reference(scene)
+        return RenderResult(image, render_s=time.perf_counter() - start)

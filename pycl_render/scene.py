@@ -9,13 +9,20 @@ every problem is a `SceneError` whose message names the file and the key path
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from .animation import PATHS_HELP, Animation, apply_values, parse_path
+from .errors import SceneError
+from .geometry import degenerate_triangles
 
 Vec3 = tuple[float, float, float]
 
@@ -27,10 +34,6 @@ PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
 LIGHT_KINDS = ("point", "spot", "directional")
 OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
-
-
-class SceneError(ValueError):
-    """A user mistake in a scene; the message is one line naming file and key."""
 
 
 # --------------------------------------------------------------------------
@@ -122,12 +125,18 @@ class Mesh:
     corners: Any = None
     normals: Any = None
 
-
-@dataclass(frozen=True)
-class Animation:
-    frames: int
-    # (frame, {path: value}) sorted by frame
-    keys: tuple[tuple[int, tuple[tuple[str, Any], ...]], ...] = ()
+    @cached_property
+    def fingerprint(self) -> bytes:
+        """Digest of what is rendered: material, shading and the world-space
+        arrays (not the file's name). Hashed once per loaded mesh."""
+        digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
+                                 digest_size=16)
+        for array in (self.corners, self.normals):
+            if array is not None:
+                array = np.ascontiguousarray(array)
+                digest.update(f"{array.dtype}{array.shape}".encode())
+                digest.update(memoryview(array).cast("B"))
+        return digest.digest()
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,16 +159,26 @@ class Scene:
     def frame_count(self) -> int:
         return self.animation.frames if self.animation else 1
 
-    def with_render(self, **changes: Any) -> "Scene":
+    @cached_property
+    def fingerprint(self) -> bytes:
+        """Digest of everything a render reads (not the file name or the
+        warnings): equal for scenes of equal content, in any process, so a
+        renderer can tell a scene it has already uploaded."""
+        digest = hashlib.blake2b(repr((self.render, self.camera, self.ambient, self.materials,
+                                       self.lights, self.animation)).encode(), digest_size=16)
+        for obj in self.objects:
+            digest.update(obj.fingerprint if isinstance(obj, Mesh) else repr(obj).encode())
+        return digest.digest()
+
+    def with_render(self, **changes: Any) -> Scene:
         """A copy with some render settings replaced (command-line overrides)."""
         return dataclasses.replace(self, render=dataclasses.replace(self.render, **changes))
 
-    def at_frame(self, frame: int) -> "Scene":
+    def at_frame(self, frame: int) -> Scene:
         """The static scene of animation frame `frame` (1-based)."""
         if self.animation is None:
             return self
-        values = _interpolate(self.animation, frame)
-        return _apply_values(self, values)
+        return apply_values(self, self.animation.values_at(frame))
 
 
 # --------------------------------------------------------------------------
@@ -252,16 +271,20 @@ class _Reader:
         bad_hi = hi is not None and (value >= hi if hi_open else value > hi)
         if bad_lo or bad_hi:
             if lo is not None and hi is not None:
-                interval = f"{'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}{')' if hi_open else ']'}"
+                interval = (f"{'(' if lo_open else '['}{_fmt(lo)}, "
+                            f"{_fmt(hi)}{')' if hi_open else ']'}")
                 raise self.fail(path, f"must be in {interval}, got {_fmt(value)}")
             if lo is not None:
-                raise self.fail(path, f"must be {'>' if lo_open else '>='} {_fmt(lo)}, got {_fmt(value)}")
-            raise self.fail(path, f"must be {'<' if hi_open else '<='} {_fmt(hi)}, got {_fmt(value)}")
+                raise self.fail(path, f"must be {'>' if lo_open else '>='} {_fmt(lo)}, "
+                                      f"got {_fmt(value)}")
+            raise self.fail(path, f"must be {'<' if hi_open else '<='} {_fmt(hi)}, "
+                                  f"got {_fmt(value)}")
         return value
 
     def integer(self, value: Any, path: str, lo: int, hi: int) -> int:
         if not _is_number(value) or (isinstance(value, float) and not value.is_integer()):
-            raise self.fail(path, f"must be an integer, got {_fmt(value) if _is_number(value) else _type_name(value)}")
+            raise self.fail(path, "must be an integer, got "
+                                  f"{_fmt(value) if _is_number(value) else _type_name(value)}")
         if not lo <= value <= hi:
             raise self.fail(path, f"must be in [{lo}, {hi}], got {_fmt(value)}")
         return int(value)
@@ -279,7 +302,8 @@ class _Reader:
 
     def vec3(self, value: Any, path: str, nonneg: bool = False, nonzero: bool = False) -> Vec3:
         if not isinstance(value, (list, tuple)) or len(value) != 3:
-            raise self.fail(path, f"must be a list of 3 numbers, got {_fmt(value) if not isinstance(value, dict) else 'a table'}")
+            raise self.fail(path, "must be a list of 3 numbers, got "
+                                  f"{_fmt(value) if not isinstance(value, dict) else 'a table'}")
         out = []
         for i, item in enumerate(value):
             out.append(self.number(item, f"{path}[{i}]", lo=0.0 if nonneg else None))
@@ -317,7 +341,8 @@ class _Reader:
         d = RenderSettings()
         samples = self.integer(t.get("samples", d.samples), "render.samples", 1, MAX_SAMPLES)
         if math.isqrt(samples) ** 2 != samples:
-            raise self.fail("render.samples", f"must be a perfect square (1, 4, 9, 16, ...), got {samples}")
+            raise self.fail("render.samples",
+                            f"must be a perfect square (1, 4, 9, 16, ...), got {samples}")
         return RenderSettings(
             width=self.integer(t.get("width", d.width), "render.width", 1, MAX_SIZE),
             height=self.integer(t.get("height", d.height), "render.height", 1, MAX_SIZE),
@@ -343,7 +368,8 @@ class _Reader:
 
     def materials(self, value: Any) -> tuple[tuple[Material, ...], dict[str, int]]:
         if not isinstance(value, dict):
-            raise self.fail("materials", f"must be a table of named materials, got {_type_name(value)}")
+            raise self.fail("materials",
+                            f"must be a table of named materials, got {_type_name(value)}")
         out: list[Material] = []
         names: dict[str, int] = {}
         for name, body in value.items():
@@ -366,7 +392,8 @@ class _Reader:
             raise self.fail("lights", f"must be an array of tables, got {_type_name(value)}")
         keys = {
             "point": ("type", "position", "intensity", "attenuation"),
-            "spot": ("type", "position", "direction", "intensity", "attenuation", "cutoff", "falloff"),
+            "spot": ("type", "position", "direction", "intensity", "attenuation", "cutoff",
+                     "falloff"),
             "directional": ("type", "direction", "intensity"),
         }
         out = []
@@ -415,10 +442,12 @@ class _Reader:
             t = self.table(body, path, keys[kind])
             name = self.require(t, "material", path)
             if not isinstance(name, str):
-                raise self.fail(f"{path}.material", f"must be a material name, got {_type_name(name)}")
+                raise self.fail(f"{path}.material",
+                                f"must be a material name, got {_type_name(name)}")
             if name not in materials:
                 known = ", ".join(sorted(materials)) or "none defined"
-                raise self.fail(f"{path}.material", f"unknown material {name!r} (materials: {known})")
+                raise self.fail(f"{path}.material",
+                                f"unknown material {name!r} (materials: {known})")
             material = materials[name]
             if kind == "sphere":
                 out.append(Sphere(
@@ -429,7 +458,8 @@ class _Reader:
             elif kind == "plane":
                 out.append(Plane(
                     point=self.vec3(self.require(t, "point", path), f"{path}.point"),
-                    normal=self.vec3(self.require(t, "normal", path), f"{path}.normal", nonzero=True),
+                    normal=self.vec3(self.require(t, "normal", path), f"{path}.normal",
+                                     nonzero=True),
                     material=material))
             elif kind == "triangle":
                 out.append(Triangle(self.triangle(self.require(t, "vertices", path),
@@ -442,13 +472,7 @@ class _Reader:
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise self.fail(path, "must be a list of 3 vertices [[x,y,z], [x,y,z], [x,y,z]]")
         v = [self.vec3(item, f"{path}[{k}]") for k, item in enumerate(value)]
-        e1 = [v[1][k] - v[0][k] for k in range(3)]
-        e2 = [v[2][k] - v[0][k] for k in range(3)]
-        cross = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                 e1[0] * e2[1] - e1[1] * e2[0])
-        # Relative test: a sliver whose edges are within 1e-12 of parallel
-        # has no usable normal in any precision.
-        if math.hypot(*cross) <= 1e-12 * math.hypot(*e1) * math.hypot(*e2):
+        if degenerate_triangles(np.array(v)):
             raise self.fail(path, "degenerate triangle (zero area)")
         return tuple(v)  # type: ignore[return-value]
 
@@ -507,16 +531,14 @@ class _Reader:
         return Animation(frames, tuple(sorted(out.items())))
 
     def animated_value(self, scene: Scene, name: str, value: Any, path: str) -> Any:
-        m = re.fullmatch(r"(camera)\.(position|look_at|fov)|(lights|objects)\[(\d+)\]\.(\w+)", name)
-        if not m:
-            raise self.fail(path, "unknown animated path (camera.position, camera.look_at, "
-                                  "camera.fov, lights[i].position|direction|intensity, "
-                                  "objects[i].center)")
-        if m.group(1):
-            if m.group(2) == "fov":
+        key = parse_path(name)
+        if key is None:
+            raise self.fail(path, f"unknown animated path ({PATHS_HELP})")
+        if key.group == "camera":
+            if key.attr == "fov":
                 return self.number(value, path, 0.0, 180.0, lo_open=True, hi_open=True)
             return self.vec3(value, path)
-        group, index, attr = m.group(3), int(m.group(4)), m.group(5)
+        group, index, attr = key.group, key.index, key.attr
         items = scene.lights if group == "lights" else scene.objects
         if index >= len(items):
             raise self.fail(path, f"no {group}[{index}]: the scene has {len(items)}")
@@ -538,7 +560,8 @@ class _Reader:
         if not any(view):
             raise self.fail("camera.look_at", prefix + "must differ from camera.position")
         vlen, ulen = math.hypot(*view), math.hypot(*cam.up)
-        cross = (view[1] * cam.up[2] - view[2] * cam.up[1], view[2] * cam.up[0] - view[0] * cam.up[2],
+        cross = (view[1] * cam.up[2] - view[2] * cam.up[1],
+                 view[2] * cam.up[0] - view[0] * cam.up[2],
                  view[0] * cam.up[1] - view[1] * cam.up[0])
         if math.hypot(*cross) <= 1e-9 * vlen * ulen:
             raise self.fail("camera.up", prefix + "must not be parallel to the view direction")
@@ -563,49 +586,3 @@ def _type_name(value: Any) -> str:
     if _is_number(value):
         return _fmt(value)
     return type(value).__name__
-
-
-# --------------------------------------------------------------------------
-# Animation
-
-
-def _interpolate(animation: Animation, frame: int) -> dict[str, Any]:
-    """Every keyed path's value at `frame`, linear between keys, held outside."""
-    paths: dict[str, list[tuple[int, Any]]] = {}
-    for key_frame, values in animation.keys:
-        for name, value in values:
-            paths.setdefault(name, []).append((key_frame, value))
-    out = {}
-    for name, points in paths.items():
-        if frame <= points[0][0]:
-            out[name] = points[0][1]
-            continue
-        if frame >= points[-1][0]:
-            out[name] = points[-1][1]
-            continue
-        for (f0, a), (f1, b) in zip(points, points[1:]):
-            if f0 <= frame <= f1:
-                w = (frame - f0) / (f1 - f0)
-                if isinstance(a, tuple):
-                    out[name] = tuple(x + (y - x) * w for x, y in zip(a, b))
-                else:
-                    out[name] = a + (b - a) * w
-                break
-    return out
-
-
-def _apply_values(scene: Scene, values: dict[str, Any]) -> Scene:
-    camera = scene.camera
-    lights = list(scene.lights)
-    objects = list(scene.objects)
-    for name, value in values.items():
-        if name.startswith("camera."):
-            camera = dataclasses.replace(camera, **{name.split(".", 1)[1]: value})
-            continue
-        m = re.fullmatch(r"(lights|objects)\[(\d+)\]\.(\w+)", name)
-        assert m, name  # paths were validated at load time
-        items = lights if m.group(1) == "lights" else objects
-        index = int(m.group(2))
-        items[index] = dataclasses.replace(items[index], **{m.group(3): value})
-    return dataclasses.replace(scene, camera=camera, lights=tuple(lights), objects=tuple(objects),
-                               animation=None)

@@ -109,9 +109,11 @@ def main():
     parser.add_argument("triangles", type=int)
     parser.add_argument("output")
     parser.add_argument("--normals", action="store_true", help="write vn and v//vn corners")
-    parser.add_argument("--quads", action="store_true", help="write quads (fan-triangulated on load)")
+    parser.add_argument("--quads", action="store_true",
+                        help="write quads (fan-triangulated on load)")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--scene", metavar="TOML", help="also write a benchmark scene using the mesh")
+    parser.add_argument("--scene", metavar="TOML",
+                        help="also write a benchmark scene using the mesh")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     positions, vertex_normals, rows, cols, wrap = (torus if args.shape == "torus" else terrain)(

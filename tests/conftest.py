@@ -14,13 +14,21 @@ SCENES = REPO / "scenes"
 def _device_specs() -> list[str]:
     from pycl_render.device import all_devices
 
-    return [f"{p}:{d}" for p, d, _ in all_devices()] or ["none"]
+    return [f"{p}:{d}" for p, d, _ in all_devices()]
 
 
-@pytest.fixture(scope="session", params=_device_specs())
+DEVICES = _device_specs()
+NO_DEVICE = "no OpenCL device (pip install 'pyopencl[pocl]' brings a CPU one)"
+# For tests that render through the CLI or a default Renderer().
+requires_device = pytest.mark.skipif(not DEVICES, reason=NO_DEVICE)
+
+
+@pytest.fixture(scope="session", params=DEVICES or ["none"])
 def renderer(request):
     """A renderer on each OpenCL device present (two PoCL builds in CI:
     two implementations of the same kernels, one portability check)."""
+    if not DEVICES:
+        pytest.skip(NO_DEVICE)
     from pycl_render.render import Renderer
 
     return Renderer(request.param)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
+from conftest import SCENES, requires_device
 
-from conftest import SCENES
 from pycl_render.cli import main
 
 
+@requires_device
 def test_bench_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", str(SCENES / "mesh_smooth.toml"), str(SCENES / "showcase.toml"),
@@ -50,6 +50,7 @@ def test_bench_shadow_rays_are_counted_exactly(renderer):
     assert renderer.render(scene).rays == {"primary": 256, "shadow": 256}
 
 
+@requires_device
 def test_compare_embree_without_the_extra_is_a_clear_error(tmp_path, capsys, monkeypatch):
     import builtins
 
@@ -67,39 +68,17 @@ def test_compare_embree_without_the_extra_is_a_clear_error(tmp_path, capsys, mon
 
 
 @pytest.mark.slow
+@requires_device
 def test_compare_embree_hit_counts_match(capsys):
-    assert main(["bench", str(SCENES / "mesh_torus.toml"), "--repeat", "1", "--compare-embree"]) == 0
-    line = [l for l in capsys.readouterr().out.splitlines() if "embree" in l][0]
-    ours, theirs = (int(x) for x in line.split("hits ")[1].split(" vs "))
+    assert main(["bench", str(SCENES / "mesh_torus.toml"), "--repeat", "1",
+                 "--compare-embree"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    embree = next(line for line in out if "embree" in line)
+    ours, theirs = (int(x) for x in embree.split("hits ")[1].split(" vs "))
     assert abs(ours - theirs) <= 3  # rays through exact edges may go either way
 
 
-
-@pytest.mark.parametrize("width,height,lanes", [(7, 5, 16), (16, 8, 16), (9, 3, 8), (1, 1, 8)])
-def test_tile_order_round_trips(width, height, lanes):
-    from pycl_render.render import Tiles
-
-    tiles = Tiles(width, height, lanes)
-    order = tiles.pixel_order()
-    assert sorted(order.tolist()) == list(range(width * height))
-    # Lay each pixel's own index out in tile order (padding as -1): to_image
-    # must give back the row-major image.
-    padded = np.full(tiles.padded_pixels, -1)
-    inside = np.ones(tiles.padded_pixels, bool)
-    tw, th = tiles.shape
-    for i in range(tiles.padded_pixels):  # the mapping of pr_tile_pixel, one sample at a time
-        tile, lane = divmod(i, lanes)
-        ty, tx = divmod(tile, -(-width // tw))
-        px, py = tx * tw + lane % tw, ty * th + lane // tw
-        if px < width and py < height:
-            padded[i] = py * width + px
-        else:
-            inside[i] = False
-    assert np.array_equal(padded[inside], order)
-    image = tiles.to_image(padded[:, None])[..., 0]
-    assert np.array_equal(image, np.arange(width * height).reshape(height, width))
-
-
+@requires_device
 def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     # The second bench of the same scene finds its BVH in the cache: it must
     # still report what the build took, while the render does not pay it.
@@ -113,32 +92,13 @@ def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     assert again["build_s"]["accel"] == first["build_s"]["accel"]
 
 
-def test_render_reuses_the_upload_of_the_same_scene(renderer):
-    # The same Scene object renders again without packing or uploading (so
-    # without a BVH build to report); another one, or other features, repack.
-    import dataclasses
-
-    from pycl_render.features import features_for
-    from pycl_render.scene import load_scene
-
-    scene = load_scene(SCENES / "mesh_smooth.toml").with_render(width=16, height=12).at_frame(1)
-    features = features_for(scene)
-    first_packed, _, fresh = renderer.upload(scene, features)
-    assert fresh
-    first = renderer.render(scene, features)
-    again = renderer.render(scene, features)
-    assert again.accel_s == 0.0
-    assert np.array_equal(first.image, again.image)
-    assert renderer.upload(scene, features)[0] is first_packed
-    assert renderer.upload(scene, dataclasses.replace(features, bvh=False))[2]
-    assert renderer.upload(scene.with_render(width=16, height=12), features)[2]
-
-
+@requires_device
 def test_generic_build_renders_the_same_rays(tmp_path):
     out = tmp_path / "b.json"
     args = [str(SCENES / "blinn.toml"), "--repeat", "1", "--width", "32", "--height", "16"]
     assert main(["bench", *args, "--json", str(out)]) == 0
     assert main(["bench", *args, "--generic", "--json", str(out.with_suffix(".g.json"))]) == 0
-    (specialised,), (generic,) = json.loads(out.read_text()), json.loads(out.with_suffix(".g.json").read_text())
+    (specialised,), (generic,) = (json.loads(out.read_text()),
+                                  json.loads(out.with_suffix(".g.json").read_text()))
     assert (specialised["build"], generic["build"]) == ("specialised", "generic")
     assert specialised["rays"] == generic["rays"]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pycl_render import bvh, scene_from_dict
+from pycl_render.constants import BVH_STACK, LEAF_MAX_PRIMITIVES
 from pycl_render.features import features_for
 from pycl_render.reference import geometry_of, nearest_hit
 
@@ -18,8 +19,10 @@ def grid_obj(path, n: int, rng) -> None:
     """An n x n height field with shared edges, some faces exactly flat (y = 0)."""
     g = np.linspace(-1, 1, n)
     xx, zz = np.meshgrid(g, g, indexing="ij")
-    yy = np.where(xx < 0, 0.0, 0.2 * np.sin(3 * xx) * np.cos(2 * zz) + 0.01 * rng.standard_normal(xx.shape))
-    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in zip(xx.ravel(), yy.ravel(), zz.ravel())]
+    yy = np.where(xx < 0, 0.0,
+                  0.2 * np.sin(3 * xx) * np.cos(2 * zz) + 0.01 * rng.standard_normal(xx.shape))
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}"
+             for x, y, z in zip(xx.ravel(), yy.ravel(), zz.ravel(), strict=True)]
     for i in range(n - 1):
         for j in range(n - 1):
             a, b, c, d = i * n + j + 1, (i + 1) * n + j + 1, (i + 1) * n + j + 2, i * n + j + 2
@@ -38,7 +41,8 @@ def scene(tmp_path_factory):
                 "radius": float(rng.uniform(0.02, 0.2)), "material": "m"} for _ in range(12)]
     data = {"camera": {"position": [0, 2, 4], "look_at": [0, 0, 0]}, "materials": {"m": {}},
             "objects": [{"type": "mesh", "file": "grid.obj", "material": "m"},
-                        {"type": "plane", "point": [0, -1.5, 0], "normal": [0, 1, 0], "material": "m"},
+                        {"type": "plane", "point": [0, -1.5, 0], "normal": [0, 1, 0],
+                         "material": "m"},
                         *soup, *spheres]}
     return scene_from_dict(data, source="bvh.toml", base_dir=folder)
 
@@ -130,11 +134,11 @@ def _box(tree, node, slot):
 
 def _check_layout(tree, lo, hi, s_lo, s_hi):
     """Every primitive in exactly one leaf of its kind, leaves within
-    LEAF_MAX, every box holding what is below it."""
+    leaf_max, every box holding what is below it."""
     assert sorted(tree.triangle_order.tolist()) == list(range(len(lo)))
     if len(s_lo):
         assert sorted(tree.sphere_items.tolist()) == list(range(len(s_lo)))
-    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= bvh.STACK
+    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= BVH_STACK
     covered = {0: np.zeros(len(lo), int), 1: np.zeros(len(s_lo), int)}
     for node, slot, code in _walk(tree):
         box_lo, box_hi = _box(tree, node, slot)
@@ -145,9 +149,8 @@ def _check_layout(tree, lo, hi, s_lo, s_hi):
                 assert (inner[f"lo_{axis}"][filled] >= box_lo["xyz".index(axis)]).all()
                 assert (inner[f"hi_{axis}"][filled] <= box_hi["xyz".index(axis)]).all()
             continue
-        leaf = -1 - code
-        kind, count, first = leaf & 1, ((leaf >> 1) & 7) + 1, leaf >> 4
-        assert count <= bvh.LEAF_MAX
+        kind, count, first = bvh.decode_leaf(code)
+        assert count <= tree.params.leaf_max
         covered[kind][first:first + count] += 1
         members = (tree.sphere_items if kind else tree.triangle_order)[first:first + count]
         member_lo, member_hi = (s_lo, s_hi) if kind else (lo, hi)
@@ -162,7 +165,8 @@ def test_build_quality_and_layout():
     s_centres = rng.uniform(-1, 1, (300, 3))
     s_lo, s_hi = s_centres - 0.05, s_centres + 0.05
     tree = bvh.build(lo, hi, s_lo, s_hi)
-    assert tree.sah_cost < bvh.build(lo, hi, s_lo, s_hi, split="median").sah_cost
+    assert tree.sah_cost < bvh.build(lo, hi, s_lo, s_hi,
+                                     params=bvh.BvhParams(split="median")).sah_cost
     _check_layout(tree, lo, hi, s_lo, s_hi)
 
 
@@ -176,17 +180,41 @@ def test_layout_at_any_size(triangles, spheres):
     _check_layout(bvh.build(lo, hi, s_lo, s_hi), lo, hi, s_lo, s_hi)
 
 
+@pytest.mark.parametrize("leaf_max", [1, 4, LEAF_MAX_PRIMITIVES])
+def test_leaf_codes_round_trip(leaf_max):
+    first = np.array([0, 5, 123456])
+    for count in range(1, leaf_max + 1):
+        for spheres in (False, True):
+            codes = bvh.leaf_code(first, np.full(3, count), np.full(3, spheres))
+            assert (codes < 0).all()
+            assert [bvh.decode_leaf(c) for c in codes] == [(spheres, count, f) for f in first]
+
+
+def test_build_parameters_are_knobs():
+    # Parameters go to the build (no module constants to patch): smaller
+    # leaves give more nodes, and every tree keeps the layout's invariants.
+    rng = np.random.default_rng(8)
+    lo = rng.uniform(-1, 1, (3000, 3))
+    hi = lo + 0.02
+    default = bvh.build(lo, hi)
+    small = bvh.build(lo, hi, params=bvh.BvhParams(leaf_max=2, mid_candidates=32))
+    assert small.params.leaf_max == 2 and small.node_count > default.node_count
+    _check_layout(small, lo, hi, np.zeros((0, 3)), np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="leaf_max"):
+        bvh.BvhParams(leaf_max=LEAF_MAX_PRIMITIVES + 1)
+
+
 def test_optimal_collapse_beats_greedy():
     rng = np.random.default_rng(5)
     centres = rng.uniform(-1, 1, (30000, 3))
     tree = bvh._binary_tree(centres.astype(np.float32) - 0.01, centres.astype(np.float32) + 0.01,
-                            len(centres), "sah")
+                            len(centres), bvh.BvhParams())
     optimal, greedy = bvh._optimal_children(tree), bvh._greedy_children(tree)
     assert bvh.wide_sah_cost(tree, optimal) < bvh.wide_sah_cost(tree, greedy)
     assert sum(map(len, optimal)) < sum(map(len, greedy))
 
 
-def test_deep_nesting_stays_within_the_kernel_stack(monkeypatch):
+def test_deep_nesting_stays_within_the_kernel_stack():
     # Nested boxes shrinking geometrically: SAH splits off the biggest few
     # at every level, which alone would go hundreds of levels deep, and a
     # ray in the smallest box meets every box.
@@ -194,10 +222,9 @@ def test_deep_nesting_stays_within_the_kernel_stack(monkeypatch):
     size = 0.9 ** np.arange(n)
     lo, hi = np.zeros((n, 3)), np.stack([size, size, size], axis=1)
     tree = bvh.build(lo, hi)
-    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= bvh.STACK
-    monkeypatch.setattr(bvh, "SAH_LEVELS", 10**6)  # without the median fallback:
-    with pytest.raises(RuntimeError, match="exceeds"):
-        bvh.build(lo, hi)
+    assert tree.depth <= bvh.MAX_BINARY_DEPTH and tree.stack_need <= BVH_STACK
+    with pytest.raises(RuntimeError, match="exceeds"):  # without the median fallback
+        bvh.build(lo, hi, params=bvh.BvhParams(sah_levels=10**6))
 
 
 def test_nested_spheres_through_the_kernels(renderer):

@@ -10,8 +10,8 @@ import sys
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from conftest import SCENES, base_scene, requires_device
 
-from conftest import SCENES, base_scene
 from pycl_render.cli import main
 from pycl_render.image import encode_8bit, read_pfm
 
@@ -25,6 +25,7 @@ def scene_file(tmp_path):
     return path
 
 
+@requires_device
 def test_png_npy_pfm_agree(tmp_path, scene_file):
     for suffix in (".png", ".npy", ".pfm"):
         assert main(["render", str(scene_file), "-o", str(tmp_path / f"out{suffix}")]) == 0
@@ -33,27 +34,11 @@ def test_png_npy_pfm_agree(tmp_path, scene_file):
     np.testing.assert_array_equal(read_pfm(tmp_path / "out.pfm"), linear)
     png = iio.imread(tmp_path / "out.png")
     np.testing.assert_array_equal(png, encode_8bit(linear, 2.2))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json", "out.npy", "out.pfm", "out.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json", "out.npy", "out.pfm",
+                                                          "out.png"]
 
 
-def test_pfm_is_bottom_to_top_little_endian(tmp_path):
-    from pycl_render.image import write_image
-
-    image = np.zeros((2, 3, 3), np.float32)
-    image[0, 0] = [1, 2, 3]  # top-left
-    write_image(tmp_path / "a.pfm", image)
-    data = (tmp_path / "a.pfm").read_bytes()
-    assert data.startswith(b"PF\n3 2\n-1.0\n")
-    pixels = np.frombuffer(data[len(b"PF\n3 2\n-1.0\n"):], "<f4").reshape(2, 3, 3)
-    assert pixels[1, 0].tolist() == [1, 2, 3]  # last row in the file
-
-
-def test_encode_8bit_formula():
-    c = np.array([-1.0, 0.0, 0.25, 0.5, 1.0, 7.0])
-    np.testing.assert_array_equal(encode_8bit(c, 1.0), np.floor(255 * np.clip(c, 0, 1) + 0.5))
-    np.testing.assert_array_equal(encode_8bit(c, 2.0), np.floor(255 * np.clip(c, 0, 1) ** 0.5 + 0.5))
-
-
+@requires_device
 def test_several_scenes_to_a_directory_with_timings(tmp_path, scene_file):
     other = tmp_path / "other.toml"
     other.write_text((SCENES / "emission_ambient.toml").read_text())
@@ -70,16 +55,19 @@ def test_several_scenes_to_a_directory_with_timings(tmp_path, scene_file):
         assert all(e[k] >= 0 for k in TIMING_KEYS - {"scene", "renderer", "device"})
 
 
+@requires_device
 def test_reference_renderer_and_its_timings(tmp_path, scene_file):
     timings = tmp_path / "t.json"
     assert main(["render", str(scene_file), "-o", str(tmp_path / "r.npy"), "--reference",
                  "--timings", str(timings)]) == 0
-    assert main(["render", str(scene_file), "-o", str(tmp_path / "k.npy"), "--precision", "fp64"]) == 0
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "k.npy"),
+                 "--precision", "fp64"]) == 0
     np.testing.assert_allclose(np.load(tmp_path / "r.npy"), np.load(tmp_path / "k.npy"), atol=1e-6)
     (entry,) = json.loads(timings.read_text())
     assert entry["renderer"] == "reference" and set(entry) == TIMING_KEYS
 
 
+@requires_device
 def test_overrides_change_the_render(tmp_path, scene_file):
     args = ["render", str(scene_file), "-o"]
     assert main([*args, str(tmp_path / "a.npy")]) == 0
@@ -88,6 +76,7 @@ def test_overrides_change_the_render(tmp_path, scene_file):
     assert not np.array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
 
 
+@requires_device
 def test_animation_writes_numbered_frames(tmp_path):
     out = tmp_path / "frames"
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--width", "16",
@@ -99,6 +88,7 @@ def test_animation_writes_numbered_frames(tmp_path):
     assert (tmp_path / "clip_0001.npy").exists() and (tmp_path / "clip_0012.npy").exists()
 
 
+@requires_device
 def test_devices_lists_every_device(capsys):
     assert main(["devices"]) == 0
     out = capsys.readouterr().out
@@ -107,22 +97,27 @@ def test_devices_lists_every_device(capsys):
         assert word in out
 
 
+@requires_device
 def test_device_by_index_name_and_env(tmp_path, scene_file, monkeypatch):
     assert main(["render", str(scene_file), "-o", str(tmp_path / "a.png"), "--device", "0:0"]) == 0
-    assert main(["render", str(scene_file), "-o", str(tmp_path / "b.png"), "--device", "pthread"]) == 0
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "b.png"),
+                 "--device", "pthread"]) == 0
     monkeypatch.setenv("PYOPENCL_CTX", "0:7")
     assert main(["render", str(scene_file), "-o", str(tmp_path / "c.png")]) == 2
 
 
+@requires_device
 def test_installed_package_renders_from_another_directory(tmp_path):
     # The README installs the project before testing (non-editable in CI):
     # run from a folder outside the checkout, with the checkout off the
     # path, so the kernels must come from the installed package.
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    probe = subprocess.run([sys.executable, "-c", "import pycl_render; print(pycl_render.__file__)"],
+    probe = subprocess.run([sys.executable, "-c",
+                            "import pycl_render; print(pycl_render.__file__)"],
                            cwd=tmp_path, env=env, capture_output=True, text=True)
     assert probe.returncode == 0, "pycl_render is not installed: pip install '.[test]' first"
-    proc = subprocess.run([sys.executable, "-m", "pycl_render", "render", str(SCENES / "showcase.toml"),
+    proc = subprocess.run([sys.executable, "-m", "pycl_render", "render",
+                           str(SCENES / "showcase.toml"),
                            "-o", "show.png", "--width", "64", "--height", "36"],
                           cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

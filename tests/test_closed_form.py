@@ -10,7 +10,8 @@ import pytest
 from pycl_render import scene_from_dict
 from pycl_render.reference import render_reference
 
-KD, KA, KS, KE, IA = [0.6, 0.3, 0.2], [0.2, 0.4, 0.1], [0.5, 0.25, 0.1], [0.01, 0.02, 0.03], [0.1, 0.2, 0.3]
+KD, KA, KS, KE, IA = ([0.6, 0.3, 0.2], [0.2, 0.4, 0.1], [0.5, 0.25, 0.1], [0.01, 0.02, 0.03],
+                      [0.1, 0.2, 0.3])
 ATT = [0.5, 0.1, 0.02]
 
 
@@ -28,7 +29,8 @@ def head_on(shininess: float, model: str = "phong", **light) -> dict:
     }
 
 
-def expected_head_on(fat: float = 1 / (0.5 + 0.1 * 4 + 0.02 * 16), spot: float = 1.0, spec: float = 1.0):
+def expected_head_on(fat: float = 1 / (0.5 + 0.1 * 4 + 0.02 * 16), spot: float = 1.0,
+                     spec: float = 1.0):
     return (np.array(KE) + np.array(IA) * KA
             + spot * fat * np.array([1.5, 1.0, 0.5]) * (np.array(KD) + np.array(KS) * spec))
 
@@ -76,17 +78,19 @@ def test_spot_centre_and_cutoff(renderer):
     inside = head_on(8, type="spot", direction=direction, cutoff=30, falloff=3)
     outside = head_on(8, type="spot", direction=direction, cutoff=15, falloff=3)
     for label, image, tol in renders(renderer, inside):
-        np.testing.assert_allclose(image[3, 4], expected_head_on(spot=math.cos(tilt) ** 3), rtol=tol,
-                                   err_msg=label)
+        np.testing.assert_allclose(image[3, 4], expected_head_on(spot=math.cos(tilt) ** 3),
+                                   rtol=tol, err_msg=label)
     assert_fast_math_within(renderer, inside, 8, spot=math.cos(tilt) ** 3)
-    for label, image, tol in [*renders(renderer, outside), ("fast-math", fast(renderer, outside), 2e-6)]:
+    for label, image, tol in [*renders(renderer, outside),
+                              ("fast-math", fast(renderer, outside), 2e-6)]:
         np.testing.assert_allclose(image[3, 4], np.array(KE) + np.array(IA) * KA, rtol=tol,
                                    err_msg=label)
 
 
 def test_directional_and_unattenuated(renderer):
     data = head_on(16)
-    data["lights"] = [{"type": "directional", "direction": [0, 0, -3], "intensity": [1.5, 1.0, 0.5]}]
+    data["lights"] = [{"type": "directional", "direction": [0, 0, -3],
+                       "intensity": [1.5, 1.0, 0.5]}]
     for label, image, tol in renders(renderer, data):
         np.testing.assert_allclose(image[3, 4], expected_head_on(fat=1.0), rtol=tol, err_msg=label)
     assert_fast_math_within(renderer, data, 16, fat=1.0)

@@ -1,15 +1,20 @@
-"""Specialised builds: what a scene needs decides what is compiled."""
+"""Specialised builds: what a scene needs decides what is compiled, and
+every -D option the kernels read comes from Features (one definition on the
+host, guarded by #error in the kernels)."""
 
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
-
 from conftest import SCENES, base_scene
-from pycl_render import load_scene, scene_from_dict
+
+from pycl_render import constants, load_scene, scene_from_dict
+from pycl_render.errors import BuildError
 from pycl_render.features import Features, features_for
+from pycl_render.program import build_program, kernel_dir
 
 
 def test_flags_follow_the_scene():
@@ -20,16 +25,67 @@ def test_flags_follow_the_scene():
     spheres_only = features_for(scene_from_dict(base_scene()))
     assert spheres_only == Features(planes=False, triangles=False, smooth=False, spot=False,
                                     directional=False, bvh=False)
-    options = spheres_only.build_options()
+    options = dataclasses.replace(spheres_only, lanes=8).build_options()
     assert "-DPR_HAS_SPOT=0" in options and "-DPR_HAS_PLANES=0" in options
     assert "-cl-fast-relaxed-math" not in options
-    mesh = features_for(load_scene(SCENES / "mesh_smooth.toml"))
+    mesh = dataclasses.replace(features_for(load_scene(SCENES / "mesh_smooth.toml")), lanes=16)
     assert mesh.smooth and mesh.bvh and "-DPR_HAS_BVH=1" in mesh.build_options()
+
+
+def test_shared_constants_come_from_the_host():
+    defines = Features(lanes=16).defines()
+    assert defines["PR_LANES"] == "16"
+    assert defines["PR_TILE_W"] == str(constants.TILE_WIDTH)
+    assert defines["PR_BVH_STACK"] == str(constants.BVH_STACK)
+    assert defines["PR_LEAF_COUNT_BITS"] == str(constants.LEAF_COUNT_BITS)
+    assert float(defines["PR_OFFSET_NEAR_ORIGIN"].rstrip("f")) == \
+        constants.OFFSET_NEAR_ORIGIN["fp32"]
+    assert float(Features(precision="fp64", lanes=8).defines()["PR_OFFSET_NEAR_ORIGIN"]) == \
+        constants.OFFSET_NEAR_ORIGIN["fp64"]
+    assert {defines[f"PR_LIGHT_{k.upper()}"] for k in constants.LIGHT_KINDS} == {"0", "1", "2"}
+
+
+def test_kernel_sources_never_define_a_host_constant():
+    # A second definition in the kernels would shadow the host's -D (and
+    # the two could disagree: a stack of another depth writes out of bounds).
+    host = set(Features(lanes=8).defines())
+    for path in kernel_dir().glob("*.[ch]*"):
+        defined = set(re.findall(r"^\s*#\s*define\s+(\w+)", path.read_text(), re.M))
+        assert not defined & host, (path.name, defined & host)
+
+
+def test_features_check_their_knobs():
+    with pytest.raises(ValueError, match="lanes"):
+        Features(lanes=12)
+    with pytest.raises(ValueError, match="tile_width"):
+        Features(lanes=8, tile_width=3)
+    with pytest.raises(ValueError, match="set by Features itself"):
+        Features(extra_defines=(("PR_LANES", "8"),))
+    with pytest.raises(ValueError, match="unresolved"):
+        Features().build_options()
+    extra = Features(lanes=8, extra_defines=(("PR_EXP", "1"),))
+    assert "-DPR_EXP=1" in extra.build_options()
+
+
+def test_every_host_define_is_required_by_the_kernels(renderer):
+    # Each -D Features sets is checked by an #error in common.h: a build
+    # that lacks one fails before any code could use a wrong value.
+    # (probe.cl includes only common.h, where every check is: a quick build.)
+    from pycl_render.layout import probe_fields
+
+    options = Features(lanes=8).build_options()
+    build_program(renderer.context, "probe.cl", [*options, f"-DPR_PROBE_FIELDS={probe_fields()}"])
+    for option in options:
+        rest = [o for o in options if o != option]
+        with pytest.raises(BuildError, match="must be set|is missing"):
+            build_program(renderer.context, "probe.cl",
+                          [*rest, f"-DPR_PROBE_FIELDS={probe_fields()}"])
 
 
 def spot_scene():
     data = base_scene(width=17, height=17)
-    data["lights"] = [{"type": "spot", "position": [0, 0, 5], "direction": [0, 0, -1], "cutoff": 20}]
+    data["lights"] = [{"type": "spot", "position": [0, 0, 5], "direction": [0, 0, -1],
+                       "cutoff": 20}]
     data["ambient"] = {"intensity": [0.1, 0.1, 0.1]}
     return scene_from_dict(data)
 
@@ -50,50 +106,18 @@ def test_build_without_spots_has_no_spot_code(renderer):
 def test_generic_build_renders_the_same_image(renderer):
     scene = load_scene(SCENES / "showcase.toml").with_render(width=64, height=36)
     specialised = renderer.render(scene).image
-    generic = renderer.render(scene, Features(samples_per_axis=2)).image
-    np.testing.assert_array_equal(specialised, generic)
+    generic_features = features_for(scene).generic()
+    assert generic_features == Features(samples_per_axis=2)
+    np.testing.assert_array_equal(specialised, renderer.render(scene, generic_features).image)
 
 
-def test_programs_are_built_once_per_options(renderer):
-    features = features_for(spot_scene())
-    first, _ = renderer.program(features)
-    again, seconds = renderer.program(features)
-    assert again is first and seconds < 0.01
-
-
-def test_fp64_on_a_device_without_it_is_a_user_error(renderer, monkeypatch):
-    import pycl_render.render as render_module
-    from pycl_render import UserError
-
-    monkeypatch.setattr(render_module, "has_fp64", lambda device: False)
-    with pytest.raises(UserError, match="has no fp64 support .*use --precision fp32"):
-        renderer.render(spot_scene().with_render(precision="fp64"))
-
-
-def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
-    import pycl_render.program as program
-
-    (tmp_path / "broken.cl").write_text("__kernel void k(void) { this is not C; }\n")
-    monkeypatch.setattr(program, "kernel_dir", lambda: tmp_path)
-    monkeypatch.setattr(program, "source_hash", lambda: "0")
-    with pytest.raises(program.BuildError, match="building broken.cl failed with options"):
-        program.build_program(renderer.context, "broken.cl", ["-DPR_TEST=1"])
-
-
-def test_default_device_is_the_fastest_and_remembered(monkeypatch, tmp_path):
-    from types import SimpleNamespace
-
-    import pycl_render.device as device
-
-    def fake(version):
-        return SimpleNamespace(platform=SimpleNamespace(name="Test CL", version=version), name="cpu")
-
-    slow, fast = fake("1.0"), fake("2.0")
-    seconds = {id(slow): 0.2, id(fast): 0.1}
-    calls = []
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(device, "calibrate", lambda d: calls.append(d) or seconds.get(id(d), 0.3))
-    assert device.fastest_device([slow, fast]) is fast and len(calls) == 2
-    assert (tmp_path / "pycl-render" / "fastest-device.json").is_file()
-    assert device.fastest_device([slow, fast]) is fast and len(calls) == 2  # remembered
-    assert device.fastest_device([fast, slow, fake("3.0")]) is not None and len(calls) == 5  # new set
+@pytest.mark.parametrize("lanes, tile_width", [(8, 4), (16, 8), (16, 2)])
+def test_packet_and_tile_shape_are_knobs(renderer, lanes, tile_width):
+    # Any packet width and tile shape the kernels accept renders the same
+    # image: the host's tile order follows Features as the kernels do.
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=37, height=21)
+    default = renderer.render(scene).image
+    shaped = renderer.render(scene, dataclasses.replace(features_for(scene), lanes=lanes,
+                                                        tile_width=tile_width))
+    assert shaped.features.lanes == lanes
+    np.testing.assert_allclose(shaped.image, default, atol=1e-6)

@@ -16,8 +16,8 @@ from functools import cache
 
 import numpy as np
 import pytest
-
 from conftest import SCENES, fraction_off, psnr
+
 from pycl_render import load_scene
 from pycl_render.reference import render_reference
 

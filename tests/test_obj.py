@@ -34,12 +34,12 @@ def test_fast_path_matches_exact_parser(tmp_path, name):
     path.write_bytes(FILES[name].encode())
     exact = obj._parse_exact(path.read_bytes().decode(), path.name)
     parsed = obj._parse(path)
-    for got, want in zip(parsed, exact):
+    for got, want in zip(parsed, exact, strict=True):
         np.testing.assert_array_equal(got, want)
 
 
-@pytest.mark.parametrize("name", ["plain", "polygon", "normal", "negative", "interleaved", "ignored",
-                                  "crlf", "full", "texture"])
+@pytest.mark.parametrize("name", ["plain", "polygon", "normal", "negative", "interleaved",
+                                  "ignored", "crlf", "full", "texture"])
 def test_regular_files_take_the_fast_path(name):
     assert obj._parse_fast(FILES[name].encode()) is not None
 

@@ -8,10 +8,10 @@ import copy
 
 import numpy as np
 import pytest
+from conftest import fraction_off, psnr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import fraction_off, psnr
 from pycl_render import scene_from_dict
 from pycl_render.features import Features
 from pycl_render.reference import render_reference
@@ -57,7 +57,8 @@ CONVEX = {
                {"type": "point", "position": [1, 0.6, 0.3]},       # close above
                {"type": "directional", "direction": [-1, -0.02, 0.1]}],
     "objects": [*quad(0, 2, "m"),
-                {"type": "triangle", "vertices": [[2, 0, -2], [4, 0, -2], [2, 0, 2]], "material": "m"},
+                {"type": "triangle", "vertices": [[2, 0, -2], [4, 0, -2], [2, 0, 2]],
+                 "material": "m"},
                 {"type": "sphere", "center": [0, 0.8 + 4, -3], "radius": 0.8, "material": "m"}],
 }
 
@@ -100,7 +101,8 @@ def test_reference_has_no_acne_or_leaks():
         scene = scene_from_dict(scaled(CONVEX, s))
         np.testing.assert_array_equal(render_reference(scene),
                                       render_reference(scene.with_render(shadows=False)))
-        np.testing.assert_allclose(render_reference(scene_from_dict(scaled(LEAK, s))), 0.08, rtol=1e-9)
+        np.testing.assert_allclose(render_reference(scene_from_dict(scaled(LEAK, s))), 0.08,
+                                   rtol=1e-9)
 
 
 SHOWCASE_LIKE = {
@@ -136,14 +138,17 @@ position = st.lists(st.floats(-4, 4), min_size=3, max_size=3)
 def random_scene(draw):
     """Random spheres, a plane and a triangle, every light kind, extreme
     shininess; lights may sit on or inside surfaces."""
-    materials = {f"m{i}": {"diffuse": draw(colour), "specular": draw(colour), "emission": draw(colour),
+    materials = {f"m{i}": {"diffuse": draw(colour), "specular": draw(colour),
+                           "emission": draw(colour),
                            "shininess": draw(st.one_of(st.sampled_from([0.0, 1e-6, 1.0, 1e6]),
                                                        st.floats(0, 1e6)))} for i in range(3)}
     names = st.sampled_from(sorted(materials))
     spheres = [{"type": "sphere", "center": draw(position), "radius": draw(st.floats(1e-3, 2)),
                 "material": draw(names)} for _ in range(draw(st.integers(1, 3)))]
-    direction = st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: sum(x * x for x in v) > 1e-6)
-    lights = [{"type": "point", "position": draw(st.one_of(position, st.just(spheres[0]["center"]))),
+    direction = st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(
+        lambda v: sum(x * x for x in v) > 1e-6)
+    lights = [{"type": "point",
+               "position": draw(st.one_of(position, st.just(spheres[0]["center"]))),
                "attenuation": draw(st.lists(st.floats(0, 3), min_size=3, max_size=3))},
               {"type": "spot", "position": draw(position), "direction": draw(direction),
                "cutoff": draw(st.floats(0.01, 90)), "falloff": draw(st.floats(0, 1e4))},
@@ -155,7 +160,8 @@ def random_scene(draw):
         "materials": materials,
         "lights": lights,
         "objects": [*spheres,
-                    {"type": "plane", "point": [0, -3, 0], "normal": draw(direction), "material": "m0"},
+                    {"type": "plane", "point": [0, -3, 0], "normal": draw(direction),
+                     "material": "m0"},
                     {"type": "triangle", "vertices": [[-3, -1, -1], [3, -1, -1], [0, 3e-3, -1.2]],
                      "material": "m1"}],
     }

@@ -9,8 +9,8 @@ import subprocess
 import sys
 
 import pytest
+from conftest import base_scene, requires_device
 
-from conftest import base_scene
 from pycl_render import SceneError, load_scene, scene_from_dict
 from pycl_render.cli import main
 
@@ -51,54 +51,72 @@ CASES = [
     ("missing-camera", _set("camera", _DELETE), "camera: missing required key"),
     ("missing-position", _set("camera.position", _DELETE), "camera.position: missing required key"),
     ("missing-light-type", _set("lights.0.type", _DELETE), "lights[0].type: missing required key"),
-    ("missing-radius", _set("objects.0.radius", _DELETE), "objects[0].radius: missing required key"),
-    ("missing-material", _set("objects.0.material", _DELETE), "objects[0].material: missing required key"),
+    ("missing-radius", _set("objects.0.radius", _DELETE),
+     "objects[0].radius: missing required key"),
+    ("missing-material", _set("objects.0.material", _DELETE),
+     "objects[0].material: missing required key"),
     ("missing-cutoff", _set("lights.0", {k: v for k, v in SPOT.items() if k != "cutoff"}),
      "lights[0].cutoff: missing required key"),
-    ("unknown-material", _set("objects.0.material", "gold"), "objects[0].material: unknown material 'gold'"),
+    ("unknown-material", _set("objects.0.material", "gold"),
+     "objects[0].material: unknown material 'gold'"),
     ("unknown-light-type", _set("lights.0.type", "area"), "lights[0].type: must be one of"),
     ("unknown-object-type", _set("objects.0.type", "cone"), "objects[0].type: must be one of"),
     ("zero-direction", _set("lights.0", {**SPOT, "direction": [0, 0, 0]}),
      "lights[0].direction: must not be the zero vector"),
     ("zero-normal", _set("objects.0", {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 0],
-                                       "material": "m"}), "objects[0].normal: must not be the zero vector"),
-    ("up-parallel", _set("camera.up", [0, 0, -2]), "camera.up: must not be parallel to the view direction"),
-    ("eye-at-target", _set("camera.look_at", [0, 0, 5]), "camera.look_at: must differ from camera.position"),
-    ("degenerate-triangle", _set("objects.0", {**TRI, "vertices": [[0, 0, 0], [1, 1, 1], [2, 2, 2]]}),
+                                       "material": "m"}),
+     "objects[0].normal: must not be the zero vector"),
+    ("up-parallel", _set("camera.up", [0, 0, -2]),
+     "camera.up: must not be parallel to the view direction"),
+    ("eye-at-target", _set("camera.look_at", [0, 0, 5]),
+     "camera.look_at: must differ from camera.position"),
+    ("degenerate-triangle",
+     _set("objects.0", {**TRI, "vertices": [[0, 0, 0], [1, 1, 1], [2, 2, 2]]}),
      "objects[0].vertices: degenerate triangle"),
     ("nan", _set("camera.position.1", float("nan")), "camera.position[1]: must be finite, got nan"),
-    ("inf", _set("lights.0.intensity", [1, float("inf"), 1]), "lights[0].intensity[1]: must be finite"),
+    ("inf", _set("lights.0.intensity", [1, float("inf"), 1]),
+     "lights[0].intensity[1]: must be finite"),
     ("negative-radius", _set("objects.0.radius", -1), "objects[0].radius: must be > 0, got -1"),
     ("zero-radius", _set("objects.0.radius", 0), "objects[0].radius: must be > 0, got 0"),
     ("negative-attenuation", _set("lights.0.attenuation", [1, -0.5, 0]),
      "lights[0].attenuation[1]: must be >= 0, got -0.5"),
-    ("negative-shininess", _set("materials.m.shininess", -2), "materials.m.shininess: must be >= 0, got -2"),
-    ("negative-colour", _set("materials.m.diffuse", [0.5, -0.1, 0]), "materials.m.diffuse[1]: must be >= 0"),
+    ("negative-shininess", _set("materials.m.shininess", -2),
+     "materials.m.shininess: must be >= 0, got -2"),
+    ("negative-colour", _set("materials.m.diffuse", [0.5, -0.1, 0]),
+     "materials.m.diffuse[1]: must be >= 0"),
     ("samples-not-square", _set("render.samples", 3), "render.samples: must be a perfect square"),
-    ("width-above-limit", _set("render.width", 20000), "render.width: must be in [1, 16384], got 20000"),
+    ("width-above-limit", _set("render.width", 20000),
+     "render.width: must be in [1, 16384], got 20000"),
     ("height-zero", _set("render.height", 0), "render.height: must be in [1, 16384], got 0"),
     ("width-fraction", _set("render.width", 10.5), "render.width: must be an integer"),
-    ("cutoff-range", _set("lights.0", {**SPOT, "cutoff": 120}), "lights[0].cutoff: must be in (0, 90], got 120"),
+    ("cutoff-range", _set("lights.0", {**SPOT, "cutoff": 120}),
+     "lights[0].cutoff: must be in (0, 90], got 120"),
     ("fov-range", _set("camera.fov", 180), "camera.fov: must be in (0, 180), got 180"),
     ("gamma-zero", _set("render.gamma", 0), "render.gamma: must be > 0, got 0"),
-    ("bool-as-number", _set("objects.0.radius", True), "objects[0].radius: must be a number, got a boolean"),
+    ("bool-as-number", _set("objects.0.radius", True),
+     "objects[0].radius: must be a number, got a boolean"),
     ("string-as-bool", _set("render.shadows", "yes"), "render.shadows: must be true or false"),
     ("bad-model", _set("render.model", "cook"), "render.model: must be one of"),
     ("bad-precision", _set("render.precision", "fp16"), "render.precision: must be one of"),
-    ("short-vector", _set("camera.position", [0, 1]), "camera.position: must be a list of 3 numbers"),
+    ("short-vector", _set("camera.position", [0, 1]),
+     "camera.position: must be a list of 3 numbers"),
     ("lights-not-list", _set("lights", {"type": "point"}), "lights: must be an array of tables"),
     ("mesh-missing", _set("objects.0", {"type": "mesh", "file": "nope.obj", "material": "m"}),
      "objects[0].file: "),
     ("animation-path", _set("animation", {"frames": 3, "keys": [{"frame": 1, "camera.zoom": 2}]}),
      'animation.keys[0]."camera.zoom": unknown animated path'),
-    ("animation-index", _set("animation", {"frames": 3, "keys": [{"frame": 1, "lights[4].position": [0, 0, 0]}]}),
+    ("animation-index",
+     _set("animation", {"frames": 3, "keys": [{"frame": 1, "lights[4].position": [0, 0, 0]}]}),
      "no lights[4]: the scene has 1"),
     ("animation-frame-range", _set("animation", {"frames": 3, "keys": [{"frame": 9}]}),
      "animation.keys[0].frame: must be in [1, 3], got 9"),
-    ("animation-frames-missing", _set("animation", {"keys": []}), "animation.frames: missing required key"),
+    ("animation-frames-missing", _set("animation", {"keys": []}),
+     "animation.frames: missing required key"),
     ("animation-direction-passes-zero",
-     _both(_set("lights.0", SPOT), _set("animation", {"frames": 3, "keys": [{"frame": 1, "lights[0].direction": [0, -1, 0]},
-                                              {"frame": 3, "lights[0].direction": [0, 1, 0]}]})),
+     _both(_set("lights.0", SPOT),
+           _set("animation", {"frames": 3,
+                              "keys": [{"frame": 1, "lights[0].direction": [0, -1, 0]},
+                                       {"frame": 3, "lights[0].direction": [0, 1, 0]}]})),
      "lights[0].direction: animation: frame 2: must not be the zero vector"),
 ]
 
@@ -126,7 +144,8 @@ def test_bad_scene_message_names_file_and_key(tmp_path, mutate, expected):
     assert "\n" not in message
 
 
-@pytest.mark.parametrize("mutate,expected", [c[1:] for c in CASES[::4]], ids=[c[0] for c in CASES[::4]])
+@pytest.mark.parametrize("mutate,expected", [c[1:] for c in CASES[::4]],
+                         ids=[c[0] for c in CASES[::4]])
 def test_cli_bad_scene_exits_2_one_line_no_file(tmp_path, capsys, mutate, expected):
     path = _write(tmp_path, _scene_with(mutate))
     out = tmp_path / "out.png"
@@ -162,7 +181,8 @@ def test_malformed_mesh_names_line(tmp_path):
     (tmp_path / "bad.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 7\n")
     data = base_scene()
     data["objects"] = [{"type": "mesh", "file": "bad.obj", "material": "m"}]
-    with pytest.raises(SceneError, match=r"objects\[0\]\.file: bad.obj: line 5: vertex index 7 out of range"):
+    with pytest.raises(SceneError, match=r"objects\[0\]\.file: bad.obj: line 5: "
+                                         r"vertex index 7 out of range"):
         scene_from_dict(data, source="s.toml", base_dir=tmp_path)
     (tmp_path / "bad.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nbogus 1 2\nf 1 2 3\n")
     with pytest.raises(SceneError, match=r"line 4: unknown statement 'bogus'"):
@@ -188,7 +208,15 @@ def test_cli_override_errors(tmp_path, capsys):
         assert fragment in capsys.readouterr().err
     assert main(["render", str(scene), "-o", str(tmp_path / "o.jpg")]) == 2
     assert "unsupported output format '.jpg'" in capsys.readouterr().err
-    assert main(["render", str(scene), "-o", str(tmp_path / "o.png"), "--device", "no-such-gpu"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.json"]
+
+
+@requires_device
+def test_cli_unknown_device(tmp_path, capsys):
+    scene = tmp_path / "ok.json"
+    scene.write_text(json.dumps(base_scene()))
+    assert main(["render", str(scene), "-o", str(tmp_path / "o.png"),
+                 "--device", "no-such-gpu"]) == 2
     assert "--device: no OpenCL device matches 'no-such-gpu'" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.json"]
 

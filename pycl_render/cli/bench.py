@@ -1,0 +1,53 @@
+"""`pycl-render bench`: stage timings and ray throughput (bench.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import UserError
+from ..image import atomic_write
+from ..scene import load_scene
+from . import options
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "bench", help="time each stage and ray throughput",
+        description="Render each scene once to warm up, then --repeat times; print the median "
+                    "kernel time of each stage (OpenCL profiling events) and Mrays/s.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
+    p.add_argument("--repeat", type=int, default=5, metavar="N",
+                   help="timed renders per scene, after one warm-up (default 5)")
+    p.add_argument("--json", metavar="PATH", help="write the results as JSON, one object per scene")
+    options.add_device(p)
+    options.add_overrides(p)
+    p.add_argument("--generic", action="store_true",
+                   help="compile every feature in, not only what the scene uses (the baseline "
+                        "of the specialisation gain)")
+    p.add_argument("--compare-embree", action="store_true",
+                   help="also trace the same primary rays (one per pixel centre) through the "
+                        "scene's triangles with Embree, 1 and 2 threads (pip install '.[bench]')")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bench import bench_scene, format_result
+    from ..render import Renderer
+
+    if args.repeat < 1:
+        raise UserError(f"--repeat: must be >= 1, got {args.repeat}")
+    changes = options.overrides(args)
+    json_path = options.output_file(args.json)
+    for name in args.scenes:  # every scene is checked before any is timed
+        load_scene(name)
+    renderer = Renderer(args.device)
+    results = []
+    for name in args.scenes:
+        result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree,
+                             args.generic)
+        print("\n".join(format_result(result)), flush=True)
+        results.append(result)
+    if json_path:
+        text = json.dumps(results, indent=2) + "\n"
+        atomic_write(json_path, lambda f: f.write(text.encode()))
+    return 0

@@ -1,0 +1,75 @@
+"""Options several commands share, defined once: the scene overrides, the
+device, and checks of output paths."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ..errors import UserError
+from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS
+
+
+def add_device(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--device", metavar="SPEC",
+        help="OpenCL device: P:D indices as 'pycl-render devices' lists them, P (device 0 of "
+             "platform P), or a case-insensitive substring of 'platform / device'. Default: "
+             "PYOPENCL_CTX, else the first GPU, else of several CPU devices the one that renders "
+             "a calibration scene fastest (measured once, remembered in "
+             "~/.cache/pycl-render/fastest-device.json)")
+
+
+def add_overrides(parser: argparse.ArgumentParser) -> None:
+    """The options that override a scene's [render] settings."""
+    group = parser.add_argument_group("scene overrides (replace the scene's [render] values)")
+    group.add_argument("--precision", choices=PRECISIONS,
+                       help="render.precision: fp32, or fp64 (needs a device with cl_khr_fp64)")
+    group.add_argument("--fast-math", action="store_true", default=None,
+                       help="render.fast_math = true: build with -cl-fast-relaxed-math")
+    group.add_argument("--width", type=int, metavar="W", help=f"render.width, 1..{MAX_SIZE} pixels")
+    group.add_argument("--height", type=int, metavar="H",
+                       help=f"render.height, 1..{MAX_SIZE} pixels")
+    group.add_argument("--samples", type=int, metavar="N",
+                       help=f"render.samples: rays per pixel, a perfect square up to {MAX_SAMPLES}")
+    group.add_argument("--model", choices=MODELS,
+                       help="render.model: phong (R.V)^n or blinn (N.H)^n specular")
+    group.add_argument("--no-shadows", action="store_true",
+                       help="render.shadows = false: no shadow rays, "
+                            "every light reaches every point")
+
+
+def overrides(args: argparse.Namespace) -> dict:
+    """The [render] changes the override options ask for (checked)."""
+    changes = {}
+    for name in ("width", "height"):
+        value = getattr(args, name)
+        if value is not None:
+            if not 1 <= value <= MAX_SIZE:
+                raise UserError(f"--{name}: must be in [1, {MAX_SIZE}], got {value}")
+            changes[name] = value
+    if args.samples is not None:
+        if not 1 <= args.samples <= MAX_SAMPLES or math.isqrt(args.samples) ** 2 != args.samples:
+            raise UserError(f"--samples: must be a perfect square in [1, {MAX_SAMPLES}], "
+                            f"got {args.samples}")
+        changes["samples"] = args.samples
+    if args.precision:
+        changes["precision"] = args.precision
+    if args.fast_math:
+        changes["fast_math"] = True
+    if args.model:
+        changes["model"] = args.model
+    if args.no_shadows:
+        changes["shadows"] = False
+    return changes
+
+
+def output_file(value: str | None) -> Path | None:
+    """The path of an output file option, whose directory must exist."""
+    if not value:
+        return None
+    path = Path(value)
+    if not path.parent.is_dir():
+        raise UserError(f"{path}: directory {path.parent} does not exist")
+    return path

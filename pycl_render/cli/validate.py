@@ -1,0 +1,30 @@
+"""`pycl-render validate`: check scene files without rendering."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import SceneError
+from ..scene import load_scene
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("validate", help="check scene files",
+                       description="Load and check each scene (and its meshes); print "
+                                   "'<file>: ok' or the error. Exit status 2 if any is invalid.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
+
+
+def run(args: argparse.Namespace) -> int:
+    status = 0
+    for name in args.scenes:
+        try:
+            scene = load_scene(name)
+        except SceneError as exc:
+            print(exc)
+            status = 2
+            continue
+        for warning in scene.warnings:
+            print(f"warning: {warning}")
+        print(f"{name}: ok")
+    return status

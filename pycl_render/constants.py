@@ -1,0 +1,37 @@
+"""Constants the host and the kernels share, each defined once, here.
+
+features.py hands every one of them to the kernels as a -D build option, and
+kernels/common.h refuses to compile without them (#error): the kernel sources
+never define them a second time. The host code (the BVH build, the packing,
+the tile order, the reference) reads them from here.
+"""
+
+# The BVH traversal stack of kernels/bvh.cl, in entries; bvh.py never builds a
+# tree that a ray could need more of (it proves the bound for every tree).
+BVH_STACK = 128
+
+# A BVH leaf's code stores its primitive count minus one in this many bits
+# (after one kind bit, before the first primitive's index): leaves hold at most
+# 2^LEAF_COUNT_BITS primitives.
+LEAF_COUNT_BITS = 3
+LEAF_MAX_PRIMITIVES = 1 << LEAF_COUNT_BITS
+
+# Primary-ray packets are tiles TILE_WIDTH pixels wide and (lanes / TILE_WIDTH)
+# high: a tile's rays stay closer together through the BVH than a row's
+# (measured 1.3x on a 1M-triangle mesh against rows of 16).
+TILE_WIDTH = 4
+
+# Shadow-ray origins (Waechter & Binder, Ray Tracing Gems ch. 6): OFFSET_ULPS
+# ulps along the normal, or, where a coordinate is below NEAR_ORIGIN_ZONE of
+# the primitive's scale (ulps vanish near the origin), OFFSET_NEAR_ORIGIN of
+# that scale. The reference renders in float64 and uses the fp64 values.
+OFFSET_ULPS = 256
+NEAR_ORIGIN_ZONE = 2.0 ** -5
+OFFSET_NEAR_ORIGIN = {"fp32": 2.0 ** -16, "fp64": 2.0 ** -40}
+
+# The ray parameter of "nothing hit": finite on purpose, as fast math assumes
+# there is no inf.
+FAR = {"fp32": 1e30, "fp64": 1e300}
+
+# pr_light.kind codes.
+LIGHT_KINDS = {"point": 0, "spot": 1, "directional": 2}

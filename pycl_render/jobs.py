@@ -1,0 +1,155 @@
+"""The job loop every front end runs (the CLI, a batch, a cluster worker):
+scene files and overrides become a list of jobs, one frame of one scene with
+its output path each; running them gives, per job, its timings or its error.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import UserError
+from .image import FORMATS, write_image
+from .scene import Scene, load_scene
+
+
+@dataclass(frozen=True)
+class Job:
+    scene: Scene       # the file's scene with the overrides applied (all its frames)
+    frame: int         # 1-based; 1 for a static scene
+    output: Path
+    load_s: float = 0.0  # seconds loading the file: on its first frame's job, 0 on the others
+
+    def static_scene(self) -> Scene:
+        return self.scene.at_frame(self.frame)
+
+
+@dataclass
+class JobResult:
+    job: Job
+    timings: dict[str, Any] | None = None  # the --timings entry (see timings_entry)
+    error: Exception | None = None         # why the job failed; then timings is None
+    timeline: tuple = ()                   # the render's device operations (result.Operation)
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def frame_suffix(frame: int, frames: int) -> str:
+    return f"_{frame:0{max(4, len(str(frames)))}d}"
+
+
+def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
+                warn: Callable[[str], None] | None = None) -> list[tuple[Scene, float]]:
+    """Every scene loaded and checked, with the render overrides `changes`
+    applied, and the seconds each took to load; `warn` gets each warning."""
+    loaded = []
+    for path in paths:
+        start = time.perf_counter()
+        scene = load_scene(path)
+        if changes:
+            scene = scene.with_render(**changes)
+        loaded.append((scene, time.perf_counter() - start))
+        for warning in scene.warnings:
+            if warn is not None:
+                warn(warning)
+    return loaded
+
+
+def output_paths(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path]]]:
+    """Per scene, the (frame, file) pairs to write; checks the output path and
+    creates the output directory.
+
+    One static scene writes the file `output` (its suffix picks the format);
+    several scenes write `<stem>.png` into the directory `output`, as does an
+    `output` that is a directory or has no suffix; an animation writes
+    `<stem>_0001<suffix>` ... there.
+    """
+    as_directory = len(scenes) > 1 or output.is_dir() or output.suffix == ""
+    if as_directory:
+        if output.exists() and not output.is_dir():
+            raise UserError(f"{output}: -o must be a directory when rendering several scenes")
+        stems = [s.stem for s in scenes]
+        for stem in stems:
+            if stems.count(stem) > 1:
+                raise UserError(f"{output}: two scenes named {stem!r} would write the same file")
+        folder, files = output, [(s.stem, ".png") for s in scenes]
+    else:
+        if output.suffix.lower() not in FORMATS:
+            raise UserError(f"{output}: unsupported output format {output.suffix!r} "
+                            f"(use {', '.join(FORMATS)})")
+        if not output.parent.is_dir():
+            raise UserError(f"{output}: directory {output.parent} does not exist")
+        folder, files = output.parent, [(output.stem, output.suffix)]
+    targets = []
+    for scene, (stem, suffix) in zip(scenes, files, strict=True):
+        if scene.animation is None:
+            targets.append([(1, folder / f"{stem}{suffix}")])
+        else:
+            n = scene.frame_count
+            targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{suffix}")
+                            for f in range(1, n + 1)])
+    if as_directory:
+        output.mkdir(parents=True, exist_ok=True)
+    return targets
+
+
+def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
+              warn: Callable[[str], None] | None = None) -> list[Job]:
+    """Load and check every scene, then plan one job per frame; raises
+    SceneError or UserError before anything renders."""
+    loaded = load_scenes(paths, changes, warn)
+    targets = output_paths([scene for scene, _ in loaded], Path(output))
+    jobs = []
+    for (scene, load_s), frames in zip(loaded, targets, strict=True):
+        for index, (frame, path) in enumerate(frames):
+            jobs.append(Job(scene, frame, path, load_s if index == 0 else 0.0))
+    return jobs
+
+
+def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
+    """The --timings JSON object of a rendered job."""
+    entry = {"scene": job.scene.source, "renderer": renderer.kind, "device": renderer.label,
+             "load_s": job.load_s, "build_s": result.build_s, "render_s": result.render_s,
+             "write_s": write_s}
+    if job.scene.animation is not None:
+        entry["frame"] = job.frame
+    return entry
+
+
+def run_job(job: Job, renderer) -> JobResult:
+    """Render one job and write its image; any error becomes the result's."""
+    try:
+        result = renderer.render(job.static_scene())
+        start = time.perf_counter()
+        write_image(job.output, result.image, job.scene.render.gamma)
+        write_s = time.perf_counter() - start
+    except Exception as exc:  # the job's own failure: reported, the loop decides
+        return JobResult(job, error=exc)
+    return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=result.timeline)
+
+
+def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
+             progress: Callable[[int, int, JobResult], None] | None = None,
+             keep_going: bool = False) -> list[JobResult]:
+    """Run `jobs` in order with one renderer from `renderer_factory()` (made
+    before the first job: a renderer that cannot be made is an error of the
+    whole run, raised). `progress(done, total, result)` follows each job.
+    Without `keep_going`, the first failed job ends the run: its result is
+    the last one returned."""
+    results: list[JobResult] = []
+    if not jobs:
+        return results
+    renderer = renderer_factory()
+    for job in jobs:
+        result = run_job(job, renderer)
+        results.append(result)
+        if progress is not None:
+            progress(len(results), len(jobs), result)
+        if not result.ok and not keep_going:
+            break
+    return results

@@ -1,0 +1,176 @@
+"""A static scene -> the arrays the kernels read (layout.py's dtypes), and
+the cache of BVHs that packing builds."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import bvh
+from .constants import LIGHT_KINDS
+from .layout import STRUCTS, int_bits, struct_dtype, w_ints
+from .scene import Plane, Scene, Sphere
+from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_triangles
+
+
+@dataclass
+class PackedScene:
+    """Everything the kernels read, as arrays ready to upload."""
+
+    frame: np.ndarray  # one pr_frame
+    materials: np.ndarray
+    spheres: np.ndarray
+    planes: np.ndarray
+    triangles: np.ndarray       # in the BVH's leaf order when there is one
+    triangle_order: np.ndarray  # scene triangle index of each entry of `triangles`
+    vertex_normals: np.ndarray
+    lights: np.ndarray
+    bvh_nodes: np.ndarray  # pr_node8 (see bvh.py)
+    bvh_items: np.ndarray  # int32 sphere ids of the sphere leaves
+    accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
+    bvh: bvh.BVH | None = None
+
+    def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
+        """(name, array) in the order of the kernels' scene parameters
+        (PR_SCENE_PARAMS in kernels/render.cl)."""
+        return [(name, getattr(self, name)) for name in
+                ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials", "lights",
+                 "bvh_nodes", "bvh_items")]
+
+    def triangle_bytes(self) -> int:
+        """Device bytes of the triangles and the BVH (the intersection data;
+        vertex normals, shading data, are `normal_bytes`)."""
+        n = len(self.triangle_order)
+        return self.triangles.itemsize * n + (self.bvh.nbytes() if self.bvh is not None else 0)
+
+    def normal_bytes(self) -> int:
+        n = len(self.triangle_order)
+        smooth = w_ints(np.ascontiguousarray(self.triangles["v1"][:n, 3])) >= 0
+        return self.vertex_normals.itemsize * int(smooth.sum())
+
+    def scene_prims(self, prims: np.ndarray) -> np.ndarray:
+        """Kernel primitive ids (triangles in leaf order) -> the scene's numbering:
+        spheres, planes, then triangles in scene order; -1 stays -1."""
+        first = int(self.frame["n_spheres"][0] + self.frame["n_planes"][0])
+        out = np.array(prims, np.int64)
+        tri = out >= first
+        out[tri] = first + self.triangle_order[out[tri] - first]
+        return out
+
+
+class BvhCache:
+    """The trees of the last `capacity` geometries, keyed by a hash of every
+    primitive box and by the build parameters, so repeated renders and
+    animation frames that move nothing reuse theirs (marked `reused`;
+    `build_s` stays the time it took to build). Safe to share between
+    threads; each tree costs about 10 bytes per primitive beside the
+    scene's own arrays."""
+
+    def __init__(self, capacity: int = 4):
+        if capacity < 0:
+            raise ValueError(f"capacity must be >= 0, got {capacity}")
+        self.capacity = capacity
+        self._trees: OrderedDict[tuple, bvh.BVH] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._trees)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._trees.clear()
+
+    def tree(self, spheres: list, corners: np.ndarray, params: bvh.BvhParams) -> bvh.BVH:
+        """The BVH over `spheres` and triangle `corners`, built or found."""
+        boxes = primitive_boxes(spheres, corners)
+        digest = hashlib.blake2b(digest_size=16)
+        for box in boxes:
+            digest.update(f"{box.shape}".encode())
+            digest.update(np.ascontiguousarray(box).tobytes())
+        key = (digest.digest(), params)
+        with self._lock:
+            if key in self._trees:
+                self._trees.move_to_end(key)
+                return dataclasses.replace(self._trees[key], reused=True)
+        tree = bvh.build(*boxes, params=params)  # outside the lock: other threads go on
+        with self._lock:
+            self._trees[key] = tree
+            while len(self._trees) > self.capacity:
+                self._trees.popitem(last=False)
+        return tree
+
+
+def _vec4(values, w: float = 0.0) -> list[float]:
+    return [float(values[0]), float(values[1]), float(values[2]), w]
+
+
+def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
+               cache: BvhCache | None = None) -> PackedScene:
+    """Scene (one frame) -> arrays of layout's dtypes in `precision`; with
+    `bvh_params`, the BVH over its spheres and triangles too (from `cache`
+    when it has the tree; the triangles then in the order the tree's leaves
+    hold them)."""
+    dt = {name: struct_dtype(name, precision) for name in STRUCTS}
+
+    materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
+    for i, m in enumerate(scene.materials):
+        materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
+                        _vec4(m.emission, m.shininess))
+
+    spheres = [o for o in scene.objects if isinstance(o, Sphere)]
+    planes = [o for o in scene.objects if isinstance(o, Plane)]
+    corners, tri_material, smooth_index, smooth_normals = scene_triangles(scene)
+
+    sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
+    for i, s in enumerate(spheres):
+        sphere_arr[i] = (_vec4(s.center, s.radius), s.material)
+
+    plane_arr = np.zeros(max(len(planes), 1), dt["pr_plane"])
+    for i, p in enumerate(planes):
+        plane_arr[i] = (_vec4(p.point), _vec4(normalize(p.normal)), p.material)
+
+    tree, accel_s = None, 0.0
+    nodes = np.zeros(1, dt["pr_node8"])  # no tree, or an empty one: a root of empty slots
+    items = np.full(4, -1, np.int32)
+    if bvh_params is not None and len(spheres) + len(corners):
+        if cache is not None:
+            tree = cache.tree(spheres, corners, bvh_params)
+        else:
+            tree = bvh.build(*primitive_boxes(spheres, corners), params=bvh_params)
+        nodes, items = tree.nodes, tree.sphere_items
+        accel_s = 0.0 if tree.reused else tree.build_s
+        order = tree.triangle_order
+    else:
+        order = np.arange(len(corners))
+    tri_arr = np.zeros(max(len(order), 1), dt["pr_triangle"])
+    if len(order):
+        for k, field in enumerate(("v0", "v1", "v2")):
+            tri_arr[field][: len(order), :3] = corners[order, k]
+        tri_arr["v0"][: len(order), 3] = int_bits(tri_material[order], precision)
+        tri_arr["v1"][: len(order), 3] = int_bits(smooth_index[order], precision)
+
+    normals_arr = np.zeros(max(len(smooth_normals), 1), dt["pr_vertex_normals"])
+    for k, field in enumerate(("n0", "n1", "n2")):
+        normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
+
+    light_arr = np.zeros(max(len(scene.lights), 1), dt["pr_light"])
+    for i, light in enumerate(scene.lights):
+        direction = normalize(light.direction) if light.direction is not None else np.zeros(3)
+        cos_cutoff = math.cos(math.radians(light.cutoff)) if light.cutoff is not None else -1.0
+        light_arr[i] = (_vec4(light.position or (0, 0, 0)), _vec4(direction),
+                        _vec4(light.intensity), _vec4(light.attenuation),
+                        [cos_cutoff, light.falloff, 0.0, 0.0], LIGHT_KINDS[light.kind])
+
+    eye, forward, right, up = camera_basis(scene)
+    frame = np.zeros(1, dt["pr_frame"])
+    frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
+                _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width,
+                scene.render.height, len(spheres), len(planes), len(order), len(scene.lights))
+    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
+                       light_arr, nodes, items, accel_s, tree)

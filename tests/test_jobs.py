@@ -1,0 +1,85 @@
+"""The job loop: scenes and overrides -> jobs (one frame each, with its
+output path); running them -> per job its timings or its error."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import SCENES, base_scene
+
+from pycl_render import UserError
+from pycl_render.jobs import plan_jobs, run_jobs
+from pycl_render.reference import ReferenceRenderer
+
+
+class FakeRenderer:
+    """Renders a flat image of the scene's size; fails on scenes named 'bad'."""
+
+    kind, label = "fake", "fake device"
+
+    def render(self, scene):
+        if scene.stem == "bad":
+            raise UserError(f"{scene.source}: cannot render")
+        image = np.full((scene.render.height, scene.render.width, 3), 0.5)
+        return SimpleNamespace(image=image, build_s=0.0, render_s=0.001, timeline=())
+
+
+@pytest.fixture
+def scenes(tmp_path):
+    paths = []
+    for name in ("a", "bad", "c"):
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps(base_scene()))
+        paths.append(path)
+    return paths
+
+
+def test_plan_one_scene_many_scenes_and_frames(tmp_path, scenes):
+    (job,) = plan_jobs(scenes[:1], tmp_path / "out.npy", {"width": 8})
+    assert job.output == tmp_path / "out.npy" and job.frame == 1 and job.load_s > 0
+    assert job.static_scene().render.width == 8
+    jobs = plan_jobs(scenes, tmp_path / "renders")
+    assert [j.output.name for j in jobs] == ["a.png", "bad.png", "c.png"]
+    assert (tmp_path / "renders").is_dir()
+    frames = plan_jobs([SCENES / "animated.toml"], tmp_path / "clip.npy")
+    assert [j.output.name for j in frames] == [f"clip_{f:04d}.npy" for f in range(1, 13)]
+    assert frames[0].load_s > 0 and all(j.load_s == 0 for j in frames[1:])
+    assert frames[0].scene is frames[-1].scene  # loaded once for all its frames
+    with pytest.raises(UserError, match="unsupported output format"):
+        plan_jobs(scenes[:1], tmp_path / "out.jpg")
+
+
+def test_run_stops_at_the_first_failure_unless_asked(tmp_path, scenes):
+    seen = []
+    jobs = plan_jobs(scenes, tmp_path / "out")
+    results = run_jobs(jobs, FakeRenderer,
+                       progress=lambda done, total, r: seen.append((done, total)))
+    assert [r.ok for r in results] == [True, False] and seen == [(1, 3), (2, 3)]
+    assert "cannot render" in str(results[1].error) and results[1].timings is None
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png"]
+    results = run_jobs(jobs, FakeRenderer, keep_going=True)
+    assert [r.ok for r in results] == [True, False, True]
+    timings = results[2].timings
+    assert timings["renderer"] == "fake" and timings["device"] == "fake device"
+    assert set(timings) == {"scene", "renderer", "device", "load_s", "build_s", "render_s",
+                            "write_s"}
+
+
+def test_a_renderer_that_cannot_be_made_fails_the_run(tmp_path, scenes):
+    def broken():
+        raise UserError("no device")
+
+    with pytest.raises(UserError, match="no device"):
+        run_jobs(plan_jobs(scenes[:1], tmp_path / "x.png"), broken)
+    assert run_jobs([], broken) == []
+
+
+def test_reference_jobs(tmp_path, scenes):
+    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "ref.npy", {"width": 8, "height": 6}),
+                         ReferenceRenderer)
+    assert result.ok and result.timings["renderer"] == "reference"
+    image = np.load(tmp_path / "ref.npy")
+    assert image.shape == (6, 8, 3) and image.max() > 0

@@ -1,0 +1,108 @@
+"""The Renderer: uploads reused by content, the timeline of every device
+operation, fp64 refusal, and use from several threads."""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import threading
+
+import numpy as np
+import pytest
+from conftest import SCENES, base_scene
+
+from pycl_render import UserError, load_scene, scene_from_dict
+from pycl_render.features import features_for
+from pycl_render.layout import struct_dtype
+from pycl_render.result import stage_seconds
+
+
+def mesh_scene():
+    return load_scene(SCENES / "mesh_smooth.toml").with_render(width=16, height=12).at_frame(1)
+
+
+def test_uploads_are_reused_for_equal_content(renderer):
+    # A scene of the same content, even one that went through pickle (as to
+    # a worker process), renders without packing or uploading again; other
+    # content or other features repack.
+    renderer.render(scene_from_dict(base_scene()))  # whatever earlier tests uploaded is gone
+    scene = mesh_scene()
+    features = features_for(scene)
+    first_packed, _, fresh = renderer.upload(scene, features)
+    assert fresh
+    first = renderer.render(scene, features)
+    assert first.accel_s == 0.0 and not any(op.stage == "scene" for op in first.timeline)
+    copy = pickle.loads(pickle.dumps(scene))
+    assert copy is not scene and copy.fingerprint == scene.fingerprint
+    again = renderer.render(copy, features)
+    assert np.array_equal(first.image, again.image)
+    assert renderer.upload(copy, features)[0] is first_packed
+    assert renderer.upload(scene, dataclasses.replace(features, bvh=False))[2]
+    assert renderer.upload(scene.with_render(width=17), features)[2]
+    moved = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, fov=40.0))
+    assert moved.fingerprint != scene.fingerprint
+
+
+def test_timeline_lists_every_launch_and_copy(renderer):
+    renderer.render(scene_from_dict(base_scene()))  # another scene's upload: this one is fresh
+    scene = scene_from_dict(base_scene(samples=4)).with_render(width=20, height=10)
+    result = renderer.render(scene)
+    ops = result.timeline
+    kinds = [op.kind for op in ops]
+    # 9 scene buffers up, counters zeroed, 4 passes of two kernels, image and counts down.
+    assert kinds == ["upload"] * 10 + ["kernel"] * 8 + ["download"] * 2
+    assert [op.name for op in ops if op.kind == "kernel"] == ["pr_trace_primary", "pr_shade"] * 4
+    lanes = result.features.lanes
+    padded = -(-20 // 4) * 4 * -(-10 // (lanes // 4)) * (lanes // 4)
+    for op in ops:
+        assert op.end_ns >= op.start_ns >= op.queued_ns > 0 and op.event is not None
+        if op.kind == "kernel":
+            assert op.local_size == (64,) and op.global_size[0] % 64 == 0
+            assert op.global_size[0] * lanes >= padded and op.nbytes == 0
+        else:
+            assert op.nbytes > 0 and op.global_size == ()
+    image_op = next(op for op in ops if op.name == "image")
+    assert image_op.nbytes == padded * 4 * 4  # real4 per pixel in fp32
+    frame_op = next(op for op in ops if op.name == "frame")
+    assert frame_op.nbytes == struct_dtype("pr_frame", "fp32").itemsize
+    assert result.stage_s == stage_seconds(ops) and set(result.stage_s) == {"primary", "shade"}
+    assert result.stage_s["shade"] == sum(op.seconds for op in ops if op.name == "pr_shade")
+    # The timeline is plain data: it survives pickling without its events.
+    back = pickle.loads(pickle.dumps(result))
+    assert back.timeline == ops and back.timeline[0].event is None
+
+
+def test_ray_launches_are_recorded_too(renderer):
+    scene = scene_from_dict(base_scene())
+    origins = np.tile([0.0, 0.0, 5.0], (50, 1))
+    directions = np.tile([0.0, 0.0, -1.0], (50, 1))
+    t, prim, seconds = renderer.trace_rays(scene, origins, directions)
+    np.testing.assert_allclose(t, 4.0, rtol=1e-6)
+    assert (prim == 0).all() and seconds > 0
+    blocked, seconds = renderer.occluded_rays(scene, origins, directions, np.full(50, 3.0))
+    assert not blocked.any() and seconds > 0
+
+
+def test_fp64_on_a_device_without_it_is_a_user_error(renderer, monkeypatch):
+    import pycl_render.render as render_module
+
+    monkeypatch.setattr(render_module, "has_fp64", lambda device: False)
+    with pytest.raises(UserError, match="has no fp64 support .*use --precision fp32"):
+        renderer.render(scene_from_dict(base_scene()).with_render(precision="fp64"))
+
+
+def test_threads_share_one_renderer(renderer):
+    scenes = [scene_from_dict(base_scene()).with_render(width=24 + k, height=16) for k in range(4)]
+    alone = [renderer.render(s).image for s in scenes]
+    together = [None] * len(scenes)
+
+    def work(k):
+        together[k] = renderer.render(scenes[k]).image
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(len(scenes))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for a, b in zip(alone, together, strict=True):
+        assert np.array_equal(a, b)

@@ -1,0 +1,49 @@
+"""The A/B measurement scripts run through the library's knobs (Features,
+BvhParams), with nothing patched."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import REPO, requires_device
+
+
+@pytest.fixture
+def spheres(tmp_path):
+    # Ten spheres: enough for a BVH, small enough to render quickly.
+    scene = {"render": {"width": 32, "height": 16},
+             "camera": {"position": [0, 1, 6], "look_at": [0, 0, 0]},
+             "materials": {"m": {}}, "lights": [{"type": "point", "position": [2, 4, 3]}],
+             "objects": [{"type": "sphere", "center": [i - 4.5, 0, 0], "radius": 0.4,
+                          "material": "m"} for i in range(10)]}
+    path = tmp_path / "spheres.json"
+    path.write_text(json.dumps(scene))
+    return path
+
+
+def run(*args):
+    proc = subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=REPO,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+@pytest.mark.slow
+@requires_device
+def test_ab_kernels(spheres):
+    out = run("scripts/ab_kernels.py", "--b=-DPR_UNUSED=1", "--runs", "2", str(spheres))
+    assert "B/A primary" in out
+    out = run("scripts/ab_kernels.py", "--b=", "--b-lanes", "8", "--b-tile-width", "2",
+              "--runs", "2", str(spheres))
+    assert "B/A primary" in out
+
+
+@pytest.mark.slow
+@requires_device
+def test_ab_bvh(spheres):
+    out = run("scripts/ab_bvh.py", '[{}, {"leaf_max": 2}, {"LEAF_MAX": 4}]', str(spheres))
+    lines = out.splitlines()
+    assert len(lines) == 3 and "{'leaf_max': 2}" in lines[1] and "{'leaf_max': 4}" in lines[2]
