@@ -68,7 +68,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         if (smooth >= 0) {
             __global const pr_vertex_normals* vn = scene->vertex_normals + smooth;
             const real3 n = w * vn->n0.xyz + hit.u * vn->n1.xyz + hit.v * vn->n2.xyz;
-            if (pr_dot(n, n) > (real)1e-20)
+            if (pr_dot(n, n) > (real)PR_MIN_LENGTH2)
                 s.n = pr_normalize(n);
         }
 #endif
@@ -134,7 +134,7 @@ PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shi
 #if PR_MODEL_BLINN
     const pr_vec h = {l.x + v.x, l.y + v.y, l.z + v.z};
     const realN hh = pr_vdot(h, h);
-    const maskN has_half = hh > (realN)1e-20;  /* L + V = 0: no half vector, spec = 0 */
+    const maskN has_half = hh > (realN)PR_MIN_LENGTH2;  /* L + V = 0: no half vector, spec = 0 */
     const realN base = pr_vdot(n, h) / sqrt(pr_select((realN)1, hh, has_half));
     const maskN lit = has_half & (base > (realN)0);
 #else

@@ -10,7 +10,6 @@ import time
 import numpy as np
 
 from . import bvh
-from .constants import TILE_WIDTH
 from .errors import UserError
 from .features import features_for
 from .reference import primary_ray
@@ -102,7 +101,9 @@ def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
         raise UserError(f"{scene.source}: --compare-embree needs triangles in the scene")
     # Pixel centres in the renderer's tile order (packets of nearby rays);
     # Embree gets the very same array.
-    pixels = Tiles(scene.render.width, scene.render.height, 16, TILE_WIDTH).pixel_order()
+    shape = renderer.resolve(features_for(triangles_only))
+    tiles = Tiles(scene.render.width, scene.render.height, shape.lanes, shape.tile_width)
+    pixels = tiles.pixel_order()
     origins, directions = primary_ray(triangles_only, pixels, 0)
     origins, directions = np.ascontiguousarray(origins), np.ascontiguousarray(directions)
 

@@ -9,11 +9,12 @@ Method, vectorised over whole levels of nodes:
    by the surface area heuristic (SAH) along the Morton order, at the
    boundaries of cells of 2^k consecutive primitives whose boxes come
    pre-reduced (a pyramid over the sorted boxes): up to `candidates` cells
-   in big nodes, `mid_candidates` in smaller ones, every position in nodes
-   of up to `sah_min`, which count leaf cost in whole groups of `group`
-   (BvhParams). Leaves hold up to `leaf_max` primitives. Levels are shared
-   between two threads. Boxes are computed exactly, bottom up, from the
-   primitives' boxes rounded outward to float32.
+   in big nodes, `mid_candidates` in smaller ones (so every position in
+   nodes of up to `mid_candidates`); nodes of up to `sah_min` count leaf
+   cost in whole groups of `group` (BvhParams). Leaves hold up to
+   `leaf_max` primitives. Levels are shared between two threads. Boxes are
+   computed exactly, bottom up, from the primitives' boxes rounded outward
+   to float32.
 3. Collapse to 8-wide nodes minimising the SAH cost of the wide tree
    (Ylitie, Karras and Laine's dynamic programme, HPG 2017), or greedily
    (Embree's BVH8: open the child of largest area) where the optimum could
@@ -56,12 +57,14 @@ class BvhParams:
     built with the same parameters.
     """
 
-    leaf_max: int = 8         # primitives per leaf at most (kernels: LEAF_MAX_PRIMITIVES)
+    leaf_max: int = LEAF_MAX_PRIMITIVES  # primitives per leaf at most (the kernels' limit)
     group: int = 4            # small nodes count their leaves' cost in groups of this many
     candidates: int = 32      # split positions tried in big nodes (more than 64 mid_candidates
     mid_candidates: int = 16  # primitives), and in smaller ones, along the Morton order
-    sah_min: int = 16         # nodes of at most this many try every position
-    sah_levels: int = 40      # deeper levels split at the median: depth <= sah_levels + log2(n)
+    sah_min: int = 16         # nodes of at most this many count leaf cost in whole groups
+    # Deeper levels split at the median: depth <= sah_levels + log2(n). Above
+    # 40, deep geometry can pass MAX_BINARY_DEPTH, and the build then raises.
+    sah_levels: int = 40
     node_cost: float = 1.0    # wide SAH: cost of a node visit (the collapse minimises node
     leaf_cost: float = 1.0    # areas: the leaves are fixed) and of a primitive test
     split: str = "sah"        # "median": every node at the middle of its Morton range (LBVH-like)
@@ -172,7 +175,8 @@ def build(tri_lo: np.ndarray, tri_hi: np.ndarray, sphere_lo: np.ndarray | None =
     codes[leaf] = leaf_code(first, count, spheres)
 
     nodes, wide_depth, stack_need = _collapse(tree, codes, params)
-    if tree.depth > MAX_BINARY_DEPTH or stack_need > BVH_STACK:  # only past 2^24 primitives
+    # Only past 2^24 primitives, or with sah_levels above 40:
+    if tree.depth > MAX_BINARY_DEPTH or stack_need > BVH_STACK:
         raise RuntimeError(f"BVH depth {tree.depth} (stack {stack_need}) exceeds what the "
                            f"kernels allow ({MAX_BINARY_DEPTH}, {BVH_STACK})")
     sphere_items = (order[n_tri:] - n_tri).astype(np.int32)

@@ -17,6 +17,7 @@ from pathlib import Path
 import pyopencl as cl
 
 from .device import signature
+from .image import atomic_write
 from .scene import Scene, scene_from_dict
 
 CALIBRATION_SCENE = {
@@ -70,12 +71,12 @@ def fastest_device(devices: list[cl.Device], measure: Callable[[cl.Device], floa
         pass
     seconds = [measure(device) for device in devices]
     best = devices[seconds.index(min(seconds))]
-    try:
+    text = json.dumps({"devices": key, "fastest": signature(best),
+                       "seconds": dict(zip(map(signature, devices), seconds, strict=True))},
+                      indent=2)
+    try:  # atomically: a process starting meanwhile reads the old file or the new one
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"devices": key, "fastest": signature(best),
-                                    "seconds": dict(zip(map(signature, devices), seconds,
-                                                        strict=True))},
-                                   indent=2))
+        atomic_write(path, lambda f: f.write(text.encode()))
     except OSError:
         pass  # a read-only home only costs a calibration per start
     return best

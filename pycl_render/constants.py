@@ -33,5 +33,10 @@ OFFSET_NEAR_ORIGIN = {"fp32": 2.0 ** -16, "fp64": 2.0 ** -40}
 # there is no inf.
 FAR = {"fp32": 1e30, "fp64": 1e300}
 
+# Squared length below which an interpolated vertex normal or a Blinn half
+# vector counts as zero (the face normal, or no specular, instead). A double
+# literal in the kernels in both precisions.
+MIN_LENGTH2 = 1e-20
+
 # pr_light.kind codes.
 LIGHT_KINDS = {"point": 0, "spot": 1, "directional": 2}

@@ -95,6 +95,7 @@ class Features:
             "PR_OFFSET_ULPS": literal(constants.OFFSET_ULPS),
             "PR_OFFSET_NEAR_ORIGIN": literal(constants.OFFSET_NEAR_ORIGIN[self.precision]),
             "PR_NEAR_ORIGIN_ZONE": literal(constants.NEAR_ORIGIN_ZONE),
+            "PR_MIN_LENGTH2": repr(float(constants.MIN_LENGTH2)),
         })
         defines.update({f"PR_LIGHT_{kind.upper()}": str(code)
                         for kind, code in constants.LIGHT_KINDS.items()})

@@ -38,9 +38,24 @@ def edges_and_normals(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 def degenerate_triangles(corners: np.ndarray) -> np.ndarray:
     """Whether each triangle of (..., 3, 3) corners is degenerate (see DEGENERATE_SINE)."""
-    return is_degenerate(*edges_and_normals(np.asarray(corners, dtype=np.float64)))
+    with np.errstate(over="ignore"):  # huge edges: is_degenerate decides them scaled
+        return is_degenerate(*edges_and_normals(np.asarray(corners, dtype=np.float64)))
 
 
 def is_degenerate(e1: np.ndarray, e2: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """`degenerate_triangles` from the triangles' `edges_and_normals`."""
-    return length2(normal) <= DEGENERATE_SINE ** 2 * length2(e1) * length2(e2)
+    shape = e1.shape[:-1]
+    e1, e2, normal = (np.reshape(v, (-1, 3)) for v in (e1, e2, normal))
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        l1, l2 = length2(e1), length2(e2)
+        out = length2(normal) <= DEGENERATE_SINE ** 2 * l1 * l2
+    # Squares of tiny or huge edges under- or overflow: decide those triangles
+    # again with their edges scaled to about unit length (zero edges stay zero).
+    extreme = ~((l1 > 1e-140) & (l1 < 1e140) & (l2 > 1e-140) & (l2 < 1e140))
+    if np.any(extreme):
+        a, b = e1[extreme], e2[extreme]
+        size = np.maximum(np.abs(a).max(axis=-1), np.abs(b).max(axis=-1))[..., None]
+        size = np.where(size > 0, size, 1.0)
+        a, b = a / size, b / size
+        out[extreme] = length2(cross(a, b)) <= DEGENERATE_SINE ** 2 * length2(a) * length2(b)
+    return out.reshape(shape)

@@ -5,6 +5,7 @@ its output path each; running them gives, per job, its timings or its error.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -130,7 +131,9 @@ def run_job(job: Job, renderer) -> JobResult:
         write_s = time.perf_counter() - start
     except Exception as exc:  # the job's own failure: reported, the loop decides
         return JobResult(job, error=exc)
-    return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=result.timeline)
+    # The timeline as plain data: OpenCL events do not outlive the render.
+    timeline = tuple(dataclasses.replace(op, event=None) for op in result.timeline)
+    return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=timeline)
 
 
 def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],

@@ -275,7 +275,7 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
             rows = np.flatnonzero(tri)[has]
             interp = (w[has] * vn[:, 0] + u[rows, None] * vn[:, 1] + v[rows, None] * vn[:, 2])
             length2 = _dot(interp, interp)
-            good = length2 > 1e-20
+            good = length2 > constants.MIN_LENGTH2
             n[rows[good]] = interp[good] / np.sqrt(length2[good])[:, None]
     n = np.where((_dot(n, d) > 0)[:, None], -n, n)
     return p, n, ng, scale, geo.material[prim]
@@ -300,7 +300,7 @@ def specular(model, n, to_light_dir, v, ndotl, shininess):
     if model == "blinn":
         h = to_light_dir + v
         hh = _dot(h, h)
-        ok = hh > 1e-20
+        ok = hh > constants.MIN_LENGTH2
         base = np.where(ok, _dot(n, h) / np.sqrt(np.where(ok, hh, 1.0)), 0.0)
     else:
         r = 2 * ndotl[:, None] * n - to_light_dir

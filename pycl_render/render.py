@@ -80,7 +80,9 @@ class Renderer:
         self.programs = ProgramCache(self.context, program_cache_size)
         self.bvh_cache = BvhCache(bvh_cache_size)
         self._lock = threading.RLock()
-        self._uploaded = None  # (key, packed, buffers) of the last upload
+        self._uploaded = None  # (scene, key, packed, buffers) of the last upload
+        # The copies of the last upload() (a render's own are in its timeline).
+        self.upload_timeline: tuple[Operation, ...] = ()
 
     @property
     def label(self) -> str:
@@ -157,22 +159,25 @@ class Renderer:
         with self._lock:
             recorder = Recorder(self.context, self.queue)
             uploaded = self._upload(scene, self.resolve(features), bvh_params, recorder)
-            recorder.operations()
+            self.upload_timeline = recorder.operations()
             return uploaded
 
     def _upload(self, scene: Scene, features: Features, bvh_params: BvhParams | None,
                 recorder: Recorder) -> tuple[PackedScene, list[cl.Buffer], bool]:
         # The last scene's buffers are kept: rendering a scene of the same
-        # content again (the same file, or a copy sent to a worker) neither
-        # packs nor sends 48 MB per million triangles again.
+        # content again (the same object, or a copy sent to a worker) neither
+        # packs nor sends 48 MB per million triangles again. Fingerprints
+        # (a hash of every mesh array) are taken only for another object.
         params = (bvh_params or BvhParams()) if features.bvh else None
-        key = (scene.fingerprint, features.precision, params)
-        if self._uploaded is not None and self._uploaded[0] == key:
-            return self._uploaded[1], self._uploaded[2], False
+        key = (features.precision, params)
+        if self._uploaded is not None:
+            last, last_key, packed, buffers = self._uploaded
+            if last_key == key and (last is scene or last.fingerprint == scene.fingerprint):
+                return packed, buffers, False
         self._uploaded = None  # free the previous scene's buffers first
         packed = pack_scene(scene, features.precision, params, self.bvh_cache)
         buffers = [recorder.upload(name, array, "scene") for name, array in packed.kernel_arrays()]
-        self._uploaded = (key, packed, buffers)
+        self._uploaded = (scene, key, packed, buffers)
         return packed, buffers, True
 
     def _ray_buffers(self, recorder: Recorder, real: np.dtype,

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import constants
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
 from .geometry import degenerate_triangles
@@ -32,7 +33,7 @@ MAX_FRAMES = 100000
 MODELS = ("phong", "blinn")
 PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
-LIGHT_KINDS = ("point", "spot", "directional")
+LIGHT_KINDS = tuple(constants.LIGHT_KINDS)  # "point", "spot", "directional"
 OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
 
 

@@ -51,6 +51,8 @@ class Recorder:
         """Every operation so far, timed (waits for them to finish)."""
         if self._pending:
             cl.wait_for_events([event for _, event in self._pending])
+        for _, event in self._pending:
+            event.wait()  # a copy's event lets go of its host array only here
         return tuple(Operation(**what, queued_ns=event.profile.queued, start_ns=event.profile.start,
                                end_ns=event.profile.end, event=event)
                      for what, event in self._pending)

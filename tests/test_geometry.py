@@ -24,6 +24,13 @@ def test_the_rule(sine, degenerate):
     assert degenerate_triangles(zero_edge)
 
 
+@pytest.mark.parametrize("scale", [1e-150, 1e-90, 1e-4, 1.0, 1e6, 1e150, 1e200])
+def test_the_rule_holds_at_any_scale(scale):
+    # Squared lengths of such edges under- or overflow; the rule must not.
+    corners = np.array([sliver(1.0), sliver(DEGENERATE_SINE / 2), sliver(DEGENERATE_SINE * 4)])
+    assert degenerate_triangles(corners * scale).tolist() == [False, True, False]
+
+
 @pytest.mark.parametrize("sine, degenerate",
                          [(DEGENERATE_SINE / 2, True), (DEGENERATE_SINE * 4, False)])
 def test_single_triangles_and_mesh_faces_share_it(tmp_path, sine, degenerate):

@@ -45,9 +45,7 @@ def package_imports(path: Path) -> set[str]:
 
 def graph() -> dict[str, set[str]]:
     modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
-    # A package's __init__ re-exporting its modules is not a dependency of them.
-    return {name: {t for t in package_imports(path)
-                   if t in modules and not name.startswith(t + ".")}
+    return {name: {t for t in package_imports(path) if t in modules}
             for name, path in modules.items()}
 
 

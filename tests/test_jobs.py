@@ -83,3 +83,12 @@ def test_reference_jobs(tmp_path, scenes):
     assert result.ok and result.timings["renderer"] == "reference"
     image = np.load(tmp_path / "ref.npy")
     assert image.shape == (6, 8, 3) and image.max() > 0
+
+
+def test_opencl_jobs_keep_their_timeline_as_plain_data(tmp_path, scenes, renderer):
+    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "k.npy", {"width": 8, "height": 6}),
+                         lambda: renderer)
+    assert result.ok and result.timings["renderer"] == "opencl"
+    kernels = [op for op in result.timeline if op.kind == "kernel"]
+    assert [op.name for op in kernels] == ["pr_trace_primary", "pr_shade"]
+    assert all(op.event is None for op in result.timeline)

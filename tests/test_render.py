@@ -29,7 +29,7 @@ def test_uploads_are_reused_for_equal_content(renderer):
     scene = mesh_scene()
     features = features_for(scene)
     first_packed, _, fresh = renderer.upload(scene, features)
-    assert fresh
+    assert fresh and [op.name for op in renderer.upload_timeline][:2] == ["frame", "spheres"]
     first = renderer.render(scene, features)
     assert first.accel_s == 0.0 and not any(op.stage == "scene" for op in first.timeline)
     copy = pickle.loads(pickle.dumps(scene))
@@ -59,8 +59,8 @@ def test_timeline_lists_every_launch_and_copy(renderer):
         if op.kind == "kernel":
             assert op.local_size == (64,) and op.global_size[0] % 64 == 0
             assert op.global_size[0] * lanes >= padded and op.nbytes == 0
-        else:
-            assert op.nbytes > 0 and op.global_size == ()
+        else:  # a copy's event holds its host array no longer
+            assert op.nbytes > 0 and op.global_size == () and op.event.get_ward() is None
     image_op = next(op for op in ops if op.name == "image")
     assert image_op.nbytes == padded * 4 * 4  # real4 per pixel in fp32
     frame_op = next(op for op in ops if op.name == "frame")

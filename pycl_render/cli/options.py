@@ -36,8 +36,7 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--model", choices=MODELS,
                        help="render.model: phong (R.V)^n or blinn (N.H)^n specular")
     group.add_argument("--no-shadows", action="store_true",
-                       help="render.shadows = false: no shadow rays, "
-                            "every light reaches every point")
+                       help="render.shadows = false: no shadow rays, nothing blocks any light")
 
 
 def overrides(args: argparse.Namespace) -> dict:

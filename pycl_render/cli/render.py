@@ -22,8 +22,9 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT",
                    help="one static scene: the image file, its extension the format (.png 8-bit "
                         "gamma-encoded; .npy, .pfm linear float32). Several scenes: a directory "
-                        "(created if missing) receiving <stem>.png. An animation writes "
-                        "<stem>_0001<ext> ... into a directory, or beside OUT")
+                        "(created if missing) receiving <scene stem>.png. An animated scene "
+                        "writes <stem>_0001.png ... into a directory, or <OUT stem>_0001<ext> "
+                        "... beside OUT when OUT is a file name")
     options.add_overrides(p)
     p.add_argument("--reference", action="store_true",
                    help="render with the NumPy float64 reference instead of OpenCL (slow)")
