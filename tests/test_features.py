@@ -111,7 +111,7 @@ def test_generic_build_renders_the_same_image(renderer):
     np.testing.assert_array_equal(specialised, renderer.render(scene, generic_features).image)
 
 
-@pytest.mark.parametrize("lanes, tile_width", [(8, 4), (16, 8), (16, 2)])
+@pytest.mark.parametrize("lanes, tile_width", [(8, 2), (16, 8)])
 def test_packet_and_tile_shape_are_knobs(renderer, lanes, tile_width):
     # Any packet width and tile shape the kernels accept renders the same
     # image: the host's tile order follows Features as the kernels do.

@@ -34,10 +34,9 @@ def run(*args):
 @pytest.mark.slow
 @requires_device
 def test_ab_kernels(spheres):
-    out = run("scripts/ab_kernels.py", "--b=-DPR_UNUSED=1", "--runs", "2", str(spheres))
-    assert "B/A primary" in out
-    out = run("scripts/ab_kernels.py", "--b=", "--b-lanes", "8", "--b-tile-width", "2",
-              "--runs", "2", str(spheres))
+    # Every knob of B at once: an extra define, the packet width, the tile width.
+    out = run("scripts/ab_kernels.py", "--b=-DPR_UNUSED=1", "--b-lanes", "8", "--b-tile-width",
+              "2", "--runs", "2", str(spheres))
     assert "B/A primary" in out
 
 
