@@ -12,6 +12,7 @@ import numpy as np
 from . import bvh
 from .errors import UserError
 from .features import features_for
+from .files import ReadPolicy
 from .reference import primary_ray
 from .render import Renderer
 from .scene import Mesh, Scene, Sphere, Triangle, load_scene
@@ -24,7 +25,8 @@ def _median(values) -> float:
 
 
 def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
-                compare_embree: bool = False, generic: bool = False) -> dict:
+                compare_embree: bool = False, generic: bool = False,
+                policy: ReadPolicy | None = None) -> dict:
     """Render `path` once to warm up, then `repeat` times; medians of kernel time.
 
     generic=True builds every feature in (all primitives, lights, smooth
@@ -32,7 +34,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     gain of specialisation.
     """
     start = time.perf_counter()
-    scene = load_scene(path)
+    scene = load_scene(path, policy)
     if changes:
         scene = scene.with_render(**changes)
     scene = scene.at_frame(1)

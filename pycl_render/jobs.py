@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import UserError
+from .files import ReadPolicy
 from .image import FORMATS, write_image
 from .scene import Scene, load_scene
 
@@ -45,13 +46,15 @@ def frame_suffix(frame: int, frames: int) -> str:
 
 
 def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
-                warn: Callable[[str], None] | None = None) -> list[tuple[Scene, float]]:
+                warn: Callable[[str], None] | None = None,
+                policy: ReadPolicy | None = None) -> list[tuple[Scene, float]]:
     """Every scene loaded and checked, with the render overrides `changes`
-    applied, and the seconds each took to load; `warn` gets each warning."""
+    applied, and the seconds each took to load; `warn` gets each warning;
+    `policy` says which files the scenes may read (see files.py)."""
     loaded = []
     for path in paths:
         start = time.perf_counter()
-        scene = load_scene(path)
+        scene = load_scene(path, policy)
         if changes:
             scene = scene.with_render(**changes)
         loaded.append((scene, time.perf_counter() - start))
@@ -100,10 +103,11 @@ def output_paths(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path
 
 
 def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
-              warn: Callable[[str], None] | None = None) -> list[Job]:
+              warn: Callable[[str], None] | None = None,
+              policy: ReadPolicy | None = None) -> list[Job]:
     """Load and check every scene, then plan one job per frame; raises
     SceneError or UserError before anything renders."""
-    loaded = load_scenes(paths, changes, warn)
+    loaded = load_scenes(paths, changes, warn, policy)
     targets = output_paths([scene for scene, _ in loaded], Path(output))
     jobs = []
     for (scene, load_s), frames in zip(loaded, targets, strict=True):

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import quoted
 from .geometry import edges_and_normals, is_degenerate, length2
 
 IGNORED = {"vt", "vp", "o", "g", "s", "usemtl", "mtllib", "l", "p"}
@@ -22,9 +23,11 @@ class ObjError(ValueError):
     """A missing or malformed OBJ file; the message names the file and line."""
 
 
-def load_mesh(path: Path, transform, smooth: bool):
-    """Returns (corners (T,3,3) float64, normals (T,3,3) or None, dropped faces)."""
-    positions, normals, faces, face_normals = _parse(path)
+def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
+    """Returns (corners (T,3,3) float64, normals (T,3,3) or None, dropped faces)
+    of the OBJ file at `path`, or of its bytes `data` (already read by the
+    scene's files.ReadPolicy)."""
+    positions, normals, faces, face_normals = _parse(path, data)
     world_from_object = _matrix(transform)
     if not np.array_equal(world_from_object, np.eye(4)):
         positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
@@ -77,13 +80,14 @@ def _matrix(transform) -> np.ndarray:
     return m
 
 
-def _parse(path: Path):
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ObjError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise ObjError(f"{path}: cannot read: {exc.strerror}") from None
+def _parse(path: Path, data: bytes | None = None):
+    if data is None:
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise ObjError(f"{path}: no such file") from None
+        except OSError as exc:
+            raise ObjError(f"{path}: cannot read: {exc.strerror}") from None
     parsed = _parse_fast(data)
     if parsed is not None:
         return parsed
@@ -244,7 +248,7 @@ def _parse_exact(text: str, name: str):
                 faces.append(tuple(c[0] for c in tri))
                 face_normals.append(tuple(c[1] for c in tri))
         elif tag not in IGNORED:
-            raise ObjError(f"{name}: line {lineno}: unknown statement {tag!r}")
+            raise ObjError(f"{name}: line {lineno}: unknown statement {quoted(tag, 16)}")
     if not faces:
         raise ObjError(f"{name}: no faces")
     return (np.array(positions, dtype=np.float64).reshape(-1, 3),
@@ -256,7 +260,7 @@ def _corner(token: str, n_positions: int, n_normals: int, name: str,
             lineno: int) -> tuple[int, int]:
     fields = token.split("/")
     if len(fields) > 3 or not fields[0]:
-        raise ObjError(f"{name}: line {lineno}: bad face corner {token!r}")
+        raise ObjError(f"{name}: line {lineno}: bad face corner {quoted(token, 24)}")
     v = _index(fields[0], n_positions, "vertex", name, lineno)
     vn = -1
     if len(fields) == 3 and fields[2]:
@@ -268,7 +272,7 @@ def _index(text: str, count: int, what: str, name: str, lineno: int) -> int:
     try:
         i = int(text)
     except ValueError:
-        raise ObjError(f"{name}: line {lineno}: bad {what} index {text!r}") from None
+        raise ObjError(f"{name}: line {lineno}: bad {what} index {quoted(text, 24)}") from None
     resolved = i - 1 if i > 0 else count + i
     if i == 0 or not 0 <= resolved < count:
         raise ObjError(f"{name}: line {lineno}: {what} index {i} out of range (1..{count})")

@@ -23,6 +23,7 @@ import numpy as np
 from . import constants
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
+from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, quoted, read_regular
 from .geometry import degenerate_triangles
 
 Vec3 = tuple[float, float, float]
@@ -186,16 +187,19 @@ class Scene:
 # Public entry points
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read and validate a `.toml` or `.json` scene file."""
+def load_scene(path: str | Path, policy: ReadPolicy | None = None) -> Scene:
+    """Read and validate a `.toml` or `.json` scene file; `policy` says
+    which other files it may read (default: ReadPolicy.from_env(), see files.py)."""
     path = Path(path)
     name = str(path)
     if path.suffix.lower() not in (".toml", ".json"):
         raise SceneError(f"{name}: unsupported scene file type (use .toml or .json)")
     try:
-        raw = path.read_bytes()
+        raw = read_regular(path, MAX_SCENE_BYTES, "the limit for scene files")
     except FileNotFoundError:
         raise SceneError(f"{name}: no such file") from None
+    except ReadError as exc:
+        raise SceneError(f"{name}: {exc}") from None
     except OSError as exc:
         raise SceneError(f"{name}: cannot read: {exc.strerror}") from None
     try:
@@ -211,12 +215,15 @@ def load_scene(path: str | Path) -> Scene:
         raise SceneError(f"{name}: invalid TOML: {exc}") from None
     except json.JSONDecodeError as exc:
         raise SceneError(f"{name}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
-    return scene_from_dict(data, source=name, base_dir=path.parent)
+    return scene_from_dict(data, source=name, base_dir=path.parent, policy=policy)
 
 
-def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".") -> Scene:
-    """Validate a scene given as a plain dict (the parsed form of a scene file)."""
-    return _Reader(source, Path(base_dir)).scene(data)
+def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
+                    policy: ReadPolicy | None = None) -> Scene:
+    """Validate a scene given as a plain dict (the parsed form of a scene
+    file); its mesh paths are relative to `base_dir`, and may not leave its
+    tree unless `policy` allows (default: ReadPolicy.from_env())."""
+    return _Reader(source, Path(base_dir), policy).scene(data)
 
 
 # --------------------------------------------------------------------------
@@ -227,8 +234,9 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float) and value.is_integer() and abs(value) < 1e16:
         return str(int(value))
     if isinstance(value, str):
-        return repr(value)
-    return str(value)
+        return quoted(value)  # escaped and short: a scene's strings reach a terminal
+    text = str(value)
+    return text if len(text) <= 60 else text[:60] + "..."
 
 
 def _is_number(value: Any) -> bool:
@@ -236,10 +244,28 @@ def _is_number(value: Any) -> bool:
 
 
 class _Reader:
-    def __init__(self, source: str, base_dir: Path):
+    def __init__(self, source: str, base_dir: Path, policy: ReadPolicy | None):
         self.source = source
         self.base_dir = base_dir
+        self.policy = policy
         self.warnings: list[str] = []
+
+    def read_file(self, file: str, path: str) -> bytes:
+        """The bytes of the file a scene names at key `path`, if it may read it."""
+        if self.policy is None:
+            try:
+                self.policy = ReadPolicy.from_env()
+            except ValueError as exc:
+                raise self.fail(path, str(exc)) from None
+        full = self.base_dir / file
+        try:
+            return self.policy.read(Path(file), self.base_dir)
+        except FileNotFoundError:
+            raise self.fail(path, f"{full}: no such file") from None
+        except ReadError as exc:
+            raise self.fail(path, f"{quoted(file)}: {exc}") from None
+        except OSError as exc:
+            raise self.fail(path, f"{quoted(file)}: cannot read: {exc.strerror}") from None
 
     def fail(self, path: str, message: str) -> SceneError:
         prefix = f"{self.source}: {path}: " if path else f"{self.source}: "
@@ -252,7 +278,9 @@ class _Reader:
             raise self.fail(path, f"must be a table, got {type(value).__name__}")
         for key in value:
             if key not in allowed:
-                where = f"{path}.{key}" if path else str(key)
+                shown = key if isinstance(key, str) and key.isprintable() and len(key) <= 40 \
+                    else quoted(str(key))
+                where = f"{path}.{shown}" if path else shown
                 raise self.fail(where, "unknown key")
         return value
 
@@ -486,8 +514,9 @@ class _Reader:
         smooth = self.boolean(t.get("smooth", False), f"{path}.smooth")
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
+        data = self.read_file(file, f"{path}.file")
         try:
-            corners, normals, dropped = obj.load_mesh(full, transform, smooth)
+            corners, normals, dropped = obj.load_mesh(full, transform, smooth, data)
         except obj.ObjError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
         if dropped:
@@ -579,7 +608,7 @@ def _type_name(value: Any) -> str:
     if isinstance(value, bool):
         return "a boolean"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {quoted(value)}"
     if isinstance(value, dict):
         return "a table"
     if isinstance(value, list):

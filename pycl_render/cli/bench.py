@@ -21,6 +21,7 @@ def add_parser(sub) -> None:
                    help="timed renders per scene, after one warm-up (default 5)")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON, one object per scene")
     options.add_device(p)
+    options.add_allow_path(p)
     options.add_overrides(p)
     p.add_argument("--generic", action="store_true",
                    help="compile every feature in, not only what the scene uses (the baseline "
@@ -38,13 +39,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--repeat: must be >= 1, got {args.repeat}")
     changes = options.overrides(args)
     json_path = options.output_file(args.json)
+    policy = options.read_policy(args)
     for name in args.scenes:  # every scene is checked before any is timed
-        load_scene(name)
+        load_scene(name, policy)
     renderer = Renderer(args.device)
     results = []
     for name in args.scenes:
         result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree,
-                             args.generic)
+                             args.generic, policy)
         print("\n".join(format_result(result)), flush=True)
         results.append(result)
     if json_path:

@@ -8,7 +8,28 @@ import math
 from pathlib import Path
 
 from ..errors import UserError
+from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
 from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS
+
+
+def add_allow_path(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--allow-path", action="append", default=[], metavar="DIR",
+        help="let scenes also read files (meshes) inside DIR; repeatable. By default a scene "
+             "reads only regular files in its own folder tree, after symlinks. "
+             f"{ALLOW_PATHS_ENV} adds folders too; {MAX_FILE_BYTES_ENV} bounds a file's size "
+             "(default 2 GiB)")
+
+
+def read_policy(args: argparse.Namespace) -> ReadPolicy:
+    """The files.ReadPolicy of --allow-path and the environment (checked)."""
+    for folder in args.allow_path:
+        if not Path(folder).is_dir():
+            raise UserError(f"--allow-path: {folder}: not a directory")
+    try:
+        return ReadPolicy.from_env(args.allow_path)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 def add_device(parser: argparse.ArgumentParser) -> None:

@@ -29,6 +29,7 @@ def add_parser(sub) -> None:
     p.add_argument("--reference", action="store_true",
                    help="render with the NumPy float64 reference instead of OpenCL (slow)")
     options.add_device(p)
+    options.add_allow_path(p)
     p.add_argument("--timings", metavar="PATH",
                    help="write a JSON list, one object per scene (per frame of an animation): "
                         "scene, renderer, device, load_s, build_s, render_s, write_s[, frame]")
@@ -48,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     changes = options.overrides(args)
     timings_path = options.output_file(args.timings)
     jobs = plan_jobs(args.scenes, Path(args.output), changes,
-                     warn=lambda warning: print(f"warning: {warning}", file=sys.stderr))
+                     warn=lambda warning: print(f"warning: {warning}", file=sys.stderr),
+                     policy=options.read_policy(args))
     results = run_jobs(jobs, _renderer_factory(args))
     for result in results:
         if not result.ok:

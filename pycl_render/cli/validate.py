@@ -6,6 +6,7 @@ import argparse
 
 from ..errors import SceneError
 from ..scene import load_scene
+from . import options
 
 
 def add_parser(sub) -> None:
@@ -13,13 +14,15 @@ def add_parser(sub) -> None:
                        description="Load and check each scene (and its meshes); print "
                                    "'<file>: ok' or the error. Exit status 2 if any is invalid.")
     p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
+    options.add_allow_path(p)
 
 
 def run(args: argparse.Namespace) -> int:
     status = 0
+    policy = options.read_policy(args)
     for name in args.scenes:
         try:
-            scene = load_scene(name)
+            scene = load_scene(name, policy)
         except SceneError as exc:
             print(exc)
             status = 2

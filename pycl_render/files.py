@@ -1,0 +1,103 @@
+"""What a scene can make the renderer read.
+
+A scene names other files (meshes today, textures later). Scenes may come
+from people who do not run the renderer (a render farm, a web service), so a
+scene may read only:
+- files that resolve, after symlinks, inside its own folder tree (the scene
+  file's folder, or `base_dir` for a dict scene), or inside a folder the
+  user allows with `--allow-path DIR` or PYCL_RENDER_ALLOW_PATHS (folders
+  separated by os.pathsep);
+- regular files (no FIFO, device or /proc stream), of at most
+  PYCL_RENDER_MAX_FILE_BYTES bytes (default 2 GiB, a 50M-triangle OBJ).
+Scene files themselves are named by the user and may be anywhere; they are
+read as regular files of at most MAX_SCENE_BYTES.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from dataclasses import dataclass
+from pathlib import Path
+
+ALLOW_PATHS_ENV = "PYCL_RENDER_ALLOW_PATHS"
+MAX_FILE_BYTES_ENV = "PYCL_RENDER_MAX_FILE_BYTES"
+DEFAULT_MAX_FILE_BYTES = 2 << 30
+MAX_SCENE_BYTES = 16 << 20  # a scene file of its own (its meshes are separate files)
+
+
+class ReadError(ValueError):
+    """A file a scene names may not or cannot be read; the message says why
+    (the caller adds the file and key)."""
+
+
+def quoted(text: str, limit: int = 40) -> str:
+    """`text` as a short, escaped token for a message: never more than about
+    `limit` characters, no control characters or escapes reach a terminal."""
+    return ascii(text if len(text) <= limit else text[:limit] + "...")
+
+
+def read_regular(path: Path, max_bytes: int, limit_name: str = MAX_FILE_BYTES_ENV) -> bytes:
+    """The bytes of `path` if it is a regular file of at most `max_bytes`.
+    Opened without blocking (a FIFO would wait for a writer forever) and
+    checked on the open file, so what is read is what was checked."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
+        getattr(os, "O_CLOEXEC", 0)
+    fd = os.open(path, flags)
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ReadError("not a regular file")
+        if info.st_size > max_bytes:
+            raise ReadError(f"{info.st_size} bytes, more than the limit of {max_bytes} "
+                            f"({limit_name})")
+        chunks, total = [], 0
+        while True:  # also bounded for files whose size stat does not tell
+            chunk = os.read(fd, min(1 << 24, max_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > max_bytes:
+                raise ReadError(f"more than the limit of {max_bytes} bytes ({limit_name})")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+@dataclass(frozen=True)
+class ReadPolicy:
+    """Where a scene's files may be (besides the scene's own tree) and how big."""
+
+    allowed: tuple[Path, ...] = ()
+    max_bytes: int = DEFAULT_MAX_FILE_BYTES
+
+    @classmethod
+    def from_env(cls, allow: list[str] | tuple[str, ...] = (),
+                 environ: dict | None = None) -> ReadPolicy:
+        """The policy of PYCL_RENDER_ALLOW_PATHS and PYCL_RENDER_MAX_FILE_BYTES,
+        widened by `allow` (the --allow-path folders)."""
+        environ = os.environ if environ is None else environ
+        folders = [*filter(None, environ.get(ALLOW_PATHS_ENV, "").split(os.pathsep)), *allow]
+        max_bytes = DEFAULT_MAX_FILE_BYTES
+        text = environ.get(MAX_FILE_BYTES_ENV)
+        if text:
+            if not text.strip().isdigit():
+                raise ValueError(f"{MAX_FILE_BYTES_ENV}: must be a number of bytes, "
+                                 f"got {quoted(text)}")
+            max_bytes = int(text)
+        return cls(tuple(Path(f).resolve() for f in folders), max_bytes)
+
+    def resolve(self, path: Path, base_dir: Path) -> Path:
+        """The real path of `path` (relative to `base_dir`) if a scene in
+        `base_dir` may read it; ReadError otherwise (FileNotFoundError if
+        it does not exist)."""
+        real = (base_dir / path).resolve(strict=True)
+        roots = (base_dir.resolve(), *self.allowed)
+        if not any(real.is_relative_to(root) for root in roots):
+            raise ReadError(f"outside the scene's folder {base_dir.resolve()} (allow a folder "
+                            f"with --allow-path DIR or {ALLOW_PATHS_ENV})")
+        return real
+
+    def read(self, path: Path, base_dir: Path) -> bytes:
+        return read_regular(self.resolve(path, base_dir), self.max_bytes)
