@@ -50,7 +50,8 @@ def test_files_inside_the_scene_tree_are_read(tree, file):
                                   "../outside/passwd", "/etc/passwd", "/proc/self/environ"])
 def test_files_outside_are_refused_without_their_content(tree, file, capsys):
     path = scene_with_mesh(tree, file.format(tree=tree))
-    with pytest.raises(SceneError, match=r"objects\[0\]\.file: .*outside the scene's folder") as info:
+    refused = r"objects\[0\]\.file: .*outside the scene's folder"
+    with pytest.raises(SceneError, match=refused) as info:
         load_scene(path)
     assert "--allow-path" in str(info.value) and "SECRET" not in str(info.value)
     assert main(["validate", path]) == 2
