@@ -88,7 +88,10 @@ def _parse(path: Path, data: bytes | None = None):
             raise ObjError(f"{path}: no such file") from None
         except OSError as exc:
             raise ObjError(f"{path}: cannot read: {exc.strerror}") from None
-    parsed = _parse_fast(data)
+    try:
+        parsed = _parse_fast(data)
+    except (ValueError, IndexError, OverflowError):
+        parsed = None  # anything irregular: the exact parser reads it or names its line
     if parsed is not None:
         return parsed
     try:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pycl_render import obj
 from pycl_render.scene import Transform
@@ -93,3 +95,63 @@ def test_area_weighted_normals_without_vn(tmp_path):
     b = np.cross([0, 0, -1], [-2, 2, 0])
     want = (a + b) / np.linalg.norm(a + b)
     np.testing.assert_allclose(normals[0, 0], want, atol=1e-12)
+
+
+# OBJ text from a grammar, then randomly corrupted: the fast path either
+# agrees with the exact parser or gives way to it; every file ends in
+# arrays or in an ObjError naming its problem, never in another exception.
+_number = st.one_of(st.integers(-5, 5).map(str),
+                    st.floats(-10, 10, allow_nan=False).map(lambda x: f"{x:.4g}"))
+
+
+@st.composite
+def obj_text(draw):
+    n_v = draw(st.integers(3, 8))
+    n_vn = draw(st.integers(0, 3))
+    lines = [f"v {draw(_number)} {draw(_number)} {draw(_number)}" for _ in range(n_v)]
+    lines += [f"vn {draw(_number)} {draw(_number)} {draw(_number)}" for _ in range(n_vn)]
+    forms = ["{v}", "{v}/1", "{v}//{n}", "{v}/1/{n}"] if n_vn else ["{v}", "{v}/1"]
+    form = draw(st.sampled_from(forms))
+    for _ in range(draw(st.integers(1, 5))):
+        corners = [form.format(v=draw(st.integers(1, n_v)), n=draw(st.integers(1, n_vn or 1)))
+                   for _ in range(draw(st.integers(3, 5)))]
+        lines.append("f " + " ".join(corners))
+    extras = st.sampled_from(["# comment", "o name", "g group", "s 1", "usemtl m", "", "   ",
+                              "vt 0 0"])
+    for _ in range(draw(st.integers(0, 3))):
+        lines.insert(draw(st.integers(0, len(lines))), draw(extras))
+    return "\n".join(lines) + draw(st.sampled_from(["\n", "", "\r\n"]))
+
+
+@st.composite
+def corrupted(draw):
+    text = draw(obj_text())
+    junk = st.sampled_from([",", "x", "\t", "\x00", "٣", "/", "-", " ", "\n", "#", "1e999", "nan",
+                            "0", "//", "\ufeff", "\r"])
+    for _ in range(draw(st.integers(0, 3))):
+        at = draw(st.integers(0, len(text)))
+        action = draw(st.sampled_from(["insert", "delete", "replace"]))
+        piece = draw(junk)
+        if action == "insert":
+            text = text[:at] + piece + text[at:]
+        elif action == "delete":
+            text = text[:at] + text[at + draw(st.integers(1, 4)):]
+        else:
+            text = text[:at] + piece + text[at + 1:]
+    return text
+
+
+@settings(max_examples=300, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(text=corrupted())
+def test_any_obj_text_parses_or_names_its_error(tmp_path, text):
+    path = tmp_path / "fuzz.obj"
+    path.write_bytes(text.encode("utf-8", "surrogatepass"))
+    try:
+        parsed = obj._parse(path)
+    except obj.ObjError as exc:
+        assert "\n" not in str(exc)
+        return
+    exact = obj._parse_exact(path.read_bytes().decode("utf-8"), path.name)
+    for got, want in zip(parsed, exact, strict=True):
+        np.testing.assert_array_equal(got, want)
