@@ -6,6 +6,7 @@ its output path each; running them gives, per job, its timings or its error.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -64,14 +65,16 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
     return loaded
 
 
-def output_paths(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path]]]:
+def output_paths(scenes: list[Scene], output: Path,
+                 reserved: dict[Path, str] | None = None) -> list[list[tuple[int, Path]]]:
     """Per scene, the (frame, file) pairs to write; checks the output path and
     creates the output directory.
 
     One static scene writes the file `output` (its suffix picks the format);
     several scenes write `<stem>.png` into the directory `output`, as does an
     `output` that is a directory or has no suffix; an animation writes
-    `<stem>_0001<suffix>` ... there.
+    `<stem>_0001<suffix>` ... there. No file may be planned twice, nor be
+    one of `reserved` (other outputs: path -> what writes it).
     """
     as_directory = len(scenes) > 1 or output.is_dir() or output.suffix == ""
     if as_directory:
@@ -97,6 +100,14 @@ def output_paths(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path
             n = scene.frame_count
             targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{suffix}")
                             for f in range(1, n + 1)])
+    planned = {Path(os.path.abspath(p)): what for p, what in (reserved or {}).items()}
+    for scene, frames in zip(scenes, targets, strict=True):
+        for frame, path in frames:
+            what = f"{scene.source}" + (f" frame {frame}" if scene.animation is not None else "")
+            key = Path(os.path.abspath(path))
+            if key in planned:
+                raise UserError(f"{path}: written twice, by {planned[key]} and by {what}")
+            planned[key] = what
     if as_directory:
         output.mkdir(parents=True, exist_ok=True)
     return targets
@@ -104,11 +115,13 @@ def output_paths(scenes: list[Scene], output: Path) -> list[list[tuple[int, Path
 
 def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
               warn: Callable[[str], None] | None = None,
-              policy: ReadPolicy | None = None) -> list[Job]:
+              policy: ReadPolicy | None = None,
+              reserved: dict[Path, str] | None = None) -> list[Job]:
     """Load and check every scene, then plan one job per frame; raises
-    SceneError or UserError before anything renders."""
+    SceneError or UserError before anything renders (`reserved`: other
+    outputs of the run, as for output_paths)."""
     loaded = load_scenes(paths, changes, warn, policy)
-    targets = output_paths([scene for scene, _ in loaded], Path(output))
+    targets = output_paths([scene for scene, _ in loaded], Path(output), reserved)
     jobs = []
     for (scene, load_s), frames in zip(loaded, targets, strict=True):
         for index, (frame, path) in enumerate(frames):

@@ -31,6 +31,7 @@ Vec3 = tuple[float, float, float]
 MAX_SIZE = 16384
 MAX_SAMPLES = 1024
 MAX_FRAMES = 100000
+MAX_NESTING = 32  # tables and arrays in a scene file nest at most this deep (the format needs 6)
 MODELS = ("phong", "blinn")
 PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
@@ -215,7 +216,26 @@ def load_scene(path: str | Path, policy: ReadPolicy | None = None) -> Scene:
         raise SceneError(f"{name}: invalid TOML: {exc}") from None
     except json.JSONDecodeError as exc:
         raise SceneError(f"{name}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
+    except RecursionError:
+        raise SceneError(f"{name}: nested deeper than {MAX_NESTING} levels") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
+        raise SceneError(f"{name}: invalid {kind}: {quoted(str(exc), 80)}") from None
     return scene_from_dict(data, source=name, base_dir=path.parent, policy=policy)
+
+
+def _nesting(data: Any) -> int:
+    """How deep tables and arrays nest in `data` (without recursion)."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, dict):
+            value = list(value.values())
+        if isinstance(value, list):
+            deepest = max(deepest, depth)
+            if depth <= MAX_NESTING:
+                stack.extend((item, depth + 1) for item in value)
+    return deepest
 
 
 def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
@@ -223,6 +243,8 @@ def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "
     """Validate a scene given as a plain dict (the parsed form of a scene
     file); its mesh paths are relative to `base_dir`, and may not leave its
     tree unless `policy` allows (default: ReadPolicy.from_env())."""
+    if _nesting(data) > MAX_NESTING:
+        raise SceneError(f"{source}: nested deeper than {MAX_NESTING} levels")
     return _Reader(source, Path(base_dir), policy).scene(data)
 
 
@@ -293,7 +315,11 @@ class _Reader:
                lo_open: bool = False, hi_open: bool = False) -> float:
         if not _is_number(value):
             raise self.fail(path, f"must be a number, got {_type_name(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the double range
+            raise self.fail(path, "must be finite, got an integer beyond the double range") \
+                from None
         if not math.isfinite(value):
             raise self.fail(path, f"must be finite, got {_fmt(value)}")
         bad_lo = lo is not None and (value <= lo if lo_open else value < lo)

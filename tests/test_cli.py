@@ -122,3 +122,10 @@ def test_installed_package_renders_from_another_directory(tmp_path):
                           cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert iio.imread(tmp_path / "show.png").shape == (36, 64, 3)
+
+
+def test_timings_on_the_image_is_refused(tmp_path, scene_file, capsys):
+    out = tmp_path / "same.png"
+    assert main(["render", str(scene_file), "-o", str(out), "--timings", str(out)]) == 2
+    assert "written twice, by --timings" in capsys.readouterr().err
+    assert not out.exists()

@@ -92,3 +92,19 @@ def test_opencl_jobs_keep_their_timeline_as_plain_data(tmp_path, scenes, rendere
     kernels = [op for op in result.timeline if op.kind == "kernel"]
     assert [op.name for op in kernels] == ["pr_trace_primary", "pr_shade"]
     assert all(op.event is None for op in result.timeline)
+
+
+def test_no_file_is_planned_twice(tmp_path):
+    # A scene named like another's animation frame, and --timings on an
+    # image: refused before anything is written, the folder not even made.
+    anim = tmp_path / "anim.toml"
+    anim.write_text((SCENES / "animated.toml").read_text())
+    other = tmp_path / "anim_0001.json"
+    other.write_text(json.dumps(base_scene()))
+    with pytest.raises(UserError, match=r"anim_0001\.png: written twice, by .*anim\.toml frame 1 "
+                                        r"and by .*anim_0001\.json"):
+        plan_jobs([anim, other], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    image = tmp_path / "same.png"
+    with pytest.raises(UserError, match="same.png: written twice, by --timings"):
+        plan_jobs([other], image, reserved={image: "--timings"})

@@ -240,3 +240,33 @@ def test_validate_command(tmp_path, capsys):
     assert main(["validate", str(good), str(bad)]) == 2
     out = capsys.readouterr().out.splitlines()
     assert out[0] == f"{good}: ok" and "objects[0].radius: must be > 0" in out[1]
+
+
+BASE_JSON = json.dumps(base_scene())
+HOSTILE = [
+    # (file name, text, message): what parsing alone would have raised as a traceback
+    ("digits.json", BASE_JSON.replace('"radius": 1', '"radius": ' + "9" * 5000),
+     "invalid JSON: 'Exceeds the limit (4300 digits)"),
+    ("digits.toml", "[camera]\nposition = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov = " + "9" * 5000,
+     "invalid TOML: 'Exceeds the limit (4300 digits)"),
+    ("huge.json", BASE_JSON.replace('"radius": 1', '"radius": ' + "9" * 400),
+     "objects[0].radius: must be finite, got an integer beyond the double range"),
+    ("huge.toml", "[camera]\nposition = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov = " + "9" * 400,
+     "camera.fov: must be finite, got an integer beyond the double range"),
+    ("deep.json", BASE_JSON[:-1] + ', "x": ' + "[" * 100000 + "]" * 100000 + "}",
+     "nested deeper than 32 levels"),
+    ("deep.toml", "x = " + "[" * 5000 + "]" * 5000 + "\n", "nested deeper than 32 levels"),
+    ("shallow.json", BASE_JSON[:-1] + ', "x": ' + "[" * 40 + "]" * 40 + "}",
+     "nested deeper than 32 levels"),
+]
+
+
+@pytest.mark.parametrize("name, text, message", HOSTILE, ids=[h[0] for h in HOSTILE])
+def test_hostile_files_end_in_one_line(tmp_path, capsys, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert message in str(info.value) and "\n" not in str(info.value)
+    assert len(str(info.value)) < 300
+    assert main(["validate", str(path)]) == 2

@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
     timings_path = options.output_file(args.timings)
     jobs = plan_jobs(args.scenes, Path(args.output), changes,
                      warn=lambda warning: print(f"warning: {warning}", file=sys.stderr),
-                     policy=options.read_policy(args))
+                     policy=options.read_policy(args),
+                     reserved={timings_path: "--timings"} if timings_path else None)
     results = run_jobs(jobs, _renderer_factory(args))
     for result in results:
         if not result.ok:
