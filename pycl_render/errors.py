@@ -16,4 +16,9 @@ class BuildError(RuntimeError):
     """An OpenCL build failed; carries the options and the compiler log."""
 
 
-__all__ = ["BuildError", "SceneError", "UserError"]
+class OutputError(OSError):
+    """An output could not be written (full disk, no permission, ...); the
+    message names the path and the OS error. The CLI exits 1."""
+
+
+__all__ = ["BuildError", "OutputError", "SceneError", "UserError"]

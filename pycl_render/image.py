@@ -9,6 +9,8 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 
+from .errors import OutputError
+
 FORMATS = (".png", ".npy", ".pfm")
 
 
@@ -85,12 +87,17 @@ def atomic_write(path: Path, write) -> None:
             break
         except FileExistsError:
             continue
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     else:
-        raise FileExistsError(f"{path.parent}: no free temporary name for {path.name}")
+        raise OutputError(f"{path}: cannot write: no free temporary name in {path.parent}")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a directory in the way, ...: nothing is left behind
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

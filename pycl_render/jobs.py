@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import UserError
+from .errors import OutputError, UserError
 from .files import ReadPolicy
 from .image import FORMATS, write_image
 from .scene import Scene, load_scene
@@ -67,8 +67,8 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
 
 def output_paths(scenes: list[Scene], output: Path,
                  reserved: dict[Path, str] | None = None) -> list[list[tuple[int, Path]]]:
-    """Per scene, the (frame, file) pairs to write; checks the output path and
-    creates the output directory.
+    """Per scene, the (frame, file) pairs to write; checks the output path
+    (run_jobs creates a missing output directory, once the renderer is made).
 
     One static scene writes the file `output` (its suffix picks the format);
     several scenes write `<stem>.png` into the directory `output`, as does an
@@ -76,6 +76,8 @@ def output_paths(scenes: list[Scene], output: Path,
     `<stem>_0001<suffix>` ... there. No file may be planned twice, nor be
     one of `reserved` (other outputs: path -> what writes it).
     """
+    if output.name.lower() in FORMATS:  # '.png' would become a directory of that name
+        raise UserError(f"{output}: -o needs a name before the extension (e.g. image{output.name})")
     as_directory = len(scenes) > 1 or output.is_dir() or output.suffix == ""
     if as_directory:
         if output.exists() and not output.is_dir():
@@ -108,8 +110,6 @@ def output_paths(scenes: list[Scene], output: Path,
             if key in planned:
                 raise UserError(f"{path}: written twice, by {planned[key]} and by {what}")
             planned[key] = what
-    if as_directory:
-        output.mkdir(parents=True, exist_ok=True)
     return targets
 
 
@@ -120,6 +120,8 @@ def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | N
     """Load and check every scene, then plan one job per frame; raises
     SceneError or UserError before anything renders (`reserved`: other
     outputs of the run, as for output_paths)."""
+    if not str(output).strip():  # Path("") would be the current directory
+        raise UserError("-o: needs a file or directory name, got ''")
     loaded = load_scenes(paths, changes, warn, policy)
     targets = output_paths([scene for scene, _ in loaded], Path(output), reserved)
     jobs = []
@@ -165,6 +167,11 @@ def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
     if not jobs:
         return results
     renderer = renderer_factory()
+    for folder in dict.fromkeys(job.output.parent for job in jobs):
+        try:  # only now: a run that cannot start creates nothing
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"{folder}: cannot create the directory: {exc.strerror}") from None
     for job in jobs:
         result = run_job(job, renderer)
         results.append(result)

@@ -71,6 +71,9 @@ class Renderer:
 
     def __init__(self, device: cl.Device | str | None = None, *, program_cache_size: int = 32,
                  bvh_cache_size: int = 4):
+        if device is not None and not isinstance(device, (cl.Device, str)):
+            raise UserError(f"Renderer: device must be a pyopencl Device or a --device spec "
+                            f"string, got {type(device).__name__}")
         if not isinstance(device, cl.Device):
             device = default_device(device)
         self.device = device
@@ -110,6 +113,9 @@ class Renderer:
         all-on `Features()`) renders the same image with generic kernels.
         `bvh_params` sets how the BVH is built (default: BvhParams()).
         """
+        if not isinstance(scene, Scene):
+            raise UserError(f"Renderer.render: needs a Scene (load_scene, scene_from_dict), "
+                            f"got {type(scene).__name__}")
         features = self.resolve(features or features_for(scene))
         program, build_s = self.program(features)
         with self._lock:

@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -174,8 +175,12 @@ class Scene:
         return digest.digest()
 
     def with_render(self, **changes: Any) -> Scene:
-        """A copy with some render settings replaced (command-line overrides)."""
-        return dataclasses.replace(self, render=dataclasses.replace(self.render, **changes))
+        """A copy with some render settings replaced (command-line overrides),
+        checked as the file format checks them (SceneError naming the key)."""
+        settings = {**{f.name: getattr(self.render, f.name)
+                       for f in dataclasses.fields(RenderSettings)}, **changes}
+        render = _Reader(self.source, Path("."), None).render(settings)
+        return dataclasses.replace(self, render=render)
 
     def at_frame(self, frame: int) -> Scene:
         """The static scene of animation frame `frame` (1-based)."""
@@ -191,6 +196,8 @@ class Scene:
 def load_scene(path: str | Path, policy: ReadPolicy | None = None) -> Scene:
     """Read and validate a `.toml` or `.json` scene file; `policy` says
     which other files it may read (default: ReadPolicy.from_env(), see files.py)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise SceneError(f"load_scene: needs a file path, got {type(path).__name__}")
     path = Path(path)
     name = str(path)
     if path.suffix.lower() not in (".toml", ".json"):
@@ -243,6 +250,10 @@ def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "
     """Validate a scene given as a plain dict (the parsed form of a scene
     file); its mesh paths are relative to `base_dir`, and may not leave its
     tree unless `policy` allows (default: ReadPolicy.from_env())."""
+    if not isinstance(source, str):
+        raise SceneError(f"scene_from_dict: source must be a string, got {type(source).__name__}")
+    if not isinstance(base_dir, (str, os.PathLike)):
+        raise SceneError(f"{source}: base_dir must be a folder path, got {type(base_dir).__name__}")
     if _nesting(data) > MAX_NESTING:
         raise SceneError(f"{source}: nested deeper than {MAX_NESTING} levels")
     return _Reader(source, Path(base_dir), policy).scene(data)

@@ -129,3 +129,38 @@ def test_timings_on_the_image_is_refused(tmp_path, scene_file, capsys):
     assert main(["render", str(scene_file), "-o", str(out), "--timings", str(out)]) == 2
     assert "written twice, by --timings" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_write_failures_exit_1_in_one_line(tmp_path, scene_file, capsys):
+    folder = tmp_path / "a_dir"
+    folder.mkdir()
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "x.npy"), "--reference",
+                 "--timings", str(folder)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{folder}: cannot write" in err
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+
+
+def test_a_run_that_cannot_start_creates_nothing(tmp_path, scene_file):
+    out = tmp_path / "new_folder"
+    assert main(["render", str(scene_file), "-o", str(out), "--device", "no-such-device"]) == 2
+    assert not out.exists()
+
+
+def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path, scene_file):
+    script = f"""
+import os, signal, sys, time
+from pycl_render import image
+from pycl_render.cli import main
+def save(f, array):
+    f.write(b"partial")
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(30)
+image.np.save = save
+sys.exit(main(["render", {str(scene_file)!r}, "-o", {str(tmp_path / "x.npy")!r}, "--reference",
+               "--width", "4", "--height", "4"]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert proc.returncode == 128 + 15, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json"]

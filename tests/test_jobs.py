@@ -4,6 +4,7 @@ output path); running them -> per job its timings or its error."""
 from __future__ import annotations
 
 import json
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -43,7 +44,7 @@ def test_plan_one_scene_many_scenes_and_frames(tmp_path, scenes):
     assert job.static_scene().render.width == 8
     jobs = plan_jobs(scenes, tmp_path / "renders")
     assert [j.output.name for j in jobs] == ["a.png", "bad.png", "c.png"]
-    assert (tmp_path / "renders").is_dir()
+    assert not (tmp_path / "renders").exists()  # made by run_jobs, once a renderer exists
     frames = plan_jobs([SCENES / "animated.toml"], tmp_path / "clip.npy")
     assert [j.output.name for j in frames] == [f"clip_{f:04d}.npy" for f in range(1, 13)]
     assert frames[0].load_s > 0 and all(j.load_s == 0 for j in frames[1:])
@@ -108,3 +109,31 @@ def test_no_file_is_planned_twice(tmp_path):
     image = tmp_path / "same.png"
     with pytest.raises(UserError, match="same.png: written twice, by --timings"):
         plan_jobs([other], image, reserved={image: "--timings"})
+
+
+@pytest.mark.parametrize("output, message", [
+    ("", "-o: needs a file or directory name"), (".png", "-o needs a name before the extension")])
+def test_output_names_that_mean_nothing(tmp_path, scenes, output, message, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(UserError, match=message):
+        plan_jobs(scenes[:1], output)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "bad.json", "c.json"]
+
+
+def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, monkeypatch):
+    import errno
+
+    from pycl_render import image
+    from pycl_render.errors import OutputError
+
+    def full_disk(f, *args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(image.np, "save", full_disk)
+    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "x.npy"), FakeRenderer)
+    assert isinstance(result.error, OutputError)
+    assert str(result.error) == f"{tmp_path / 'x.npy'}: cannot write: No space left on device"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "bad.json", "c.json"]
+    (result,) = run_jobs(plan_jobs(scenes[:1], "/proc/x.png"), FakeRenderer)
+    assert isinstance(result.error, OutputError)
+    assert "/proc/x.png: cannot write" in str(result.error)

@@ -238,8 +238,9 @@ def test_validate_command(tmp_path, capsys):
     assert main(["validate", str(good)]) == 0
     assert capsys.readouterr().out == f"{good}: ok\n"
     assert main(["validate", str(good), str(bad)]) == 2
-    out = capsys.readouterr().out.splitlines()
-    assert out[0] == f"{good}: ok" and "objects[0].radius: must be > 0" in out[1]
+    captured = capsys.readouterr()
+    assert captured.out == f"{good}: ok\n"  # errors go to stderr, one line each
+    assert "objects[0].radius: must be > 0" in captured.err and captured.err.count("\n") == 1
 
 
 BASE_JSON = json.dumps(base_scene())
@@ -270,3 +271,33 @@ def test_hostile_files_end_in_one_line(tmp_path, capsys, name, text, message):
     assert message in str(info.value) and "\n" not in str(info.value)
     assert len(str(info.value)) < 300
     assert main(["validate", str(path)]) == 2
+
+
+def test_the_python_api_checks_its_arguments():
+    scene = scene_from_dict(base_scene())
+    for bad in (None, 3):
+        with pytest.raises(SceneError, match="load_scene: needs a file path"):
+            load_scene(bad)
+    with pytest.raises(SceneError, match="base_dir must be a folder path"):
+        scene_from_dict(base_scene(), base_dir=None)
+    with pytest.raises(SceneError, match="must be a table"):
+        scene_from_dict([1, 2])
+    for change, message in [({"width": 0}, r"render\.width: must be in \[1, 16384\]"),
+                            ({"precision": "fp16"}, "render.precision: must be one of"),
+                            ({"model": "x"}, "render.model: must be one of"),
+                            ({"samples": 2}, "render.samples: must be a perfect square"),
+                            ({"colour": 1}, "render.colour: unknown key")]:
+        with pytest.raises(SceneError, match=message):
+            scene.with_render(**change)
+    assert scene.with_render(width=7).render.width == 7
+    assert scene.with_render().render == scene.render
+
+
+@requires_device
+def test_the_renderer_checks_its_arguments():
+    from pycl_render import Renderer, UserError
+
+    with pytest.raises(UserError, match="device must be a pyopencl Device"):
+        Renderer(123)
+    with pytest.raises(UserError, match="needs a Scene"):
+        Renderer().render({})

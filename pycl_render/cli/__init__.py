@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
-from ..errors import BuildError, SceneError, UserError
+from ..errors import BuildError, OutputError, SceneError, UserError
 from . import bench, devices, render, validate
 
 COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench}
@@ -21,18 +23,28 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def _terminated(signum, frame):
+    # SIGTERM unwinds like Ctrl-C: temporary files are removed on the way out.
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminated) if in_main_thread else None
     try:
         return COMMANDS[args.command].run(args)
     except (SceneError, UserError) as exc:
         print(f"pycl-render: {exc}", file=sys.stderr)
         return 2
-    except BuildError as exc:  # not the user's doing: the device's compiler refused the kernels
+    except (BuildError, OutputError) as exc:  # the device's compiler, or the disk: not the input
         print(f"pycl-render: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 __all__ = ["main", "parser"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ..errors import SceneError
 from ..scene import load_scene
@@ -12,7 +13,8 @@ from . import options
 def add_parser(sub) -> None:
     p = sub.add_parser("validate", help="check scene files",
                        description="Load and check each scene (and its meshes); print "
-                                   "'<file>: ok' or the error. Exit status 2 if any is invalid.")
+                                   "'<file>: ok' on stdout or the error on stderr. Exit status "
+                                   "2 if any is invalid.")
     p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
     options.add_allow_path(p)
 
@@ -24,10 +26,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             scene = load_scene(name, policy)
         except SceneError as exc:
-            print(exc)
+            print(exc, file=sys.stderr)
             status = 2
             continue
         for warning in scene.warnings:
-            print(f"warning: {warning}")
+            print(f"warning: {warning}", file=sys.stderr)
         print(f"{name}: ok")
     return status
