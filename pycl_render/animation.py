@@ -7,9 +7,12 @@ value against the scene, this module interpolates them and applies them.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 _PATH = re.compile(r"(camera)\.(position|look_at|fov)|(lights|objects)\[(\d+)\]\.(\w+)")
@@ -41,28 +44,37 @@ class Animation:
     # (frame, ((path, value), ...)) sorted by frame; values validated
     keys: tuple[tuple[int, tuple[tuple[str, Any], ...]], ...] = ()
 
-    def values_at(self, frame: int) -> dict[str, Any]:
-        """Every keyed path's value at `frame`, linear between keys, held outside them."""
-        paths: dict[str, list[tuple[int, Any]]] = {}
+    @cached_property
+    def tracks(self) -> dict[str, tuple[list[int], list[Any]]]:
+        """Per keyed path, its key frames (ascending) and values."""
+        out: dict[str, tuple[list[int], list[Any]]] = {}
         for key_frame, values in self.keys:
             for name, value in values:
-                paths.setdefault(name, []).append((key_frame, value))
+                frames, track = out.setdefault(name, ([], []))
+                frames.append(key_frame)
+                track.append(value)
+        return out
+
+    def values_at(self, frame: int, paths: Iterable[str] | None = None) -> dict[str, Any]:
+        """Every keyed path's value (or those of `paths`) at `frame`, linear
+        between keys, held outside them; a key frame's value comes from the
+        segment that ends there."""
         out = {}
-        for name, points in paths.items():
-            if frame <= points[0][0]:
-                out[name] = points[0][1]
+        for name in self.tracks if paths is None else paths:
+            frames, values = self.tracks[name]
+            if frame <= frames[0]:
+                out[name] = values[0]
                 continue
-            if frame >= points[-1][0]:
-                out[name] = points[-1][1]
+            if frame >= frames[-1]:
+                out[name] = values[-1]
                 continue
-            for (f0, a), (f1, b) in zip(points, points[1:], strict=False):
-                if f0 <= frame <= f1:
-                    w = (frame - f0) / (f1 - f0)
-                    if isinstance(a, tuple):
-                        out[name] = tuple(x + (y - x) * w for x, y in zip(a, b, strict=True))
-                    else:
-                        out[name] = a + (b - a) * w
-                    break
+            j = bisect.bisect_left(frames, frame)  # frames[j - 1] < frame <= frames[j]
+            f0, f1, a, b = frames[j - 1], frames[j], values[j - 1], values[j]
+            w = (frame - f0) / (f1 - f0)
+            if isinstance(a, tuple):
+                out[name] = tuple(x + (y - x) * w for x, y in zip(a, b, strict=True))
+            else:
+                out[name] = a + (b - a) * w
         return out
 
 

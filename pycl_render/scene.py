@@ -396,8 +396,16 @@ class _Reader:
         if "animation" in data:
             animation = self.animation(data["animation"], scene)
             scene = dataclasses.replace(scene, animation=animation)
-            for frame in range(1, animation.frames + 1):
-                self.check_frame(scene.at_frame(frame), f"animation: frame {frame}: ")
+            # check_frame reads only these: each frame sets just them (the
+            # cost is frames x their tracks, not frames x every key).
+            checked = [name for name in animation.tracks if name in ("camera.position",
+                       "camera.look_at") or name.endswith(".direction")]
+            static = dataclasses.replace(scene, animation=None)
+            if not checked:  # every frame passes or fails as the first does
+                self.check_frame(static, "animation: frame 1: ")
+            for frame in range(1, animation.frames + 1 if checked else 1):
+                values = animation.values_at(frame, checked)
+                self.check_frame(apply_values(static, values), f"animation: frame {frame}: ")
         else:
             self.check_frame(scene, "")
         return dataclasses.replace(scene, warnings=tuple(self.warnings))

@@ -39,3 +39,22 @@ def test_frames_of_the_shipped_animation():
     assert same.camera == first.camera and same.fingerprint == first.fingerprint
     with pytest.raises(ValueError, match="not an animatable path"):
         apply_values(scene, {"camera.zoom": 2})
+
+
+def test_a_long_animation_validates_quickly():
+    # 100,000 frames and 5,000 keys: the frame checks cost frames x the
+    # tracks they read, not frames x keys (85 s before).
+    import time
+
+    from conftest import base_scene
+    from pycl_render import scene_from_dict
+
+    data = base_scene()
+    data["animation"] = {"frames": 100000, "keys": [
+        {"frame": 1 + 20 * k, "camera.position": [0.0, 0.001 * k, 5.0], "camera.fov": 40 + k % 10}
+        for k in range(5000)]}
+    start = time.perf_counter()
+    scene = scene_from_dict(data)
+    assert time.perf_counter() - start < 20
+    assert scene.at_frame(100000).camera.position == (0.0, 4.999, 5.0)
+    assert scene.at_frame(11).camera.position[1] == pytest.approx(0.0005)
