@@ -47,6 +47,7 @@ def test_a_long_animation_validates_quickly():
     import time
 
     from conftest import base_scene
+
     from pycl_render import scene_from_dict
 
     data = base_scene()
