@@ -9,7 +9,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 
-from .errors import OutputError
+from .errors import OutputError, UserError
 
 FORMATS = (".png", ".npy", ".pfm")
 
@@ -51,11 +51,18 @@ def read_pfm(path: str | Path) -> np.ndarray:
 def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
     """Write the (H, W, 3) linear image to `path`; the suffix picks the format.
 
-    The file appears complete or not at all (see `atomic_write`).
+    The file appears complete or not at all (see `atomic_write`). An image
+    with NaN or infinite pixels is never written (a PNG would show them as
+    black or white without a word): UserError, which names the count.
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    linear = np.asarray(image, dtype=np.float32)
+    with np.errstate(over="ignore"):  # a float64 value beyond float32 becomes inf: caught below
+        linear = np.asarray(image, dtype=np.float32)
+    bad = int(np.count_nonzero(~np.isfinite(linear).all(axis=-1)))
+    if bad:
+        raise UserError(f"{path}: {bad} of {linear.shape[0] * linear.shape[1]} pixels are NaN or "
+                        "infinite (values beyond what the precision holds?); nothing written")
     if suffix == ".png":
         payload = iio.imwrite("<bytes>", encode_8bit(linear, gamma), extension=".png")
     elif suffix == ".npy":

@@ -68,3 +68,16 @@ def test_atomic_writes_from_threads(tmp_path):
         t.join()
     modes = {(tmp_path / f"{k}.bin").stat().st_mode & 0o777 for k in range(16)}
     assert len(modes) == 1 and len(list(tmp_path.iterdir())) == 16
+
+
+@pytest.mark.parametrize("suffix", [".png", ".npy", ".pfm"])
+def test_non_finite_images_are_never_written(tmp_path, suffix):
+    from pycl_render import UserError
+
+    image = np.zeros((4, 5, 3))
+    image[1, 2, 0] = np.nan
+    image[3, 3, 1] = np.inf
+    image[0, 0, 2] = 1e39  # finite in float64, inf in the float32 file
+    with pytest.raises(UserError, match="3 of 20 pixels are NaN or infinite"):
+        write_image(tmp_path / f"x{suffix}", image)
+    assert list(tmp_path.iterdir()) == []
