@@ -38,7 +38,7 @@ def edges_and_normals(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 def degenerate_triangles(corners: np.ndarray) -> np.ndarray:
     """Whether each triangle of (..., 3, 3) corners is degenerate (see DEGENERATE_SINE)."""
-    with np.errstate(over="ignore"):  # huge edges: is_degenerate decides them scaled
+    with np.errstate(over="ignore", invalid="ignore"):  # huge edges: decided scaled
         return is_degenerate(*edges_and_normals(np.asarray(corners, dtype=np.float64)))
 
 

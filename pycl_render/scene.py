@@ -311,9 +311,7 @@ class _Reader:
             raise self.fail(path, f"must be a table, got {type(value).__name__}")
         for key in value:
             if key not in allowed:
-                shown = key if isinstance(key, str) and key.isprintable() and len(key) <= 40 \
-                    else quoted(str(key))
-                where = f"{path}.{shown}" if path else shown
+                where = f"{path}.{_key(key)}" if path else _key(key)
                 raise self.fail(where, "unknown key")
         return value
 
@@ -447,7 +445,7 @@ class _Reader:
         out: list[Material] = []
         names: dict[str, int] = {}
         for name, body in value.items():
-            path = f"materials.{name}"
+            path = f"materials.{_key(name)}"
             t = self.table(body, path, ("diffuse", "ambient", "specular", "shininess", "emission"))
             diffuse = self.color(t.get("diffuse", [0.8, 0.8, 0.8]), f"{path}.diffuse")
             out.append(Material(
@@ -519,9 +517,11 @@ class _Reader:
                 raise self.fail(f"{path}.material",
                                 f"must be a material name, got {_type_name(name)}")
             if name not in materials:
-                known = ", ".join(sorted(materials)) or "none defined"
+                names = sorted(materials)
+                known = ", ".join(map(_key, names[:12])) + (", ..." if len(names) > 12 else "") \
+                    or "none defined"
                 raise self.fail(f"{path}.material",
-                                f"unknown material {name!r} (materials: {known})")
+                                f"unknown material {quoted(name)} (materials: {known})")
             material = materials[name]
             if kind == "sphere":
                 out.append(Sphere(
@@ -601,7 +601,8 @@ class _Reader:
             for name, v in body.items():
                 if name == "frame":
                     continue
-                values.append((name, self.animated_value(scene, name, v, f'{kpath}."{name}"')))
+                shown = f'"{name}"' if _key(name) == name else _key(name)
+                values.append((name, self.animated_value(scene, name, v, f"{kpath}.{shown}")))
             out[frame] = tuple(values)
         return Animation(frames, tuple(sorted(out.items())))
 
@@ -620,7 +621,7 @@ class _Reader:
         item = items[index]
         if group == "lights":
             if attr not in ("position", "direction", "intensity") or getattr(item, attr) is None:
-                raise self.fail(path, f"a {item.kind} light has no animated {attr!r}")
+                raise self.fail(path, f"a {item.kind} light has no animated {quoted(attr)}")
             if attr == "intensity":
                 return self.color(value, path)
             return self.vec3(value, path, nonzero=attr == "direction")
@@ -643,6 +644,14 @@ class _Reader:
         for i, light in enumerate(scene.lights):
             if light.direction is not None and not any(light.direction):
                 raise self.fail(f"lights[{i}].direction", prefix + "must not be the zero vector")
+
+
+def _key(key: Any) -> str:
+    """A key as a message shows it: as written when short and printable,
+    else escaped and cut short."""
+    if isinstance(key, str) and key.isprintable() and len(key) <= 40:
+        return key
+    return quoted(str(key))
 
 
 def _join(path: str, key: str) -> str:
