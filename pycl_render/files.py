@@ -32,19 +32,35 @@ class ReadError(ValueError):
 
 
 def quoted(text: str, limit: int = 40) -> str:
-    """`text` as a short, escaped token for a message: never more than about
-    `limit` characters, no control characters or escapes reach a terminal."""
-    return ascii(text if len(text) <= limit else text[:limit] + "...")
+    """`text` as a short, escaped token for a message: at most `limit`
+    characters inside the quotes (escaped first, then cut), so no control
+    character or escape sequence reaches a terminal."""
+    escaped = ascii(str(text))[1:-1]
+    return "'" + (escaped if len(escaped) <= limit else escaped[:limit] + "...") + "'"
 
 
-def read_regular(path: Path, max_bytes: int, limit_name: str = MAX_FILE_BYTES_ENV) -> bytes:
+def display(text: str, limit: int = 40) -> str:
+    """`text` as written when it is short and printable, else `quoted`."""
+    text = str(text)
+    return text if text.isprintable() and len(text) <= limit else quoted(text, limit)
+
+
+def read_regular(path: Path, max_bytes: int, limit_name: str = MAX_FILE_BYTES_ENV,
+                 roots: tuple[Path, ...] = ()) -> bytes:
     """The bytes of `path` if it is a regular file of at most `max_bytes`.
     Opened without blocking (a FIFO would wait for a writer forever) and
-    checked on the open file, so what is read is what was checked."""
+    checked on the open file, so what is read is what was checked; with
+    `roots`, the open file must also lie inside one of them (where the OS
+    tells an open file's path: a folder swapped for a symlink after the
+    check is caught)."""
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
         getattr(os, "O_CLOEXEC", 0)
     fd = os.open(path, flags)
     try:
+        if roots and os.path.isdir("/proc/self/fd"):
+            opened = Path(os.path.realpath(f"/proc/self/fd/{fd}"))
+            if not any(opened.is_relative_to(root) for root in roots):
+                raise ReadError("outside the allowed folders once opened")
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
             raise ReadError("not a regular file")
@@ -69,8 +85,11 @@ def read_regular(path: Path, max_bytes: int, limit_name: str = MAX_FILE_BYTES_EN
 class ReadPolicy:
     """Where a scene's files may be (besides the scene's own tree) and how big."""
 
-    allowed: tuple[Path, ...] = ()
+    allowed: tuple[Path, ...] = ()  # resolved on construction
     max_bytes: int = DEFAULT_MAX_FILE_BYTES
+
+    def __post_init__(self):
+        object.__setattr__(self, "allowed", tuple(Path(p).resolve() for p in self.allowed))
 
     @classmethod
     def from_env(cls, allow: list[str] | tuple[str, ...] = (),
@@ -86,18 +105,25 @@ class ReadPolicy:
                 raise ValueError(f"{MAX_FILE_BYTES_ENV}: must be a number of bytes, "
                                  f"got {quoted(text)}")
             max_bytes = int(text)
-        return cls(tuple(Path(f).resolve() for f in folders), max_bytes)
+        return cls(tuple(Path(f) for f in folders), max_bytes)
+
+    def roots(self, base_dir: Path) -> tuple[Path, ...]:
+        return (base_dir.resolve(), *self.allowed)
 
     def resolve(self, path: Path, base_dir: Path) -> Path:
         """The real path of `path` (relative to `base_dir`) if a scene in
-        `base_dir` may read it; ReadError otherwise (FileNotFoundError if
-        it does not exist)."""
-        real = (base_dir / path).resolve(strict=True)
-        roots = (base_dir.resolve(), *self.allowed)
-        if not any(real.is_relative_to(root) for root in roots):
+        `base_dir` may read it, else ReadError. Checked before the file is
+        looked for, so a scene cannot learn whether files outside exist."""
+        try:
+            real = (base_dir / path).resolve()
+        except (OSError, RuntimeError, ValueError):  # a symlink loop, a NUL byte, ...
+            raise ReadError("not a usable path") from None
+        if not any(real.is_relative_to(root) for root in self.roots(base_dir)):
             raise ReadError(f"outside the scene's folder {base_dir.resolve()} (allow a folder "
                             f"with --allow-path DIR or {ALLOW_PATHS_ENV})")
         return real
 
     def read(self, path: Path, base_dir: Path) -> bytes:
-        return read_regular(self.resolve(path, base_dir), self.max_bytes)
+        """The file's bytes (ReadError, FileNotFoundError or OSError if not)."""
+        return read_regular(self.resolve(path, base_dir), self.max_bytes,
+                            roots=self.roots(base_dir))

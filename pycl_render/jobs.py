@@ -102,11 +102,12 @@ def output_paths(scenes: list[Scene], output: Path,
             n = scene.frame_count
             targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{suffix}")
                             for f in range(1, n + 1)])
-    planned = {Path(os.path.abspath(p)): what for p, what in (reserved or {}).items()}
+    # Compared by real path: a folder reached through a symlink is the same folder.
+    planned = {Path(os.path.realpath(p)): what for p, what in (reserved or {}).items()}
     for scene, frames in zip(scenes, targets, strict=True):
         for frame, path in frames:
             what = f"{scene.source}" + (f" frame {frame}" if scene.animation is not None else "")
-            key = Path(os.path.abspath(path))
+            key = Path(os.path.realpath(path))
             if key in planned:
                 raise UserError(f"{path}: written twice, by {planned[key]} and by {what}")
             planned[key] = what

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import quoted
+from .files import display, quoted
 from .geometry import edges_and_normals, is_degenerate, length2
 
 IGNORED = {"vt", "vp", "o", "g", "s", "usemtl", "mtllib", "l", "p"}
@@ -39,7 +39,7 @@ def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
         faces, face_normals, corners, cross = (faces[keep], face_normals[keep], corners[keep],
                                                cross[keep])
     if len(faces) == 0:
-        raise ObjError(f"{path.name}: no usable triangles")
+        raise ObjError(f"{display(path.name)}: no usable triangles")
     if not smooth:
         return corners, None, dropped
     # File normals transform by the inverse transpose.
@@ -85,9 +85,9 @@ def _parse(path: Path, data: bytes | None = None):
         try:
             data = path.read_bytes()
         except FileNotFoundError:
-            raise ObjError(f"{path}: no such file") from None
+            raise ObjError(f"{display(path)}: no such file") from None
         except OSError as exc:
-            raise ObjError(f"{path}: cannot read: {exc.strerror}") from None
+            raise ObjError(f"{display(path)}: cannot read: {exc.strerror}") from None
     try:
         parsed = _parse_fast(data)
     except (ValueError, IndexError, OverflowError):
@@ -97,8 +97,8 @@ def _parse(path: Path, data: bytes | None = None):
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise ObjError(f"{path.name}: not UTF-8 text") from None
-    return _parse_exact(text, path.name)
+        raise ObjError(f"{display(path.name)}: not UTF-8 text") from None
+    return _parse_exact(text, display(path.name))
 
 
 _SPACE, _NEWLINE, _SLASH = 32, 10, 47

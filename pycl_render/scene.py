@@ -24,7 +24,7 @@ import numpy as np
 from . import constants
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
-from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, quoted, read_regular
+from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
 from .geometry import degenerate_triangles
 
 Vec3 = tuple[float, float, float]
@@ -264,6 +264,8 @@ def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "
 
 
 def _fmt(value: Any) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value).bit_length() > 200:
+        return f"an integer of about {int(abs(value).bit_length() * 0.30103) + 1} digits"
     if isinstance(value, float) and value.is_integer() and abs(value) < 1e16:
         return str(int(value))
     if isinstance(value, str):
@@ -290,15 +292,16 @@ class _Reader:
                 self.policy = ReadPolicy.from_env()
             except ValueError as exc:
                 raise self.fail(path, str(exc)) from None
-        full = self.base_dir / file
         try:
             return self.policy.read(Path(file), self.base_dir)
         except FileNotFoundError:
-            raise self.fail(path, f"{full}: no such file") from None
+            raise self.fail(path, f"{display(file)}: no such file") from None
         except ReadError as exc:
-            raise self.fail(path, f"{quoted(file)}: {exc}") from None
+            raise self.fail(path, f"{display(file)}: {exc}") from None
         except OSError as exc:
-            raise self.fail(path, f"{quoted(file)}: cannot read: {exc.strerror}") from None
+            raise self.fail(path, f"{display(file)}: cannot read: {exc.strerror}") from None
+        except (ValueError, UnicodeError):  # a NUL byte or a lone surrogate in the name
+            raise self.fail(path, f"{quoted(file)}: not a usable path") from None
 
     def fail(self, path: str, message: str) -> SceneError:
         prefix = f"{self.source}: {path}: " if path else f"{self.source}: "
@@ -565,7 +568,7 @@ class _Reader:
         except obj.ObjError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
         if dropped:
-            self.warnings.append(f"{self.source}: {path}.file: {file}: dropped {dropped} "
+            self.warnings.append(f"{self.source}: {path}.file: {display(file)}: dropped {dropped} "
                                  f"degenerate face{'s' if dropped != 1 else ''}")
         return Mesh(full, material, smooth, transform, corners, normals)
 
@@ -649,9 +652,7 @@ class _Reader:
 def _key(key: Any) -> str:
     """A key as a message shows it: as written when short and printable,
     else escaped and cut short."""
-    if isinstance(key, str) and key.isprintable() and len(key) <= 40:
-        return key
-    return quoted(str(key))
+    return display(key)
 
 
 def _join(path: str, key: str) -> str:

@@ -72,11 +72,9 @@ def test_allowed_folders_widen_the_tree(tree, monkeypatch, tmp_path):
     monkeypatch.setenv(ALLOW_PATHS_ENV, os.pathsep.join(["/nonexistent", str(tree / "outside")]))
     assert len(load_scene(path).objects[0].corners) == 1
     monkeypatch.delenv(ALLOW_PATHS_ENV)
-    out = tmp_path / "o.npy"
     assert main(["validate", path]) == 2
     assert main(["validate", path, "--allow-path", str(tree / "outside")]) == 0
     assert main(["validate", path, "--allow-path", str(tree / "nope")]) == 2
-    assert not out.exists()
 
 
 def test_only_regular_files_are_read(tree):
@@ -120,6 +118,22 @@ def test_quoted_is_short_and_escaped():
     assert quoted("plain") == "'plain'"
     assert quoted("a\nb\x1b[31m") == "'a\\nb\\x1b[31m'"
     assert len(quoted("x" * 10_000)) < 50
+    assert len(quoted("\U0001f600" * 40)) < 50  # escaped first, then cut
+
+
+@pytest.mark.parametrize("file", ["a\u0000b", "\ud800.obj", "loop/x.obj", "\x1b[31mred\n.obj",
+                                  "x" * 5000, "/etc/no-such-file", "../no-such-file"])
+def test_hostile_file_names_end_in_one_escaped_line(tree, capsys, file):
+    (tree / "scenes" / "loop").symlink_to(tree / "scenes" / "loop")
+    data = base_scene()
+    data["objects"] = [{"type": "mesh", "file": file, "material": "m"}]
+    path = tree / "scenes" / "s.json"
+    path.write_text(json.dumps(data))  # JSON escapes carry NUL and lone surrogates
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "\x1b" not in err and len(err) < 400, err
+    if file.startswith(("/etc", "..")):  # outside: refused before anyone looks for the file
+        assert "outside the scene's folder" in err and "no such file" not in err
 
 
 def test_keys_with_control_characters_give_one_line(tmp_path):

@@ -282,6 +282,9 @@ def test_the_python_api_checks_its_arguments():
         scene_from_dict(base_scene(), base_dir=None)
     with pytest.raises(SceneError, match="must be a table"):
         scene_from_dict([1, 2])
+    with pytest.raises(SceneError, match=r"render\.width: must be in \[1, 16384\], got an integer "
+                                         r"of about 5000 digits"):
+        scene_from_dict(base_scene(width=10 ** 4999))
     for change, message in [({"width": 0}, r"render\.width: must be in \[1, 16384\]"),
                             ({"precision": "fp16"}, "render.precision: must be one of"),
                             ({"model": "x"}, "render.model: must be one of"),
