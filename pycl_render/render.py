@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pyopencl as cl
@@ -195,45 +196,45 @@ class Renderer:
             buffers.append(recorder.upload(name, padded, "rays"))
         return buffers
 
-    def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
-                   features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-        """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
-        for a miss. Primitives are numbered spheres, planes, then triangles."""
+    def _ray_kernel(self, scene: Scene, features: Features | None, entry: str,
+                    origins: np.ndarray, directions: np.ndarray, extra: dict[str, np.ndarray],
+                    result: Callable[[Features], np.ndarray]):
+        """Run kernel `entry` over rays (origins, directions, then the `extra`
+        per-ray reals) into the array `result(features)` makes; returns the
+        packed scene, that array and the kernel seconds."""
         features = self.resolve(features or features_for(scene))
         program, _ = self.program(features)
         real = real_dtype(features.precision)
+        count = len(origins)
         with self._lock:
             recorder = Recorder(self.context, self.queue)
             packed, buffers, _ = self._upload(scene, features, None, recorder)
             rays = self._ray_buffers(recorder, real, origins=origins, directions=directions)
-            count = len(origins)
-            hits = np.zeros(count, struct_dtype("pr_hit", features.precision))
-            out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, hits.nbytes)
-            kernel = cl.Kernel(program, "pr_trace_rays")
+            rays += [recorder.upload(name, np.ascontiguousarray(values, real), "rays")
+                     for name, values in extra.items()]
+            array = result(features)
+            out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, array.nbytes)
+            kernel = cl.Kernel(program, entry)
             kernel.set_args(*buffers, np.int32(count), *rays, out)
             recorder.launch(kernel, _global_size(count, features.lanes), (LOCAL_SIZE,), "rays")
-            recorder.read("hits", hits, out, "readback")
+            recorder.read("results", array, out, "readback")
             seconds = stage_seconds(recorder.operations())["rays"]
+        return packed, array, seconds
+
+    def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
+                   features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
+        for a miss. Primitives are numbered spheres, planes, then triangles."""
+        packed, hits, seconds = self._ray_kernel(
+            scene, features, "pr_trace_rays", origins, directions, {},
+            lambda f: np.zeros(len(origins), struct_dtype("pr_hit", f.precision)))
         return hits["t"], packed.scene_prims(hits["prim"]), seconds
 
     def occluded_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                       tmax: np.ndarray,
                       features: Features | None = None) -> tuple[np.ndarray, float]:
         """Whether anything lies on each ray within (0, tmax), and kernel seconds."""
-        features = self.resolve(features or features_for(scene))
-        program, _ = self.program(features)
-        real = real_dtype(features.precision)
-        with self._lock:
-            recorder = Recorder(self.context, self.queue)
-            _, buffers, _ = self._upload(scene, features, None, recorder)
-            rays = self._ray_buffers(recorder, real, origins=origins, directions=directions)
-            far = recorder.upload("tmax", np.ascontiguousarray(tmax, real), "rays")
-            count = len(origins)
-            flags = np.zeros(count, np.int32)
-            out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, flags.nbytes)
-            kernel = cl.Kernel(program, "pr_occluded_rays")
-            kernel.set_args(*buffers, np.int32(count), *rays, far, out)
-            recorder.launch(kernel, _global_size(count, features.lanes), (LOCAL_SIZE,), "rays")
-            recorder.read("occluded", flags, out, "readback")
-            seconds = stage_seconds(recorder.operations())["rays"]
+        _, flags, seconds = self._ray_kernel(scene, features, "pr_occluded_rays", origins,
+                                             directions, {"tmax": tmax},
+                                             lambda f: np.zeros(len(origins), np.int32))
         return flags.astype(bool), seconds
