@@ -82,10 +82,6 @@ def output_paths(scenes: list[Scene], output: Path,
     if as_directory:
         if output.exists() and not output.is_dir():
             raise UserError(f"{output}: -o must be a directory when rendering several scenes")
-        stems = [s.stem for s in scenes]
-        for stem in stems:
-            if stems.count(stem) > 1:
-                raise UserError(f"{output}: two scenes named {stem!r} would write the same file")
         folder, files = output, [(s.stem, ".png") for s in scenes]
     else:
         if output.suffix.lower() not in FORMATS:

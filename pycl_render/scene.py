@@ -300,7 +300,7 @@ class _Reader:
             raise self.fail(path, f"{display(file)}: {exc}") from None
         except OSError as exc:
             raise self.fail(path, f"{display(file)}: cannot read: {exc.strerror}") from None
-        except (ValueError, UnicodeError):  # a NUL byte or a lone surrogate in the name
+        except ValueError:  # a lone surrogate in the name (ReadPolicy refuses NUL bytes)
             raise self.fail(path, f"{quoted(file)}: not a usable path") from None
 
     def fail(self, path: str, message: str) -> SceneError:
@@ -314,7 +314,7 @@ class _Reader:
             raise self.fail(path, f"must be a table, got {type(value).__name__}")
         for key in value:
             if key not in allowed:
-                where = f"{path}.{_key(key)}" if path else _key(key)
+                where = f"{path}.{display(key)}" if path else display(key)
                 raise self.fail(where, "unknown key")
         return value
 
@@ -448,7 +448,7 @@ class _Reader:
         out: list[Material] = []
         names: dict[str, int] = {}
         for name, body in value.items():
-            path = f"materials.{_key(name)}"
+            path = f"materials.{display(name)}"
             t = self.table(body, path, ("diffuse", "ambient", "specular", "shininess", "emission"))
             diffuse = self.color(t.get("diffuse", [0.8, 0.8, 0.8]), f"{path}.diffuse")
             out.append(Material(
@@ -521,7 +521,7 @@ class _Reader:
                                 f"must be a material name, got {_type_name(name)}")
             if name not in materials:
                 names = sorted(materials)
-                known = ", ".join(map(_key, names[:12])) + (", ..." if len(names) > 12 else "") \
+                known = ", ".join(map(display, names[:12])) + (", ..." if len(names) > 12 else "") \
                     or "none defined"
                 raise self.fail(f"{path}.material",
                                 f"unknown material {quoted(name)} (materials: {known})")
@@ -604,7 +604,7 @@ class _Reader:
             for name, v in body.items():
                 if name == "frame":
                     continue
-                shown = f'"{name}"' if _key(name) == name else _key(name)
+                shown = f'"{name}"' if display(name) == name else display(name)
                 values.append((name, self.animated_value(scene, name, v, f"{kpath}.{shown}")))
             out[frame] = tuple(values)
         return Animation(frames, tuple(sorted(out.items())))
@@ -647,12 +647,6 @@ class _Reader:
         for i, light in enumerate(scene.lights):
             if light.direction is not None and not any(light.direction):
                 raise self.fail(f"lights[{i}].direction", prefix + "must not be the zero vector")
-
-
-def _key(key: Any) -> str:
-    """A key as a message shows it: as written when short and printable,
-    else escaped and cut short."""
-    return display(key)
 
 
 def _join(path: str, key: str) -> str:

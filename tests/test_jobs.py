@@ -106,6 +106,11 @@ def test_no_file_is_planned_twice(tmp_path):
                                         r"and by .*anim_0001\.json"):
         plan_jobs([anim, other], tmp_path / "out")
     assert not (tmp_path / "out").exists()
+    (tmp_path / "b").mkdir()
+    twin = tmp_path / "b" / "anim_0001.json"
+    twin.write_text(other.read_text())
+    with pytest.raises(UserError, match=r"anim_0001\.png: written twice"):
+        plan_jobs([other, twin], tmp_path / "out")
     image = tmp_path / "same.png"
     with pytest.raises(UserError, match="same.png: written twice, by --timings"):
         plan_jobs([other], image, reserved={image: "--timings"})
