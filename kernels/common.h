@@ -128,6 +128,72 @@ typedef PR_VEC(PR_MASK_T, 2) mask2_t;
 #define convert_maskN PR_CAT(convert_, PR_VEC(PR_MASK_T, PR_LANES))
 #define convert_realN PR_CAT(convert_, PR_VEC(PR_REAL_T, PR_LANES))
 
+/* Lengths are squared only where the square stays a number: at scale
+ * 1e-12 a triangle's cross product squared (1e-48) left float's range and
+ * normalising it gave NaN; at 1e20 a distance squared overflows. Where a
+ * square falls outside [PR_SQUARE_MIN, PR_SQUARE_MAX] the vector is first
+ * scaled by a power of two (from its exponent bits: exact, so the result is
+ * what the unscaled arithmetic would give without under- or overflow);
+ * inside, the plain arithmetic runs, at no cost. */
+#if PR_FP64
+#define PR_MANTISSA_BITS 52
+#define PR_EXPONENT_ONES 0x7ff
+#define PR_SQUARE_MIN 1e-270
+#define PR_SQUARE_MAX 1e270
+#else
+#define PR_MANTISSA_BITS 23
+#define PR_EXPONENT_ONES 0xff
+#define PR_SQUARE_MIN 1e-30f
+#define PR_SQUARE_MAX 1e30f
+#endif
+#define as_mask_t PR_CAT(as_, PR_MASK_T)
+#define as_real PR_CAT(as_, PR_REAL_T)
+
+/* 2^-floor(log2 x) for x >= 0 (x times it is in [1, 2) for a normal x). */
+PR_INLINE real pr_inv_pow2(real x)
+{
+    const mask_t e = (as_mask_t(x) >> PR_MANTISSA_BITS) & (mask_t)PR_EXPONENT_ONES;
+    return as_real(((mask_t)(PR_EXPONENT_ONES - 1) - e) << PR_MANTISSA_BITS);
+}
+
+/* Per lane: 2^-floor(log2 x) in *inv and 2^floor(log2 x) in *pow (0 for x = 0). */
+PR_INLINE void pr_pow2_lanes(realN x, realN* inv, realN* pow)
+{
+    const maskN e = (as_maskN(x) >> PR_MANTISSA_BITS) & (maskN)PR_EXPONENT_ONES;
+    *inv = as_realN(((maskN)(PR_EXPONENT_ONES - 1) - e) << PR_MANTISSA_BITS);
+    *pow = as_realN(e << PR_MANTISSA_BITS);
+}
+
+/* v times a power of two that brings its largest component into [1, 2). */
+PR_INLINE real3 pr_scaled(real3 v)
+{
+    return v * pr_inv_pow2(pr_max(pr_abs(v.x), pr_max(pr_abs(v.y), pr_abs(v.z))));
+}
+
+/* normalize(v) for any finite v, the zero vector staying zero (no NaN);
+ * exactly pr_normalize(v) wherever that is a number. */
+PR_INLINE real3 pr_normalize_any(real3 v)
+{
+    real len2 = pr_dot(v, v);
+    if (!(len2 >= (real)PR_SQUARE_MIN && len2 <= (real)PR_SQUARE_MAX)) {
+        v = pr_scaled(v);
+        len2 = pr_dot(v, v);
+        if (len2 == (real)0)
+            return v;
+    }
+    return v * ((real)1 / pr_sqrt(len2));
+}
+
+/* The unit normal of a triangle with edges e1, e2 (any scale). */
+PR_INLINE real3 pr_unit_normal(real3 e1, real3 e2)
+{
+    const real3 n = pr_cross(e1, e2);
+    const real len2 = pr_dot(n, n);
+    if (len2 >= (real)PR_SQUARE_MIN && len2 <= (real)PR_SQUARE_MAX)
+        return n * ((real)1 / pr_sqrt(len2));
+    return pr_normalize_any(pr_cross(pr_scaled(e1), pr_scaled(e2)));
+}
+
 /* Halve a mask down to 8 lanes with `op`. */
 #if PR_LANES == 16
 #define PR_TO8(m, op) ((m).lo op (m).hi)

@@ -35,7 +35,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #if PR_HAS_SPHERES
     if (prim < scene->n_spheres) {
         const real4 cr = scene->spheres[prim].center_radius;
-        s.ng = pr_normalize(p - cr.xyz);
+        s.ng = pr_normalize_any(p - cr.xyz);
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
         s.scale = pr_max3(pr_abs3(cr.xyz)) + cr.w;
@@ -61,7 +61,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
         s.scale = pr_max(pr_max3(pr_abs3(tri->v0.xyz)),
                          pr_max(pr_max3(pr_abs3(tri->v1.xyz)), pr_max3(pr_abs3(tri->v2.xyz))));
-        s.ng = pr_normalize(pr_cross(tri->v1.xyz - tri->v0.xyz, tri->v2.xyz - tri->v0.xyz));
+        s.ng = pr_unit_normal(tri->v1.xyz - tri->v0.xyz, tri->v2.xyz - tri->v0.xyz);
         s.n = s.ng;
 #if PR_HAS_SMOOTH
         const int smooth = pr_triangle_smooth(tri);
@@ -186,10 +186,24 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
             if (light->kind == PR_LIGHT_POINT)
                 continue;
 #endif
-            const pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
-            dist = sqrt(pr_vdot(to_light, to_light));
-            lit &= dist > (realN)0;  /* a light on the surface point has no direction */
-            const realN inv = (realN)1 / pr_select((realN)1, dist, lit);
+            pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
+            realN dd = pr_vdot(to_light, to_light);
+            realN up = (realN)1;  /* the power of two to_light was scaled down by */
+            if (!pr_all(((dd >= (realN)PR_SQUARE_MIN) & (dd <= (realN)PR_SQUARE_MAX)) | ~lit)) {
+                /* a distance whose square under- or overflows: see common.h */
+                const realN big = pr_vmax(pr_vmax(pr_vabs(to_light.x), pr_vabs(to_light.y)),
+                                          pr_vabs(to_light.z));
+                realN down;
+                pr_pow2_lanes(big, &down, &up);
+                to_light.x *= down;
+                to_light.y *= down;
+                to_light.z *= down;
+                dd = pr_vdot(to_light, to_light);
+            }
+            const realN len = sqrt(dd);
+            dist = len * up;
+            lit &= len > (realN)0;  /* a light on the surface point has no direction */
+            const realN inv = (realN)1 / pr_select((realN)1, len, lit);
             l.x = to_light.x * inv;
             l.y = to_light.y * inv;
             l.z = to_light.z * inv;

@@ -582,6 +582,8 @@ def wide_sah_cost(tree: BinaryTree, levels: list, params: BvhParams = BvhParams(
         inner.extend(filled[left[filled] >= 0].tolist())
         leaves = filled[left[filled] < 0]
         leaf_cost += float((area[leaves] * tree.count[leaves]).sum())
+    if not area[0] > 0:  # geometry too small for its area to be a number: no cost to tell
+        return 0.0
     return float(area[inner].sum() * params.node_cost
                  + leaf_cost * params.leaf_cost) / float(area[0])
 
@@ -591,6 +593,8 @@ def binary_sah_cost(tree: BinaryTree) -> float:
     inner nodes of area * traversal cost, plus over leaves of area * their
     primitives."""
     area = _half_area(tree.lo, tree.hi)
+    if not area[0] > 0:  # as in wide_sah_cost
+        return 0.0
     leaf = tree.left < 0
     return float((area[~leaf].sum() * TRAVERSAL_COST
                   + (area[leaf] * tree.count[leaf]).sum()) / area[0])

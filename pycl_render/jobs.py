@@ -13,10 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import memory
 from .errors import OutputError, UserError
 from .files import ReadPolicy
-from .image import FORMATS, write_image
-from .scene import Scene, load_scene
+from .image import FORMATS, ImageWriter
+from .resources import available_host_bytes
+from .scene import Scene, check_extent, load_scene
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,7 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
         scene = load_scene(path, policy)
         if changes:
             scene = scene.with_render(**changes)
+        check_extent(scene)  # with the precision it will render in
         loaded.append((scene, time.perf_counter() - start))
         for warning in scene.warnings:
             if warn is not None:
@@ -139,12 +142,15 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
 
 
 def run_job(job: Job, renderer) -> JobResult:
-    """Render one job and write its image; any error becomes the result's."""
+    """Render one job, writing its image band by band as it is made (see
+    image.ImageWriter: the file appears complete, or not at all); any
+    error becomes the result's."""
     try:
-        result = renderer.render(job.static_scene())
-        start = time.perf_counter()
-        write_image(job.output, result.image, job.scene.render.gamma)
-        write_s = time.perf_counter() - start
+        scene = job.static_scene()
+        settings = scene.render
+        with ImageWriter(job.output, settings.width, settings.height, settings.gamma) as out:
+            result = renderer.render(scene, rows=out.write_rows)
+        write_s = out.seconds
     except Exception as exc:  # the job's own failure: reported, the loop decides
         return JobResult(job, error=exc)
     # The timeline as plain data: OpenCL events do not outlive the render.
@@ -152,18 +158,39 @@ def run_job(job: Job, renderer) -> JobResult:
     return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=timeline)
 
 
+def check_memory(jobs: list[Job], renderer, limit: int | None = None) -> None:
+    """Refuse (UserError, one line) when a job would need more memory than
+    is available, than the renderer's device has, or than `limit` bytes; a
+    renderer without `memory_estimate` is not checked."""
+    if not hasattr(renderer, "memory_estimate"):
+        return
+    device = renderer.device_memory()
+    available = available_host_bytes()
+    seen = set()
+    for job in jobs:
+        if id(job.scene) in seen:  # an animation's frames all hold the same
+            continue
+        seen.add(id(job.scene))
+        estimate = renderer.memory_estimate(job.static_scene(), streamed=True)
+        why = memory.refusal(job.scene.source, estimate, device, available, limit)
+        if why:
+            raise UserError(why)
+
+
 def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
              progress: Callable[[int, int, JobResult], None] | None = None,
-             keep_going: bool = False) -> list[JobResult]:
+             keep_going: bool = False, max_memory: int | None = None) -> list[JobResult]:
     """Run `jobs` in order with one renderer from `renderer_factory()` (made
     before the first job: a renderer that cannot be made is an error of the
-    whole run, raised). `progress(done, total, result)` follows each job.
-    Without `keep_going`, the first failed job ends the run: its result is
-    the last one returned."""
+    whole run, raised, and so is a job that would not fit in memory, or in
+    `max_memory` bytes: see check_memory). `progress(done, total, result)`
+    follows each job. Without `keep_going`, the first failed job ends the
+    run: its result is the last one returned."""
     results: list[JobResult] = []
     if not jobs:
         return results
     renderer = renderer_factory()
+    check_memory(jobs, renderer, max_memory)
     for folder in dict.fromkeys(job.output.parent for job in jobs):
         try:  # only now: a run that cannot start creates nothing
             folder.mkdir(parents=True, exist_ok=True)

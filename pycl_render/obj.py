@@ -23,6 +23,11 @@ class ObjError(ValueError):
     """A missing or malformed OBJ file; the message names the file and line."""
 
 
+# Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
+# token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
+# 1M-triangle file). The loader refuses a file the machine cannot hold.
+PEAK_BYTES_PER_FILE_BYTE = 16
+
 def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
     """Returns (corners (T,3,3) float64, normals (T,3,3) or None, dropped faces)
     of the OBJ file at `path`, or of its bytes `data` (already read by the

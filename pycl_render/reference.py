@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -359,15 +360,16 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
 # render.cl
 
 
-def render_reference(scene: Scene) -> np.ndarray:
-    """The (H, W, 3) float64 linear image of a static scene."""
+def reference_rows(scene: Scene) -> Iterator[np.ndarray]:
+    """The float64 linear image of a static scene as successive (n, W, 3)
+    bands of whole rows, top to bottom (about RAYS_PER_CHUNK pixels each)."""
     geo = geometry_of(scene)
     width, height, samples = scene.render.width, scene.render.height, scene.render.samples
-    pixels = width * height
-    image = np.zeros((pixels, 3))
+    band = max(1, RAYS_PER_CHUNK // width) * width
     background = np.asarray(scene.render.background, dtype=np.float64)
-    for first in range(0, pixels, RAYS_PER_CHUNK):
-        idx = np.arange(first, min(first + RAYS_PER_CHUNK, pixels))
+    for first in range(0, width * height, band):
+        idx = np.arange(first, min(first + band, width * height))
+        sums = np.zeros((len(idx), 3))
         for sample in range(samples):
             o, d = primary_ray(scene, idx, sample)
             t, prim, u, v = nearest_hit(geo, o, d)
@@ -376,18 +378,42 @@ def render_reference(scene: Scene) -> np.ndarray:
             if hit.any():
                 color[hit] = shade_hit(scene, geo, o[hit], d[hit], t[hit], prim[hit],
                                        u[hit], v[hit])
-            image[idx] += color
-    return (image / samples).reshape(height, width, 3)
+            sums += color
+        yield (sums / samples).reshape(-1, width, 3)
+
+
+def render_reference(scene: Scene) -> np.ndarray:
+    """The (H, W, 3) float64 linear image of a static scene."""
+    return np.concatenate(list(reference_rows(scene)))
 
 
 class ReferenceRenderer:
     """render_reference behind the Renderer interface (`kind`, `label`,
-    `render(scene) -> RenderResult`), for the job loop and `--reference`."""
+    `render(scene, rows=None) -> RenderResult`), for the job loop and
+    `--reference`."""
 
     kind = "reference"
     label = "numpy float64 reference (CPU)"
 
-    def render(self, scene: Scene) -> RenderResult:
+    def memory_estimate(self, scene: Scene, *, streamed: bool = False):
+        from .memory import estimate  # memory.py imports the scene model only
+
+        return estimate(scene, "fp64", band_pixels=RAYS_PER_CHUNK, streamed=streamed,
+                        reference=True)
+
+    def device_memory(self) -> None:
+        return None
+
+    def render(self, scene: Scene, *, rows: Callable[[np.ndarray], None] | None = None
+               ) -> RenderResult:
+        """As Renderer.render: with `rows`, the bands go there and the
+        result's image is None (their time left out of render_s)."""
         start = time.perf_counter()
-        image = render_reference(scene)
-        return RenderResult(image, render_s=time.perf_counter() - start)
+        if rows is None:
+            return RenderResult(render_reference(scene), render_s=time.perf_counter() - start)
+        output_s = 0.0
+        for band in reference_rows(scene):
+            handed = time.perf_counter()
+            rows(band)
+            output_s += time.perf_counter() - handed
+        return RenderResult(None, render_s=time.perf_counter() - start - output_s)

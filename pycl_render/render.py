@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 import pyopencl as cl
 
+from . import memory
 from .bvh import BvhParams
 from .calibration import calibration_seconds, fastest_device
 from .device import device_candidates, device_label, has_fp64
@@ -23,20 +24,27 @@ from .layout import real_dtype, struct_dtype
 from .packing import BvhCache, PackedScene, pack_scene
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
-from .scene import Scene
+from .scene import Scene, check_extent
 from .tiles import Tiles
 from .timeline import Recorder
 
 __all__ = ["Renderer", "RenderResult", "Operation", "default_device", "packet_lanes"]
 
 LOCAL_SIZE = 64               # one size for every launch: PoCL compiles per local size
-MAX_BAND_PIXELS = 1 << 20     # bounds device memory: hits + accum for 1 Mpixel
+MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and sums
 
 
 def _global_size(rays: int, lanes: int) -> tuple[int]:
     """Work-items for `rays` rays: one per packet, rounded up to the local size."""
     packets = -(-rays // lanes)
     return (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
+
+
+def band_pixels(tiles: Tiles) -> int:
+    """Pixels rendered per launch: whole rows of tiles (so each band is whole
+    image rows), as many as fit MAX_BAND_PIXELS, at least one row."""
+    per_row = tiles.row_pixels
+    return min(tiles.padded_pixels, max(1, MAX_BAND_PIXELS // per_row) * per_row)
 
 
 def packet_lanes(device: cl.Device, precision: str) -> int:
@@ -99,6 +107,25 @@ class Renderer:
             return features
         return dataclasses.replace(features, lanes=packet_lanes(self.device, features.precision))
 
+    def memory_estimate(self, scene: Scene, features: Features | None = None, *,
+                        streamed: bool = False) -> memory.MemoryEstimate:
+        """What rendering `scene` will hold (see memory.estimate); `streamed`:
+        its rows go to a `rows` callback, not into a whole image."""
+        features = self.resolve(features or features_for(scene))
+        tiles = Tiles(scene.render.width, scene.render.height, features.lanes,
+                      features.tile_width)
+        return memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles),
+                               streamed=streamed)
+
+    def device_memory(self) -> memory.DeviceMemory:
+        unified = bool(self.device.type & cl.device_type.CPU)
+        try:
+            unified = unified or bool(self.device.host_unified_memory)
+        except cl.Error:  # not reported by OpenCL 3.0 drivers that dropped it
+            pass
+        return memory.DeviceMemory(self.device.global_mem_size, self.device.max_mem_alloc_size,
+                                   unified)
+
     def program(self, features: Features) -> tuple[cl.Program, float]:
         """The built program for `features` and the seconds the build took (0 when cached)."""
         if features.precision == "fp64" and not has_fp64(self.device):
@@ -107,17 +134,23 @@ class Renderer:
         return self.programs.get("render.cl", self.resolve(features).build_options())
 
     def render(self, scene: Scene, features: Features | None = None,
-               bvh_params: BvhParams | None = None) -> RenderResult:
+               bvh_params: BvhParams | None = None, *,
+               rows: Callable[[np.ndarray], None] | None = None) -> RenderResult:
         """Render a static scene (one animation frame: `scene.at_frame(n)`).
 
         `features` defaults to what the scene needs; a superset (e.g. the
         all-on `Features()`) renders the same image with generic kernels.
         `bvh_params` sets how the BVH is built (default: BvhParams()).
+        `rows`, when given, receives the image as it is made: successive
+        (n, width, 3) bands of rows, top to bottom (an image.ImageWriter's
+        write_rows), and the result's image is None; the time it takes is
+        left out of render_s. Without it the whole image is the result's.
         """
         if not isinstance(scene, Scene):
             raise UserError(f"Renderer.render: needs a Scene (load_scene, scene_from_dict), "
                             f"got {type(scene).__name__}")
         features = self.resolve(features or features_for(scene))
+        check_extent(scene, features.precision)
         program, build_s = self.program(features)
         with self._lock:
             start = time.perf_counter()
@@ -126,8 +159,8 @@ class Renderer:
             width, height, samples = scene.render.width, scene.render.height, scene.render.samples
             lanes = features.lanes
             tiles = Tiles(width, height, lanes, features.tile_width)
-            pixels = tiles.padded_pixels  # whole tiles; the padding is cropped below
-            band = min(pixels, MAX_BAND_PIXELS)
+            pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
+            band = band_pixels(tiles)
             real = real_dtype(features.precision)
             mf = cl.mem_flags
             hits = cl.Buffer(self.context, mf.READ_WRITE,
@@ -138,7 +171,9 @@ class Renderer:
             shadow_rays = 0
             trace = cl.Kernel(program, "pr_trace_primary")
             shade = cl.Kernel(program, "pr_shade")
-            image = np.empty((pixels, 4), real)
+            readback = np.empty((band, 4), real)
+            image = None if rows is not None else np.empty((height, width, 3), real)
+            output_s = 0.0  # spent in `rows`: not the renderer's time
             for first in range(0, pixels, band):
                 count = min(band, pixels - first)
                 recorder.write("shadow-ray counters", counter, np.zeros_like(counts), "shade")
@@ -149,14 +184,22 @@ class Renderer:
                     recorder.launch(trace, global_size, (LOCAL_SIZE,), "primary")
                     shade.set_args(*scene_buffers, *tail, hits, accum, counter)
                     recorder.launch(shade, global_size, (LOCAL_SIZE,), "shade")
-                recorder.read("image", image[first:first + count], accum, "readback")
+                recorder.read("image", readback[:count], accum, "readback")
                 recorder.read("shadow-ray counts", counts, counter, "readback")
                 shadow_rays += int(counts.astype(np.int64).sum())
+                tile_row = first // tiles.row_pixels
+                band_rows = tiles.to_rows(readback[:count, :3], tile_row) / real.type(samples)
+                y = tile_row * tiles.shape[1]
+                if image is not None:
+                    image[y:y + len(band_rows)] = band_rows
+                else:
+                    handed = time.perf_counter()
+                    rows(band_rows)
+                    output_s += time.perf_counter() - handed
             timeline = recorder.operations()
-            render_s = time.perf_counter() - start
-        result = tiles.to_image(image[:, :3]) / real.type(samples)
+            render_s = time.perf_counter() - start - output_s
         rays = {"primary": width * height * samples, "shadow": shadow_rays}
-        return RenderResult(result, build_s, packed.accel_s if fresh else 0.0, render_s, timeline,
+        return RenderResult(image, build_s, packed.accel_s if fresh else 0.0, render_s, timeline,
                             rays, features)
 
     def upload(self, scene: Scene, features: Features, bvh_params: BvhParams | None = None

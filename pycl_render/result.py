@@ -52,10 +52,11 @@ def stage_seconds(timeline: tuple[Operation, ...] | list[Operation]) -> dict[str
 
 @dataclass
 class RenderResult:
-    image: np.ndarray              # (H, W, 3), float32 or float64 (the precision)
+    image: np.ndarray | None       # (H, W, 3), float32 or float64 (the precision); None when
+                                   # the rows went elsewhere (Renderer.render(rows=...))
     build_s: float = 0.0           # program build (0 when it was cached)
     accel_s: float = 0.0           # BVH build (part of render_s; 0 for a reused tree)
-    render_s: float = 0.0          # scene packing, BVH, uploads, launches, read-back (wall clock)
+    render_s: float = 0.0          # packing, BVH, uploads, launches, read-back (wall clock)
     timeline: tuple[Operation, ...] = ()                     # every device operation, in order
     rays: dict[str, int] = field(default_factory=dict)       # primary and shadow rays traced
     features: Any = None           # the features.Features it was built with, lanes resolved

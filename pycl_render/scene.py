@@ -13,6 +13,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -26,6 +27,7 @@ from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
 from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
 from .geometry import degenerate_triangles
+from .resources import available_host_bytes, gib
 
 Vec3 = tuple[float, float, float]
 
@@ -33,6 +35,18 @@ MAX_SIZE = 16384
 MAX_SAMPLES = 1024
 MAX_FRAMES = 100000
 MAX_NESTING = 32  # tables and arrays in a scene file nest at most this deep (the format needs 6)
+MAX_VALUES = 1_000_000  # numbers, strings, tables and lists in one scene file (meshes: OBJ)
+MAX_KEY_LENGTH = 256    # characters in one key (the format's longest is under 40)
+# Colours and intensities are at most this: the shading sum of such values
+# (I * kd ~ 1e24, summed over every light and 1024 samples) stays far inside
+# float32's 3.4e38, so no valid scene overflows to inf or NaN.
+MAX_COLOUR = 1e12
+# The largest coordinate magnitude of a scene (Scene.extent) each precision
+# renders correctly. Measured by scaling the stability tests' scenes (the
+# extent is 5 to 50 times the scale): fp32 matched the reference (PSNR over
+# 139 dB, no acne, no leaks) from scale 1e-14 to 1e12 and lost the image at
+# 1e-15 and 1e13; fp64 held from 1e-40 to 1e40. Both stay NaN-free beyond.
+EXTENT_RANGE = {"fp32": (1e-12, 1e12), "fp64": (1e-30, 1e30)}
 MODELS = ("phong", "blinn")
 PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
@@ -130,6 +144,13 @@ class Mesh:
     normals: Any = None
 
     @cached_property
+    def extent(self) -> float:
+        """The largest coordinate magnitude of its corners (0 for no faces)."""
+        if self.corners is None or not len(self.corners):
+            return 0.0
+        return float(np.abs(self.corners).max())
+
+    @cached_property
     def fingerprint(self) -> bytes:
         """Digest of what is rendered: material, shading and the world-space
         arrays (not the file's name). Hashed once per loaded mesh."""
@@ -174,6 +195,30 @@ class Scene:
             digest.update(obj.fingerprint if isinstance(obj, Mesh) else repr(obj).encode())
         return digest.digest()
 
+    @cached_property
+    def extent(self) -> float:
+        """The largest coordinate magnitude of its points (camera, lights,
+        spheres with their radius, plane points, vertices, and the positions
+        its animation keys set): the scale that decides what the precision
+        can render (EXTENT_RANGE)."""
+        values = [*self.camera.position, *self.camera.look_at]
+        for light in self.lights:
+            values += light.position or ()
+        for obj in self.objects:
+            if isinstance(obj, Sphere):
+                values += [abs(c) + obj.radius for c in obj.center]
+            elif isinstance(obj, Plane):
+                values += obj.point
+            elif isinstance(obj, Triangle):
+                values += [c for v in obj.vertices for c in v]
+            else:
+                values.append(obj.extent)
+        if self.animation is not None:
+            for name, (_, track) in self.animation.tracks.items():
+                if not name.endswith((".direction", ".intensity", ".fov")):
+                    values += [c for value in track for c in value]
+        return max(abs(v) for v in values)
+
     def with_render(self, **changes: Any) -> Scene:
         """A copy with some render settings replaced (command-line overrides),
         checked as the file format checks them (SceneError naming the key)."""
@@ -183,10 +228,14 @@ class Scene:
         return dataclasses.replace(self, render=render)
 
     def at_frame(self, frame: int) -> Scene:
-        """The static scene of animation frame `frame` (1-based)."""
+        """The static scene of animation frame `frame` (1-based). It keeps
+        the animation's extent: an animation is within a precision's range
+        of scales, or not, as a whole (no frame of a batch is refused late)."""
         if self.animation is None:
             return self
-        return apply_values(self, self.animation.values_at(frame))
+        static = apply_values(self, self.animation.values_at(frame))
+        static.__dict__["extent"] = self.extent  # the cached_property's slot
+        return static
 
 
 # --------------------------------------------------------------------------
@@ -214,6 +263,8 @@ def load_scene(path: str | Path, policy: ReadPolicy | None = None) -> Scene:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise SceneError(f"{name}: not UTF-8 text") from None
+    if path.suffix.lower() == ".toml":
+        _check_toml_keys(text, name)
     try:
         if path.suffix.lower() == ".toml":
             data = tomllib.loads(text)
@@ -231,18 +282,63 @@ def load_scene(path: str | Path, policy: ReadPolicy | None = None) -> Scene:
     return scene_from_dict(data, source=name, base_dir=path.parent, policy=policy)
 
 
-def _nesting(data: Any) -> int:
-    """How deep tables and arrays nest in `data` (without recursion)."""
-    deepest, stack = 0, [(data, 1)]
+def check_extent(scene: Scene, precision: str | None = None) -> None:
+    """SceneError unless the scene's scale is one `precision` (default: the
+    scene's render.precision) renders correctly (EXTENT_RANGE); for fp32, it
+    says when fp64 would. Checked where the precision is final: by the job
+    loop once overrides apply, by `validate`, and by Renderer.render."""
+    precision = precision or scene.render.precision
+    lo, hi = EXTENT_RANGE[precision]
+    extent = scene.extent
+    if lo <= extent <= hi:
+        return
+    advice = "scale the scene"
+    fp64_lo, fp64_hi = EXTENT_RANGE["fp64"]
+    if precision == "fp32" and fp64_lo <= extent <= fp64_hi:
+        advice = "use --precision fp64 (render.precision = \"fp64\"), or scale the scene"
+    raise SceneError(f"{scene.source}: render.precision: {precision} renders scenes whose largest "
+                     f"coordinate is in [{_fmt(lo)}, {_fmt(hi)}], this one's is {_fmt(extent)}; "
+                     f"{advice}")
+
+
+def _check_shape(data: Any, source: str) -> None:
+    """SceneError when `data` nests deeper than MAX_NESTING, holds more than
+    MAX_VALUES values, or has a key longer than MAX_KEY_LENGTH (checked
+    without recursion, before anything else reads it)."""
+    count, stack = 0, [(data, 1)]
     while stack:
         value, depth = stack.pop()
+        count += 1
+        if count > MAX_VALUES:
+            raise SceneError(f"{source}: more than {MAX_VALUES:,} values (meshes belong in OBJ "
+                             "files)")
         if isinstance(value, dict):
+            for key in value:
+                if isinstance(key, str) and len(key) > MAX_KEY_LENGTH:
+                    raise SceneError(f"{source}: key {quoted(key)} is {len(key):,} characters "
+                                     f"long, more than {MAX_KEY_LENGTH}")
             value = list(value.values())
         if isinstance(value, list):
-            deepest = max(deepest, depth)
-            if depth <= MAX_NESTING:
-                stack.extend((item, depth + 1) for item in value)
-    return deepest
+            if depth > MAX_NESTING:
+                raise SceneError(f"{source}: nested deeper than {MAX_NESTING} levels")
+            stack.extend((item, depth + 1) for item in value)
+
+
+# Strings and comments of TOML text, blanked out before dots are counted.
+_TOML_STRINGS = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|'
+                           r"'[^'\n]*'|#[^\n]*")
+_TOML_KEY_RUN = re.compile(r'[A-Za-z0-9_\-". \t]+')
+
+
+def _check_toml_keys(text: str, source: str) -> None:
+    """SceneError for a dotted key of more than MAX_NESTING parts, before
+    tomllib sees it: it takes time and memory quadratic in the parts (100,000
+    took over 60 s and 6 GB)."""
+    bare = _TOML_STRINGS.sub('""', text)
+    for run in _TOML_KEY_RUN.finditer(bare):
+        if run.group().count(".") >= MAX_NESTING:
+            raise SceneError(f"{source}: nested deeper than {MAX_NESTING} levels (a dotted key "
+                             f"of {run.group().count('.') + 1:,} parts)")
 
 
 def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = ".",
@@ -254,8 +350,7 @@ def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "
         raise SceneError(f"scene_from_dict: source must be a string, got {type(source).__name__}")
     if not isinstance(base_dir, (str, os.PathLike)):
         raise SceneError(f"{source}: base_dir must be a folder path, got {type(base_dir).__name__}")
-    if _nesting(data) > MAX_NESTING:
-        raise SceneError(f"{source}: nested deeper than {MAX_NESTING} levels")
+    _check_shape(data, source)
     return _Reader(source, Path(base_dir), policy).scene(data)
 
 
@@ -266,8 +361,10 @@ def scene_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path = "
 def _fmt(value: Any) -> str:
     if isinstance(value, int) and not isinstance(value, bool) and abs(value).bit_length() > 200:
         return f"an integer of about {int(abs(value).bit_length() * 0.30103) + 1} digits"
-    if isinstance(value, float) and value.is_integer() and abs(value) < 1e16:
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e9:
         return str(int(value))
+    if isinstance(value, float) and float(f"{value:g}") == value:
+        return f"{value:g}"  # 1e+12, not 1000000000000
     if isinstance(value, str):
         return quoted(value)  # escaped and short: a scene's strings reach a terminal
     text = str(value)
@@ -367,19 +464,20 @@ class _Reader:
             raise self.fail(path, f"must be one of {listed}, got {_fmt(value)}")
         return value
 
-    def vec3(self, value: Any, path: str, nonneg: bool = False, nonzero: bool = False) -> Vec3:
+    def vec3(self, value: Any, path: str, nonneg: bool = False, nonzero: bool = False,
+             hi: float | None = None) -> Vec3:
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise self.fail(path, "must be a list of 3 numbers, got "
                                   f"{_fmt(value) if not isinstance(value, dict) else 'a table'}")
         out = []
         for i, item in enumerate(value):
-            out.append(self.number(item, f"{path}[{i}]", lo=0.0 if nonneg else None))
+            out.append(self.number(item, f"{path}[{i}]", lo=0.0 if nonneg else None, hi=hi))
         if nonzero and not any(out):
             raise self.fail(path, "must not be the zero vector")
         return tuple(out)  # type: ignore[return-value]
 
     def color(self, value: Any, path: str) -> Vec3:
-        return self.vec3(value, path, nonneg=True)
+        return self.vec3(value, path, nonneg=True, hi=MAX_COLOUR)
 
     # ---- sections -------------------------------------------------------
 
@@ -563,6 +661,11 @@ class _Reader:
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         data = self.read_file(file, f"{path}.file")
+        needed, available = len(data) * obj.PEAK_BYTES_PER_FILE_BYTE, available_host_bytes()
+        if available is not None and needed > available:  # planned before it is spent
+            raise self.fail(f"{path}.file", f"{display(file)}: reading it needs about "
+                                            f"{gib(needed)}, more than the {gib(available)} of "
+                                            "memory available")
         try:
             corners, normals, dropped = obj.load_mesh(full, transform, smooth, data)
         except obj.ObjError as exc:

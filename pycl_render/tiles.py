@@ -39,9 +39,22 @@ class Tiles:
         inside = (px < self.width) & (py < self.height)
         return (py * self.width + px)[inside]
 
+    @property
+    def row_pixels(self) -> int:
+        """Pixels of one row of tiles: the padded width times the tile height."""
+        tw, th = self.shape
+        return -(-self.width // tw) * tw * th
+
+    def to_rows(self, values: np.ndarray, tile_row: int = 0) -> np.ndarray:
+        """(k * row_pixels, C) values in tile order, the k rows of tiles from
+        `tile_row` on -> those image rows, (rows, width, C), padding cropped."""
+        tw, th = self.shape
+        tiles_x = -(-self.width // tw)
+        k = len(values) // self.row_pixels
+        grid = values.reshape(k, tiles_x, th, tw, -1).transpose(0, 2, 1, 3, 4)
+        rows = min(k * th, self.height - tile_row * th)
+        return grid.reshape(k * th, tiles_x * tw, -1)[:rows, : self.width]
+
     def to_image(self, values: np.ndarray) -> np.ndarray:
         """(padded_pixels, C) values in tile order -> (height, width, C)."""
-        tw, th = self.shape
-        tiles_x, tiles_y = -(-self.width // tw), -(-self.height // th)
-        grid = values.reshape(tiles_y, tiles_x, th, tw, -1).transpose(0, 2, 1, 3, 4)
-        return grid.reshape(tiles_y * th, tiles_x * tw, -1)[: self.height, : self.width]
+        return self.to_rows(values)

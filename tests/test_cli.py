@@ -152,11 +152,11 @@ def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path, scene_file):
 import os, signal, sys, time
 from pycl_render import image
 from pycl_render.cli import main
-def save(f, array):
-    f.write(b"partial")
+def rows(self, y, linear):
+    self.f.write(b"partial")
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(30)
-image.np.save = save
+image._Npy.rows = rows
 sys.exit(main(["render", {str(scene_file)!r}, "-o", {str(tmp_path / "x.npy")!r}, "--reference",
                "--width", "4", "--height", "4"]))
 """

@@ -81,3 +81,75 @@ def test_non_finite_images_are_never_written(tmp_path, suffix):
     with pytest.raises(UserError, match="3 of 20 pixels are NaN or infinite"):
         write_image(tmp_path / f"x{suffix}", image)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".png", ".npy", ".pfm"])
+def test_rows_streamed_in_bands_make_the_same_file(tmp_path, suffix):
+    from pycl_render.image import ImageWriter
+
+    rng = np.random.default_rng(3)
+    image = rng.uniform(-0.2, 1.5, (37, 11, 3))
+    write_image(tmp_path / f"whole{suffix}", image, 2.2)
+    with ImageWriter(tmp_path / f"bands{suffix}", 11, 37, 2.2) as out:
+        for start, stop in [(0, 1), (1, 16), (16, 30), (30, 37)]:
+            out.write_rows(image[start:stop])
+    assert (tmp_path / f"whole{suffix}").read_bytes() == (tmp_path / f"bands{suffix}").read_bytes()
+    if suffix == ".npy":
+        np.testing.assert_array_equal(np.load(tmp_path / "bands.npy"), image.astype(np.float32))
+    elif suffix == ".pfm":
+        np.testing.assert_array_equal(read_pfm(tmp_path / "bands.pfm"), image.astype(np.float32))
+    else:
+        import imageio.v3 as iio
+
+        np.testing.assert_array_equal(iio.imread(tmp_path / "bands.png"),
+                                      encode_8bit(image.astype(np.float32), 2.2))
+
+
+def test_streamed_writes_that_go_wrong_leave_nothing(tmp_path):
+    from pycl_render import UserError
+    from pycl_render.image import ImageWriter
+
+    rows = np.zeros((2, 4, 3))
+    with pytest.raises(ValueError, match="do not continue"), \
+            ImageWriter(tmp_path / "a.png", 5, 4) as out:
+        out.write_rows(rows)  # 4 pixels wide, not 5
+    with pytest.raises(ValueError, match="2 of 4 rows"), \
+            ImageWriter(tmp_path / "b.png", 4, 4) as out:
+        out.write_rows(rows)
+    late = np.zeros((2, 4, 3))
+    late[1, 3, 2] = np.nan
+    with pytest.raises(UserError, match="1 of 16 pixels"), \
+            ImageWriter(tmp_path / "c.npy", 4, 4) as out:
+        out.write_rows(rows)
+        out.write_rows(late)  # the first band was written already: the file still never appears
+    with pytest.raises(KeyboardInterrupt), ImageWriter(tmp_path / "d.pfm", 4, 4) as out:
+        out.write_rows(rows)
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(__import__("signal"), "pthread_sigmask"), reason="POSIX only")
+def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, monkeypatch):
+    # A SIGTERM landing between creating the temporary file and noting its
+    # name left a 201 MB .tmp once in 25 tries: now no interrupt can land there.
+    import signal
+
+    from pycl_render import image
+
+    held = []
+    real_open, real_unlink = image.os.open, image.Path.unlink
+
+    def note(call):
+        def wrapper(*args, **kwargs):
+            held.append(signal.SIGTERM in signal.pthread_sigmask(signal.SIG_BLOCK, []))
+            return call(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(image.os, "open", note(real_open))
+    monkeypatch.setattr(image.Path, "unlink", note(real_unlink))
+    with pytest.raises(RuntimeError):
+        with image.atomic_file(tmp_path / "a.bin") as f:
+            f.write(b"partial")
+            raise RuntimeError
+    assert held == [True, True] and list(tmp_path.iterdir()) == []
+    assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # restored

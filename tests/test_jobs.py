@@ -21,10 +21,14 @@ class FakeRenderer:
 
     kind, label = "fake", "fake device"
 
-    def render(self, scene):
+    def render(self, scene, rows=None):
         if scene.stem == "bad":
             raise UserError(f"{scene.source}: cannot render")
         image = np.full((scene.render.height, scene.render.width, 3), 0.5)
+        if rows is not None:  # the job loop streams: two bands
+            rows(image[:1])
+            rows(image[1:])
+            image = None
         return SimpleNamespace(image=image, build_s=0.0, render_s=0.001, timeline=())
 
 
@@ -131,10 +135,26 @@ def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, mo
     from pycl_render import image
     from pycl_render.errors import OutputError
 
-    def full_disk(f, *args):
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    class FullDisk:
+        """A file on a disk that fills up after 100 bytes."""
 
-    monkeypatch.setattr(image.np, "save", full_disk)
+        def __init__(self, f):
+            self.f, self.room = f, 100
+
+        def write(self, data):
+            if len(data) > self.room:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            self.room -= len(data)
+            return self.f.write(data)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+    fdopen = os.fdopen
+    monkeypatch.setattr(image.os, "fdopen", lambda fd, mode: FullDisk(fdopen(fd, mode)))
     (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "x.npy"), FakeRenderer)
     assert isinstance(result.error, OutputError)
     assert str(result.error) == f"{tmp_path / 'x.npy'}: cannot write: No space left on device"

@@ -106,3 +106,20 @@ def test_threads_share_one_renderer(renderer):
         t.join()
     for a, b in zip(alone, together, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
+    # Images bigger than a band are rendered, read back and handed on a band
+    # at a time; small bands here make several of a small image.
+    from pycl_render import render
+
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=45, height=29, samples=4)
+    whole = renderer.render(scene).image
+    monkeypatch.setattr(render, "MAX_BAND_PIXELS", 300)  # under one row of tiles: one row each
+    bands = []
+    result = renderer.render(scene, rows=bands.append)
+    assert result.image is None and len(bands) > 3
+    assert all(b.shape[1:] == (45, 3) and b.dtype == whole.dtype for b in bands)
+    np.testing.assert_array_equal(np.concatenate(bands), whole)
+    monkeypatch.setattr(render, "MAX_BAND_PIXELS", 1000)  # several rows of tiles each
+    np.testing.assert_array_equal(renderer.render(scene).image, whole)

@@ -83,7 +83,7 @@ CASES = [
     ("negative-shininess", _set("materials.m.shininess", -2),
      "materials.m.shininess: must be >= 0, got -2"),
     ("negative-colour", _set("materials.m.diffuse", [0.5, -0.1, 0]),
-     "materials.m.diffuse[1]: must be >= 0"),
+     "materials.m.diffuse[1]: must be in [0, 1e+12], got -0.1"),
     ("samples-not-square", _set("render.samples", 3), "render.samples: must be a perfect square"),
     ("width-above-limit", _set("render.width", 20000),
      "render.width: must be in [1, 16384], got 20000"),
@@ -259,7 +259,27 @@ HOSTILE = [
     ("deep.toml", "x = " + "[" * 5000 + "]" * 5000 + "\n", "nested deeper than 32 levels"),
     ("shallow.json", BASE_JSON[:-1] + ', "x": ' + "[" * 40 + "]" * 40 + "}",
      "nested deeper than 32 levels"),
+    # 100,000 parts took tomllib over 60 s and 6 GB; refused before it parses
+    ("dotted.toml", "a" + ".a" * 100000 + " = 1\n",
+     "nested deeper than 32 levels (a dotted key of 100,001 parts)"),
+    ("quoted-dots.toml", '"a"' + ' . "b"' * 40 + " = 1\n", "(a dotted key of 41 parts)"),
+    ("many.json", BASE_JSON[:-1] + ', "x": [' + ",".join(["0"] * 1000001) + "]}",
+     "more than 1,000,000 values"),
+    ("long-key.json", BASE_JSON[:-1] + ', "' + "k" * 100000 + '": 1}',
+     "is 100,000 characters long, more than 256"),
+    ("bright.json", BASE_JSON.replace('"materials": {"m": {}}',
+                                      '"materials": {"m": {"emission": [1e39, 0, 0]}}'),
+     "materials.m.emission[0]: must be in [0, 1e+12], got 1e+39"),
 ]
+
+
+def test_dots_in_strings_and_comments_are_not_keys(tmp_path):
+    path = tmp_path / "dots.toml"
+    path.write_text('[camera] # a.b.c.d.e.f.g.h.i.j.k.l.m.n.o.p.q.r.s.t.u.v.w.x.y.z.a.b.c.d.e.f.g\n'
+                    'position = [0.5, 1.5, 5.0]\nlook_at = [0, 0, 0]\n'
+                    '[materials."a.b.c.d.e.f.g.h.i.j.k.l.m.n.o.p.q.r.s.t.u.v.w.x.y.z.a.b.c.d.e.f.g"]\n'
+                    'diffuse = [1.0, 1.0, 1.0]\n')
+    assert load_scene(path).materials[0].name.count(".") == 32
 
 
 @pytest.mark.parametrize("name, text, message", HOSTILE, ids=[h[0] for h in HOSTILE])

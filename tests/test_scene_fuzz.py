@@ -11,6 +11,7 @@ import math
 import os
 import tomllib
 
+import numpy as np
 import pytest
 from conftest import SCENES
 from hypothesis import HealthCheck, given, settings
@@ -82,3 +83,54 @@ def test_mutated_scenes_validate_or_fail_in_one_line(data):
 @pytest.mark.parametrize("name", sorted(BASES))
 def test_the_shipped_scenes_are_valid(name):
     scene_from_dict(copy.deepcopy(BASES[name]), source=name, base_dir=SCENES)
+
+
+RENDER_EXAMPLES = int(os.environ.get("PYCL_RENDER_FUZZ_RENDERS", "60"))
+
+
+@st.composite
+def rescaled_scene(draw):
+    """A shipped scene whose numbers are scaled: all of them by one power of
+    ten (the whole scene, lights and colours included), then a few by their
+    own, from 1e-40 to 1e40: values valid alone, extreme together."""
+    data = copy.deepcopy(BASES[draw(st.sampled_from(sorted(BASES)))])
+    numbers = [p for p in paths(data) if p and isinstance(_at(data, p), float | int)
+               and not isinstance(_at(data, p), bool) and p[-1] not in ("frames", "frame")
+               and p[:2] != ("render", "width") and p[:2] != ("render", "height")
+               and p[:2] != ("render", "samples")]
+    everything = 10.0 ** draw(st.integers(-40, 40))
+    chosen = set(draw(st.lists(st.sampled_from(numbers), max_size=4))) if numbers else set()
+    for path in numbers:
+        factor = everything * (10.0 ** draw(st.integers(-40, 40)) if path in chosen else 1.0)
+        parent = _at(data, path[:-1])
+        parent[path[-1]] = parent[path[-1]] * factor
+    return data
+
+
+def _at(node, path):
+    for key in path:
+        node = node[key]
+    return node
+
+
+@settings(max_examples=RENDER_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.one_of(mutated_scene(), rescaled_scene()), fast_math=st.booleans())
+def test_mutated_scenes_that_validate_render_finite_images(renderer, data, fast_math):
+    # Whatever passes validation renders without NaN or inf: values past a
+    # precision's range (1e39 intensities, scales of 1e-15) are refused
+    # before, in one line. Tiny images, and generic kernels so that every
+    # case shares a build per precision and math mode.
+    from pycl_render.features import Features
+    from pycl_render.scene import check_extent
+
+    try:
+        scene = scene_from_dict(data, source="fuzz.toml", base_dir=SCENES)
+        scene = scene.with_render(width=8, height=6, samples=1, fast_math=fast_math)
+        check_extent(scene)
+    except SceneError:
+        return
+    features = Features(precision=scene.render.precision, fast_math=fast_math,
+                        model=scene.render.model, triangle_test=scene.render.triangle_test)
+    image = renderer.render(scene.at_frame(scene.frame_count), features).image
+    assert np.isfinite(image).all() and (image >= 0).all()

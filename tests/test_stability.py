@@ -5,6 +5,7 @@ shadow acne, never light leaks, in every precision."""
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 import pytest
@@ -16,8 +17,12 @@ from pycl_render import scene_from_dict
 from pycl_render.features import Features
 from pycl_render.reference import render_reference
 
-SCALES = [1e-4, 1e-2, 1.0, 1e3, 1e6]
+# Down to the smallest and up to the largest scale each precision accepts
+# (scene.EXTENT_RANGE: these scenes' largest coordinate is 5 to 50 x s).
+FP32_SCALES = [1e-12, 1e-8, 1e-4, 1e-2, 1.0, 1e3, 1e6, 1e10]
+FP64_SCALES = [1e-30, 1e-12, 1e-4, 1.0, 1e6, 1e12, 1e28]
 MODES = [("fp32", False), ("fp32", True), ("fp64", False)]
+SCALED_MODES = [(s, p, f) for p, f in MODES for s in (FP64_SCALES if p == "fp64" else FP32_SCALES)]
 
 
 def scaled(data: dict, s: float) -> dict:
@@ -76,8 +81,7 @@ LEAK = {
 }
 
 
-@pytest.mark.parametrize("s", SCALES)
-@pytest.mark.parametrize("precision,fast_math", MODES)
+@pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
 def test_no_shadow_acne_at_any_scale(renderer, s, precision, fast_math):
     scene = scene_from_dict(scaled(CONVEX, s)).with_render(precision=precision, fast_math=fast_math)
     shadowed = renderer.render(scene).image
@@ -86,8 +90,7 @@ def test_no_shadow_acne_at_any_scale(renderer, s, precision, fast_math):
     np.testing.assert_array_equal(shadowed, unshadowed)
 
 
-@pytest.mark.parametrize("s", SCALES)
-@pytest.mark.parametrize("precision,fast_math", MODES)
+@pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
 def test_no_light_leaks_at_any_scale(renderer, s, precision, fast_math):
     scene = scene_from_dict(scaled(LEAK, s)).with_render(precision=precision, fast_math=fast_math)
     image = renderer.render(scene).image
@@ -97,7 +100,7 @@ def test_no_light_leaks_at_any_scale(renderer, s, precision, fast_math):
 
 
 def test_reference_has_no_acne_or_leaks():
-    for s in (1e-4, 1e6):
+    for s in (1e-30, 1e-4, 1e6, 1e28):
         scene = scene_from_dict(scaled(CONVEX, s))
         np.testing.assert_array_equal(render_reference(scene),
                                       render_reference(scene.with_render(shadows=False)))
@@ -121,13 +124,34 @@ SHOWCASE_LIKE = {
 }
 
 
-@pytest.mark.parametrize("s", SCALES)
-def test_scaled_scene_renders_the_same(renderer, s):
+@pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
+def test_scaled_scene_renders_the_same(renderer, s, precision, fast_math):
     # Shadows, highlights and spot cones are scale-free: the image at any
     # scale matches the unscaled reference within the fp32 tolerance.
     reference = render_reference(scene_from_dict(SHOWCASE_LIKE))
-    image = renderer.render(scene_from_dict(scaled(SHOWCASE_LIKE, s))).image.astype(np.float64)
+    scene = scene_from_dict(scaled(SHOWCASE_LIKE, s)).with_render(precision=precision,
+                                                                  fast_math=fast_math)
+    image = renderer.render(scene).image.astype(np.float64)
     assert psnr(image, reference) >= 50 and fraction_off(image, reference) <= 0.002
+
+
+@pytest.mark.parametrize("s", [1e-30, 1e-15, 1e13, 1e28])
+@pytest.mark.parametrize("fast_math", [False, True])
+def test_fp32_beyond_its_scales_is_refused_and_the_kernels_stay_finite(renderer, s, fast_math,
+                                                                       monkeypatch):
+    from pycl_render import SceneError
+    from pycl_render import render as render_module
+
+    scene = scene_from_dict(scaled(SHOWCASE_LIKE, s)).with_render(fast_math=fast_math)
+    with pytest.raises(SceneError, match=r"render\.precision: fp32 renders scenes whose largest "
+                                         r"coordinate is in \[1e-12, 1e\+12\].*--precision fp64"):
+        renderer.render(scene)
+    # Past the check, the image is wrong but never NaN: lengths are scaled
+    # before they are squared (at 1e-12 a triangle's normal used to be NaN).
+    monkeypatch.setattr(render_module, "check_extent", lambda *args: None)
+    assert np.isfinite(renderer.render(scene).image).all()
+    np.testing.assert_allclose(renderer.render(scene.with_render(precision="fp64")).image,
+                               render_reference(scene_from_dict(SHOWCASE_LIKE)), atol=1e-6)
 
 
 colour = st.lists(st.floats(0, 2), min_size=3, max_size=3)
@@ -179,3 +203,32 @@ def test_random_scenes_are_finite(renderer, data, fast_math, precision):
     assert np.isfinite(image).all() and (image >= 0).all()
     reference = render_reference(scene)
     assert np.isfinite(reference).all() and (reference >= 0).all()
+
+
+TOP = [1e12] * 3  # every colour at its limit
+BRIGHTEST = {
+    "render": {"width": 2, "height": 2, "samples": 1024, "background": TOP},
+    "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov": 30},
+    "ambient": {"intensity": TOP},
+    "materials": {"m": {"diffuse": TOP, "ambient": TOP, "specular": TOP, "emission": TOP,
+                        "shininess": 0}},
+    "lights": [{"type": "point", "position": [0.1 * k, 0.2, 4], "intensity": TOP,
+                "attenuation": [0, 0, 0]} for k in range(16)],
+    "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "material": "m"}],
+}
+
+
+@functools.cache
+def brightest_reference() -> np.ndarray:
+    return render_reference(scene_from_dict(BRIGHTEST))
+
+
+@pytest.mark.parametrize("precision,fast_math", MODES)
+def test_the_brightest_valid_scene_stays_finite(renderer, precision, fast_math):
+    # Every colour at its limit (1e12), 16 unattenuated lights and 1024
+    # samples: about 1e29 summed per pixel, inside float32's range with room.
+    # 1e39 was accepted before and gave inf and NaN; now it is refused.
+    scene = scene_from_dict(BRIGHTEST).with_render(precision=precision, fast_math=fast_math)
+    image = renderer.render(scene).image.astype(np.float64)
+    assert np.isfinite(image).all()
+    np.testing.assert_allclose(image, brightest_reference(), rtol=1e-4)

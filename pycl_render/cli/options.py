@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 from ..errors import UserError
-from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
+from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy, quoted
+from ..memory import parse_size
 from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS
 
 
@@ -30,6 +32,33 @@ def read_policy(args: argparse.Namespace) -> ReadPolicy:
         return ReadPolicy.from_env(args.allow_path)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+
+
+MAX_MEMORY_ENV = "PYCL_RENDER_MAX_MEMORY"
+
+
+def add_max_memory(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--max-memory", metavar="SIZE",
+        help="refuse, before rendering, any scene whose estimated peak memory (host, and a CPU "
+             "device's buffers) is above SIZE: bytes, or with K, M, G or T (binary: 8G is 8 "
+             f"GiB). Default: {MAX_MEMORY_ENV}, else no limit beyond the memory available")
+
+
+def max_memory(args: argparse.Namespace) -> int | None:
+    """Bytes of --max-memory or its environment variable (checked); None: no limit."""
+    value, name = args.max_memory, "--max-memory"
+    if value is None:
+        value, name = os.environ.get(MAX_MEMORY_ENV), MAX_MEMORY_ENV
+    if value is None or not value.strip():
+        return None
+    try:
+        size = parse_size(value)
+    except ValueError as exc:
+        raise UserError(f"{name}: {exc}") from None
+    if size <= 0:
+        raise UserError(f"{name}: must be more than 0 bytes, got {quoted(value, 40)}")
+    return size
 
 
 def add_device(parser: argparse.ArgumentParser) -> None:

@@ -30,6 +30,7 @@ def add_parser(sub) -> None:
                    help="render with the NumPy float64 reference instead of OpenCL (slow)")
     options.add_device(p)
     options.add_allow_path(p)
+    options.add_max_memory(p)
     p.add_argument("--timings", metavar="PATH",
                    help="write a JSON list, one object per scene (per frame of an animation): "
                         "scene, renderer, device, load_s, build_s, render_s, write_s[, frame]")
@@ -47,12 +48,15 @@ def _renderer_factory(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     changes = options.overrides(args)
+    if args.reference:  # float64 NumPy: the scene is checked against fp64's range of scales
+        changes["precision"] = "fp64"
     timings_path = options.output_file(args.timings)
+    limit = options.max_memory(args)
     jobs = plan_jobs(args.scenes, Path(args.output), changes,
                      warn=lambda warning: print(f"warning: {warning}", file=sys.stderr),
                      policy=options.read_policy(args),
                      reserved={timings_path: "--timings"} if timings_path else None)
-    results = run_jobs(jobs, _renderer_factory(args))
+    results = run_jobs(jobs, _renderer_factory(args), max_memory=limit)
     for result in results:
         if not result.ok:
             raise result.error

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..errors import SceneError
-from ..scene import load_scene
+from ..scene import check_extent, load_scene
 from . import options
 
 
@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     for name in args.scenes:
         try:
             scene = load_scene(name, policy)
+            check_extent(scene)  # in the file's own precision
         except SceneError as exc:
             print(exc, file=sys.stderr)
             status = 2
