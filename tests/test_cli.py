@@ -164,3 +164,16 @@ sys.exit(main(["render", {str(scene_file)!r}, "-o", {str(tmp_path / "x.npy")!r},
                           timeout=60, check=False)
     assert proc.returncode == 128 + 15, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json"]
+
+
+@requires_device
+def test_triangle_test_flag(tmp_path):
+    # --triangle-test overrides render.triangle_test (render, bench and tradeoff take it).
+    images = {}
+    for test in ("moller", "watertight"):
+        out = tmp_path / f"{test}.npy"
+        assert main(["render", str(SCENES / "triangles.toml"), "-o", str(out), "--width", "40",
+                     "--height", "30", "--triangle-test", test]) == 0
+        images[test] = np.load(out)
+    assert np.isfinite(images["moller"]).all()
+    assert np.mean(np.abs(images["moller"] - images["watertight"]) > 1 / 255) < 0.01

@@ -9,9 +9,10 @@ import sys
 import threading
 
 from ..errors import BuildError, OutputError, SceneError, UserError
-from . import bench, devices, render, validate
+from . import bench, devices, render, tradeoff, validate
 
-COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench}
+COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench,
+            "tradeoff": tradeoff}
 
 
 def parser() -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy, quoted
 from ..memory import parse_size
-from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS
+from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, TRIANGLE_TESTS
 
 
 def add_allow_path(parser: argparse.ArgumentParser) -> None:
@@ -78,19 +78,28 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
                        help="render.precision: fp32, or fp64 (needs a device with cl_khr_fp64)")
     group.add_argument("--fast-math", action="store_true", default=None,
                        help="render.fast_math = true: build with -cl-fast-relaxed-math")
-    group.add_argument("--width", type=int, metavar="W", help=f"render.width, 1..{MAX_SIZE} pixels")
-    group.add_argument("--height", type=int, metavar="H",
-                       help=f"render.height, 1..{MAX_SIZE} pixels")
+    add_size(group)
     group.add_argument("--samples", type=int, metavar="N",
                        help=f"render.samples: rays per pixel, a perfect square up to {MAX_SAMPLES}")
+    group.add_argument("--triangle-test", choices=TRIANGLE_TESTS,
+                       help="render.triangle_test: watertight (Woop et al. 2013: no ray slips "
+                            "between triangles sharing an edge) or moller (Moller-Trumbore)")
     group.add_argument("--model", choices=MODELS,
                        help="render.model: phong (R.V)^n or blinn (N.H)^n specular")
     group.add_argument("--no-shadows", action="store_true",
                        help="render.shadows = false: no shadow rays, nothing blocks any light")
 
 
-def overrides(args: argparse.Namespace) -> dict:
-    """The [render] changes the override options ask for (checked)."""
+def add_size(parser) -> None:
+    """--width and --height (render.width, render.height)."""
+    parser.add_argument("--width", type=int, metavar="W",
+                        help=f"render.width, 1..{MAX_SIZE} pixels")
+    parser.add_argument("--height", type=int, metavar="H",
+                        help=f"render.height, 1..{MAX_SIZE} pixels")
+
+
+def size_overrides(args: argparse.Namespace) -> dict:
+    """The [render] width and height that --width and --height ask for (checked)."""
     changes = {}
     for name in ("width", "height"):
         value = getattr(args, name)
@@ -98,6 +107,12 @@ def overrides(args: argparse.Namespace) -> dict:
             if not 1 <= value <= MAX_SIZE:
                 raise UserError(f"--{name}: must be in [1, {MAX_SIZE}], got {value}")
             changes[name] = value
+    return changes
+
+
+def overrides(args: argparse.Namespace) -> dict:
+    """The [render] changes the override options ask for (checked)."""
+    changes = size_overrides(args)
     if args.samples is not None:
         if not 1 <= args.samples <= MAX_SAMPLES or math.isqrt(args.samples) ** 2 != args.samples:
             raise UserError(f"--samples: must be a perfect square in [1, {MAX_SAMPLES}], "
@@ -107,6 +122,8 @@ def overrides(args: argparse.Namespace) -> dict:
         changes["precision"] = args.precision
     if args.fast_math:
         changes["fast_math"] = True
+    if args.triangle_test:
+        changes["triangle_test"] = args.triangle_test
     if args.model:
         changes["model"] = args.model
     if args.no_shadows:
