@@ -14,16 +14,23 @@ from .tradeoff import error_key, pareto
 OFFSETS = ((5, 5), (5, -12), (-60, 14), (5, 22), (-60, -20), (5, -28))
 
 
-def write_plot(rows: list[dict], path: Path) -> None:
+def require_matplotlib() -> None:
+    """UserError, saying how to install it, unless matplotlib imports."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")  # files only, no display needed
-        import matplotlib.pyplot as plt
-        from matplotlib import ticker
+        import matplotlib  # noqa: F401
     except ImportError:
-        raise UserError("--plot needs matplotlib: pip install 'pycl-render[plot]' "
-                        "(or pip install matplotlib)") from None
+        raise UserError("--plot needs matplotlib: pip install matplotlib (the 'plot' extra; "
+                        "in a checkout: pip install '.[plot]')") from None
+
+
+def write_plot(rows: list[dict], path: Path) -> None:
+    require_matplotlib()
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display needed
+    import matplotlib.pyplot as plt
+    from matplotlib import ticker
+
     from .image import atomic_write
 
     scenes = list(dict.fromkeys(r["scene"] for r in rows))

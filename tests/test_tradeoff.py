@@ -120,5 +120,5 @@ def test_plot_without_matplotlib_says_how_to_install_it(tmp_path, capsys, monkey
     assert main(["tradeoff", str(SCENES / "triangles.toml"), "--plot",
                  str(tmp_path / "t.png")]) == 2
     err = capsys.readouterr().err
-    assert "pip install 'pycl-render[plot]'" in err and err.count("\n") == 1
+    assert "pip install matplotlib" in err and err.count("\n") == 1
     assert not (tmp_path / "t.png").exists()

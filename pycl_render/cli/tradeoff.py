@@ -48,7 +48,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", metavar="PATH", help="write the rows as a JSON list")
     p.add_argument("--plot", metavar="PATH.png",
                    help="write a PNG: mean error against time, log axes, a panel per scene "
-                        "(needs matplotlib: pip install 'pycl-render[plot]')")
+                        "(needs matplotlib: pip install matplotlib, the 'plot' extra)")
     options.add_device(p)
     options.add_allow_path(p)
 
@@ -107,11 +107,9 @@ def run(args: argparse.Namespace) -> int:
     if plot_path is not None:
         if plot_path.suffix.lower() != ".png":
             raise UserError(f"{plot_path}: --plot writes a PNG (name it .png)")
-        try:
-            import matplotlib  # noqa: F401  (checked before hours of measuring)
-        except ImportError:
-            raise UserError("--plot needs matplotlib: pip install 'pycl-render[plot]' "
-                            "(or pip install matplotlib)") from None
+        from ..tradeoff_plot import require_matplotlib
+
+        require_matplotlib()  # before the measuring, not after it
     policy = options.read_policy(args)
     scenes = []
     for name in args.scenes:  # every scene is checked before any is measured
