@@ -1,0 +1,140 @@
+"""The extreme cases of issue 9, in all 8 modes (precision x fast math x
+triangle test), each held against the float64 reference: shininess from 0
+to 1e9, grazing light, a light on the surface, the narrowest and widest
+spots, attenuation without its constant term, rays parallel to a plane, a
+camera inside a sphere, a triangle seen edge-on, and a mesh 1e6 units from
+the origin. Every output is finite.
+
+Tolerances: fp64 within 1e-9 of the reference per pixel (the same formula in
+the same precision; only the order of operations differs); fp32 and fast
+math PSNR >= 50 dB with at most 1 % of pixels off by more than 1/255 (float
+decides some silhouette and shadow-edge pixels the other way)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from conftest import SCENES, fraction_off, psnr
+
+from pycl_render import scene_from_dict
+from pycl_render.features import Features
+from pycl_render.reference import render_reference
+
+MODES = [(p, f, t) for p in ("fp32", "fp64") for f in (False, True)
+         for t in ("watertight", "moller")]
+
+BASE = {
+    "render": {"width": 32, "height": 24},
+    "camera": {"position": [0, 1.5, 5], "look_at": [0, 0.5, 0]},
+    "ambient": {"intensity": [0.05, 0.05, 0.05]},
+    "materials": {"m": {"diffuse": [0.6, 0.6, 0.6], "specular": [0.3, 0.3, 0.3],
+                        "shininess": 20}},
+    "lights": [{"type": "point", "position": [2, 4, 3]}],
+    "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0], "material": "m"},
+                {"type": "sphere", "center": [0, 0.7, 0], "radius": 0.7, "material": "m"},
+                {"type": "triangle", "vertices": [[1, 0, -1], [2, 0, -0.5], [1.5, 1.2, -0.8]],
+                 "material": "m"}],
+}
+
+
+def variant(**changes):
+    data = copy.deepcopy(BASE)
+    for path, value in changes.items():
+        node = data
+        *parents, last = path.split("__")
+        for key in parents:
+            node = node[int(key)] if key.isdigit() else node[key]
+        node[int(last) if last.isdigit() else last] = value
+    return data
+
+
+CASES = {
+    **{f"shininess {n:g}": variant(materials__m__shininess=n)
+       for n in (0, 1e-3, 1, 1e4, 1e6, 1e9)},
+    # L.N about 1e-7 on the plane: the light 1e-7 above it, far away.
+    "grazing light": variant(lights=[{"type": "directional", "direction": [-1, -1e-7, 0]}]),
+    "light on the surface": variant(lights=[{"type": "point", "position": [0, 1.4, 0]}]),
+    **{f"spot cutoff {c:g}, falloff {e:g}": variant(lights=[
+        {"type": "spot", "position": [0, 4, 0], "direction": [0, -1, 0], "cutoff": c,
+         "falloff": e}]) for c in (90, 0.01) for e in (0, 1e3)},
+    "attenuation c = 0": variant(lights=[{"type": "point", "position": [2, 4, 3],
+                                          "attenuation": [0, 0.5, 0.1]}]),
+    "rays parallel to a plane": variant(camera={"position": [0, 0, 5], "look_at": [0, 0, 0]}),
+    "camera inside a sphere": variant(
+        camera={"position": [0, 0.7, 0], "look_at": [0, 0.7, -1]},
+        lights=[{"type": "point", "position": [0.2, 0.9, 0.1]}],
+        materials={"m": {"diffuse": [0.6, 0.6, 0.6], "emission": [0.1, 0, 0]}}),
+    "triangle seen edge-on": variant(
+        camera={"position": [1.5, 0.6, 5], "look_at": [1.5, 0.6, 0]},
+        objects=[{"type": "triangle", "vertices": [[1, 0, 0], [2, 0, 0], [1.5, 1.2, 0]],
+                  "material": "m"}, {"type": "triangle", "vertices": [[1.5, 0, -1], [1.5, 0, 1],
+                                                                     [1.5, 1.2, 0]],
+                                     "material": "m"}]),
+}
+
+
+def far_mesh() -> dict:
+    # The shipped icosphere 1e6 units from the origin, camera and light with it.
+    off = 1e6
+    data = variant(camera={"position": [off, off + 1, off + 4], "look_at": [off, off, off]},
+                   lights=[{"type": "point", "position": [off + 2, off + 4, off + 3]}],
+                   objects=[{"type": "mesh", "file": "meshes/icosphere.obj", "material": "m",
+                             "transform": {"translate": [off, off, off]}}])
+    return data
+
+
+CASES["mesh 1e6 from the origin"] = far_mesh()
+
+
+@pytest.fixture(scope="module")
+def references():
+    return {}
+
+
+@pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_extreme_case_in_every_mode(renderer, references, case, precision, fast_math,
+                                    triangle_test):
+    scene = scene_from_dict(CASES[case], source=case, base_dir=SCENES)
+    if case not in references:
+        references[case] = render_reference(scene)
+    reference = references[case]
+    moded = scene.with_render(precision=precision, fast_math=fast_math,
+                              triangle_test=triangle_test)
+    # Generic kernels (every primitive and light kind compiled in: the same
+    # image) so that the cases share one build per mode.
+    generic = Features(precision=precision, fast_math=fast_math, model="phong", smooth=False,
+                       triangle_test=triangle_test)
+    image = renderer.render(moded, generic).image.astype(np.float64)
+    assert np.isfinite(image).all() and (image >= 0).all()
+    if case.startswith("shininess"):  # kd + ks + ka*Ia <= 1 with one light of 1
+        assert image.max() <= 1 + 1e-6
+    if precision == "fp64":
+        np.testing.assert_allclose(image, reference, atol=1e-9, rtol=0)
+    elif case == "mesh 1e6 from the origin":
+        # What fp32 cannot do: at 1e6 its spacing is 1/16 unit, so the unit
+        # mesh's vertices themselves move (see test_fp32_far_from_the_origin).
+        assert psnr(image, reference) >= 30
+    elif case == "light on the surface":
+        # Next to the light, L.N is within float rounding of 0 for a few
+        # pixels, which fp32 decides lit or unlit the other way (32 of 768).
+        assert psnr(image, reference) >= 50 and fraction_off(image, reference) <= 0.05
+    else:
+        assert psnr(image, reference) >= 50 and fraction_off(image, reference) <= 0.01
+
+
+@pytest.mark.parametrize("offset, within", [(3e4, True), (1e5, False)])
+def test_fp32_far_from_the_origin(renderer, offset, within):
+    # Measured, not hidden: a unit sphere renders within 1/255 of the
+    # reference in fp32 up to about 3e4 units from the origin (1e5: 0.26 %
+    # of its pixels are off by more; 1e6: 13 %). fp64 is exact there.
+    data = variant(camera={"position": [offset, offset + 1, offset + 4],
+                           "look_at": [offset, offset, offset]},
+                   lights=[{"type": "point", "position": [offset + 2, offset + 4, offset + 3]}],
+                   objects=[{"type": "sphere", "center": [offset] * 3, "radius": 1,
+                             "material": "m"}])
+    scene = scene_from_dict(data)
+    error = np.abs(renderer.render(scene).image - render_reference(scene)).max()
+    assert (error <= 1 / 255) == within, error
