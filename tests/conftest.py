@@ -34,6 +34,26 @@ def renderer(request):
     return Renderer(request.param)
 
 
+@pytest.fixture(scope="session")
+def first_renderer(request):
+    """A renderer on the first device only: for the big matrices of modes
+    (every precision, math mode and triangle test), whose portability the
+    per-device tests already check, kept to one device's builds."""
+    if not DEVICES:
+        pytest.skip(NO_DEVICE)
+    from pycl_render.render import Renderer
+
+    return Renderer(DEVICES[0])
+
+
+def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):
+    """Every feature compiled in (the same image as a scene's own build), so
+    that tests over many scenes share one build per mode."""
+    from pycl_render.features import Features
+
+    return Features(precision=precision, fast_math=fast_math, triangle_test=triangle_test)
+
+
 def base_scene(**render) -> dict:
     """A minimal valid scene dict to modify in tests (Mitsuba-style dict scenes)."""
     return {

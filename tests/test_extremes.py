@@ -16,10 +16,9 @@ import copy
 
 import numpy as np
 import pytest
-from conftest import SCENES, fraction_off, psnr
+from conftest import SCENES, fraction_off, generic_features, psnr
 
 from pycl_render import scene_from_dict
-from pycl_render.features import Features
 from pycl_render.reference import render_reference
 
 MODES = [(p, f, t) for p in ("fp32", "fp64") for f in (False, True)
@@ -95,7 +94,7 @@ def references():
 
 @pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_extreme_case_in_every_mode(renderer, references, case, precision, fast_math,
+def test_extreme_case_in_every_mode(first_renderer, references, case, precision, fast_math,
                                     triangle_test):
     scene = scene_from_dict(CASES[case], source=case, base_dir=SCENES)
     if case not in references:
@@ -103,11 +102,8 @@ def test_extreme_case_in_every_mode(renderer, references, case, precision, fast_
     reference = references[case]
     moded = scene.with_render(precision=precision, fast_math=fast_math,
                               triangle_test=triangle_test)
-    # Generic kernels (every primitive and light kind compiled in: the same
-    # image) so that the cases share one build per mode.
-    generic = Features(precision=precision, fast_math=fast_math, model="phong", smooth=False,
-                       triangle_test=triangle_test)
-    image = renderer.render(moded, generic).image.astype(np.float64)
+    generic = generic_features(precision, fast_math, triangle_test)  # one build per mode
+    image = first_renderer.render(moded, generic).image.astype(np.float64)
     assert np.isfinite(image).all() and (image >= 0).all()
     if case.startswith("shininess"):  # kd + ks + ka*Ia <= 1 with one light of 1
         assert image.max() <= 1 + 1e-6

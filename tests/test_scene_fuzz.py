@@ -7,13 +7,14 @@ PYCL_RENDER_FUZZ_EXAMPLES=20000 python -m pytest tests/test_scene_fuzz.py"""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 import tomllib
 
 import numpy as np
 import pytest
-from conftest import SCENES
+from conftest import SCENES, generic_features
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -121,7 +122,6 @@ def test_mutated_scenes_that_validate_render_finite_images(renderer, data, fast_
     # precision's range (1e39 intensities, scales of 1e-15) are refused
     # before, in one line. Tiny images, and generic kernels so that every
     # case shares a build per precision and math mode.
-    from pycl_render.features import Features
     from pycl_render.scene import check_extent
 
     try:
@@ -130,7 +130,8 @@ def test_mutated_scenes_that_validate_render_finite_images(renderer, data, fast_
         check_extent(scene)
     except SceneError:
         return
-    features = Features(precision=scene.render.precision, fast_math=fast_math,
-                        model=scene.render.model, triangle_test=scene.render.triangle_test)
+    features = dataclasses.replace(
+        generic_features(scene.render.precision, fast_math, scene.render.triangle_test),
+        model=scene.render.model)
     image = renderer.render(scene.at_frame(scene.frame_count), features).image
     assert np.isfinite(image).all() and (image >= 0).all()

@@ -224,11 +224,11 @@ def brightest_reference() -> np.ndarray:
 
 
 @pytest.mark.parametrize("precision,fast_math", MODES)
-def test_the_brightest_valid_scene_stays_finite(renderer, precision, fast_math):
+def test_the_brightest_valid_scene_stays_finite(first_renderer, precision, fast_math):
     # Every colour at its limit (1e12), 16 unattenuated lights and 1024
     # samples: about 1e29 summed per pixel, inside float32's range with room.
     # 1e39 was accepted before and gave inf and NaN; now it is refused.
     scene = scene_from_dict(BRIGHTEST).with_render(precision=precision, fast_math=fast_math)
-    image = renderer.render(scene).image.astype(np.float64)
+    image = first_renderer.render(scene).image.astype(np.float64)
     assert np.isfinite(image).all()
     np.testing.assert_allclose(image, brightest_reference(), rtol=1e-4)

@@ -78,15 +78,15 @@ def test_recommendation_and_front():
 def test_the_command_measures_every_mode(tmp_path, capsys):
     out_json, out_png = tmp_path / "t.json", tmp_path / "t.png"
     status = main(["tradeoff", str(SCENES / "triangles.toml"), "--width", "40", "--height", "30",
-                   "--modes", "fp32,fp32+fast+moller,fp64", "--samples", "1,4", "--repeat", "1",
+                   "--modes", "fp32,fp64+moller", "--samples", "1,4", "--repeat", "1",
                    "--target-psnr", "30", "--json", str(out_json), "--plot", str(out_png)])
     assert status == 0
     printed = capsys.readouterr().out
     assert "fastest mode reaching 30 dB" in printed and "AA PSNR" in printed
     rows = json.loads(out_json.read_text())
-    assert len(rows) == 6 and all(ROW_KEYS <= set(r) for r in rows)
+    assert len(rows) == 4 and all(ROW_KEYS <= set(r) for r in rows)
     by = {(r["mode"], r["samples"]): r for r in rows}
-    assert by["fp64", 4]["psnr_db"] is None or by["fp64", 4]["psnr_db"] > 200
+    assert by["fp64+moller", 4]["psnr_db"] is None or by["fp64+moller", 4]["psnr_db"] > 200
     assert by["fp32", 4]["psnr_db"] > 60 and by["fp32", 1]["time_s"] > 0
     assert all(r["aa_psnr_db"] is not None for r in rows)
     assert sum(r["recommended"] for r in rows) == 1

@@ -12,10 +12,9 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import SCENES, requires_device
+from conftest import SCENES, generic_features, requires_device
 
 from pycl_render import scene_from_dict
-from pycl_render.features import features_for
 
 # Where on each edge the rays aim: its first corner (a vertex shared by
 # five or six faces) and points along it (shared by two).
@@ -67,7 +66,9 @@ def edge_rays(corners: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 def slipped_through(renderer, scene, origins, directions, distance) -> int:
-    t, prim, _ = renderer.trace_rays(scene, origins, directions, features_for(scene))
+    r = scene.render
+    features = generic_features(r.precision, r.fast_math, r.triangle_test)  # shared builds
+    t, prim, _ = renderer.trace_rays(scene, origins, directions, features)
     # Hit no farther than the aimed point (fp32 t is good to about 1e-6 relative).
     return int(np.count_nonzero((prim < 0) | (t > distance * (1 + 1e-4))))
 
@@ -93,7 +94,7 @@ def meshes(tmp_path_factory):
 
 
 @requires_device
-def test_no_ray_slips_through_shared_edges(renderer, meshes):
+def test_no_ray_slips_through_shared_edges(first_renderer, meshes):
     table = []
     for name, scene in meshes.items():
         (mesh,) = scene.objects
@@ -102,7 +103,7 @@ def test_no_ray_slips_through_shared_edges(renderer, meshes):
         for precision, fast_math, test in MODES:
             moded = scene.with_render(precision=precision, fast_math=fast_math,
                                       triangle_test=test)
-            leaks = slipped_through(renderer, moded, origins, directions, distance)
+            leaks = slipped_through(first_renderer, moded, origins, directions, distance)
             table.append((name, precision, fast_math, test, leaks, len(origins)))
     for row in table:
         print("{}: {} fast_math={} {}: {} of {} rays slipped through".format(*row))
