@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import constants
+from .memory import estimate
 from .result import RenderResult
 from .scene import Plane, Scene, Sphere
 from .scene_arrays import camera_basis, scene_triangles
@@ -396,8 +397,6 @@ class ReferenceRenderer:
     label = "numpy float64 reference (CPU)"
 
     def memory_estimate(self, scene: Scene, *, streamed: bool = False):
-        from .memory import estimate  # memory.py imports the scene model only
-
         return estimate(scene, "fp64", band_pixels=RAYS_PER_CHUNK, streamed=streamed,
                         reference=True)
 

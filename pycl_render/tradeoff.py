@@ -85,14 +85,13 @@ def errors(image: np.ndarray, reference: np.ndarray, gamma: float) -> dict[str, 
     (clamped to [0, 1]; None when they are identical: infinite), and the
     share of pixels whose 8-bit value changes in any channel."""
     diff = np.abs(image.astype(np.float64) - reference)
-    mse = float(np.mean((np.clip(image, 0, 1) - np.clip(reference, 0, 1)) ** 2))
     changed = np.any(encode_8bit(image, gamma) != encode_8bit(reference, gamma), axis=-1)
     return {"max_abs_err": float(diff.max()), "mean_abs_err": float(diff.mean()),
-            "psnr_db": None if mse == 0 else 10 * math.log10(1 / mse),
-            "frac_pixels_changed": float(changed.mean())}
+            "psnr_db": _psnr(image, reference), "frac_pixels_changed": float(changed.mean())}
 
 
 def _psnr(image: np.ndarray, reference: np.ndarray) -> float | None:
+    """PSNR in dB of the displayed (clamped) images; None when identical."""
     mse = float(np.mean((np.clip(image, 0, 1) - np.clip(reference, 0, 1)) ** 2))
     return None if mse == 0 else 10 * math.log10(1 / mse)
 

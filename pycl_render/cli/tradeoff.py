@@ -123,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     for scene in scenes:
         mine = measure(renderer, scene, modes, samples or [scene.render.samples], args.repeat,
                        args.reference_pixels, args.generic, warn, progress)
+        choice = None
         if args.target_psnr is not None:
             for row in mine:
                 row["recommended"] = False
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         rows += mine
         print("\n".join(format_table(mine)), flush=True)
         if args.target_psnr is not None:
-            print(_advice(scene.source, mine, args.target_psnr), flush=True)
+            print(_advice(scene.source, choice, args.target_psnr), flush=True)
         print(flush=True)
     if json_path:
         text = json.dumps(rows, indent=2) + "\n"
@@ -145,10 +146,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _advice(scene: str, rows: list[dict], target: float) -> str:
-    from ..tradeoff import recommend
-
-    choice = recommend(rows, target)
+def _advice(scene: str, choice: dict | None, target: float) -> str:
+    """The recommendation line of tradeoff.recommend's `choice`."""
     if not choice:
         return f"{scene}: no mode reaches {target:g} dB"
     r, best, key = choice["row"], choice["most_accurate"], choice["key"]
