@@ -118,7 +118,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
 
     /* Gather each lane's surface and material; lanes that hit nothing take
      * the background (no ambient, no emission) and a harmless dummy surface. */
-    pr_lanes px, py, pz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, shininess;
+    pr_lanes px, py, pz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
     pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
     pr_mask_lanes prim, active;
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
@@ -133,6 +133,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             nx.s[lane] = ny.s[lane] = gx.s[lane] = gy.s[lane] = vx.s[lane] = vy.s[lane] = (real)0;
             nz.s[lane] = gz.s[lane] = vz.s[lane] = (real)1;
             scale.s[lane] = shininess.s[lane] = (real)1;
+            radius.s[lane] = (real)0;
             kdr.s[lane] = kdg.s[lane] = kdb.s[lane] = (real)0;
             ksr.s[lane] = ksg.s[lane] = ksb.s[lane] = (real)0;
             prim.s[lane] = -1;
@@ -148,6 +149,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             gx.s[lane] = s.ng.x; gy.s[lane] = s.ng.y; gz.s[lane] = s.ng.z;
             vx.s[lane] = -ray.d.x; vy.s[lane] = -ray.d.y; vz.s[lane] = -ray.d.z;
             scale.s[lane] = s.scale;
+            radius.s[lane] = s.radius;
             shininess.s[lane] = m->emission_shininess.w;
             kdr.s[lane] = m->diffuse.x; kdg.s[lane] = m->diffuse.y; kdb.s[lane] = m->diffuse.z;
             ksr.s[lane] = m->specular.x; ksg.s[lane] = m->specular.y; ksb.s[lane] = m->specular.z;
@@ -159,8 +161,8 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
 
     pr_vec color = {cr.v, cg.v, cb.v};
     const pr_shading s = {{px.v, py.v, pz.v}, {nx.v, ny.v, nz.v}, {gx.v, gy.v, gz.v},
-                          {vx.v, vy.v, vz.v}, scale.v, {kdr.v, kdg.v, kdb.v}, {ksr.v, ksg.v, ksb.v},
-                          shininess.v, prim.v, active.v};
+                          {vx.v, vy.v, vz.v}, scale.v, radius.v, {kdr.v, kdg.v, kdb.v},
+                          {ksr.v, ksg.v, ksb.v}, shininess.v, prim.v, active.v};
     int traced = 0;
     if (pr_any(s.active))
         pr_add_lights(&scene, &s, &color, &traced);

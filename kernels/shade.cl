@@ -21,6 +21,7 @@ typedef struct {
     real3 n;          /* unit shading normal, facing the viewer */
     real3 ng;         /* unit geometric normal (either side) */
     real scale;       /* largest coordinate of the primitive and p: bounds p's error */
+    real radius;      /* the hit sphere's radius; 0 on flat primitives */
     int material;
 } pr_surface;
 
@@ -29,6 +30,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     pr_surface s;
     const real3 p = ray.o + hit.t * ray.d;
     int prim = hit.prim;
+    s.radius = (real)0;
     /* Re-deriving P from the primitive makes its error relative to the
      * primitive's coordinates, not to the eye distance, which the ulp-sized
      * shadow-ray offset below relies on. */
@@ -39,6 +41,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
         s.scale = pr_max3(pr_abs3(cr.xyz)) + cr.w;
+        s.radius = cr.w;
         s.material = scene->spheres[prim].material;
     }
 #endif
@@ -150,6 +153,7 @@ PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shi
 typedef struct {
     pr_vec p, n, ng, v;       /* point, shading normal, geometric normal, toward the eye */
     realN scale;              /* see pr_offset_origin */
+    realN radius;             /* of the hit sphere, 0 on flat primitives */
     pr_vec kd, ks;
     realN shininess;
     maskN prim;
@@ -229,7 +233,17 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
             continue;
 
 #if PR_SHADOWS
-        const maskN flip = pr_vdot(s->ng, l) < (realN)0;
+        const realN ngdotl = pr_vdot(s->ng, l);
+        const maskN flip = ngdotl < (realN)0;
+#if PR_HAS_SPHERES
+        /* Seen from inside, a sphere shadows itself: the ray toward the light
+         * crosses it again after the chord -2 r (Ng.L) (Ng outward), so a
+         * light beyond that is outside the sphere and blocked. Decided in
+         * closed form, not by re-intersecting the surface the ray leaves. */
+        lit &= ~(flip & (s->radius > (realN)0) & (dist > (realN)-2 * s->radius * ngdotl));
+        if (!pr_any(lit))
+            continue;
+#endif
         const pr_vec side = {pr_select(s->ng.x, -s->ng.x, flip), pr_select(s->ng.y, -s->ng.y, flip),
                              pr_select(s->ng.z, -s->ng.z, flip)};
         *shadow_rays += pr_count(lit);

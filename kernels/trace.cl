@@ -42,10 +42,10 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
 }
 
 /* Per lane, whether anything lies on the ray within (0, tmax), ignoring
- * the lane's primitive `skip` (the surface the ray leaves: a sphere, plane
- * or triangle cannot shadow a point of itself toward a light on its lit
- * side). Lanes outside `active` count as blocked; the search stops once
- * every lane is. */
+ * the lane's primitive `skip` (the surface the ray leaves: a plane or
+ * triangle cannot shadow a point of itself, nor a sphere from outside; a
+ * sphere seen from inside, which can, is decided by the caller). Lanes
+ * outside `active` count as blocked; the search stops once every lane is. */
 PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
                            maskN active)
 {

@@ -1,19 +1,18 @@
-"""Triangle arithmetic shared by scene validation and mesh loading, and the
-one rule for degenerate triangles.
+"""Triangle arithmetic shared by scene validation, mesh loading and the
+reference, and the one rule for degenerate triangles.
 
-The policy (scene-format.md's README summary): a single `triangle` object that
-is degenerate is a scene error; degenerate faces of a mesh are dropped, with a
-warning that counts them. Both use `degenerate_triangles`.
+The policy (README, "Degenerate triangles"): a triangle is degenerate when it
+has no area in float64; a single `triangle` object like that is a scene
+error, and such faces of a mesh are dropped, with a warning that counts them.
+Nearly degenerate triangles (slivers, needles) are kept and rendered: they
+cover next to nothing, every precision renders them finite, and a mesh whose
+seams they close leaks less with them than without. Both decisions use
+`degenerate_triangles`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-# A triangle whose two edges from corner 0 are this close to parallel
-# (|e1 x e2| <= DEGENERATE_SINE |e1| |e2|) has no usable normal in any
-# precision; a zero-length edge is degenerate too.
-DEGENERATE_SINE = 1e-12
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -36,26 +35,34 @@ def edges_and_normals(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     return e1, e2, cross(e1, e2)
 
 
+def _unit_scaled(*vectors: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The (..., 3) vectors times the power of two that brings the largest
+    component of each row (over all of them) into [0.5, 1): exact, so that
+    products neither under- nor overflow and zeros stay zeros."""
+    big = np.max([np.abs(v).max(axis=-1) for v in vectors], axis=0)
+    _, exponent = np.frexp(big)
+    return tuple(np.ldexp(v, -exponent[..., None]) for v in vectors)
+
+
 def degenerate_triangles(corners: np.ndarray) -> np.ndarray:
-    """Whether each triangle of (..., 3, 3) corners is degenerate (see DEGENERATE_SINE)."""
-    with np.errstate(over="ignore", invalid="ignore"):  # huge edges: decided scaled
-        return is_degenerate(*edges_and_normals(np.asarray(corners, dtype=np.float64)))
+    """Whether each triangle of (..., 3, 3) corners has no area in float64."""
+    corners = np.asarray(corners, dtype=np.float64)
+    return is_degenerate(corners[..., 1, :] - corners[..., 0, :],
+                         corners[..., 2, :] - corners[..., 0, :])
 
 
-def is_degenerate(e1: np.ndarray, e2: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """`degenerate_triangles` from the triangles' `edges_and_normals`."""
-    shape = e1.shape[:-1]
-    e1, e2, normal = (np.reshape(v, (-1, 3)) for v in (e1, e2, normal))
-    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
-        l1, l2 = length2(e1), length2(e2)
-        out = length2(normal) <= DEGENERATE_SINE ** 2 * l1 * l2
-    # Squares of tiny or huge edges under- or overflow: decide those triangles
-    # again with their edges scaled to about unit length (zero edges stay zero).
-    extreme = ~((l1 > 1e-140) & (l1 < 1e140) & (l2 > 1e-140) & (l2 < 1e140))
-    if np.any(extreme):
-        a, b = e1[extreme], e2[extreme]
-        size = np.maximum(np.abs(a).max(axis=-1), np.abs(b).max(axis=-1))[..., None]
-        size = np.where(size > 0, size, 1.0)
-        a, b = a / size, b / size
-        out[extreme] = length2(cross(a, b)) <= DEGENERATE_SINE ** 2 * length2(a) * length2(b)
-    return out.reshape(shape)
+def is_degenerate(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+    """Whether e1 x e2 is exactly zero (a zero-length edge included), with
+    the edges scaled exactly to unit size first, so that a triangle of any
+    size is judged by its shape alone. Infinite or NaN corners are refused
+    before this is asked."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        a, b = _unit_scaled(e1, e2)
+        return ~np.any(cross(a, b) != 0, axis=-1)
+
+
+def unit_normals(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+    """normalize(e1 x e2) of non-degenerate triangles, at any scale and for
+    slivers whose cross product under- or overflows unscaled."""
+    (n,) = _unit_scaled(cross(*_unit_scaled(e1, e2)))
+    return n / np.sqrt(length2(n))[..., None]

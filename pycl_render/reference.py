@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import constants
+from .geometry import unit_normals
 from .memory import estimate
 from .result import RenderResult
 from .scene import Plane, Scene, Sphere
@@ -62,9 +63,7 @@ def geometry_of(scene: Scene) -> Geometry:
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, vertex_normals = scene_triangles(scene)
-    tri_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    if len(corners):
-        tri_normals /= np.linalg.norm(tri_normals, axis=1, keepdims=True)
+    tri_normals = unit_normals(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     plane_normals = np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3)
     if len(planes):
         plane_normals /= np.linalg.norm(plane_normals, axis=1, keepdims=True)
@@ -312,6 +311,9 @@ def specular(model, n, to_light_dir, v, ndotl, shininess):
 
 def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     p, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
+    radius = np.zeros(len(d))  # of the hit sphere; 0 on flat primitives
+    sph = prim < geo.n_spheres
+    radius[sph] = geo.radii[prim[sph]]
     mats = scene.materials
     kd = np.array([m.diffuse for m in mats])[mat]
     ka = np.array([m.ambient for m in mats])[mat]
@@ -344,8 +346,13 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
                                                          light.falloff), 0.0)
         ndotl = _dot(n, to_light_dir)
         lit &= ndotl > 0
+        if scene.render.shadows:
+            # Seen from inside, a sphere shadows itself: the ray toward the
+            # light meets it again after the chord -2 r (Ng.L), Ng outward.
+            ngdotl = _dot(ng, to_light_dir)
+            lit &= ~((ngdotl < 0) & (radius > 0) & (dist > -2 * radius * ngdotl))
         if scene.render.shadows and lit.any():
-            side = np.where((_dot(ng, to_light_dir) < 0)[:, None], -ng, ng)
+            side = np.where((ngdotl < 0)[:, None], -ng, ng)
             origin = offset_origin(p[lit], side[lit], scale[lit])
             blocked = any_hit(geo, origin, np.ascontiguousarray(to_light_dir[lit]), dist[lit],
                               prim[lit])

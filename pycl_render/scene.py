@@ -648,7 +648,7 @@ class _Reader:
             raise self.fail(path, "must be a list of 3 vertices [[x,y,z], [x,y,z], [x,y,z]]")
         v = [self.vec3(item, f"{path}[{k}]") for k, item in enumerate(value)]
         if degenerate_triangles(np.array(v)):
-            raise self.fail(path, "degenerate triangle (zero area)")
+            raise self.fail(path, "degenerate triangle (its corners are collinear: no area)")
         return tuple(v)  # type: ignore[return-value]
 
     def mesh(self, t: dict, path: str, material: int) -> Mesh:

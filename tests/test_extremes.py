@@ -2,8 +2,8 @@
 triangle test), each held against the float64 reference: shininess from 0
 to 1e9, grazing light, a light on the surface, the narrowest and widest
 spots, attenuation without its constant term, rays parallel to a plane, a
-camera inside a sphere, a triangle seen edge-on, and a mesh 1e6 units from
-the origin. Every output is finite.
+camera inside a sphere, a triangle seen edge-on, nearly degenerate
+triangles, and a mesh 1e6 units from the origin. Every output is finite.
 
 Tolerances: fp64 within 1e-9 of the reference per pixel (the same formula in
 the same precision; only the order of operations differs); fp32 and fast
@@ -87,6 +87,24 @@ def far_mesh() -> dict:
 CASES["mesh 1e6 from the origin"] = far_mesh()
 
 
+def slivers() -> list[dict]:
+    """Triangles of area 1e-30 relative to their size: caps (corners within
+    1e-30 of a line) and needles (one edge 1e-30 long), across the view, in
+    the light's way and lying on the floor; kept, not refused (README,
+    "Degenerate triangles"). They cover next to no pixel, so the image is
+    the scene's without them, finite, in every mode."""
+    # 1e-30 offsets sit on zero coordinates, where float64 keeps them.
+    caps = [[[0, 0.2, -1], [0, 1.8, 2], [1e-30, 1.0, 0.5]],
+            [[-2, 0.5, 0], [2, 0.5, 0], [0, 0.5, 1e-30]],
+            [[-3, 0, 0], [3, 0, 0], [0, 0, 1e-30]]]
+    needles = [[[0, 1.4, 0], [0, 1.4, 1e-30], [0.5, 1.4, 1]],
+               [[0.3, 0, 0], [0.3, 1e-30, 0], [0.3, 0, 2]]]
+    return [{"type": "triangle", "vertices": v, "material": "m"} for v in caps + needles]
+
+
+CASES["nearly degenerate triangles"] = variant(objects=[*BASE["objects"], *slivers()])
+
+
 @pytest.fixture(scope="module")
 def references():
     return {}
@@ -134,3 +152,41 @@ def test_fp32_far_from_the_origin(renderer, offset, within):
     scene = scene_from_dict(data)
     error = np.abs(renderer.render(scene).image - render_reference(scene)).max()
     assert (error <= 1 / 255) == within, error
+
+
+def thin_gap(gap: float, at: float) -> dict:
+    """A camera between a floor and a slab `gap` above it (1000 gaps wide),
+    lit from above, all of it `at` units from the origin on every axis:
+    the floor and the slab's underside are in shadow, ambient only."""
+    y, w = at + gap, 1000 * gap
+    a, b, c, d = ([at + sx * w, y, at + sz * w] for sx, sz in ((-1, -1), (1, -1), (1, 1), (-1, 1)))
+    return {
+        "render": {"width": 32, "height": 24},
+        "camera": {"position": [at, at + gap / 2, at], "look_at": [at, at, at - gap], "fov": 60},
+        "ambient": {"intensity": [0.1, 0.1, 0.1]},
+        "materials": {"m": {"diffuse": [0.8, 0.8, 0.8], "specular": [1, 1, 1], "shininess": 5}},
+        "lights": [{"type": "point", "position": [at + 0.3, at + 5, at + 0.5]},
+                   {"type": "directional", "direction": [0.1, -1, 0.05]}],
+        "objects": [{"type": "plane", "point": [at, at, at], "normal": [0, 1, 0], "material": "m"},
+                    {"type": "triangle", "vertices": [a, b, c], "material": "m"},
+                    {"type": "triangle", "vertices": [a, c, d], "material": "m"}],
+    }
+
+
+@pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
+@pytest.mark.parametrize("at", [1.0, 1000.0])
+def test_the_smallest_feature_each_precision_resolves(first_renderer, at, precision, fast_math,
+                                                      triangle_test):
+    # Measured, not hidden: a gap (or a slab) thinner than the shadow rays'
+    # offset, 256 ulps of its coordinates, lets light through. That is
+    # 1.5e-5 to 3e-5 of the coordinates' magnitude in fp32 (3e-5 leaks at 1,
+    # holds at 1000) and 3e-14 to 6e-14 in fp64; 1e-4 and 1e-12 hold.
+    holds, leaks = {"fp32": (1e-4, 1e-5), "fp64": (1e-12, 1e-14)}[precision]
+    generic = generic_features(precision, fast_math, triangle_test)
+    for gap, dark in ((holds, True), (leaks, False)):
+        scene = scene_from_dict(thin_gap(gap * at, at)).with_render(
+            precision=precision, fast_math=fast_math, triangle_test=triangle_test)
+        image = first_renderer.render(scene, generic).image
+        assert np.isfinite(image).all()
+        lit = np.abs(image - 0.08).max(axis=-1) > 1e-4  # ambient 0.1 x kd 0.8 in the shade
+        assert (lit.mean() == 0) == dark, (gap, lit.mean())

@@ -1,5 +1,6 @@
-"""One rule for degenerate triangles: a single triangle is a scene error, a
-mesh face is dropped with a count; both decide with the same test."""
+"""One rule for degenerate triangles: no area in float64. A single triangle
+like that is a scene error, a mesh face is dropped with a count; both decide
+with the same test. Slivers and needles with any area are kept."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 from conftest import base_scene
 
 from pycl_render import SceneError, scene_from_dict
-from pycl_render.geometry import DEGENERATE_SINE, degenerate_triangles
+from pycl_render.geometry import degenerate_triangles, unit_normals
 
 
 # Corners 0, e1 = (1, 0, 0), e2 = (1, sin, 0): the sine of the angle between the edges.
@@ -16,23 +17,29 @@ def sliver(sine: float) -> list[list[float]]:
     return [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, sine, 0.0]]
 
 
-@pytest.mark.parametrize("sine, degenerate", [(0.0, True), (DEGENERATE_SINE / 2, True),
-                                              (DEGENERATE_SINE * 4, False), (1.0, False)])
+@pytest.mark.parametrize("sine, degenerate", [(0.0, True), (1e-300, False), (1e-30, False),
+                                              (1e-12, False), (1.0, False)])
 def test_the_rule(sine, degenerate):
     assert bool(degenerate_triangles(np.array(sliver(sine)))) == degenerate
     zero_edge = np.array([[0.0, 0, 0], [0, 0, 0], [0, 1, 0]])
     assert degenerate_triangles(zero_edge)
+    collinear = np.array([[0.0, 0, 0], [1, 2, 3], [2, 4, 6]])
+    assert degenerate_triangles(collinear)
+    needle = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1e-30, 0]])  # area 1e-30 of its size
+    assert not degenerate_triangles(needle)
 
 
 @pytest.mark.parametrize("scale", [1e-150, 1e-90, 1e-4, 1.0, 1e6, 1e150, 1e200])
-def test_the_rule_holds_at_any_scale(scale):
-    # Squared lengths of such edges under- or overflow; the rule must not.
-    corners = np.array([sliver(1.0), sliver(DEGENERATE_SINE / 2), sliver(DEGENERATE_SINE * 4)])
-    assert degenerate_triangles(corners * scale).tolist() == [False, True, False]
+def test_the_rule_and_the_normals_hold_at_any_scale(scale):
+    # Products of such edges under- or overflow; the rule and the normals must not.
+    corners = np.array([sliver(1.0), sliver(0.0), sliver(1e-30)]) * scale
+    assert degenerate_triangles(corners).tolist() == [False, True, False]
+    kept = corners[[0, 2]]
+    normals = unit_normals(kept[:, 1] - kept[:, 0], kept[:, 2] - kept[:, 0])
+    np.testing.assert_array_equal(normals, [[0, 0, 1], [0, 0, 1]])
 
 
-@pytest.mark.parametrize("sine, degenerate",
-                         [(DEGENERATE_SINE / 2, True), (DEGENERATE_SINE * 4, False)])
+@pytest.mark.parametrize("sine, degenerate", [(0.0, True), (1e-30, False)])
 def test_single_triangles_and_mesh_faces_share_it(tmp_path, sine, degenerate):
     data = base_scene()
     data["objects"] = [{"type": "triangle", "vertices": sliver(sine), "material": "m"}]

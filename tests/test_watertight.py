@@ -108,3 +108,62 @@ def test_no_ray_slips_through_shared_edges(first_renderer, meshes):
     for row in table:
         print("{}: {} fast_math={} {}: {} of {} rays slipped through".format(*row))
     assert [row for row in table if row[3] == "watertight" and row[4]] == []
+
+
+def t_junctions(levels: int) -> tuple[np.ndarray, np.ndarray, list]:
+    """An icosphere whose faces are paired across an edge pq; one of each
+    pair is split at q's and p's midpoint m, and the T-junction this leaves
+    is closed by the sliver (p, q, m), as mesh tools write it. m is p and q's
+    midpoint rounded to float64, so each sliver's area is rounding-thin.
+    Returns (corners with the slivers, corners without, the edges pq)."""
+    faces = [tuple(map(tuple, t)) for t in icosphere(levels)]
+    owner = {(f[i], f[(i + 1) % 3]): k for k, f in enumerate(faces) for i in range(3)}
+    used, split, slivers, seams = set(), [], [], []
+    for k, (p, q, a) in enumerate(faces):
+        other = owner[(q, p)]
+        if k in used or other in used:
+            continue
+        used |= {k, other}
+        m = tuple((np.array(p) + np.array(q)) / 2)
+        split += [(p, m, a), (m, q, a), faces[other]]
+        slivers.append((p, q, m))
+        seams.append((np.array(p), np.array(q)))
+    rest = [f for k, f in enumerate(faces) if k not in used]
+    return np.array(split + slivers + rest), np.array(split + rest), seams
+
+
+@requires_device
+def test_slivers_closing_t_junctions_are_kept(first_renderer, tmp_path):
+    # Why nearly degenerate faces are kept, not dropped (README, "Degenerate
+    # triangles"): rays at the seams of a T-junction mesh slip through less
+    # often with its slivers than without. Neither is watertight, in any
+    # mode: the seam's two sides no longer share an edge exactly.
+    kept, dropped, seams = t_junctions(2)
+    rng = np.random.default_rng(3)
+    targets = np.concatenate([p + np.linspace(0.02, 0.98, 100)[:, None] * (q - p)
+                              for p, q in seams])
+    away = (rng.choice([-1.0, 1.0], (len(targets), 1)) * targets
+            / np.linalg.norm(targets, axis=-1, keepdims=True)
+            + 0.4 * rng.standard_normal(targets.shape))
+    away /= np.linalg.norm(away, axis=-1, keepdims=True)
+    origins, directions, distance = targets + 2 * away, -away, np.full(len(targets), 2.0)
+    counts = {}
+    for name, corners in (("kept", kept), ("dropped", dropped)):
+        write_obj(tmp_path / f"{name}.obj", corners)
+        scene = scene_from_dict({"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+                                 "materials": {"m": {}}, "render": {"width": 4, "height": 4},
+                                 "objects": [{"type": "mesh", "file": f"{name}.obj",
+                                              "material": "m"}]}, base_dir=tmp_path)
+        if name == "kept":  # only slivers whose m rounded exactly onto pq (no area) go
+            assert len(scene.objects[0].corners) > len(dropped) + 0.8 * len(seams)
+        for precision, fast_math, test in MODES:
+            moded = scene.with_render(precision=precision, fast_math=fast_math,
+                                      triangle_test=test)
+            counts[name, precision, fast_math, test] = slipped_through(
+                first_renderer, moded, origins, directions, distance)
+    for (name, *mode), leaks in counts.items():
+        print(f"T-junctions, slivers {name}, {mode}: {leaks} of {len(origins)} rays slipped "
+              "through")
+    for precision in ("fp32", "fp64"):
+        assert 0 < counts["kept", precision, False, "watertight"] < \
+            counts["dropped", precision, False, "watertight"] / 2
