@@ -132,11 +132,14 @@ class ImageWriter:
     row has come and every pixel is finite. An image with NaN or infinite
     pixels is never written (a PNG would show them as black or white
     without a word): UserError, naming the count. `seconds` is the time
-    spent converting and writing.
+    spent converting and writing. With `exclusive`, a file already at
+    `path` is kept, and `already_there` says so (see atomic_file).
     """
 
-    def __init__(self, path: str | Path, width: int, height: int, gamma: float = 1.0):
+    def __init__(self, path: str | Path, width: int, height: int, gamma: float = 1.0, *,
+                 exclusive: bool = False):
         self.path = Path(path)
+        self.exclusive = exclusive  # see atomic_file
         suffix = self.path.suffix.lower()
         if suffix not in _ENCODERS:
             raise ValueError(f"unsupported image format {suffix!r}")
@@ -149,7 +152,9 @@ class ImageWriter:
 
     def __enter__(self) -> ImageWriter:
         start = time.perf_counter()
-        f = self._stack.enter_context(atomic_file(self.path))
+        self._already_there = [False]
+        f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive,
+                                                  already_there=self._already_there))
         try:
             self._encoder = self._encoder_type(f, self.width, self.height, self.gamma)
         except BaseException as exc:
@@ -196,6 +201,10 @@ class ImageWriter:
         self.seconds += time.perf_counter() - start
         return result
 
+    @property
+    def already_there(self) -> bool:
+        return self._already_there[0]
+
 
 def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
     """Write the whole (H, W, 3) linear image to `path` (see ImageWriter)."""
@@ -237,11 +246,17 @@ def _create_beside(path: Path) -> tuple[int, Path]:
 
 
 @contextlib.contextmanager
-def atomic_file(path: str | Path):
+def atomic_file(path: str | Path, *, exclusive: bool = False,
+                already_there: list[bool] | None = None):
     """A binary file to write, under a temporary name beside `path`; renamed
     over `path` when the block ends without an error, removed otherwise:
     readers see the old file or the complete new one, and no interrupt
     (Ctrl-C, SIGTERM) leaves the temporary file behind.
+
+    With `exclusive`, the file is linked to `path` only if nothing is there
+    yet (hard links are atomic and never replace), so of several writers of
+    the same file (a task retried after its worker seemed lost) exactly one
+    writes it; the others drop theirs and set already_there[0].
 
     The file gets the usual mode, 0666 less the umask, applied by the OS as it
     creates the file (reading the umask means setting it, which races
@@ -255,7 +270,16 @@ def atomic_file(path: str | Path):
         with os.fdopen(fd, "wb") as f:
             fd = None  # the file object closes it now
             yield f
-        os.replace(tmp, path)
+        if not exclusive:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                if already_there is not None:
+                    already_there[0] = True
+            with _interrupts_held():
+                tmp.unlink()
     except BaseException as exc:
         with _interrupts_held():
             if fd is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from . import memory
-from .errors import OutputError, UserError
+from .errors import OutputError, SceneError, UserError
 from .files import ReadPolicy
 from .image import FORMATS, ImageWriter
 from .resources import available_host_bytes
@@ -38,10 +38,25 @@ class JobResult:
     timings: dict[str, Any] | None = None  # the --timings entry (see timings_entry)
     error: Exception | None = None         # why the job failed; then timings is None
     timeline: tuple = ()                   # the render's device operations (result.Operation)
+    skipped: bool = False                  # its output was already there (skip_existing)
 
     @property
     def ok(self) -> bool:
         return self.error is None
+
+
+@dataclass(frozen=True)
+class Broken:
+    """A scene of a batch that will not render (it does not load, or does
+    not fit in memory), and why."""
+    source: str
+    error: Exception
+
+
+@dataclass
+class Plan:
+    jobs: list[Job]      # one per frame to render, in order
+    broken: list[Broken]  # the scenes left out (only when not strict)
 
 
 def frame_suffix(frame: int, frames: int) -> str:
@@ -68,43 +83,54 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
     return loaded
 
 
-def output_paths(scenes: list[Scene], output: Path,
-                 reserved: dict[Path, str] | None = None) -> list[list[tuple[int, Path]]]:
+def output_paths(scenes: list[Scene], output: Path, reserved: dict[Path, str] | None = None,
+                 fmt: str | None = None, frames: frozenset[int] | None = None,
+                 inputs: int | None = None) -> list[list[tuple[int, Path]]]:
     """Per scene, the (frame, file) pairs to write; checks the output path
     (run_jobs creates a missing output directory, once the renderer is made).
 
-    One static scene writes the file `output` (its suffix picks the format);
-    several scenes write `<stem>.png` into the directory `output`, as does an
-    `output` that is a directory or has no suffix; an animation writes
-    `<stem>_0001<suffix>` ... there. No file may be planned twice, nor be
-    one of `reserved` (other outputs: path -> what writes it).
+    An `output` with an image extension is one file (its suffix the format),
+    so it takes one scene (`inputs`: how many were given, default
+    len(scenes)); an animation then writes `<stem>_0001<suffix>` ... beside
+    it. Any other `output` is a directory receiving `<stem><fmt>` (default
+    .png). `frames` keeps only those frames of an animation. No file may be
+    planned twice, nor be one of `reserved` (other outputs: path -> what
+    writes it).
     """
+    inputs = len(scenes) if inputs is None else inputs
+    suffix = output.suffix.lower()
     if output.name.lower() in FORMATS:  # '.png' would become a directory of that name
         raise UserError(f"{output}: -o needs a name before the extension (e.g. image{output.name})")
-    as_directory = len(scenes) > 1 or output.is_dir() or output.suffix == ""
-    if as_directory:
-        if output.exists() and not output.is_dir():
-            raise UserError(f"{output}: -o must be a directory when rendering several scenes")
-        folder, files = output, [(s.stem, ".png") for s in scenes]
-    else:
-        if output.suffix.lower() not in FORMATS:
-            raise UserError(f"{output}: unsupported output format {output.suffix!r} "
-                            f"(use {', '.join(FORMATS)})")
+    if suffix in FORMATS:  # an image extension means one file
+        if inputs > 1:
+            raise UserError(f"{output}: an image file takes one scene, not {inputs}: give a "
+                            f"directory, with --format png|npy|pfm for its images")
+        if fmt is not None and fmt != suffix:
+            raise UserError(f"{output}: --format {fmt[1:]} contradicts the extension {suffix}")
+        if output.is_dir():
+            raise UserError(f"{output}: is a directory; an image extension names one file")
         if not output.parent.is_dir():
             raise UserError(f"{output}: directory {output.parent} does not exist")
-        folder, files = output.parent, [(output.stem, output.suffix)]
+        folder, files = output.parent, [(output.stem, output.suffix)] * len(scenes)
+    else:
+        if inputs == 1 and suffix and not output.is_dir():
+            raise UserError(f"{output}: unsupported output format {output.suffix!r} "
+                            f"(use {', '.join(FORMATS)}, or a directory)")
+        if output.exists() and not output.is_dir():
+            raise UserError(f"{output}: -o must be a directory when rendering several scenes")
+        folder, files = output, [(s.stem, fmt or ".png") for s in scenes]
     targets = []
-    for scene, (stem, suffix) in zip(scenes, files, strict=True):
+    for scene, (stem, ext) in zip(scenes, files, strict=True):
         if scene.animation is None:
-            targets.append([(1, folder / f"{stem}{suffix}")])
+            targets.append([(1, folder / f"{stem}{ext}")])
         else:
             n = scene.frame_count
-            targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{suffix}")
-                            for f in range(1, n + 1)])
+            chosen = range(1, n + 1) if frames is None else sorted(f for f in frames if f <= n)
+            targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{ext}") for f in chosen])
     # Compared by real path: a folder reached through a symlink is the same folder.
     planned = {Path(os.path.realpath(p)): what for p, what in (reserved or {}).items()}
-    for scene, frames in zip(scenes, targets, strict=True):
-        for frame, path in frames:
+    for scene, frames_of in zip(scenes, targets, strict=True):
+        for frame, path in frames_of:
             what = f"{scene.source}" + (f" frame {frame}" if scene.animation is not None else "")
             key = Path(os.path.realpath(path))
             if key in planned:
@@ -120,15 +146,39 @@ def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | N
     """Load and check every scene, then plan one job per frame; raises
     SceneError or UserError before anything renders (`reserved`: other
     outputs of the run, as for output_paths)."""
+    return plan_batch(paths, output, changes, warn, policy, reserved).jobs
+
+
+def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
+               warn: Callable[[str], None] | None = None, policy: ReadPolicy | None = None,
+               reserved: dict[Path, str] | None = None, *, fmt: str | None = None,
+               frames: frozenset[int] | None = None, strict: bool = True) -> Plan:
+    """plan_jobs for a batch: `fmt` is the image format of a directory
+    output ('.png', '.npy', '.pfm'), `frames` the animation frames to
+    render (all by default; a static scene renders regardless). When not
+    `strict`, a scene that does not load is left out and listed in the
+    plan's `broken`, and the rest is planned; the output path's own errors
+    are raised either way."""
     if not str(output).strip():  # Path("") would be the current directory
         raise UserError("-o: needs a file or directory name, got ''")
-    loaded = load_scenes(paths, changes, warn, policy)
-    targets = output_paths([scene for scene, _ in loaded], Path(output), reserved)
+    paths = list(paths)
+    loaded, broken = [], []
+    for path in paths:
+        try:
+            loaded += load_scenes([path], changes, warn, policy)
+        except (SceneError, UserError) as exc:
+            if strict:
+                raise
+            broken.append(Broken(str(path), exc))
+    scenes = [scene for scene, _ in loaded]
+    targets = output_paths(scenes, Path(output), reserved, fmt, frames, inputs=len(paths))
     jobs = []
-    for (scene, load_s), frames in zip(loaded, targets, strict=True):
-        for index, (frame, path) in enumerate(frames):
+    for (scene, load_s), frames_of in zip(loaded, targets, strict=True):
+        if not frames_of and warn is not None:
+            warn(f"{scene.source}: --frames selects none of its {scene.frame_count} frames")
+        for index, (frame, path) in enumerate(frames_of):
             jobs.append(Job(scene, frame, path, load_s if index == 0 else 0.0))
-    return jobs
+    return Plan(jobs, broken)
 
 
 def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
@@ -158,15 +208,15 @@ def run_job(job: Job, renderer) -> JobResult:
     return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=timeline)
 
 
-def check_memory(jobs: list[Job], renderer, limit: int | None = None) -> None:
-    """Refuse (UserError, one line) when a job would need more memory than
-    is available, than the renderer's device has, or than `limit` bytes; a
-    renderer without `memory_estimate` is not checked."""
+def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict[int, str]:
+    """Per scene (by id) of `jobs` that would need more memory than is
+    available, than the renderer's device has, or than `limit` bytes: why,
+    in one line. A renderer without `memory_estimate` is not checked."""
     if not hasattr(renderer, "memory_estimate"):
-        return
+        return {}
     device = renderer.device_memory()
     available = available_host_bytes()
-    seen = set()
+    refused, seen = {}, set()
     for job in jobs:
         if id(job.scene) in seen:  # an animation's frames all hold the same
             continue
@@ -174,33 +224,63 @@ def check_memory(jobs: list[Job], renderer, limit: int | None = None) -> None:
         estimate = renderer.memory_estimate(job.static_scene(), streamed=True)
         why = memory.refusal(job.scene.source, estimate, device, available, limit)
         if why:
-            raise UserError(why)
+            refused[id(job.scene)] = why
+    return refused
+
+
+def check_memory(jobs: list[Job], renderer, limit: int | None = None) -> None:
+    """Refuse (UserError, one line) the first job that memory_refusals refuses."""
+    for why in memory_refusals(jobs, renderer, limit).values():
+        raise UserError(why)
+
+
+def make_folders(jobs: Iterable[Job]) -> None:
+    """The output folders of `jobs`, created (only once a run can start: a
+    run that cannot creates nothing)."""
+    for folder in dict.fromkeys(job.output.parent for job in jobs):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"{folder}: cannot create the directory: {exc.strerror}") from None
 
 
 def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
              progress: Callable[[int, int, JobResult], None] | None = None,
-             keep_going: bool = False, max_memory: int | None = None) -> list[JobResult]:
+             keep_going: bool = False, max_memory: int | None = None,
+             skip_existing: bool = False) -> list[JobResult]:
     """Run `jobs` in order with one renderer from `renderer_factory()` (made
     before the first job: a renderer that cannot be made is an error of the
-    whole run, raised, and so is a job that would not fit in memory, or in
-    `max_memory` bytes: see check_memory). `progress(done, total, result)`
-    follows each job. Without `keep_going`, the first failed job ends the
-    run: its result is the last one returned."""
+    whole run, raised). `progress(done, total, result)` follows each job.
+
+    A job that would not fit in memory, or in `max_memory` bytes (see
+    memory_refusals), is refused before anything renders: the run raises
+    UserError, or with `keep_going` those jobs fail first and the rest
+    runs. Without `keep_going`, the first failed job ends the run: its
+    result is the last one returned. With `skip_existing`, a job whose
+    output file exists is not rendered (its result is `skipped`)."""
     results: list[JobResult] = []
     if not jobs:
         return results
     renderer = renderer_factory()
-    check_memory(jobs, renderer, max_memory)
-    for folder in dict.fromkeys(job.output.parent for job in jobs):
-        try:  # only now: a run that cannot start creates nothing
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"{folder}: cannot create the directory: {exc.strerror}") from None
-    for job in jobs:
-        result = run_job(job, renderer)
+    refused = memory_refusals(jobs, renderer, max_memory)
+    if refused and not keep_going:
+        raise UserError(next(iter(refused.values())))
+
+    def done(result: JobResult) -> None:
         results.append(result)
         if progress is not None:
             progress(len(results), len(jobs), result)
-        if not result.ok and not keep_going:
+
+    for job in jobs:  # reported before anything renders
+        if id(job.scene) in refused:
+            done(JobResult(job, error=UserError(refused[id(job.scene)])))
+    runnable = [job for job in jobs if id(job.scene) not in refused]
+    make_folders(runnable)
+    for job in runnable:
+        if skip_existing and job.output.exists():
+            done(JobResult(job, skipped=True))
+            continue
+        done(run_job(job, renderer))
+        if not results[-1].ok and not keep_going:
             break
     return results

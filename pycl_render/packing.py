@@ -110,18 +110,30 @@ def _vec4(values, w: float = 0.0) -> list[float]:
     return [float(values[0]), float(values[1]), float(values[2]), w]
 
 
+# The kernel arrays (PackedScene.kernel_arrays) that only the objects decide.
+GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items")
+
+
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
-               cache: BvhCache | None = None) -> PackedScene:
+               cache: BvhCache | None = None, geometry: PackedScene | None = None
+               ) -> PackedScene:
     """Scene (one frame) -> arrays of layout's dtypes in `precision`; with
     `bvh_params`, the BVH over its spheres and triangles too (from `cache`
     when it has the tree; the triangles then in the order the tree's leaves
-    hold them)."""
+    hold them). `geometry`: an earlier packing of the same objects (equal
+    geometry_fingerprint, precision and BVH parameters), whose geometry
+    arrays are taken as they are; only the frame, materials and lights are
+    packed anew."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
     for i, m in enumerate(scene.materials):
         materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
                         _vec4(m.emission, m.shininess))
+    if geometry is not None:
+        packed = dataclasses.replace(geometry, materials=materials, accel_s=0.0,
+                                     **_lights_and_frame(scene, dt, geometry))
+        return packed
 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
@@ -159,6 +171,14 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     for k, field in enumerate(("n0", "n1", "n2")):
         normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
 
+    packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
+                         None, nodes, items, accel_s, tree)
+    return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
+
+
+def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str, np.ndarray]:
+    """The lights and the frame (camera, counts) of `scene`, whose objects
+    `geometry` packed."""
     light_arr = np.zeros(max(len(scene.lights), 1), dt["pr_light"])
     for i, light in enumerate(scene.lights):
         direction = normalize(light.direction) if light.direction is not None else np.zeros(3)
@@ -166,11 +186,12 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
         light_arr[i] = (_vec4(light.position or (0, 0, 0)), _vec4(direction),
                         _vec4(light.intensity), _vec4(light.attenuation),
                         [cos_cutoff, light.falloff, 0.0, 0.0], LIGHT_KINDS[light.kind])
-
+    n_spheres = sum(isinstance(o, Sphere) for o in scene.objects)
+    n_planes = sum(isinstance(o, Plane) for o in scene.objects)
     eye, forward, right, up = camera_basis(scene)
     frame = np.zeros(1, dt["pr_frame"])
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width,
-                scene.render.height, len(spheres), len(planes), len(order), len(scene.lights))
-    return PackedScene(frame, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
-                       light_arr, nodes, items, accel_s, tree)
+                scene.render.height, n_spheres, n_planes, len(geometry.triangle_order),
+                len(scene.lights))
+    return {"lights": light_arr, "frame": frame}

@@ -21,7 +21,7 @@ from .device import device_candidates, device_label, has_fp64
 from .errors import UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
-from .packing import BvhCache, PackedScene, pack_scene
+from .packing import GEOMETRY_BUFFERS, BvhCache, PackedScene, pack_scene
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
 from .scene import Scene, check_extent
@@ -224,6 +224,16 @@ class Renderer:
             last, last_key, packed, buffers = self._uploaded
             if last_key == key and (last is scene or last.fingerprint == scene.fingerprint):
                 return packed, buffers, False
+            if last_key == key and last.geometry_fingerprint == scene.geometry_fingerprint:
+                # Another frame of the same objects (a camera or light moved):
+                # the geometry's buffers stay, the few small ones are sent.
+                packed = pack_scene(scene, features.precision, params, geometry=packed)
+                buffers = [old if name in GEOMETRY_BUFFERS else
+                           recorder.upload(name, array, "scene")
+                           for (name, array), old in zip(packed.kernel_arrays(), buffers,
+                                                         strict=True)]
+                self._uploaded = (scene, key, packed, buffers)
+                return packed, buffers, True
         self._uploaded = None  # free the previous scene's buffers first
         packed = pack_scene(scene, features.precision, params, self.bvh_cache)
         buffers = [recorder.upload(name, array, "scene") for name, array in packed.kernel_arrays()]

@@ -191,6 +191,15 @@ class Scene:
         renderer can tell a scene it has already uploaded."""
         digest = hashlib.blake2b(repr((self.render, self.camera, self.ambient, self.materials,
                                        self.lights, self.animation)).encode(), digest_size=16)
+        digest.update(self.geometry_fingerprint)
+        return digest.digest()
+
+    @cached_property
+    def geometry_fingerprint(self) -> bytes:
+        """Digest of the objects alone: equal for the frames of an animation
+        that moves only the camera and the lights, whose geometry a renderer
+        then packs and uploads once."""
+        digest = hashlib.blake2b(digest_size=16)
         for obj in self.objects:
             digest.update(obj.fingerprint if isinstance(obj, Mesh) else repr(obj).encode())
         return digest.digest()

@@ -85,7 +85,7 @@ def test_a_big_render_is_streamed_to_its_file(tmp_path):
     script = f"""
 import sys
 from pycl_render.cli import main
-status = main(["render", {str(scene)!r}, "-o", {str(tmp_path / "big.png")!r}])
+status = main(["render", {str(scene)!r}, "-o", {str(tmp_path / "big.png")!r}, "-q"])
 hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")][0]
 print(status, int(hwm.split()[1]) * 1024)
 """

@@ -14,6 +14,7 @@ from conftest import SCENES, base_scene
 from pycl_render import UserError, load_scene, scene_from_dict
 from pycl_render.features import features_for
 from pycl_render.layout import struct_dtype
+from pycl_render.render import Renderer
 from pycl_render.result import stage_seconds
 
 
@@ -44,7 +45,9 @@ def test_uploads_are_reused_for_equal_content(renderer):
 
 
 def test_timeline_lists_every_launch_and_copy(renderer):
-    renderer.render(scene_from_dict(base_scene()))  # another scene's upload: this one is fresh
+    other = base_scene()
+    other["objects"][0]["radius"] = 2  # other objects: this scene's upload is all fresh
+    renderer.render(scene_from_dict(other))
     scene = scene_from_dict(base_scene(samples=4)).with_render(width=20, height=10)
     result = renderer.render(scene)
     ops = result.timeline
@@ -70,6 +73,25 @@ def test_timeline_lists_every_launch_and_copy(renderer):
     # The timeline is plain data: it survives pickling without its events.
     back = pickle.loads(pickle.dumps(result))
     assert back.timeline == ops and back.timeline[0].event is None
+
+
+def test_frames_of_the_same_objects_upload_only_what_changed(renderer):
+    # An animation's frames (or scenes) that share their objects keep the
+    # geometry's buffers on the device; the frame, materials and lights go up.
+    data = base_scene()
+    data["objects"].append({"type": "mesh", "file": "meshes/icosphere.obj", "material": "m",
+                            "transform": {"translate": [2, 0, 0]}})
+    first = scene_from_dict(data, base_dir=SCENES)
+    renderer.render(first)
+    data["camera"]["position"] = [1, 1, 5]
+    data["lights"][0]["intensity"] = [0.5, 0.5, 0.5]
+    moved = scene_from_dict(data, base_dir=SCENES)
+    result = renderer.render(moved)
+    assert [op.name for op in result.timeline if op.kind == "upload"] == [
+        "frame", "materials", "lights", "shadow-ray counters"]
+    assert result.accel_s == 0.0
+    fresh = Renderer(renderer.device).render(moved)
+    np.testing.assert_array_equal(result.image, fresh.image)
 
 
 def test_ray_launches_are_recorded_too(renderer):

@@ -1,30 +1,49 @@
-"""`pycl-render render`: scenes to images, through the job loop (jobs.py)."""
+"""`pycl-render render`: scenes to images, through the job loop (jobs.py),
+on this machine or on a Dask cluster (cluster.py)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
-from ..image import atomic_write
-from ..jobs import plan_jobs, run_jobs
+from ..batch import Progress, expand_inputs, parse_frames, second_interrupt_kills, summary
+from ..errors import SceneError, UserError
+from ..image import FORMATS, atomic_write
+from ..jobs import JobResult, plan_batch, run_jobs
 from . import options
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "render", help="render scenes to images",
-        description="Render each scene (every frame of an animation). All scenes are loaded and "
-                    "checked before anything renders; every file is written under a temporary "
-                    "name and renamed, so a failed render leaves nothing behind.")
-    p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
+        description="Render each scene (every frame of an animation). Every scene is loaded and "
+                    "checked first: the broken ones are reported, the rest render, and the run "
+                    "ends with a summary (exit 1 if anything failed; 2 if nothing could render). "
+                    "Every file is written under a temporary name and renamed, so a failed or "
+                    "interrupted render leaves nothing behind. Ctrl-C stops after the band being "
+                    "rendered; a second Ctrl-C kills at once.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE",
+                   help=".toml or .json scene files, folders (their .toml and .json files) or "
+                        "glob patterns ('shots/*.toml', 'shots/**/*.json')")
     p.add_argument("-o", "--output", required=True, metavar="OUT",
-                   help="one static scene: the image file, its extension the format (.png 8-bit "
-                        "gamma-encoded; .npy, .pfm linear float32). Several scenes: a directory "
-                        "(created if missing) receiving <scene stem>.png. An animated scene "
-                        "writes <stem>_0001.png ... into a directory, or <OUT stem>_0001<ext> "
-                        "... beside OUT when OUT is a file name")
+                   help="an image file for one scene, its extension the format (.png 8-bit "
+                        "gamma-encoded; .npy, .pfm linear float32); an animation then writes "
+                        "<OUT stem>_0001<ext> ... beside it. Otherwise a directory (created if "
+                        "missing) receiving <scene stem>.<--format> and <stem>_0001.<--format> ...")
+    p.add_argument("--format", choices=[f[1:] for f in FORMATS],
+                   help="the image format of a directory -o (default png)")
+    p.add_argument("--frames", metavar="LIST",
+                   help="render only these frames of each animation, e.g. 1-10,20,30-40 (from 1; "
+                        "static scenes render regardless), to split an animation between machines")
+    p.add_argument("--skip-existing", action="store_true",
+                   help="leave outputs that exist alone: resumes an interrupted batch")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse the whole batch, rendering nothing, if any scene is broken")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no line per output on stdout (errors and the summary still go to stderr)")
     options.add_overrides(p)
     p.add_argument("--reference", action="store_true",
                    help="render with the NumPy float64 reference instead of OpenCL (slow)")
@@ -32,8 +51,18 @@ def add_parser(sub) -> None:
     options.add_allow_path(p)
     options.add_max_memory(p)
     p.add_argument("--timings", metavar="PATH",
-                   help="write a JSON list, one object per scene (per frame of an animation): "
+                   help="write a JSON list, one object per output (per frame of an animation): "
                         "scene, renderer, device, load_s, build_s, render_s, write_s[, frame]")
+    cluster = p.add_argument_group(
+        "on a Dask cluster (pip install 'pycl-render[distributed]'): one task per frame, each "
+        "worker rendering on one OpenCL device (--device, on the worker's machine)")
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help="the scheduler of a running cluster, e.g. tcp://10.0.0.1:8786")
+    cluster.add_argument("--workers", type=int, metavar="N",
+                         help="start a local cluster of N worker processes and render on it")
+    cluster.add_argument("--shared-output", action="store_true",
+                         help="the workers write the images into -o, a directory they all see "
+                              "(default: they send them back and this process writes them)")
 
 
 def _renderer_factory(args: argparse.Namespace):
@@ -46,21 +75,105 @@ def _renderer_factory(args: argparse.Namespace):
     return lambda: Renderer(args.device)
 
 
+def _check_cluster_options(args: argparse.Namespace) -> None:
+    if args.scheduler and args.workers is not None:
+        raise UserError("--scheduler and --workers: give one (a running cluster, or a local one)")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise UserError(f"--workers: must be in [1, 1024], got {args.workers}")
+    clustered = args.scheduler or args.workers is not None
+    if args.shared_output and not clustered:
+        raise UserError("--shared-output: needs --scheduler or --workers")
+    if clustered and args.reference:
+        raise UserError("--reference: renders on this machine only (no --scheduler, --workers)")
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_cluster_options(args)
     changes = options.overrides(args)
     if args.reference:  # float64 NumPy: the scene is checked against fp64's range of scales
         changes["precision"] = "fp64"
+    frames = parse_frames(args.frames) if args.frames else None
     timings_path = options.output_file(args.timings)
     limit = options.max_memory(args)
-    jobs = plan_jobs(args.scenes, Path(args.output), changes,
-                     warn=lambda warning: print(f"warning: {warning}", file=sys.stderr),
-                     policy=options.read_policy(args),
-                     reserved={timings_path: "--timings"} if timings_path else None)
-    results = run_jobs(jobs, _renderer_factory(args), max_memory=limit)
-    for result in results:
+    paths, nothing = expand_inputs(args.scenes)
+    if nothing and args.strict:
+        item, why = nothing[0]
+        raise UserError(f"{item}: {why}")
+
+    def warn(warning: str) -> None:
+        print(f"warning: {warning}", file=sys.stderr)
+
+    plan = plan_batch(paths, Path(args.output), changes, warn=warn,
+                      policy=options.read_policy(args),
+                      reserved={timings_path: "--timings"} if timings_path else None,
+                      fmt=f".{args.format}" if args.format else None, frames=frames,
+                      strict=args.strict)
+    errors: list[Exception] = [UserError(f"{item}: {why}") for item, why in nothing]
+    errors += [b.error for b in plan.broken]
+    for error in errors:
+        print(f"pycl-render: {error}", file=sys.stderr)
+    if not plan.jobs:
+        if not errors:
+            print("pycl-render: nothing to render (--frames selects no frame)", file=sys.stderr)
+        return _exit_status(errors, rendered_any=False)
+
+    results: list[JobResult] = []
+    progress = Progress(len(plan.jobs))
+    started = time.perf_counter()
+
+    def follow(done: int, total: int, result: JobResult) -> None:
+        results.append(result)
+        job = result.job
         if not result.ok:
-            raise result.error
+            progress.line(f"pycl-render: {result.error}", sys.stderr)
+        elif not result.skipped and not args.quiet:
+            s = job.static_scene().render
+            t = result.timings
+            seconds = t["load_s"] + t["build_s"] + t["render_s"] + t["write_s"]
+            progress.line(f"{job.output}  {s.width}x{s.height}  {seconds:.2f} s")
+        progress.advance()
+
+    try:
+        with second_interrupt_kills():
+            if args.scheduler or args.workers is not None:
+                _run_on_cluster(args, plan.jobs, follow)
+            else:
+                run_jobs(plan.jobs, _renderer_factory(args), follow, keep_going=not args.strict,
+                         max_memory=limit, skip_existing=args.skip_existing)
+    except KeyboardInterrupt:
+        progress.close()
+        written = sum(1 for r in results if r.ok and not r.skipped)
+        print(f"pycl-render: interrupted after {time.perf_counter() - started:.1f} s: "
+              f"{written} of {len(plan.jobs)} outputs written, none partial; --skip-existing "
+              "resumes", file=sys.stderr)
+        return 130
+    finally:
+        progress.close()
+    rendered = sum(1 for r in results if r.ok and not r.skipped)
+    skipped = sum(1 for r in results if r.skipped)
+    errors += [r.error for r in results if not r.ok]
     if timings_path:
-        text = json.dumps([r.timings for r in results], indent=2) + "\n"
+        entries = [r.timings for r in results if r.ok and not r.skipped]
+        text = json.dumps(entries, indent=2) + "\n"
         atomic_write(timings_path, lambda f: f.write(text.encode()))
-    return 0
+    if len(plan.jobs) + len(plan.broken) + len(nothing) > 1 or skipped:
+        print(f"pycl-render: {summary(rendered, skipped, len(errors))}", file=sys.stderr)
+    return _exit_status(errors, rendered_any=rendered + skipped > 0)
+
+
+def _exit_status(errors: list[Exception], rendered_any: bool) -> int:
+    """0 when nothing failed; 2 when nothing rendered because of the input
+    alone (a broken scene, a scene too big: the user's mistake, as for one
+    scene); else 1 (some failed, or the device or the disk did)."""
+    if not errors:
+        return 0
+    users = all(isinstance(e, (SceneError, UserError)) for e in errors)
+    return 2 if users and not rendered_any else 1
+
+
+def _run_on_cluster(args: argparse.Namespace, jobs, follow) -> None:
+    from ..cluster import connect, run_on_cluster
+
+    with connect(args.scheduler, args.workers) as client:
+        run_on_cluster(jobs, client, args.device, shared_output=args.shared_output,
+                       skip_existing=args.skip_existing, progress=follow)

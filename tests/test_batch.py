@@ -1,0 +1,227 @@
+"""Batches on one machine (issue 10): inputs as files, folders and globs;
+broken scenes reported while the rest render; a summary and exit 1; --strict;
+--skip-existing; --frames; a line per output; output paths that say what
+they mean; Ctrl-C that stops at once and leaves nothing partial; programs,
+BVHs and mesh buffers reused across frames."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import SCENES, base_scene, requires_device
+
+from pycl_render import UserError
+from pycl_render.batch import Progress, expand_inputs, parse_frames
+from pycl_render.cli import main
+
+
+def write_scene(path, **render):
+    path.write_text(json.dumps(base_scene(**render)))
+    return path
+
+
+def test_inputs_are_files_folders_and_globs(tmp_path):
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    for name in ("b.json", "a.toml", "notes.txt"):
+        (shots / name).write_text("")
+    (tmp_path / "c.json").write_text("")
+    (tmp_path / "empty").mkdir()
+    paths, nothing = expand_inputs([str(shots), str(tmp_path / "*.json"), str(shots / "a.toml"),
+                                    str(tmp_path / "empty"), str(tmp_path / "*.nope"),
+                                    str(tmp_path / "missing.toml")])
+    assert [p.relative_to(tmp_path).as_posix() for p in paths] == [
+        "shots/a.toml", "shots/b.json", "c.json", "missing.toml"]  # each once, in order
+    assert [why for _, why in nothing] == ["a folder without .toml or .json scenes",
+                                           "matches no .toml or .json file"]
+
+
+@pytest.mark.parametrize("text, frames", [("3", {3}), ("1-3,7", {1, 2, 3, 7}),
+                                          (" 2-2 , 5-6", {2, 5, 6})])
+def test_frame_lists(text, frames):
+    assert parse_frames(text) == frames
+
+
+@pytest.mark.parametrize("text", ["", "0", "3-1", "a-b", "1-", "-4", "1-99999999"])
+def test_bad_frame_lists(text):
+    with pytest.raises(UserError, match="--frames"):
+        parse_frames(text)
+
+
+@requires_device
+def test_a_broken_scene_does_not_stop_the_batch(tmp_path, capsys):
+    good = [write_scene(tmp_path / f"good{i}.json") for i in range(2)]
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps({**base_scene(), "camera": {"position": [0, 0, 5]}}))
+    out = tmp_path / "out"
+    status = main(["render", str(good[0]), str(broken), str(good[1]), "-o", str(out)])
+    captured = capsys.readouterr()
+    assert status == 1
+    assert sorted(p.name for p in out.iterdir()) == ["good0.png", "good1.png"]
+    assert f"pycl-render: {broken}: camera.look_at: missing required key" in captured.err
+    assert "pycl-render: 2 rendered, 1 failed" in captured.err
+    lines = captured.out.splitlines()  # one per output: path, size, seconds
+    assert [line.split()[:2] for line in lines] == [[str(out / "good0.png"), "32x24"],
+                                                    [str(out / "good1.png"), "32x24"]]
+    assert all(line.endswith(" s") for line in lines)
+    # --strict: the whole batch refused, nothing rendered.
+    strict_out = tmp_path / "strict"
+    assert main(["render", str(good[0]), str(broken), "-o", str(strict_out), "--strict"]) == 2
+    assert not strict_out.exists()
+    # -q: no lines on stdout.
+    assert main(["render", str(good[0]), "-o", str(tmp_path / "q.png"), "-q"]) == 0
+    assert capsys.readouterr().out == ""
+
+
+@requires_device
+def test_skip_existing_resumes_and_renders_nothing_again(tmp_path, capsys):
+    scenes = [write_scene(tmp_path / f"s{i}.json") for i in range(3)]
+    out = tmp_path / "out"
+    assert main(["render", *map(str, scenes), "-o", str(out)]) == 0
+    (out / "s1.png").unlink()  # as if the batch had been interrupted there
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(["render", *map(str, scenes), "-o", str(out), "--skip-existing"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.split()[0] == str(out / "s1.png")
+    assert "1 rendered, 2 skipped (already there), 0 failed" in captured.err
+    assert all(p.stat().st_mtime_ns == before[p.name] for p in out.iterdir() if p.name in before)
+    assert main(["render", *map(str, scenes), "-o", str(out), "--skip-existing"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and "0 rendered, 3 skipped" in captured.err
+
+
+@requires_device
+def test_frames_renders_exactly_the_frames_it_names(tmp_path, capsys):
+    out = tmp_path / "clip"
+    timings = tmp_path / "t.json"
+    assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--frames", "2-3,11",
+                 "--width", "16", "--height", "12", "--timings", str(timings)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["animated_0002.png", "animated_0003.png",
+                                                     "animated_0011.png"]
+    assert [e["frame"] for e in json.loads(timings.read_text())] == [2, 3, 11]
+    # Frames past the end select nothing of this 12-frame animation: said, not an error.
+    assert main(["render", str(SCENES / "animated.toml"), "-o", str(tmp_path / "none"),
+                 "--frames", "13-20"]) == 0
+    assert "selects none of its 12 frames" in capsys.readouterr().err
+
+
+@requires_device
+def test_output_paths_say_what_they_mean(tmp_path, capsys):
+    a, b = write_scene(tmp_path / "a.json"), write_scene(tmp_path / "b.json")
+    assert main(["render", str(a), str(b), "-o", str(tmp_path / "two.npy")]) == 2
+    assert "two.npy: an image file takes one scene, not 2: give a directory, with --format" \
+        in capsys.readouterr().err
+    assert not (tmp_path / "two.npy").exists()
+    assert main(["render", str(a), str(b), "-o", str(tmp_path / "linear"), "--format", "npy"]) == 0
+    assert sorted(p.name for p in (tmp_path / "linear").iterdir()) == ["a.npy", "b.npy"]
+    assert np.load(tmp_path / "linear" / "a.npy").shape == (24, 32, 3)
+    assert main(["render", str(a), "-o", str(tmp_path / "x.png"), "--format", "npy"]) == 2
+    assert "--format npy contradicts the extension .png" in capsys.readouterr().err
+
+
+def test_the_progress_bar_only_on_a_terminal(capsys):
+    quiet = Progress(5)  # stderr is captured here, not a terminal
+    assert quiet.bar is None
+    shown = Progress(5, enabled=True)
+    shown.advance()
+    shown.line("out.png  8x8  0.01 s")
+    shown.close()
+    captured = capsys.readouterr()
+    assert "out.png  8x8  0.01 s" in captured.out and "1/5" in captured.err
+
+
+@requires_device
+def test_ctrl_c_stops_at_once_and_leaves_nothing_partial(tmp_path):
+    # 40 frames of 640x480 with 16 samples: far more than a second each way.
+    scene = tmp_path / "orbit.toml"
+    scene.write_text((SCENES / "animated.toml").read_text().replace("frames = 12", "frames = 40"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "pycl_render", "render", str(scene), "-o",
+                             str(out), "--samples", "16", "--width", "640", "--height", "480"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()  # the first frame is written
+    assert first.startswith(str(out / "orbit_0001.png")), proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    sent = time.perf_counter()
+    _, err = proc.communicate(timeout=30)
+    stopped = time.perf_counter() - sent
+    assert proc.returncode == 130 and stopped < 1.5, (proc.returncode, stopped, err)
+    assert "interrupted after" in err and "outputs written, none partial" in err
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.endswith(".tmp")] and 1 <= len(names) < 40
+    import imageio.v3 as iio
+
+    for name in names:  # each one complete
+        assert iio.imread(out / name).shape == (480, 640, 3)
+
+
+def test_a_second_ctrl_c_kills():
+    script = """
+import os, signal, sys, time
+sys.argv = ["pycl-render"]
+from pycl_render.batch import second_interrupt_kills
+with second_interrupt_kills():
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+    except KeyboardInterrupt:
+        print("first", flush=True)
+        os.kill(os.getpid(), signal.SIGINT)  # while still unwinding: killed
+        time.sleep(5)
+        print("survived", flush=True)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=20)
+    assert proc.stdout == "first\n" and proc.returncode == -signal.SIGINT
+
+
+@requires_device
+def test_a_hundred_frames_of_one_mesh_build_its_bvh_once(tmp_path, monkeypatch):
+    from pycl_render import bvh, packing
+
+    builds = []
+    real_build = bvh.build
+    monkeypatch.setattr(packing.bvh, "build", lambda *a, **k: builds.append(1) or
+                        real_build(*a, **k))
+    packed = []
+    real_pack = packing.pack_scene
+    monkeypatch.setattr("pycl_render.render.pack_scene",
+                        lambda *a, **k: packed.append(k.get("geometry") is None) or
+                        real_pack(*a, **k))
+    scene = tmp_path / "turntable.toml"
+    scene.write_text(f"""
+[render]
+width = 16
+height = 12
+[camera]
+position = [0, 1, 5]
+look_at = [0, 0, 0]
+[materials.m]
+[[lights]]
+type = "point"
+position = [2, 4, 3]
+[[objects]]
+type = "mesh"
+file = "{SCENES / 'meshes' / 'torus.obj'}"
+material = "m"
+[animation]
+frames = 100
+[[animation.keys]]
+frame = 1
+"camera.position" = [0, 1, 5]
+[[animation.keys]]
+frame = 100
+"camera.position" = [5, 1, 0]
+""")
+    assert main(["render", str(scene), "-o", str(tmp_path / "out"), "-q", "--allow-path",
+                 str(SCENES)]) == 0
+    assert len(list((tmp_path / "out").iterdir())) == 100
+    assert len(builds) == 1  # the tree, once
+    assert packed.count(True) == 1  # the mesh packed and uploaded once, 99 frames reuse it

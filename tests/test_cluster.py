@@ -1,0 +1,106 @@
+"""Batches on a Dask cluster (issue 10): a LocalCluster of 2 worker
+processes renders an animation, one worker is killed mid-run, and every
+frame still arrives exactly once, bit for bit the local render's."""
+
+from __future__ import annotations
+
+import collections
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+from conftest import DEVICES, SCENES, requires_device
+from distributed import Client, LocalCluster
+
+from pycl_render import cluster
+from pycl_render.cli import main
+from pycl_render.jobs import plan_batch
+
+SMALL = ["--width", "48", "--height", "36"]
+
+
+def local_frames(tmp_path, scene) -> dict[str, np.ndarray]:
+    out = tmp_path / "local"
+    assert main(["render", str(scene), "-o", str(out), "--format", "npy", "-q", "--device",
+                 DEVICES[0], *SMALL]) == 0
+    return {p.name: np.load(p) for p in out.iterdir()}
+
+
+@requires_device
+def test_a_worker_killed_mid_run_loses_no_frame(tmp_path, monkeypatch):
+    scene = tmp_path / "orbit.toml"  # 40 frames, 4 samples: tasks in flight when the kill comes
+    scene.write_text((SCENES / "animated.toml").read_text().replace("frames = 12", "frames = 40"))
+    jobs = plan_batch([scene], tmp_path / "out", {"width": 48, "height": 36, "samples": 4},
+                      fmt=".npy").jobs
+    written = collections.Counter()
+
+    class CountingWriter(cluster.ImageWriter):
+        def __init__(self, path, *args, **kwargs):
+            written[path.name] += 1
+            super().__init__(path, *args, **kwargs)
+
+    monkeypatch.setattr(cluster, "ImageWriter", CountingWriter)
+    killed, retried = [], []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as local, Client(local) as client:
+        pids = client.run(os.getpid)  # worker address -> its process
+
+        def lost_tasks(dask_scheduler):  # tasks that were running on a worker that died
+            return sum(1 for task in dask_scheduler.tasks.values() if task.suspicious)
+
+        def progress(done, total, result):
+            if done >= 3 and not killed:
+                busy = [w for w, keys in client.processing().items() if keys and w in pids]
+                if busy:  # kill a worker in the middle of a frame
+                    killed.append(busy[0])
+                    os.kill(pids[busy[0]], signal.SIGKILL)
+            if done == total:
+                retried.append(client.run_on_scheduler(lost_tasks))
+
+        results = cluster.run_on_cluster(jobs, client, DEVICES[0], progress=progress)
+    assert killed and all(r.ok for r in results), [r.error for r in results if not r.ok]
+    assert retried[0] >= 1  # the frame it was rendering ran again elsewhere
+    assert sorted(r.job.frame for r in results) == list(range(1, 41))
+    assert set(written.values()) == {1} and len(written) == 40  # each frame written once
+    out = tmp_path / "out"
+    reference = tmp_path / "reference"
+    assert main(["render", str(scene), "-o", str(reference), "--format", "npy", "-q",
+                 "--device", DEVICES[0], *SMALL, "--samples", "4"]) == 0
+    for path in reference.iterdir():
+        np.testing.assert_array_equal(np.load(out / path.name), np.load(path))
+    assert not [p for p in out.iterdir() if p.suffix == ".tmp"]
+
+
+@requires_device
+def test_workers_write_to_a_shared_directory(tmp_path, capsys):
+    out = tmp_path / "shared"
+    assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--format", "npy",
+                 "--workers", "2", "--shared-output", "--device", DEVICES[0], *SMALL]) == 0
+    captured = capsys.readouterr()
+    assert len(captured.out.splitlines()) == 12 and "12 rendered, 0 failed" in captured.err
+    local = local_frames(tmp_path, SCENES / "animated.toml")
+    assert sorted(p.name for p in out.iterdir()) == sorted(local)
+    for name, image in local.items():
+        np.testing.assert_array_equal(np.load(out / name), image)
+
+
+@requires_device
+def test_the_plain_cli_does_not_import_dask(tmp_path):
+    script = ("import sys; from pycl_render.cli import main; "
+              f"main(['render', {str(SCENES / 'showcase.toml')!r}, '-o', "
+              f"{str(tmp_path / 'x.png')!r}, '--width', '8', '--height', '6', '-q']); "
+              "print('distributed' in sys.modules, 'dask' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert proc.stdout.split() == ["False", "False"]
+
+
+def test_without_dask_the_cluster_options_say_how_to_install_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import fails
+    assert main(["render", str(SCENES / "showcase.toml"), "-o", str(tmp_path / "x"),
+                 "--workers", "2"]) == 2
+    assert capsys.readouterr().err.strip().endswith(
+        "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'")
+    assert not (tmp_path / "x").exists()
