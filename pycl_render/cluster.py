@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .errors import UserError
+from .errors import BuildError, OutputError, SceneError, UserError
 from .image import ImageWriter
 from .jobs import Job, JobResult, make_folders, timings_entry
 
@@ -61,8 +61,10 @@ def render_task(scene, frame: int, device: str | None, output: str | None) -> di
             result = renderer.render(static, rows=out.write_rows)
         return {"timings": timings_entry(job, renderer, result, out.seconds), "worker": worker,
                 "already_there": out.already_there}
-    except Exception as exc:  # the job's own failure, as run_job reports it
+    except (SceneError, UserError, OutputError, BuildError) as exc:  # as run_job reports them
         return {"error": exc, "worker": worker}
+    except Exception as exc:  # sent as text: a driver's exception may not pickle
+        return {"error": RuntimeError(f"{type(exc).__name__}: {exc}"), "worker": worker}
 
 
 def connect(scheduler: str | None = None, workers: int | None = None):
@@ -120,8 +122,15 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
                                pure=False)
         futures[future] = job
     try:
-        for future in as_completed(futures):
-            done(_collect(futures[future], future.result()))
+        for future in as_completed(list(futures)):
+            job = futures.pop(future)
+            try:
+                reply = future.result()
+            except Exception as exc:  # KilledWorker past allowed-failures, a lost connection
+                reply = {"error": RuntimeError(f"{job.output}: the cluster lost this frame: "
+                                               f"{type(exc).__name__}: {exc}")}
+            future.release()  # the image leaves the worker's memory
+            done(_collect(job, reply))
     finally:
         for future in futures:
             future.cancel()

@@ -13,6 +13,7 @@ import os
 import secrets
 import signal
 import struct
+import threading
 import time
 import zlib
 from pathlib import Path
@@ -153,9 +154,10 @@ class ImageWriter:
     def __enter__(self) -> ImageWriter:
         start = time.perf_counter()
         self._already_there = [False]
-        f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive,
-                                                  already_there=self._already_there))
         try:
+            with _interrupts_held():  # until the file's removal is registered
+                f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive,
+                                                          already_there=self._already_there))
             self._encoder = self._encoder_type(f, self.width, self.height, self.gamma)
         except BaseException as exc:
             self._abort(exc)
@@ -217,19 +219,36 @@ def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None
 
 # Held back while a temporary file is made or removed: an interrupt landing
 # between the OS call and the bookkeeping would leave the file behind.
-_INTERRUPTS = {signal.SIGINT, signal.SIGTERM} if hasattr(signal, "pthread_sigmask") else set()
+_INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
 
 
 @contextlib.contextmanager
 def _interrupts_held():
-    if not _INTERRUPTS:
-        yield
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
+    """Neither Ctrl-C nor SIGTERM acts inside the block; one that came is
+    acted on as it ends. Blocking the signals is not enough: one already
+    received runs its Python handler (KeyboardInterrupt) at the next
+    bytecode, even inside the block, so in the main thread the Python
+    handlers are swapped for one that only notes the signal."""
+    deferred: list[tuple[int, object]] = []
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in _INTERRUPTS:
+            handler = signal.getsignal(signum)
+            if callable(handler):
+                saved[signum] = handler
+                signal.signal(signum, lambda number, frame: deferred.append((number, frame)))
+    blocked = hasattr(signal, "pthread_sigmask")
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS) if blocked else None
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+        if deferred:  # now, outside the block: KeyboardInterrupt, SystemExit, ...
+            number, frame = deferred[0]
+            saved[number](number, frame)
 
 
 def _create_beside(path: Path) -> tuple[int, Path]:

@@ -153,3 +153,22 @@ def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, mon
             raise RuntimeError
     assert held == [True, True] and list(tmp_path.iterdir()) == []
     assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # restored
+
+
+def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
+    # A Ctrl-C that arrives just before the temporary file is made used to
+    # raise inside the block, between the OS call and the bookkeeping that
+    # removes the file (seen 1 run in 5 by test_batch's Ctrl-C test).
+    import os
+    import signal
+
+    from pycl_render.image import _interrupts_held
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with _interrupts_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10000):  # many bytecodes, where a handler would run
+                done.append(1)
+            done.append("end")
+    assert done[-1] == "end" and signal.getsignal(signal.SIGINT) is signal.default_int_handler
