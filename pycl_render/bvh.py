@@ -146,7 +146,9 @@ def morton_codes(centres: np.ndarray) -> np.ndarray:
 
 
 def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    d = np.maximum(hi - lo, 0.0)
+    # In float64: float32 boxes wider than 1.8e19 (fp64 scenes reach 1e30)
+    # would overflow their products, and the SAH would compare infinities.
+    d = np.maximum(hi - lo, 0.0).astype(np.float64)
     return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
 
 

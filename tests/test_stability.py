@@ -5,16 +5,16 @@ shadow acne, never light leaks, in every precision."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 
 import numpy as np
 import pytest
-from conftest import fraction_off, psnr
+from conftest import fraction_off, generic_features, psnr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pycl_render import scene_from_dict
-from pycl_render.features import Features
 from pycl_render.reference import render_reference
 
 # Down to the smallest and up to the largest scale each precision accepts
@@ -82,18 +82,19 @@ LEAK = {
 
 
 @pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
-def test_no_shadow_acne_at_any_scale(renderer, s, precision, fast_math):
+def test_no_shadow_acne_at_any_scale(first_renderer, s, precision, fast_math):
     scene = scene_from_dict(scaled(CONVEX, s)).with_render(precision=precision, fast_math=fast_math)
-    shadowed = renderer.render(scene).image
-    unshadowed = renderer.render(scene.with_render(shadows=False)).image
+    shadowed = first_renderer.render(scene, generic_features(precision, fast_math)).image
+    unshadowed = first_renderer.render(scene.with_render(shadows=False),
+                                       generic_features(precision, fast_math)).image
     assert np.isfinite(shadowed).all()
     np.testing.assert_array_equal(shadowed, unshadowed)
 
 
 @pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
-def test_no_light_leaks_at_any_scale(renderer, s, precision, fast_math):
+def test_no_light_leaks_at_any_scale(first_renderer, s, precision, fast_math):
     scene = scene_from_dict(scaled(LEAK, s)).with_render(precision=precision, fast_math=fast_math)
-    image = renderer.render(scene).image
+    image = first_renderer.render(scene, generic_features(precision, fast_math)).image
     # The camera sits in the gap, looking down at the floor in the slab's
     # shadow: ambient (0.1 * 0.8) only, everywhere.
     np.testing.assert_allclose(image, 0.08, rtol=1e-5)
@@ -125,13 +126,14 @@ SHOWCASE_LIKE = {
 
 
 @pytest.mark.parametrize("s,precision,fast_math", SCALED_MODES)
-def test_scaled_scene_renders_the_same(renderer, s, precision, fast_math):
+def test_scaled_scene_renders_the_same(first_renderer, s, precision, fast_math):
     # Shadows, highlights and spot cones are scale-free: the image at any
     # scale matches the unscaled reference within the fp32 tolerance.
     reference = render_reference(scene_from_dict(SHOWCASE_LIKE))
     scene = scene_from_dict(scaled(SHOWCASE_LIKE, s)).with_render(precision=precision,
                                                                   fast_math=fast_math)
-    image = renderer.render(scene).image.astype(np.float64)
+    image = first_renderer.render(scene, generic_features(precision, fast_math)).image
+    image = image.astype(np.float64)
     assert psnr(image, reference) >= 50 and fraction_off(image, reference) <= 0.002
 
 
@@ -149,9 +151,11 @@ def test_fp32_beyond_its_scales_is_refused_and_the_kernels_stay_finite(renderer,
     # Past the check, the image is wrong but never NaN: lengths are scaled
     # before they are squared (at 1e-12 a triangle's normal used to be NaN).
     monkeypatch.setattr(render_module, "check_extent", lambda *args: None)
-    assert np.isfinite(renderer.render(scene).image).all()
-    np.testing.assert_allclose(renderer.render(scene.with_render(precision="fp64")).image,
-                               render_reference(scene_from_dict(SHOWCASE_LIKE)), atol=1e-6)
+    generic = generic_features("fp32", fast_math)  # builds shared with the fuzz tests
+    assert np.isfinite(renderer.render(scene, generic).image).all()
+    exact = renderer.render(scene.with_render(precision="fp64"),
+                            generic_features("fp64", fast_math)).image
+    np.testing.assert_allclose(exact, render_reference(scene_from_dict(SHOWCASE_LIKE)), atol=1e-6)
 
 
 colour = st.lists(st.floats(0, 2), min_size=3, max_size=3)
@@ -193,13 +197,13 @@ def random_scene(draw):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=random_scene(), fast_math=st.booleans(), precision=st.sampled_from(["fp32", "fp64"]))
-def test_random_scenes_are_finite(renderer, data, fast_math, precision):
+def test_random_scenes_are_finite(first_renderer, data, fast_math, precision):
     scene = scene_from_dict(data).with_render(precision=precision, fast_math=fast_math)
     # Generic kernels (every feature compiled in) so every example shares
-    # one build per precision and math mode.
-    generic = Features(precision=precision, fast_math=fast_math, model=scene.render.model,
-                       smooth=False)
-    image = renderer.render(scene, generic).image
+    # one build per precision, math mode and model with the other tests.
+    generic = dataclasses.replace(generic_features(precision, fast_math),
+                                  model=scene.render.model)
+    image = first_renderer.render(scene, generic).image
     assert np.isfinite(image).all() and (image >= 0).all()
     reference = render_reference(scene)
     assert np.isfinite(reference).all() and (reference >= 0).all()
