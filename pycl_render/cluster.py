@@ -80,7 +80,7 @@ def connect(scheduler: str | None = None, workers: int | None = None):
         except OSError as exc:
             raise UserError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=":0")  # a free port: no clash with another
     return Client(cluster)
 
 

@@ -2,6 +2,7 @@
 local workers, and the time Dask adds per task (issue 10, item 4).
 
     python scripts/batch_throughput.py [SCENE] [--frames N] [--repeat R] [--device SPEC]
+                                       [--width W] [--height H] [--samples N]
 
 The animation's frames are rendered to a temporary directory; each
 configuration's wall time runs from the first task sent to the last file
@@ -57,11 +58,15 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=48)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--device", default=None)
+    parser.add_argument("--width", type=int)
+    parser.add_argument("--height", type=int)
+    parser.add_argument("--samples", type=int)
     args = parser.parse_args()
+    size = {k: getattr(args, k) for k in ("width", "height", "samples") if getattr(args, k)}
     scene = Path(args.scene)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        jobs = plan(scene, out, args.frames)
+        jobs = plan(scene, out, args.frames, size)
         tiny = plan(scene, out, args.frames, {"width": 1, "height": 1})
         size = jobs[0].static_scene().render
         print(f"{scene.name}: {len(jobs)} frames of {size.width}x{size.height}, "
