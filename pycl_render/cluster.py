@@ -26,6 +26,7 @@ from .image import ImageWriter
 from .jobs import Job, JobResult, make_folders, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"
+CONNECT_TIMEOUT = "10s"  # for --scheduler: Dask retries a refused connection until then
 
 _renderers: dict[str | None, Any] = {}  # per worker process: --device spec -> Renderer
 
@@ -76,7 +77,7 @@ def connect(scheduler: str | None = None, workers: int | None = None):
         raise UserError(INSTALL_HINT) from None
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="10s")
+            return Client(scheduler, timeout=CONNECT_TIMEOUT)
         except OSError as exc:
             raise UserError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

@@ -104,3 +104,19 @@ def test_without_dask_the_cluster_options_say_how_to_install_it(tmp_path, monkey
     assert capsys.readouterr().err.strip().endswith(
         "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'")
     assert not (tmp_path / "x").exists()
+
+
+@requires_device
+def test_render_on_a_running_cluster_by_its_address(tmp_path, capsys, monkeypatch):
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as running:
+        out = tmp_path / "frames"
+        assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--frames", "1-3",
+                     "--scheduler", running.scheduler_address, "--device", DEVICES[0],
+                     *SMALL]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [f"animated_000{i}.png" for i in (1, 2, 3)]
+    assert "3 rendered, 0 failed" in capsys.readouterr().err
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", "1s")
+    assert main(["render", str(SCENES / "animated.toml"), "-o", str(out),
+                 "--scheduler", "tcp://127.0.0.1:9"]) == 2  # nobody listens there
+    assert "--scheduler tcp://127.0.0.1:9: cannot connect" in capsys.readouterr().err
