@@ -1,0 +1,262 @@
+"""`pycl-render profile`: where a render's time goes, per kernel launch and
+copy (the render's timeline), with the program build cold and warm, the BVH
+build, and the host's share, and the same as a Trace Event Format file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+import pyopencl as cl
+
+from .device import all_devices
+from .features import Features, features_for
+from .files import ReadPolicy
+from .packing import pack_scene
+from .program import build_program
+from .render import Renderer
+from .scene import load_scene
+
+
+def versions(device: cl.Device) -> dict[str, str]:
+    """pyopencl, OpenCL, driver and, where the platform says them, PoCL and LLVM."""
+    platform = device.platform.version.strip()
+    out = {"pyopencl": cl.VERSION_TEXT, "opencl": device.version.strip(),
+           "driver": device.driver_version.strip(), "platform": platform}
+    pocl = re.search(r"PoCL ([\w.+~-]+)", platform)
+    llvm = re.search(r"LLVM ([\d.]+)", platform)
+    if pocl:
+        out["pocl"] = pocl.group(1)
+    if llvm:
+        out["llvm"] = llvm.group(1)
+    return out
+
+
+def device_spec(device: cl.Device) -> str:
+    """The `P:D` spec of a device (for a fresh process to find it again)."""
+    for p, d, other in all_devices():
+        if other == device:
+            return f"{p}:{d}"
+    raise LookupError(f"{device.name}: not among the platforms' devices")
+
+
+_COLD_BUILD = """
+import json, sys, time
+from pycl_render.features import Features
+from pycl_render.program import build_program
+from pycl_render.render import Renderer
+fields = json.loads(sys.argv[2])
+fields["extra_defines"] = tuple(tuple(x) for x in fields["extra_defines"])
+renderer = Renderer(sys.argv[1])
+options = renderer.resolve(Features(**fields)).build_options()
+start = time.perf_counter()
+build_program(renderer.context, "render.cl", options)
+print(time.perf_counter() - start)
+"""
+
+
+def cold_build_seconds(device: cl.Device, features: Features) -> float:
+    """The program's build in a fresh process with empty PoCL and pyopencl
+    caches (PoCL reads POCL_CACHE_DIR once, when it starts)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, POCL_CACHE_DIR=cache, PYOPENCL_NO_CACHE="1")
+        proc = subprocess.run([sys.executable, "-c", _COLD_BUILD, device_spec(device),
+                               json.dumps(dataclasses.asdict(features))],
+                              capture_output=True, text=True, env=env, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"cold build failed: {proc.stderr.strip()[-500:]}")
+    return float(proc.stdout.split()[-1])
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    return {"median_s": float(statistics.median(values)), "min_s": float(min(values)),
+            "max_s": float(max(values))}
+
+
+def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | None = None,
+                  policy: ReadPolicy | None = None, cold: bool = True,
+                  progress: Callable[[str], None] = lambda message: None) -> dict[str, Any]:
+    """Profile frame 1 of the scene at `path` on `renderer`'s device: see
+    the README's "Profiling" for the keys of the result."""
+    host: list[tuple[str, float, float]] = []  # (step, start, end) on perf_counter
+
+    def step(name: str, start: float) -> float:
+        end = time.perf_counter()
+        host.append((name, start, end))
+        return end
+
+    start = time.perf_counter()
+    scene = load_scene(path, policy)
+    if changes:
+        scene = scene.with_render(**changes)
+    scene = scene.at_frame(1)
+    start = step("load", start)
+    features = renderer.resolve(features_for(scene))
+    progress("cold build (a fresh process, empty caches)" if cold else "build")
+    cold_s = None
+    if cold:
+        cold_s = cold_build_seconds(renderer.device, features)
+        start = step("cold build (another process)", start)
+    start = time.perf_counter()
+    build_program(renderer.context, "render.cl", features.build_options())  # caches warm now
+    start = step("build", start)
+    warm_s = host[-1][2] - host[-1][1]
+    params = renderer_bvh_params(features)
+    packed = pack_scene(scene, features.precision, params)  # a fresh tree: its build is timed
+    accel_s = packed.accel_s
+    host.append(("pack", start, time.perf_counter() - accel_s))
+    host.append(("bvh", host[-1][2], host[-1][2] + accel_s))
+    start = time.perf_counter()
+    renderer.upload(scene, features)
+    upload_ops = renderer.upload_timeline
+    step("upload", start)
+    first_start = time.perf_counter()
+    renderer.render(scene, features)  # PoCL compiles each kernel at its first launch
+    first_s = time.perf_counter() - first_start
+    runs, walls = [], []
+    for k in range(repeat):
+        progress(f"render {k + 1} of {repeat}")
+        begin = time.perf_counter()
+        result = renderer.render(scene, features)
+        walls.append(time.perf_counter() - begin)
+        runs.append((begin, result))
+    wall_s = float(statistics.median(walls))
+    kernels = _kernel_rows([r.timeline for _, r in runs])
+    transfers = _transfer_rows([r.timeline for _, r in runs])
+    device_s = sum(k["median_s"] for k in kernels) + sum(t["median_s"] for t in transfers)
+    rays = runs[0][1].rays
+    stage = {name: float(statistics.median(r.stage_s.get(name, 0.0) for _, r in runs))
+             for name in ("primary", "shade")}
+    total = stage["primary"] + stage["shade"]
+    trace_begin, trace_result = runs[len(runs) // 2]
+    return {
+        "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
+        "width": scene.render.width, "height": scene.render.height,
+        "samples": scene.render.samples, "triangles": len(packed.triangle_order),
+        "build_s": {"cold": cold_s, "warm": warm_s, "accel": accel_s,
+                    "first_launch": max(first_s - wall_s, 0.0)},
+        "kernels": kernels, "transfers": transfers,
+        "wall_s": wall_s, "device_s": device_s, "host_s": max(wall_s - device_s, 0.0),
+        "covered": device_s / wall_s if wall_s > 0 else 0.0,
+        "rays": rays,
+        "mrays_per_s": {
+            "primary": rays["primary"] / stage["primary"] / 1e6 if stage["primary"] else 0.0,
+            "shadow": rays["shadow"] / stage["shade"] / 1e6 if stage["shade"] else 0.0,
+            "total": (rays["primary"] + rays["shadow"]) / total / 1e6 if total else 0.0},
+        "_trace": trace_events(host, upload_ops, trace_begin, trace_result.timeline),
+    }
+
+
+def renderer_bvh_params(features: Features):
+    from .bvh import BvhParams
+
+    return BvhParams() if features.bvh else None
+
+
+def _kernel_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
+    """Per kernel, over the renders: launches per render and the median, min
+    and max of its event time summed over one render."""
+    names = list(dict.fromkeys(op.name for op in timelines[0] if op.kind == "kernel"))
+    rows = []
+    for name in names:
+        ops = [op for op in timelines[0] if op.kind == "kernel" and op.name == name]
+        per_render = [sum(op.seconds for op in t if op.kind == "kernel" and op.name == name)
+                      for t in timelines]
+        rows.append({"name": name, "global_size": list(ops[0].global_size),
+                     "local_size": list(ops[0].local_size), "launches": len(ops),
+                     **_stats(per_render)})
+    return rows
+
+
+def _transfer_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
+    """Per direction, over the renders: bytes per render and the median time."""
+    rows = []
+    for kind in ("upload", "download"):
+        ops = [op for op in timelines[0] if op.kind == kind]
+        if not ops:
+            continue
+        per_render = [sum(op.seconds for op in t if op.kind == kind) for t in timelines]
+        nbytes = sum(op.nbytes for op in ops)
+        median = float(statistics.median(per_render))
+        rows.append({"direction": "host to device" if kind == "upload" else "device to host",
+                     "bytes": nbytes, "copies": len(ops), **_stats(per_render),
+                     "gb_per_s": nbytes / median / 1e9 if median > 0 else 0.0})
+    return rows
+
+
+def trace_events(host: list[tuple[str, float, float]], upload_ops: tuple, render_begin: float,
+                 timeline: tuple) -> list[dict[str, Any]]:
+    """Trace Event Format events (what Perfetto and chrome://tracing open):
+    the host steps on one track, the device's uploads of the scene and one
+    render's kernels and copies on another, in microseconds from the first
+    host step. Device times are placed by their own clock, the first
+    operation of each group at the host moment it was queued."""
+    origin = host[0][1]
+    events: list[dict[str, Any]] = [
+        {"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "host"}},
+        {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "device"}}]
+    for name, start, end in host:
+        events.append({"ph": "X", "name": name, "cat": "host", "pid": 1, "tid": 1,
+                       "ts": (start - origin) * 1e6, "dur": (end - start) * 1e6})
+    upload_begin = next(s for n, s, _ in host if n == "upload")
+    for ops, begin in ((upload_ops, upload_begin), (timeline, render_begin)):
+        if not ops:
+            continue
+        first = min(op.queued_ns for op in ops)
+        for op in ops:
+            args = {"stage": op.stage}
+            if op.kind == "kernel":
+                args.update(global_size=list(op.global_size), local_size=list(op.local_size))
+            else:
+                args["bytes"] = op.nbytes
+            events.append({"ph": "X", "name": op.name, "cat": op.kind, "pid": 2, "tid": 1,
+                           "ts": (begin - origin) * 1e6 + (op.start_ns - first) / 1e3,
+                           "dur": (op.end_ns - op.start_ns) / 1e3, "args": args})
+    return events
+
+
+def format_profile(r: dict[str, Any]) -> list[str]:
+    """The table `profile` prints for one scene and device."""
+    v = r["versions"]
+    lines = [f"{r['scene']} on {r['device']} ({r['width']}x{r['height']}, {r['samples']} spp, "
+             f"{r['triangles']} triangles)",
+             f"  versions  pyopencl {v['pyopencl']}, {v['opencl']}, driver {v['driver']}"
+             + (f", PoCL {v['pocl']}" if "pocl" in v else "")
+             + (f", LLVM {v['llvm']}" if "llvm" in v else "")]
+    b = r["build_s"]
+    cold = f"{b['cold']:.3f} s cold (empty caches), " if b["cold"] is not None else ""
+    lines.append(f"  build     program {cold}{b['warm']:.3f} s warm; first launches "
+                 f"+{b['first_launch']:.3f} s; BVH {b['accel']:.3f} s")
+    lines.append(f"  {'kernel':<18} {'global':>9} {'local':>5} {'launches':>8} "
+                 f"{'median ms':>10} {'min ms':>8} {'max ms':>8}")
+    for k in r["kernels"]:
+        lines.append(f"  {k['name']:<18} {k['global_size'][0]:>9} {k['local_size'][0]:>5} "
+                     f"{k['launches']:>8} {k['median_s'] * 1e3:>10.3f} {k['min_s'] * 1e3:>8.3f} "
+                     f"{k['max_s'] * 1e3:>8.3f}")
+    for t in r["transfers"]:
+        lines.append(f"  {t['direction']:<18} {t['bytes']:>9} B in {t['copies']} copies "
+                     f"{t['median_s'] * 1e3:>8.3f} ms  {t['gb_per_s']:.2f} GB/s")
+    m = r["mrays_per_s"]
+    lines.append(f"  wall      {r['wall_s'] * 1e3:.3f} ms per render (build excluded): device "
+                 f"{r['device_s'] * 1e3:.3f} ms ({r['covered']:.0%}), host "
+                 f"{r['host_s'] * 1e3:.3f} ms")
+    lines.append(f"  Mrays/s   primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  "
+                 f"total {m['total']:.1f}")
+    return lines
+
+
+def write_trace(path, events: list[dict[str, Any]]) -> None:
+    from .image import atomic_write
+
+    text = json.dumps({"traceEvents": events, "displayTimeUnit": "ms"}) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))

@@ -1,0 +1,63 @@
+"""`pycl-render profile` (issue 11, item 1): per-kernel event times,
+transfers, builds cold and warm, the host's share, the JSON and the trace."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import DEVICES, base_scene, requires_device
+
+from pycl_render.cli import main
+from pycl_render.profile import profile_scene
+
+KEYS = {"scene", "device", "versions", "build_s", "kernels", "transfers", "wall_s", "host_s",
+        "mrays_per_s"}
+
+
+@pytest.fixture
+def scene_file(tmp_path):
+    path = tmp_path / "ball.json"
+    path.write_text(json.dumps(base_scene(width=64, height=48, samples=4)))
+    return path
+
+
+@requires_device
+def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
+    r = profile_scene(renderer, str(scene_file), repeat=3, cold=False)
+    assert KEYS <= set(r) and r["build_s"]["cold"] is None
+    assert {"pyopencl", "opencl", "driver"} <= set(r["versions"])
+    assert [k["name"] for k in r["kernels"]] == ["pr_trace_primary", "pr_shade"]
+    for k in r["kernels"]:
+        assert k["launches"] == 4 and k["local_size"] == [64]  # one pass per sample
+        assert 0 < k["min_s"] <= k["median_s"] <= k["max_s"]
+    assert [t["direction"] for t in r["transfers"]] == ["host to device", "device to host"]
+    image = next(t for t in r["transfers"] if t["direction"] == "device to host")
+    assert image["bytes"] >= 64 * 48 * 16  # real4 per pixel
+    # Kernels, copies and the host's rest make up the wall time.
+    assert r["device_s"] + r["host_s"] == pytest.approx(r["wall_s"])
+    assert 0 < r["device_s"] <= r["wall_s"] * 1.1
+    assert r["mrays_per_s"]["primary"] > 0 and r["rays"]["primary"] == 64 * 48 * 4
+    trace = r["_trace"]
+    launches = [e for e in trace if e.get("cat") == "kernel"]
+    assert len(launches) == sum(k["launches"] for k in r["kernels"])
+    assert {e["name"] for e in trace if e.get("pid") == 1 and e["ph"] == "X"} == {
+        "load", "build", "pack", "bvh", "upload"}
+    assert all(e["dur"] >= 0 and e["ts"] >= 0 for e in trace if e["ph"] == "X")
+
+
+@requires_device
+def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
+    out, trace = tmp_path / "p.json", tmp_path / "trace.json"
+    assert main(["profile", str(scene_file), "--device", DEVICES[0], "--repeat", "2",
+                 "--json", str(out), "--trace", str(trace)]) == 0
+    printed = capsys.readouterr().out
+    assert "pr_shade" in printed and "cold (empty caches)" in printed and "Mrays/s" in printed
+    (r,) = json.loads(out.read_text())
+    assert KEYS <= set(r) and "_trace" not in r
+    cold, warm = r["build_s"]["cold"], r["build_s"]["warm"]
+    assert cold > 0 and warm < cold  # the warm build reads the caches the cold one filled
+    events = json.loads(trace.read_text())["traceEvents"]
+    assert {e["args"]["name"] for e in events if e["ph"] == "M"} == {"host", "device"}
+    assert "cold build (another process)" in {e["name"] for e in events}
+    assert main(["profile", str(scene_file), "--repeat", "0"]) == 2
