@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from . import bvh
+from .device import version_line, versions
 from .errors import UserError
 from .features import features_for
 from .files import ReadPolicy
@@ -55,6 +56,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     result = {
         "scene": str(path),
         "device": renderer.label,
+        "versions": versions(renderer.device),
+        "local_size": renderer.local_size,
         "width": scene.render.width,
         "height": scene.render.height,
         "samples": scene.render.samples,
@@ -151,6 +154,7 @@ def format_result(r: dict) -> list[str]:
     lines = [
         f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, "
         f"{r['triangles']} triangles, {r['device']}",
+        f"  versions {version_line(r['versions'])}, local size {r['local_size'] or 'driver'}",
         f"  build   load {b['load']:.3f} s  program {b['program']:.3f} s  accel {b['accel']:.3f} s",
         f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  "
         f"total {s['total']:.4f} s",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import pyopencl as cl
 
@@ -89,3 +90,24 @@ def describe_devices() -> list[str]:
             f"max work-group {device.max_work_group_size}  "
             f"fp64 {'yes' if has_fp64(device) else 'no'}")
     return lines or ["no OpenCL platforms found"]
+
+
+def versions(device: cl.Device) -> dict[str, str]:
+    """pyopencl, OpenCL, driver and, where the platform says them, PoCL and LLVM."""
+    platform = device.platform.version.strip()
+    out = {"pyopencl": cl.VERSION_TEXT, "opencl": device.version.strip(),
+           "driver": device.driver_version.strip(), "platform": platform}
+    pocl = re.search(r"PoCL ([\w.+~-]+)", platform)
+    llvm = re.search(r"LLVM ([\d.]+)", platform)
+    if pocl:
+        out["pocl"] = pocl.group(1)
+    if llvm:
+        out["llvm"] = llvm.group(1)
+    return out
+
+
+def version_line(v: dict[str, str]) -> str:
+    """`versions` in one line, for the tables of bench and profile."""
+    return (f"pyopencl {v['pyopencl']}, driver {v['driver']}"
+            + (f", PoCL {v['pocl']}" if "pocl" in v else "")
+            + (f", LLVM {v['llvm']}" if "llvm" in v else ""))

@@ -8,7 +8,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
@@ -19,27 +18,13 @@ from typing import Any
 
 import pyopencl as cl
 
-from .device import all_devices
+from .device import all_devices, version_line, versions
 from .features import Features, features_for
 from .files import ReadPolicy
 from .packing import pack_scene
 from .program import build_program
 from .render import Renderer
 from .scene import load_scene
-
-
-def versions(device: cl.Device) -> dict[str, str]:
-    """pyopencl, OpenCL, driver and, where the platform says them, PoCL and LLVM."""
-    platform = device.platform.version.strip()
-    out = {"pyopencl": cl.VERSION_TEXT, "opencl": device.version.strip(),
-           "driver": device.driver_version.strip(), "platform": platform}
-    pocl = re.search(r"PoCL ([\w.+~-]+)", platform)
-    llvm = re.search(r"LLVM ([\d.]+)", platform)
-    if pocl:
-        out["pocl"] = pocl.group(1)
-    if llvm:
-        out["llvm"] = llvm.group(1)
-    return out
 
 
 def device_spec(device: cl.Device) -> str:
@@ -230,9 +215,7 @@ def format_profile(r: dict[str, Any]) -> list[str]:
     v = r["versions"]
     lines = [f"{r['scene']} on {r['device']} ({r['width']}x{r['height']}, {r['samples']} spp, "
              f"{r['triangles']} triangles)",
-             f"  versions  pyopencl {v['pyopencl']}, {v['opencl']}, driver {v['driver']}"
-             + (f", PoCL {v['pocl']}" if "pocl" in v else "")
-             + (f", LLVM {v['llvm']}" if "llvm" in v else "")]
+             f"  versions  {version_line(v)}"]
     b = r["build_s"]
     cold = f"{b['cold']:.3f} s cold (empty caches), " if b["cold"] is not None else ""
     lines.append(f"  build     program {cold}{b['warm']:.3f} s warm; first launches "
@@ -240,7 +223,8 @@ def format_profile(r: dict[str, Any]) -> list[str]:
     lines.append(f"  {'kernel':<18} {'global':>9} {'local':>5} {'launches':>8} "
                  f"{'median ms':>10} {'min ms':>8} {'max ms':>8}")
     for k in r["kernels"]:
-        lines.append(f"  {k['name']:<18} {k['global_size'][0]:>9} {k['local_size'][0]:>5} "
+        local = k["local_size"][0] if k["local_size"] else "drv"
+        lines.append(f"  {k['name']:<18} {k['global_size'][0]:>9} {local:>5} "
                      f"{k['launches']:>8} {k['median_s'] * 1e3:>10.3f} {k['min_s'] * 1e3:>8.3f} "
                      f"{k['max_s'] * 1e3:>8.3f}")
     for t in r["transfers"]:

@@ -30,14 +30,19 @@ from .timeline import Recorder
 
 __all__ = ["Renderer", "RenderResult", "Operation", "default_device", "packet_lanes"]
 
-LOCAL_SIZE = 64               # one size for every launch: PoCL compiles per local size
+# One work-group size for every launch (PoCL compiles a kernel per local
+# size): 64, measured against the driver's choice and 8 to 128 (README,
+# "Work-group size"). Renderer(local_size=...) and --local-size override it.
+LOCAL_SIZE = 64
 MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and sums
 
 
-def _global_size(rays: int, lanes: int) -> tuple[int]:
-    """Work-items for `rays` rays: one per packet, rounded up to the local size."""
+def _global_size(rays: int, lanes: int, local_size: int | None = LOCAL_SIZE) -> tuple[int]:
+    """Work-items for `rays` rays: one per packet, rounded up to the local
+    size (to LOCAL_SIZE when the driver chooses it: the same work either way)."""
+    multiple = local_size or LOCAL_SIZE
     packets = -(-rays // lanes)
-    return (-(-packets // LOCAL_SIZE) * LOCAL_SIZE,)
+    return (-(-packets // multiple) * multiple,)
 
 
 def band_pixels(tiles: Tiles) -> int:
@@ -79,13 +84,19 @@ class Renderer:
     kind = "opencl"
 
     def __init__(self, device: cl.Device | str | None = None, *, program_cache_size: int = 32,
-                 bvh_cache_size: int = 4):
+                 bvh_cache_size: int = 4, local_size: int | None = LOCAL_SIZE):
         if device is not None and not isinstance(device, (cl.Device, str)):
             raise UserError(f"Renderer: device must be a pyopencl Device or a --device spec "
                             f"string, got {type(device).__name__}")
         if not isinstance(device, cl.Device):
             device = default_device(device)
         self.device = device
+        limit = device.max_work_group_size
+        if local_size is not None and not (isinstance(local_size, int) and
+                                           1 <= local_size <= limit):
+            raise UserError(f"local size: must be in [1, {limit}] on {device_label(device)}, "
+                            f"or None for the driver's choice, got {local_size!r}")
+        self.local_size = local_size  # of every launch; None: the driver's choice
         self.context = cl.Context([device])
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
@@ -177,13 +188,14 @@ class Renderer:
             for first in range(0, pixels, band):
                 count = min(band, pixels - first)
                 recorder.write("shadow-ray counters", counter, np.zeros_like(counts), "shade")
-                global_size = _global_size(count, lanes)
+                global_size = _global_size(count, lanes, self.local_size)
+                local = (self.local_size,) if self.local_size else None
                 for sample in range(samples):
                     tail = (np.int32(first), np.int32(count), np.int32(sample))
                     trace.set_args(*scene_buffers, *tail, hits)
-                    recorder.launch(trace, global_size, (LOCAL_SIZE,), "primary")
+                    recorder.launch(trace, global_size, local, "primary")
                     shade.set_args(*scene_buffers, *tail, hits, accum, counter)
-                    recorder.launch(shade, global_size, (LOCAL_SIZE,), "shade")
+                    recorder.launch(shade, global_size, local, "shade")
                 recorder.read("image", readback[:count], accum, "readback")
                 recorder.read("shadow-ray counts", counts, counter, "readback")
                 shadow_rays += int(counts.astype(np.int64).sum())
@@ -269,7 +281,8 @@ class Renderer:
             out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, array.nbytes)
             kernel = cl.Kernel(program, entry)
             kernel.set_args(*buffers, np.int32(count), *rays, out)
-            recorder.launch(kernel, _global_size(count, features.lanes), (LOCAL_SIZE,), "rays")
+            recorder.launch(kernel, _global_size(count, features.lanes, self.local_size),
+                            (self.local_size,) if self.local_size else None, "rays")
             recorder.read("results", array, out, "readback")
             seconds = stage_seconds(recorder.operations())["rays"]
         return packed, array, seconds

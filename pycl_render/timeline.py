@@ -36,12 +36,13 @@ class Recorder:
         event = cl.enqueue_copy(self.queue, array, buffer, is_blocking=blocking)
         return self._note(event, name=name, kind="download", stage=stage, nbytes=array.nbytes)
 
-    def launch(self, kernel: cl.Kernel, global_size: tuple[int, ...], local_size: tuple[int, ...],
-               stage: str) -> cl.Event:
-        """Run `kernel` (its arguments set) over `global_size` work-items."""
+    def launch(self, kernel: cl.Kernel, global_size: tuple[int, ...],
+               local_size: tuple[int, ...] | None, stage: str) -> cl.Event:
+        """Run `kernel` (its arguments set) over `global_size` work-items, in
+        work-groups of `local_size` (None: the driver's choice, noted as ())."""
         event = cl.enqueue_nd_range_kernel(self.queue, kernel, global_size, local_size)
         return self._note(event, name=kernel.function_name, kind="kernel", stage=stage,
-                          global_size=tuple(global_size), local_size=tuple(local_size))
+                          global_size=tuple(global_size), local_size=tuple(local_size or ()))
 
     def _note(self, event: cl.Event, **what) -> cl.Event:
         self._pending.append((what, event))

@@ -61,3 +61,17 @@ def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     assert {e["args"]["name"] for e in events if e["ph"] == "M"} == {"host", "device"}
     assert "cold build (another process)" in {e["name"] for e in events}
     assert main(["profile", str(scene_file), "--repeat", "0"]) == 2
+
+
+@requires_device
+def test_bench_and_profile_take_a_local_size_and_report_versions(scene_file, capsys):
+    assert main(["bench", str(scene_file), "--device", DEVICES[0], "--repeat", "1",
+                 "--local-size", "driver"]) == 0
+    printed = capsys.readouterr().out
+    assert "local size driver" in printed and "pyopencl" in printed
+    assert main(["profile", str(scene_file), "--device", DEVICES[0], "--repeat", "1",
+                 "--no-cold", "--local-size", "16"]) == 0
+    assert "   16 " in capsys.readouterr().out
+    assert main(["bench", str(scene_file), "--local-size", "big"]) == 2
+    assert "--local-size: a number of work-items or 'driver', got 'big'" in \
+        capsys.readouterr().err

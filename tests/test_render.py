@@ -145,3 +145,18 @@ def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
     np.testing.assert_array_equal(np.concatenate(bands), whole)
     monkeypatch.setattr(render, "MAX_BAND_PIXELS", 1000)  # several rows of tiles each
     np.testing.assert_array_equal(renderer.render(scene).image, whole)
+
+
+@pytest.mark.parametrize("local_size", [None, 8, 128])
+def test_every_work_group_size_renders_the_same_image(renderer, local_size):
+    scene = scene_from_dict(base_scene(samples=4)).with_render(width=37, height=23)
+    other = Renderer(renderer.device, local_size=local_size).render(scene)
+    np.testing.assert_array_equal(other.image, renderer.render(scene).image)
+    launches = [op for op in other.timeline if op.kind == "kernel"]
+    assert {op.local_size for op in launches} == {(local_size,) if local_size else ()}
+
+
+def test_a_work_group_size_the_device_cannot_run_is_refused(renderer):
+    for bad in (0, renderer.device.max_work_group_size + 1, 2.5):
+        with pytest.raises(UserError, match="local size: must be in"):
+            Renderer(renderer.device, local_size=bad)

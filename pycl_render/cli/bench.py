@@ -21,6 +21,7 @@ def add_parser(sub) -> None:
                    help="timed renders per scene, after one warm-up (default 5)")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON, one object per scene")
     options.add_device(p)
+    options.add_local_size(p)
     options.add_allow_path(p)
     options.add_overrides(p)
     p.add_argument("--generic", action="store_true",
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     policy = options.read_policy(args)
     for name in args.scenes:  # every scene is checked before any is timed
         load_scene(name, policy)
-    renderer = Renderer(args.device)
+    renderer = Renderer(args.device, local_size=options.local_size(args))
     results = []
     for name in args.scenes:
         result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree,

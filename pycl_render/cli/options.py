@@ -61,6 +61,25 @@ def max_memory(args: argparse.Namespace) -> int | None:
     return size
 
 
+def add_local_size(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--local-size", metavar="N|driver", default="64",
+        help="work-group size of every kernel launch (default 64, measured best on PoCL; see "
+             "the README's 'Work-group size'), or 'driver' for the driver's choice")
+
+
+def local_size(args: argparse.Namespace) -> int | None:
+    """--local-size as an int, or None for the driver's choice (the device checks the range)."""
+    text = str(args.local_size).strip().lower()
+    if text == "driver":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise UserError(f"--local-size: a number of work-items or 'driver', got "
+                        f"{quoted(args.local_size, 40)}") from None
+
+
 def add_device(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--device", metavar="SPEC",

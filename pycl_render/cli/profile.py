@@ -34,6 +34,7 @@ def add_parser(sub) -> None:
                         "chrome://tracing): a host track and a device track")
     p.add_argument("--no-cold", action="store_true",
                    help="skip the cold build (a fresh process compiling from empty caches)")
+    options.add_local_size(p)
     options.add_allow_path(p)
     options.add_overrides(p)
 
@@ -52,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     policy = options.read_policy(args)
     for name in args.scenes:  # every scene is checked before any is profiled
         load_scene(name, policy)
-    renderers = [Renderer(spec) for spec in (args.device or [None])]
+    local = options.local_size(args)
+    renderers = [Renderer(spec, local_size=local) for spec in (args.device or [None])]
     tty = sys.stderr.isatty()
     results, trace = [], None
     for name in args.scenes:
