@@ -35,6 +35,14 @@ __all__ = ["Renderer", "RenderResult", "Operation", "default_device", "packet_la
 # "Work-group size"). Renderer(local_size=...) and --local-size override it.
 LOCAL_SIZE = 64
 MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and sums
+# A band's launches (every sample pass of its pixels) are sized from the time
+# per pixel that the band before measured, to about BAND_SECONDS: no launch
+# runs long enough for a display GPU's watchdog (about 1-2 s) to kill it, and
+# Ctrl-C, which waits for the band in flight, stops soon. The first band is
+# small, as nothing is measured yet.
+BAND_SECONDS = 0.25
+FIRST_BAND_PIXELS = 1 << 18   # unless the renderer has measured this scene before
+BAND_GROWTH = 8               # at most this factor from one band to the next
 
 
 def _global_size(rays: int, lanes: int, local_size: int | None = LOCAL_SIZE) -> tuple[int]:
@@ -43,6 +51,15 @@ def _global_size(rays: int, lanes: int, local_size: int | None = LOCAL_SIZE) -> 
     multiple = local_size or LOCAL_SIZE
     packets = -(-rays // lanes)
     return (-(-packets // multiple) * multiple,)
+
+
+def _next_band(launched: list[cl.Event], count: int, most: int, row: int) -> int:
+    """Pixels of the next band: as many as BAND_SECONDS of the kernel time
+    per pixel just measured (the band's events, finished) allows, whole rows
+    of tiles, at most `most` and BAND_GROWTH times `count`."""
+    seconds = sum(e.profile.end - e.profile.start for e in launched) * 1e-9
+    fit = most if seconds <= 0 else int(BAND_SECONDS * count / seconds)
+    return max(row, min(most, fit, BAND_GROWTH * count) // row * row)
 
 
 def band_pixels(tiles: Tiles) -> int:
@@ -104,6 +121,9 @@ class Renderer:
         self.bvh_cache = BvhCache(bvh_cache_size)
         self._lock = threading.RLock()
         self._uploaded = None  # (scene, key, packed, buffers) of the last upload
+        # The band size the last render of a scene's geometry and features
+        # measured (see BAND_SECONDS): its next render starts with it.
+        self._band_pixels: dict[tuple, int] = {}
         # The copies of the last upload() (a render's own are in its timeline).
         self.upload_timeline: tuple[Operation, ...] = ()
 
@@ -185,18 +205,27 @@ class Renderer:
             readback = np.empty((band, 4), real)
             image = None if rows is not None else np.empty((height, width, 3), real)
             output_s = 0.0  # spent in `rows`: not the renderer's time
-            for first in range(0, pixels, band):
-                count = min(band, pixels - first)
+            row = tiles.row_pixels
+            measured = (features, scene.geometry_fingerprint, samples)
+            next_count = self._band_pixels.get(measured, FIRST_BAND_PIXELS)
+            first, next_count = 0, min(band, max(1, next_count // row) * row)
+            while first < pixels:
+                count = min(next_count, pixels - first)
                 recorder.write("shadow-ray counters", counter, np.zeros_like(counts), "shade")
                 global_size = _global_size(count, lanes, self.local_size)
                 local = (self.local_size,) if self.local_size else None
+                launched = []
                 for sample in range(samples):
                     tail = (np.int32(first), np.int32(count), np.int32(sample))
                     trace.set_args(*scene_buffers, *tail, hits)
-                    recorder.launch(trace, global_size, local, "primary")
+                    launched.append(recorder.launch(trace, global_size, local, "primary"))
                     shade.set_args(*scene_buffers, *tail, hits, accum, counter)
-                    recorder.launch(shade, global_size, local, "shade")
+                    launched.append(recorder.launch(shade, global_size, local, "shade"))
                 recorder.read("image", readback[:count], accum, "readback")
+                next_count = _next_band(launched, count, band, row)
+                if len(self._band_pixels) > 256:  # a long batch of distinct scenes
+                    self._band_pixels.clear()
+                self._band_pixels[measured] = next_count
                 recorder.read("shadow-ray counts", counts, counter, "readback")
                 shadow_rays += int(counts.astype(np.int64).sum())
                 tile_row = first // tiles.row_pixels
@@ -208,6 +237,7 @@ class Renderer:
                     handed = time.perf_counter()
                     rows(band_rows)
                     output_s += time.perf_counter() - handed
+                first += count
             timeline = recorder.operations()
             render_s = time.perf_counter() - start - output_s
         rays = {"primary": width * height * samples, "shadow": shadow_rays}

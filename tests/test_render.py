@@ -160,3 +160,25 @@ def test_a_work_group_size_the_device_cannot_run_is_refused(renderer):
     for bad in (0, renderer.device.max_work_group_size + 1, 2.5):
         with pytest.raises(UserError, match="local size: must be in"):
             Renderer(renderer.device, local_size=bad)
+
+
+def test_bands_are_sized_by_measured_time_and_give_the_same_image(renderer, monkeypatch):
+    # No launch may run long (display GPUs kill those past about a second):
+    # each band holds what BAND_SECONDS of the kernel time per pixel that the
+    # band before measured allows. With a tiny budget every band is one row
+    # of tiles; the image is the same.
+    from pycl_render import render as render_module
+
+    scene = scene_from_dict(base_scene(samples=4)).with_render(width=64, height=40)
+    whole = renderer.render(scene)
+    budget = render_module.BAND_SECONDS
+    monkeypatch.setattr(render_module, "BAND_SECONDS", 1e-9)
+    monkeypatch.setattr(render_module, "FIRST_BAND_PIXELS", 1)
+    rows = []
+    banded = Renderer(renderer.device).render(scene, rows=rows.append)
+    np.testing.assert_array_equal(np.concatenate(rows), whole.image)
+    assert banded.rays == whole.rays
+    reads = [op for op in banded.timeline if op.name == "image"]
+    assert len(reads) == len(rows) > 2 and len({len(r) for r in rows}) == 1
+    kernels = [op for op in whole.timeline if op.kind == "kernel"]
+    assert max(op.seconds for op in kernels) < budget
