@@ -47,8 +47,8 @@ class JobResult:
 
 @dataclass(frozen=True)
 class Broken:
-    """A scene of a batch that will not render (it does not load, or does
-    not fit in memory), and why."""
+    """A scene of a batch that does not load or validate, and why (one
+    that would not fit in memory fails as its jobs' results: run_jobs)."""
     source: str
     error: Exception
 
