@@ -239,6 +239,33 @@ def format_profile(r: dict[str, Any]) -> list[str]:
     return lines
 
 
+def format_side_by_side(profiles: list[dict[str, Any]]) -> list[str]:
+    """One scene's profiles on several devices as columns, one row per
+    kernel and per figure."""
+    names = [f"PoCL {p['versions']['pocl']}" if "pocl" in p["versions"] else
+             p["device"].split(" / ")[-1][:28] for p in profiles]
+    width = max(14, *(len(n) for n in names))
+    lines = [f"{profiles[0]['scene']}: side by side",
+             "  " + f"{'':<22}" + "".join(f"{n:>{width + 2}}" for n in names)]
+
+    def row(label: str, values: list[str]) -> None:
+        lines.append("  " + f"{label:<22}" + "".join(f"{v:>{width + 2}}" for v in values))
+
+    kernels = list(dict.fromkeys(k["name"] for p in profiles for k in p["kernels"]))
+    for name in kernels:
+        row(f"{name} ms", [next((f"{k['median_s'] * 1e3:.3f}" for k in p["kernels"]
+                                 if k["name"] == name), "-") for p in profiles])
+    row("wall ms", [f"{p['wall_s'] * 1e3:.3f}" for p in profiles])
+    row("host ms", [f"{p['host_s'] * 1e3:.3f}" for p in profiles])
+    row("build cold / warm s", [f"{p['build_s']['cold']:.2f} / {p['build_s']['warm']:.3f}"
+                                 if p["build_s"]["cold"] is not None else
+                                 f"{p['build_s']['warm']:.3f}" for p in profiles])
+    row("Mrays/s total", [f"{p['mrays_per_s']['total']:.1f}" for p in profiles])
+    fastest = min(profiles, key=lambda p: p["wall_s"])
+    row("wall / fastest", [f"{p['wall_s'] / fastest['wall_s']:.2f}x" for p in profiles])
+    return lines
+
+
 def write_trace(path, events: list[dict[str, Any]]) -> None:
     from .image import atomic_write
 

@@ -75,3 +75,15 @@ def test_bench_and_profile_take_a_local_size_and_report_versions(scene_file, cap
     assert main(["bench", str(scene_file), "--local-size", "big"]) == 2
     assert "--local-size: a number of work-items or 'driver', got 'big'" in \
         capsys.readouterr().err
+
+
+@requires_device
+def test_several_devices_side_by_side(scene_file, capsys):
+    second = DEVICES[1] if len(DEVICES) > 1 else DEVICES[0]
+    assert main(["profile", str(scene_file), "--device", DEVICES[0], "--device", second,
+                 "--repeat", "1", "--no-cold"]) == 0
+    printed = capsys.readouterr().out
+    table = printed[printed.index("side by side"):].splitlines()
+    assert [line.split()[0] for line in table[2:]] == [
+        "pr_trace_primary", "pr_shade", "wall", "host", "build", "Mrays/s", "wall"]
+    assert table[-1].split()[-2:][0].endswith("x")

@@ -40,7 +40,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..profile import format_profile, profile_scene, write_trace
+    from ..profile import format_profile, format_side_by_side, profile_scene, write_trace
     from ..render import Renderer
 
     if args.repeat < 1:
@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     tty = sys.stderr.isatty()
     results, trace = [], None
     for name in args.scenes:
+        of_scene = []
         for renderer in renderers:
             def progress(message: str, where=f"{name} on {renderer.label}") -> None:
                 if tty:
@@ -71,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
             trace = trace if trace is not None else events  # the first scene's first device
             print("\n".join(format_profile(result)), flush=True)
             results.append(result)
+            of_scene.append(result)
+        if len(of_scene) > 1:
+            print("\n".join(format_side_by_side(of_scene)), flush=True)
     if json_path:
         text = json.dumps(results, indent=2) + "\n"
         atomic_write(json_path, lambda f: f.write(text.encode()))
