@@ -18,6 +18,7 @@ from typing import Any
 
 import pyopencl as cl
 
+from .bvh import BvhParams
 from .device import all_devices, version_line, versions
 from .features import Features, features_for
 from .files import ReadPolicy
@@ -96,7 +97,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     build_program(renderer.context, "render.cl", features.build_options())  # caches warm now
     start = step("build", start)
     warm_s = host[-1][2] - host[-1][1]
-    params = renderer_bvh_params(features)
+    params = BvhParams() if features.bvh else None
     packed = pack_scene(scene, features.precision, params)  # a fresh tree: its build is timed
     accel_s = packed.accel_s
     host.append(("pack", start, time.perf_counter() - accel_s))
@@ -140,12 +141,6 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
             "total": (rays["primary"] + rays["shadow"]) / total / 1e6 if total else 0.0},
         "_trace": trace_events(host, upload_ops, trace_begin, trace_result.timeline),
     }
-
-
-def renderer_bvh_params(features: Features):
-    from .bvh import BvhParams
-
-    return BvhParams() if features.bvh else None
 
 
 def _kernel_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
