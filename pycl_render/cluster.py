@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BuildError, OutputError, SceneError, UserError
-from .image import ImageWriter
-from .jobs import Job, JobResult, make_folders, timings_entry
+from .image import write_image
+from .jobs import Job, JobResult, ResultLog, make_folders, run_job, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"
 CONNECT_TIMEOUT = "10s"  # for --scheduler: Dask retries a refused connection until then
@@ -42,30 +42,28 @@ def _renderer(device: str | None):
 
 def render_task(scene, frame: int, device: str | None, output: str | None) -> dict[str, Any]:
     """Runs on a worker: frame `frame` of `scene`, rendered; with `output`
-    (a shared directory's file) written there, else the image returned.
-    The job's own error is returned too, as the frame's failure: raised, it
-    would end the client's wait for the other frames."""
+    (a shared directory's file) written there by jobs.run_job, once, else
+    the image returned. The job's own error is returned too, as the frame's
+    failure: raised, it would end the client's wait for the other frames."""
     from distributed import get_worker
 
     worker = get_worker().address
     try:
         renderer = _renderer(device)
-        static = scene.at_frame(frame)
         job = Job(scene, frame, Path(output or "-"))
         if output is None:
-            result = renderer.render(static)
+            result = renderer.render(job.static_scene())
             return {"image": result.image, "worker": worker,
                     "timings": timings_entry(job, renderer, result, 0.0)}
-        settings = static.render
-        with ImageWriter(output, settings.width, settings.height, settings.gamma,
-                         exclusive=True) as out:
-            result = renderer.render(static, rows=out.write_rows)
-        return {"timings": timings_entry(job, renderer, result, out.seconds), "worker": worker,
-                "already_there": out.already_there}
-    except (SceneError, UserError, OutputError, BuildError) as exc:  # as run_job reports them
-        return {"error": exc, "worker": worker}
-    except Exception as exc:  # sent as text: a driver's exception may not pickle
-        return {"error": RuntimeError(f"{type(exc).__name__}: {exc}"), "worker": worker}
+        done = run_job(job, renderer, exclusive=True)
+        if done.ok:
+            return {"timings": done.timings, "worker": worker}
+        error = done.error
+    except Exception as exc:  # making the renderer, or rendering
+        error = exc
+    if not isinstance(error, (SceneError, UserError, OutputError, BuildError)):
+        error = RuntimeError(f"{type(error).__name__}: {error}")  # a driver's may not pickle
+    return {"error": error, "worker": worker}
 
 
 def connect(scheduler: str | None = None, workers: int | None = None):
@@ -93,19 +91,8 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
     order they finish. `device` is each worker's --device spec."""
     from distributed import as_completed
 
-    results: list[JobResult] = []
-
-    def done(result: JobResult) -> None:
-        results.append(result)
-        if progress is not None:
-            progress(len(results), len(jobs), result)
-
-    todo = []
-    for job in jobs:
-        if skip_existing and job.output.exists():
-            done(JobResult(job, skipped=True))
-        else:
-            todo.append(job)
+    log = ResultLog(len(jobs), progress)
+    todo = log.unless_existing(jobs, skip_existing)
     make_folders(todo)
     if todo:
         try:
@@ -131,13 +118,13 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
                 reply = {"error": RuntimeError(f"{job.output}: the cluster lost this frame: "
                                                f"{type(exc).__name__}: {exc}")}
             future.release()  # the image leaves the worker's memory
-            done(_collect(job, reply))
+            log.add(_collect(job, reply))
     finally:
         for future in futures:
             future.cancel()
         if shared_output:
             remove_stale_temporaries(todo)
-    return results
+    return log.results
 
 
 def _collect(job: Job, reply: dict[str, Any]) -> JobResult:
@@ -147,12 +134,9 @@ def _collect(job: Job, reply: dict[str, Any]) -> JobResult:
         return JobResult(job, error=reply["error"])
     timings = dict(reply["timings"], load_s=job.load_s, worker=reply["worker"])
     if "image" in reply:
-        image = reply["image"]
         start = time.perf_counter()
         try:
-            settings = job.static_scene().render
-            with ImageWriter(job.output, settings.width, settings.height, settings.gamma) as out:
-                out.write_rows(image)
+            write_image(job.output, reply["image"], job.scene.render.gamma)
         except Exception as exc:  # a write failure is this job's
             return JobResult(job, error=exc)
         timings["write_s"] = time.perf_counter() - start

@@ -134,7 +134,7 @@ class ImageWriter:
     pixels is never written (a PNG would show them as black or white
     without a word): UserError, naming the count. `seconds` is the time
     spent converting and writing. With `exclusive`, a file already at
-    `path` is kept, and `already_there` says so (see atomic_file).
+    `path` is kept (see atomic_file).
     """
 
     def __init__(self, path: str | Path, width: int, height: int, gamma: float = 1.0, *,
@@ -153,11 +153,9 @@ class ImageWriter:
 
     def __enter__(self) -> ImageWriter:
         start = time.perf_counter()
-        self._already_there = [False]
         try:
             with _interrupts_held():  # until the file's removal is registered
-                f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive,
-                                                          already_there=self._already_there))
+                f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive))
             self._encoder = self._encoder_type(f, self.width, self.height, self.gamma)
         except BaseException as exc:
             self._abort(exc)
@@ -202,10 +200,6 @@ class ImageWriter:
         result = self._stack.__exit__(kind, value, traceback)
         self.seconds += time.perf_counter() - start
         return result
-
-    @property
-    def already_there(self) -> bool:
-        return self._already_there[0]
 
 
 def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
@@ -265,8 +259,7 @@ def _create_beside(path: Path) -> tuple[int, Path]:
 
 
 @contextlib.contextmanager
-def atomic_file(path: str | Path, *, exclusive: bool = False,
-                already_there: list[bool] | None = None):
+def atomic_file(path: str | Path, *, exclusive: bool = False):
     """A binary file to write, under a temporary name beside `path`; renamed
     over `path` when the block ends without an error, removed otherwise:
     readers see the old file or the complete new one, and no interrupt
@@ -275,7 +268,7 @@ def atomic_file(path: str | Path, *, exclusive: bool = False,
     With `exclusive`, the file is linked to `path` only if nothing is there
     yet (hard links are atomic and never replace), so of several writers of
     the same file (a task retried after its worker seemed lost) exactly one
-    writes it; the others drop theirs and set already_there[0].
+    writes it; the others drop theirs.
 
     The file gets the usual mode, 0666 less the umask, applied by the OS as it
     creates the file (reading the umask means setting it, which races
@@ -292,11 +285,8 @@ def atomic_file(path: str | Path, *, exclusive: bool = False,
         if not exclusive:
             os.replace(tmp, path)
         else:
-            try:
+            with contextlib.suppress(FileExistsError):
                 os.link(tmp, path)
-            except FileExistsError:
-                if already_there is not None:
-                    already_there[0] = True
             with _interrupts_held():
                 tmp.unlink()
     except BaseException as exc:

@@ -191,14 +191,16 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     return entry
 
 
-def run_job(job: Job, renderer) -> JobResult:
+def run_job(job: Job, renderer, exclusive: bool = False) -> JobResult:
     """Render one job, writing its image band by band as it is made (see
-    image.ImageWriter: the file appears complete, or not at all); any
-    error becomes the result's."""
+    image.ImageWriter: the file appears complete, or not at all; with
+    `exclusive`, a file already there is kept); any error becomes the
+    result's."""
     try:
         scene = job.static_scene()
         settings = scene.render
-        with ImageWriter(job.output, settings.width, settings.height, settings.gamma) as out:
+        with ImageWriter(job.output, settings.width, settings.height, settings.gamma,
+                         exclusive=exclusive) as out:
             result = renderer.render(scene, rows=out.write_rows)
         write_s = out.seconds
     except Exception as exc:  # the job's own failure: reported, the loop decides
@@ -206,6 +208,32 @@ def run_job(job: Job, renderer) -> JobResult:
     # The timeline as plain data: OpenCL events do not outlive the render.
     timeline = tuple(dataclasses.replace(op, event=None) for op in result.timeline)
     return JobResult(job, timings_entry(job, renderer, result, write_s), timeline=timeline)
+
+
+class ResultLog:
+    """A run's JobResults in the order they come, each handed on to
+    `progress(done, total, result)`."""
+
+    def __init__(self, total: int,
+                 progress: Callable[[int, int, JobResult], None] | None = None):
+        self.total, self.progress = total, progress
+        self.results: list[JobResult] = []
+
+    def add(self, result: JobResult) -> None:
+        self.results.append(result)
+        if self.progress is not None:
+            self.progress(len(self.results), self.total, result)
+
+    def unless_existing(self, jobs: list[Job], skip_existing: bool) -> list[Job]:
+        """`jobs` less, with `skip_existing`, those whose output is there
+        already: each of those is added as a skipped result."""
+        todo = []
+        for job in jobs:
+            if skip_existing and job.output.exists():
+                self.add(JobResult(job, skipped=True))
+            else:
+                todo.append(job)
+        return todo
 
 
 def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict[int, str]:
@@ -258,29 +286,20 @@ def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
     runs. Without `keep_going`, the first failed job ends the run: its
     result is the last one returned. With `skip_existing`, a job whose
     output file exists is not rendered (its result is `skipped`)."""
-    results: list[JobResult] = []
+    log = ResultLog(len(jobs), progress)
     if not jobs:
-        return results
+        return log.results
     renderer = renderer_factory()
     refused = memory_refusals(jobs, renderer, max_memory)
     if refused and not keep_going:
         raise UserError(next(iter(refused.values())))
-
-    def done(result: JobResult) -> None:
-        results.append(result)
-        if progress is not None:
-            progress(len(results), len(jobs), result)
-
     for job in jobs:  # reported before anything renders
         if id(job.scene) in refused:
-            done(JobResult(job, error=UserError(refused[id(job.scene)])))
+            log.add(JobResult(job, error=UserError(refused[id(job.scene)])))
     runnable = [job for job in jobs if id(job.scene) not in refused]
     make_folders(runnable)
-    for job in runnable:
-        if skip_existing and job.output.exists():
-            done(JobResult(job, skipped=True))
-            continue
-        done(run_job(job, renderer))
-        if not results[-1].ok and not keep_going:
+    for job in log.unless_existing(runnable, skip_existing):
+        log.add(run_job(job, renderer))
+        if not log.results[-1].ok and not keep_going:
             break
-    return results
+    return log.results

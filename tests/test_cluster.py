@@ -36,12 +36,12 @@ def test_a_worker_killed_mid_run_loses_no_frame(tmp_path, monkeypatch):
                       fmt=".npy").jobs
     written = collections.Counter()
 
-    class CountingWriter(cluster.ImageWriter):
-        def __init__(self, path, *args, **kwargs):
-            written[path.name] += 1
-            super().__init__(path, *args, **kwargs)
+    def counting_write(path, *args, **kwargs):
+        written[path.name] += 1
+        cluster_write(path, *args, **kwargs)
 
-    monkeypatch.setattr(cluster, "ImageWriter", CountingWriter)
+    cluster_write = cluster.write_image
+    monkeypatch.setattr(cluster, "write_image", counting_write)
     killed, retried = [], []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as local, Client(local) as client:

@@ -172,3 +172,15 @@ def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
                 done.append(1)
             done.append("end")
     assert done[-1] == "end" and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_exclusive_write_keeps_the_file_already_there(tmp_path):
+    # --shared-output: a frame rendered twice (its task retried) is written once.
+    from pycl_render.image import atomic_file
+
+    path = tmp_path / "frame.png"
+    with atomic_file(path, exclusive=True) as f:
+        f.write(b"first")
+    with atomic_file(path, exclusive=True) as f:
+        f.write(b"second")
+    assert path.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["frame.png"]
