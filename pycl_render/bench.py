@@ -16,6 +16,7 @@ from .features import features_for
 from .files import ReadPolicy
 from .reference import primary_ray
 from .render import Renderer
+from .result import mrays_per_s
 from .scene import Mesh, Scene, Sphere, Triangle, load_scene
 from .scene_arrays import primitive_boxes, scene_triangles
 from .tiles import Tiles
@@ -67,11 +68,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         "build_s": {"load": load_s, "program": program_s,
                     "accel": packed.bvh.build_s if packed.bvh is not None else 0.0},
         "stage_s": {"primary": primary_s, "shade": shade_s, "total": total_s},
-        "mrays_per_s": {
-            "primary": rays["primary"] / primary_s / 1e6,
-            "shadow": rays["shadow"] / shade_s / 1e6 if rays["shadow"] else 0.0,
-            "total": (rays["primary"] + rays["shadow"]) / total_s / 1e6,
-        },
+        "mrays_per_s": mrays_per_s(rays, primary_s, shade_s, total_s),
     }
     if packed.bvh is not None:
         spheres = [o for o in scene.objects if isinstance(o, Sphere)]

@@ -111,3 +111,11 @@ def version_line(v: dict[str, str]) -> str:
     return (f"pyopencl {v['pyopencl']}, driver {v['driver']}"
             + (f", PoCL {v['pocl']}" if "pocl" in v else "")
             + (f", LLVM {v['llvm']}" if "llvm" in v else ""))
+
+
+def device_spec(device: cl.Device) -> str:
+    """The `P:D` spec of a device, for another process to find it again."""
+    for p, d, other in all_devices():
+        if other == device:
+            return f"{p}:{d}"
+    raise LookupError(f"{device.name}: not among the platforms' devices")

@@ -18,23 +18,13 @@ from typing import Any
 
 import pyopencl as cl
 
-from .bvh import BvhParams
-from .device import all_devices, version_line, versions
+from .device import device_spec, version_line, versions
 from .features import Features, features_for
 from .files import ReadPolicy
-from .packing import pack_scene
 from .program import build_program
 from .render import Renderer
+from .result import mrays_per_s
 from .scene import load_scene
-
-
-def device_spec(device: cl.Device) -> str:
-    """The `P:D` spec of a device (for a fresh process to find it again)."""
-    for p, d, other in all_devices():
-        if other == device:
-            return f"{p}:{d}"
-    raise LookupError(f"{device.name}: not among the platforms' devices")
-
 
 _COLD_BUILD = """
 import json, sys, time
@@ -94,18 +84,23 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         cold_s = cold_build_seconds(renderer.device, features)
         start = step("cold build (another process)", start)
     start = time.perf_counter()
-    build_program(renderer.context, "render.cl", features.build_options())  # caches warm now
+    # With the disk caches warm now; built into the renderer's own cache,
+    # unless it had the program already: then one build is timed apart.
+    if renderer.program(features)[1] == 0.0:
+        build_program(renderer.context, "render.cl", features.build_options())
     start = step("build", start)
     warm_s = host[-1][2] - host[-1][1]
-    params = BvhParams() if features.bvh else None
-    packed = pack_scene(scene, features.precision, params)  # a fresh tree: its build is timed
-    accel_s = packed.accel_s
-    host.append(("pack", start, time.perf_counter() - accel_s))
-    host.append(("bvh", host[-1][2], host[-1][2] + accel_s))
-    start = time.perf_counter()
-    renderer.upload(scene, features)
+    packed, _, _ = renderer.upload(scene, features)  # packed, the BVH built, copies made
     upload_ops = renderer.upload_timeline
-    step("upload", start)
+    end = time.perf_counter()
+    # The BVH's time as bench reports it: its build, whether now or for an
+    # earlier upload; on the host track, the time this upload took apart.
+    accel_s = packed.bvh.build_s if packed.bvh is not None else 0.0
+    copies_s = sum(op.seconds for op in upload_ops)
+    built_s = packed.accel_s
+    pack_end = max(start, end - built_s - copies_s)
+    host += [("pack", start, pack_end), ("bvh", pack_end, pack_end + built_s),
+             ("upload", pack_end + built_s, end)]
     first_start = time.perf_counter()
     renderer.render(scene, features)  # PoCL compiles each kernel at its first launch
     first_s = time.perf_counter() - first_start
@@ -123,7 +118,6 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     rays = runs[0][1].rays
     stage = {name: float(statistics.median(r.stage_s.get(name, 0.0) for _, r in runs))
              for name in ("primary", "shade")}
-    total = stage["primary"] + stage["shade"]
     trace_begin, trace_result = runs[len(runs) // 2]
     return {
         "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
@@ -135,10 +129,8 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         "wall_s": wall_s, "device_s": device_s, "host_s": max(wall_s - device_s, 0.0),
         "covered": device_s / wall_s if wall_s > 0 else 0.0,
         "rays": rays,
-        "mrays_per_s": {
-            "primary": rays["primary"] / stage["primary"] / 1e6 if stage["primary"] else 0.0,
-            "shadow": rays["shadow"] / stage["shade"] / 1e6 if stage["shade"] else 0.0,
-            "total": (rays["primary"] + rays["shadow"]) / total / 1e6 if total else 0.0},
+        "mrays_per_s": mrays_per_s(rays, stage["primary"], stage["shade"],
+                                   stage["primary"] + stage["shade"]),
         "_trace": trace_events(host, upload_ops, trace_begin, trace_result.timeline),
     }
 

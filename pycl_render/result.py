@@ -50,6 +50,17 @@ def stage_seconds(timeline: tuple[Operation, ...] | list[Operation]) -> dict[str
     return out
 
 
+def mrays_per_s(rays: dict[str, int], primary_s: float, shade_s: float,
+                total_s: float) -> dict[str, float]:
+    """Ray throughput of a render's stage times: primary rays per second of
+    the primary stage, shadow rays per second of shading, all per total."""
+    def rate(n: int, seconds: float) -> float:
+        return n / seconds / 1e6 if n and seconds > 0 else 0.0
+
+    return {"primary": rate(rays["primary"], primary_s), "shadow": rate(rays["shadow"], shade_s),
+            "total": rate(rays["primary"] + rays["shadow"], total_s)}
+
+
 @dataclass
 class RenderResult:
     image: np.ndarray | None       # (H, W, 3), float32 or float64 (the precision); None when

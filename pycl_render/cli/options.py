@@ -129,14 +129,21 @@ def size_overrides(args: argparse.Namespace) -> dict:
     return changes
 
 
+def sample_count(n: int, of_list: bool = False) -> int:
+    """`n` as a --samples value, or one of a list of them (checked: a
+    perfect square up to MAX_SAMPLES)."""
+    if not 1 <= n <= MAX_SAMPLES or math.isqrt(n) ** 2 != n:
+        each = "each " if of_list else ""
+        raise UserError(f"--samples: {each}must be a perfect square in [1, {MAX_SAMPLES}], "
+                        f"got {n}")
+    return n
+
+
 def overrides(args: argparse.Namespace) -> dict:
     """The [render] changes the override options ask for (checked)."""
     changes = size_overrides(args)
     if args.samples is not None:
-        if not 1 <= args.samples <= MAX_SAMPLES or math.isqrt(args.samples) ** 2 != args.samples:
-            raise UserError(f"--samples: must be a perfect square in [1, {MAX_SAMPLES}], "
-                            f"got {args.samples}")
-        changes["samples"] = args.samples
+        changes["samples"] = sample_count(args.samples)
     if args.precision:
         changes["precision"] = args.precision
     if args.fast_math:

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
 from ..errors import UserError
 from ..image import atomic_write
-from ..scene import MAX_SAMPLES, load_scene
+from ..scene import load_scene
 from . import options
 
 DEFAULT_REFERENCE_PIXELS = 160 * 120
@@ -60,11 +59,7 @@ def _sample_counts(text: str | None) -> list[int] | None:
         counts = [int(x) for x in text.split(",")]
     except ValueError:
         raise UserError(f"--samples: a comma-separated list of integers, got {text!r}") from None
-    for n in counts:
-        if not 1 <= n <= MAX_SAMPLES or math.isqrt(n) ** 2 != n:
-            raise UserError(f"--samples: each must be a perfect square in [1, {MAX_SAMPLES}], "
-                            f"got {n}")
-    return list(dict.fromkeys(counts))
+    return list(dict.fromkeys(options.sample_count(n, of_list=True) for n in counts))
 
 
 def _db(value: float | None) -> str:
