@@ -51,18 +51,50 @@ def degenerate_triangles(corners: np.ndarray) -> np.ndarray:
                          corners[..., 2, :] - corners[..., 0, :])
 
 
-def is_degenerate(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
-    """Whether e1 x e2 is exactly zero (a zero-length edge included), with
-    the edges scaled exactly to unit size first, so that a triangle of any
-    size is judged by its shape alone. Infinite or NaN corners are refused
-    before this is asked."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        a, b = _unit_scaled(e1, e2)
-        return ~np.any(cross(a, b) != 0, axis=-1)
+# Edges whose largest component lies in this range multiply without
+# overflow, and their cross product is zero exactly when the scaled one is
+# (scaling by a power of two is exact); only the rest, and apparent zeros,
+# are decided scaled: a mesh of normal triangles costs one pass.
+_PLAIN = (1e-100, 1e100)
 
 
-def unit_normals(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
-    """normalize(e1 x e2) of non-degenerate triangles, at any scale and for
-    slivers whose cross product under- or overflows unscaled."""
-    (n,) = _unit_scaled(cross(*_unit_scaled(e1, e2)))
-    return n / np.sqrt(length2(n))[..., None]
+def _plain(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+    lo, hi = _PLAIN[0] ** 2, _PLAIN[1] ** 2
+    l1, l2 = length2(e1), length2(e2)
+    return (l1 > lo) & (l1 < hi) & (l2 > lo) & (l2 < hi)
+
+
+def is_degenerate(e1: np.ndarray, e2: np.ndarray, normal: np.ndarray | None = None
+                  ) -> np.ndarray:
+    """Whether e1 x e2 (`normal`, when the caller has it) is exactly zero (a
+    zero-length edge included), with the edges scaled exactly to unit size
+    first, so that a triangle of any size is judged by its shape alone.
+    Infinite or NaN corners are refused before this is asked."""
+    shape = e1.shape[:-1]
+    e1, e2 = np.reshape(e1, (-1, 3)), np.reshape(e2, (-1, 3))
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        normal = cross(e1, e2) if normal is None else np.reshape(normal, (-1, 3))
+        out = length2(normal) == 0  # or so small that its square underflowed
+        again = out | ~_plain(e1, e2)
+        if np.any(again):
+            a, b = _unit_scaled(e1[again], e2[again])
+            out[again] = ~np.any(cross(a, b) != 0, axis=-1)
+    return out.reshape(shape)
+
+
+def unit_normals(e1: np.ndarray, e2: np.ndarray, normal: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """normalize(e1 x e2) (`normal`, when the caller has it) of
+    non-degenerate triangles, at any scale and for slivers whose cross
+    product under- or overflows unscaled."""
+    shape = e1.shape
+    e1, e2 = np.reshape(e1, (-1, 3)), np.reshape(e2, (-1, 3))
+    with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
+        n = cross(e1, e2) if normal is None else np.reshape(normal, (-1, 3))
+        l2 = length2(n)
+        out = n / np.sqrt(l2)[:, None]
+    again = ~((l2 > 1e-280) & (l2 < 1e280))  # squares under- or overflowed, or nearly
+    if np.any(again):
+        (m,) = _unit_scaled(cross(*_unit_scaled(e1[again], e2[again])))
+        out[again] = m / np.sqrt(length2(m))[:, None]
+    return out.reshape(shape)

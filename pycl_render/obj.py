@@ -38,7 +38,7 @@ def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
         positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
     corners = positions[faces]  # (T, 3, 3)
     e1, e2, cross = edges_and_normals(corners)
-    keep = ~is_degenerate(e1, e2)  # dropped, and counted in a warning
+    keep = ~is_degenerate(e1, e2, cross)  # dropped, and counted in a warning
     dropped = int(np.count_nonzero(~keep))
     if dropped:
         faces, face_normals, corners, cross, e1, e2 = (
@@ -66,7 +66,7 @@ def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
     length = np.sqrt(length2(computed))[..., None]
-    face_unit = unit_normals(e1, e2)  # a sliver's cross product may underflow
+    face_unit = unit_normals(e1, e2, cross)  # a sliver's cross product may underflow
     # A corner whose normal vanished (opposite faces cancelled) takes the face's.
     unit = np.where(length > 0, computed / np.where(length > 0, length, 1), face_unit[:, None, :])
     return corners, unit, dropped
