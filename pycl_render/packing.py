@@ -131,9 +131,8 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
         materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
                         _vec4(m.emission, m.shininess))
     if geometry is not None:
-        packed = dataclasses.replace(geometry, materials=materials, accel_s=0.0,
-                                     **_lights_and_frame(scene, dt, geometry))
-        return packed
+        return dataclasses.replace(geometry, materials=materials, accel_s=0.0,
+                                   **_lights_and_frame(scene, dt, geometry))
 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
