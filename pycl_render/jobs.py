@@ -256,12 +256,6 @@ def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict
     return refused
 
 
-def check_memory(jobs: list[Job], renderer, limit: int | None = None) -> None:
-    """Refuse (UserError, one line) the first job that memory_refusals refuses."""
-    for why in memory_refusals(jobs, renderer, limit).values():
-        raise UserError(why)
-
-
 def make_folders(jobs: Iterable[Job]) -> None:
     """The output folders of `jobs`, created (only once a run can start: a
     run that cannot creates nothing)."""
