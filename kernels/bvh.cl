@@ -123,14 +123,15 @@ PR_INLINE real pr_hmin(realN v)
 }
 
 PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                               int code, pr_hits* hit)
+                               int code, pr_hits* hit PR_COUNTERS_PARAM)
 {
     int first, end;
     if (!pr_leaf_range(code, &first, &end))
-        pr_triangles_nearest(scene, tr, first, end, hit);
+        pr_triangles_nearest(scene, tr, first, end, hit PR_COUNTERS_ARG);
 #if PR_HAS_SPHERES
     else {
         for (int k = first; k < end; ++k) {
+            PR_COUNT(spheres, counters->want);
             const int sphere = scene->bvh_items[k];
             const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, hit->t);
             const maskN closer = t > (realN)0;
@@ -145,26 +146,33 @@ PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const
 
 /* Nearest hits of the packet over the tree, merged into *hit. */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                              pr_hits* hit)
+                              pr_hits* hit PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
     int stack_node[PR_BVH_STACK];
     real stack_t[PR_BVH_STACK];
+#if PR_COUNTERS
+    maskN stack_want[PR_BVH_STACK];  /* the lanes whose rays met each pushed node's box */
+    maskN want = (maskN)-1;
+#endif
     int top = 0;
     int node = 0;
     for (;;) {
         __global const pr_node8* n = scene->bvh_nodes + node;
         const int base = top;
+        PR_COUNT(nodes, want);
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
             if (c == 0)
                 break;  /* slots are filled from the front */
             realN near;
+            PR_COUNT(boxes, want);
             const maskN m = pr_child_hit(n, k, rays, &br, hit->t, &near);
             if (!pr_any(m))
                 continue;
             if (c < 0) {  /* leaves at once (measured 1.1x over ordering them too) */
-                pr_leaf_nearest(scene, rays, tr, c, hit);
+                PR_COUNT_WANT(m & want);
+                pr_leaf_nearest(scene, rays, tr, c, hit PR_COUNTERS_ARG);
                 continue;
             }
             const real t = pr_hmin(pr_select((realN)PR_FAR, near, m));
@@ -172,25 +180,35 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
             for (; j > base && stack_t[j - 1] < t; --j) {
                 stack_t[j] = stack_t[j - 1];
                 stack_node[j] = stack_node[j - 1];
+#if PR_COUNTERS
+                stack_want[j] = stack_want[j - 1];
+#endif
             }
             stack_t[j] = t;
             stack_node[j] = c;
+#if PR_COUNTERS
+            stack_want[j] = m & want;
+#endif
         }
         if (top == 0)
             return;
         node = stack_node[--top];
+#if PR_COUNTERS
+        want = stack_want[top];
+#endif
     }
 }
 
 /* Lanes blocked by a primitive of a leaf other than their own `skip`. */
 PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
-                            realN tmax, maskN skip, maskN blocked)
+                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     int first, end;
     if (!pr_leaf_range(code, &first, &end))
-        return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked);
+        return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
 #if PR_HAS_SPHERES
     for (int k = first; k < end; ++k) {
+        PR_COUNT(spheres, counters->want & ~blocked);
         const int sphere = scene->bvh_items[k];
         const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
         blocked |= (t > (realN)0) & (skip != (maskN)sphere);
@@ -201,32 +219,46 @@ PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr
 
 /* Lanes blocked by a primitive of the tree other than their own `skip`. */
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                           realN tmax, maskN skip, maskN blocked)
+                           realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
     int stack_node[PR_BVH_STACK];
+#if PR_COUNTERS
+    maskN stack_want[PR_BVH_STACK];
+    maskN want = ~blocked;
+#endif
     int top = 0;
     int node = 0;
     for (;;) {
         __global const pr_node8* n = scene->bvh_nodes + node;
+        PR_COUNT(nodes, want & ~blocked);
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
             if (c == 0)
                 break;
             realN near;
-            if (!pr_any(pr_child_hit(n, k, rays, &br, tmax, &near) & ~blocked))
+            PR_COUNT(boxes, want & ~blocked);
+            const maskN m = pr_child_hit(n, k, rays, &br, tmax, &near) & ~blocked;
+            if (!pr_any(m))
                 continue;
             if (c > 0) {
+#if PR_COUNTERS
+                stack_want[top] = m & want;
+#endif
                 stack_node[top++] = c;
                 continue;
             }
-            blocked = pr_leaf_any(scene, rays, tr, c, tmax, skip, blocked);
+            PR_COUNT_WANT(m & want);
+            blocked = pr_leaf_any(scene, rays, tr, c, tmax, skip, blocked PR_COUNTERS_ARG);
             if (pr_all(blocked))
                 return blocked;
         }
         if (top == 0)
             return blocked;
         node = stack_node[--top];
+#if PR_COUNTERS
+        want = stack_want[top];
+#endif
     }
 }
 

@@ -15,7 +15,7 @@
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
     !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER) || \
-    !defined(PR_HAS_BVH)
+    !defined(PR_HAS_BVH) || !defined(PR_COUNTERS)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_LEAF_COUNT_BITS) || !defined(PR_TILE_W)
@@ -242,6 +242,55 @@ typedef union {
     maskN v;
     mask_t s[PR_LANES];
 } pr_mask_lanes;
+
+/* Traversal counters, compiled only into PR_COUNTERS builds (`profile
+ * --counters`); other builds have no trace of them, not even an argument.
+ * Per lane, they count what that lane's ray needed: the BVH nodes fetched
+ * while its ray met the node's box (the root always), the child boxes
+ * tested at those nodes, and the triangles and spheres tested for it (in
+ * leaves whose box it met, or in the linear loops). A shadow ray stops
+ * counting once it is blocked. The packet does the work of all its lanes
+ * together: a node any lane needs is fetched for all. */
+#if PR_COUNTERS
+typedef struct {
+    maskN nodes, boxes, triangles, spheres;
+    maskN want;                /* the lanes the primitives now tested are for */
+} pr_counters;
+#define PR_COUNTERS_PARAM , pr_counters* counters
+#define PR_COUNTERS_ARG , counters
+#define PR_COUNT(field, lanes) (counters->field -= (lanes))  /* a mask is -1 where set */
+#define PR_COUNT_WANT(lanes) (counters->want = (lanes))
+
+PR_INLINE pr_counters pr_counters_zero(void)
+{
+    pr_counters c;
+    c.nodes = c.boxes = c.triangles = c.spheres = c.want = (maskN)0;
+    return c;
+}
+
+/* The counts of the lanes set in `lanes` and below `left`: four ints per
+ * lane, lane k's at out[4 * stride * k]. */
+PR_INLINE void pr_store_counters(const pr_counters* c, maskN lanes, int left,
+                                 __global int* out, int stride)
+{
+    const pr_mask_lanes nodes = {c->nodes}, boxes = {c->boxes}, triangles = {c->triangles},
+                        spheres = {c->spheres}, write = {lanes};
+    for (int lane = 0; lane < PR_LANES && lane < left; ++lane) {
+        if (!write.s[lane])
+            continue;
+        __global int* o = out + 4 * stride * lane;
+        o[0] = (int)nodes.s[lane];
+        o[1] = (int)boxes.s[lane];
+        o[2] = (int)triangles.s[lane];
+        o[3] = (int)spheres.s[lane];
+    }
+}
+#else
+#define PR_COUNTERS_PARAM
+#define PR_COUNTERS_ARG
+#define PR_COUNT(field, lanes) ((void)0)
+#define PR_COUNT_WANT(lanes) ((void)0)
+#endif
 
 typedef struct {
     real4 diffuse;             /* kd (xyz) */

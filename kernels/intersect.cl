@@ -205,10 +205,11 @@ PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri
 /* Triangles [first, end) of the scene against the packet: merged into
  * *hit (kernel ids: first_triangle + index), nearest-hit form ... */
 PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr, int first, int end,
-                                    pr_hits* hit)
+                                    pr_hits* hit PR_COUNTERS_PARAM)
 {
     const int first_triangle = scene->n_spheres + scene->n_planes;
     for (int i = first; i < end; ++i) {
+        PR_COUNT(triangles, counters->want);
         __global const pr_triangle* tri = scene->triangles + i;
         realN u, v;
         const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u, &v);
@@ -223,10 +224,11 @@ PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr
 /* ... and any-hit form: lanes blocked within (0, tmax) by a triangle other
  * than their `skip`, stopping once every lane is. */
 PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, int first, int end,
-                                 realN tmax, maskN skip, maskN blocked)
+                                 realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     const int first_triangle = scene->n_spheres + scene->n_planes;
     for (int i = first; i < end; ++i) {
+        PR_COUNT(triangles, counters->want & ~blocked);
         __global const pr_triangle* tri = scene->triangles + i;
         realN u, v;
         const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v);

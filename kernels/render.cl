@@ -35,6 +35,15 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     return s;
 }
 
+/* Counting builds take one more argument: the counts of each ray, four
+ * ints (nodes, boxes, triangles, spheres; see common.h). The host sets
+ * those of shadow rays never traced to -1. */
+#if PR_COUNTERS
+#define PR_COUNTERS_OUT , __global int *restrict counters_out
+#else
+#define PR_COUNTERS_OUT
+#endif
+
 #define PR_MAKE_SCENE \
     pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, bvh_items)
 
@@ -85,7 +94,7 @@ PR_INLINE void pr_store_hits(pr_hits packet, __global pr_hit* hits, int first, i
 }
 
 __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
-                               __global pr_hit *restrict hits)
+                               __global pr_hit *restrict hits PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -104,12 +113,21 @@ __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int 
         dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-    pr_store_hits(pr_nearest_hit(&scene, &rays), hits, first, count);
+#if PR_COUNTERS
+    pr_counters tally = pr_counters_zero();
+    pr_counters* counters = &tally;
+#endif
+    pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
+#if PR_COUNTERS
+    /* per sample pass, the band's rays in order */
+    pr_store_counters(counters, (maskN)-1, count - first,
+                      counters_out + 4 * (sample * count + first), 1);
+#endif
 }
 
 __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                        __global const pr_hit *restrict hits, __global real4 *restrict accum,
-                       __global int *restrict shadow_rays)
+                       __global int *restrict shadow_rays PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -165,7 +183,11 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                           {ksr.v, ksg.v, ksb.v}, shininess.v, prim.v, active.v};
     int traced = 0;
     if (pr_any(s.active))
-        pr_add_lights(&scene, &s, &color, &traced);
+        pr_add_lights(&scene, &s, &color, &traced
+#if PR_COUNTERS
+                      , counters_out + 4 * scene.n_lights * (sample * count + first), count - first
+#endif
+                      );
     if (traced)
         atomic_add(shadow_rays + sample, traced);  /* one counter per sample pass */
 
@@ -181,7 +203,8 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
 /* Arbitrary rays, for tests and benchmarks: the nearest hit of each ray
  * (directions need not be unit; t is in their units). */
 __kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
-                            __global const real4 *restrict directions, __global pr_hit *restrict hits)
+                            __global const real4 *restrict directions, __global pr_hit *restrict hits
+                            PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -195,13 +218,21 @@ __kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *re
         dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-    pr_store_hits(pr_nearest_hit(&scene, &rays), hits, first, count);
+#if PR_COUNTERS
+    pr_counters tally = pr_counters_zero();
+    pr_counters* counters = &tally;
+#endif
+    pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
+#if PR_COUNTERS
+    pr_store_counters(counters, (maskN)-1, count - first, counters_out + 4 * first, 1);
+#endif
 }
 
 /* Arbitrary shadow rays: 1 where anything lies within (0, tmax). */
 __kernel void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
                                __global const real4 *restrict directions,
-                               __global const real *restrict tmax, __global int *restrict occluded)
+                               __global const real *restrict tmax, __global int *restrict occluded
+                               PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -216,7 +247,15 @@ __kernel void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 
         far.s[lane] = tmax[i];
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-    const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1)};
+#if PR_COUNTERS
+    pr_counters tally = pr_counters_zero();
+    pr_counters* counters = &tally;
+#endif
+    const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1
+                                              PR_COUNTERS_ARG)};
+#if PR_COUNTERS
+    pr_store_counters(counters, (maskN)-1, count - first, counters_out + 4 * first, 1);
+#endif
     for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane)
         occluded[first + lane] = blocked.s[lane] != 0;
 }

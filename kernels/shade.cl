@@ -149,6 +149,14 @@ PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shi
     return pr_select((realN)0, pr_power(pr_select((realN)1, base, lit), shininess), lit);
 }
 
+/* Counting builds: where a packet's shadow-ray counts go (light i's of lane
+ * k at counters_out[4 * (n_lights * k + i)], lanes below counters_left). */
+#if PR_COUNTERS
+#define PR_SHADOW_COUNTERS_PARAM , __global int* counters_out, int counters_left
+#else
+#define PR_SHADOW_COUNTERS_PARAM
+#endif
+
 /* A packet's shading inputs, each lane gathered from its own hit. */
 typedef struct {
     pr_vec p, n, ng, v;       /* point, shading normal, geometric normal, toward the eye */
@@ -164,7 +172,7 @@ typedef struct {
  *   sum_i S_i * spot_i * fat_i * Isource_i * [kd max(L.N, 0) + lum_i ks spec_i]
  * and the number of shadow rays traced to *shadow_rays. */
 PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec* color,
-                             int* shadow_rays)
+                             int* shadow_rays PR_SHADOW_COUNTERS_PARAM)
 {
     for (int i = 0; i < scene->n_lights; ++i) {
         __global const pr_light* light = scene->lights + i;
@@ -250,7 +258,15 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
         pr_rays shadow;
         shadow.o = pr_offset_origin(s->p, side, s->scale);
         shadow.d = l;
-        lit &= ~pr_any_hit(scene, &shadow, dist, s->prim, lit);
+#if PR_COUNTERS
+        pr_counters tally = pr_counters_zero();
+        pr_counters* counters = &tally;
+        const maskN traced = lit;
+#endif
+        lit &= ~pr_any_hit(scene, &shadow, dist, s->prim, lit PR_COUNTERS_ARG);
+#if PR_COUNTERS
+        pr_store_counters(counters, traced, counters_left, counters_out + 4 * i, scene->n_lights);
+#endif
         if (!pr_any(lit))
             continue;
 #endif

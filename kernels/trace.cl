@@ -9,7 +9,7 @@
 #include "bvh.cl"
 
 /* The nearest hit of every lane over every primitive. */
-PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
+PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_COUNTERS_PARAM)
 {
     pr_hits hit;
     hit.t = (realN)PR_FAR;
@@ -17,6 +17,7 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
     hit.prim = (maskN)-1;
 #if PR_HAS_SPHERES && !PR_HAS_BVH
     for (int i = 0; i < scene->n_spheres; ++i) {
+        PR_COUNT(spheres, (maskN)-1);
         const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, hit.t);
         const maskN closer = t > (realN)0;
         hit.t = pr_select(hit.t, t, closer);
@@ -33,10 +34,11 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
 #endif
 #if PR_HAS_BVH
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    pr_bvh_nearest(scene, rays, &tr, &hit);
+    pr_bvh_nearest(scene, rays, &tr, &hit PR_COUNTERS_ARG);
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    pr_triangles_nearest(scene, &tr, 0, scene->n_triangles, &hit);
+    PR_COUNT_WANT((maskN)-1);
+    pr_triangles_nearest(scene, &tr, 0, scene->n_triangles, &hit PR_COUNTERS_ARG);
 #endif
     return hit;
 }
@@ -47,11 +49,12 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays)
  * sphere seen from inside, which can, is decided by the caller). Lanes
  * outside `active` count as blocked; the search stops once every lane is. */
 PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
-                           maskN active)
+                           maskN active PR_COUNTERS_PARAM)
 {
     maskN blocked = ~active;
 #if PR_HAS_SPHERES && !PR_HAS_BVH
     for (int i = 0; i < scene->n_spheres; ++i) {
+        PR_COUNT(spheres, ~blocked);
         const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, tmax);
         blocked |= (t > (realN)0) & (skip != (maskN)i);
         if (pr_all(blocked))
@@ -68,10 +71,11 @@ PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tma
 #endif
 #if PR_HAS_BVH
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked);
+    blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked PR_COUNTERS_ARG);
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    blocked = pr_triangles_any(scene, &tr, 0, scene->n_triangles, tmax, skip, blocked);
+    PR_COUNT_WANT((maskN)-1);
+    blocked = pr_triangles_any(scene, &tr, 0, scene->n_triangles, tmax, skip, blocked PR_COUNTERS_ARG);
 #endif
     return blocked;
 }

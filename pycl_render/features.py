@@ -39,6 +39,9 @@ class Features:
     samples_per_axis: int = 1
     triangle_test: str = "watertight"
     bvh: bool = True
+    # Traversal counters (profile --counters): every kernel also writes each
+    # ray's counts (kernels/common.h); never on in a normal render.
+    counters: bool = False
     # Rays per packet, 8 or 16; None: the device's native vector width,
     # filled in by Renderer.resolve before a build.
     lanes: int | None = None
@@ -83,6 +86,7 @@ class Features:
             "PR_SHADOWS": self.shadows,
             "PR_TRIANGLE_MOLLER": self.triangle_test == "moller",
             "PR_HAS_BVH": self.bvh,
+            "PR_COUNTERS": self.counters,
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
         defines.update({

@@ -18,6 +18,7 @@ from typing import Any
 
 import pyopencl as cl
 
+from . import counters as traversal
 from .device import device_spec, version_line, versions
 from .features import Features, features_for
 from .files import ReadPolicy
@@ -60,7 +61,7 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 
 def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | None = None,
-                  policy: ReadPolicy | None = None, cold: bool = True,
+                  policy: ReadPolicy | None = None, cold: bool = True, counters: bool = False,
                   progress: Callable[[str], None] = lambda message: None) -> dict[str, Any]:
     """Profile frame 1 of the scene at `path` on `renderer`'s device: see
     the README's "Profiling" for the keys of the result."""
@@ -119,6 +120,11 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     stage = {name: float(statistics.median(r.stage_s.get(name, 0.0) for _, r in runs))
              for name in ("primary", "shade")}
     trace_begin, trace_result = runs[len(runs) // 2]
+    counts = None
+    if counters:  # a build of its own, so the timed renders above paid nothing for it
+        progress("counting render (a counting build)")
+        counted = renderer.render(scene, dataclasses.replace(features, counters=True))
+        counts = traversal.summary(counted.counters)
     return {
         "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
         "width": scene.render.width, "height": scene.render.height,
@@ -131,6 +137,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         "rays": rays,
         "mrays_per_s": mrays_per_s(rays, stage["primary"], stage["shade"],
                                    stage["primary"] + stage["shade"]),
+        "counters": counts,
         "_trace": trace_events(host, upload_ops, trace_begin, trace_result.timeline),
     }
 
@@ -223,6 +230,13 @@ def format_profile(r: dict[str, Any]) -> list[str]:
                  f"{r['host_s'] * 1e3:.3f} ms")
     lines.append(f"  Mrays/s   primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  "
                  f"total {m['total']:.1f}")
+    if r.get("counters"):
+        lines.append(f"  {'per ray: mean / p99':<22}" +
+                     "".join(f"{name:>16}" for name in traversal.FIELDS))
+        for kind, entry in r["counters"].items():
+            cells = "".join(f"{entry[n]['mean']:>9.2f} / {entry[n]['p99']:<4}"
+                            for n in traversal.FIELDS)
+            lines.append(f"  {kind:<8} {entry['rays']:>9} rays  {cells}")
     return lines
 
 

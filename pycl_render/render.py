@@ -17,6 +17,7 @@ import pyopencl as cl
 from . import memory
 from .bvh import BvhParams
 from .calibration import calibration_seconds, fastest_device
+from .counters import CounterBuffers
 from .device import device_candidates, device_label, has_fp64
 from .errors import UserError
 from .features import Features, features_for
@@ -200,6 +201,9 @@ class Renderer:
             counts = np.zeros(samples, np.int32)  # shadow rays of one band, per sample pass
             counter = cl.Buffer(self.context, mf.READ_WRITE, counts.nbytes)
             shadow_rays = 0
+            tally = (CounterBuffers(self.context, band, samples,
+                                    len(scene.lights) if features.shadows else 0)
+                     if features.counters else None)
             trace = cl.Kernel(program, "pr_trace_primary")
             shade = cl.Kernel(program, "pr_shade")
             readback = np.empty((band, 4), real)
@@ -212,14 +216,18 @@ class Renderer:
             while first < pixels:
                 count = min(next_count, pixels - first)
                 recorder.write("shadow-ray counters", counter, np.zeros_like(counts), "shade")
+                if tally is not None:
+                    tally.clear(recorder)
                 global_size = _global_size(count, lanes, self.local_size)
                 local = (self.local_size,) if self.local_size else None
                 launched = []
                 for sample in range(samples):
                     tail = (np.int32(first), np.int32(count), np.int32(sample))
-                    trace.set_args(*scene_buffers, *tail, hits)
+                    trace.set_args(*scene_buffers, *tail, hits,
+                                   *([tally.primary] if tally else []))
                     launched.append(recorder.launch(trace, global_size, local, "primary"))
-                    shade.set_args(*scene_buffers, *tail, hits, accum, counter)
+                    shade.set_args(*scene_buffers, *tail, hits, accum, counter,
+                                   *([tally.shadow] if tally else []))
                     launched.append(recorder.launch(shade, global_size, local, "shade"))
                 recorder.read("image", readback[:count], accum, "readback")
                 next_count = _next_band(launched, count, band, row)
@@ -229,6 +237,8 @@ class Renderer:
                 recorder.read("shadow-ray counts", counts, counter, "readback")
                 shadow_rays += int(counts.astype(np.int64).sum())
                 tile_row = first // tiles.row_pixels
+                if tally is not None:
+                    tally.read(recorder, tiles, tile_row, count)
                 band_rows = tiles.to_rows(readback[:count, :3], tile_row) / real.type(samples)
                 y = tile_row * tiles.shape[1]
                 if image is not None:
@@ -242,7 +252,7 @@ class Renderer:
             render_s = time.perf_counter() - start - output_s
         rays = {"primary": width * height * samples, "shadow": shadow_rays}
         return RenderResult(image, build_s, packed.accel_s if fresh else 0.0, render_s, timeline,
-                            rays, features)
+                            rays, features, tally.counts() if tally else None)
 
     def upload(self, scene: Scene, features: Features, bvh_params: BvhParams | None = None
                ) -> tuple[PackedScene, list[cl.Buffer], bool]:
@@ -296,7 +306,8 @@ class Renderer:
                     result: Callable[[Features], np.ndarray]):
         """Run kernel `entry` over rays (origins, directions, then the `extra`
         per-ray reals) into the array `result(features)` makes; returns the
-        packed scene, that array and the kernel seconds."""
+        packed scene, that array, the kernel seconds and, for a counting
+        build, each ray's traversal counts ((rays, 4), else None)."""
         features = self.resolve(features or features_for(scene))
         program, _ = self.program(features)
         real = real_dtype(features.precision)
@@ -309,19 +320,24 @@ class Renderer:
                      for name, values in extra.items()]
             array = result(features)
             out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, array.nbytes)
+            counts = np.zeros((count, 4), np.int32) if features.counters else None
+            tally = ([cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, max(4, counts.nbytes))]
+                     if counts is not None else [])
             kernel = cl.Kernel(program, entry)
-            kernel.set_args(*buffers, np.int32(count), *rays, out)
+            kernel.set_args(*buffers, np.int32(count), *rays, out, *tally)
             recorder.launch(kernel, _global_size(count, features.lanes, self.local_size),
                             (self.local_size,) if self.local_size else None, "rays")
             recorder.read("results", array, out, "readback")
+            if counts is not None:
+                recorder.read("traversal counts", counts, tally[0], "counters")
             seconds = stage_seconds(recorder.operations())["rays"]
-        return packed, array, seconds
+        return packed, array, seconds, counts
 
     def trace_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                    features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
         for a miss. Primitives are numbered spheres, planes, then triangles."""
-        packed, hits, seconds = self._ray_kernel(
+        packed, hits, seconds, _ = self._ray_kernel(
             scene, features, "pr_trace_rays", origins, directions, {},
             lambda f: np.zeros(len(origins), struct_dtype("pr_hit", f.precision)))
         return hits["t"], packed.scene_prims(hits["prim"]), seconds
@@ -330,7 +346,24 @@ class Renderer:
                       tmax: np.ndarray,
                       features: Features | None = None) -> tuple[np.ndarray, float]:
         """Whether anything lies on each ray within (0, tmax), and kernel seconds."""
-        _, flags, seconds = self._ray_kernel(scene, features, "pr_occluded_rays", origins,
-                                             directions, {"tmax": tmax},
-                                             lambda f: np.zeros(len(origins), np.int32))
+        _, flags, seconds, _ = self._occluded(scene, origins, directions, tmax, features)
         return flags.astype(bool), seconds
+
+    def _occluded(self, scene, origins, directions, tmax, features):
+        return self._ray_kernel(scene, features, "pr_occluded_rays", origins, directions,
+                                {"tmax": tmax}, lambda f: np.zeros(len(origins), np.int32))
+
+    def count_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
+                   tmax: np.ndarray | None = None,
+                   features: Features | None = None) -> np.ndarray:
+        """Each ray's traversal counts (nodes, boxes, triangles, spheres; see
+        counters.py), as a nearest-hit ray or, given `tmax`, as a shadow
+        ray from a counting build of `features`."""
+        features = dataclasses.replace(features or features_for(scene), counters=True)
+        if tmax is None:
+            _, _, _, counts = self._ray_kernel(
+                scene, features, "pr_trace_rays", origins, directions, {},
+                lambda f: np.zeros(len(origins), struct_dtype("pr_hit", f.precision)))
+        else:
+            _, _, _, counts = self._occluded(scene, origins, directions, tmax, features)
+        return counts

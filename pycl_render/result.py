@@ -71,6 +71,9 @@ class RenderResult:
     timeline: tuple[Operation, ...] = ()                     # every device operation, in order
     rays: dict[str, int] = field(default_factory=dict)       # primary and shadow rays traced
     features: Any = None           # the features.Features it was built with, lanes resolved
+    # Counting builds only (Features.counters): per ray kind ("primary",
+    # "shadow"), each ray's (nodes, boxes, triangles, spheres), see counters.py.
+    counters: dict[str, np.ndarray] | None = None
 
     @property
     def stage_s(self) -> dict[str, float]:

@@ -25,7 +25,7 @@ def scene_file(tmp_path):
 @requires_device
 def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     r = profile_scene(renderer, str(scene_file), repeat=3, cold=False)
-    assert KEYS <= set(r) and r["build_s"]["cold"] is None
+    assert KEYS <= set(r) and r["build_s"]["cold"] is None and r["counters"] is None
     assert {"pyopencl", "opencl", "driver"} <= set(r["versions"])
     assert [k["name"] for k in r["kernels"]] == ["pr_trace_primary", "pr_shade"]
     for k in r["kernels"]:
@@ -50,11 +50,17 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
 def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     out, trace = tmp_path / "p.json", tmp_path / "trace.json"
     assert main(["profile", str(scene_file), "--device", DEVICES[0], "--repeat", "2",
-                 "--json", str(out), "--trace", str(trace)]) == 0
+                 "--json", str(out), "--trace", str(trace), "--counters"]) == 0
     printed = capsys.readouterr().out
     assert "pr_shade" in printed and "cold (empty caches)" in printed and "Mrays/s" in printed
+    assert "per ray: mean / p99" in printed and "triangles" in printed
     (r,) = json.loads(out.read_text())
     assert KEYS <= set(r) and "_trace" not in r
+    counts = r["counters"]
+    assert counts["primary"]["rays"] == r["rays"]["primary"]
+    assert counts["shadow"]["rays"] == r["rays"]["shadow"]
+    assert set(counts["shadow"]) == {"rays", "nodes", "boxes", "triangles", "spheres"}
+    assert set(counts["primary"]["spheres"]) == {"mean", "p99", "max"}
     cold, warm = r["build_s"]["cold"], r["build_s"]["warm"]
     assert cold > 0 and warm < cold  # the warm build reads the caches the cold one filled
     events = json.loads(trace.read_text())["traceEvents"]

@@ -32,6 +32,10 @@ def add_parser(sub) -> None:
     p.add_argument("--trace", metavar="PATH.json",
                    help="write one render's timeline in the Trace Event Format (Perfetto, "
                         "chrome://tracing): a host track and a device track")
+    p.add_argument("--counters", action="store_true",
+                   help="also render once with a counting build and report, per ray kind, "
+                        "the BVH nodes visited, boxes, triangles and spheres tested per ray "
+                        "(mean and 99th percentile); the timed renders do not count")
     p.add_argument("--no-cold", action="store_true",
                    help="skip the cold build (a fresh process compiling from empty caches)")
     options.add_local_size(p)
@@ -65,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
                     print(f"\r\033[K  {where}: {message}", end="", file=sys.stderr, flush=True)
 
             result = profile_scene(renderer, name, args.repeat, changes, policy,
-                                   cold=not args.no_cold, progress=progress)
+                                   cold=not args.no_cold, counters=args.counters,
+                                   progress=progress)
             if tty:
                 print("\r\033[K", end="", file=sys.stderr, flush=True)
             events = result.pop("_trace")

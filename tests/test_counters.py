@@ -1,0 +1,209 @@
+"""Traversal counters (issue 11, item 2): the counting build's per-ray counts
+equal those of a NumPy walk of the same tree that follows the kernels'
+packet traversal step for step (kernels/bvh.cl), on a small scene of
+triangles and spheres; a ray that misses the root box visits one node;
+and counting changes no pixel."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import requires_device
+
+from pycl_render import counters, scene_from_dict
+from pycl_render.constants import FAR
+from pycl_render.features import features_for
+from pycl_render.reference import intersect_sphere, intersect_triangle, triangle_setup
+
+BOX_GROW = 1.0000000000000007  # kernels/bvh.cl PR_BOX_GROW in fp64
+
+
+class PacketWalk:
+    """kernels/bvh.cl's pr_bvh_nearest and pr_bvh_any in NumPy float64, one
+    packet of rays at a time, counting as the PR_COUNTERS build does (per
+    lane: nodes fetched while its ray met the node's box, child boxes
+    tested at them, primitives tested for it)."""
+
+    def __init__(self, packed):
+        self.nodes = packed.bvh_nodes
+        self.items = packed.bvh_items
+        tri = packed.triangles
+        self.corners = np.stack([tri[k][:, :3] for k in ("v0", "v1", "v2")], axis=1)
+        self.spheres = packed.spheres["center_radius"]
+        from pycl_render.constants import LEAF_COUNT_BITS
+        self.count_bits = LEAF_COUNT_BITS
+
+    def _leaf(self, code):
+        leaf = -1 - code
+        first = leaf >> (1 + self.count_bits)
+        count = ((leaf >> 1) & ((1 << self.count_bits) - 1)) + 1
+        return bool(leaf & 1), first, first + count
+
+    def _child_hit(self, node, k, o, inv, tmax):
+        n = self.nodes[node]
+        t0, t1 = [], []
+        for axis, name in enumerate("xyz"):
+            a = (float(n[f"lo_{name}"][k]) - o[:, axis]) * inv[:, axis]
+            b = (float(n[f"hi_{name}"][k]) - o[:, axis]) * inv[:, axis]
+            t0.append(np.minimum(a, b))
+            t1.append(np.maximum(a, b))
+        t_in = np.maximum(np.maximum(t0[0], t0[1]), np.maximum(t0[2], 0.0))
+        t_out = np.minimum(np.minimum(t1[0], t1[1]), np.minimum(t1[2], tmax)) * BOX_GROW
+        return t_in <= t_out, t_in
+
+    def _test(self, sphere, index, o, d, shear, tmax):
+        if sphere:
+            c = self.spheres[self.items[index]]
+            return intersect_sphere(c[:3], c[3], o, d, tmax)
+        return intersect_triangle(self.corners[index:index + 1], o, d, tmax, shear, False)[0][:, 0]
+
+    def walk(self, o, d, tmax=None):
+        """Counts (lanes, 4) of one packet: nearest-hit rays, or any-hit rays
+        within (0, tmax)."""
+        assert not (d == 0).any()  # the exact rule for flat lanes is not emulated
+        lanes = len(o)
+        inv = 1.0 / d
+        shear = triangle_setup(d)
+        nearest = tmax is None
+        t = np.full(lanes, FAR["fp64"]) if nearest else np.asarray(tmax, float)
+        blocked = np.zeros(lanes, bool)
+        count = np.zeros((lanes, 4), np.int64)
+        stack = []  # (node, lanes that met its box, sort key)
+        node, want = 0, np.ones(lanes, bool)
+        while True:
+            live = want & ~blocked
+            count[:, 0] += live
+            base = len(stack)
+            n = self.nodes[node]
+            for k in range(8):
+                c = int(n["child"][k])
+                if c == 0:
+                    break
+                count[:, 1] += want & ~blocked
+                m, near = self._child_hit(node, k, o, inv, t)
+                m &= ~blocked
+                if not m.any():
+                    continue
+                if c < 0:
+                    sphere, first, end = self._leaf(c)
+                    leaf_want = m & want
+                    for i in range(first, end):
+                        count[:, 3 if sphere else 2] += leaf_want & ~blocked
+                        hit = self._test(sphere, i, o, d, shear, t)
+                        if nearest:
+                            t = np.where(hit > 0, hit, t)
+                        else:
+                            blocked |= hit > 0
+                            if not sphere and blocked.all():
+                                break
+                    if not nearest and blocked.all():
+                        return count
+                    continue
+                key = np.where(m, near, FAR["fp64"]).min()
+                if nearest:  # the kernels' insertion: the nearest child is popped first
+                    j = len(stack)
+                    while j > base and stack[j - 1][2] < key:
+                        j -= 1
+                    stack.insert(j, (c, m & want, key))
+                else:
+                    stack.append((c, m & want, key))
+            if not stack:
+                return count
+            node, want, _ = stack.pop()
+
+
+def walk_all(walk, origins, directions, lanes, tmax=None):
+    out = []
+    for first in range(0, len(origins), lanes):
+        s = slice(first, first + lanes)
+        out.append(walk.walk(origins[s], directions[s], None if tmax is None else tmax[s]))
+    return np.concatenate(out)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(11)
+    centres = rng.uniform(-1, 1, (300, 3))
+    soup = [{"type": "triangle", "vertices": (c + rng.uniform(-0.12, 0.12, (3, 3))).tolist(),
+             "material": "m"} for c in centres]
+    spheres = [{"type": "sphere", "center": rng.uniform(-1, 1, 3).tolist(),
+                "radius": float(rng.uniform(0.03, 0.15)), "material": "m"} for _ in range(40)]
+    data = {"camera": {"position": [0, 0.5, 4], "look_at": [0, 0, 0], "fov": 40},
+            "render": {"width": 48, "height": 32, "precision": "fp64"},
+            "materials": {"m": {}},
+            "lights": [{"type": "point", "position": [2, 3, 3]},
+                       {"type": "directional", "direction": [-0.3, -1, -0.2]}],
+            "objects": [*soup, *spheres]}
+    return scene_from_dict(data, source="counters.toml")
+
+
+def rays(rng, n):
+    origins = rng.uniform(-1.5, 1.5, (n, 3))  # inside and outside the root box
+    directions = rng.standard_normal((n, 3))
+    # A packet of rays leaving the scene away from it: they miss the root box.
+    origins[:16] = [3.0, 3.0, 3.0]
+    directions[:16] = np.abs(directions[:16]) + 0.1
+    return origins, directions / np.linalg.norm(directions, axis=1, keepdims=True)
+
+
+@requires_device
+def test_counts_equal_a_numpy_walk_of_the_same_tree(first_renderer, scene):
+    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
+    assert f.bvh and f.precision == "fp64"  # fp64: the walk's float64 box tests are the kernels'
+    packed, _, _ = first_renderer.upload(scene, f)
+    walk = PacketWalk(packed)
+    rng = np.random.default_rng(3)
+    origins, directions = rays(rng, 960)
+
+    nearest = first_renderer.count_rays(scene, origins, directions, features=f)
+    expected = walk_all(walk, origins, directions, f.lanes)
+    assert (nearest == expected).all(), np.argwhere(nearest != expected)[:5]
+    assert nearest[:, 0].max() > 2 and nearest[:, 2].max() > 0 and nearest[:, 3].max() > 0
+
+    tmax = rng.uniform(0.1, 3.0, len(origins))
+    shadow = first_renderer.count_rays(scene, origins, directions, tmax, features=f)
+    expected = walk_all(walk, origins, directions, f.lanes, tmax)
+    assert (shadow == expected).all(), np.argwhere(shadow != expected)[:5]
+    assert (shadow[:, 0] < nearest[:, 0]).any()  # shadow rays stop at the first blocker
+
+
+@requires_device
+def test_a_ray_that_misses_the_root_box_visits_one_node(first_renderer, scene):
+    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
+    packed, _, _ = first_renderer.upload(scene, f)
+    root_children = int((packed.bvh_nodes[0]["child"] != 0).sum())
+    origins, directions = rays(np.random.default_rng(5), 64)
+    for tmax in (None, np.full(64, 100.0)):
+        counts = first_renderer.count_rays(scene, origins, directions, tmax, features=f)
+        assert (counts[:16] == [1, root_children, 0, 0]).all()
+        assert (counts[16:, 0] > 1).any()  # the others enter the tree
+
+
+@requires_device
+@pytest.mark.parametrize("bvh", [True, False])
+def test_a_counting_render_is_the_same_image_with_every_ray_counted(first_renderer, scene, bvh):
+    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), bvh=bvh)
+    plain = first_renderer.render(scene, f)
+    counted = first_renderer.render(scene, dataclasses.replace(f, counters=True))
+    assert np.array_equal(plain.image, counted.image) and plain.counters is None
+    tally = counted.counters
+    assert len(tally["primary"]) == scene.render.width * scene.render.height
+    assert len(tally["shadow"]) == counted.rays["shadow"] > 0
+    if not bvh:  # the linear loops test every primitive for every primary ray
+        assert (tally["primary"] == [0, 0, 300, 40]).all()
+    stats = counters.summary(tally)
+    assert stats["primary"]["rays"] == len(tally["primary"])
+    for name in counters.FIELDS:
+        column = tally["primary"][:, counters.FIELDS.index(name)]
+        assert stats["primary"][name]["mean"] == pytest.approx(column.mean())
+        assert (column <= stats["primary"][name]["p99"]).mean() >= 0.99
+        assert stats["primary"][name]["max"] == column.max()
+
+
+def test_summary_of_no_rays_and_the_p99_rank():
+    stats = counters.summary({"primary": np.arange(400).reshape(100, 4) // 4,
+                              "shadow": np.zeros((0, 4), np.int32)})
+    assert stats["primary"]["nodes"] == {"mean": 49.5, "p99": 98, "max": 99}
+    assert stats["shadow"]["rays"] == 0 and stats["shadow"]["boxes"]["p99"] == 0
