@@ -20,6 +20,16 @@ FIELDS = ("nodes", "boxes", "triangles", "spheres")  # the kernels' order
 KINDS = ("primary", "shadow")
 
 
+COUNTER_BAND_BYTES = 64 << 20  # device memory for one band's counts, at most
+
+
+def counters_band(band: int, row: int, samples: int, lights: int) -> int:
+    """Pixels per band of a counting render: `band` or fewer, whole rows of
+    tiles (`row` pixels), so that a band's counts fit COUNTER_BAND_BYTES."""
+    per_pixel = samples * (1 + max(1, lights)) * 4 * 4
+    return max(row, min(band, COUNTER_BAND_BYTES // per_pixel) // row * row)
+
+
 class CounterBuffers:
     """The device buffers of a counting render's bands, and the counts read
     back so far. Layout (render.cl): primary rays [sample][pixel][4], shadow

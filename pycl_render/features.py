@@ -9,6 +9,7 @@ host (constants.py); kernels/common.h refuses to compile if one is missing.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import re
 from dataclasses import dataclass
 
@@ -153,3 +154,40 @@ def features_for(scene: Scene) -> Features:
         triangle_test=r.triangle_test,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
     )
+
+
+# Every build the host can produce, as one boolean per choice: each field
+# of Features, with samples_per_axis as 1 or more (only its value changes
+# beyond that) and lanes as 8 or 16. The kernels' build tests cover them
+# (tests/test_variants.py, scripts/check_variants.py).
+VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
+                 "spot", "directional", "blinn", "shadows", "moller", "bvh", "samples",
+                 "lanes16", "counters")
+
+
+def variant_reachable(row: dict[str, bool]) -> bool:
+    """Whether features_for (plus profile's counting build) can produce this
+    choice: smooth normals need triangles, a BVH spheres or triangles,
+    shadows a light, and a scene has some primitive."""
+    return ((row["triangles"] or not row["smooth"]) and
+            (row["spheres"] or row["triangles"] or not row["bvh"]) and
+            (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
+            (row["spheres"] or row["planes"] or row["triangles"]))
+
+
+def variant_rows() -> list[tuple[bool, ...]]:
+    """Every reachable choice, as a tuple in VARIANT_FLAGS order."""
+    return [r for r in itertools.product((False, True), repeat=len(VARIANT_FLAGS))
+            if variant_reachable(dict(zip(VARIANT_FLAGS, r, strict=True)))]
+
+
+def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
+    """The Features of one choice (lanes resolved: 8 or 16)."""
+    c = row if isinstance(row, dict) else dict(zip(VARIANT_FLAGS, row, strict=True))
+    return Features(precision="fp64" if c["fp64"] else "fp32", fast_math=c["fast_math"],
+                    spheres=c["spheres"], planes=c["planes"], triangles=c["triangles"],
+                    smooth=c["smooth"], point=c["point"], spot=c["spot"],
+                    directional=c["directional"], model="blinn" if c["blinn"] else "phong",
+                    shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
+                    bvh=c["bvh"], samples_per_axis=2 if c["samples"] else 1,
+                    lanes=16 if c["lanes16"] else 8, counters=c["counters"])

@@ -17,7 +17,7 @@ import pyopencl as cl
 from . import memory
 from .bvh import BvhParams
 from .calibration import calibration_seconds, fastest_device
-from .counters import CounterBuffers
+from .counters import CounterBuffers, counters_band
 from .device import device_candidates, device_label, has_fp64
 from .errors import UserError
 from .features import Features, features_for
@@ -193,6 +193,8 @@ class Renderer:
             tiles = Tiles(width, height, lanes, features.tile_width)
             pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
             band = band_pixels(tiles)
+            if features.counters:  # a band's counts stay within COUNTER_BAND_BYTES
+                band = counters_band(band, tiles.row_pixels, samples, len(scene.lights))
             real = real_dtype(features.precision)
             mf = cl.mem_flags
             hits = cl.Buffer(self.context, mf.READ_WRITE,

@@ -207,3 +207,11 @@ def test_summary_of_no_rays_and_the_p99_rank():
                               "shadow": np.zeros((0, 4), np.int32)})
     assert stats["primary"]["nodes"] == {"mean": 49.5, "p99": 98, "max": 99}
     assert stats["shadow"]["rays"] == 0 and stats["shadow"]["boxes"]["p99"] == 0
+
+
+def test_a_counting_band_keeps_its_counts_within_the_bound():
+    row = 1280 * 4
+    band = counters.counters_band(1 << 20, row, samples=64, lights=8)
+    assert band % row == 0 and band * 64 * 9 * 16 <= counters.COUNTER_BAND_BYTES
+    assert counters.counters_band(1 << 20, row, samples=1, lights=0) == (1 << 20) // row * row
+    assert counters.counters_band(1 << 20, row, 1024, 1000) == row  # a row at least

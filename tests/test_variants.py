@@ -1,81 +1,76 @@
-"""Every program variant stays buildable (issue 11, item 4, in part): the
-kernels are built with warnings as errors (-Werror) for a covering array of
-the Features flags, in which every pair of values of any two flags
-appears together at least once (10 builds instead of the 21,504
-combinations the host can produce; pairwise coverage catches the flag
-interactions that break a build, such as code under one #if using a name
-that only another #if defines)."""
+"""Every program variant stays buildable (issue 11, item 4): the kernels are
+built with warnings as errors (-Werror) on the PoCL device for a covering
+array of strength 3 over the 16 build choices (features.VARIANT_FLAGS):
+every combination of values of any three choices appears in some build.
+A flag interaction that breaks a build takes code under one #if that uses
+a name only another declares, or a variable set under one and read under
+two others: three choices at a time catch both. All 40,320 reachable
+variants are compiled by scripts/check_variants.py (clang's OpenCL front
+end, the one PoCL runs, with -Werror: about 12 minutes on 2 cores), too
+long for this suite."""
 
 from __future__ import annotations
 
 import itertools
-import random
 
+import numpy as np
 import pytest
 from conftest import requires_device
 
-from pycl_render.features import Features
+from pycl_render.features import VARIANT_FLAGS, variant_features, variant_rows
 from pycl_render.program import build_program
 
-FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point", "spot",
-         "directional", "blinn", "shadows", "moller", "bvh", "samples", "lanes16")
+STRENGTH = 3
+UNIVERSE = np.array(variant_rows(), dtype=np.uint8)
+COLUMNS = np.array(list(itertools.combinations(range(len(VARIANT_FLAGS)), STRENGTH)))
 
 
-def reachable(row: dict[str, bool]) -> bool:
-    """What features_for can produce: smooth normals need triangles, a BVH
-    spheres or triangles, and a scene has some primitive."""
-    return ((row["triangles"] or not row["smooth"]) and
-            (row["spheres"] or row["triangles"] or not row["bvh"]) and
-            (row["spheres"] or row["planes"] or row["triangles"]))
+def _codes(rows: np.ndarray) -> np.ndarray:
+    """(rows, column triples): each triple's values as a number 0..7."""
+    codes = np.zeros((len(rows), len(COLUMNS)), np.uint8)
+    for k in range(STRENGTH):
+        codes = codes * 2 + rows[:, COLUMNS[:, k]]
+    return codes
 
 
-def pairs(row: tuple[bool, ...]) -> set:
-    return {(i, j, row[i], row[j]) for i, j in itertools.combinations(range(len(row)), 2)}
+def reachable_triples() -> np.ndarray:
+    """(column triples, 8): which value triples some reachable variant has."""
+    seen = np.zeros((len(COLUMNS), 2 ** STRENGTH), bool)
+    seen[np.arange(len(COLUMNS))[None], _codes(UNIVERSE)] = True
+    return seen
 
 
-UNIVERSE = [r for r in itertools.product((False, True), repeat=len(FLAGS))
-            if reachable(dict(zip(FLAGS, r, strict=True)))]
-REACHABLE_PAIRS = set().union(*(pairs(r) for r in UNIVERSE))
-
-
-def covering_array(seed: int = 7, candidates: int = 300) -> list[dict[str, bool]]:
-    """Rows until every reachable pair of flag values is covered (greedy,
-    deterministic)."""
-    rng = random.Random(seed)
-    universe = UNIVERSE
-    needed = set(REACHABLE_PAIRS)
+def covering_array(seed: int = 7, candidates: int = 2000) -> np.ndarray:
+    """Rows of UNIVERSE until every reachable value triple is covered
+    (greedy over random candidates, deterministic)."""
+    rng = np.random.default_rng(seed)
+    needed = reachable_triples()
+    index = np.arange(len(COLUMNS))
     rows = []
-    while needed:
-        best = max(rng.sample(universe, candidates), key=lambda r: len(pairs(r) & needed))
-        rows.append(dict(zip(FLAGS, best, strict=True)))
-        needed -= pairs(best)
-    return rows
-
-
-def features(row: dict[str, bool]) -> Features:
-    return Features(precision="fp64" if row["fp64"] else "fp32", fast_math=row["fast_math"],
-                    spheres=row["spheres"], planes=row["planes"], triangles=row["triangles"],
-                    smooth=row["smooth"], point=row["point"], spot=row["spot"],
-                    directional=row["directional"], model="blinn" if row["blinn"] else "phong",
-                    shadows=row["shadows"], triangle_test="moller" if row["moller"] else
-                    "watertight", bvh=row["bvh"], samples_per_axis=2 if row["samples"] else 1,
-                    lanes=16 if row["lanes16"] else 8)
+    while needed.any():
+        pool = UNIVERSE[rng.choice(len(UNIVERSE), candidates, replace=False)]
+        score = needed[index, _codes(pool)].sum(axis=1)
+        best = pool[int(np.argmax(score))]
+        rows.append(best)
+        needed[index, _codes(best[None])[0]] = False
+    return np.array(rows)
 
 
 ROWS = covering_array()
 
 
-def test_the_array_covers_every_pair():
-    assert len(ROWS) <= 12 and len(UNIVERSE) > 4000
-    covered = set().union(*(pairs(tuple(r.values())) for r in ROWS))
-    assert covered == REACHABLE_PAIRS  # all 4 value pairs of the free flags; fewer where tied
+def test_the_array_covers_every_triple_of_choices():
+    assert len(UNIVERSE) == 40320 and len(ROWS) <= 40
+    covered = np.zeros_like(reachable_triples())
+    covered[np.arange(len(COLUMNS))[None], _codes(ROWS)] = True
+    assert (covered == reachable_triples()).all()  # all 8 of free choices; fewer where tied
 
 
 @requires_device
 @pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(ROWS)))
 def test_every_variant_builds_with_warnings_as_errors(first_renderer, index):
-    f = features(ROWS[index])
+    f = variant_features(tuple(bool(v) for v in ROWS[index]))
     if f.precision == "fp64":
         from pycl_render.device import has_fp64
 
