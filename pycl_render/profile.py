@@ -104,13 +104,13 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
              ("upload", pack_end + built_s, end)]
     first_start = time.perf_counter()
     renderer.render(scene, features)  # PoCL compiles each kernel at its first launch
-    first_s = time.perf_counter() - first_start
+    first_s = step("first render (kernels compiled)", first_start) - first_start
     runs, walls = [], []
     for k in range(repeat):
         progress(f"render {k + 1} of {repeat}")
         begin = time.perf_counter()
         result = renderer.render(scene, features)
-        walls.append(time.perf_counter() - begin)
+        walls.append(step(f"render {k + 1}", begin) - begin)
         runs.append((begin, result))
     wall_s = float(statistics.median(walls))
     kernels = _kernel_rows([r.timeline for _, r in runs])
@@ -181,9 +181,14 @@ def trace_events(host: list[tuple[str, float, float]], upload_ops: tuple, render
     host step. Device times are placed by their own clock, the first
     operation of each group at the host moment it was queued."""
     origin = host[0][1]
-    events: list[dict[str, Any]] = [
-        {"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "host"}},
-        {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "device"}}]
+    events: list[dict[str, Any]] = []
+    for pid, (process, thread) in enumerate((("host", "steps and renders"),
+                                             ("device", "kernels and copies")), 1):
+        events += [{"ph": "M", "name": "process_name", "pid": pid, "args": {"name": process}},
+                   {"ph": "M", "name": "process_sort_index", "pid": pid,
+                    "args": {"sort_index": pid}},
+                   {"ph": "M", "name": "thread_name", "pid": pid, "tid": 1,
+                    "args": {"name": thread}}]
     for name, start, end in host:
         events.append({"ph": "X", "name": name, "cat": "host", "pid": 1, "tid": 1,
                        "ts": (start - origin) * 1e6, "dur": (end - start) * 1e6})

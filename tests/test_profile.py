@@ -42,7 +42,12 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     launches = [e for e in trace if e.get("cat") == "kernel"]
     assert len(launches) == sum(k["launches"] for k in r["kernels"])
     assert {e["name"] for e in trace if e.get("pid") == 1 and e["ph"] == "X"} == {
-        "load", "build", "pack", "bvh", "upload"}
+        "load", "build", "pack", "bvh", "upload", "first render (kernels compiled)",
+        "render 1", "render 2", "render 3"}
+    # The traced render's operations lie inside its host span (render 2 of 3).
+    span = next(e for e in trace if e.get("name") == "render 2")
+    first = min(e["ts"] for e in launches)
+    assert span["ts"] <= first <= span["ts"] + span["dur"]
     assert all(e["dur"] >= 0 and e["ts"] >= 0 for e in trace if e["ph"] == "X")
 
 
@@ -64,7 +69,9 @@ def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     cold, warm = r["build_s"]["cold"], r["build_s"]["warm"]
     assert cold > 0 and warm < cold  # the warm build reads the caches the cold one filled
     events = json.loads(trace.read_text())["traceEvents"]
-    assert {e["args"]["name"] for e in events if e["ph"] == "M"} == {"host", "device"}
+    assert {e["args"]["name"] for e in events if e["name"] == "process_name"} == {"host",
+                                                                                  "device"}
+    assert len([e for e in events if e["name"] == "thread_name"]) == 2
     assert "cold build (another process)" in {e["name"] for e in events}
     assert main(["profile", str(scene_file), "--repeat", "0"]) == 2
 
