@@ -144,7 +144,7 @@ def features_for(scene: Scene) -> Features:
         spheres=Sphere in kinds,
         planes=Plane in kinds,
         triangles=Triangle in kinds or bool(meshes),
-        smooth=any(m.smooth for m in meshes),
+        smooth=any(m.shaded_smooth for m in meshes),
         point="point" in lights,
         spot="spot" in lights,
         directional="directional" in lights,

@@ -1,75 +1,181 @@
-"""Wavefront OBJ meshes -> world-space triangle corners (and vertex normals).
+"""Wavefront OBJ meshes -> world-space triangles, with their shading normals,
+texture coordinates and per-face material names (obj_parse.py reads the
+text).
 
-Only geometry is read: `v`, `vn` and `f` (with `v`, `v/vt`, `v//vn`, `v/vt/vn`
-corners, negative indices counting back from the last element defined so far,
-polygons fan-triangulated). The statements the spec lists as ignored are
-skipped; anything else is an error naming its line.
+Shading normals (the mesh's `smooth` key, docs/scene-format.md):
+- unset: the file's `vn` where it has them on every corner, else flat;
+- false: flat;
+- true: the file's `vn`, or area-weighted vertex normals where a corner has
+  none;
+- a number ANGLE in degrees: area-weighted normals computed for every
+  corner (the file's `vn` ignored), a corner averaging only the faces
+  around its vertex whose normals lie within ANGLE of its own face's, so
+  edges sharper than ANGLE stay sharp.
+Computed normals honour the file's `s` smoothing groups when it has any:
+faces share normals only within one group, and `s off` faces are flat.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .files import display, quoted
+from .files import display
 from .geometry import edges_and_normals, is_degenerate, length2, unit_normals
+from .obj_parse import ObjData, ObjError, parse
 
-IGNORED = {"vt", "vp", "o", "g", "s", "usemtl", "mtllib", "l", "p"}
-
-
-class ObjError(ValueError):
-    """A missing or malformed OBJ file; the message names the file and line."""
-
+__all__ = ["MeshData", "ObjError", "load_mesh", "PEAK_BYTES_PER_FILE_BYTE"]
 
 # Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
 # token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
 # 1M-triangle file). The loader refuses a file the machine cannot hold.
 PEAK_BYTES_PER_FILE_BYTE = 16
+# Corner pairs compared at once by the crease-angle normals (bounds memory).
+_PAIR_BATCH = 1 << 22
 
-def load_mesh(path: Path, transform, smooth: bool, data: bytes | None = None):
-    """Returns (corners (T,3,3) float64, normals (T,3,3) or None, dropped faces)
-    of the OBJ file at `path`, or of its bytes `data` (already read by the
-    scene's files.ReadPolicy)."""
-    positions, normals, faces, face_normals = _parse(path, data)
+
+@dataclass
+class MeshData:
+    corners: np.ndarray                # (T, 3, 3) float64, world space
+    normals: np.ndarray | None         # (T, 3, 3) unit shading normals, None: flat
+    texcoords: np.ndarray | None       # (T, 3, 2) per corner, None: the file has none
+    face_material: np.ndarray | None   # (T,) index into obj.material_names, -1 without
+    dropped: int                       # degenerate faces left out
+    obj: ObjData                       # what the file said (names, mtllib lines, ...)
+    shading: str                       # "flat", "file", "computed" or "crease"
+
+
+def load_mesh(path: Path, transform, smooth: bool | float | None = None,
+              data: bytes | None = None) -> MeshData:
+    """The mesh of the OBJ file at `path`, or of its bytes `data` (already
+    read by the scene's files.ReadPolicy), placed by `transform`; `smooth`
+    as the module says."""
+    if data is None:
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise ObjError(f"{display(path)}: no such file") from None
+        except OSError as exc:
+            raise ObjError(f"{display(path)}: cannot read: {exc.strerror}") from None
+    parsed = parse(data, display(path.name))
     world_from_object = _matrix(transform)
+    positions = parsed.positions
     if not np.array_equal(world_from_object, np.eye(4)):
         positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
+    faces, face_normals = parsed.faces, parsed.face_normals
     corners = positions[faces]  # (T, 3, 3)
     e1, e2, cross = edges_and_normals(corners)
     keep = ~is_degenerate(e1, e2, cross)  # dropped, and counted in a warning
     dropped = int(np.count_nonzero(~keep))
+    face_texcoords, face_material, groups = (parsed.face_texcoords, parsed.face_material,
+                                             parsed.face_smoothing)
     if dropped:
-        faces, face_normals, corners, cross, e1, e2 = (
-            faces[keep], face_normals[keep], corners[keep], cross[keep], e1[keep], e2[keep])
+        faces, face_normals, face_texcoords, face_material, groups, corners, cross, e1, e2 = (
+            a[keep] for a in (faces, face_normals, face_texcoords, face_material, groups,
+                              corners, cross, e1, e2))
     if len(faces) == 0:
         raise ObjError(f"{display(path.name)}: no usable triangles")
-    if not smooth:
-        return corners, None, dropped
+    texcoords = None
+    if (face_texcoords >= 0).any():  # corners without one take (0, 0)
+        texcoords = np.where((face_texcoords >= 0)[..., None],
+                             parsed.texcoords[np.maximum(face_texcoords, 0)]
+                             if len(parsed.texcoords) else 0.0, 0.0)
+    materials = face_material if parsed.material_names else None
+    has_vn = len(parsed.normals) > 0 and bool((face_normals >= 0).all())
+    if smooth is False or (smooth is None and not has_vn):
+        return MeshData(corners, None, texcoords, materials, dropped, parsed, "flat")
     # File normals transform by the inverse transpose.
     normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
-    if len(normals) and (face_normals >= 0).all():
+    if smooth is not True and smooth is not None:
+        normals = _crease_normals(faces, cross, e1, e2, groups, float(smooth))
+        return MeshData(corners, normals, texcoords, materials, dropped, parsed, "crease")
+    if has_vn:
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
-        given = normals @ normal_from_object.T
+        given = parsed.normals @ normal_from_object.T
         length = np.sqrt(length2(given))
         if (length > 0).all():
-            return corners, (given / length[:, None])[face_normals], dropped
-    # Area-weighted vertex normals, taken after the transform: each face adds
-    # its unnormalised cross product (twice its area times its normal).
-    accumulated = np.stack([np.bincount(faces.ravel(), weights=np.repeat(cross[:, c], 3),
-                                        minlength=len(positions)) for c in range(3)], axis=1)
-    computed = accumulated[faces]  # (T, 3, 3)
-    if len(normals):
-        given = normals @ normal_from_object.T
+            return MeshData(corners, (given / length[:, None])[face_normals], texcoords,
+                            materials, dropped, parsed, "file")
+    computed = _vertex_normals(faces, cross, groups, len(positions))
+    if len(parsed.normals):
+        given = parsed.normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
-    length = np.sqrt(length2(computed))[..., None]
+    return MeshData(corners, _unit_or_face(computed, e1, e2, cross), texcoords, materials,
+                    dropped, parsed, "computed")
+
+
+def _unit_or_face(normals: np.ndarray, e1, e2, cross) -> np.ndarray:
+    """Unit (T, 3, 3) normals; a corner whose normal vanished (opposite faces
+    cancelled) takes its face's."""
+    length = np.sqrt(length2(normals))[..., None]
     face_unit = unit_normals(e1, e2, cross)  # a sliver's cross product may underflow
-    # A corner whose normal vanished (opposite faces cancelled) takes the face's.
-    unit = np.where(length > 0, computed / np.where(length > 0, length, 1), face_unit[:, None, :])
-    return corners, unit, dropped
+    return np.where(length > 0, normals / np.where(length > 0, length, 1), face_unit[:, None, :])
+
+
+def _vertex_keys(faces: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per corner, the key of the normal it shares: its vertex within its
+    smoothing group (the whole mesh one group when the file has none), or
+    its own corner for an `s off` face. And whether it is flat."""
+    corners = faces.ravel()
+    if not (groups > 0).any():
+        return corners, np.zeros(len(corners), bool)
+    group = np.repeat(groups, 3)
+    flat = group == 0
+    _, key = np.unique(np.stack([corners, group], axis=1), axis=0, return_inverse=True)
+    key = key.ravel()
+    key[flat] = key.max() + 1 + np.flatnonzero(flat)
+    return key, flat
+
+
+def _vertex_normals(faces: np.ndarray, cross: np.ndarray, groups: np.ndarray,
+                    n_vertices: int) -> np.ndarray:
+    """Area-weighted vertex normals (T, 3, 3), not normalised: each face adds
+    its unnormalised cross product (twice its area times its normal) to its
+    corners' vertices, taken after the transform."""
+    key, _ = _vertex_keys(faces, groups)
+    weights = np.repeat(cross, 3, axis=0)
+    size = int(key.max()) + 1 if len(key) else 0
+    accumulated = np.stack([np.bincount(key, weights=weights[:, c], minlength=size)
+                            for c in range(3)], axis=1)
+    return accumulated[key].reshape(-1, 3, 3)
+
+
+def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.ndarray,
+                    angle: float) -> np.ndarray:
+    """Per corner, the area-weighted sum of the normals of the faces around
+    its vertex (in its smoothing group) within `angle` degrees of its own
+    face's, normalised."""
+    unit = unit_normals(e1, e2, cross)
+    key, _ = _vertex_keys(faces, groups)
+    face_of = np.repeat(np.arange(len(faces)), 3)
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    starts = np.flatnonzero(np.concatenate([[True], sorted_key[1:] != sorted_key[:-1]]))
+    sizes = np.diff(np.append(starts, len(sorted_key)))
+    block_start = np.repeat(starts, sizes)  # per sorted corner, its vertex's first
+    block_size = np.repeat(sizes, sizes)
+    cos_limit = math.cos(math.radians(min(max(angle, 0.0), 180.0)))
+    out = np.zeros((len(key), 3))
+    # Corner i of the sorted order meets every corner j of its block.
+    for first in range(0, len(order), max(1, _PAIR_BATCH // max(1, int(sizes.max())))):
+        rows = np.arange(first, min(first + _PAIR_BATCH // max(1, int(sizes.max())), len(order)))
+        count = block_size[rows]
+        i = np.repeat(rows, count)
+        j = np.repeat(block_start[rows], count) + (np.arange(len(i)) - np.repeat(
+            np.cumsum(count) - count, count))
+        fi, fj = face_of[order[i]], face_of[order[j]]
+        near = np.einsum("ij,ij->i", unit[fi], unit[fj]) >= cos_limit
+        near |= fi == fj  # a face always counts itself
+        weighted = np.where(near[:, None], cross[fj], 0.0)
+        for c in range(3):
+            out[order[rows], c] = np.bincount(i - first, weights=weighted[:, c],
+                                              minlength=len(rows))
+    return _unit_or_face(out.reshape(-1, 3, 3), e1, e2, cross)
 
 
 def _matrix(transform) -> np.ndarray:
@@ -83,205 +189,3 @@ def _matrix(transform) -> np.ndarray:
     m[:3, :3] = rot_z @ rot_y @ rot_x @ np.diag(transform.scale)
     m[:3, 3] = transform.translate
     return m
-
-
-def _parse(path: Path, data: bytes | None = None):
-    if data is None:
-        try:
-            data = path.read_bytes()
-        except FileNotFoundError:
-            raise ObjError(f"{display(path)}: no such file") from None
-        except OSError as exc:
-            raise ObjError(f"{display(path)}: cannot read: {exc.strerror}") from None
-    try:
-        parsed = _parse_fast(data)
-    except (ValueError, IndexError, OverflowError):
-        parsed = None  # anything irregular: the exact parser reads it or names its line
-    if parsed is not None:
-        return parsed
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ObjError(f"{display(path.name)}: not UTF-8 text") from None
-    return _parse_exact(text, display(path.name))
-
-
-_SPACE, _NEWLINE, _SLASH = 32, 10, 47
-
-
-def _parse_fast(data: bytes):
-    """Vectorised parse of a regular file, over its bytes with no per-line
-    Python: `v` and `vn` lines of exactly 3 finite numbers, faces whose
-    corners all have one form, statements separated by spaces. Returns None
-    for anything else, which the exact parser then reads (or reports with
-    its line number)."""
-    if b"\r" in data:
-        data = data.replace(b"\r\n", b"\n")
-    if b"\t" in data or b"\r" in data or b"#" in data and _has_inline_comment(data):
-        return None
-    arr = np.frombuffer(data, np.uint8)
-    newlines = np.flatnonzero(arr == _NEWLINE)
-    starts = np.concatenate([np.zeros(1, np.int64), newlines + 1])
-    ends = np.concatenate([newlines, [len(arr)]])
-    lengths = ends - starts + 1  # with the newline (one past the end for the last line)
-    padded = np.concatenate([arr, np.zeros(3, np.uint8)])
-    c0, c1, c2 = padded[starts], padded[starts + 1], padded[starts + 2]
-    is_v = (c0 == ord("v")) & (c1 == _SPACE)
-    is_vn = (c0 == ord("v")) & (c1 == ord("n")) & (c2 == _SPACE)
-    is_f = (c0 == ord("f")) & (c1 == _SPACE)
-    if not is_f.any():
-        return None
-    rest = np.flatnonzero(~(is_v | is_vn | is_f) & (starts != ends))
-    for k in rest:  # comments and ignored statements: few lines, checked one by one
-        word = data[starts[k]:ends[k]].split(maxsplit=1)[0]
-        if not (word.startswith(b"#") or word.decode("latin-1") in IGNORED):
-            return None
-    buf = arr.copy()
-    buf[starts[is_v]] = _SPACE
-    buf[starts[is_vn]] = _SPACE
-    buf[starts[is_vn] + 1] = _SPACE
-    buf[starts[is_f]] = _SPACE
-    buf = np.concatenate([buf, np.array([_NEWLINE], np.uint8)])  # the last line ends too
-    positions = _floats(buf, is_v, lengths)
-    normals = _floats(buf, is_vn, lengths)
-    if positions is None or normals is None:
-        return None
-    face_bytes = buf[np.repeat(is_f, lengths)]
-    corners_per_line = _tokens_per_line(face_bytes, int(is_f.sum()))
-    total = int(corners_per_line.sum())
-    slash = face_bytes == _SLASH
-    double = slash[1:] & slash[:-1]
-    # One corner form for the whole file, read off the first corner.
-    first = data[starts[is_f][0]:ends[is_f][0]].split()[1]
-    slashes, has_double = first.count(b"/"), b"//" in first
-    if corners_per_line.min() < 3 or slashes > 2 or int(slash.sum()) != total * slashes or \
-            int(double.sum()) != (total if has_double else 0):
-        return None
-    per_corner = slashes + 1 - has_double
-    face_bytes[slash] = _SPACE
-    values = np.fromstring(face_bytes.tobytes(), dtype=np.int64, sep=" ")
-    if values.size != total * per_corner:
-        return None
-    values = values.reshape(total, per_corner)
-    # Negative indices count back from the elements defined before the line.
-    v_index = _resolve(values[:, 0], np.repeat(np.cumsum(is_v)[is_f], corners_per_line))
-    vn_index = None
-    if slashes == 2:
-        vn_index = _resolve(values[:, -1], np.repeat(np.cumsum(is_vn)[is_f], corners_per_line))
-        if vn_index is None:
-            return None
-    if v_index is None:
-        return None
-    # Fan-triangulate: polygon corners (0, j, j+1) for j = 1 .. n-2.
-    tris_per_line = corners_per_line - 2
-    fan0 = np.repeat(np.cumsum(corners_per_line) - corners_per_line, tris_per_line)
-    step = np.arange(int(tris_per_line.sum())) - np.repeat(np.cumsum(tris_per_line) - tris_per_line,
-                                                           tris_per_line)
-    corner_ids = np.stack([fan0, fan0 + step + 1, fan0 + step + 2], axis=1)
-    tri_faces = v_index[corner_ids]
-    tri_normals = vn_index[corner_ids] if vn_index is not None else np.full_like(tri_faces, -1)
-    return positions, normals, tri_faces, tri_normals
-
-
-def _has_inline_comment(data: bytes) -> bool:
-    """A '#' anywhere but at the start of a line (the fast path cannot cut it)."""
-    at = data.find(b"#")
-    while at >= 0:
-        if at > 0 and data[at - 1] != _NEWLINE:
-            return True
-        at = data.find(b"#", at + 1)
-    return False
-
-
-def _tokens_per_line(region: np.ndarray, n_lines: int) -> np.ndarray:
-    """Whitespace-separated tokens on each of the newline-terminated lines of `region`."""
-    word = (region != _SPACE) & (region != _NEWLINE)
-    begins = np.flatnonzero(word[1:] & ~word[:-1]) + 1
-    if word[0]:
-        begins = np.concatenate([np.zeros(1, np.int64), begins])
-    line_ends = np.flatnonzero(region == _NEWLINE)[:n_lines]
-    return np.diff(np.searchsorted(begins, line_ends), prepend=0)
-
-
-def _floats(buf: np.ndarray, is_kind: np.ndarray, lengths: np.ndarray):
-    """(N, 3) floats from the lines of one kind, each exactly 3 finite numbers; else None."""
-    n = int(is_kind.sum())
-    if n == 0:
-        return np.zeros((0, 3))
-    region = buf[np.repeat(is_kind, lengths)]
-    if not (_tokens_per_line(region, n) == 3).all():
-        return None
-    values = np.fromstring(region.tobytes(), dtype=np.float64, sep=" ")
-    if values.size != 3 * n or not np.isfinite(values).all():
-        return None
-    return values.reshape(n, 3)
-
-
-def _resolve(index: np.ndarray, defined_before: np.ndarray):
-    """1-based and negative OBJ indices -> 0-based, or None if any is out of range."""
-    resolved = np.where(index > 0, index - 1, defined_before + index)
-    if (index == 0).any() or (resolved < 0).any() or (resolved >= defined_before).any():
-        return None
-    return resolved
-
-
-def _parse_exact(text: str, name: str):
-    """Line by line: slow, but names the line of any error."""
-    positions: list[list[float]] = []
-    normals: list[list[float]] = []
-    faces: list[tuple[int, int, int]] = []
-    face_normals: list[tuple[int, int, int]] = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        hash_at = line.find("#")
-        if hash_at >= 0:
-            line = line[:hash_at]
-        parts = line.split()
-        if not parts:
-            continue
-        tag = parts[0]
-        if tag in ("v", "vn"):
-            try:
-                xyz = [float(p) for p in parts[1:4]]
-            except ValueError:
-                raise ObjError(f"{name}: line {lineno}: bad number in {tag!r}") from None
-            if len(xyz) != 3 or not all(math.isfinite(c) for c in xyz):
-                raise ObjError(f"{name}: line {lineno}: {tag!r} needs 3 finite numbers")
-            (positions if tag == "v" else normals).append(xyz)
-        elif tag == "f":
-            if len(parts) < 4:
-                raise ObjError(f"{name}: line {lineno}: a face needs at least 3 vertices")
-            corners = [_corner(p, len(positions), len(normals), name, lineno) for p in parts[1:]]
-            for i in range(1, len(corners) - 1):
-                tri = (corners[0], corners[i], corners[i + 1])
-                faces.append(tuple(c[0] for c in tri))
-                face_normals.append(tuple(c[1] for c in tri))
-        elif tag not in IGNORED:
-            raise ObjError(f"{name}: line {lineno}: unknown statement {quoted(tag, 16)}")
-    if not faces:
-        raise ObjError(f"{name}: no faces")
-    return (np.array(positions, dtype=np.float64).reshape(-1, 3),
-            np.array(normals, dtype=np.float64).reshape(-1, 3),
-            np.array(faces, dtype=np.int64), np.array(face_normals, dtype=np.int64))
-
-
-def _corner(token: str, n_positions: int, n_normals: int, name: str,
-            lineno: int) -> tuple[int, int]:
-    fields = token.split("/")
-    if len(fields) > 3 or not fields[0]:
-        raise ObjError(f"{name}: line {lineno}: bad face corner {quoted(token, 24)}")
-    v = _index(fields[0], n_positions, "vertex", name, lineno)
-    vn = -1
-    if len(fields) == 3 and fields[2]:
-        vn = _index(fields[2], n_normals, "normal", name, lineno)
-    return v, vn
-
-
-def _index(text: str, count: int, what: str, name: str, lineno: int) -> int:
-    try:
-        i = int(text)
-    except ValueError:
-        raise ObjError(f"{name}: line {lineno}: bad {what} index {quoted(text, 24)}") from None
-    resolved = i - 1 if i > 0 else count + i
-    if i == 0 or not 0 <= resolved < count:
-        raise ObjError(f"{name}: line {lineno}: {what} index {i} out of range (1..{count})")
-    return resolved

@@ -27,6 +27,7 @@ from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
 from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
 from .geometry import degenerate_triangles
+from .mesh_materials import FileMaterials
 from .resources import available_host_bytes, gib
 
 Vec3 = tuple[float, float, float]
@@ -135,13 +136,28 @@ class Transform:
 @dataclass(frozen=True, eq=False)
 class Mesh:
     file: Path
-    material: int
-    smooth: bool = False
+    material: int  # of faces without a material of their own (and all, when the scene says)
+    smooth: bool | float | None = None  # the `smooth` key: unset, flat/smooth, crease angle
     transform: Transform = Transform()
-    # Filled by the loader: float64 (T, 3, 3) world-space corners, and
-    # (T, 3, 3) unit vertex normals when smooth.
+    # Filled by the loader: float64 (T, 3, 3) world-space corners, (T, 3, 3)
+    # unit vertex normals when smooth shading applies, each face's material
+    # index when the file brings materials (else None: `material` for all),
+    # and the (T, 3, 2) texture coordinates of its corners, if the file has any.
     corners: Any = None
     normals: Any = None
+    face_material: Any = None
+    texcoords: Any = None
+
+    @property
+    def shaded_smooth(self) -> bool:
+        """Whether its faces interpolate vertex normals."""
+        return self.normals is not None
+
+    def face_materials(self) -> np.ndarray:
+        """(T,) the material index of each face."""
+        if self.face_material is not None:
+            return self.face_material
+        return np.full(len(self.corners), self.material, np.int32)
 
     @cached_property
     def extent(self) -> float:
@@ -156,7 +172,7 @@ class Mesh:
         arrays (not the file's name). Hashed once per loaded mesh."""
         digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
                                  digest_size=16)
-        for array in (self.corners, self.normals):
+        for array in (self.corners, self.normals, self.face_material, self.texcoords):
             if array is not None:
                 array = np.ascontiguousarray(array)
                 digest.update(f"{array.dtype}{array.shape}".encode())
@@ -499,7 +515,9 @@ class _Reader:
         ambient = self.color(ambient_t.get("intensity", [0, 0, 0]), "ambient.intensity")
         materials, names = self.materials(data.get("materials", {}))
         lights = self.lights(data.get("lights", []))
+        self.file_materials = FileMaterials(self, len(materials))
         objects = self.objects(data.get("objects", []), names)
+        materials += self.file_materials.added()
         scene = Scene(self.source, render, camera, ambient, materials, lights, objects)
         if "animation" in data:
             animation = self.animation(data["animation"], scene)
@@ -622,6 +640,9 @@ class _Reader:
                 raise self.fail(path, f"must be a table, got {_type_name(body)}")
             kind = self.choice(self.require(body, "type", path), f"{path}.type", OBJECT_KINDS)
             t = self.table(body, path, keys[kind])
+            if kind == "mesh" and "material" not in t:  # its file may bring materials
+                out.append(self.mesh(t, path, None))
+                continue
             name = self.require(t, "material", path)
             if not isinstance(name, str):
                 raise self.fail(f"{path}.material",
@@ -660,13 +681,15 @@ class _Reader:
             raise self.fail(path, "degenerate triangle (its corners are collinear: no area)")
         return tuple(v)  # type: ignore[return-value]
 
-    def mesh(self, t: dict, path: str, material: int) -> Mesh:
+    def mesh(self, t: dict, path: str, material: int | None) -> Mesh:
+        """A mesh object; `material` None when the scene names none (the
+        file's materials then apply, and the default where it has none)."""
         from . import obj  # OBJ parsing is only needed by mesh scenes
 
         file = self.require(t, "file", path)
         if not isinstance(file, str) or not file:
             raise self.fail(f"{path}.file", f"must be a file path, got {_type_name(file)}")
-        smooth = self.boolean(t.get("smooth", False), f"{path}.smooth")
+        smooth = self.smooth(t.get("smooth"), f"{path}.smooth")
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         data = self.read_file(file, f"{path}.file")
@@ -676,13 +699,35 @@ class _Reader:
                                             f"{gib(needed)}, more than the {gib(available)} of "
                                             "memory available")
         try:
-            corners, normals, dropped = obj.load_mesh(full, transform, smooth, data)
+            mesh = obj.load_mesh(full, transform, smooth, data)
         except obj.ObjError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
-        if dropped:
-            self.warnings.append(f"{self.source}: {path}.file: {display(file)}: dropped {dropped} "
-                                 f"degenerate face{'s' if dropped != 1 else ''}")
-        return Mesh(full, material, smooth, transform, corners, normals)
+        where = f"{self.source}: {path}.file: {display(file)}"
+        if mesh.dropped:
+            self.warnings.append(f"{where}: dropped {mesh.dropped} degenerate "
+                                 f"face{'s' if mesh.dropped != 1 else ''}")
+        if mesh.obj.free_form:
+            kinds = ", ".join(sorted(mesh.obj.free_form))
+            self.warnings.append(f"{where}: {sum(mesh.obj.free_form.values())} free-form "
+                                 f"geometry statements ({kinds}) ignored: only polygons render")
+        face_material = None
+        if material is None:
+            if not mesh.obj.material_names:
+                raise self.fail(f"{path}.material", "missing required key (its file has no "
+                                                    "usemtl to take materials from)")
+            face_material = self.file_materials.faces(file, path, mesh)
+            material = self.file_materials.default()
+        return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
+                    mesh.texcoords)
+
+    def smooth(self, value: Any, path: str) -> bool | float | None:
+        """A mesh's `smooth`: unset (None), true, false, or a crease angle in degrees."""
+        if value is None or isinstance(value, bool):
+            return value
+        if _is_number(value):
+            return self.number(value, path, 0.0, 180.0)
+        raise self.fail(path, f"must be true, false or a crease angle in degrees (0 to 180), "
+                              f"got {_fmt(value)}")
 
     def transform(self, value: Any, path: str) -> Transform:
         t = self.table(value, path, ("scale", "rotate", "translate"))

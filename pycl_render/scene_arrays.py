@@ -43,7 +43,7 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
         elif isinstance(obj, Mesh):
             count = len(obj.corners)
             corners.append(obj.corners)
-            materials.append(np.full(count, obj.material))
+            materials.append(obj.face_materials())
             if obj.normals is not None:
                 smooth.append(obj.normals)
                 smooth_index.append(np.arange(n_smooth, n_smooth + count))
