@@ -30,9 +30,10 @@ DEFAULT_NAME = "(default)"
 class FileMaterials:
     """One scene's materials from OBJ files, numbered after its own `first` ones."""
 
-    def __init__(self, reader, first: int):
+    def __init__(self, reader, first: int, material_type):
         self.reader = reader  # scene._Reader: read_file (through the ReadPolicy), warnings
         self.first = first
+        self.material_type = material_type  # scene.Material (scene.py imports this module)
         self._added: list = []
         self._index: dict[tuple[str, str], int] = {}    # (library, name) -> material index
         self._libraries: dict[str, MtlLibrary | None] = {}
@@ -48,14 +49,10 @@ class FileMaterials:
         return self._index[key]
 
     def default(self) -> int:
-        from .scene import Material
-
-        return self._add(("", DEFAULT_NAME), Material(DEFAULT_NAME))
+        return self._add(("", DEFAULT_NAME), self.material_type(DEFAULT_NAME))
 
     def faces(self, file: str, path: str, mesh: MeshData) -> np.ndarray:
         """(T,) int32 material indices of the mesh's faces."""
-        from .scene import Material
-
         where = f"{self.reader.source}: {path}.file: {display(file)}"
         folder = PurePosixPath(file.replace("\\", "/")).parent
         libraries = []
@@ -85,7 +82,7 @@ class FileMaterials:
                 continue
             library_file, m = found
             lookup[k] = self._add((library_file, name),
-                                  Material(f"{library_file}:{name}", **m.phong()))
+                                  self.material_type(f"{library_file}:{name}", **m.phong()))
         return lookup[mesh.face_material if mesh.face_material is not None else
                       np.full(len(mesh.corners), -1)]
 

@@ -26,6 +26,7 @@ from . import constants
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
 from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
+from .framing import fit_camera, scene_bounds
 from .geometry import degenerate_triangles
 from .mesh_materials import FileMaterials
 from .resources import available_host_bytes, gib
@@ -147,6 +148,7 @@ class Mesh:
     normals: Any = None
     face_material: Any = None
     texcoords: Any = None
+    vertices: int = 0  # in its file
 
     @property
     def shaded_smooth(self) -> bool:
@@ -515,12 +517,18 @@ class _Reader:
         ambient = self.color(ambient_t.get("intensity", [0, 0, 0]), "ambient.intensity")
         materials, names = self.materials(data.get("materials", {}))
         lights = self.lights(data.get("lights", []))
-        self.file_materials = FileMaterials(self, len(materials))
+        self.file_materials = FileMaterials(self, len(materials), Material)
         objects = self.objects(data.get("objects", []), names)
         materials += self.file_materials.added()
+        if self.fit:
+            camera = self.fitted(camera, objects, render)
         scene = Scene(self.source, render, camera, ambient, materials, lights, objects)
         if "animation" in data:
             animation = self.animation(data["animation"], scene)
+            moved = sorted(set(animation.tracks) & {"camera.position", "camera.look_at"})
+            if self.fit and moved:
+                raise self.fail("camera.fit", f"cannot be combined with animated "
+                                              f"{' and '.join(moved)} (fit places the camera)")
             scene = dataclasses.replace(scene, animation=animation)
             # check_frame reads only these: each frame sets just them (the
             # cost is frames x their tracks, not frames x every key).
@@ -558,7 +566,8 @@ class _Reader:
         )
 
     def camera(self, value: Any) -> Camera:
-        t = self.table(value, "camera", ("position", "look_at", "up", "fov"))
+        t = self.table(value, "camera", ("position", "look_at", "up", "fov", "fit"))
+        self.fit = self.boolean(t.get("fit", False), "camera.fit")
         return Camera(
             position=self.vec3(self.require(t, "position", "camera"), "camera.position"),
             look_at=self.vec3(self.require(t, "look_at", "camera"), "camera.look_at"),
@@ -718,7 +727,13 @@ class _Reader:
             face_material = self.file_materials.faces(file, path, mesh)
             material = self.file_materials.default()
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
-                    mesh.texcoords)
+                    mesh.texcoords, len(mesh.obj.positions))
+
+    def fitted(self, camera: Camera, objects: tuple, render: RenderSettings) -> Camera:
+        bounds = scene_bounds(objects)
+        if bounds is None:
+            raise self.fail("camera.fit", "the scene has no bounded object to fit (only planes)")
+        return fit_camera(camera, bounds, render.width, render.height)
 
     def smooth(self, value: Any, path: str) -> bool | float | None:
         """A mesh's `smooth`: unset (None), true, false, or a crease angle in degrees."""

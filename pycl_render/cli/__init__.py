@@ -9,10 +9,10 @@ import sys
 import threading
 
 from ..errors import BuildError, OutputError, SceneError, UserError
-from . import bench, devices, profile, render, tradeoff, validate
+from . import bench, devices, info, profile, render, tradeoff, validate
 
 COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench,
-            "tradeoff": tradeoff, "profile": profile}
+            "tradeoff": tradeoff, "profile": profile, "info": info}
 
 
 def parser() -> argparse.ArgumentParser:

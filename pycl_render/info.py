@@ -1,0 +1,118 @@
+"""`pycl-render info`: what a scene holds, per object and in total, before
+anything is rendered: bounds, triangle and vertex counts, materials and
+textures, shading, the device memory it will take and the features its
+program compiles, with a hint when a mesh looks Z-up."""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from . import memory
+from .features import Features, features_for
+from .framing import looks_z_up, object_bounds, scene_bounds
+from .render import band_pixels
+from .resources import gib
+from .scene import Mesh, Plane, Scene, Sphere, Triangle
+from .tiles import Tiles
+
+FEATURE_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
+                 "shadows", "bvh")
+LANES = 8  # the packet width memory is estimated for (the device decides: 8 or 16)
+
+
+def _vec(v) -> list[float]:
+    return [float(x) for x in v]
+
+
+def object_info(scene: Scene, index: int) -> dict[str, Any]:
+    obj = scene.objects[index]
+    kind = type(obj).__name__.lower()
+    entry: dict[str, Any] = {"index": index, "type": kind}
+    bounds = object_bounds(obj)
+    if bounds is not None:
+        entry["bounds"] = [_vec(bounds[0]), _vec(bounds[1])]
+    if isinstance(obj, (Sphere, Plane, Triangle)):
+        entry["materials"] = {scene.materials[obj.material].name: 1}
+        entry["triangles"] = 1 if isinstance(obj, Triangle) else 0
+        return entry
+    assert isinstance(obj, Mesh)
+    counts = Counter(np.asarray(obj.face_materials()).tolist())
+    entry.update(file=str(obj.file), triangles=len(obj.corners), vertices=obj.vertices,
+                 shading="smooth" if obj.shaded_smooth else "flat",
+                 texcoords=obj.texcoords is not None,
+                 materials={scene.materials[k].name: n for k, n in sorted(counts.items())})
+    if bounds is not None and looks_z_up(*bounds):
+        size = bounds[1] - bounds[0]
+        entry["hint"] = (f"looks Z-up (its z extent is {size[2] / max(size[1], 1e-300):.1f} "
+                         "times its y extent): transform.rotate = [-90, 0, 0] stands it up in "
+                         "this renderer's Y-up world")
+    return entry
+
+
+def scene_info(scene: Scene) -> dict[str, Any]:
+    features = features_for(scene)
+    tiles = Tiles(scene.render.width, scene.render.height, LANES, features.tile_width)
+    estimate = memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles))
+    bounds = scene_bounds(scene.objects)
+    objects = [object_info(scene, i) for i in range(len(scene.objects))]
+    return {
+        "scene": scene.source,
+        "objects": objects,
+        "total": {"objects": len(objects),
+                  "triangles": sum(o.get("triangles", 0) for o in objects),
+                  "vertices": sum(o.get("vertices", 0) for o in objects),
+                  "bounds": None if bounds is None else [_vec(bounds[0]), _vec(bounds[1])],
+                  "materials": len(scene.materials), "lights": len(scene.lights)},
+        "device_bytes": estimate.device_bytes, "host_bytes": estimate.host_bytes,
+        "features": _features(features),
+        "camera": {"position": _vec(scene.camera.position),
+                   "look_at": _vec(scene.camera.look_at), "fov": scene.camera.fov},
+    }
+
+
+def _features(f: Features) -> dict[str, Any]:
+    return {"compiled": [name for name in FEATURE_FLAGS if getattr(f, name)],
+            "model": f.model, "precision": f.precision, "triangle_test": f.triangle_test,
+            "samples_per_axis": f.samples_per_axis}
+
+
+def _box(bounds) -> str:
+    if bounds is None:
+        return "unbounded"
+    lo, hi = bounds
+    return (f"[{', '.join(f'{x:.4g}' for x in lo)}] .. [{', '.join(f'{x:.4g}' for x in hi)}]"
+            f"  (size {', '.join(f'{b - a:.4g}' for a, b in zip(lo, hi, strict=True))})")
+
+
+def format_info(info: dict[str, Any]) -> list[str]:
+    lines = [info["scene"]]
+    for o in info["objects"]:
+        head = f"  objects[{o['index']}] {o['type']}"
+        if o["type"] == "mesh":
+            head += (f" {o['file']}: {o['triangles']:,} triangles, {o['vertices']:,} vertices, "
+                     f"{o['shading']}{', texture coordinates' if o['texcoords'] else ''}")
+        lines.append(head)
+        lines.append(f"    bounds     {_box(o.get('bounds'))}")
+        mats = ", ".join(f"{name} ({n:,} faces)" if o["type"] == "mesh" else name
+                         for name, n in o["materials"].items())
+        lines.append(f"    materials  {mats}")
+        if "hint" in o:
+            lines.append(f"    hint       {o['hint']}")
+    t = info["total"]
+    lines.append(f"  total      {t['objects']} objects, {t['triangles']:,} triangles, "
+                 f"{t['vertices']:,} mesh vertices, {t['materials']} materials, "
+                 f"{t['lights']} lights")
+    lines.append(f"  bounds     {_box(t['bounds'])}")
+    c = info["camera"]
+    lines.append(f"  camera     position [{', '.join(f'{x:.4g}' for x in c['position'])}], "
+                 f"look_at [{', '.join(f'{x:.4g}' for x in c['look_at'])}], fov {c['fov']:g}")
+    lines.append(f"  memory     device {gib(info['device_bytes'])}, host "
+                 f"{gib(info['host_bytes'])} (estimated)")
+    f = info["features"]
+    lines.append(f"  program    {' '.join(f['compiled']) or 'no primitives'}; {f['model']}, "
+                 f"{f['precision']}, {f['triangle_test']} triangles, "
+                 f"{f['samples_per_axis'] ** 2} spp")
+    return lines
