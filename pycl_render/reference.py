@@ -23,11 +23,15 @@ import numpy as np
 from . import constants
 from .geometry import unit_normals
 from .memory import estimate
+from .reference_grid import TriangleGrid
 from .result import RenderResult
 from .scene import Plane, Scene, Sphere
 from .scene_arrays import camera_basis, scene_triangles
 
 RAYS_PER_CHUNK = 1 << 16
+# From this many triangles on, they are found through a grid (reference_grid.py)
+# rather than tested against every ray: the same hits, exactly.
+GRID_MIN_TRIANGLES = 16
 FAR = constants.FAR["fp64"]
 OFFSET_ULPS = constants.OFFSET_ULPS
 OFFSET_NEAR_ORIGIN = constants.OFFSET_NEAR_ORIGIN["fp64"]
@@ -49,6 +53,7 @@ class Geometry:
     vertex_normals: np.ndarray  # (V, 3, 3)
     material: np.ndarray     # (S + P + T,)
     moller: bool
+    grid: TriangleGrid | None = None  # over the triangles, when there are many
 
     @property
     def n_spheres(self) -> int:
@@ -75,7 +80,8 @@ def geometry_of(scene: Scene) -> Geometry:
         points=np.array([p.point for p in planes], dtype=np.float64).reshape(-1, 3),
         normals=plane_normals, corners=corners, tri_normals=tri_normals,
         smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
-        moller=scene.render.triangle_test == "moller")
+        moller=scene.render.triangle_test == "moller",
+        grid=TriangleGrid(corners) if len(corners) >= GRID_MIN_TRIANGLES else None)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -151,8 +157,14 @@ def triangle_setup(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def intersect_triangle(corners, o, d, tmax, shear, moller):
     """Rays (N) against triangles (T): t (N, T) with -1 for a miss, u, v weights of v1, v2."""
     v0, v1, v2 = (corners[None, :, k] for k in range(3))
-    o, d = o[:, None], d[:, None]
     tmax = np.asarray(tmax)[:, None] if np.ndim(tmax) else tmax
+    return triangle_hits(v0, v1, v2, o[:, None], d[:, None], tmax,
+                         tuple(row[:, None] for row in shear), moller)
+
+
+def triangle_hits(v0, v1, v2, o, d, tmax, shear, moller):
+    """The triangle test on arrays that broadcast together (rays against
+    triangles, or (ray, triangle) pairs: the same arithmetic either way)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         if moller:
             e1, e2 = v1 - v0, v2 - v0
@@ -166,7 +178,7 @@ def intersect_triangle(corners, o, d, tmax, shear, moller):
             t = _dot(e2, q) * inv
             ok = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1)
         else:
-            sx, sy, sz = (row[:, None] for row in shear)
+            sx, sy, sz = shear
             a, b, c = v0 - o, v1 - o, v2 - o
             ax, ay, bx, by, cx, cy = (_dot(p, s) for p in (a, b, c) for s in (sx, sy))
             eu = cx * by - cy * bx
@@ -202,7 +214,9 @@ def nearest_hit(geo: Geometry, o, d):
         t = intersect_plane(geo.points[i], geo.normals[i], o, d, t_best)
         closer = t > 0
         t_best[closer], prim[closer] = t[closer], geo.n_spheres + i
-    if len(geo.corners):
+    if geo.grid is not None:
+        _nearest_in_grid(geo, o, d, t_best, prim, u_best, v_best)
+    elif len(geo.corners):
         shear = triangle_setup(d)
         first = geo.n_spheres + geo.n_planes
         for start, stop in _triangle_blocks(geo, n):
@@ -226,7 +240,9 @@ def any_hit(geo: Geometry, o, d, tmax, skip):
     for i in range(geo.n_planes):
         p = geo.n_spheres + i
         blocked |= (intersect_plane(geo.points[i], geo.normals[i], o, d, tmax) > 0) & (skip != p)
-    if len(geo.corners):
+    if geo.grid is not None:
+        _any_in_grid(geo, o, d, tmax, skip, blocked)
+    elif len(geo.corners):
         shear = triangle_setup(d)
         first = geo.n_spheres + geo.n_planes
         for start, stop in _triangle_blocks(geo, len(d)):
@@ -234,6 +250,54 @@ def any_hit(geo: Geometry, o, d, tmax, skip):
             ids = first + np.arange(start, stop)
             blocked |= ((t > 0) & (ids[None, :] != skip[:, None])).any(axis=1)
     return blocked
+
+
+_NONE = np.zeros(0, np.int64)
+
+
+def _pair_hits(geo: Geometry, o, d, shear, rays, triangles, tmax):
+    c = geo.corners[triangles]
+    return triangle_hits(c[:, 0], c[:, 1], c[:, 2], o[rays], d[rays], tmax,
+                         tuple(row[rays] for row in shear), geo.moller)
+
+
+def _nearest_in_grid(geo: Geometry, o, d, t_best, prim, u_best, v_best) -> None:
+    """nearest_hit's triangles through the grid, merged into the arrays:
+    the brute force's result (the nearest; at equal t the lower index)."""
+    shear = triangle_setup(d)
+    first = geo.n_spheres + geo.n_planes
+
+    def visit(rays, triangles, cell_exit):
+        # Equal t passes the test, so that the lower index can win the tie.
+        t, u, v = _pair_hits(geo, o, d, shear, rays, triangles, np.nextafter(t_best[rays], np.inf))
+        hit = np.flatnonzero(t > 0)
+        if not len(hit):
+            return _NONE
+        order = hit[np.lexsort((triangles[hit], t[hit], rays[hit]))]
+        lead = order[np.concatenate([[True], rays[order][1:] != rays[order][:-1]])]
+        r, tt, ids = rays[lead], t[lead], first + triangles[lead]
+        better = (tt < t_best[r]) | ((tt == t_best[r]) & (ids < prim[r]))
+        lead, r = lead[better], r[better]
+        t_best[r], prim[r], u_best[r], v_best[r] = t[lead], first + triangles[lead], u[lead], \
+            v[lead]
+        return _NONE
+
+    geo.grid.walk(o, d, t_best, visit)
+
+
+def _any_in_grid(geo: Geometry, o, d, tmax, skip, blocked) -> None:
+    """any_hit's triangles through the grid, into `blocked`."""
+    shear = triangle_setup(d)
+    first = geo.n_spheres + geo.n_planes
+    tmax = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(d),))
+
+    def visit(rays, triangles, cell_exit):
+        t, _, _ = _pair_hits(geo, o, d, shear, rays, triangles, tmax[rays])
+        now = np.unique(rays[(t > 0) & (first + triangles != skip[rays])])
+        blocked[now] = True
+        return now
+
+    geo.grid.walk(o, d, np.where(blocked, -1.0, tmax), visit)
 
 
 # --------------------------------------------------------------------------

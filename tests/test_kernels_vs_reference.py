@@ -98,8 +98,7 @@ def mesh_scene():
 @pytest.mark.slow
 def test_mesh_scene_through_the_bvh_matches_reference(renderer):
     # 7,000 triangles (smooth torus with file normals, flat fan-triangulated
-    # quads) through the BVH; the reference tests every triangle, hence the
-    # small image.
+    # quads) through the BVH, against the reference through its grid.
     from pycl_render.features import features_for
 
     scene, ref = mesh_scene()
@@ -110,3 +109,35 @@ def test_mesh_scene_through_the_bvh_matches_reference(renderer):
             assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.0005
         else:
             check_fp32(image, ref)
+
+
+@cache
+def generated_mesh(shape: str, triangles: int, folder: str):
+    """A mesh of real size from scripts/make_mesh.py, its scene at 160x120,
+    and the reference's image of it (through the reference's own grid)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from conftest import REPO
+
+    obj, toml = Path(folder) / f"{shape}.obj", Path(folder) / f"{shape}.toml"
+    subprocess.run([sys.executable, str(REPO / "scripts" / "make_mesh.py"), shape,
+                    str(triangles), str(obj), "--seed", "3", "--scene", str(toml)], check=True)
+    scene = load_scene(toml).with_render(width=160, height=120)
+    return scene, render_reference(scene)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape,triangles", [("torus", 70_000), ("terrain", 50_000)])
+def test_meshes_of_real_size_match_the_reference(renderer, tmp_path_factory, shape, triangles):
+    scene, ref = generated_mesh(shape, triangles, str(tmp_path_factory.getbasetemp()))
+    assert sum(len(o.corners) for o in scene.objects if hasattr(o, "corners")) >= triangles * 0.9
+    image = renderer.render(scene.with_render(precision="fp64")).image
+    assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.001
+    # fp32: a few shadow rays grazing the terrain's hills decide otherwise
+    # than float64 (a pixel or two of 19,200, each a whole light's term), so
+    # the count of pixels off is bounded, not the PSNR.
+    image = renderer.render(scene).image.astype(np.float64)
+    assert np.isfinite(image).all() and fraction_off(image, ref) <= 0.001
+    assert psnr(image, ref) >= 45.0
