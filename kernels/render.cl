@@ -136,7 +136,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
 
     /* Gather each lane's surface and material; lanes that hit nothing take
      * the background (no ambient, no emission) and a harmless dummy surface. */
-    pr_lanes px, py, pz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
+    pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
     pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
     pr_mask_lanes prim, active;
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
@@ -147,7 +147,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
         real3 color;
         if (hit.prim < 0) {
             color = frame->background.xyz;
-            px.s[lane] = py.s[lane] = pz.s[lane] = (real)0;
+            px.s[lane] = py.s[lane] = pz.s[lane] = qx.s[lane] = qy.s[lane] = qz.s[lane] = (real)0;
             nx.s[lane] = ny.s[lane] = gx.s[lane] = gy.s[lane] = vx.s[lane] = vy.s[lane] = (real)0;
             nz.s[lane] = gz.s[lane] = vz.s[lane] = (real)1;
             scale.s[lane] = shininess.s[lane] = (real)1;
@@ -163,6 +163,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             __global const pr_material* m = scene.materials + s.material;
             color = m->emission_shininess.xyz + frame->ambient.xyz * m->ambient.xyz;
             px.s[lane] = s.p.x; py.s[lane] = s.p.y; pz.s[lane] = s.p.z;
+            qx.s[lane] = s.ps.x; qy.s[lane] = s.ps.y; qz.s[lane] = s.ps.z;
             nx.s[lane] = s.n.x; ny.s[lane] = s.n.y; nz.s[lane] = s.n.z;
             gx.s[lane] = s.ng.x; gy.s[lane] = s.ng.y; gz.s[lane] = s.ng.z;
             vx.s[lane] = -ray.d.x; vy.s[lane] = -ray.d.y; vz.s[lane] = -ray.d.z;
@@ -178,7 +179,8 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
     }
 
     pr_vec color = {cr.v, cg.v, cb.v};
-    const pr_shading s = {{px.v, py.v, pz.v}, {nx.v, ny.v, nz.v}, {gx.v, gy.v, gz.v},
+    const pr_shading s = {{px.v, py.v, pz.v}, {qx.v, qy.v, qz.v}, {nx.v, ny.v, nz.v},
+                          {gx.v, gy.v, gz.v},
                           {vx.v, vy.v, vz.v}, scale.v, radius.v, {kdr.v, kdg.v, kdb.v},
                           {ksr.v, ksg.v, ksb.v}, shininess.v, prim.v, active.v};
     int traced = 0;

@@ -18,12 +18,30 @@ PR_INLINE real pr_max3(real3 v)
  * primitive (gathered per lane: each lane may hit another primitive). */
 typedef struct {
     real3 p;          /* hit point */
-    real3 n;          /* unit shading normal, facing the viewer */
-    real3 ng;         /* unit geometric normal (either side) */
+    real3 ps;         /* where its shadow rays start, before the offset (see pr_smooth_point) */
+    real3 n;          /* unit shading normal, on the side the viewer sees */
+    real3 ng;         /* unit geometric normal (either side: outward on spheres) */
     real scale;       /* largest coordinate of the primitive and p: bounds p's error */
     real radius;      /* the hit sphere's radius; 0 on flat primitives */
     int material;
 } pr_surface;
+
+/* Hanika, "Hacking the Shadow Terminator" (Ray Tracing Gems II, ch. 4), as
+ * Blender Cycles offsets its shadow rays: a point of a smooth triangle moved
+ * off the flat face onto the curved surface its vertex normals describe.
+ * For each corner, the point is projected onto the corner's tangent plane
+ * when it lies below it; the projections are blended with the barycentric
+ * weights. Shadow rays starting there no longer catch the neighbouring
+ * faces that a faceted low-poly surface puts in the way just past the
+ * shading normal's terminator. Normals na, nb, nc are on the viewer's side. */
+PR_INLINE real3 pr_smooth_point(real3 p, __global const pr_triangle* tri, real3 na, real3 nb,
+                                real3 nc, real w, real u, real v)
+{
+    const real da = pr_min(pr_dot(p - tri->v0.xyz, na), (real)0);
+    const real db = pr_min(pr_dot(p - tri->v1.xyz, nb), (real)0);
+    const real dc = pr_min(pr_dot(p - tri->v2.xyz, nc), (real)0);
+    return p - (w * da) * na - (u * db) * nb - (v * dc) * nc;
+}
 
 PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit)
 {
@@ -40,6 +58,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.ng = pr_normalize_any(p - cr.xyz);
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
+        s.ps = s.p;
         s.scale = pr_max3(pr_abs3(cr.xyz)) + cr.w;
         s.radius = cr.w;
         s.material = scene->spheres[prim].material;
@@ -52,6 +71,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.ng = pl.normal.xyz;
         s.n = s.ng;
         s.p = p - pr_dot(p - pl.point.xyz, s.ng) * s.ng;
+        s.ps = s.p;
         s.scale = pr_max(pr_max3(pr_abs3(s.p)), pr_max3(pr_abs3(pl.point.xyz)));
         s.material = pl.material;
     }
@@ -73,13 +93,20 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
             const real3 n = w * vn->n0.xyz + hit.u * vn->n1.xyz + hit.v * vn->n2.xyz;
             if (pr_dot(n, n) > (real)PR_MIN_LENGTH2)
                 s.n = pr_normalize(n);
-        }
+            const real side = pr_dot(s.ng, ray.d) > (real)0 ? (real)-1 : (real)1;
+            s.ps = pr_smooth_point(s.p, tri, side * vn->n0.xyz, side * vn->n1.xyz,
+                                   side * vn->n2.xyz, w, hit.u, hit.v);
+        } else
 #endif
+        s.ps = s.p;
         s.material = pr_triangle_material(tri);
     }
 #endif
-    /* Lit on the side the viewer sees. */
-    if (pr_dot(s.n, ray.d) > (real)0)
+    /* Lit on the side the viewer sees, which the geometric normal alone
+     * decides (spec, "Hits"): N turns with it, never by its own sign, which
+     * would light the dark side's silhouette of a smooth low-poly mesh,
+     * where N.V is slightly negative. */
+    if (pr_dot(s.ng, ray.d) > (real)0)
         s.n = -s.n;
     return s;
 }
@@ -159,7 +186,7 @@ PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shi
 
 /* A packet's shading inputs, each lane gathered from its own hit. */
 typedef struct {
-    pr_vec p, n, ng, v;       /* point, shading normal, geometric normal, toward the eye */
+    pr_vec p, ps, n, ng, v;   /* point, shadow-ray start, shading and geometric normals, eye */
     realN scale;              /* see pr_offset_origin */
     realN radius;             /* of the hit sphere, 0 on flat primitives */
     pr_vec kd, ks;
@@ -256,7 +283,7 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
                              pr_select(s->ng.z, -s->ng.z, flip)};
         *shadow_rays += pr_count(lit);
         pr_rays shadow;
-        shadow.o = pr_offset_origin(s->p, side, s->scale);
+        shadow.o = pr_offset_origin(s->ps, side, s->scale);
         shadow.d = l;
 #if PR_COUNTERS
         pr_counters tally = pr_counters_zero();

@@ -91,22 +91,35 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
     normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
     if smooth is not True and smooth is not None:
         normals = _crease_normals(faces, cross, e1, e2, groups, float(smooth))
-        return MeshData(corners, normals, texcoords, materials, dropped, parsed, "crease")
+        return MeshData(corners, _oriented(normals, cross), texcoords, materials, dropped, parsed,
+                        "crease")
     if has_vn:
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
         given = parsed.normals @ normal_from_object.T
         length = np.sqrt(length2(given))
         if (length > 0).all():
-            return MeshData(corners, (given / length[:, None])[face_normals], texcoords,
-                            materials, dropped, parsed, "file")
+            return MeshData(corners, _oriented((given / length[:, None])[face_normals], cross),
+                            texcoords, materials, dropped, parsed, "file")
     computed = _vertex_normals(faces, cross, groups, len(positions))
     if len(parsed.normals):
         given = parsed.normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
-    return MeshData(corners, _unit_or_face(computed, e1, e2, cross), texcoords, materials,
-                    dropped, parsed, "computed")
+    return MeshData(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
+                    materials, dropped, parsed, "computed")
+
+
+def _oriented(normals: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """The (T, 3, 3) vertex normals, each face's three negated where they
+    point, on average, against its geometric normal (a file whose winding
+    disagrees with its vn): the geometric normal decides the side a viewer
+    sees, and the shading normal must agree with it."""
+    against = np.einsum("tk,tk->t", normals.sum(axis=1), cross) < 0
+    if against.any():
+        normals = normals.copy()
+        normals[against] *= -1
+    return normals
 
 
 def _unit_or_face(normals: np.ndarray, e1, e2, cross) -> np.ndarray:

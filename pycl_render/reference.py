@@ -305,8 +305,10 @@ def _any_in_grid(geo: Geometry, o, d, tmax, skip, blocked) -> None:
 
 
 def surface_at(geo: Geometry, o, d, t, prim, u, v):
-    """Hit point snapped onto its primitive, shading normal facing the viewer,
-    geometric normal, local scale (bounds the point's error), material index."""
+    """Hit point snapped onto its primitive, where its shadow rays start
+    (before the offset: shade.cl's pr_smooth_point on smooth triangles),
+    shading normal on the side the viewer sees, geometric normal, local
+    scale (bounds the point's error), material index."""
     p = o + t[:, None] * d
     n = np.zeros_like(p)
     ng = np.zeros_like(p)
@@ -325,11 +327,13 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
         scale[pl] = np.maximum(np.abs(p[pl]), np.abs(geo.points[k])).max(axis=1)
     tri = prim >= geo.n_spheres + geo.n_planes
     n[:] = ng
+    ps = p
     if tri.any():
         k = prim[tri] - geo.n_spheres - geo.n_planes
         w = (1 - u[tri] - v[tri])[:, None]
         cs = geo.corners[k]
         p[tri] = w * cs[:, 0] + u[tri, None] * cs[:, 1] + v[tri, None] * cs[:, 2]
+        ps = p.copy()
         scale[tri] = np.abs(cs).max(axis=(1, 2))
         ng[tri] = geo.tri_normals[k]
         n[tri] = ng[tri]
@@ -342,8 +346,20 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
             length2 = _dot(interp, interp)
             good = length2 > constants.MIN_LENGTH2
             n[rows[good]] = interp[good] / np.sqrt(length2[good])[:, None]
-    n = np.where((_dot(n, d) > 0)[:, None], -n, n)
-    return p, n, ng, scale, geo.material[prim]
+            side = np.where(_dot(ng[rows], d[rows]) > 0, -1.0, 1.0)[:, None, None]
+            ps[rows] = smooth_point(p[rows], cs[has], side * vn, w[has], u[rows], v[rows])
+    # The geometric normal alone decides the side the viewer sees (spec, "Hits").
+    n = np.where((_dot(ng, d) > 0)[:, None], -n, n)
+    return p, ps, n, ng, scale, geo.material[prim]
+
+
+def smooth_point(p, corners, normals, w, u, v):
+    """shade.cl's pr_smooth_point (Hanika's terminator offset): points (N, 3)
+    of triangles (N, 3, 3) moved onto the surface of their corners' unit
+    normals (N, 3, 3, on the viewer's side), weights w, u, v (N,)."""
+    below = [np.minimum(_dot(p - corners[:, k], normals[:, k]), 0.0) for k in range(3)]
+    return (p - (w[:, 0] * below[0])[:, None] * normals[:, 0]
+            - (u * below[1])[:, None] * normals[:, 1] - (v * below[2])[:, None] * normals[:, 2])
 
 
 def power(base, n):
@@ -374,7 +390,7 @@ def specular(model, n, to_light_dir, v, ndotl, shininess):
 
 
 def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
-    p, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
+    p, ps, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
     radius = np.zeros(len(d))  # of the hit sphere; 0 on flat primitives
     sph = prim < geo.n_spheres
     radius[sph] = geo.radii[prim[sph]]
@@ -417,7 +433,7 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
             lit &= ~((ngdotl < 0) & (radius > 0) & (dist > -2 * radius * ngdotl))
         if scene.render.shadows and lit.any():
             side = np.where((ngdotl < 0)[:, None], -ng, ng)
-            origin = offset_origin(p[lit], side[lit], scale[lit])
+            origin = offset_origin(ps[lit], side[lit], scale[lit])
             blocked = any_hit(geo, origin, np.ascontiguousarray(to_light_dir[lit]), dist[lit],
                               prim[lit])
             lit[np.flatnonzero(lit)[blocked]] = False
