@@ -15,7 +15,7 @@
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
     !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER) || \
-    !defined(PR_HAS_BVH) || !defined(PR_COUNTERS)
+    !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_LEAF_COUNT_BITS) || !defined(PR_TILE_W)
@@ -36,12 +36,14 @@
 #if PR_FP64
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
+typedef double2 real2;
 typedef double3 real3;
 typedef double4 real4;
 #define PR_REAL_T double
 #define PR_MASK_T long
 #else
 typedef float real;
+typedef float2 real2;
 typedef float3 real3;
 typedef float4 real4;
 #define PR_REAL_T float
@@ -297,6 +299,7 @@ typedef struct {
     real4 ambient;             /* ka (xyz) */
     real4 specular;            /* ks (xyz) */
     real4 emission_shininess;  /* xyz = Ke, w = shininess n */
+    int texture;               /* index into the textures (MTL map_Kd), -1 for none */
 } pr_material;
 
 typedef struct {
@@ -325,6 +328,19 @@ typedef struct {
 #endif
 #define pr_triangle_material(tri) pr_w_int((tri)->v0)
 #define pr_triangle_smooth(tri) pr_w_int((tri)->v1)
+#define pr_triangle_texcoords(tri) pr_w_int((tri)->v2)
+
+/* The texture coordinates of one textured triangle's corners. */
+typedef struct {
+    real4 uv01;                /* u0, v0, u1, v1 */
+    real4 uv2;                 /* u2, v2 */
+} pr_texcoords;
+
+/* One texture: width x height texels, rows from the image's top, from
+ * texels[offset] on (8-bit sRGB, decoded through the host's table). */
+typedef struct {
+    int offset, width, height, unused;
+} pr_texture;
 
 /* One node of the 8-wide BVH (fp32 in every precision; boxes rounded
  * outward): the boxes of up to eight children, by component, and what each

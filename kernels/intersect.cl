@@ -16,6 +16,10 @@ typedef struct {
     __global const pr_light* lights;
     __global const pr_node8* bvh_nodes;  /* see bvh.cl */
     __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
+    __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_TEXTURES) */
+    __global const pr_texture* textures;
+    __global const uchar4* texels;
+    __global const real* srgb;           /* 256 entries: an 8-bit sRGB value, linear */
     int n_spheres, n_planes, n_triangles, n_lights;
 } pr_scene;
 

@@ -15,7 +15,9 @@
     __global const pr_plane *restrict planes, __global const pr_triangle *restrict triangles, \
     __global const pr_vertex_normals *restrict vertex_normals,                      \
     __global const pr_material *restrict materials, __global const pr_light *restrict lights, \
-    __global const pr_node8 *restrict bvh_nodes, __global const int *restrict bvh_items
+    __global const pr_node8 *restrict bvh_nodes, __global const int *restrict bvh_items, \
+    __global const pr_texcoords *restrict texcoords, __global const pr_texture *restrict textures, \
+    __global const uchar4 *restrict texels, __global const real *restrict srgb
 
 PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 {
@@ -28,6 +30,10 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.lights = lights;
     s.bvh_nodes = bvh_nodes;
     s.bvh_items = bvh_items;
+    s.texcoords = texcoords;
+    s.textures = textures;
+    s.texels = texels;
+    s.srgb = srgb;
     s.n_spheres = frame->n_spheres;
     s.n_planes = frame->n_planes;
     s.n_triangles = frame->n_triangles;
@@ -45,7 +51,8 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 #endif
 
 #define PR_MAKE_SCENE \
-    pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, bvh_items)
+    pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, \
+                  bvh_items, texcoords, textures, texels, srgb)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
  * (PR_TILE_W from the host: pycl_render/tiles.py maps pixels the same way),
@@ -161,7 +168,15 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
             const pr_surface s = pr_surface_at(&scene, ray, hit);
             __global const pr_material* m = scene.materials + s.material;
-            color = m->emission_shininess.xyz + frame->ambient.xyz * m->ambient.xyz;
+            real3 kd = m->diffuse.xyz, ka = m->ambient.xyz;
+#if PR_HAS_TEXTURES
+            if (s.textured && m->texture >= 0) {  /* the texture colours kd and ka */
+                const real3 texel = pr_sample_texture(&scene, m->texture, s.uv);
+                kd *= texel;
+                ka *= texel;
+            }
+#endif
+            color = m->emission_shininess.xyz + frame->ambient.xyz * ka;
             px.s[lane] = s.p.x; py.s[lane] = s.p.y; pz.s[lane] = s.p.z;
             qx.s[lane] = s.ps.x; qy.s[lane] = s.ps.y; qz.s[lane] = s.ps.z;
             nx.s[lane] = s.n.x; ny.s[lane] = s.n.y; nz.s[lane] = s.n.z;
@@ -170,7 +185,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             scale.s[lane] = s.scale;
             radius.s[lane] = s.radius;
             shininess.s[lane] = m->emission_shininess.w;
-            kdr.s[lane] = m->diffuse.x; kdg.s[lane] = m->diffuse.y; kdb.s[lane] = m->diffuse.z;
+            kdr.s[lane] = kd.x; kdg.s[lane] = kd.y; kdb.s[lane] = kd.z;
             ksr.s[lane] = m->specular.x; ksg.s[lane] = m->specular.y; ksb.s[lane] = m->specular.z;
             prim.s[lane] = hit.prim;
             active.s[lane] = -1;

@@ -24,7 +24,39 @@ typedef struct {
     real scale;       /* largest coordinate of the primitive and p: bounds p's error */
     real radius;      /* the hit sphere's radius; 0 on flat primitives */
     int material;
+#if PR_HAS_TEXTURES
+    int textured;     /* whether the hit triangle has texture coordinates */
+    real2 uv;         /* its texture coordinates at the hit */
+#endif
 } pr_surface;
+
+#if PR_HAS_TEXTURES
+/* A texel of texture t, decoded to linear light by the host's sRGB table. */
+PR_INLINE real3 pr_texel(const pr_scene* scene, pr_texture t, int x, int y)
+{
+    const uchar4 c = scene->texels[t.offset + y * t.width + x];
+    return (real3)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z]);
+}
+
+/* Bilinear, wrapping, in linear light (textures.py: the reference's same
+ * arithmetic): v runs up the image, texel centres at half-integers. */
+PR_INLINE real3 pr_sample_texture(const pr_scene* scene, int index, real2 uv)
+{
+    const pr_texture t = scene->textures[index];
+    const real u = uv.x - floor(uv.x), v = uv.y - floor(uv.y);
+    const real x = u * (real)t.width - (real)0.5, y = ((real)1 - v) * (real)t.height - (real)0.5;
+    const real fx0 = floor(x), fy0 = floor(y);
+    const real fx = x - fx0, fy = y - fy0;
+    int x0 = (int)fx0, y0 = (int)fy0;
+    x0 = x0 < 0 ? x0 + t.width : x0;
+    y0 = y0 < 0 ? y0 + t.height : y0;
+    const int x1 = x0 + 1 == t.width ? 0 : x0 + 1, y1 = y0 + 1 == t.height ? 0 : y0 + 1;
+    const real3 a = pr_texel(scene, t, x0, y0), b = pr_texel(scene, t, x1, y0);
+    const real3 c = pr_texel(scene, t, x0, y1), d = pr_texel(scene, t, x1, y1);
+    const real3 top = a + fx * (b - a), bottom = c + fx * (d - c);
+    return top + fy * (bottom - top);
+}
+#endif
 
 /* Hanika, "Hacking the Shadow Terminator" (Ray Tracing Gems II, ch. 4), as
  * Blender Cycles offsets its shadow rays: a point of a smooth triangle moved
@@ -49,6 +81,10 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     const real3 p = ray.o + hit.t * ray.d;
     int prim = hit.prim;
     s.radius = (real)0;
+#if PR_HAS_TEXTURES
+    s.textured = 0;
+    s.uv = (real2)((real)0, (real)0);
+#endif
     /* Re-deriving P from the primitive makes its error relative to the
      * primitive's coordinates, not to the eye distance, which the ulp-sized
      * shadow-ray offset below relies on. */
@@ -100,6 +136,14 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #endif
         s.ps = s.p;
         s.material = pr_triangle_material(tri);
+#if PR_HAS_TEXTURES
+        const int coords = pr_triangle_texcoords(tri);
+        if (coords >= 0) {
+            __global const pr_texcoords* tc = scene->texcoords + coords;
+            s.textured = 1;
+            s.uv = w * tc->uv01.xy + hit.u * tc->uv01.zw + hit.v * tc->uv2.xy;
+        }
+#endif
     }
 #endif
     /* Lit on the side the viewer sees, which the geometric normal alone

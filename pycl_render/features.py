@@ -13,6 +13,8 @@ import itertools
 import re
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import constants
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 
@@ -43,6 +45,8 @@ class Features:
     # Traversal counters (profile --counters): every kernel also writes each
     # ray's counts (kernels/common.h); never on in a normal render.
     counters: bool = False
+    # Diffuse textures (MTL map_Kd) on some triangle that has texture coordinates.
+    textures: bool = True
     # Rays per packet, 8 or 16; None: the device's native vector width,
     # filled in by Renderer.resolve before a build.
     lanes: int | None = None
@@ -88,6 +92,7 @@ class Features:
             "PR_TRIANGLE_MOLLER": self.triangle_test == "moller",
             "PR_HAS_BVH": self.bvh,
             "PR_COUNTERS": self.counters,
+            "PR_HAS_TEXTURES": self.textures,
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
         defines.update({
@@ -122,7 +127,8 @@ class Features:
         """The same render settings with every primitive, light kind, smooth
         normals and the BVH compiled in: a superset of any scene's needs (the
         baseline of the specialisation gain)."""
-        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
+        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh",
+                 "textures")
         return dataclasses.replace(self, **dict.fromkeys(kinds, True))
 
 
@@ -153,6 +159,9 @@ def features_for(scene: Scene) -> Features:
         samples_per_axis=r.samples_per_axis,
         triangle_test=r.triangle_test,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
+        textures=any(m.texcoords is not None and
+                     any(scene.materials[k].texture >= 0 for k in np.unique(m.face_materials()))
+                     for m in meshes),
     )
 
 
@@ -162,14 +171,14 @@ def features_for(scene: Scene) -> Features:
 # (tests/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh", "samples",
-                 "lanes16", "counters")
+                 "lanes16", "counters", "textures")
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
     """Whether features_for (plus profile's counting build) can produce this
-    choice: smooth normals need triangles, a BVH spheres or triangles,
+    choice: smooth normals and textures need triangles, a BVH spheres or triangles,
     shadows a light, and a scene has some primitive."""
-    return ((row["triangles"] or not row["smooth"]) and
+    return ((row["triangles"] or not (row["smooth"] or row["textures"])) and
             (row["spheres"] or row["triangles"] or not row["bvh"]) and
             (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
             (row["spheres"] or row["planes"] or row["triangles"]))
@@ -190,4 +199,5 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
                     bvh=c["bvh"], samples_per_axis=2 if c["samples"] else 1,
-                    lanes=16 if c["lanes16"] else 8, counters=c["counters"])
+                    lanes=16 if c["lanes16"] else 8, counters=c["counters"],
+                    textures=c["textures"])

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-# A hint that a mesh was written Z-up: its z extent at least this many times
+# A hint that a mesh was written Z-up: z its longest extent, at least this many times
 # its y extent (a figure standing on the xy plane looks lying down in Y-up).
 Z_UP_RATIO = 1.5
 
@@ -59,7 +59,9 @@ def fit_camera(camera, bounds: tuple[np.ndarray, np.ndarray], width: int,
 
 
 def looks_z_up(lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether a model's bounds suggest it was written with z up: much taller
-    along z than along y."""
+    """Whether a model's bounds suggest it was written with z up: its longest
+    extent along z, and much longer than along y (a conservative hint: a
+    model as wide as it is tall says nothing)."""
     extent = hi - lo
-    return bool(extent[2] >= Z_UP_RATIO * extent[1] and extent[2] > 0)
+    return bool(extent[2] >= Z_UP_RATIO * extent[1] and extent[2] >= extent[0] and
+                extent[2] > 0)

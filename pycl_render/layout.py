@@ -15,11 +15,14 @@ import numpy as np
 # "float8" / "int8" (fp32 in every precision).
 STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
-                    ("emission_shininess", "real4")],
+                    ("emission_shininess", "real4"), ("texture", "int")],
     "pr_sphere": [("center_radius", "real4"), ("material", "int")],
     "pr_plane": [("point", "real4"), ("normal", "real4"), ("material", "int")],
-    # w of v0: material index, w of v1: vertex-normal index (-1 flat), as bits
+    # w of v0: material index, w of v1: vertex-normal index (-1 flat), w of v2:
+    # texture-coordinate index (-1 none), as bits
     "pr_triangle": [("v0", "real4"), ("v1", "real4"), ("v2", "real4")],
+    "pr_texcoords": [("uv01", "real4"), ("uv2", "real4")],  # (u0, v0, u1, v1), (u2, v2, -, -)
+    "pr_texture": [("offset", "int"), ("width", "int"), ("height", "int"), ("unused", "int")],
     "pr_node8": [(f"{end}_{axis}", "float8") for axis in "xyz" for end in ("lo", "hi")] +
                 [("child", "int8")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],

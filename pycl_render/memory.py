@@ -67,7 +67,11 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     singles = sum(isinstance(o, Triangle) for o in scene.objects)
     triangles = singles + sum(len(m.corners) for m in meshes)
     smooth = sum(len(m.corners) for m in meshes if m.shaded_smooth)
-    loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals) if a is not None)
+    loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords)
+                 if a is not None)
+    texels = sum(t.texels.nbytes for t in scene.textures)
+    textured = sum(len(m.corners) for m in meshes if m.texcoords is not None)
+    loaded += texels
     real = real_dtype(precision).itemsize
     width, height = scene.render.width, scene.render.height
     image = 0 if streamed else width * height * 3 * (8 if reference else real)
@@ -84,7 +88,8 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
         planes * struct_dtype("pr_plane", precision).itemsize
     bvh = (triangles + len(scene.objects)) * BVH_BYTES_PER_TRIANGLE
     hits = band_pixels * struct_dtype("pr_hit", precision).itemsize
-    device = {"scene": tri_bytes + normal_bytes + others + bvh,
+    texture_bytes = texels + textured * struct_dtype("pr_texcoords", precision).itemsize
+    device = {"scene": tri_bytes + normal_bytes + others + bvh + texture_bytes,
               "band": hits + band_pixels * 4 * real}
     host.update(packing=triangles * PACK_SCRATCH_PER_TRIANGLE + device["scene"],
                 band=band_pixels * (BAND_HOST_BYTES_PER_PIXEL + 4 * real), image=image)

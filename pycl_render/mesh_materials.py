@@ -20,6 +20,7 @@ import numpy as np
 from .errors import SceneError
 from .files import display, quoted
 from .mtl import MtlLibrary, parse_mtl
+from .textures import Texture, TextureError, decode
 
 if TYPE_CHECKING:
     from .obj import MeshData
@@ -37,10 +38,14 @@ class FileMaterials:
         self._added: list = []
         self._index: dict[tuple[str, str], int] = {}    # (library, name) -> material index
         self._libraries: dict[str, MtlLibrary | None] = {}
-        self._default: int | None = None
+        self._textures: list[Texture] = []
+        self._texture_index: dict[str, int] = {}  # file -> index, -1 when unusable
 
     def added(self) -> tuple:
         return tuple(self._added)
+
+    def textures(self) -> tuple[Texture, ...]:
+        return tuple(self._textures)
 
     def _add(self, key: tuple[str, str], material) -> int:
         if key not in self._index:
@@ -81,10 +86,36 @@ class FileMaterials:
                 lookup[k] = lookup[-1]
                 continue
             library_file, m = found
-            lookup[k] = self._add((library_file, name),
-                                  self.material_type(f"{library_file}:{name}", **m.phong()))
+            key = (library_file, name)
+            if key not in self._index:
+                texture = self._texture(library_file, m.map_kd, m.map_kd_line, path) \
+                    if m.map_kd else -1
+                self._add(key, self.material_type(f"{library_file}:{name}", **m.phong(),
+                                                  texture=texture))
+            lookup[k] = self._index[key]
         return lookup[mesh.face_material if mesh.face_material is not None else
                       np.full(len(mesh.corners), -1)]
+
+    def _texture(self, library_file: str, file: str, line: int, path: str) -> int:
+        """The index of the texture `file` (relative to the library's folder)
+        names, or -1 (with a warning) when it cannot be read or decoded."""
+        texture_file = str(PurePosixPath(library_file.replace("\\", "/")).parent /
+                           file.replace("\\", "/"))
+        if texture_file not in self._texture_index:
+            index = -1
+            try:
+                data = self.reader.read_file(texture_file, f"{path}.file")
+                self._textures.append(decode(data, texture_file))
+                index = len(self._textures) - 1
+            except SceneError as exc:
+                self.reader.warnings.append(f"{exc}; {display(library_file)}: line {line}: "
+                                            "map_Kd is ignored")
+            except TextureError as exc:
+                self.reader.warnings.append(
+                    f"{self.reader.source}: {path}.file: {display(library_file)}: line {line}: "
+                    f"map_Kd {quoted(file)}: {exc}; ignored")
+            self._texture_index[texture_file] = index
+        return self._texture_index[texture_file]
 
     def _read(self, library_file: str, path: str) -> MtlLibrary | None:
         try:

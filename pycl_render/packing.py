@@ -14,9 +14,10 @@ import numpy as np
 
 from . import bvh
 from .constants import LIGHT_KINDS
-from .layout import STRUCTS, int_bits, struct_dtype, w_ints
+from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
 from .scene import Plane, Scene, Sphere
-from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_triangles
+from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_texcoords, scene_triangles
+from .textures import SRGB_TO_LINEAR
 
 
 @dataclass
@@ -35,13 +36,17 @@ class PackedScene:
     bvh_items: np.ndarray  # int32 sphere ids of the sphere leaves
     accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: bvh.BVH | None = None
+    texcoords: np.ndarray = None  # pr_texcoords of the textured triangles
+    textures: np.ndarray = None   # pr_texture per texture
+    texels: np.ndarray = None     # (N, 4) uint8: every texture's sRGB texels
+    srgb: np.ndarray = None       # 256 reals: 8-bit sRGB -> linear (textures.SRGB_TO_LINEAR)
 
     def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
         """(name, array) in the order of the kernels' scene parameters
         (PR_SCENE_PARAMS in kernels/render.cl)."""
         return [(name, getattr(self, name)) for name in
                 ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials", "lights",
-                 "bvh_nodes", "bvh_items")]
+                 "bvh_nodes", "bvh_items", "texcoords", "textures", "texels", "srgb")]
 
     def triangle_bytes(self) -> int:
         """Device bytes of the triangles and the BVH (the intersection data;
@@ -111,7 +116,9 @@ def _vec4(values, w: float = 0.0) -> list[float]:
 
 
 # The kernel arrays (PackedScene.kernel_arrays) that only the objects decide.
-GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items")
+# Textures count as geometry: Scene.geometry_fingerprint covers them.
+GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items",
+                    "texcoords", "textures", "texels", "srgb")
 
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
@@ -129,7 +136,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
     for i, m in enumerate(scene.materials):
         materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
-                        _vec4(m.emission, m.shininess))
+                        _vec4(m.emission, m.shininess), m.texture)
     if geometry is not None:
         return dataclasses.replace(geometry, materials=materials, accel_s=0.0,
                                    **_lights_and_frame(scene, dt, geometry))
@@ -137,6 +144,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, smooth_normals = scene_triangles(scene)
+    tex_index, texcoords = scene_texcoords(scene)
 
     sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
     for i, s in enumerate(spheres):
@@ -165,14 +173,33 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
             tri_arr[field][: len(order), :3] = corners[order, k]
         tri_arr["v0"][: len(order), 3] = int_bits(tri_material[order], precision)
         tri_arr["v1"][: len(order), 3] = int_bits(smooth_index[order], precision)
+        tri_arr["v2"][: len(order), 3] = int_bits(tex_index[order], precision)
 
     normals_arr = np.zeros(max(len(smooth_normals), 1), dt["pr_vertex_normals"])
     for k, field in enumerate(("n0", "n1", "n2")):
         normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
 
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
-                         None, nodes, items, accel_s, tree)
+                         None, nodes, items, accel_s, tree,
+                         **_texture_arrays(scene, texcoords, dt, precision))
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
+
+
+def _texture_arrays(scene: Scene, texcoords: np.ndarray, dt: dict, precision: str) -> dict:
+    """The textured triangles' coordinates and every texture's texels."""
+    coords = np.zeros(max(len(texcoords), 1), dt["pr_texcoords"])
+    if len(texcoords):
+        coords["uv01"][: len(texcoords)] = texcoords[:, :2].reshape(-1, 4)
+        coords["uv2"][: len(texcoords), :2] = texcoords[:, 2]
+    table = np.zeros(max(len(scene.textures), 1), dt["pr_texture"])
+    offset = 0
+    for i, t in enumerate(scene.textures):
+        table[i] = (offset, t.width, t.height, 0)
+        offset += t.width * t.height
+    texels = (np.concatenate([t.texels.reshape(-1, 4) for t in scene.textures])
+              if scene.textures else np.zeros((1, 4), np.uint8))
+    return {"texcoords": coords, "textures": table, "texels": texels,
+            "srgb": SRGB_TO_LINEAR.astype(real_dtype(precision))}
 
 
 def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str, np.ndarray]:

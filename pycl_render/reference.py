@@ -26,7 +26,8 @@ from .memory import estimate
 from .reference_grid import TriangleGrid
 from .result import RenderResult
 from .scene import Plane, Scene, Sphere
-from .scene_arrays import camera_basis, scene_triangles
+from .scene_arrays import camera_basis, scene_texcoords, scene_triangles
+from .textures import sample as sample_texture
 
 RAYS_PER_CHUNK = 1 << 16
 # From this many triangles on, they are found through a grid (reference_grid.py)
@@ -54,6 +55,8 @@ class Geometry:
     material: np.ndarray     # (S + P + T,)
     moller: bool
     grid: TriangleGrid | None = None  # over the triangles, when there are many
+    tex_index: np.ndarray | None = None  # (T,) into texcoords, -1 untextured
+    texcoords: np.ndarray | None = None  # (K, 3, 2) corner texture coordinates
 
     @property
     def n_spheres(self) -> int:
@@ -68,6 +71,7 @@ def geometry_of(scene: Scene) -> Geometry:
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, vertex_normals = scene_triangles(scene)
+    tex_index, texcoords = scene_texcoords(scene)
     tri_normals = unit_normals(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     plane_normals = np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3)
     if len(planes):
@@ -81,7 +85,8 @@ def geometry_of(scene: Scene) -> Geometry:
         normals=plane_normals, corners=corners, tri_normals=tri_normals,
         smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
         moller=scene.render.triangle_test == "moller",
-        grid=TriangleGrid(corners) if len(corners) >= GRID_MIN_TRIANGLES else None)
+        grid=TriangleGrid(corners) if len(corners) >= GRID_MIN_TRIANGLES else None,
+        tex_index=tex_index, texcoords=texcoords)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -362,6 +367,27 @@ def smooth_point(p, corners, normals, w, u, v):
             - (u * below[1])[:, None] * normals[:, 1] - (v * below[2])[:, None] * normals[:, 2])
 
 
+def texture_colours(scene: Scene, geo: Geometry, prim, u, v, mat) -> np.ndarray:
+    """(N, 3) the texture colour at each hit (1 where untextured): shade.cl's
+    pr_sample_texture at w uv0 + u uv1 + v uv2."""
+    out = np.ones((len(prim), 3))
+    if geo.texcoords is None or not len(geo.texcoords):
+        return out
+    first = geo.n_spheres + geo.n_planes
+    tri = np.flatnonzero(prim >= first)
+    coords = geo.tex_index[prim[tri] - first]
+    texture = np.array([m.texture for m in scene.materials])[mat[tri]]
+    keep = (coords >= 0) & (texture >= 0)
+    tri, coords, texture = tri[keep], coords[keep], texture[keep]
+    c = geo.texcoords[coords]
+    w = (1 - u[tri] - v[tri])[:, None]
+    uv = w * c[:, 0] + u[tri, None] * c[:, 1] + v[tri, None] * c[:, 2]
+    for k in np.unique(texture):
+        rows = texture == k
+        out[tri[rows]] = sample_texture(scene.textures[k], uv[rows])
+    return out
+
+
 def power(base, n):
     """base^n for base in (0, 1], n >= 0 (1 for n = 0)."""
     return np.power(np.minimum(base, 1.0), n)
@@ -400,6 +426,8 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     ks = np.array([m.specular for m in mats])[mat]
     ke = np.array([m.emission for m in mats])[mat]
     shininess = np.array([m.shininess for m in mats])[mat]
+    texel = texture_colours(scene, geo, prim, u, v, mat)  # the texture colours kd and ka
+    kd, ka = kd * texel, ka * texel
     view = -d
     color = ke + np.asarray(scene.ambient) * ka
     for light in scene.lights:

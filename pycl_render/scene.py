@@ -94,6 +94,7 @@ class Material:
     specular: Vec3 = (0.0, 0.0, 0.0)
     shininess: float = 1.0
     emission: Vec3 = (0.0, 0.0, 0.0)
+    texture: int = -1  # index into Scene.textures (MTL map_Kd), -1 for none
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,7 @@ class Scene:
     objects: tuple[Sphere | Plane | Triangle | Mesh, ...] = ()
     animation: Animation | None = None
     warnings: tuple[str, ...] = field(default=(), compare=False)
+    textures: tuple = ()  # textures.Texture, of the materials OBJ files bring
 
     @property
     def stem(self) -> str:
@@ -220,6 +222,8 @@ class Scene:
         digest = hashlib.blake2b(digest_size=16)
         for obj in self.objects:
             digest.update(obj.fingerprint if isinstance(obj, Mesh) else repr(obj).encode())
+        for texture in self.textures:  # packed with the geometry: a frame changes neither
+            digest.update(texture.digest)
         return digest.digest()
 
     @cached_property
@@ -522,7 +526,8 @@ class _Reader:
         materials += self.file_materials.added()
         if self.fit:
             camera = self.fitted(camera, objects, render)
-        scene = Scene(self.source, render, camera, ambient, materials, lights, objects)
+        scene = Scene(self.source, render, camera, ambient, materials, lights, objects,
+                      textures=self.file_materials.textures())
         if "animation" in data:
             animation = self.animation(data["animation"], scene)
             moved = sorted(set(animation.tracks) & {"camera.position", "camera.look_at"})

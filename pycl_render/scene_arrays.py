@@ -62,3 +62,24 @@ def primitive_boxes(spheres: list, corners: np.ndarray):
     centers = np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3)
     radii = np.array([s.radius for s in spheres], dtype=np.float64)[:, None]
     return corners.min(axis=1), corners.max(axis=1), centers - radii, centers + radii
+
+
+def scene_texcoords(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The texture coordinates of the triangles (scene_triangles' order)
+    whose material has a texture: an index (T,) into (K, 3, 2) corner
+    coordinates, -1 for the others."""
+    textured = np.array([m.texture >= 0 for m in scene.materials] + [False])
+    index, coords, count = [], [], 0
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            index.append(np.array([-1]))
+        elif isinstance(obj, Mesh):
+            faces = np.full(len(obj.corners), -1)
+            if obj.texcoords is not None:
+                has = np.flatnonzero(textured[obj.face_materials()])
+                faces[has] = count + np.arange(len(has))
+                coords.append(obj.texcoords[has])
+                count += len(has)
+            index.append(faces)
+    return (np.concatenate(index) if index else np.zeros(0, np.int64),
+            np.concatenate(coords) if coords else np.zeros((0, 3, 2)))

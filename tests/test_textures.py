@@ -1,0 +1,129 @@
+"""Diffuse textures (issue 12, item 2): MTL map_Kd with the file's vt,
+decoded with imageio from sRGB to linear, sampled bilinear and wrapping
+the same way by the kernels and the reference, compiled only into
+programs whose scenes have textures; unusable files are warnings."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import struct
+import zlib
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from conftest import requires_device
+
+from pycl_render import load_scene
+from pycl_render.features import features_for
+from pycl_render.reference import render_reference
+from pycl_render.textures import SRGB_TO_LINEAR, Texture, TextureError, decode, sample
+
+CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
+                    [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
+
+
+def test_srgb_decoding_is_the_standard_curve():
+    assert SRGB_TO_LINEAR[0] == 0 and SRGB_TO_LINEAR[255] == pytest.approx(1.0, abs=1e-15)
+    assert SRGB_TO_LINEAR[10] == pytest.approx(10 / 255 / 12.92)  # the linear toe
+    assert SRGB_TO_LINEAR[128] == pytest.approx(0.2158605, abs=1e-7)
+    assert (np.diff(SRGB_TO_LINEAR) > 0).all()
+
+
+def test_sampling_is_bilinear_wrapping_and_v_up():
+    t = Texture("t.png", np.concatenate([CHECKER, np.full((2, 3, 1), 255, np.uint8)], axis=2))
+    linear = SRGB_TO_LINEAR[CHECKER]
+    # Texel centres: u = (x + 0.5) / 3, v = 1 - (y + 0.5) / 2 (row 0 is the image's top).
+    for y in range(2):
+        for x in range(3):
+            uv = np.array([[(x + 0.5) / 3, 1 - (y + 0.5) / 2]])
+            np.testing.assert_allclose(sample(t, uv)[0], linear[y, x], atol=1e-15)
+            np.testing.assert_allclose(sample(t, uv + [[2, -3]])[0], linear[y, x], atol=1e-14)
+    # Halfway between two texels of a row: their mean in linear light.
+    np.testing.assert_allclose(sample(t, np.array([[1 / 3, 0.75]]))[0],
+                               (linear[0, 0] + linear[0, 1]) / 2, atol=1e-15)
+    # Across the wrap: the last column blends with the first.
+    np.testing.assert_allclose(sample(t, np.array([[0.0, 0.75]]))[0],
+                               (linear[0, 2] + linear[0, 0]) / 2, atol=1e-15)
+
+
+def _png_of_size(width: int, height: int) -> bytes:
+    """A 1x1 PNG whose header claims width x height (its CRC mended)."""
+    data = bytearray(iio.imwrite("<bytes>", np.zeros((1, 1, 3), np.uint8), extension=".png"))
+    ihdr = data.index(b"IHDR")
+    data[ihdr + 4:ihdr + 12] = struct.pack(">II", width, height)
+    crc = zlib.crc32(bytes(data[ihdr:ihdr + 17]))
+    data[ihdr + 17:ihdr + 21] = struct.pack(">I", crc)
+    return bytes(data)
+
+
+def test_decoding_kinds_of_images_and_refusing_huge_ones():
+    rgb = iio.imwrite("<bytes>", CHECKER, extension=".png")
+    np.testing.assert_array_equal(decode(rgb, "a.png").texels[..., :3], CHECKER)
+    grey = decode(iio.imwrite("<bytes>", CHECKER[..., 0], extension=".png"), "g.png")
+    np.testing.assert_array_equal(grey.texels[..., 1], CHECKER[..., 0])
+    deep = decode(iio.imwrite("<bytes>", CHECKER[..., 1].astype(np.uint16) * 257,
+                              extension=".png"), "d.png")  # 16-bit grey
+    np.testing.assert_array_equal(deep.texels[..., 2], CHECKER[..., 1])
+    jpeg = decode(iio.imwrite("<bytes>", np.repeat(np.repeat(CHECKER, 8, 0), 8, 1),
+                              extension=".jpg"), "j.jpg")
+    assert jpeg.width == 24 and jpeg.height == 16
+    with pytest.raises(TextureError, match="20000x10 texels: more than the limit"):
+        decode(_png_of_size(20000, 10), "wide.png")
+    with pytest.raises(TextureError, match="more texels than the limit"):
+        decode(_png_of_size(70000, 70000), "bomb.png")
+    with pytest.raises(TextureError, match="not an image"):
+        decode(b"GIF? no", "x.png")
+
+
+def textured_scene(folder, map_line="map_Kd checker.png", precision="fp32", uv_scale=1.0):
+    iio.imwrite(folder / "checker.png", CHECKER)
+    (folder / "quad.mtl").write_text(f"newmtl checkered\nKd 1 1 1\nKa 0.5 0.5 0.5\n{map_line}\n")
+    s = uv_scale
+    (folder / "quad.obj").write_text(
+        "mtllib quad.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+        f"vt 0 0\nvt {s} 0\nvt {s} {s}\nvt 0 {s}\nusemtl checkered\nf 1/1 2/2 3/3 4/4\n")
+    data = {"render": {"width": 60, "height": 40, "precision": precision},
+            "camera": {"position": [0.3, -0.4, 2.6], "look_at": [0, 0, 0]},
+            "ambient": {"intensity": [0.1, 0.1, 0.1]},
+            "lights": [{"type": "point", "position": [1, 1, 3]}],
+            "objects": [{"type": "mesh", "file": "quad.obj"}]}
+    path = folder / "scene.json"
+    path.write_text(json.dumps(data))
+    return load_scene(path)
+
+
+def test_a_textured_mesh_has_its_texture_and_the_build_its_code(tmp_path):
+    scene = textured_scene(tmp_path)
+    assert scene.warnings == () and len(scene.textures) == 1
+    material = next(m for m in scene.materials if m.name.endswith("checkered"))
+    assert material.texture == 0 and scene.objects[0].texcoords.shape == (2, 3, 2)
+    options = dataclasses.replace(features_for(scene), lanes=8).build_options()
+    assert "-DPR_HAS_TEXTURES=1" in options
+    untextured = dataclasses.replace(features_for(textured_scene(tmp_path, map_line="")), lanes=8)
+    assert "-DPR_HAS_TEXTURES=0" in untextured.build_options()
+
+
+def test_unusable_textures_are_warnings(tmp_path):
+    scene = textured_scene(tmp_path, map_line="map_Kd missing.png")
+    assert len(scene.warnings) == 1 and "missing.png: no such file" in scene.warnings[0]
+    assert "line 4: map_Kd is ignored" in scene.warnings[0]
+    assert all(m.texture == -1 for m in scene.materials)
+    (tmp_path / "junk.png").write_bytes(b"not an image")
+    scene = textured_scene(tmp_path, map_line="map_Kd junk.png")
+    assert "map_Kd 'junk.png': not an image" in scene.warnings[0]
+
+
+@requires_device
+@pytest.mark.parametrize("precision", ["fp32", "fp64"])
+def test_kernels_and_reference_agree_on_a_textured_scene(first_renderer, tmp_path, precision):
+    scene = textured_scene(tmp_path, precision=precision, uv_scale=2.5)  # wraps 2.5 times
+    ref = render_reference(scene)
+    image = first_renderer.render(scene).image.astype(np.float64)
+    tolerance = 1e-9 if precision == "fp64" else 1e-4
+    assert np.abs(image - ref).max() < tolerance
+    # The texture shows: the quad's pixels take many colours, red ones among them.
+    quad = ref[ref.sum(axis=-1) > 0]
+    assert len(np.unique(quad.round(3), axis=0)) > 50
+    assert (quad[:, 0] > 2 * quad[:, 2]).any() and (quad[:, 2] > 2 * quad[:, 0]).any()
