@@ -41,12 +41,13 @@ class CounterBuffers:
         mf = cl.mem_flags
         self.primary = cl.Buffer(context, mf.READ_WRITE, band * samples * 4 * 4)
         self.shadow = cl.Buffer(context, mf.READ_WRITE, max(1, band * samples * lights) * 4 * 4)
-        self._unset = np.full(band * samples * max(1, lights) * 4, -1, np.int32)
+        self._unset = np.full(band * samples * lights * 4, -1, np.int32)
         self._counts: dict[str, list[np.ndarray]] = {kind: [] for kind in KINDS}
 
     def clear(self, recorder: Recorder) -> None:
         """Before a band: every shadow ray untraced."""
-        recorder.write("shadow-ray traversal counts", self.shadow, self._unset, "counters")
+        if self.lights:  # no lights or no shadows: no shadow rays, nothing to clear
+            recorder.write("shadow-ray traversal counts", self.shadow, self._unset, "counters")
 
     def read(self, recorder: Recorder, tiles: Tiles, tile_row: int, count: int) -> None:
         """After a band of `count` pixels from tile row `tile_row`: its counts,

@@ -19,7 +19,7 @@ from .scene import Mesh, Plane, Scene, Sphere, Triangle
 from .tiles import Tiles
 
 FEATURE_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
-                 "shadows", "bvh")
+                 "shadows", "bvh", "textures")
 LANES = 8  # the packet width memory is estimated for (the device decides: 8 or 16)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from .errors import SceneError
 from .files import display, quoted
 from .mtl import MtlLibrary, parse_mtl
-from .textures import Texture, TextureError, decode
+from .textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 
 if TYPE_CHECKING:
     from .obj import MeshData
@@ -62,7 +62,7 @@ class FileMaterials:
         folder = PurePosixPath(file.replace("\\", "/")).parent
         libraries = []
         for name, line in mesh.obj.mtllibs:
-            library_file = str(folder / name)
+            library_file = str(folder / name.replace("\\", "/"))
             if library_file not in self._libraries:
                 self._libraries[library_file] = self._read(library_file, path)
             library = self._libraries[library_file]
@@ -105,7 +105,12 @@ class FileMaterials:
             index = -1
             try:
                 data = self.reader.read_file(texture_file, f"{path}.file")
-                self._textures.append(decode(data, texture_file))
+                texture = decode(data, texture_file)
+                held = sum(t.width * t.height for t in self._textures)
+                if held + texture.width * texture.height > MAX_SCENE_TEXELS:
+                    raise TextureError(f"the scene's textures would pass {MAX_SCENE_TEXELS:,} "
+                                       "texels in all")
+                self._textures.append(texture)
                 index = len(self._textures) - 1
             except SceneError as exc:
                 self.reader.warnings.append(f"{exc}; {display(library_file)}: line {line}: "

@@ -35,6 +35,10 @@ __all__ = ["MeshData", "ObjError", "load_mesh", "PEAK_BYTES_PER_FILE_BYTE"]
 PEAK_BYTES_PER_FILE_BYTE = 16
 # Corner pairs compared at once by the crease-angle normals (bounds memory).
 _PAIR_BATCH = 1 << 22
+# A vertex shared by more faces than this (a fan of a million, in a hostile
+# file) is not compared pair by pair, which would take their count squared:
+# its corners take the area-weighted sum of all its faces.
+CREASE_MAX_VALENCE = 1024
 
 
 @dataclass
@@ -174,9 +178,17 @@ def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.nda
     block_size = np.repeat(sizes, sizes)
     cos_limit = math.cos(math.radians(min(max(angle, 0.0), 180.0)))
     out = np.zeros((len(key), 3))
+    crowded = block_size > CREASE_MAX_VALENCE
+    if crowded.any():  # see CREASE_MAX_VALENCE: every face of the vertex, no crease test
+        sums = np.stack([np.bincount(key, weights=np.repeat(cross[:, c], 3),
+                                     minlength=int(key.max()) + 1) for c in range(3)], axis=1)
+        out[order[crowded]] = sums[key[order[crowded]]]
+    pairwise = np.flatnonzero(~crowded)
+    widest = int(block_size[pairwise].max()) if len(pairwise) else 1
+    step = max(1, _PAIR_BATCH // widest)
     # Corner i of the sorted order meets every corner j of its block.
-    for first in range(0, len(order), max(1, _PAIR_BATCH // max(1, int(sizes.max())))):
-        rows = np.arange(first, min(first + _PAIR_BATCH // max(1, int(sizes.max())), len(order)))
+    for first in range(0, len(pairwise), step):
+        rows = pairwise[first:first + step]
         count = block_size[rows]
         i = np.repeat(rows, count)
         j = np.repeat(block_start[rows], count) + (np.arange(len(i)) - np.repeat(
@@ -185,9 +197,9 @@ def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.nda
         near = np.einsum("ij,ij->i", unit[fi], unit[fj]) >= cos_limit
         near |= fi == fj  # a face always counts itself
         weighted = np.where(near[:, None], cross[fj], 0.0)
+        slot = np.repeat(np.arange(len(rows)), count)
         for c in range(3):
-            out[order[rows], c] = np.bincount(i - first, weights=weighted[:, c],
-                                              minlength=len(rows))
+            out[order[rows], c] = np.bincount(slot, weights=weighted[:, c], minlength=len(rows))
     return _unit_or_face(out.reshape(-1, 3, 3), e1, e2, cross)
 
 

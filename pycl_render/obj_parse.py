@@ -263,7 +263,7 @@ def parse_fast(data: bytes) -> ObjData | None:
     is_f = (c0 == ord("f")) & (c1 == _SPACE)
     if not is_f.any():
         return None
-    rest = _rest_lines(arr, starts, ends, ~(is_v | is_vn | is_vt | is_f))
+    rest = _rest_lines(data, arr, starts, ends, ~(is_v | is_vn | is_vt | is_f))
     if rest is None:
         return None
     buf = arr
@@ -313,7 +313,7 @@ class _Rest:
     free_form: dict[str, int]
 
 
-def _rest_lines(arr: np.ndarray, starts, ends, mask) -> _Rest | None:
+def _rest_lines(data: bytes, arr: np.ndarray, starts, ends, mask) -> _Rest | None:
     """The state statements among the lines that are not v, vn, vt or f
     (usually few: usemtl, s, mtllib, g, o, blank lines), read one by one;
     None when one of them is anything else."""
@@ -328,7 +328,9 @@ def _rest_lines(arr: np.ndarray, starts, ends, mask) -> _Rest | None:
         counts = np.cumsum(np.concatenate([[0], word]))
         candidates = candidates[counts[ends[candidates]] > counts[starts[candidates]]]
     for k in candidates:
-        line = arr[starts[k]:ends[k]].tobytes().decode("ascii")
+        # The file's own bytes (names keep their tabs), the comment cut off:
+        # ASCII, as parse_fast has checked.
+        line = data[starts[k]:ends[k]].split(b"#", 1)[0].decode("ascii")
         parts = line.split()
         tag = parts[0]
         if tag == "usemtl":
@@ -365,11 +367,17 @@ def _faces(data, buf, starts, ends, lengths, is_f, is_v, is_vt, is_vn):
     total = int(corners_per_line.sum())
     slash = face_bytes == _SLASH
     double = slash[1:] & slash[:-1]
-    # One corner form for the whole file, read off the first corner.
+    # One corner form for the whole file, read off the first corner, and
+    # checked corner by corner (counted in total, a file that joins objects
+    # of two forms could balance out).
     first = data[starts[is_f][0]:ends[is_f][0]].split()[1]
     slashes, has_double = first.count(b"/"), b"//" in first
-    if corners_per_line.min() < 3 or slashes > 2 or int(slash.sum()) != total * slashes or \
-            int(double.sum()) != (total if has_double else 0):
+    if corners_per_line.min() < 3 or slashes > 2:
+        return None
+    word = (face_bytes != _SPACE) & (face_bytes != _NEWLINE)
+    token = np.cumsum(word & ~np.concatenate([[False], word[:-1]])) - 1  # per byte
+    if (np.bincount(token[slash], minlength=total) != slashes).any() or \
+            (np.bincount(token[:-1][double], minlength=total) != int(has_double)).any():
         return None
     per_corner = slashes + 1 - has_double
     face_bytes[slash] = _SPACE

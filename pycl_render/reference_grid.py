@@ -91,10 +91,12 @@ class TriangleGrid:
             inv = 1.0 / d
             t0 = (self.lo - o) * inv
             t1 = (self.hi - o) * inv
-        t0 = np.where(d == 0, np.where((o >= self.lo) & (o <= self.hi), -np.inf, np.inf), t0)
-        t1 = np.where(d == 0, np.where((o >= self.lo) & (o <= self.hi), np.inf, -np.inf), t1)
-        t_enter = np.maximum(np.minimum(t0, t1).max(axis=1), 0.0)
-        t_leave = np.maximum(t0, t1).min(axis=1)
+        # A direction component of 0: the whole line inside that slab, or nothing.
+        inside = (o >= self.lo) & (o <= self.hi)
+        near = np.where(d == 0, np.where(inside, -np.inf, np.inf), np.minimum(t0, t1))
+        far = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t0, t1))
+        t_enter = np.maximum(near.max(axis=1), 0.0)
+        t_leave = far.min(axis=1)
         active = np.flatnonzero((t_enter <= t_leave) & (t_enter < t_stop))
         if not len(active):
             return

@@ -23,6 +23,7 @@ import numpy as np
 
 MAX_SIDE = 16384
 MAX_TEXELS = 1 << 26  # per texture: 256 MiB of RGBA bytes at most
+MAX_SCENE_TEXELS = 1 << 28  # in all of a scene's textures (1 GiB; offsets are int32 on the device)
 
 
 def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
@@ -81,7 +82,9 @@ def decode(data: bytes, name: str) -> Texture:
     import imageio.v3 as iio
 
     try:
-        pixels = np.asarray(iio.imread(data))
+        # The first frame only: an animated GIF or PNG would stack them all,
+        # past the size checked above.
+        pixels = np.asarray(iio.imread(data, index=0))
     except Exception as exc:  # noqa: BLE001
         raise TextureError(f"cannot decode it ({type(exc).__name__})") from None
     return Texture(name, to_rgba8(pixels))

@@ -182,15 +182,18 @@ def test_a_ray_that_misses_the_root_box_visits_one_node(first_renderer, scene):
 
 
 @requires_device
-@pytest.mark.parametrize("bvh", [True, False])
-def test_a_counting_render_is_the_same_image_with_every_ray_counted(first_renderer, scene, bvh):
+@pytest.mark.parametrize("bvh,shadows", [(True, True), (False, True), (True, False)])
+def test_a_counting_render_is_the_same_image_with_every_ray_counted(first_renderer, scene, bvh,
+                                                                     shadows):
+    scene = scene.with_render(shadows=shadows)
     f = dataclasses.replace(first_renderer.resolve(features_for(scene)), bvh=bvh)
     plain = first_renderer.render(scene, f)
     counted = first_renderer.render(scene, dataclasses.replace(f, counters=True))
     assert np.array_equal(plain.image, counted.image) and plain.counters is None
     tally = counted.counters
     assert len(tally["primary"]) == scene.render.width * scene.render.height
-    assert len(tally["shadow"]) == counted.rays["shadow"] > 0
+    assert len(tally["shadow"]) == counted.rays["shadow"]
+    assert (counted.rays["shadow"] > 0) == shadows
     if not bvh:  # the linear loops test every primitive for every primary ray
         assert (tally["primary"] == [0, 0, 300, 40]).all()
     stats = counters.summary(tally)

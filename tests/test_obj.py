@@ -34,6 +34,10 @@ FILES = {
     "materials": QUAD + "usemtl red\nf 1 2 3\ns 2\nusemtl blue shiny\nf 1 3 4\nusemtl red\n"
                  "s off\nf 2 3 4\n",
     "texcoords": QUAD + "vt 0 0\nvt 1 0 0\nvt 0.5\nf 1/1 2/2 3/3\nf 1/3/1 3/2/2 4/1/1\n",
+    # Objects of three corner forms joined: the slashes balance out in total.
+    "joined-forms": QUAD + "v 2 0 0\nv 2 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvt 0 0\nvt 1 1\n"
+                    "f 1/1 2/2 3/3\nf 4/4/1 5/5/1 6/6/1\nf 2 3 4\n",
+    "tab-in-name": QUAD + "usemtl a\tb\nf 1 2 3\n",
     "crlf": (QUAD + "f 1 2 3\n").replace("\n", "\r\n"),
     "spaces": QUAD.replace(" ", "  ") + "f  1  2   3\n",
     "no-final-newline": QUAD + "f 1 2 3",
@@ -58,7 +62,7 @@ def _same(a, b):
 
 FAST = ["plain", "polygon", "normal", "negative", "interleaved", "ignored", "crlf", "full",
         "texture", "meshlab-header", "inline-comments", "bom", "tabs", "vertex-colours",
-        "materials"]  # texcoords mixes corner forms: the exact parser reads it
+        "materials", "tab-in-name"]  # texcoords and joined-forms mix corner forms
 
 
 @pytest.mark.parametrize("name", FAST)
@@ -275,3 +279,25 @@ def test_smoothing_groups_are_honoured(tmp_path):
     # Sides 1-2-6-5 (group 1) and 2-3-7-6 (group 2) share the edge 2-6 but not a normal.
     one, two = (mesh.normals[groups == g].reshape(-1, 3) for g in (1, 2))
     assert not any(np.allclose(p, q) for p in one for q in two)
+
+
+def test_a_vertex_of_huge_valence_does_not_square_the_work(tmp_path):
+    # A hostile fan: 5,000 faces around one vertex. Pairwise crease tests
+    # there would be 25 million; it takes the plain area-weighted normal.
+    n = 5000
+    angles = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = "".join(f"v {np.cos(a):.6f} {0.1 * np.sin(3 * a):.6f} {np.sin(a):.6f}\n"
+                   for a in angles)
+    faces = "".join(f"f 1 {k + 2} {(k + 1) % n + 2}\n" for k in range(n))
+    mesh = _mesh(tmp_path, "v 0 0.5 0\n" + ring + faces, 30.0)
+    assert n > obj.CREASE_MAX_VALENCE and np.isfinite(mesh.normals).all()
+    centre = mesh.normals[:, 0]  # every face's corner at the shared vertex: one normal
+    np.testing.assert_allclose(centre, np.repeat(centre[:1], n, axis=0), atol=1e-12)
+
+
+def test_files_that_mix_corner_forms_take_the_exact_parser():
+    for name in ("joined-forms", "texcoords"):
+        assert obj_parse.parse_fast(FILES[name].encode()) is None
+    faces = obj_parse.parse(FILES["joined-forms"].encode(), "j.obj").faces
+    assert faces.tolist() == [[0, 1, 2], [3, 4, 5], [1, 2, 3]]
+    assert obj_parse.parse_fast((QUAD + "f 1//1 2//2//2 3 4//2\n").encode()) is None

@@ -75,6 +75,12 @@ def test_decoding_kinds_of_images_and_refusing_huge_ones():
         decode(_png_of_size(70000, 70000), "bomb.png")
     with pytest.raises(TextureError, match="not an image"):
         decode(b"GIF? no", "x.png")
+    # An animated GIF: its first frame only (all frames stacked would pass
+    # the size checked from the header).
+    frames = np.repeat(np.repeat(CHECKER[None], 40, axis=0), 4, axis=1)
+    frames[1:, 0, 0] = 0
+    gif = decode(iio.imwrite("<bytes>", frames, extension=".gif"), "a.gif")
+    assert gif.texels.shape == (8, 3, 4)
 
 
 def textured_scene(folder, map_line="map_Kd checker.png", precision="fp32", uv_scale=1.0):
