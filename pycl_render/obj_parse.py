@@ -297,10 +297,14 @@ def _blank_comments(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> No
     first = np.ones(len(hashes), bool)
     first[1:] = line[1:] != line[:-1]
     begin, stop = hashes[first], ends[line[first]]
-    delta = np.zeros(len(arr) + 1, np.int64)
+    if len(begin) <= 4096:  # the usual few (a header): no pass over the whole file
+        for b0, b1 in zip(begin.tolist(), stop.tolist(), strict=True):
+            arr[b0:b1] = _SPACE
+        return
+    delta = np.zeros(len(arr) + 1, np.int32)
     np.add.at(delta, begin, 1)
     np.add.at(delta, stop, -1)
-    arr[np.cumsum(delta)[:-1] > 0] = _SPACE
+    arr[np.cumsum(delta, dtype=np.int32)[:-1] > 0] = _SPACE
 
 
 @dataclass
@@ -323,15 +327,16 @@ def _rest_lines(data: bytes, arr: np.ndarray, starts, ends, mask) -> _Rest | Non
     mtllibs: list[tuple[str, int]] = []
     free_form: dict[str, int] = {}
     candidates = np.flatnonzero(mask & (ends > starts))
-    if len(candidates):  # skip the blank ones (comments are spaces by now) in one pass
-        word = arr != _SPACE
-        counts = np.cumsum(np.concatenate([[0], word]))
+    if len(candidates) > 4096:  # many (a comment per face): skip the blank ones in one pass
+        counts = np.concatenate([[0], np.cumsum(arr != _SPACE, dtype=np.int32)])
         candidates = candidates[counts[ends[candidates]] > counts[starts[candidates]]]
     for k in candidates:
         # The file's own bytes (names keep their tabs), the comment cut off:
         # ASCII, as parse_fast has checked.
         line = data[starts[k]:ends[k]].split(b"#", 1)[0].decode("ascii")
         parts = line.split()
+        if not parts:
+            continue
         tag = parts[0]
         if tag == "usemtl":
             material_lines.append(k)
@@ -374,10 +379,18 @@ def _faces(data, buf, starts, ends, lengths, is_f, is_v, is_vt, is_vn):
     slashes, has_double = first.count(b"/"), b"//" in first
     if corners_per_line.min() < 3 or slashes > 2:
         return None
-    word = (face_bytes != _SPACE) & (face_bytes != _NEWLINE)
-    token = np.cumsum(word & ~np.concatenate([[False], word[:-1]])) - 1  # per byte
-    if (np.bincount(token[slash], minlength=total) != slashes).any() or \
-            (np.bincount(token[:-1][double], minlength=total) != int(has_double)).any():
+    if slashes:
+        word = (face_bytes != _SPACE) & (face_bytes != _NEWLINE)
+        begins = np.flatnonzero(word & ~np.concatenate([[False], word[:-1]]))
+        at = np.flatnonzero(slash)
+        if len(begins) != total or len(at) != total * slashes:
+            return None
+        token = np.searchsorted(begins, at, side="right") - 1  # the corner of each slash
+        if (np.bincount(token, minlength=total) != slashes).any() or \
+                (np.bincount(np.searchsorted(begins, np.flatnonzero(double), side="right") - 1,
+                             minlength=total) != int(has_double)).any():
+            return None
+    elif slash.any():
         return None
     per_corner = slashes + 1 - has_double
     face_bytes[slash] = _SPACE
