@@ -6,7 +6,7 @@ A flag interaction that breaks a build takes code under one #if that uses
 a name only another declares, or a variable set under one and read under
 two others: three choices at a time catch both. All 71,040 reachable
 variants are compiled by scripts/check_variants.py (clang's OpenCL front
-end, the one PoCL runs, with -Werror: about half an hour on 2 cores), too
+end, the one PoCL runs, with -Werror: 1,169 s on 2 cores with clang 15), too
 long for this suite."""
 
 from __future__ import annotations
