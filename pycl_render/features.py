@@ -45,8 +45,10 @@ class Features:
     # Traversal counters (profile --counters): every kernel also writes each
     # ray's counts (kernels/common.h); never on in a normal render.
     counters: bool = False
-    # Diffuse textures (MTL map_Kd) on some triangle that has texture coordinates.
-    textures: bool = True
+    # Diffuse textures (MTL map_Kd) on some triangle that has texture
+    # coordinates. A material's property, like the model: generic() keeps it
+    # as the scene needs (texture code makes a build 1.3x slower to compile).
+    textures: bool = False
     # Rays per packet, 8 or 16; None: the device's native vector width,
     # filled in by Renderer.resolve before a build.
     lanes: int | None = None
@@ -125,10 +127,10 @@ class Features:
 
     def generic(self) -> Features:
         """The same render settings with every primitive, light kind, smooth
-        normals and the BVH compiled in: a superset of any scene's needs (the
-        baseline of the specialisation gain)."""
-        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh",
-                 "textures")
+        normals and the BVH compiled in: a superset of the scene's geometry
+        and lights (the baseline of the specialisation gain); textures stay
+        as the scene needs them."""
+        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
         return dataclasses.replace(self, **dict.fromkeys(kinds, True))
 
 

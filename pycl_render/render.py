@@ -171,7 +171,8 @@ class Renderer:
         """Render a static scene (one animation frame: `scene.at_frame(n)`).
 
         `features` defaults to what the scene needs; a superset (e.g. the
-        all-on `Features()`) renders the same image with generic kernels.
+        all-on `Features()`, for a scene without textures) renders the same image
+        with generic kernels.
         `bvh_params` sets how the BVH is built (default: BvhParams()).
         `rows`, when given, receives the image as it is made: successive
         (n, width, 3) bands of rows, top to bottom (an image.ImageWriter's

@@ -24,7 +24,7 @@ def test_flags_follow_the_scene():
     assert showcase.samples_per_axis == 2 and not showcase.smooth
     spheres_only = features_for(scene_from_dict(base_scene()))
     assert spheres_only == Features(planes=False, triangles=False, smooth=False, spot=False,
-                                    directional=False, bvh=False, textures=False)
+                                    directional=False, bvh=False)
     options = dataclasses.replace(spheres_only, lanes=8).build_options()
     assert "-DPR_HAS_SPOT=0" in options and "-DPR_HAS_PLANES=0" in options
     assert "-cl-fast-relaxed-math" not in options

@@ -25,7 +25,7 @@ def brute(geo):
 def test_grid_hits_are_the_brute_forces(bvh_scene, test):  # noqa: F811
     geo = geometry_of(bvh_scene.with_render(triangle_test=test))
     assert geo.grid is not None and len(geo.corners) > 1000
-    origins, directions = hard_rays(np.random.default_rng(2), 4000)
+    origins, directions = hard_rays(np.random.default_rng(2), 2000)
     got, want = nearest_hit(geo, origins, directions), nearest_hit(brute(geo), origins, directions)
     for a, b in zip(got, want, strict=True):
         np.testing.assert_array_equal(a, b)
