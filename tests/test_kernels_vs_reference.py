@@ -23,8 +23,8 @@ from pycl_render.reference import render_reference
 
 FEATURE_SCENES = ["showcase.toml", "point_attenuation.toml", "blinn.toml", "spot.toml",
                   "directional.toml", "triangles.toml", "emission_ambient.toml",
-                  "supersample.toml", "animated.toml", "mesh_smooth.toml", "json_scene.json",
-                  "mtl_textures.toml"]
+                  "supersample.toml", "animated.toml", "mesh_smooth.toml", "json_scene.json"]
+# mtl_textures.toml: tests/test_textures.py (its texture builds, on one device).
 
 
 def small(name: str, **changes):

@@ -13,7 +13,7 @@ import zlib
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import requires_device
+from conftest import SCENES, fraction_off, requires_device
 
 from pycl_render import load_scene
 from pycl_render.features import features_for
@@ -133,3 +133,17 @@ def test_kernels_and_reference_agree_on_a_textured_scene(first_renderer, tmp_pat
     quad = ref[ref.sum(axis=-1) > 0]
     assert len(np.unique(quad.round(3), axis=0)) > 50
     assert (quad[:, 0] > 2 * quad[:, 2]).any() and (quad[:, 2] > 2 * quad[:, 0]).any()
+
+
+@requires_device
+def test_the_shipped_textured_scene_matches_the_reference(first_renderer):
+    scene = load_scene(SCENES / "mtl_textures.toml").with_render(width=160, height=100,
+                                                                  samples=1)
+    assert features_for(scene).textures and scene.warnings == ()
+    ref = render_reference(scene)
+    for precision in ("fp64", "fp32"):
+        image = first_renderer.render(scene.with_render(precision=precision)).image
+        if precision == "fp64":
+            assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.0005
+        else:
+            assert fraction_off(image.astype(np.float64), ref) <= 0.001
