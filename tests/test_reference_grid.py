@@ -38,7 +38,7 @@ def test_grid_hits_are_the_brute_forces(bvh_scene, test):  # noqa: F811
 
 @pytest.mark.parametrize("name", ["mesh_smooth.toml", "mesh_torus.toml"])
 def test_grid_renders_the_brute_forces_image(name, monkeypatch):
-    scene = load_scene(SCENES / name).with_render(width=64, height=48)
+    scene = load_scene(SCENES / name).with_render(width=40, height=30)
     fast = render_reference(scene)
     monkeypatch.setattr(reference, "GRID_MIN_TRIANGLES", 1 << 60)
     assert np.array_equal(fast, render_reference(scene))

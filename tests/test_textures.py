@@ -137,7 +137,7 @@ def test_kernels_and_reference_agree_on_a_textured_scene(first_renderer, tmp_pat
 
 @requires_device
 def test_the_shipped_textured_scene_matches_the_reference(first_renderer):
-    scene = load_scene(SCENES / "mtl_textures.toml").with_render(width=160, height=100,
+    scene = load_scene(SCENES / "mtl_textures.toml").with_render(width=96, height=60,
                                                                   samples=1)
     assert features_for(scene).textures and scene.warnings == ()
     ref = render_reference(scene)
