@@ -32,39 +32,45 @@ def local_frames(tmp_path, scene) -> dict[str, np.ndarray]:
 def test_a_worker_killed_mid_run_loses_no_frame(tmp_path, monkeypatch):
     scene = tmp_path / "orbit.toml"  # 40 frames, 4 samples: tasks in flight when the kill comes
     scene.write_text((SCENES / "animated.toml").read_text().replace("frames = 12", "frames = 40"))
-    jobs = plan_batch([scene], tmp_path / "out", {"width": 48, "height": 36, "samples": 4},
-                      fmt=".npy").jobs
-    written = collections.Counter()
-
-    def counting_write(path, *args, **kwargs):
-        written[path.name] += 1
-        cluster_write(path, *args, **kwargs)
-
     cluster_write = cluster.write_image
-    monkeypatch.setattr(cluster, "write_image", counting_write)
-    killed, retried = [], []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as local, Client(local) as client:
-        pids = client.run(os.getpid)  # worker address -> its process
+    # A kill can land just after the worker's frame finished (no task is
+    # then lost: nothing to retry); up to three runs, until one lands mid-frame.
+    for attempt in range(3):
+        out = tmp_path / f"out{attempt}"
+        jobs = plan_batch([scene], out, {"width": 48, "height": 36, "samples": 4},
+                          fmt=".npy").jobs
+        written = collections.Counter()
 
-        def lost_tasks(dask_scheduler):  # tasks that were running on a worker that died
-            return sum(1 for task in dask_scheduler.tasks.values() if task.suspicious)
+        def counting_write(path, *args, written=written, **kwargs):
+            written[path.name] += 1
+            cluster_write(path, *args, **kwargs)
 
-        def progress(done, total, result):
-            if done >= 3 and not killed:
-                busy = [w for w, keys in client.processing().items() if keys and w in pids]
-                if busy:  # kill a worker in the middle of a frame
-                    killed.append(busy[0])
-                    os.kill(pids[busy[0]], signal.SIGKILL)
-            if done == total:
-                retried.append(client.run_on_scheduler(lost_tasks))
+        monkeypatch.setattr(cluster, "write_image", counting_write)
+        killed, retried = [], []
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as local, Client(local) as client:
+            pids = client.run(os.getpid)  # worker address -> its process
 
-        results = cluster.run_on_cluster(jobs, client, DEVICES[0], progress=progress)
-    assert killed and all(r.ok for r in results), [r.error for r in results if not r.ok]
+            def lost_tasks(dask_scheduler):  # tasks that were running on a worker that died
+                return sum(1 for task in dask_scheduler.tasks.values() if task.suspicious)
+
+            def progress(done, total, result, client=client, pids=pids, killed=killed,
+                         retried=retried):
+                if done >= 3 and not killed:
+                    busy = [w for w, keys in client.processing().items() if keys and w in pids]
+                    if busy:  # kill a worker in the middle of a frame
+                        killed.append(busy[0])
+                        os.kill(pids[busy[0]], signal.SIGKILL)
+                if done == total:
+                    retried.append(client.run_on_scheduler(lost_tasks))
+
+            results = cluster.run_on_cluster(jobs, client, DEVICES[0], progress=progress)
+        assert killed and all(r.ok for r in results), [r.error for r in results if not r.ok]
+        assert sorted(r.job.frame for r in results) == list(range(1, 41))
+        assert set(written.values()) == {1} and len(written) == 40  # each frame written once
+        if retried[0] >= 1:
+            break
     assert retried[0] >= 1  # the frame it was rendering ran again elsewhere
-    assert sorted(r.job.frame for r in results) == list(range(1, 41))
-    assert set(written.values()) == {1} and len(written) == 40  # each frame written once
-    out = tmp_path / "out"
     reference = tmp_path / "reference"
     assert main(["render", str(scene), "-o", str(reference), "--format", "npy", "-q",
                  "--device", DEVICES[0], *SMALL, "--samples", "4"]) == 0
