@@ -262,6 +262,8 @@ typedef struct {
 #define PR_COUNTERS_ARG , counters
 #define PR_COUNT(field, lanes) (counters->field -= (lanes))  /* a mask is -1 where set */
 #define PR_COUNT_WANT(lanes) (counters->want = (lanes))
+/* A kernel's (or a shadow ray's) fresh counts, as `counters`. */
+#define PR_COUNTERS_BEGIN pr_counters tally = pr_counters_zero(); pr_counters* counters = &tally
 
 PR_INLINE pr_counters pr_counters_zero(void)
 {
@@ -292,6 +294,7 @@ PR_INLINE void pr_store_counters(const pr_counters* c, maskN lanes, int left,
 #define PR_COUNTERS_ARG
 #define PR_COUNT(field, lanes) ((void)0)
 #define PR_COUNT_WANT(lanes) ((void)0)
+#define PR_COUNTERS_BEGIN (void)0
 #endif
 
 typedef struct {

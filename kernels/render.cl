@@ -120,10 +120,7 @@ __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int 
         dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-#if PR_COUNTERS
-    pr_counters tally = pr_counters_zero();
-    pr_counters* counters = &tally;
-#endif
+    PR_COUNTERS_BEGIN;
     pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
 #if PR_COUNTERS
     /* per sample pass, the band's rays in order */
@@ -235,10 +232,7 @@ __kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *re
         dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-#if PR_COUNTERS
-    pr_counters tally = pr_counters_zero();
-    pr_counters* counters = &tally;
-#endif
+    PR_COUNTERS_BEGIN;
     pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
 #if PR_COUNTERS
     pr_store_counters(counters, (maskN)-1, count - first, counters_out + 4 * first, 1);
@@ -264,10 +258,7 @@ __kernel void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 
         far.s[lane] = tmax[i];
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
-#if PR_COUNTERS
-    pr_counters tally = pr_counters_zero();
-    pr_counters* counters = &tally;
-#endif
+    PR_COUNTERS_BEGIN;
     const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1
                                               PR_COUNTERS_ARG)};
 #if PR_COUNTERS

@@ -329,9 +329,8 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
         pr_rays shadow;
         shadow.o = pr_offset_origin(s->ps, side, s->scale);
         shadow.d = l;
+        PR_COUNTERS_BEGIN;
 #if PR_COUNTERS
-        pr_counters tally = pr_counters_zero();
-        pr_counters* counters = &tally;
         const maskN traced = lit;
 #endif
         lit &= ~pr_any_hit(scene, &shadow, dist, s->prim, lit PR_COUNTERS_ARG);

@@ -105,7 +105,7 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
         if (length > 0).all():
             return MeshData(corners, _oriented((given / length[:, None])[face_normals], cross),
                             texcoords, materials, dropped, parsed, "file")
-    computed = _vertex_normals(faces, cross, groups, len(positions))
+    computed = _vertex_normals(faces, cross, groups)
     if len(parsed.normals):
         given = parsed.normals @ normal_from_object.T
         has = face_normals >= 0
@@ -149,8 +149,7 @@ def _vertex_keys(faces: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.
     return key, flat
 
 
-def _vertex_normals(faces: np.ndarray, cross: np.ndarray, groups: np.ndarray,
-                    n_vertices: int) -> np.ndarray:
+def _vertex_normals(faces: np.ndarray, cross: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """Area-weighted vertex normals (T, 3, 3), not normalised: each face adds
     its unnormalised cross product (twice its area times its normal) to its
     corners' vertices, taken after the transform."""
@@ -180,9 +179,8 @@ def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.nda
     out = np.zeros((len(key), 3))
     crowded = block_size > CREASE_MAX_VALENCE
     if crowded.any():  # see CREASE_MAX_VALENCE: every face of the vertex, no crease test
-        sums = np.stack([np.bincount(key, weights=np.repeat(cross[:, c], 3),
-                                     minlength=int(key.max()) + 1) for c in range(3)], axis=1)
-        out[order[crowded]] = sums[key[order[crowded]]]
+        plain = _vertex_normals(faces, cross, groups).reshape(-1, 3)
+        out[order[crowded]] = plain[order[crowded]]
     pairwise = np.flatnonzero(~crowded)
     widest = int(block_size[pairwise].max()) if len(pairwise) else 1
     step = max(1, _PAIR_BATCH // widest)
