@@ -129,6 +129,13 @@ __kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int 
 #endif
 }
 
+/* One lane's shading inputs, as pr_shade gathers them. */
+typedef struct {
+    real3 p, ps, n, ng, v, kd, ks, color;
+    real scale, radius, shininess;
+    int prim, active;
+} pr_lane_input;
+
 __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                        __global const pr_hit *restrict hits, __global real4 *restrict accum,
                        __global int *restrict shadow_rays PR_COUNTERS_OUT)
@@ -139,27 +146,27 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
     const pr_scene scene = PR_MAKE_SCENE;
 
     /* Gather each lane's surface and material; lanes that hit nothing take
-     * the background (no ambient, no emission) and a harmless dummy surface. */
-    pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
-    pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
-    pr_mask_lanes prim, active;
+     * the background (no ambient, no emission) and a harmless dummy surface.
+     * In two loops: the per-lane work in a rolled loop into private memory
+     * (unrolled, its code sixteen times over made PoCL's first launch take
+     * 2.5 s longer), then an unrolled one that assembles the packet's
+     * vectors in registers (a vector load after scalar stores would stall
+     * on store forwarding). */
+    pr_lane_input in[PR_LANES];
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
-#pragma unroll
     for (int lane = 0; lane < PR_LANES; ++lane) {
         const int i = first + lane;  /* whole tiles: every lane is a sample of this pass */
         const pr_hit hit = hits[i];
-        real3 color;
+        pr_lane_input* o = in + lane;
         if (hit.prim < 0) {
-            color = frame->background.xyz;
-            px.s[lane] = py.s[lane] = pz.s[lane] = qx.s[lane] = qy.s[lane] = qz.s[lane] = (real)0;
-            nx.s[lane] = ny.s[lane] = gx.s[lane] = gy.s[lane] = vx.s[lane] = vy.s[lane] = (real)0;
-            nz.s[lane] = gz.s[lane] = vz.s[lane] = (real)1;
-            scale.s[lane] = shininess.s[lane] = (real)1;
-            radius.s[lane] = (real)0;
-            kdr.s[lane] = kdg.s[lane] = kdb.s[lane] = (real)0;
-            ksr.s[lane] = ksg.s[lane] = ksb.s[lane] = (real)0;
-            prim.s[lane] = -1;
-            active.s[lane] = 0;
+            o->color = frame->background.xyz;
+            o->p = o->ps = (real3)((real)0);
+            o->n = o->ng = o->v = (real3)((real)0, (real)0, (real)1);
+            o->kd = o->ks = (real3)((real)0);
+            o->scale = o->shininess = (real)1;
+            o->radius = (real)0;
+            o->prim = -1;
+            o->active = 0;
         } else {
             const int2 pixel = pr_tile_pixel(frame, corner, lane);
             const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
@@ -173,21 +180,40 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                 ka *= texel;
             }
 #endif
-            color = m->emission_shininess.xyz + frame->ambient.xyz * ka;
-            px.s[lane] = s.p.x; py.s[lane] = s.p.y; pz.s[lane] = s.p.z;
-            qx.s[lane] = s.ps.x; qy.s[lane] = s.ps.y; qz.s[lane] = s.ps.z;
-            nx.s[lane] = s.n.x; ny.s[lane] = s.n.y; nz.s[lane] = s.n.z;
-            gx.s[lane] = s.ng.x; gy.s[lane] = s.ng.y; gz.s[lane] = s.ng.z;
-            vx.s[lane] = -ray.d.x; vy.s[lane] = -ray.d.y; vz.s[lane] = -ray.d.z;
-            scale.s[lane] = s.scale;
-            radius.s[lane] = s.radius;
-            shininess.s[lane] = m->emission_shininess.w;
-            kdr.s[lane] = kd.x; kdg.s[lane] = kd.y; kdb.s[lane] = kd.z;
-            ksr.s[lane] = m->specular.x; ksg.s[lane] = m->specular.y; ksb.s[lane] = m->specular.z;
-            prim.s[lane] = hit.prim;
-            active.s[lane] = -1;
+            o->color = m->emission_shininess.xyz + frame->ambient.xyz * ka;
+            o->p = s.p;
+            o->ps = s.ps;
+            o->n = s.n;
+            o->ng = s.ng;
+            o->v = -ray.d;
+            o->scale = s.scale;
+            o->radius = s.radius;
+            o->shininess = m->emission_shininess.w;
+            o->kd = kd;
+            o->ks = m->specular.xyz;
+            o->prim = hit.prim;
+            o->active = -1;
         }
-        cr.s[lane] = color.x; cg.s[lane] = color.y; cb.s[lane] = color.z;
+    }
+    pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
+    pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
+    pr_mask_lanes prim, active;
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const pr_lane_input o = in[lane];
+        px.s[lane] = o.p.x; py.s[lane] = o.p.y; pz.s[lane] = o.p.z;
+        qx.s[lane] = o.ps.x; qy.s[lane] = o.ps.y; qz.s[lane] = o.ps.z;
+        nx.s[lane] = o.n.x; ny.s[lane] = o.n.y; nz.s[lane] = o.n.z;
+        gx.s[lane] = o.ng.x; gy.s[lane] = o.ng.y; gz.s[lane] = o.ng.z;
+        vx.s[lane] = o.v.x; vy.s[lane] = o.v.y; vz.s[lane] = o.v.z;
+        scale.s[lane] = o.scale;
+        radius.s[lane] = o.radius;
+        shininess.s[lane] = o.shininess;
+        kdr.s[lane] = o.kd.x; kdg.s[lane] = o.kd.y; kdb.s[lane] = o.kd.z;
+        ksr.s[lane] = o.ks.x; ksg.s[lane] = o.ks.y; ksb.s[lane] = o.ks.z;
+        cr.s[lane] = o.color.x; cg.s[lane] = o.color.y; cb.s[lane] = o.color.z;
+        prim.s[lane] = o.prim;
+        active.s[lane] = o.active;
     }
 
     pr_vec color = {cr.v, cg.v, cb.v};

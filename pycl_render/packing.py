@@ -44,9 +44,7 @@ class PackedScene:
     def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
         """(name, array) in the order of the kernels' scene parameters
         (PR_SCENE_PARAMS in kernels/render.cl)."""
-        return [(name, getattr(self, name)) for name in
-                ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials", "lights",
-                 "bvh_nodes", "bvh_items", "texcoords", "textures", "texels", "srgb")]
+        return [(name, getattr(self, name)) for name in KERNEL_ARRAYS]
 
     def triangle_bytes(self) -> int:
         """Device bytes of the triangles and the BVH (the intersection data;
@@ -117,6 +115,9 @@ def _vec4(values, w: float = 0.0) -> list[float]:
 
 # The kernel arrays (PackedScene.kernel_arrays) that only the objects decide.
 # Textures count as geometry: Scene.geometry_fingerprint covers them.
+# The kernels' scene parameters, in order (PR_SCENE_PARAMS in kernels/render.cl).
+KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials",
+                 "lights", "bvh_nodes", "bvh_items", "texcoords", "textures", "texels", "srgb")
 GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items",
                     "texcoords", "textures", "texels", "srgb")
 

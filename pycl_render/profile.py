@@ -23,32 +23,32 @@ from .device import device_spec, version_line, versions
 from .features import Features, features_for
 from .files import ReadPolicy
 from .program import build_program
-from .render import Renderer
+from .render import LOCAL_SIZE, Renderer
 from .result import mrays_per_s
 from .scene import load_scene
 
 _COLD_BUILD = """
 import json, sys, time
 from pycl_render.features import Features
-from pycl_render.program import build_program
 from pycl_render.render import Renderer
 fields = json.loads(sys.argv[2])
 fields["extra_defines"] = tuple(tuple(x) for x in fields["extra_defines"])
-renderer = Renderer(sys.argv[1])
-options = renderer.resolve(Features(**fields)).build_options()
+renderer = Renderer(sys.argv[1], local_size=json.loads(sys.argv[3]))
 start = time.perf_counter()
-build_program(renderer.context, "render.cl", options)
+renderer.program(Features(**fields))  # the build and the render kernels' compile
 print(time.perf_counter() - start)
 """
 
 
-def cold_build_seconds(device: cl.Device, features: Features) -> float:
-    """The program's build in a fresh process with empty PoCL and pyopencl
-    caches (PoCL reads POCL_CACHE_DIR once, when it starts)."""
+def cold_build_seconds(device: cl.Device, features: Features,
+                       local_size: int | None = LOCAL_SIZE) -> float:
+    """The program's build, with the render kernels' compile at their first
+    launch, in a fresh process with empty PoCL and pyopencl caches (PoCL
+    reads POCL_CACHE_DIR once, when it starts)."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, POCL_CACHE_DIR=cache, PYOPENCL_NO_CACHE="1")
         proc = subprocess.run([sys.executable, "-c", _COLD_BUILD, device_spec(device),
-                               json.dumps(dataclasses.asdict(features))],
+                               json.dumps(dataclasses.asdict(features)), json.dumps(local_size)],
                               capture_output=True, text=True, env=env, timeout=600)
     if proc.returncode != 0:
         raise RuntimeError(f"cold build failed: {proc.stderr.strip()[-500:]}")
@@ -82,7 +82,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     progress("cold build (a fresh process, empty caches)" if cold else "build")
     cold_s = None
     if cold:
-        cold_s = cold_build_seconds(renderer.device, features)
+        cold_s = cold_build_seconds(renderer.device, features, renderer.local_size)
         start = step("cold build (another process)", start)
     start = time.perf_counter()
     # With the disk caches warm now; built into the renderer's own cache,

@@ -67,6 +67,10 @@ class ProgramCache:
     def __len__(self) -> int:
         return len(self._programs)
 
+    def has(self, entry: str, options: list[str]) -> bool:
+        with self._lock:
+            return (entry, tuple(options)) in self._programs
+
     def get(self, entry: str, options: list[str]) -> tuple[cl.Program, float]:
         """The program and the seconds this call spent building it (0 when cached)."""
         key = (entry, tuple(options))

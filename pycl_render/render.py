@@ -10,6 +10,7 @@ import dataclasses
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 
 import numpy as np
 import pyopencl as cl
@@ -22,7 +23,7 @@ from .device import device_candidates, device_label, has_fp64
 from .errors import UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
-from .packing import GEOMETRY_BUFFERS, BvhCache, PackedScene, pack_scene
+from .packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedScene, pack_scene
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
 from .scene import Scene, check_extent
@@ -88,6 +89,20 @@ def default_device(spec: str | None = None) -> cl.Device:
     return fastest_device(devices, lambda device: calibration_seconds(Renderer(device)))
 
 
+def _in_background(function: Callable, *args) -> Future:
+    """function(*args) on a new thread; its result (or exception) in the future."""
+    future: Future = Future()
+
+    def run():
+        try:
+            future.set_result(function(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="pycl-render build", daemon=True).start()
+    return future
+
+
 class Renderer:
     """Renders scenes on one OpenCL device.
 
@@ -121,6 +136,9 @@ class Renderer:
         self.programs = ProgramCache(self.context, program_cache_size)
         self.bvh_cache = BvhCache(bvh_cache_size)
         self._lock = threading.RLock()
+        self._warm_lock = threading.Lock()
+        self._warm_queue: cl.CommandQueue | None = None  # for _warm_up's launches
+        self._warm_buffer: cl.Buffer | None = None
         self._uploaded = None  # (scene, key, packed, buffers) of the last upload
         # The band size the last render of a scene's geometry and features
         # measured (see BAND_SECONDS): its next render starts with it.
@@ -158,12 +176,48 @@ class Renderer:
         return memory.DeviceMemory(self.device.global_mem_size, self.device.max_mem_alloc_size,
                                    unified)
 
-    def program(self, features: Features) -> tuple[cl.Program, float]:
-        """The built program for `features` and the seconds the build took (0 when cached)."""
+    def _check_precision(self, features: Features) -> None:
         if features.precision == "fp64" and not has_fp64(self.device):
             raise UserError(f"device {self.label} has no fp64 support (cl_khr_fp64); "
                             "use --precision fp32")
-        return self.programs.get("render.cl", self.resolve(features).build_options())
+
+    def program(self, features: Features) -> tuple[cl.Program, float]:
+        """The built program for `features`, its render kernels compiled, and
+        the seconds that took (0 when cached): see `_build`."""
+        self._check_precision(features)
+        return self._build(self.resolve(features))
+
+    def _build(self, features: Features) -> tuple[cl.Program, float]:
+        """Builds the program and, when the build is new, launches its two
+        render kernels once over no pixels, so that a driver that compiles a
+        kernel at its first launch (PoCL: 0.3 s and 1.0 s for the showcase)
+        does it here, and the seconds returned count it."""
+        start = time.perf_counter()
+        program, seconds = self.programs.get("render.cl", features.build_options())
+        if seconds and self.local_size:  # under the driver's choice, the size is not known
+            self._warm_up(program, features)
+            seconds = time.perf_counter() - start
+        return program, seconds
+
+    def _warm_up(self, program: cl.Program, features: Features) -> None:
+        """Launch pr_trace_primary and pr_shade with a count of 0 (every
+        work-item returns at once) in one work-group of the renders' size,
+        on a queue of their own, and wait for them."""
+        with self._warm_lock:
+            if self._warm_queue is None:
+                self._warm_queue = cl.CommandQueue(self.context)
+                self._warm_buffer = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, 256)
+            queue, dummy = self._warm_queue, self._warm_buffer
+            tail = [np.int32(0)] * 3  # first_pixel, count, sample
+            counting = [dummy] if features.counters else []
+            size = (self.local_size,)
+            events = []
+            for name, outputs in (("pr_trace_primary", 1), ("pr_shade", 3)):
+                kernel = cl.Kernel(program, name)
+                kernel.set_args(*[dummy] * len(KERNEL_ARRAYS), *tail,
+                                *[dummy] * outputs, *counting)
+                events.append(cl.enqueue_nd_range_kernel(queue, kernel, size, size))
+            cl.wait_for_events(events)
 
     def render(self, scene: Scene, features: Features | None = None,
                bvh_params: BvhParams | None = None, *,
@@ -184,11 +238,22 @@ class Renderer:
                             f"got {type(scene).__name__}")
         features = self.resolve(features or features_for(scene))
         check_extent(scene, features.precision)
-        program, build_s = self.program(features)
+        self._check_precision(features)
+        # A new program builds (and its kernels compile) on another thread
+        # while this one packs the scene: the driver's compiler releases the GIL.
+        building = (None if self.programs.has("render.cl", features.build_options())
+                    else _in_background(self._build, features))
         with self._lock:
             start = time.perf_counter()
             recorder = Recorder(self.context, self.queue)
-            packed, scene_buffers, fresh = self._upload(scene, features, bvh_params, recorder)
+            try:
+                packed, scene_buffers, fresh = self._upload(scene, features, bvh_params, recorder)
+            finally:
+                waiting = time.perf_counter()
+                # the build's own error first; a failed upload still waits for it to end
+                program, build_s = (building.result() if building is not None
+                                    else self._build(features))
+            start += time.perf_counter() - waiting  # the build's time, not the render's
             width, height, samples = scene.render.width, scene.render.height, scene.render.samples
             lanes = features.lanes
             tiles = Tiles(width, height, lanes, features.tile_width)
