@@ -73,8 +73,9 @@ def device_label(device: cl.Device) -> str:
     return f"{device.platform.name.strip()} / {device.name.strip()}"
 
 
-def describe_devices() -> list[str]:
-    """One block of lines per platform, for `pycl-render devices`."""
+def describe_devices(default: cl.Device | None = None) -> list[str]:
+    """One block of lines per platform, for `pycl-render devices`; the
+    `default` device's line starts with '*'."""
     lines = []
     last_platform = None
     for p, d, device in all_devices():
@@ -84,7 +85,8 @@ def describe_devices() -> list[str]:
             last_platform = p
         kind = cl.device_type.to_string(device.type)
         lines.append(
-            f"  {p}:{d}  {device.name.strip()} [{kind}]  {device.version.strip()}  "
+            f"{'*' if device == default else ' '} {p}:{d}  {device.name.strip()} [{kind}]  "
+            f"{device.version.strip()}  "
             f"compute units {device.max_compute_units}  "
             f"global memory {device.global_mem_size / 2**30:.1f} GiB  "
             f"max work-group {device.max_work_group_size}  "

@@ -7,6 +7,7 @@ that timeline, and the stage times are derived from it.
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -17,9 +18,15 @@ import pyopencl as cl
 
 from . import memory
 from .bvh import BvhParams
-from .calibration import calibration_seconds, fastest_device
+from .calibration import (
+    DESCRIPTION,
+    cache_file,
+    cached_calibration,
+    calibration_timer,
+    fastest_device,
+)
 from .counters import CounterBuffers, counters_band
-from .device import device_candidates, device_label, has_fp64
+from .device import device_candidates, device_label, device_spec, has_fp64, signature
 from .errors import UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
@@ -80,13 +87,34 @@ def packet_lanes(device: cl.Device, precision: str) -> int:
     return 16 if width >= 16 else 8
 
 
+def default_choice() -> tuple[cl.Device, str]:
+    """The device a render uses when no --device is given, and why (for
+    `pycl-render devices`); calibrates several CPU devices if not yet done."""
+    devices = device_candidates(None)
+    device = default_device()
+    if os.environ.get("PYOPENCL_CTX"):
+        return device, f"named by PYOPENCL_CTX={os.environ['PYOPENCL_CTX']}"
+    if device.type & cl.device_type.GPU:
+        return device, "the first GPU"
+    if len(devices) == 1:
+        return device, "the only device"
+    cached = cached_calibration(devices)
+    seconds = cached["seconds"] if cached else {}
+    others = ", ".join(f"{1e3 * seconds[signature(d)]:.1f} ms on {device_spec(d)}"
+                       for d in devices if d != device and signature(d) in seconds)
+    mine = seconds.get(signature(device))
+    timing = f": {1e3 * mine:.1f} ms a render, against {others}" if mine and others else ""
+    return device, (f"of {len(devices)} CPU devices, the fastest on the calibration scene "
+                    f"({DESCRIPTION}){timing}; measured once, remembered in {cache_file()}")
+
+
 def default_device(spec: str | None = None) -> cl.Device:
     """The device of a `--device` spec or PYOPENCL_CTX, else the first GPU,
     else of several CPU devices the fastest by calibration (calibration.py)."""
     devices = device_candidates(spec)
     if len(devices) == 1:
         return devices[0]
-    return fastest_device(devices, lambda device: calibration_seconds(Renderer(device)))
+    return fastest_device(devices, lambda device: calibration_timer(Renderer(device)))
 
 
 def _in_background(function: Callable, *args) -> Future:

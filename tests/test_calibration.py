@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from pycl_render import calibration
@@ -20,21 +21,60 @@ def cache_home(monkeypatch, tmp_path):
     return tmp_path / "pycl-render" / "fastest-device.json"
 
 
+def timers(seconds, calls):
+    """make_timer for fastest_device: each device's timer returns its seconds."""
+    def make_timer(device):
+        calls.append(device)
+        return lambda: seconds.get(id(device), 0.3)
+    return make_timer
+
+
 def test_default_device_is_the_fastest_and_remembered(cache_home):
     slow, fast = fake("1.0"), fake("2.0")
-    seconds = {id(slow): 0.2, id(fast): 0.1}
     calls = []
-
-    def measure(device):
-        calls.append(device)
-        return seconds.get(id(device), 0.3)
-
-    assert calibration.fastest_device([slow, fast], measure) is fast and len(calls) == 2
+    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
+    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 2
     assert cache_home.is_file()
+    saved = json.loads(cache_home.read_text())
+    assert saved["version"] == calibration.CALIBRATION_VERSION and "mesh" in saved["scene"]
     # remembered
-    assert calibration.fastest_device([slow, fast], measure) is fast and len(calls) == 2
-    assert calibration.fastest_device([fast, slow, fake("3.0")], measure) is not None
+    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 2
+    assert calibration.cached_calibration([slow, fast])["seconds"] == {
+        calibration.signature(slow): 0.2, calibration.signature(fast): 0.1}
+    assert calibration.fastest_device([fast, slow, fake("3.0")], make_timer) is not None
     assert len(calls) == 5  # a new set of devices is measured anew
+
+
+def test_an_older_calibration_is_measured_anew(cache_home):
+    slow, fast = fake("1.0"), fake("2.0")
+    calls = []
+    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
+    calibration.fastest_device([slow, fast], make_timer)
+    saved = json.loads(cache_home.read_text())
+    saved["version"] = calibration.CALIBRATION_VERSION - 1
+    saved["fastest"] = calibration.signature(slow)
+    cache_home.write_text(json.dumps(saved))
+    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 4
+
+
+def test_devices_take_turns_and_the_median_round_counts():
+    """A load that comes and goes (one slow round) lands on both devices'
+    rounds alike and does not decide; each timer warms up once first."""
+    order = []
+
+    def timer(name, base):
+        def run():
+            order.append(name)
+            slow_round = len(order) // 2 // calibration.RENDERS_PER_ROUND == 3
+            return base * (5.0 if slow_round else 1.0)
+        return run
+
+    seconds = calibration.measure_in_turns([timer("a", 0.1), timer("b", 0.12)])
+    assert seconds == pytest.approx([0.1, 0.12])
+    per_round = calibration.RENDERS_PER_ROUND
+    assert order[:2] == ["a", "b"]  # the warm-ups
+    assert order[2:2 + 2 * per_round] == ["a"] * per_round + ["b"] * per_round
+    assert len(order) == 2 + 2 * per_round * calibration.ROUNDS
 
 
 @pytest.mark.parametrize("content", ["[" * 5000, "not json", "[1, 2]", '{"devices": 3}', "\xff"])
@@ -42,11 +82,26 @@ def test_a_broken_cache_file_is_measured_anew(cache_home, content):
     cache_home.parent.mkdir(parents=True)
     cache_home.write_text(content, errors="surrogateescape")
     slow, fast = fake("1.0"), fake("2.0")
-    assert calibration.fastest_device([slow, fast], lambda d: 0.1 if d is fast else 0.2) is fast
+    assert calibration.fastest_device([slow, fast], timers({id(slow): 0.2, id(fast): 0.1}, [])) \
+        is fast
     assert json.loads(cache_home.read_text())["fastest"].endswith("2.0 | cpu")
 
 
-def test_calibration_seconds_renders_the_calibration_scene():
+def test_the_calibration_scene_has_a_smooth_mesh_through_the_bvh():
+    from pycl_render.features import features_for
+    from pycl_render.scene import Mesh
+
+    scene = calibration.calibration_scene()
+    meshes = [o for o in scene.objects if isinstance(o, Mesh)]
+    assert len(meshes) == 1 and len(meshes[0].corners) == 2 * np.prod(calibration.MESH_QUADS)
+    normals = meshes[0].normals
+    assert np.allclose(np.linalg.norm(normals, axis=-1), 1)
+    features = features_for(scene)
+    assert features.bvh and features.smooth and features.spheres and features.planes
+    assert features.shadows and features.point and features.directional
+
+
+def test_calibration_timer_renders_the_calibration_scene():
     seen = []
 
     class Timer:
@@ -54,5 +109,5 @@ def test_calibration_seconds_renders_the_calibration_scene():
             seen.append(scene.source)
             return SimpleNamespace(stage_s={"primary": 0.01, "shade": 0.02})
 
-    assert calibration.calibration_seconds(Timer()) == pytest.approx(0.03)
-    assert seen == ["<calibration>"] * 4  # a warm-up and three timed renders
+    timer = calibration.calibration_timer(Timer())
+    assert timer() == pytest.approx(0.03) and seen == ["<calibration>"]

@@ -95,6 +95,12 @@ def test_devices_lists_every_device(capsys):
     assert out.startswith("platform 0:")
     for word in ("0:0", "compute units", "global memory", "max work-group", "fp64 yes", "OpenCL"):
         assert word in out
+    # the default is marked, and the last line says why
+    marked = [line for line in out.splitlines()
+              if line.startswith("* ") and "compute units" in line]
+    assert len(marked) == 1
+    spec = marked[0].split()[1]
+    assert out.splitlines()[-1].startswith(f"* default {spec}: ")
 
 
 @requires_device

@@ -9,11 +9,18 @@ def add_parser(sub) -> None:
     sub.add_parser("devices", help="list OpenCL platforms and devices",
                    description="Every platform and device with its P:D index (for --device), "
                                "OpenCL version, compute units, global memory, maximum "
-                               "work-group size and fp64 support.")
+                               "work-group size and fp64 support; the default device (no "
+                               "--device) is marked, with why it is the default.")
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..device import describe_devices
+    from ..device import all_devices, describe_devices, device_spec
+    from ..render import default_choice
 
-    print("\n".join(describe_devices()))
+    if not all_devices():
+        print("\n".join(describe_devices()))
+        return 0
+    default, why = default_choice()
+    print("\n".join(describe_devices(default)))
+    print(f"* default {device_spec(default)}: {why}")
     return 0
