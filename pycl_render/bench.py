@@ -1,25 +1,19 @@
-"""`pycl-render bench`: stage timings and ray throughput, optionally against Embree."""
+"""`pycl-render bench`: stage timings and ray throughput, optionally against
+Embree and Mitsuba 3 on the same rays (peers.py)."""
 
 from __future__ import annotations
 
-import dataclasses
 import statistics
-import threading
 import time
 
-import numpy as np
-
-from . import bvh
+from . import bvh, peers
 from .device import version_line, versions
-from .errors import UserError
 from .features import features_for
 from .files import ReadPolicy
-from .reference import primary_ray
 from .render import Renderer
 from .result import mrays_per_s
-from .scene import Mesh, Scene, Sphere, Triangle, load_scene
+from .scene import Sphere, load_scene
 from .scene_arrays import primitive_boxes, scene_triangles
-from .tiles import Tiles
 
 
 def _median(values) -> float:
@@ -28,7 +22,7 @@ def _median(values) -> float:
 
 def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
                 compare_embree: bool = False, generic: bool = False,
-                policy: ReadPolicy | None = None) -> dict:
+                policy: ReadPolicy | None = None, compare_mitsuba: bool = False) -> dict:
     """Render `path` once to warm up, then `repeat` times; medians of kernel time.
 
     generic=True builds every feature in (all primitives, lights, smooth
@@ -83,67 +77,13 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
             "sah_cost_median_split": bvh.build(*boxes,
                                                params=bvh.BvhParams(split="median")).sah_cost,
         }
-    if compare_embree:
-        result["embree"] = compare_with_embree(renderer, scene, repeat)
+    if compare_embree or compare_mitsuba:
+        rays = peers.same_rays(renderer, scene, repeat)
+        if compare_embree:
+            result["embree"] = peers.compare_with_embree(renderer, rays, repeat)
+        if compare_mitsuba:
+            result["mitsuba"] = peers.compare_with_mitsuba(renderer, rays, repeat)
     return result
-
-
-def compare_with_embree(renderer: Renderer, scene: Scene, repeat: int) -> dict:
-    """Trace the same primary rays (one per pixel centre) through the
-    scene's triangles with Embree and with our kernels, in this run."""
-    try:
-        from embreex import mesh_construction, rtcore_scene
-    except ImportError:
-        raise UserError("--compare-embree needs the bench extra: pip install '.[bench]'") from None
-    triangles_only = dataclasses.replace(
-        scene, objects=tuple(o for o in scene.objects if isinstance(o, (Triangle, Mesh))),
-        render=dataclasses.replace(scene.render, samples=1))
-    corners, _, _, _ = scene_triangles(triangles_only)
-    if not len(corners):
-        raise UserError(f"{scene.source}: --compare-embree needs triangles in the scene")
-    # Pixel centres in the renderer's tile order (packets of nearby rays);
-    # Embree gets the very same array.
-    shape = renderer.resolve(features_for(triangles_only))
-    tiles = Tiles(scene.render.width, scene.render.height, shape.lanes, shape.tile_width)
-    pixels = tiles.pixel_order()
-    origins, directions = primary_ray(triangles_only, pixels, 0)
-    origins, directions = np.ascontiguousarray(origins), np.ascontiguousarray(directions)
-
-    start = time.perf_counter()
-    embree = rtcore_scene.EmbreeScene()
-    mesh_construction.TriangleMesh(embree, corners.astype(np.float32))
-    o32, d32 = origins.astype(np.float32), directions.astype(np.float32)
-    embree_ids = embree.run(o32, d32)  # the first call also builds Embree's BVH
-    embree_build_s = time.perf_counter() - start
-
-    def embree_run(threads: int) -> float:
-        parts = [(o32[i::threads].copy(), d32[i::threads].copy()) for i in range(threads)]
-        workers = [threading.Thread(target=embree.run, args=part) for part in parts]
-        start = time.perf_counter()
-        for w in workers:
-            w.start()
-        for w in workers:
-            w.join()
-        return time.perf_counter() - start
-
-    embree_1 = _median(embree_run(1) for _ in range(repeat))
-    embree_2 = _median(embree_run(2) for _ in range(repeat))
-    ours = []
-    for _ in range(repeat + 1):
-        _, prim, seconds = renderer.trace_rays(triangles_only, origins, directions)
-        ours.append(seconds)
-    ours_s = _median(ours[1:])
-    n = len(origins)
-    best = min(embree_1, embree_2)
-    return {
-        "rays": n,
-        "hits": int(np.count_nonzero(prim >= 0)),
-        "embree_hits": int(np.count_nonzero(embree_ids >= 0)),
-        "embree_build_s": embree_build_s,
-        "mrays_per_s": n / ours_s / 1e6,
-        "embree_mrays_per_s": {"1": n / embree_1 / 1e6, "2": n / embree_2 / 1e6},
-        "ratio": best / ours_s,
-    }
 
 
 def format_result(r: dict) -> list[str]:
@@ -169,9 +109,27 @@ def format_result(r: dict) -> list[str]:
     if "embree" in r:
         e = r["embree"]
         lines.append(
-            f"  embree  ours {e['mrays_per_s']:.1f} Mrays/s, "
+            f"  embree  primary: ours {e['mrays_per_s']:.1f} Mrays/s, "
             f"Embree {e['embree_mrays_per_s']['1']:.1f} (1 thread) / "
             f"{e['embree_mrays_per_s']['2']:.1f} (2 threads): ratio {e['ratio']:.2f}x; "
             f"hits {e['hits']} vs {e['embree_hits']}")
+        if "shadow" in e:
+            sh = e["shadow"]
+            lines.append(
+                f"          shadow: {sh['rays']} rays, ours {sh['mrays_per_s']:.1f} Mrays/s, "
+                f"Embree {sh['embree_mrays_per_s']['1']:.1f} / "
+                f"{sh['embree_mrays_per_s']['2']:.1f}: ratio {sh['ratio']:.2f}x; "
+                f"occluded {sh['occluded']} vs {sh['embree_occluded']}")
+    if "mitsuba" in r:
+        mt, f = r["mitsuba"], r["mitsuba"]["frame"]
+        lines.append(
+            f"  mitsuba primary: ours {mt['mrays_per_s']:.1f} Mrays/s, Mitsuba "
+            f"{mt['version']} {mt['variant']} packet {mt['mitsuba_mrays_per_s']:.1f} "
+            f"({mt['threads']} threads): ratio {mt['primary_ratio']:.2f}x; "
+            f"hits {mt['hits']} vs {mt['mitsuba_hits']}")
+        lines.append(
+            f"          frame ({f['lights']} lights, triangles only): ours {f['render_s']:.4f} s "
+            f"(kernels {f['kernel_s']:.4f} s), Mitsuba direct {f['mitsuba_s']:.4f} s: "
+            f"ratio {f['ratio']:.2f}x")
     return lines
 

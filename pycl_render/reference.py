@@ -67,7 +67,9 @@ class Geometry:
         return len(self.points)
 
 
-def geometry_of(scene: Scene) -> Geometry:
+def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
+    """The scene's Geometry; grid=False leaves out the triangle grid (for
+    shading given hits, which needs no ray search)."""
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, vertex_normals = scene_triangles(scene)
@@ -85,7 +87,7 @@ def geometry_of(scene: Scene) -> Geometry:
         normals=plane_normals, corners=corners, tri_normals=tri_normals,
         smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
         moller=scene.render.triangle_test == "moller",
-        grid=TriangleGrid(corners) if len(corners) >= GRID_MIN_TRIANGLES else None,
+        grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
         tex_index=tex_index, texcoords=texcoords)
 
 
@@ -395,12 +397,79 @@ def power(base, n):
 
 def offset_origin(p, n, scale):
     """Waechter & Binder's offset: OFFSET_ULPS ulps along n, or near the
-    origin a fraction of the local scale (the kernels' fp64 constants)."""
-    of_i = np.trunc(OFFSET_ULPS * n).astype(np.int64)
-    bits = p.view(np.int64)
-    p_i = (bits + np.where(p < 0, -of_i, of_i)).view(np.float64)
-    p_f = p + OFFSET_NEAR_ORIGIN * scale[:, None] * n
+    origin a fraction of the local scale: the kernels' fp64 constants for
+    float64 arrays, their fp32 ones for float32 arrays (to make the rays an
+    fp32 build would trace)."""
+    single = p.dtype == np.float32
+    of_i = np.trunc(OFFSET_ULPS * n).astype(np.int32 if single else np.int64)
+    bits = p.view(np.int32 if single else np.int64)
+    p_i = (bits + np.where(p < 0, -of_i, of_i)).view(p.dtype)
+    near = constants.OFFSET_NEAR_ORIGIN["fp32"] if single else OFFSET_NEAR_ORIGIN
+    p_f = p + (near * scale[:, None] * n).astype(p.dtype)
     return np.where(np.abs(p) < scale[:, None] * NEAR_ORIGIN_ZONE, p_f, p_i)
+
+
+def light_direction(light, p):
+    """Toward `light` from points p (N, 3): unit directions, distances (FAR
+    for a directional light), the points it can light at all (not on a
+    point light, inside a spot's cone) and spot_i * fat_i."""
+    factor = np.ones(len(p))
+    if light.kind == "directional":
+        to_light_dir = np.broadcast_to(
+            -_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
+        return to_light_dir, np.full(len(p), FAR), np.ones(len(p), dtype=bool), factor
+    to_light = np.asarray(light.position) - p
+    dist = np.linalg.norm(to_light, axis=1)
+    lit = dist > 0
+    to_light_dir = to_light / np.where(lit, dist, 1.0)[:, None]
+    c, lin, q = light.attenuation
+    denom = c + (lin + q * dist) * dist
+    factor = np.where(denom > 1, 1.0 / np.where(denom > 1, denom, 1.0), 1.0)
+    if light.kind == "spot":
+        axis = _normalize(np.asarray(light.direction, dtype=np.float64))
+        cos_angle = -(to_light_dir @ axis)
+        inside = cos_angle > math.cos(math.radians(light.cutoff))
+        lit &= inside
+        factor = factor * np.where(inside, power(np.where(inside, cos_angle, 1.0),
+                                                 light.falloff), 0.0)
+    return to_light_dir, dist, lit, factor
+
+
+def shadowed_candidates(lit, ng, to_light_dir, dist, radius):
+    """`lit` without the points a sphere shadows from inside (the ray toward
+    the light meets it again after the chord -2 r (Ng.L), Ng outward), and
+    the side of the surface each shadow ray leaves from."""
+    ngdotl = _dot(ng, to_light_dir)
+    lit = lit & ~((ngdotl < 0) & (radius > 0) & (dist > -2 * radius * ngdotl))
+    return lit, np.where((ngdotl < 0)[:, None], -ng, ng)
+
+
+def hit_radii(geo: Geometry, prim) -> np.ndarray:
+    """The hit sphere's radius per hit; 0 on flat primitives."""
+    radius = np.zeros(len(prim))
+    sph = prim < geo.n_spheres
+    radius[sph] = geo.radii[prim[sph]]
+    return radius
+
+
+def shadow_rays(scene: Scene, geo: Geometry, o, d, t, prim, u, v, dtype=np.float64):
+    """The shadow rays the contract traces from hits (every hit's, toward
+    every light that would light it), per light: (rows of the hits,
+    origins, unit directions, tmax), in `dtype` (float32: as an fp32 build
+    offsets them). For benchmarks against other ray tracers."""
+    p, ps, n, ng, scale, _ = surface_at(geo, o, d, t, prim, u, v)
+    radius = hit_radii(geo, prim)
+    out = []
+    for light in scene.lights:
+        to_light_dir, dist, lit, _ = light_direction(light, p)
+        lit &= _dot(n, to_light_dir) > 0
+        lit, side = shadowed_candidates(lit, ng, to_light_dir, dist, radius)
+        rows = np.flatnonzero(lit)
+        origin = offset_origin(ps[rows].astype(dtype), side[rows].astype(dtype), scale[rows])
+        tmax = np.minimum(dist[rows], constants.FAR["fp32"] if dtype == np.float32 else FAR)
+        out.append((rows, origin, np.ascontiguousarray(to_light_dir[rows], dtype),
+                    tmax.astype(dtype)))
+    return out
 
 
 def specular(model, n, to_light_dir, v, ndotl, shininess):
@@ -417,9 +486,7 @@ def specular(model, n, to_light_dir, v, ndotl, shininess):
 
 def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     p, ps, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
-    radius = np.zeros(len(d))  # of the hit sphere; 0 on flat primitives
-    sph = prim < geo.n_spheres
-    radius[sph] = geo.radii[prim[sph]]
+    radius = hit_radii(geo, prim)
     mats = scene.materials
     kd = np.array([m.diffuse for m in mats])[mat]
     ka = np.array([m.ambient for m in mats])[mat]
@@ -431,36 +498,12 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     view = -d
     color = ke + np.asarray(scene.ambient) * ka
     for light in scene.lights:
-        factor = np.ones(len(d))
-        if light.kind == "directional":
-            to_light_dir = np.broadcast_to(
-                -_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
-            dist = np.full(len(d), FAR)
-            lit = np.ones(len(d), dtype=bool)
-        else:
-            to_light = np.asarray(light.position) - p
-            dist = np.linalg.norm(to_light, axis=1)
-            lit = dist > 0
-            to_light_dir = to_light / np.where(lit, dist, 1.0)[:, None]
-            c, lin, q = light.attenuation
-            denom = c + (lin + q * dist) * dist
-            factor = np.where(denom > 1, 1.0 / np.where(denom > 1, denom, 1.0), 1.0)
-            if light.kind == "spot":
-                axis = _normalize(np.asarray(light.direction, dtype=np.float64))
-                cos_angle = -(to_light_dir @ axis)
-                inside = cos_angle > math.cos(math.radians(light.cutoff))
-                lit &= inside
-                factor = factor * np.where(inside, power(np.where(inside, cos_angle, 1.0),
-                                                         light.falloff), 0.0)
+        to_light_dir, dist, lit, factor = light_direction(light, p)
         ndotl = _dot(n, to_light_dir)
         lit &= ndotl > 0
         if scene.render.shadows:
-            # Seen from inside, a sphere shadows itself: the ray toward the
-            # light meets it again after the chord -2 r (Ng.L), Ng outward.
-            ngdotl = _dot(ng, to_light_dir)
-            lit &= ~((ngdotl < 0) & (radius > 0) & (dist > -2 * radius * ngdotl))
+            lit, side = shadowed_candidates(lit, ng, to_light_dir, dist, radius)
         if scene.render.shadows and lit.any():
-            side = np.where((ngdotl < 0)[:, None], -ng, ng)
             origin = offset_origin(ps[lit], side[lit], scale[lit])
             blocked = any_hit(geo, origin, np.ascontiguousarray(to_light_dir[lit]), dist[lit],
                               prim[lit])

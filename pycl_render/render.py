@@ -433,10 +433,18 @@ class Renderer:
                    features: Features | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Nearest hits of arbitrary rays: (t, prim, kernel seconds); prim -1
         for a miss. Primitives are numbered spheres, planes, then triangles."""
+        hits, seconds = self.nearest_hits(scene, origins, directions, features)
+        return hits["t"], hits["prim"], seconds
+
+    def nearest_hits(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
+                     features: Features | None = None) -> tuple[np.ndarray, float]:
+        """Nearest hits of arbitrary rays as a pr_hit array (t, u, v, prim,
+        prim numbered as in trace_rays) and the kernel seconds."""
         packed, hits, seconds, _ = self._ray_kernel(
             scene, features, "pr_trace_rays", origins, directions, {},
             lambda f: np.zeros(len(origins), struct_dtype("pr_hit", f.precision)))
-        return hits["t"], packed.scene_prims(hits["prim"]), seconds
+        hits["prim"] = packed.scene_prims(hits["prim"])
+        return hits, seconds
 
     def occluded_rays(self, scene: Scene, origins: np.ndarray, directions: np.ndarray,
                       tmax: np.ndarray,

@@ -69,13 +69,65 @@ def test_compare_embree_without_the_extra_is_a_clear_error(tmp_path, capsys, mon
 
 @pytest.mark.slow
 @requires_device
-def test_compare_embree_hit_counts_match(capsys):
+def test_compare_embree_hit_counts_match(capsys, tmp_path):
+    out_json = tmp_path / "b.json"
     assert main(["bench", str(SCENES / "mesh_torus.toml"), "--repeat", "1",
-                 "--compare-embree"]) == 0
+                 "--compare-embree", "--json", str(out_json)]) == 0
     out = capsys.readouterr().out.splitlines()
     embree = next(line for line in out if "embree" in line)
     ours, theirs = (int(x) for x in embree.split("hits ")[1].split(" vs "))
     assert abs(ours - theirs) <= 3  # rays through exact edges may go either way
+    # The shadow rays of those hits, one per lit hit and light: as many as
+    # the render traced (give or take the few that fp32 and fp64 decide
+    # apart at N.L = 0), blocked alike by both.
+    (result,) = json.loads(out_json.read_text())
+    shadow = result["embree"]["shadow"]
+    assert abs(shadow["rays"] - result["rays"]["shadow"]) <= 0.001 * shadow["rays"]
+    assert shadow["occluded"] > 0
+    assert abs(shadow["occluded"] - shadow["embree_occluded"]) <= 0.001 * shadow["rays"]
+    assert shadow["ratio"] > 0 and shadow["embree_mrays_per_s"]["2"] > 0
+
+
+def _mitsuba_works() -> bool:
+    try:
+        from pycl_render.peers import _mitsuba
+
+        _mitsuba()
+        return True
+    except Exception:  # noqa: BLE001 - any failure: the test below says which
+        return False
+
+
+@pytest.mark.slow
+@requires_device
+def test_compare_mitsuba_traces_the_same_rays(tmp_path):
+    # The bench extra brings Mitsuba and CI installs the LLVM it needs: a
+    # missing one is a failure here, not a skip.
+    assert _mitsuba_works(), "Mitsuba 3's LLVM backend did not start (pip install '.[bench]', " \
+                             "and an LLVM >= 16 such as Debian's libllvm19)"
+    out_json = tmp_path / "m.json"
+    assert main(["bench", str(SCENES / "mesh_torus.toml"), "--repeat", "1", "--width", "160",
+                 "--height", "100", "--compare-mitsuba", "--json", str(out_json)]) == 0
+    (result,) = json.loads(out_json.read_text())
+    m = result["mitsuba"]
+    assert m["rays"] == 160 * 100 and m["hits"] > 0
+    assert abs(m["hits"] - m["mitsuba_hits"]) <= 3  # the same rays, the same triangles
+    frame = m["frame"]
+    assert frame["lights"] == 2 and frame["mitsuba_s"] > 0 and frame["render_s"] > 0
+    assert frame["ratio"] == pytest.approx(frame["mitsuba_s"] / frame["render_s"])
+
+
+@requires_device
+def test_compare_mitsuba_without_its_llvm_is_a_clear_error(capsys, monkeypatch):
+    import subprocess
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: SimpleNamespace(
+        returncode=-6, stderr="Critical Dr.Jit compiler failure: cannot use LLVM 15"))
+    assert main(["bench", str(SCENES / "mesh_smooth.toml"), "--repeat", "1", "--width", "16",
+                 "--height", "16", "--compare-mitsuba"]) == 2
+    err = capsys.readouterr().err
+    assert "LLVM" in err and "DRJIT_LIBLLVM_PATH" in err and len(err.strip().splitlines()) == 1
 
 
 @requires_device

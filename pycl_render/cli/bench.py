@@ -28,8 +28,14 @@ def add_parser(sub) -> None:
                    help="compile every feature in, not only what the scene uses (the baseline "
                         "of the specialisation gain)")
     p.add_argument("--compare-embree", action="store_true",
-                   help="also trace the same primary rays (one per pixel centre) through the "
-                        "scene's triangles with Embree, 1 and 2 threads (pip install '.[bench]')")
+                   help="also trace the same primary rays (one per pixel centre) and the shadow "
+                        "rays of their hits through the scene's triangles with Embree, 1 and 2 "
+                        "threads (pip install '.[bench]')")
+    p.add_argument("--compare-mitsuba", action="store_true",
+                   help="also trace the same primary rays as one Mitsuba 3 packet, and time "
+                        "whole frames of the scene's triangles and lights with Mitsuba's "
+                        "direct integrator against ours (pip install '.[bench]'; Mitsuba's "
+                        "LLVM backend needs LLVM >= 16)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for name in args.scenes:
         result = bench_scene(renderer, name, args.repeat, changes, args.compare_embree,
-                             args.generic, policy)
+                             args.generic, policy, args.compare_mitsuba)
         print("\n".join(format_result(result)), flush=True)
         results.append(result)
     if json_path:
