@@ -71,7 +71,31 @@ def write(path: str, positions, vertex_normals, rows: int, cols: int, wrap: bool
 CAMERAS = {"torus": "[0, 2.2, 3.2]", "terrain": "[0, 1.4, 1.9]"}
 
 
-def write_scene(path: str, mesh: str, shape: str) -> None:
+# The lit frame of the comparisons with Mitsuba 3 (README, "Whole frames"):
+# four point lights around the mesh, and a diffuse material, which both
+# renderers shade alike.
+FOUR_LIGHTS = """[materials.m]
+diffuse = [0.7, 0.5, 0.3]
+""" + "".join(f"""
+[[lights]]
+type = "point"
+position = {position}
+intensity = {intensity}
+""" for position, intensity in (([2, 4, 3], [0.5, 0.5, 0.5]), ([-3, 3, 2], [0.4, 0.4, 0.5]),
+                                ([0, 5, -3], [0.3, 0.3, 0.3]), ([3, 1.5, -2], [0.3, 0.2, 0.2])))
+
+ONE_LIGHT = """[materials.m]
+diffuse = [0.7, 0.5, 0.3]
+specular = [0.3, 0.3, 0.3]
+shininess = 20
+
+[[lights]]
+type = "point"
+position = [2, 4, 3]
+"""
+
+
+def write_scene(path: str, mesh: str, shape: str, lights: int = 1) -> None:
     relative = os.path.relpath(os.path.abspath(mesh), os.path.dirname(os.path.abspath(path)))
     with open(path, "w") as f:
         f.write(f"""[render]
@@ -86,15 +110,7 @@ fov = 50
 [ambient]
 intensity = [0.1, 0.1, 0.1]
 
-[materials.m]
-diffuse = [0.7, 0.5, 0.3]
-specular = [0.3, 0.3, 0.3]
-shininess = 20
-
-[[lights]]
-type = "point"
-position = [2, 4, 3]
-
+{ONE_LIGHT if lights == 1 else FOUR_LIGHTS}
 [[objects]]
 type = "mesh"
 file = "{relative}"
@@ -114,13 +130,16 @@ def main():
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--scene", metavar="TOML",
                         help="also write a benchmark scene using the mesh")
+    parser.add_argument("--lights", type=int, choices=(1, 4), default=1,
+                        help="the scene's lights: 1 (a point light, Phong highlights) or 4 "
+                             "(four point lights, diffuse: the frame of the Mitsuba comparison)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     positions, vertex_normals, rows, cols, wrap = (torus if args.shape == "torus" else terrain)(
         args.triangles, rng)
     write(args.output, positions, vertex_normals, rows, cols, wrap, args.normals, args.quads)
     if args.scene:
-        write_scene(args.scene, args.output, args.shape)
+        write_scene(args.scene, args.output, args.shape, args.lights)
 
 
 if __name__ == "__main__":

@@ -44,3 +44,56 @@ def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
     monkeypatch.setattr(program, "source_hash", lambda: "0")
     with pytest.raises(BuildError, match="building broken.cl failed with options"):
         program.build_program(renderer.context, "broken.cl", ["-DPR_TEST=1"])
+
+
+def _unique_features(scene, tag: str):
+    """The scene's features with a define no source reads: a program no
+    cache (ours, pyopencl's, PoCL's on disk) has seen, so PoCL compiles its
+    kernels at their first launch again."""
+    import dataclasses
+    import uuid
+
+    return dataclasses.replace(features_for(scene),
+                               extra_defines=((f"PR_UNUSED_{tag}_{uuid.uuid4().hex}", "1"),))
+
+
+def test_a_new_program_compiles_its_kernels_in_the_build(renderer, monkeypatch):
+    """After a build, both render kernels are launched once over no pixels
+    in one work-group of the renders' size, before the render launches
+    anything; so the first render's launches find them compiled and
+    render_s holds no compile (build_s does)."""
+    import threading
+
+    import pyopencl as cl
+
+    scene = scene_from_dict(base_scene())
+    features = _unique_features(scene, "warm")
+    launches, real = [], cl.enqueue_nd_range_kernel
+
+    def spy(queue, kernel, global_size, local_size, *args, **kwargs):
+        launches.append((kernel.function_name, tuple(global_size),
+                         tuple(local_size or ()), threading.current_thread().name))
+        return real(queue, kernel, global_size, local_size, *args, **kwargs)
+
+    monkeypatch.setattr(cl, "enqueue_nd_range_kernel", spy)
+    result = renderer.render(scene, features)
+    size = (renderer.local_size,)
+    assert launches[:2] == [("pr_trace_primary", size, size, "pycl-render build"),
+                            ("pr_shade", size, size, "pycl-render build")]
+    assert {name for name, _, _, _ in launches[2:]} == {"pr_trace_primary", "pr_shade"}
+    assert all(thread != "pycl-render build" for *_, thread in launches[2:])
+    assert result.build_s > 0
+    # built once: the next render builds nothing and launches no warm-up
+    launches.clear()
+    assert renderer.render(scene, features).build_s == 0.0
+    assert launches and all(thread != "pycl-render build" for *_, thread in launches)
+
+
+def test_a_failed_build_on_the_build_thread_reaches_the_caller(renderer):
+    import dataclasses
+
+    scene = scene_from_dict(base_scene())
+    broken = dataclasses.replace(_unique_features(scene, "broken"),
+                                 extra_defines=(("restrict", "1"),))  # a syntax error
+    with pytest.raises(BuildError, match="building render.cl failed"):
+        renderer.render(scene, broken)

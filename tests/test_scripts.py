@@ -46,3 +46,19 @@ def test_ab_bvh(spheres):
     out = run("scripts/ab_bvh.py", '[{}, {"leaf_max": 2}, {"LEAF_MAX": 4}]', str(spheres))
     lines = out.splitlines()
     assert len(lines) == 3 and "{'leaf_max': 2}" in lines[1] and "{'leaf_max': 4}" in lines[2]
+
+
+@pytest.mark.parametrize("lights", [1, 4])
+def test_make_mesh_writes_the_benchmark_scenes(tmp_path, lights):
+    from pycl_render.scene import Mesh, load_scene
+
+    obj, toml = tmp_path / "t.obj", tmp_path / "t.toml"
+    run("scripts/make_mesh.py", "torus", "2000", str(obj), "--scene", str(toml),
+        "--lights", str(lights))
+    scene = load_scene(toml)
+    assert [light.kind for light in scene.lights] == ["point"] * lights
+    (mesh,) = [o for o in scene.objects if isinstance(o, Mesh)]
+    assert len(mesh.corners) >= 1900 and mesh.shaded_smooth
+    # the four-light frame is diffuse, as Mitsuba's comparison renders it
+    specular = scene.materials[mesh.material].specular
+    assert (specular == (0.0, 0.0, 0.0)) == (lights == 4)
