@@ -14,12 +14,24 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
+    import sys
+
+    import pyopencl as cl
+
+    from ..calibration import cached_calibration
     from ..device import all_devices, describe_devices, device_spec
     from ..render import default_choice
 
-    if not all_devices():
+    devices = [d for _, _, d in all_devices()]
+    if not devices:
         print("\n".join(describe_devices()))
         return 0
+    if (len(devices) > 1 and not os.environ.get("PYOPENCL_CTX")
+            and not any(d.type & cl.device_type.GPU for d in devices)
+            and cached_calibration(devices) is None):
+        print("finding the fastest CPU device (once per machine: a few seconds)...",
+              file=sys.stderr, flush=True)
     default, why = default_choice()
     print("\n".join(describe_devices(default)))
     print(f"* default {device_spec(default)}: {why}")
