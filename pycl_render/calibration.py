@@ -83,10 +83,11 @@ def calibration_scene() -> Scene:
     return dataclasses.replace(scene, objects=(*scene.objects, calibration_mesh(torus)))
 
 
-def calibration_timer(renderer) -> Callable[[], float]:
-    """A function that renders the calibration scene once with `renderer`
-    (anything with render(scene).stage_s) and returns its kernel seconds."""
-    scene = calibration_scene()
+def calibration_timer(renderer, scene: Scene | None = None) -> Callable[[], float]:
+    """A function that renders the calibration scene (or `scene`, the same
+    one built once for every device) once with `renderer` (anything with
+    render(scene).stage_s) and returns its kernel seconds."""
+    scene = scene or calibration_scene()
     return lambda: sum(renderer.render(scene).stage_s.values())
 
 
@@ -120,12 +121,15 @@ def cached_calibration(devices: list[cl.Device]) -> dict | None:
         cached = json.loads(cache_file().read_text())
     except (OSError, ValueError, RecursionError):
         return None
-    if (isinstance(cached, dict) and cached.get("devices") == _cache_key(devices)
+    if not (isinstance(cached, dict) and cached.get("devices") == _cache_key(devices)
             and cached.get("version") == CALIBRATION_VERSION
-            and isinstance(cached.get("seconds"), dict)
             and any(signature(d) == cached.get("fastest") for d in devices)):
-        return cached
-    return None
+        return None
+    seconds = cached.get("seconds")
+    if not (isinstance(seconds, dict) and all(
+            isinstance(seconds.get(signature(d)), (int, float)) for d in devices)):
+        return None
+    return cached
 
 
 def fastest_device(devices: list[cl.Device],
@@ -135,16 +139,24 @@ def fastest_device(devices: list[cl.Device],
     the cache file, keyed by the set of devices, so it is measured once per
     machine and installation, not at every start; a cache file that cannot be
     read or makes no sense is measured anew."""
+    return fastest_with_seconds(devices, make_timer)[0]
+
+
+def fastest_with_seconds(devices: list[cl.Device],
+                         make_timer: Callable[[cl.Device], Callable[[], float]]
+                         ) -> tuple[cl.Device, dict[str, float]]:
+    """fastest_device, and every device's seconds by signature (empty for a
+    single device)."""
     if len(devices) == 1:
-        return devices[0]
+        return devices[0], {}
     cached = cached_calibration(devices)
     if cached is not None:
-        return next(d for d in devices if signature(d) == cached["fastest"])
+        return next(d for d in devices if signature(d) == cached["fastest"]), cached["seconds"]
     seconds = measure_in_turns([make_timer(device) for device in devices])
     best = devices[seconds.index(min(seconds))]
+    by_device = dict(zip(map(signature, devices), seconds, strict=True))
     text = json.dumps({"version": CALIBRATION_VERSION, "devices": _cache_key(devices),
-                       "scene": DESCRIPTION, "fastest": signature(best),
-                       "seconds": dict(zip(map(signature, devices), seconds, strict=True))},
+                       "scene": DESCRIPTION, "fastest": signature(best), "seconds": by_device},
                       indent=2)
     try:  # atomically: a process starting meanwhile reads the old file or the new one
         path = cache_file()
@@ -152,4 +164,4 @@ def fastest_device(devices: list[cl.Device],
         atomic_write(path, lambda f: f.write(text.encode()))
     except OSError:
         pass  # a read-only home only costs a calibration per start
-    return best
+    return best, by_device

@@ -88,7 +88,8 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     # With the disk caches warm now; built into the renderer's own cache,
     # unless it had the program already: then one build is timed apart.
     if renderer.program(features)[1] == 0.0:
-        build_program(renderer.context, "render.cl", features.build_options())
+        renderer.warm_up(build_program(renderer.context, "render.cl", features.build_options()),
+                         features)
     start = step("build", start)
     warm_s = host[-1][2] - host[-1][1]
     packed, _, _ = renderer.upload(scene, features)  # packed, the BVH built, copies made
@@ -103,8 +104,10 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     host += [("pack", start, pack_end), ("bvh", pack_end, pack_end + built_s),
              ("upload", pack_end + built_s, end)]
     first_start = time.perf_counter()
-    renderer.render(scene, features)  # PoCL compiles each kernel at its first launch
-    first_s = step("first render (kernels compiled)", first_start) - first_start
+    # The build already launched the kernels once (PoCL compiles at a first
+    # launch); what this first render takes beyond the others is left over.
+    renderer.render(scene, features)
+    first_s = step("first render", first_start) - first_start
     runs, walls = [], []
     for k in range(repeat):
         progress(f"render {k + 1} of {repeat}")

@@ -6,6 +6,7 @@ import hashlib
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 
@@ -71,8 +72,11 @@ class ProgramCache:
         with self._lock:
             return (entry, tuple(options)) in self._programs
 
-    def get(self, entry: str, options: list[str]) -> tuple[cl.Program, float]:
-        """The program and the seconds this call spent building it (0 when cached)."""
+    def get(self, entry: str, options: list[str],
+            prepare: Callable[[cl.Program], None] | None = None) -> tuple[cl.Program, float]:
+        """The program and the seconds this call spent building it (0 when
+        cached). `prepare(program)` runs after a new build, before the program
+        is cached (so a program found here is always prepared); its time counts."""
         key = (entry, tuple(options))
         with self._lock:  # builds are serialised; PoCL builds one at a time anyway
             program = self._programs.get(key)
@@ -81,6 +85,8 @@ class ProgramCache:
                 return program, 0.0
             start = time.perf_counter()
             program = build_program(self.context, entry, options)
+            if prepare is not None:
+                prepare(program)
             self._programs[key] = program
             while len(self._programs) > self.capacity:
                 self._programs.popitem(last=False)

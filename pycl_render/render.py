@@ -6,12 +6,12 @@ that timeline, and the stage times are derived from it.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import os
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
 
 import numpy as np
 import pyopencl as cl
@@ -22,8 +22,9 @@ from .calibration import (
     DESCRIPTION,
     cache_file,
     cached_calibration,
+    calibration_scene,
     calibration_timer,
-    fastest_device,
+    fastest_with_seconds,
 )
 from .counters import CounterBuffers, counters_band
 from .device import device_candidates, device_label, device_spec, has_fp64, signature
@@ -87,48 +88,45 @@ def packet_lanes(device: cl.Device, precision: str) -> int:
     return 16 if width >= 16 else 8
 
 
-def default_choice() -> tuple[cl.Device, str]:
+def default_choice(progress: Callable[[str], None] = lambda message: None
+                   ) -> tuple[cl.Device, str]:
     """The device a render uses when no --device is given, and why (for
-    `pycl-render devices`); calibrates several CPU devices if not yet done."""
+    `pycl-render devices`); calibrates several CPU devices if not yet done,
+    saying so to `progress` first."""
     devices = device_candidates(None)
-    device = default_device()
-    if os.environ.get("PYOPENCL_CTX"):
-        return device, f"named by PYOPENCL_CTX={os.environ['PYOPENCL_CTX']}"
-    if device.type & cl.device_type.GPU:
-        return device, "the first GPU"
     if len(devices) == 1:
-        return device, "the only device"
-    cached = cached_calibration(devices)
-    seconds = cached["seconds"] if cached else {}
+        device = devices[0]
+        if os.environ.get("PYOPENCL_CTX"):
+            return device, f"named by PYOPENCL_CTX={os.environ['PYOPENCL_CTX']}"
+        return device, "the first GPU" if device.type & cl.device_type.GPU else "the only device"
+    if cached_calibration(devices) is None:
+        progress("finding the fastest CPU device (once per machine: a few seconds)...")
+    device, seconds = _fastest(devices)
     others = ", ".join(f"{1e3 * seconds[signature(d)]:.1f} ms on {device_spec(d)}"
-                       for d in devices if d != device and signature(d) in seconds)
-    mine = seconds.get(signature(device))
-    timing = f": {1e3 * mine:.1f} ms a render, against {others}" if mine and others else ""
+                       for d in devices if d != device)
     return device, (f"of {len(devices)} CPU devices, the fastest on the calibration scene "
-                    f"({DESCRIPTION}){timing}; measured once, remembered in {cache_file()}")
+                    f"({DESCRIPTION}): {1e3 * seconds[signature(device)]:.1f} ms a render, "
+                    f"against {others}; measured once, remembered in {cache_file()}")
 
 
 def default_device(spec: str | None = None) -> cl.Device:
     """The device of a `--device` spec or PYOPENCL_CTX, else the first GPU,
     else of several CPU devices the fastest by calibration (calibration.py)."""
     devices = device_candidates(spec)
-    if len(devices) == 1:
-        return devices[0]
-    return fastest_device(devices, lambda device: calibration_timer(Renderer(device)))
+    return devices[0] if len(devices) == 1 else _fastest(devices)[0]
 
 
-def _in_background(function: Callable, *args) -> Future:
-    """function(*args) on a new thread; its result (or exception) in the future."""
-    future: Future = Future()
+def _fastest(devices: list[cl.Device]) -> tuple[cl.Device, dict[str, float]]:
+    """calibration.fastest_with_seconds, the calibration scene built (only
+    when it is measured) once for all devices."""
+    scene: list[Scene] = []
 
-    def run():
-        try:
-            future.set_result(function(*args))
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller
-            future.set_exception(exc)
+    def make_timer(device: cl.Device) -> Callable[[], float]:
+        if not scene:
+            scene.append(calibration_scene())
+        return calibration_timer(Renderer(device), scene[0])
 
-    threading.Thread(target=run, name="pycl-render build", daemon=True).start()
-    return future
+    return fastest_with_seconds(devices, make_timer)
 
 
 class Renderer:
@@ -165,6 +163,10 @@ class Renderer:
         self.bvh_cache = BvhCache(bvh_cache_size)
         self._lock = threading.RLock()
         self._warm_lock = threading.Lock()
+        # Builds a new program while render() packs the scene (not a daemon:
+        # the interpreter waits for a build in progress rather than exit under it).
+        self._builder = concurrent.futures.ThreadPoolExecutor(
+            1, thread_name_prefix="pycl-render-build")
         self._warm_queue: cl.CommandQueue | None = None  # for _warm_up's launches
         self._warm_buffer: cl.Buffer | None = None
         self._uploaded = None  # (scene, key, packed, buffers) of the last upload
@@ -211,26 +213,23 @@ class Renderer:
 
     def program(self, features: Features) -> tuple[cl.Program, float]:
         """The built program for `features`, its render kernels compiled, and
-        the seconds that took (0 when cached): see `_build`."""
+        the seconds that took (0 when cached). A new build launches both
+        render kernels once over no pixels before it is cached, so that a
+        driver that compiles a kernel at its first launch (PoCL: 0.3 s and
+        1.0 s for the showcase) does it here, and the seconds count it."""
         self._check_precision(features)
-        return self._build(self.resolve(features))
+        features = self.resolve(features)
+        return self.programs.get("render.cl", features.build_options(),
+                                 lambda program: self.warm_up(program, features))
 
-    def _build(self, features: Features) -> tuple[cl.Program, float]:
-        """Builds the program and, when the build is new, launches its two
-        render kernels once over no pixels, so that a driver that compiles a
-        kernel at its first launch (PoCL: 0.3 s and 1.0 s for the showcase)
-        does it here, and the seconds returned count it."""
-        start = time.perf_counter()
-        program, seconds = self.programs.get("render.cl", features.build_options())
-        if seconds and self.local_size:  # under the driver's choice, the size is not known
-            self._warm_up(program, features)
-            seconds = time.perf_counter() - start
-        return program, seconds
-
-    def _warm_up(self, program: cl.Program, features: Features) -> None:
-        """Launch pr_trace_primary and pr_shade with a count of 0 (every
-        work-item returns at once) in one work-group of the renders' size,
-        on a queue of their own, and wait for them."""
+    def warm_up(self, program: cl.Program, features: Features) -> None:
+        """Launch pr_trace_primary and pr_shade of `program` (built for
+        `features`) with a count of 0 (every work-item returns at once) in
+        one work-group of the renders' size, on a queue of their own, and
+        wait for them. Under the driver's choice of size (local_size None)
+        the size is not known: nothing is launched."""
+        if not self.local_size:
+            return
         with self._warm_lock:
             if self._warm_queue is None:
                 self._warm_queue = cl.CommandQueue(self.context)
@@ -267,20 +266,19 @@ class Renderer:
         features = self.resolve(features or features_for(scene))
         check_extent(scene, features.precision)
         self._check_precision(features)
-        # A new program builds (and its kernels compile) on another thread
+        # A new program builds (and its kernels compile) on the build thread
         # while this one packs the scene: the driver's compiler releases the GIL.
         building = (None if self.programs.has("render.cl", features.build_options())
-                    else _in_background(self._build, features))
+                    else self._builder.submit(self.program, features))
         with self._lock:
             start = time.perf_counter()
             recorder = Recorder(self.context, self.queue)
-            try:
-                packed, scene_buffers, fresh = self._upload(scene, features, bvh_params, recorder)
-            finally:
-                waiting = time.perf_counter()
-                # the build's own error first; a failed upload still waits for it to end
-                program, build_s = (building.result() if building is not None
-                                    else self._build(features))
+            # (should the upload fail, its error is the one raised; a build in
+            # flight finishes on its thread and is cached for the next render)
+            packed, scene_buffers, fresh = self._upload(scene, features, bvh_params, recorder)
+            waiting = time.perf_counter()
+            program, build_s = building.result() if building is not None else \
+                self.program(features)
             start += time.perf_counter() - waiting  # the build's time, not the render's
             width, height, samples = scene.render.width, scene.render.height, scene.render.samples
             lanes = features.lanes

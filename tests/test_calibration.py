@@ -111,3 +111,15 @@ def test_calibration_timer_renders_the_calibration_scene():
 
     timer = calibration.calibration_timer(Timer())
     assert timer() == pytest.approx(0.03) and seen == ["<calibration>"]
+
+
+def test_a_cache_file_without_every_devices_seconds_is_measured_anew(cache_home):
+    slow, fast = fake("1.0"), fake("2.0")
+    calls = []
+    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
+    calibration.fastest_device([slow, fast], make_timer)
+    saved = json.loads(cache_home.read_text())
+    saved["seconds"][calibration.signature(slow)] = "fast"
+    cache_home.write_text(json.dumps(saved))
+    assert calibration.cached_calibration([slow, fast]) is None
+    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 4

@@ -42,7 +42,7 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     launches = [e for e in trace if e.get("cat") == "kernel"]
     assert len(launches) == sum(k["launches"] for k in r["kernels"])
     assert {e["name"] for e in trace if e.get("pid") == 1 and e["ph"] == "X"} == {
-        "load", "build", "pack", "bvh", "upload", "first render (kernels compiled)",
+        "load", "build", "pack", "bvh", "upload", "first render",
         "render 1", "render 2", "render 3"}
     # The traced render's operations lie inside its host span (render 2 of 3).
     span = next(e for e in trace if e.get("name") == "render 2")

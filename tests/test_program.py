@@ -78,15 +78,17 @@ def test_a_new_program_compiles_its_kernels_in_the_build(renderer, monkeypatch):
     monkeypatch.setattr(cl, "enqueue_nd_range_kernel", spy)
     result = renderer.render(scene, features)
     size = (renderer.local_size,)
-    assert launches[:2] == [("pr_trace_primary", size, size, "pycl-render build"),
-                            ("pr_shade", size, size, "pycl-render build")]
+    build_thread = launches[0][3]
+    assert build_thread.startswith("pycl-render-build")
+    assert launches[:2] == [("pr_trace_primary", size, size, build_thread),
+                            ("pr_shade", size, size, build_thread)]
     assert {name for name, _, _, _ in launches[2:]} == {"pr_trace_primary", "pr_shade"}
-    assert all(thread != "pycl-render build" for *_, thread in launches[2:])
+    assert all(thread != build_thread for *_, thread in launches[2:])
     assert result.build_s > 0
     # built once: the next render builds nothing and launches no warm-up
     launches.clear()
     assert renderer.render(scene, features).build_s == 0.0
-    assert launches and all(thread != "pycl-render build" for *_, thread in launches)
+    assert launches and all(thread != build_thread for *_, thread in launches)
 
 
 def test_a_failed_build_on_the_build_thread_reaches_the_caller(renderer):

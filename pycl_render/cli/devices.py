@@ -14,25 +14,20 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
     import sys
 
-    import pyopencl as cl
-
-    from ..calibration import cached_calibration
     from ..device import all_devices, describe_devices, device_spec
     from ..render import default_choice
 
-    devices = [d for _, _, d in all_devices()]
-    if not devices:
+    if not all_devices():
         print("\n".join(describe_devices()))
         return 0
-    if (len(devices) > 1 and not os.environ.get("PYOPENCL_CTX")
-            and not any(d.type & cl.device_type.GPU for d in devices)
-            and cached_calibration(devices) is None):
-        print("finding the fastest CPU device (once per machine: a few seconds)...",
-              file=sys.stderr, flush=True)
-    default, why = default_choice()
+    try:
+        default, why = default_choice(lambda message: print(message, file=sys.stderr,
+                                                            flush=True))
+    except Exception:
+        print("\n".join(describe_devices()), flush=True)  # the list still, then the error
+        raise
     print("\n".join(describe_devices(default)))
     print(f"* default {device_spec(default)}: {why}")
     return 0
