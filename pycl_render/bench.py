@@ -3,7 +3,6 @@ Embree and Mitsuba 3 on the same rays (peers.py)."""
 
 from __future__ import annotations
 
-import statistics
 import time
 
 from . import bvh, peers
@@ -11,13 +10,9 @@ from .device import version_line, versions
 from .features import features_for
 from .files import ReadPolicy
 from .render import Renderer
-from .result import mrays_per_s
+from .result import median, mrays_per_s
 from .scene import Sphere, load_scene
 from .scene_arrays import primitive_boxes, scene_triangles
-
-
-def _median(values) -> float:
-    return float(statistics.median(values))
 
 
 def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
@@ -43,9 +38,9 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     packed, _, _ = renderer.upload(scene, features)
     warm = renderer.render(scene, features)
     runs = [renderer.render(scene, features) for _ in range(repeat)]
-    primary_s = _median(r.stage_s["primary"] for r in runs)
-    shade_s = _median(r.stage_s["shade"] for r in runs)
-    total_s = _median(r.stage_s["primary"] + r.stage_s["shade"] for r in runs)
+    primary_s = median(r.stage_s["primary"] for r in runs)
+    shade_s = median(r.stage_s["shade"] for r in runs)
+    total_s = median(r.stage_s["primary"] + r.stage_s["shade"] for r in runs)
     rays = warm.rays
     triangles = len(packed.triangle_order)
     result = {

@@ -14,8 +14,8 @@ as an fp32 build offsets them), light by light.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
-import statistics
 import subprocess
 import sys
 import threading
@@ -29,13 +29,10 @@ from .errors import UserError
 from .features import features_for
 from .reference import primary_ray
 from .render import Renderer
+from .result import median
 from .scene import Mesh, Scene, Triangle
-from .scene_arrays import camera_basis, scene_triangles
+from .scene_arrays import camera_basis
 from .tiles import Tiles
-
-
-def _median(values) -> float:
-    return float(statistics.median(values))
 
 
 def triangles_only(scene: Scene) -> Scene:
@@ -49,20 +46,35 @@ def triangles_only(scene: Scene) -> Scene:
 class Rays:
     """The rays a comparison traces, float32, and our kernel's answers."""
     scene: Scene                   # triangles only
-    corners: np.ndarray            # (T, 3, 3) float32, scene order
+    geometry: reference.Geometry   # its triangles (corners, normals) in float64, scene order
     origins: np.ndarray            # (N, 3) primary rays, our tile order
     directions: np.ndarray
     hits: np.ndarray               # our pr_hit per primary ray (prim in scene numbering)
     primary_s: list[float]         # our kernel seconds per timed trace
-    shadow: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per light: origins, dirs, tmax
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(T, 3, 3) float32."""
+        return np.ascontiguousarray(self.geometry.corners, np.float32)
+
+    def shadow(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The shadow rays of the hits (origins, directions, tmax), light by light."""
+        hits, hit = self.hits, self.hits["prim"] >= 0
+        parts = reference.shadow_rays(
+            self.scene, self.geometry, self.origins[hit].astype(np.float64),
+            self.directions[hit].astype(np.float64), hits["t"][hit].astype(np.float64),
+            hits["prim"][hit].astype(np.int64), hits["u"][hit].astype(np.float64),
+            hits["v"][hit].astype(np.float64), np.float32)
+        return tuple(np.ascontiguousarray(np.concatenate([part[k] for part in parts]))
+                     for k in (1, 2, 3))
 
 
 def same_rays(renderer: Renderer, scene: Scene, repeat: int) -> Rays:
     """Our primary rays of `scene` (triangles only), traced `repeat` + 1
-    times by our kernel (the first untimed), and the shadow rays of their hits."""
+    times by our kernel (the first untimed)."""
     only = triangles_only(scene)
-    corners, _, _, _ = scene_triangles(only)
-    if not len(corners):
+    geometry = reference.geometry_of(only, grid=False)
+    if not len(geometry.corners):
         raise UserError(f"{scene.source}: comparing with Embree or Mitsuba needs triangles "
                         f"in the scene")
     # Pixel centres in the renderer's tile order (packets of nearby rays);
@@ -76,20 +88,7 @@ def same_rays(renderer: Renderer, scene: Scene, repeat: int) -> Rays:
     for _ in range(repeat + 1):
         hits, s = renderer.nearest_hits(only, o32, d32)
         seconds.append(s)
-    hit = hits["prim"] >= 0
-    geo = reference.geometry_of(only, grid=False)
-    shadow = [(o, d, t) for _, o, d, t in reference.shadow_rays(
-        only, geo, o32[hit].astype(np.float64), d32[hit].astype(np.float64),
-        hits["t"][hit].astype(np.float64), hits["prim"][hit].astype(np.int64),
-        hits["u"][hit].astype(np.float64), hits["v"][hit].astype(np.float64), np.float32)]
-    return Rays(only, np.ascontiguousarray(corners, np.float32), o32, d32, hits, seconds[1:],
-                shadow)
-
-
-def _shadow_arrays(rays: Rays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every light's shadow rays in one array each, light by light."""
-    return tuple(np.ascontiguousarray(np.concatenate([part[k] for part in rays.shadow]))
-                 for k in range(3))
+    return Rays(only, geometry, o32, d32, hits, seconds[1:])
 
 
 # --------------------------------------------------------------------------
@@ -128,10 +127,10 @@ def compare_with_embree(renderer: Renderer, rays: Rays, repeat: int) -> dict:
     def occluded(o, d, t):
         return embree.run(o, d, dists=t, query="OCCLUDED")
 
-    primary = {str(k): _median(_threaded(embree.run, [rays.origins, rays.directions], k)
+    primary = {str(k): median(_threaded(embree.run, [rays.origins, rays.directions], k)
                                for _ in range(repeat)) for k in (1, 2)}
     n = len(rays.origins)
-    ours_s = _median(rays.primary_s)
+    ours_s = median(rays.primary_s)
     result = {
         "rays": n,
         "hits": int(np.count_nonzero(rays.hits["prim"] >= 0)),
@@ -141,15 +140,15 @@ def compare_with_embree(renderer: Renderer, rays: Rays, repeat: int) -> dict:
         "embree_mrays_per_s": {k: n / s / 1e6 for k, s in primary.items()},
         "ratio": min(primary.values()) / ours_s,
     }
-    so, sd, st = _shadow_arrays(rays)
+    so, sd, st = rays.shadow()
     if len(so):
-        shadow = {str(k): _median(_threaded(occluded, [so, sd, st], k) for _ in range(repeat))
+        shadow = {str(k): median(_threaded(occluded, [so, sd, st], k) for _ in range(repeat))
                   for k in (1, 2)}
         ours = []
         for _ in range(repeat + 1):
             blocked, seconds = renderer.occluded_rays(rays.scene, so, sd, st)
             ours.append(seconds)
-        ours_shadow_s = _median(ours[1:])
+        ours_shadow_s = median(ours[1:])
         m = len(so)
         result["shadow"] = {
             "rays": m,
@@ -178,6 +177,17 @@ assert scene.ray_intersect_preliminary(ray).is_valid()[0]
 """
 
 
+@functools.cache
+def backend_failure() -> str | None:
+    """Why Mitsuba's LLVM backend does not start in a fresh process (its last
+    line of error), or None when it does: asked once per process."""
+    probe = subprocess.run([sys.executable, "-c", _MITSUBA_PROBE], capture_output=True,
+                           text=True, timeout=300)
+    if probe.returncode == 0:
+        return None
+    return (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
+
+
 def _mitsuba():
     try:
         import drjit  # noqa: F401 - Mitsuba's own dependency, checked for the message
@@ -185,11 +195,9 @@ def _mitsuba():
     except ImportError:
         raise UserError("--compare-mitsuba needs the bench extra: pip install '.[bench]'") \
             from None
-    probe = subprocess.run([sys.executable, "-c", _MITSUBA_PROBE], capture_output=True,
-                           text=True, timeout=300)
-    if probe.returncode != 0:
-        tail = (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
-        raise UserError(f"--compare-mitsuba: Mitsuba's LLVM backend did not start ({tail}); "
+    failure = backend_failure()
+    if failure is not None:
+        raise UserError(f"--compare-mitsuba: Mitsuba's LLVM backend did not start ({failure}); "
                         f"it needs LLVM 16 or later, e.g. Debian's libllvm19, found by "
                         f"Dr.Jit or named by DRJIT_LIBLLVM_PATH")
     import drjit as dr
@@ -200,22 +208,23 @@ def _mitsuba():
 
 def _mitsuba_mesh(mi, rays: Rays, material) -> object:
     """One Mitsuba mesh of the scene's triangles (corners unshared, as in
-    our buffers), with the vertex normals of smooth faces, diffuse."""
+    our buffers), diffuse, with vertex normals where any face is smooth:
+    a smooth face's own, a flat face's geometric normal at its corners."""
+    geo = rays.geometry
     corners = rays.corners.reshape(-1, 3)
-    normals = [o.normals for o in rays.scene.objects if isinstance(o, Mesh)]
-    smooth = (len(normals) == 1 and normals[0] is not None
-              and len(normals[0]) == len(rays.corners))
+    smooth = geo.smooth_index >= 0
     props = mi.Properties()
     props["bsdf"] = mi.load_dict({"type": "diffuse", "reflectance": {
         "type": "rgb", "value": list(material.diffuse)}})
-    mesh = mi.Mesh("triangles", len(corners), len(rays.corners), props=props,
-                   has_vertex_normals=smooth)
+    mesh = mi.Mesh("triangles", len(corners), len(geo.corners), props=props,
+                   has_vertex_normals=bool(smooth.any()))
     params = mi.traverse(mesh)
     params["vertex_positions"] = mi.Float(corners.ravel())
     params["faces"] = mi.UInt32(np.arange(len(corners), dtype=np.uint32))
-    if smooth:
-        params["vertex_normals"] = mi.Float(
-            np.ascontiguousarray(normals[0], np.float32).ravel())
+    if smooth.any():
+        normals = np.repeat(geo.tri_normals[:, None], 3, axis=1)
+        normals[smooth] = geo.vertex_normals[geo.smooth_index[smooth]]
+        params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, np.float32).ravel())
     params.update()
     return mesh
 
@@ -279,7 +288,7 @@ def compare_with_mitsuba(renderer: Renderer, rays: Rays, repeat: int) -> dict:
 
     trace()
     timed = [trace() for _ in range(repeat)]
-    mitsuba_primary_s = _median(t for t, _ in timed)
+    mitsuba_primary_s = median(t for t, _ in timed)
     mitsuba_hits = int(np.count_nonzero(np.isfinite(np.array(timed[-1][1].t))))
 
     def frame() -> float:
@@ -290,14 +299,14 @@ def compare_with_mitsuba(renderer: Renderer, rays: Rays, repeat: int) -> dict:
         return time.perf_counter() - begin
 
     frame()
-    mitsuba_frame_s = _median(frame() for _ in range(repeat))
+    mitsuba_frame_s = median(frame() for _ in range(repeat))
     features = features_for(rays.scene)
     renderer.render(rays.scene, features)  # warm: the build and the BVH
     ours = [renderer.render(rays.scene, features) for _ in range(repeat)]
-    frame_s = _median(r.render_s for r in ours)
-    kernel_s = _median(sum(r.stage_s.values()) for r in ours)
+    frame_s = median(r.render_s for r in ours)
+    kernel_s = median(sum(r.stage_s.values()) for r in ours)
     n = len(rays.origins)
-    ours_primary_s = _median(rays.primary_s)
+    ours_primary_s = median(rays.primary_s)
     return {
         "variant": MITSUBA_VARIANT, "version": mi.__version__,
         "libllvm": os.environ.get("DRJIT_LIBLLVM_PATH", "found by Dr.Jit"),

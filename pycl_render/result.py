@@ -4,6 +4,7 @@ travel from a worker process."""
 
 from __future__ import annotations
 
+import statistics
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +49,11 @@ def stage_seconds(timeline: tuple[Operation, ...] | list[Operation]) -> dict[str
         if op.kind == "kernel":
             out[op.stage] = out.get(op.stage, 0.0) + op.seconds
     return out
+
+
+def median(values) -> float:
+    """The median of seconds (or any numbers), as a float."""
+    return float(statistics.median(values))
 
 
 def mrays_per_s(rays: dict[str, int], primary_s: float, shade_s: float,

@@ -118,10 +118,15 @@ def test_compare_mitsuba_traces_the_same_rays(tmp_path):
 
 
 @requires_device
-def test_compare_mitsuba_without_its_llvm_is_a_clear_error(capsys, monkeypatch):
+def test_compare_mitsuba_without_its_llvm_is_a_clear_error(capsys, monkeypatch, request):
     import subprocess
     from types import SimpleNamespace
 
+    from pycl_render import peers
+
+    # the probe's answer is kept per process: ask anew, and forget the fake one after
+    peers.backend_failure.cache_clear()
+    request.addfinalizer(peers.backend_failure.cache_clear)
     monkeypatch.setattr(subprocess, "run", lambda *a, **k: SimpleNamespace(
         returncode=-6, stderr="Critical Dr.Jit compiler failure: cannot use LLVM 15"))
     assert main(["bench", str(SCENES / "mesh_smooth.toml"), "--repeat", "1", "--width", "16",
