@@ -215,11 +215,11 @@ PR_INLINE real3 pr_unit_normal(real3 e1, real3 e2)
  * PoCL, 1.4x slower). */
 #if defined(__has_builtin)
 #if __has_builtin(__builtin_reduce_or) && __has_builtin(__builtin_reduce_and)
-#define PR_HAS_REDUCE 1
+#define PR_REDUCE_BUILTINS_ 1  /* not a build flag: set here, never by the host */
 #endif
 #endif
 
-#ifdef PR_HAS_REDUCE
+#ifdef PR_REDUCE_BUILTINS_
 PR_INLINE bool pr_any(maskN m)
 {
     return __builtin_reduce_or(m) != 0;
@@ -338,12 +338,12 @@ typedef struct {
     int material;
 } pr_plane;
 
-/* 48 bytes in fp32: the corners, with two integers in the spare w slots
+/* 48 bytes in fp32: the corners, with three integers in the spare w slots
  * (their bits, as_int / as_long; see pr_triangle_material). */
 typedef struct {
     real4 v0;                  /* xyz = corner 0, w = material index */
     real4 v1;                  /* xyz = corner 1, w = vertex-normal index, -1 if flat */
-    real4 v2;                  /* xyz = corner 2 */
+    real4 v2;                  /* xyz = corner 2, w = texture-coordinate index, -1 if none */
 } pr_triangle;
 
 #if PR_FP64

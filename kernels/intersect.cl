@@ -158,6 +158,10 @@ PR_INLINE realN pr_intersect_plane(real4 point, real4 normal, const pr_rays* ray
     return pr_select((realN)-1, t, ok & (t > (realN)0) & (t < tmax));
 }
 
+/* Triangles the linear any-hit loop tests between all-blocked checks (a
+ * BVH leaf's most). */
+#define PR_ANY_GROUP 8
+
 /* Both sides. *u and *v receive the barycentric weights of v1 and v2.
  * `early_out` (a constant at each call): return as soon as the edge
  * functions put every lane outside. The nearest-hit loops keep that branch;
@@ -233,8 +237,8 @@ PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr
 }
 
 /* ... and any-hit form: lanes blocked within (0, tmax) by a triangle other
- * than their `skip`, stopping once every lane is (checked every eighth
- * triangle: a BVH leaf's caller checks after the leaf). */
+ * than their `skip`. Callers stop once every lane is blocked, checking after
+ * each BVH leaf or group of PR_ANY_GROUP triangles, not after each one. */
 PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, int first, int end,
                                  realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
@@ -246,8 +250,6 @@ PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, i
         const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v,
                                               false);
         blocked |= (t > (realN)0) & (skip != (maskN)(first_triangle + i));
-        if (((i - first) & 7) == 7 && pr_all(blocked))
-            break;
     }
     return blocked;
 }

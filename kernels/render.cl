@@ -148,10 +148,10 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
     /* Gather each lane's surface and material; lanes that hit nothing take
      * the background (no ambient, no emission) and a harmless dummy surface.
      * In two loops: the per-lane work in a rolled loop into private memory
-     * (unrolled, its code sixteen times over made PoCL's first launch take
-     * 2.5 s longer), then an unrolled one that assembles the packet's
-     * vectors in registers (a vector load after scalar stores would stall
-     * on store forwarding). */
+     * (unrolled, PoCL's first-launch compile of pr_shade took 3.2 s instead
+     * of 1.0 s on the showcase), then an unrolled one that assembles the
+     * packet's vectors in registers (a vector load after scalar stores
+     * would stall on store forwarding). */
     pr_lane_input in[PR_LANES];
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
     for (int lane = 0; lane < PR_LANES; ++lane) {

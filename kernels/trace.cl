@@ -75,7 +75,11 @@ PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tma
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
     PR_COUNT_WANT((maskN)-1);
-    blocked = pr_triangles_any(scene, &tr, 0, scene->n_triangles, tmax, skip, blocked PR_COUNTERS_ARG);
+    for (int first = 0; first < scene->n_triangles && !pr_all(blocked); first += PR_ANY_GROUP) {
+        const int end = first + PR_ANY_GROUP < scene->n_triangles ? first + PR_ANY_GROUP
+                                                                  : scene->n_triangles;
+        blocked = pr_triangles_any(scene, &tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
+    }
 #endif
     return blocked;
 }
