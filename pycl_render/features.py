@@ -13,10 +13,9 @@ import itertools
 import re
 from dataclasses import dataclass
 
-import numpy as np
-
 from . import constants
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
+from .scene_arrays import textured_faces
 
 # Spheres and triangles go through a BVH from this many on; below it a
 # linear loop is as fast and needs no build.
@@ -161,9 +160,7 @@ def features_for(scene: Scene) -> Features:
         samples_per_axis=r.samples_per_axis,
         triangle_test=r.triangle_test,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
-        textures=any(m.texcoords is not None and
-                     any(scene.materials[k].texture >= 0 for k in np.unique(m.face_materials()))
-                     for m in meshes),
+        textures=any(len(textured_faces(scene, m)) for m in meshes),
     )
 
 

@@ -13,9 +13,11 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from . import textures
 from .layout import real_dtype, struct_dtype
 from .resources import gib
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
+from .scene_arrays import textured_faces
 
 PACK_SCRATCH_PER_TRIANGLE = 320  # BVH build and packing temporaries, beside the packed arrays
 BVH_BYTES_PER_TRIANGLE = 16      # measured 8.4 (8-wide nodes, leaves of up to 8)
@@ -69,8 +71,9 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     smooth = sum(len(m.corners) for m in meshes if m.shaded_smooth)
     loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords)
                  if a is not None)
-    texels = sum(t.texels.nbytes for t in scene.textures)
-    textured = sum(len(m.corners) for m in meshes if m.texcoords is not None)
+    texels = textures.memory_bytes(scene.textures)
+    # coordinates are uploaded only for faces whose material has a texture
+    textured = sum(len(textured_faces(scene, m)) for m in meshes)
     loaded += texels
     real = real_dtype(precision).itemsize
     width, height = scene.render.width, scene.render.height

@@ -88,8 +88,9 @@ class FileMaterials:
             library_file, m = found
             key = (library_file, name)
             if key not in self._index:
+                # illum 0 draws its colour unlit, and no texture (spec): none read
                 texture = self._texture(library_file, m.map_kd, m.map_kd_line, path) \
-                    if m.map_kd else -1
+                    if m.map_kd and m.illum != 0 else -1
                 self._add(key, self.material_type(f"{library_file}:{name}", **m.phong(),
                                                   texture=texture))
             lookup[k] = self._index[key]

@@ -64,19 +64,28 @@ def primitive_boxes(spheres: list, corners: np.ndarray):
     return corners.min(axis=1), corners.max(axis=1), centers - radii, centers + radii
 
 
+def textured_faces(scene: Scene, mesh: Mesh) -> np.ndarray:
+    """The faces of `mesh` that are textured: they have texture coordinates
+    and their material a texture (indices, ascending; none in a scene
+    without textures)."""
+    if mesh.texcoords is None or not scene.textures:
+        return np.zeros(0, np.int64)
+    textured = np.array([m.texture >= 0 for m in scene.materials] + [False])  # [-1]: none
+    return np.flatnonzero(textured[mesh.face_materials()])
+
+
 def scene_texcoords(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The texture coordinates of the triangles (scene_triangles' order)
     whose material has a texture: an index (T,) into (K, 3, 2) corner
     coordinates, -1 for the others."""
-    textured = np.array([m.texture >= 0 for m in scene.materials] + [False])
     index, coords, count = [], [], 0
     for obj in scene.objects:
         if isinstance(obj, Triangle):
             index.append(np.array([-1]))
         elif isinstance(obj, Mesh):
             faces = np.full(len(obj.corners), -1)
-            if obj.texcoords is not None:
-                has = np.flatnonzero(textured[obj.face_materials()])
+            has = textured_faces(scene, obj)
+            if len(has):
                 faces[has] = count + np.arange(len(has))
                 coords.append(obj.texcoords[has])
                 count += len(has)

@@ -57,7 +57,7 @@ class Texture:
         return hashlib.blake2b(memoryview(np.ascontiguousarray(self.texels)).cast("B"),
                                digest_size=16).digest()
 
-    def __repr__(self) -> str:  # in scene fingerprints: the content, not the array's repr
+    def __repr__(self) -> str:  # short, with the content's digest, not the array's repr
         return f"Texture({self.name!r}, {self.width}x{self.height}, {self.digest.hex()})"
 
 
@@ -91,13 +91,14 @@ def decode(data: bytes, name: str) -> Texture:
 
 
 def to_rgba8(pixels: np.ndarray) -> np.ndarray:
-    """Any imageio image (grey, grey+alpha, RGB, RGBA; 8 or 16 bits) -> (H, W, 4) uint8."""
+    """Any imageio image (grey, grey+alpha, RGB, RGBA; integers of any
+    width, scaled by their type's range, or floats in [0, 1]) -> (H, W, 4) uint8."""
     if pixels.ndim == 2:
         pixels = pixels[..., None]
     if pixels.ndim != 3 or pixels.shape[2] not in (1, 2, 3, 4):
         raise TextureError(f"unusable image shape {pixels.shape}")
     if pixels.dtype != np.uint8:
-        top = 65535.0 if pixels.dtype == np.uint16 else max(float(np.max(pixels)), 1.0)
+        top = float(np.iinfo(pixels.dtype).max) if pixels.dtype.kind in "iu" else 1.0
         pixels = np.clip(np.rint(pixels.astype(np.float64) / top * 255), 0, 255).astype(np.uint8)
     colour = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     out = np.full(colour.shape[:2] + (4,), 255, np.uint8)

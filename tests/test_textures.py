@@ -17,8 +17,9 @@ from conftest import SCENES, fraction_off, requires_device
 
 from pycl_render import load_scene
 from pycl_render.features import features_for
+from pycl_render.layout import struct_dtype
 from pycl_render.reference import render_reference
-from pycl_render.textures import SRGB_TO_LINEAR, Texture, TextureError, decode, sample
+from pycl_render.textures import SRGB_TO_LINEAR, Texture, TextureError, decode, sample, to_rgba8
 
 CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
                     [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
@@ -119,6 +120,30 @@ def test_unusable_textures_are_warnings(tmp_path):
     (tmp_path / "junk.png").write_bytes(b"not an image")
     scene = textured_scene(tmp_path, map_line="map_Kd junk.png")
     assert "map_Kd 'junk.png': not an image" in scene.warnings[0]
+
+
+def test_an_unlit_material_reads_no_texture(tmp_path):
+    # illum 0 draws its colour unlit and no texture (spec): the file is not
+    # even read, so a missing one warns of nothing, and nothing is uploaded.
+    scene = textured_scene(tmp_path, map_line="illum 0\nmap_Kd missing.png")
+    assert scene.warnings == () and scene.textures == ()
+    assert features_for(scene).textures is False
+
+
+def test_texture_coordinates_count_only_where_a_texture_applies(tmp_path):
+    from pycl_render.memory import estimate
+
+    with_texture = estimate(textured_scene(tmp_path), "fp32", band_pixels=1024)
+    without = estimate(textured_scene(tmp_path, map_line=""), "fp32", band_pixels=1024)
+    # the same mesh with its vt lines: coordinates and texels only with the texture
+    assert without.device["scene"] < with_texture.device["scene"]
+    assert with_texture.device["scene"] - without.device["scene"] == \
+        CHECKER.size // 3 * 4 + 2 * struct_dtype("pr_texcoords", "fp32").itemsize
+
+
+def test_float_images_are_read_as_zero_to_one():
+    texels = to_rgba8(np.full((2, 2, 3), 0.5, np.float32))
+    assert (texels[..., :3] == 128).all() and (texels[..., 3] == 255).all()
 
 
 @requires_device
