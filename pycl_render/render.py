@@ -45,6 +45,12 @@ __all__ = ["Renderer", "RenderResult", "Operation", "default_device", "packet_la
 # "Work-group size"). Renderer(local_size=...) and --local-size override it.
 LOCAL_SIZE = 64
 MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and sums
+# PoCL compiles a kernel once for grids of fewer than 65535 work-items (its
+# "smallgrid" variant, which the warm-up launch compiles) and again for any
+# wider grid: a band of more work-items (fp64's 8-ray packets, 1M pixels)
+# compiled that second variant in the middle of the render (0.8 s of the
+# first render_s of the showcase at 1920x1080 in fp64). No launch is wider.
+MAX_LAUNCH_ITEMS = 65534
 # A band's launches (every sample pass of its pixels) are sized from the time
 # per pixel that the band before measured, to about BAND_SECONDS: no launch
 # runs long enough for a display GPU's watchdog (about 1-2 s) to kill it, and
@@ -72,11 +78,14 @@ def _next_band(launched: list[cl.Event], count: int, most: int, row: int) -> int
     return max(row, min(most, fit, BAND_GROWTH * count) // row * row)
 
 
-def band_pixels(tiles: Tiles) -> int:
+def band_pixels(tiles: Tiles, local_size: int | None = LOCAL_SIZE) -> int:
     """Pixels rendered per launch: whole rows of tiles (so each band is whole
-    image rows), as many as fit MAX_BAND_PIXELS, at least one row."""
+    image rows), as many as fit MAX_BAND_PIXELS and a grid of MAX_LAUNCH_ITEMS
+    work-items of packets (rounded to `local_size`), at least one row."""
+    multiple = local_size or LOCAL_SIZE
+    most = min(MAX_BAND_PIXELS, MAX_LAUNCH_ITEMS // multiple * multiple * tiles.lanes)
     per_row = tiles.row_pixels
-    return min(tiles.padded_pixels, max(1, MAX_BAND_PIXELS // per_row) * per_row)
+    return min(tiles.padded_pixels, max(1, most // per_row) * per_row)
 
 
 def packet_lanes(device: cl.Device, precision: str) -> int:
@@ -194,7 +203,8 @@ class Renderer:
         features = self.resolve(features or features_for(scene))
         tiles = Tiles(scene.render.width, scene.render.height, features.lanes,
                       features.tile_width)
-        return memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles),
+        return memory.estimate(scene, features.precision,
+                               band_pixels=band_pixels(tiles, self.local_size),
                                streamed=streamed)
 
     def device_memory(self) -> memory.DeviceMemory:
@@ -284,7 +294,7 @@ class Renderer:
             lanes = features.lanes
             tiles = Tiles(width, height, lanes, features.tile_width)
             pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
-            band = band_pixels(tiles)
+            band = band_pixels(tiles, self.local_size)
             if features.counters:  # a band's counts stay within COUNTER_BAND_BYTES
                 band = counters_band(band, tiles.row_pixels, samples, len(scene.lights))
             real = real_dtype(features.precision)

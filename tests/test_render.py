@@ -148,6 +148,33 @@ def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
     np.testing.assert_array_equal(renderer.render(scene).image, whole)
 
 
+@pytest.mark.parametrize("lanes", [8, 16])
+@pytest.mark.parametrize("local_size", [None, 1, 64, 100, 256])
+@pytest.mark.parametrize("size", [(1920, 1080), (7680, 4320), (16384, 3), (5, 16384)])
+def test_no_band_launches_more_work_items_than_one_kernel_variant_covers(lanes, local_size, size):
+    # PoCL compiles a second variant of a kernel for grids of 65535 work-items
+    # or more, which the warm-up launch does not compile: no band may be one.
+    from pycl_render.render import MAX_LAUNCH_ITEMS, _global_size, band_pixels
+    from pycl_render.tiles import Tiles
+
+    tiles = Tiles(*size, lanes)
+    band = band_pixels(tiles, local_size)
+    assert band % tiles.row_pixels == 0 or band == tiles.padded_pixels
+    assert _global_size(band, lanes, local_size)[0] <= MAX_LAUNCH_ITEMS < 65535
+
+
+def test_bands_stay_under_the_launch_limit_and_change_nothing(renderer, monkeypatch):
+    from pycl_render import render
+
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=61, height=40)
+    whole = renderer.render(scene).image
+    monkeypatch.setattr(render, "MAX_LAUNCH_ITEMS", 3 * render.LOCAL_SIZE + 5)
+    narrow = renderer.render(scene)
+    launches = [op for op in narrow.timeline if op.kind == "kernel"]
+    assert len(launches) > 2 and all(op.global_size[0] <= 3 * render.LOCAL_SIZE for op in launches)
+    np.testing.assert_array_equal(narrow.image, whole)
+
+
 @pytest.mark.parametrize("local_size", [None, 8, 128])
 def test_every_work_group_size_renders_the_same_image(renderer, local_size):
     scene = scene_from_dict(base_scene(samples=4)).with_render(width=37, height=23)
