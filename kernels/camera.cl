@@ -13,10 +13,11 @@ typedef struct {
  * u = (x + (i + 0.5)/k) / width, v = (y + (j + 0.5)/k) / height. */
 PR_INLINE pr_ray pr_primary_ray(__global const pr_frame* frame, int px, int py, int sample)
 {
-    const int si = sample % PR_SAMPLES_K;
-    const int sj = sample / PR_SAMPLES_K;
-    const real u = ((real)px + ((real)si + (real)0.5) / (real)PR_SAMPLES_K) / (real)frame->width;
-    const real v = ((real)py + ((real)sj + (real)0.5) / (real)PR_SAMPLES_K) / (real)frame->height;
+    const int k = frame->samples_k;
+    const int si = sample % k;
+    const int sj = sample / k;
+    const real u = ((real)px + ((real)si + (real)0.5) / (real)k) / (real)frame->width;
+    const real v = ((real)py + ((real)sj + (real)0.5) / (real)k) / (real)frame->height;
     /* Image plane at distance 1; right and up already carry the half extents. */
     const real3 toward = frame->forward.xyz + ((real)2 * u - (real)1) * frame->right.xyz
                        + ((real)1 - (real)2 * v) * frame->up.xyz;

@@ -14,7 +14,7 @@
 #if !defined(PR_FP64) || !defined(PR_HAS_SPHERES) || !defined(PR_HAS_PLANES) || \
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
-    !defined(PR_SHADOWS) || !defined(PR_SAMPLES_K) || !defined(PR_TRIANGLE_MOLLER) || \
+    !defined(PR_SHADOWS) || !defined(PR_TRIANGLE_MOLLER) || \
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES)
 #error "a PR_ feature flag is missing from the build options"
 #endif
@@ -397,6 +397,8 @@ typedef struct {
     real4 ambient;             /* Ia */
     int width, height;
     int n_spheres, n_planes, n_triangles, n_lights;
+    int samples_k;             /* k: k x k samples per pixel (a value, not a build flag:
+                                  one program serves every sample count) */
 } pr_frame;
 
 /* One primary-ray hit, written by pr_trace_primary, read by pr_shade. */

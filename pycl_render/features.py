@@ -38,7 +38,6 @@ class Features:
     directional: bool = True
     model: str = "phong"
     shadows: bool = True
-    samples_per_axis: int = 1
     triangle_test: str = "watertight"
     bvh: bool = True
     # Traversal counters (profile --counters): every kernel also writes each
@@ -97,7 +96,6 @@ class Features:
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
         defines.update({
-            "PR_SAMPLES_K": str(self.samples_per_axis),
             "PR_LANES": str(self.lanes),
             "PR_TILE_W": str(self.tile_width),
             "PR_BVH_STACK": str(constants.BVH_STACK),
@@ -157,7 +155,6 @@ def features_for(scene: Scene) -> Features:
         directional="directional" in lights,
         model=r.model,
         shadows=r.shadows and bool(lights),
-        samples_per_axis=r.samples_per_axis,
         triangle_test=r.triangle_test,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
         textures=any(len(textured_faces(scene, m)) for m in meshes),
@@ -165,11 +162,10 @@ def features_for(scene: Scene) -> Features:
 
 
 # Every build the host can produce, as one boolean per choice: each field
-# of Features, with samples_per_axis as 1 or more (only its value changes
-# beyond that) and lanes as 8 or 16. The kernels' build tests cover them
+# of Features, with lanes as 8 or 16. The kernels' build tests cover them
 # (tests/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
-                 "spot", "directional", "blinn", "shadows", "moller", "bvh", "samples",
+                 "spot", "directional", "blinn", "shadows", "moller", "bvh",
                  "lanes16", "counters", "textures")
 
 
@@ -197,6 +193,6 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     smooth=c["smooth"], point=c["point"], spot=c["spot"],
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
-                    bvh=c["bvh"], samples_per_axis=2 if c["samples"] else 1,
+                    bvh=c["bvh"],
                     lanes=16 if c["lanes16"] else 8, counters=c["counters"],
                     textures=c["textures"])

@@ -68,6 +68,7 @@ def scene_info(scene: Scene) -> dict[str, Any]:
                   "materials": len(scene.materials), "lights": len(scene.lights)},
         "device_bytes": estimate.device_bytes, "host_bytes": estimate.host_bytes,
         "features": _features(features),
+        "samples": scene.render.samples,
         "camera": {"position": _vec(scene.camera.position),
                    "look_at": _vec(scene.camera.look_at), "fov": scene.camera.fov},
     }
@@ -75,8 +76,7 @@ def scene_info(scene: Scene) -> dict[str, Any]:
 
 def _features(f: Features) -> dict[str, Any]:
     return {"compiled": [name for name in FEATURE_FLAGS if getattr(f, name)],
-            "model": f.model, "precision": f.precision, "triangle_test": f.triangle_test,
-            "samples_per_axis": f.samples_per_axis}
+            "model": f.model, "precision": f.precision, "triangle_test": f.triangle_test}
 
 
 def _box(bounds) -> str:
@@ -114,5 +114,5 @@ def format_info(info: dict[str, Any]) -> list[str]:
     f = info["features"]
     lines.append(f"  program    {' '.join(f['compiled']) or 'no primitives'}; {f['model']}, "
                  f"{f['precision']}, {f['triangle_test']} triangles, "
-                 f"{f['samples_per_axis'] ** 2} spp")
+                 f"{info['samples']} spp")
     return lines

@@ -31,7 +31,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),
                  ("background", "real4"), ("ambient", "real4"), ("width", "int"), ("height", "int"),
                  ("n_spheres", "int"), ("n_planes", "int"), ("n_triangles", "int"),
-                 ("n_lights", "int")],
+                 ("n_lights", "int"), ("samples_k", "int")],
     "pr_hit": [("t", "real"), ("u", "real"), ("v", "real"), ("prim", "int")],
 }
 

@@ -220,5 +220,5 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width,
                 scene.render.height, n_spheres, n_planes, len(geometry.triangle_order),
-                len(scene.lights))
+                len(scene.lights), scene.render.samples_per_axis)
     return {"lights": light_arr, "frame": frame}

@@ -21,7 +21,7 @@ def test_flags_follow_the_scene():
     showcase = features_for(load_scene(SCENES / "showcase.toml"))
     assert (showcase.spheres, showcase.planes, showcase.triangles) == (True, True, True)
     assert (showcase.point, showcase.spot, showcase.directional) == (True, True, True)
-    assert showcase.samples_per_axis == 2 and not showcase.smooth
+    assert not showcase.smooth
     spheres_only = features_for(scene_from_dict(base_scene()))
     assert spheres_only == Features(planes=False, triangles=False, smooth=False, spot=False,
                                     directional=False, bvh=False)
@@ -107,8 +107,25 @@ def test_generic_build_renders_the_same_image(renderer):
     scene = load_scene(SCENES / "showcase.toml").with_render(width=64, height=36)
     specialised = renderer.render(scene).image
     generic_features = features_for(scene).generic()
-    assert generic_features == Features(samples_per_axis=2)
+    assert generic_features == Features()
     np.testing.assert_array_equal(specialised, renderer.render(scene, generic_features).image)
+
+
+def test_every_sample_count_renders_with_one_program(renderer):
+    # The samples per pixel are a value in the frame: a preview at 1 spp and
+    # a render at 16 share the build (each used to compile its own).
+    from pycl_render.reference import render_reference
+
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=24, height=16,
+                                                            precision="fp64")
+    renderer.render(scene.with_render(samples=1))
+    built = len(renderer.programs)
+    for samples in (4, 9):
+        sampled = scene.with_render(samples=samples)
+        image = renderer.render(sampled).image
+        assert len(renderer.programs) == built
+        # at each count's sample positions (fp64 against float64: 1e-9, as everywhere)
+        np.testing.assert_allclose(image, render_reference(sampled), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("lanes, tile_width", [(8, 2), (16, 8)])
