@@ -22,8 +22,8 @@
 #error "PR_BVH_STACK, PR_LEAF_COUNT_BITS and PR_TILE_W must be set by the host"
 #endif
 #if !defined(PR_FAR) || !defined(PR_OFFSET_ULPS) || !defined(PR_OFFSET_NEAR_ORIGIN) || \
-    !defined(PR_NEAR_ORIGIN_ZONE) || !defined(PR_MIN_LENGTH2)
-#error "PR_FAR, PR_MIN_LENGTH2 and the shadow-ray offset constants must be set by the host"
+    !defined(PR_NEAR_ORIGIN_ZONE) || !defined(PR_MIN_LENGTH2) || !defined(PR_TRIANGLE_REACH)
+#error "PR_FAR, PR_TRIANGLE_REACH, PR_MIN_LENGTH2 and the shadow-ray offset constants must be set by the host"
 #endif
 #if !defined(PR_LIGHT_POINT) || !defined(PR_LIGHT_SPOT) || !defined(PR_LIGHT_DIRECTIONAL)
 #error "the PR_LIGHT_ kind codes must be set by the host"

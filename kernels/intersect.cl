@@ -162,17 +162,51 @@ PR_INLINE realN pr_intersect_plane(real4 point, real4 normal, const pr_rays* ray
  * BVH leaf's most). */
 #define PR_ANY_GROUP 8
 
-/* Both sides. *u and *v receive the barycentric weights of v1 and v2.
- * `early_out` (a constant at each call): return as soon as the edge
- * functions put every lane outside. The nearest-hit loops keep that branch;
- * the any-hit one goes without it, so consecutive triangles' tests overlap
- * in the CPU instead of waiting on a mispredicted branch each (shading 0.92x
- * and 0.97x of its time on 1M-triangle meshes, the same answers). */
+#if !PR_TRIANGLE_MOLLER
+/* The watertight test's edge functions (Woop, Benthin, Wald 2013): the
+ * vertices relative to the origin, sheared into ray space. */
+typedef struct {
+    pr_vec a, b, c;      /* v0, v1, v2 minus the origins */
+    realN eu, ev, ew;    /* U is the weight of v0, V of v1, W of v2 */
+    realN det;           /* eu + ev + ew */
+    maskN inside;        /* within all three edges (either side), det != 0 */
+} pr_edges;
+
+PR_INLINE pr_edges pr_triangle_edges(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr)
+{
+    pr_edges e;
+    e.a = pr_vfrom(v0, tr->o);
+    e.b = pr_vfrom(v1, tr->o);
+    e.c = pr_vfrom(v2, tr->o);
+    const realN ax = pr_vdot(e.a, tr->shear_x), ay = pr_vdot(e.a, tr->shear_y);
+    const realN bx = pr_vdot(e.b, tr->shear_x), by = pr_vdot(e.b, tr->shear_y);
+    const realN cx = pr_vdot(e.c, tr->shear_x), cy = pr_vdot(e.c, tr->shear_y);
+    e.eu = cx * by - cy * bx;
+    e.ev = ax * cy - ay * cx;
+    e.ew = bx * ay - by * ax;
+    const maskN negative = (e.eu < (realN)0) | (e.ev < (realN)0) | (e.ew < (realN)0);
+    const maskN positive = (e.eu > (realN)0) | (e.ev > (realN)0) | (e.ew > (realN)0);
+    e.det = e.eu + e.ev + e.ew;
+    e.inside = ~(negative & positive) & (e.det != (realN)0);
+    return e;
+}
+
+/* t * det: the hit distance before the division by the determinant. */
+PR_INLINE realN pr_scaled_distance(const pr_edges* e, const pr_tri_rays* tr)
+{
+    return e->eu * pr_vdot(e->a, tr->shear_z) + e->ev * pr_vdot(e->b, tr->shear_z) +
+           e->ew * pr_vdot(e->c, tr->shear_z);
+}
+#endif
+
+/* Both sides. *u and *v receive the barycentric weights of v1 and v2. The
+ * watertight form returns as soon as the edge functions put every lane
+ * outside (the nearest-hit loops' form: without that branch, primary rays
+ * took 1.01-1.03x as long). */
 PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr,
-                                      realN tmax, realN* u, realN* v, bool early_out)
+                                      realN tmax, realN* u, realN* v)
 {
 #if PR_TRIANGLE_MOLLER
-    (void)early_out;  /* no early branch to take */
     const real3 e1 = v1 - v0;
     const real3 e2 = v2 - v0;
     const pr_vec p = {tr->d.y * e2.z - tr->d.z * e2.y, tr->d.z * e2.x - tr->d.x * e2.z,
@@ -191,28 +225,39 @@ PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri
     *v = bv;
     return pr_select((realN)-1, t, hit);
 #else
-    const pr_vec a = pr_vfrom(v0, tr->o);
-    const pr_vec b = pr_vfrom(v1, tr->o);
-    const pr_vec c = pr_vfrom(v2, tr->o);
-    const realN ax = pr_vdot(a, tr->shear_x), ay = pr_vdot(a, tr->shear_y);
-    const realN bx = pr_vdot(b, tr->shear_x), by = pr_vdot(b, tr->shear_y);
-    const realN cx = pr_vdot(c, tr->shear_x), cy = pr_vdot(c, tr->shear_y);
-    /* Edge functions: U is the weight of v0, V of v1, W of v2. */
-    const realN eu = cx * by - cy * bx;
-    const realN ev = ax * cy - ay * cx;
-    const realN ew = bx * ay - by * ax;
-    const maskN negative = (eu < (realN)0) | (ev < (realN)0) | (ew < (realN)0);
-    const maskN positive = (eu > (realN)0) | (ev > (realN)0) | (ew > (realN)0);
-    const realN det = eu + ev + ew;
-    const maskN inside = ~(negative & positive) & (det != (realN)0);
-    if (early_out && !pr_any(inside))
+    const pr_edges e = pr_triangle_edges(v0, v1, v2, tr);
+    if (!pr_any(e.inside))
         return (realN)-1;
-    const realN az = pr_vdot(a, tr->shear_z), bz = pr_vdot(b, tr->shear_z), cz = pr_vdot(c, tr->shear_z);
-    const realN inv_det = (realN)1 / pr_select((realN)1, det, inside);
-    const realN t = (eu * az + ev * bz + ew * cz) * inv_det;
-    *u = ev * inv_det;
-    *v = ew * inv_det;
-    return pr_select((realN)-1, t, inside & (t > (realN)0) & (t < tmax));
+    const realN inv_det = (realN)1 / pr_select((realN)1, e.det, e.inside);
+    const realN t = pr_scaled_distance(&e, tr) * inv_det;
+    *u = e.ev * inv_det;
+    *v = e.ew * inv_det;
+    return pr_select((realN)-1, t, e.inside & (t > (realN)0) & (t < tmax));
+#endif
+}
+
+/* The any-hit question alone: whether each lane's ray meets the triangle
+ * within (0, tmax). The watertight form has no early branch, so that
+ * consecutive triangles' tests overlap in the CPU instead of waiting on a
+ * mispredicted branch each (shading 0.92x and 0.97x of its time on
+ * 1M-triangle meshes), and no division: t = T / det is in (0, tmax) where T
+ * and det have one sign and |T| < tmax |det| (shading 0.93-0.96x; the
+ * answer differs from the divided one's only for t within an ulp or two of
+ * tmax). Every triangle lies within PR_TRIANGLE_REACH of the origin, so a
+ * farther tmax (a directional light's PR_FAR, which would overflow the
+ * product) is cut to it: the product then stays of the order of T itself. */
+PR_INLINE maskN pr_triangle_blocks(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr, realN tmax)
+{
+#if PR_TRIANGLE_MOLLER
+    realN u, v;
+    return pr_intersect_triangle(v0, v1, v2, tr, tmax, &u, &v) > (realN)0;
+#else
+    const pr_edges e = pr_triangle_edges(v0, v1, v2, tr);
+    const realN scaled = pr_scaled_distance(&e, tr);
+    const maskN flip = e.det < (realN)0;
+    const realN t_det = pr_select(scaled, -scaled, flip), abs_det = pr_select(e.det, -e.det, flip);
+    const realN reach = pr_vmin(tmax, (realN)PR_TRIANGLE_REACH);
+    return e.inside & (t_det > (realN)0) & (t_det < reach * abs_det);
 #endif
 }
 
@@ -227,7 +272,7 @@ PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr
         __global const pr_triangle* tri = scene->triangles + i;
         realN u, v;
         const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u,
-                                              &v, true);
+                                              &v);
         const maskN closer = t > (realN)0;
         hit->t = pr_select(hit->t, t, closer);
         hit->u = pr_select(hit->u, u, closer);
@@ -246,10 +291,8 @@ PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, i
     for (int i = first; i < end; ++i) {
         PR_COUNT(triangles, counters->want & ~blocked);
         __global const pr_triangle* tri = scene->triangles + i;
-        realN u, v;
-        const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax, &u, &v,
-                                              false);
-        blocked |= (t > (realN)0) & (skip != (maskN)(first_triangle + i));
+        blocked |= pr_triangle_blocks(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax) &
+                   (skip != (maskN)(first_triangle + i));
     }
     return blocked;
 }

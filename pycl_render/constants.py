@@ -33,6 +33,14 @@ OFFSET_NEAR_ORIGIN = {"fp32": 2.0 ** -16, "fp64": 2.0 ** -40}
 # there is no inf.
 FAR = {"fp32": 1e30, "fp64": 1e300}
 
+# Farther than any two points of a scene the precision renders (scene.py's
+# EXTENT_RANGE bounds every coordinate by 1e12 in fp32 and 1e30 in fp64:
+# points at most 2 sqrt(3) times that apart). The any-hit triangle test
+# compares t det < tmax det; with tmax cut to this, the product stays of
+# the order of t det itself, where a directional light's PR_FAR would
+# overflow it.
+TRIANGLE_REACH = {"fp32": 4e12, "fp64": 4e30}
+
 # Squared length below which an interpolated vertex normal or a Blinn half
 # vector counts as zero (the face normal, or no specular, instead). A double
 # literal in the kernels in both precisions.

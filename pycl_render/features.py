@@ -101,6 +101,7 @@ class Features:
             "PR_BVH_STACK": str(constants.BVH_STACK),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
             "PR_FAR": literal(constants.FAR[self.precision]),
+            "PR_TRIANGLE_REACH": literal(constants.TRIANGLE_REACH[self.precision]),
             "PR_OFFSET_ULPS": literal(constants.OFFSET_ULPS),
             "PR_OFFSET_NEAR_ORIGIN": literal(constants.OFFSET_NEAR_ORIGIN[self.precision]),
             "PR_NEAR_ORIGIN_ZONE": literal(constants.NEAR_ORIGIN_ZONE),

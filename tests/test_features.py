@@ -43,6 +43,17 @@ def test_shared_constants_come_from_the_host():
     assert float(Features(precision="fp64", lanes=8).defines()["PR_OFFSET_NEAR_ORIGIN"]) == \
         constants.OFFSET_NEAR_ORIGIN["fp64"]
     assert {defines[f"PR_LIGHT_{k.upper()}"] for k in constants.LIGHT_KINDS} == {"0", "1", "2"}
+    assert float(defines["PR_TRIANGLE_REACH"].rstrip("f")) == constants.TRIANGLE_REACH["fp32"]
+
+
+def test_triangle_reach_exceeds_every_distance_in_a_renderable_scene():
+    # Points within the extent are at most 2 sqrt(3) extent apart; any-hit
+    # triangle tests cut tmax to the reach, which must not cut a real hit.
+    from pycl_render.scene import EXTENT_RANGE
+
+    for precision, (_, largest) in EXTENT_RANGE.items():
+        assert constants.TRIANGLE_REACH[precision] >= 2 * 3 ** 0.5 * largest
+        assert constants.TRIANGLE_REACH[precision] < constants.FAR[precision]
 
 
 def test_kernel_sources_never_define_a_host_constant():
