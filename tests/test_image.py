@@ -155,19 +155,30 @@ def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, mon
     assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # restored
 
 
+@pytest.mark.skipif(not hasattr(__import__("signal"), "pthread_kill"), reason="POSIX only")
 def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
     # A Ctrl-C that arrives just before the temporary file is made used to
     # raise inside the block, between the OS call and the bookkeeping that
-    # removes the file (seen 1 run in 5 by test_batch's Ctrl-C test).
-    import os
+    # removes the file (seen 1 run in 5 by test_batch's Ctrl-C test). It is
+    # received by another thread, as a process's signal may be while the
+    # main thread blocks it: a thread started before the block (so not
+    # blocking it) signals itself, and has run the C-level handler by the
+    # time it is joined. (os.kill left it to the kernel which thread took
+    # it and when, and the test failed when that came after the block.)
     import signal
+    import threading
 
     from pycl_render.image import _interrupts_held
 
+    go = threading.Event()
+    receiver = threading.Thread(
+        target=lambda: go.wait() and signal.pthread_kill(threading.get_ident(), signal.SIGINT))
+    receiver.start()
     done = []
     with pytest.raises(KeyboardInterrupt):
         with _interrupts_held():
-            os.kill(os.getpid(), signal.SIGINT)
+            go.set()
+            receiver.join()
             for _ in range(10000):  # many bytecodes, where a handler would run
                 done.append(1)
             done.append("end")
