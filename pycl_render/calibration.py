@@ -12,7 +12,7 @@ This one takes 20-40 ms a render, and the devices take turns, round after
 round, so a load that comes and goes on the machine lands on both.
 
 Rendering is passed in (`make_timer`), so this module needs no renderer:
-render.Renderer calls `fastest_device` when no device is given.
+render.default_device calls `fastest_with_seconds` when no device is given.
 """
 
 from __future__ import annotations
@@ -132,21 +132,15 @@ def cached_calibration(devices: list[cl.Device]) -> dict | None:
     return cached
 
 
-def fastest_device(devices: list[cl.Device],
-                   make_timer: Callable[[cl.Device], Callable[[], float]]) -> cl.Device:
-    """Of `devices`, the one whose timer (`make_timer(device)`, called then
-    timed by measure_in_turns) takes the least seconds. The answer is kept in
-    the cache file, keyed by the set of devices, so it is measured once per
-    machine and installation, not at every start; a cache file that cannot be
-    read or makes no sense is measured anew."""
-    return fastest_with_seconds(devices, make_timer)[0]
-
-
 def fastest_with_seconds(devices: list[cl.Device],
                          make_timer: Callable[[cl.Device], Callable[[], float]]
                          ) -> tuple[cl.Device, dict[str, float]]:
-    """fastest_device, and every device's seconds by signature (empty for a
-    single device)."""
+    """Of `devices`, the one whose timer (`make_timer(device)`, called then
+    timed by measure_in_turns) takes the least seconds, and every device's
+    seconds by signature (empty for a single device). The answer is kept in
+    the cache file, keyed by the set of devices, so it is measured once per
+    machine and installation, not at every start; a cache file that cannot be
+    read or makes no sense is measured anew."""
     if len(devices) == 1:
         return devices[0], {}
     cached = cached_calibration(devices)

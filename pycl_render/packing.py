@@ -113,11 +113,11 @@ def _vec4(values, w: float = 0.0) -> list[float]:
     return [float(values[0]), float(values[1]), float(values[2]), w]
 
 
-# The kernel arrays (PackedScene.kernel_arrays) that only the objects decide.
-# Textures count as geometry: Scene.geometry_fingerprint covers them.
 # The kernels' scene parameters, in order (PR_SCENE_PARAMS in kernels/render.cl).
 KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials",
                  "lights", "bvh_nodes", "bvh_items", "texcoords", "textures", "texels", "srgb")
+# The kernel arrays that only the objects decide.
+# Textures count as geometry: Scene.geometry_fingerprint covers them.
 GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items",
                     "texcoords", "textures", "texels", "srgb")
 

@@ -69,6 +69,13 @@ class Rays:
                      for k in (1, 2, 3))
 
 
+def _ours(trace: Callable[[], tuple[object, float]], repeat: int) -> tuple[object, list[float]]:
+    """`trace()` (a result and its kernel seconds) run `repeat` + 1 times: the
+    last result, and the seconds of every run but the first (which compiles)."""
+    runs = [trace() for _ in range(repeat + 1)]
+    return runs[-1][0], [seconds for _, seconds in runs[1:]]
+
+
 def same_rays(renderer: Renderer, scene: Scene, repeat: int) -> Rays:
     """Our primary rays of `scene` (triangles only), traced `repeat` + 1
     times by our kernel (the first untimed)."""
@@ -84,11 +91,8 @@ def same_rays(renderer: Renderer, scene: Scene, repeat: int) -> Rays:
     origins, directions = primary_ray(only, tiles.pixel_order(), 0)
     o32 = np.ascontiguousarray(origins, np.float32)
     d32 = np.ascontiguousarray(directions, np.float32)
-    seconds = []
-    for _ in range(repeat + 1):
-        hits, s = renderer.nearest_hits(only, o32, d32)
-        seconds.append(s)
-    return Rays(only, geometry, o32, d32, hits, seconds[1:])
+    hits, seconds = _ours(lambda: renderer.nearest_hits(only, o32, d32), repeat)
+    return Rays(only, geometry, o32, d32, hits, seconds)
 
 
 # --------------------------------------------------------------------------
@@ -127,8 +131,10 @@ def compare_with_embree(renderer: Renderer, rays: Rays, repeat: int) -> dict:
     def occluded(o, d, t):
         return embree.run(o, d, dists=t, query="OCCLUDED")
 
-    primary = {str(k): median(_threaded(embree.run, [rays.origins, rays.directions], k)
-                               for _ in range(repeat)) for k in (1, 2)}
+    def threads_seconds(run: Callable, arrays: list[np.ndarray]) -> dict[str, float]:
+        return {str(k): median(_threaded(run, arrays, k) for _ in range(repeat)) for k in (1, 2)}
+
+    primary = threads_seconds(embree.run, [rays.origins, rays.directions])
     n = len(rays.origins)
     ours_s = median(rays.primary_s)
     result = {
@@ -142,13 +148,9 @@ def compare_with_embree(renderer: Renderer, rays: Rays, repeat: int) -> dict:
     }
     so, sd, st = rays.shadow()
     if len(so):
-        shadow = {str(k): median(_threaded(occluded, [so, sd, st], k) for _ in range(repeat))
-                  for k in (1, 2)}
-        ours = []
-        for _ in range(repeat + 1):
-            blocked, seconds = renderer.occluded_rays(rays.scene, so, sd, st)
-            ours.append(seconds)
-        ours_shadow_s = median(ours[1:])
+        shadow = threads_seconds(occluded, [so, sd, st])
+        blocked, seconds = _ours(lambda: renderer.occluded_rays(rays.scene, so, sd, st), repeat)
+        ours_shadow_s = median(seconds)
         m = len(so)
         result["shadow"] = {
             "rays": m,

@@ -22,39 +22,53 @@ def cache_home(monkeypatch, tmp_path):
 
 
 def timers(seconds, calls):
-    """make_timer for fastest_device: each device's timer returns its seconds."""
+    """make_timer for fastest_with_seconds: each device's timer returns its seconds."""
     def make_timer(device):
         calls.append(device)
         return lambda: seconds.get(id(device), 0.3)
     return make_timer
 
 
+def fastest(devices, make_timer):
+    return calibration.fastest_with_seconds(devices, make_timer)[0]
+
+
+def calibrated_then_edited(cache_home, edit):
+    """Two fake devices calibrated (slow 0.2 s, fast 0.1 s), then the saved
+    file changed by edit(saved, slow): (slow, fast, make_timer, calls)."""
+    slow, fast = fake("1.0"), fake("2.0")
+    calls = []
+    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
+    fastest([slow, fast], make_timer)
+    saved = json.loads(cache_home.read_text())
+    edit(saved, slow)
+    cache_home.write_text(json.dumps(saved))
+    return slow, fast, make_timer, calls
+
+
 def test_default_device_is_the_fastest_and_remembered(cache_home):
     slow, fast = fake("1.0"), fake("2.0")
     calls = []
     make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
-    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 2
+    assert fastest([slow, fast], make_timer) is fast and len(calls) == 2
     assert cache_home.is_file()
     saved = json.loads(cache_home.read_text())
     assert saved["version"] == calibration.CALIBRATION_VERSION and "mesh" in saved["scene"]
     # remembered
-    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 2
+    assert fastest([slow, fast], make_timer) is fast and len(calls) == 2
     assert calibration.cached_calibration([slow, fast])["seconds"] == {
         calibration.signature(slow): 0.2, calibration.signature(fast): 0.1}
-    assert calibration.fastest_device([fast, slow, fake("3.0")], make_timer) is not None
+    assert fastest([fast, slow, fake("3.0")], make_timer) is not None
     assert len(calls) == 5  # a new set of devices is measured anew
 
 
 def test_an_older_calibration_is_measured_anew(cache_home):
-    slow, fast = fake("1.0"), fake("2.0")
-    calls = []
-    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
-    calibration.fastest_device([slow, fast], make_timer)
-    saved = json.loads(cache_home.read_text())
-    saved["version"] = calibration.CALIBRATION_VERSION - 1
-    saved["fastest"] = calibration.signature(slow)
-    cache_home.write_text(json.dumps(saved))
-    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 4
+    def older(saved, slow):
+        saved["version"] = calibration.CALIBRATION_VERSION - 1
+        saved["fastest"] = calibration.signature(slow)
+
+    slow, fast, make_timer, calls = calibrated_then_edited(cache_home, older)
+    assert fastest([slow, fast], make_timer) is fast and len(calls) == 4
 
 
 def test_devices_take_turns_and_the_median_round_counts():
@@ -82,7 +96,7 @@ def test_a_broken_cache_file_is_measured_anew(cache_home, content):
     cache_home.parent.mkdir(parents=True)
     cache_home.write_text(content, errors="surrogateescape")
     slow, fast = fake("1.0"), fake("2.0")
-    assert calibration.fastest_device([slow, fast], timers({id(slow): 0.2, id(fast): 0.1}, [])) \
+    assert fastest([slow, fast], timers({id(slow): 0.2, id(fast): 0.1}, [])) \
         is fast
     assert json.loads(cache_home.read_text())["fastest"].endswith("2.0 | cpu")
 
@@ -114,12 +128,9 @@ def test_calibration_timer_renders_the_calibration_scene():
 
 
 def test_a_cache_file_without_every_devices_seconds_is_measured_anew(cache_home):
-    slow, fast = fake("1.0"), fake("2.0")
-    calls = []
-    make_timer = timers({id(slow): 0.2, id(fast): 0.1}, calls)
-    calibration.fastest_device([slow, fast], make_timer)
-    saved = json.loads(cache_home.read_text())
-    saved["seconds"][calibration.signature(slow)] = "fast"
-    cache_home.write_text(json.dumps(saved))
+    def unnumbered(saved, slow):
+        saved["seconds"][calibration.signature(slow)] = "fast"
+
+    slow, fast, make_timer, calls = calibrated_then_edited(cache_home, unnumbered)
     assert calibration.cached_calibration([slow, fast]) is None
-    assert calibration.fastest_device([slow, fast], make_timer) is fast and len(calls) == 4
+    assert fastest([slow, fast], make_timer) is fast and len(calls) == 4
