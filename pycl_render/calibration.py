@@ -28,6 +28,7 @@ import numpy as np
 import pyopencl as cl
 
 from .device import signature
+from .errors import BuildError, DeviceError
 from .image import atomic_write
 from .scene import Mesh, Scene, scene_from_dict
 
@@ -127,7 +128,8 @@ def cached_calibration(devices: list[cl.Device]) -> dict | None:
         return None
     seconds = cached.get("seconds")
     if not (isinstance(seconds, dict) and all(
-            isinstance(seconds.get(signature(d)), (int, float)) for d in devices)):
+            seconds.get(signature(d)) is None or isinstance(seconds[signature(d)], (int, float))
+            for d in devices) and isinstance(seconds.get(cached["fastest"]), (int, float))):
         return None
     return cached
 
@@ -137,7 +139,10 @@ def fastest_with_seconds(devices: list[cl.Device],
                          ) -> tuple[cl.Device, dict[str, float]]:
     """Of `devices`, the one whose timer (`make_timer(device)`, called then
     timed by measure_in_turns) takes the least seconds, and every device's
-    seconds by signature (empty for a single device). The answer is kept in
+    seconds by signature (empty for a single device; None for a device
+    whose timer failed, a device that passed its probe but cannot render
+    the calibration scene: it is left out, never the cause of a failure,
+    unless every device fails). The answer is kept in
     the cache file, keyed by the set of devices, so it is measured once per
     machine and installation, not at every start; a cache file that cannot be
     read or makes no sense is measured anew."""
@@ -146,9 +151,22 @@ def fastest_with_seconds(devices: list[cl.Device],
     cached = cached_calibration(devices)
     if cached is not None:
         return next(d for d in devices if signature(d) == cached["fastest"]), cached["seconds"]
-    seconds = measure_in_turns([make_timer(device) for device in devices])
-    best = devices[seconds.index(min(seconds))]
-    by_device = dict(zip(map(signature, devices), seconds, strict=True))
+    timers, working, failure = [], [], None
+    for device in devices:
+        try:
+            timer = make_timer(device)
+            timer()  # the first render builds: a device that cannot, fails here
+        except (BuildError, DeviceError, cl.Error) as exc:
+            failure = failure or exc
+            continue
+        timers.append(timer)
+        working.append(device)
+    if not working:
+        raise failure
+    seconds = measure_in_turns(timers)
+    best = working[seconds.index(min(seconds))]
+    measured = dict(zip(map(signature, working), seconds, strict=True))
+    by_device = {signature(d): measured.get(signature(d)) for d in devices}
     text = json.dumps({"version": CALIBRATION_VERSION, "devices": _cache_key(devices),
                        "scene": DESCRIPTION, "fastest": signature(best), "seconds": by_device},
                       indent=2)

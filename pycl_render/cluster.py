@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .errors import BuildError, OutputError, SceneError, UserError
+from .errors import BuildError, DeviceError, OutputError, SceneError, UserError
 from .image import write_image
 from .jobs import Job, JobResult, ResultLog, make_folders, run_job, timings_entry
 
@@ -61,7 +61,7 @@ def render_task(scene, frame: int, device: str | None, output: str | None) -> di
         error = done.error
     except Exception as exc:  # making the renderer, or rendering
         error = exc
-    if not isinstance(error, (SceneError, UserError, OutputError, BuildError)):
+    if not isinstance(error, (SceneError, UserError, OutputError, BuildError, DeviceError)):
         error = RuntimeError(f"{type(error).__name__}: {error}")  # a driver's may not pickle
     return {"error": error, "worker": worker}
 

@@ -1,4 +1,6 @@
-"""Finding OpenCL devices (`--device`, `PYOPENCL_CTX`) and describing them."""
+"""The OpenCL devices present and what they are: every platform's devices
+(pip-installed runtimes registered first), their names, versions and
+native widths. Which of them can render is usable.py's."""
 
 from __future__ import annotations
 
@@ -7,11 +9,13 @@ import re
 
 import pyopencl as cl
 
-from .errors import UserError
+from . import runtimes
 
 
 def all_devices() -> list[tuple[int, int, cl.Device]]:
-    """(platform index, device index, device) for every device of every platform."""
+    """(platform index, device index, device) for every device of every
+    platform, usable or not; pip-installed runtimes registered first."""
+    runtimes.register()
     out = []
     try:
         platforms = cl.get_platforms()
@@ -26,43 +30,11 @@ def all_devices() -> list[tuple[int, int, cl.Device]]:
     return out
 
 
-def device_candidates(spec: str | None = None) -> list[cl.Device]:
-    """The device named by `spec`, else by PYOPENCL_CTX, as a list of one;
-    without either, the first GPU; else every device (the caller picks the
-    fastest of several CPU devices, see calibration.py).
-
-    A spec is `P:D` (platform and device index, as `pycl-render devices`
-    lists them), `P` (device 0 of platform P), or a case-insensitive
-    substring of "platform name / device name".
-    """
-    devices = all_devices()
-    if not devices:
-        raise UserError("no OpenCL device found (install pyopencl[pocl] for the CPU device)")
-    origin = "--device"
-    if spec is None and os.environ.get("PYOPENCL_CTX"):
-        spec, origin = os.environ["PYOPENCL_CTX"], "PYOPENCL_CTX"
-    if spec is None:
-        gpus = [d for _, _, d in devices if d.type & cl.device_type.GPU]
-        return gpus[:1] or [d for _, _, d in devices]
-    spec = spec.strip()
-    parts = spec.split(":")
-    if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
-        p = int(parts[0])
-        d = int(parts[1]) if len(parts) == 2 and parts[1] else 0
-        for pi, di, device in devices:
-            if (pi, di) == (p, d):
-                return [device]
-        raise UserError(f"{origin}: no OpenCL device {p}:{d} (see 'pycl-render devices')")
-    for _, _, device in devices:
-        if spec.lower() in device_label(device).lower():
-            return [device]
-    raise UserError(f"{origin}: no OpenCL device matches {spec!r} (see 'pycl-render devices')")
-
-
 def signature(device: cl.Device) -> str:
-    """Platform, its version and the device: what tells two PoCL builds apart."""
+    """Platform, its version, the device and its driver: what tells two
+    builds of one runtime apart."""
     return (f"{device.platform.name.strip()} | {device.platform.version.strip()} | "
-            f"{device.name.strip()}")
+            f"{device.name.strip()} | {device.driver_version.strip()}")
 
 
 def has_fp64(device: cl.Device) -> bool:
@@ -73,29 +45,15 @@ def device_label(device: cl.Device) -> str:
     return f"{device.platform.name.strip()} / {device.name.strip()}"
 
 
-def describe_devices(default: cl.Device | None = None) -> list[str]:
-    """One block of lines per platform, for `pycl-render devices`; the
-    `default` device's line starts with '*'."""
-    lines = []
-    last_platform = None
-    for p, d, device in all_devices():
-        if p != last_platform:
-            lines.append(f"platform {p}: {device.platform.name.strip()} "
-                         f"({device.platform.version.strip()})")
-            last_platform = p
-        kind = cl.device_type.to_string(device.type)
-        lines.append(
-            f"{'*' if device == default else ' '} {p}:{d}  {device.name.strip()} [{kind}]  "
-            f"{device.version.strip()}  "
-            f"compute units {device.max_compute_units}  "
-            f"global memory {device.global_mem_size / 2**30:.1f} GiB  "
-            f"max work-group {device.max_work_group_size}  "
-            f"fp64 {'yes' if has_fp64(device) else 'no'}")
-    return lines or ["no OpenCL platforms found"]
+# Intel's CPU compiler reads its settings from the environment; the one
+# that changes our kernels' speed is its cross-work-item vectoriser.
+INTEL_SETTINGS = ("CL_CONFIG_CPU_VECTORIZER_MODE",)
 
 
 def versions(device: cl.Device) -> dict[str, str]:
-    """pyopencl, OpenCL, driver and, where the platform says them, PoCL and LLVM."""
+    """pyopencl, OpenCL, driver and, where the platform says them, PoCL and
+    LLVM; for Intel's runtime its pip version and the compiler settings
+    set in the environment."""
     platform = device.platform.version.strip()
     out = {"pyopencl": cl.VERSION_TEXT, "opencl": device.version.strip(),
            "driver": device.driver_version.strip(), "platform": platform}
@@ -105,14 +63,26 @@ def versions(device: cl.Device) -> dict[str, str]:
         out["pocl"] = pocl.group(1)
     if llvm:
         out["llvm"] = llvm.group(1)
+    if "intel" in device.platform.name.lower() and device.type & cl.device_type.CPU:
+        out["intel"] = runtimes.runtime_version() or "not from pip"
+        settings = [f"{name}={os.environ[name]}" for name in INTEL_SETTINGS if name in os.environ]
+        out["intel_settings"] = " ".join(settings) or "defaults"
     return out
 
 
-def version_line(v: dict[str, str]) -> str:
-    """`versions` in one line, for the tables of bench and profile."""
-    return (f"pyopencl {v['pyopencl']}, driver {v['driver']}"
+def runtime_line(device: cl.Device) -> str:
+    """The runtime and its compiler in a few words, for `devices`."""
+    return version_line(versions(device), pyopencl=False)
+
+
+def version_line(v: dict[str, str], pyopencl: bool = True) -> str:
+    """`versions` in one line, for the tables of bench and profile (and,
+    without pyopencl's version, `devices`)."""
+    return ((f"pyopencl {v['pyopencl']}, " if pyopencl else "") + f"driver {v['driver']}"
             + (f", PoCL {v['pocl']}" if "pocl" in v else "")
-            + (f", LLVM {v['llvm']}" if "llvm" in v else ""))
+            + (f", LLVM {v['llvm']}" if "llvm" in v else "")
+            + (f", Intel OpenCL runtime {v['intel']} ({v['intel_settings']})"
+               if "intel" in v else ""))
 
 
 def device_spec(device: cl.Device) -> str:
@@ -121,3 +91,12 @@ def device_spec(device: cl.Device) -> str:
         if other == device:
             return f"{p}:{d}"
     raise LookupError(f"{device.name}: not among the platforms' devices")
+
+
+def packet_lanes(device: cl.Device, precision: str) -> int:
+    """Rays per packet: 16 where the device's native vectors hold 16 of the
+    precision's numbers (AVX-512 in fp32), else 8. Measured on the showcase
+    and a 1M-triangle mesh: 16 lanes 1.07-1.25x faster on AVX-512."""
+    width = (device.native_vector_width_double if precision == "fp64"
+             else device.native_vector_width_float)
+    return 16 if width >= 16 else 8

@@ -1,19 +1,36 @@
-"""Errors the CLI reports in one line: the user's (exit 2) and the device compiler's (exit 1).
+"""Errors the CLI reports in one line: the user's (exit 2), the device's
+and its compiler's (exit 1).
 
-Nothing here imports from the package, so every module can raise them.
+Each may carry a `detail` (a compiler's log, the options of a build): the
+CLI prints it only with --verbose or PYCL_RENDER_VERBOSE=1. Nothing here
+imports from the package, so every module can raise them.
 """
+
+
+class _Detailed:
+    """The one-line message is the exception's text; `detail` the rest."""
+
+    def __init__(self, message: str = "", detail: str = ""):
+        super().__init__(message)
+        self.detail = detail
 
 
 class SceneError(ValueError):
     """A user mistake in a scene; the message is one line naming file and key."""
 
 
-class UserError(Exception):
+class UserError(_Detailed, Exception):
     """A mistake in how the tool was asked to run (device, option, output path)."""
 
 
-class BuildError(RuntimeError):
-    """An OpenCL build failed; carries the options and the compiler log."""
+class BuildError(_Detailed, RuntimeError):
+    """An OpenCL build failed: one line naming the device and why; the
+    options and the compiler's log in `detail`."""
+
+
+class DeviceError(_Detailed, RuntimeError):
+    """The device or its driver failed during a render (OUT_OF_RESOURCES, a
+    lost device, a launch refused): one line naming the device and the error."""
 
 
 class OutputError(OSError):
@@ -21,4 +38,4 @@ class OutputError(OSError):
     message names the path and the OS error. The CLI exits 1."""
 
 
-__all__ = ["BuildError", "OutputError", "SceneError", "UserError"]
+__all__ = ["BuildError", "DeviceError", "OutputError", "SceneError", "UserError"]

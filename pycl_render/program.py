@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import hashlib
+import os
+import re
 import threading
 import time
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable
 from functools import cache
@@ -14,7 +17,14 @@ import pyopencl as cl
 
 from .errors import BuildError
 
-__all__ = ["BuildError", "ProgramCache", "build_program", "kernel_dir", "source_hash"]
+# A successful build's log is no news to our users (Intel's compiler lists
+# what it vectorised, in a warning at every build), unless they asked
+# pyopencl for it.
+if not os.environ.get("PYOPENCL_COMPILER_OUTPUT"):
+    warnings.filterwarnings("ignore", category=cl.CompilerWarning)
+
+__all__ = ["BuildError", "ProgramCache", "build_program", "failure_reason", "kernel_dir",
+           "source_hash"]
 
 
 @cache
@@ -39,15 +49,38 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+def failure_reason(device: cl.Device, log: str) -> str:
+    """The one line that says why a build failed, from the compiler's log:
+    the first error it reports, or what a known failure means."""
+    cpu = re.search(r"unknown target CPU '([^']*)'", log)
+    if cpu:  # PoCL on a CPU its LLVM does not know (PoCL issue #1049)
+        version = device.platform.version
+        pocl, llvm = re.search(r"PoCL ([\w.]+)", version), re.search(r"LLVM (\d+)", version)
+        who = (f"PoCL {pocl.group(1)}" + (f" (LLVM {llvm.group(1)})" if llvm else "")
+               if pocl else device.platform.name.strip())
+        return f"{who} cannot compile for this CPU (\"unknown target CPU '{cpu.group(1)}'\")"
+    lines = [line.strip() for line in log.splitlines() if line.strip()]
+    error = next((line for line in lines if "error" in line.lower()), "")
+    # "<temporary file>.cl:13:2: error: what": what
+    error = re.sub(r"^.*?\berror:\s*(\S+\.(cl|h):\d+(:\d+)?:\s*)?", "", error,
+                   flags=re.IGNORECASE)
+    return f"its compiler fails: {error[:200]}" if error else "its compiler fails (no error line)"
+
+
 def build_program(context: cl.Context, entry: str, options: list[str]) -> cl.Program:
-    """Build kernels/`entry` for the context's devices with `options` (no caching)."""
+    """Build kernels/`entry` for the context's devices with `options` (no
+    caching). A failure is a BuildError of one line (the device and the
+    first error); its detail holds the options and the whole log."""
     folder = kernel_dir()
     full = ["-cl-std=CL1.2", f"-I{folder}", f"-DPR_SOURCE_HASH=0x{source_hash()}", *options]
     source = (folder / entry).read_text()
     try:
         return cl.Program(context, source).build(options=full)
     except cl.RuntimeError as exc:
-        raise BuildError(f"building {entry} failed with options {' '.join(full)}:\n{exc}") from None
+        device = context.devices[0]
+        label = f"{device.platform.name.strip()} / {device.name.strip()}"
+        raise BuildError(f"{label}: building {entry} failed: {failure_reason(device, str(exc))}",
+                         detail=f"options: {' '.join(full)}\n{exc}") from None
 
 
 class ProgramCache:

@@ -7,6 +7,7 @@ that timeline, and the stage times are derived from it.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import os
 import threading
@@ -27,8 +28,8 @@ from .calibration import (
     fastest_with_seconds,
 )
 from .counters import CounterBuffers, counters_band
-from .device import device_candidates, device_label, device_spec, has_fp64, signature
-from .errors import UserError
+from .device import device_label, device_spec, has_fp64, packet_lanes, signature
+from .errors import DeviceError, UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
 from .packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedScene, pack_scene
@@ -37,6 +38,7 @@ from .result import Operation, RenderResult, stage_seconds
 from .scene import Scene, check_extent
 from .tiles import Tiles
 from .timeline import Recorder
+from .usable import device_candidates
 
 __all__ = ["Renderer", "RenderResult", "Operation", "default_device", "packet_lanes"]
 
@@ -88,15 +90,6 @@ def band_pixels(tiles: Tiles, local_size: int | None = LOCAL_SIZE) -> int:
     return min(tiles.padded_pixels, max(1, most // per_row) * per_row)
 
 
-def packet_lanes(device: cl.Device, precision: str) -> int:
-    """Rays per packet: 16 where the device's native vectors hold 16 of the
-    precision's numbers (AVX-512 in fp32), else 8. Measured on the showcase
-    and a 1M-triangle mesh: 16 lanes 1.07-1.25x faster on AVX-512."""
-    width = (device.native_vector_width_double if precision == "fp64"
-             else device.native_vector_width_float)
-    return 16 if width >= 16 else 8
-
-
 def default_choice(progress: Callable[[str], None] = lambda message: None
                    ) -> tuple[cl.Device, str]:
     """The device a render uses when no --device is given, and why (for
@@ -111,10 +104,13 @@ def default_choice(progress: Callable[[str], None] = lambda message: None
     if cached_calibration(devices) is None:
         progress("finding the fastest CPU device (once per machine: a few seconds)...")
     device, seconds = _fastest(devices)
-    others = ", ".join(f"{1e3 * seconds[signature(d)]:.1f} ms on {device_spec(d)}"
-                       for d in devices if d != device)
+    def took(d: cl.Device) -> str:
+        s = seconds.get(signature(d))
+        return "failed" if s is None else f"{1e3 * s:.1f} ms"
+
+    others = ", ".join(f"{took(d)} on {device_spec(d)}" for d in devices if d != device)
     return device, (f"of {len(devices)} CPU devices, the fastest on the calibration scene "
-                    f"({DESCRIPTION}): {1e3 * seconds[signature(device)]:.1f} ms a render, "
+                    f"({DESCRIPTION}): {took(device)} a render, "
                     f"against {others}; measured once, remembered in {cache_file()}")
 
 
@@ -273,6 +269,24 @@ class Renderer:
         if not isinstance(scene, Scene):
             raise UserError(f"Renderer.render: needs a Scene (load_scene, scene_from_dict), "
                             f"got {type(scene).__name__}")
+        with self._device_errors():
+            return self._render(scene, features, bvh_params, rows)
+
+    @contextlib.contextmanager
+    def _device_errors(self):
+        """An OpenCL error inside (OUT_OF_RESOURCES, a lost device, a launch
+        refused) becomes a DeviceError of one line naming the device; the
+        buffers kept for the next render are dropped (the device may have
+        lost them)."""
+        try:
+            yield
+        except cl.Error as exc:
+            self._uploaded = None
+            what = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise DeviceError(f"device {self.label} failed: {what}", detail=str(exc)) from None
+
+    def _render(self, scene: Scene, features: Features | None, bvh_params: BvhParams | None,
+                rows: Callable[[np.ndarray], None] | None) -> RenderResult:
         features = self.resolve(features or features_for(scene))
         check_extent(scene, features.precision)
         self._check_precision(features)
@@ -416,7 +430,7 @@ class Renderer:
         program, _ = self.program(features)
         real = real_dtype(features.precision)
         count = len(origins)
-        with self._lock:
+        with self._lock, self._device_errors():
             recorder = Recorder(self.context, self.queue)
             packed, buffers, _ = self._upload(scene, features, None, recorder)
             rays = self._ray_buffers(recorder, real, origins=origins, directions=directions)

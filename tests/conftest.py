@@ -11,24 +11,34 @@ REPO = Path(__file__).resolve().parent.parent
 SCENES = REPO / "scenes"
 
 
-def _device_specs() -> list[str]:
-    from pycl_render.device import all_devices
+def _device_health() -> dict:
+    """Every device's spec and its probe's Health (device_probe.py)."""
+    from pycl_render.usable import usable_specs
 
-    return [f"{p}:{d}" for p, d, _ in all_devices()]
+    return usable_specs()
 
 
-DEVICES = _device_specs()
-NO_DEVICE = "no OpenCL device (pip install 'pyopencl[pocl]' brings a CPU one)"
+HEALTH = _device_health()
+ALL_DEVICES = list(HEALTH)
+# The devices that can render: the tests run on each; the others are
+# skipped with their reason, which pytest's summary (-ra) shows.
+DEVICES = [spec for spec, h in HEALTH.items() if h.usable]
+NO_DEVICE = ("no usable OpenCL device (pip install '.[intel]', or pyopencl[pocl] on a CPU "
+             "its LLVM knows, brings one)" + "".join(
+                 f"; {spec}: {h.reason}" for spec, h in HEALTH.items() if not h.usable))
 # For tests that render through the CLI or a default Renderer().
 requires_device = pytest.mark.skipif(not DEVICES, reason=NO_DEVICE)
 
 
-@pytest.fixture(scope="session", params=DEVICES or ["none"])
+@pytest.fixture(scope="session", params=ALL_DEVICES or ["none"])
 def renderer(request):
-    """A renderer on each OpenCL device present (two PoCL builds in CI:
-    two implementations of the same kernels, one portability check)."""
+    """A renderer on each OpenCL device present (two PoCL builds and Intel's
+    runtime in CI: three implementations of the same kernels, one
+    portability check); a device that cannot render is skipped, saying why."""
     if not DEVICES:
         pytest.skip(NO_DEVICE)
+    if not HEALTH[request.param].usable:
+        pytest.skip(f"device {request.param} cannot render: {HEALTH[request.param].reason}")
     from pycl_render.render import Renderer
 
     return Renderer(request.param)
@@ -36,9 +46,9 @@ def renderer(request):
 
 @pytest.fixture(scope="session")
 def first_renderer(request):
-    """A renderer on the first device only: for the big matrices of modes
-    (every precision, math mode and triangle test), whose portability the
-    per-device tests already check, kept to one device's builds."""
+    """A renderer on the first usable device only: for the big matrices of
+    modes (every precision, math mode and triangle test), whose portability
+    the per-device tests already check, kept to one device's builds."""
     if not DEVICES:
         pytest.skip(NO_DEVICE)
     from pycl_render.render import Renderer

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import SCENES, base_scene, requires_device
+from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render import UserError
 from pycl_render.batch import Progress, expand_inputs, parse_frames
@@ -77,6 +77,39 @@ def test_a_broken_scene_does_not_stop_the_batch(tmp_path, capsys):
     # -q: no lines on stdout.
     assert main(["render", str(good[0]), "-o", str(tmp_path / "q.png"), "-q"]) == 0
     assert capsys.readouterr().out == ""
+
+
+@requires_device
+def test_a_device_failing_mid_batch_fails_that_frame_in_one_line(tmp_path, capsys, monkeypatch):
+    """OUT_OF_RESOURCES (or a lost device) in the middle of a render: that
+    output fails with one line naming the device and the error, no
+    traceback, no partial file; the batch goes on with the others."""
+    import pyopencl as cl
+
+    from pycl_render import timeline
+
+    scenes = [write_scene(tmp_path / f"s{i}.json") for i in range(3)]
+    real, launches = timeline.Recorder.launch, []
+
+    def launch(self, *args, **kwargs):
+        launches.append(1)
+        if len(launches) == 3:  # in the second scene's render
+            raise cl.RuntimeError(cl._cl._ErrorRecord(
+                "clEnqueueNDRangeKernel failed: OUT_OF_RESOURCES",
+                cl.status_code.OUT_OF_RESOURCES, "clEnqueueNDRangeKernel"))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(timeline.Recorder, "launch", launch)
+    out = tmp_path / "out"
+    # (a named device: the default's calibration would count launches too)
+    status = main(["render", *map(str, scenes), "-o", str(out), "--device", DEVICES[0]])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert sorted(p.name for p in out.iterdir()) == ["s0.png", "s2.png"]
+    failed = [line for line in err.splitlines() if "OUT_OF_RESOURCES" in line]
+    assert len(failed) == 1 and failed[0].startswith("pycl-render: device ")
+    assert " failed: clEnqueueNDRangeKernel failed: OUT_OF_RESOURCES" in failed[0]
+    assert "Traceback" not in err and "pycl-render: 2 rendered, 1 failed" in err
 
 
 @requires_device

@@ -12,7 +12,8 @@ from pycl_render import calibration
 
 
 def fake(version):
-    return SimpleNamespace(platform=SimpleNamespace(name="Test CL", version=version), name="cpu")
+    return SimpleNamespace(platform=SimpleNamespace(name="Test CL", version=version), name="cpu",
+                           driver_version=version)
 
 
 @pytest.fixture
@@ -98,7 +99,7 @@ def test_a_broken_cache_file_is_measured_anew(cache_home, content):
     slow, fast = fake("1.0"), fake("2.0")
     assert fastest([slow, fast], timers({id(slow): 0.2, id(fast): 0.1}, [])) \
         is fast
-    assert json.loads(cache_home.read_text())["fastest"].endswith("2.0 | cpu")
+    assert json.loads(cache_home.read_text())["fastest"].endswith("2.0 | cpu | 2.0")
 
 
 def test_the_calibration_scene_has_a_smooth_mesh_through_the_bvh():

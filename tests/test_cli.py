@@ -10,7 +10,7 @@ import sys
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import SCENES, base_scene, requires_device
+from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
 from pycl_render.image import encode_8bit, read_pfm
@@ -105,9 +105,14 @@ def test_devices_lists_every_device(capsys):
 
 @requires_device
 def test_device_by_index_name_and_env(tmp_path, scene_file, monkeypatch):
-    assert main(["render", str(scene_file), "-o", str(tmp_path / "a.png"), "--device", "0:0"]) == 0
+    from pycl_render.device import device_label
+    from pycl_render.usable import device_candidates
+
+    spec = DEVICES[0]  # a usable one: index 0:0 may be a device that cannot render
+    name = device_label(device_candidates(spec)[0]).split(" / ")[1]
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "a.png"), "--device", spec]) == 0
     assert main(["render", str(scene_file), "-o", str(tmp_path / "b.png"),
-                 "--device", "pthread"]) == 0
+                 "--device", name]) == 0
     monkeypatch.setenv("PYOPENCL_CTX", "0:7")
     assert main(["render", str(scene_file), "-o", str(tmp_path / "c.png")]) == 2
 

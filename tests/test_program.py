@@ -42,8 +42,12 @@ def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
     (tmp_path / "broken.cl").write_text("__kernel void k(void) { this is not C; }\n")
     monkeypatch.setattr(program, "kernel_dir", lambda: tmp_path)
     monkeypatch.setattr(program, "source_hash", lambda: "0")
-    with pytest.raises(BuildError, match="building broken.cl failed with options"):
+    with pytest.raises(BuildError, match="building broken.cl failed: its compiler fails: ") as e:
         program.build_program(renderer.context, "broken.cl", ["-DPR_TEST=1"])
+    message = str(e.value)
+    assert "\n" not in message and renderer.label in message  # one line, naming the device
+    assert "-DPR_TEST=1" in e.value.detail and "broken.cl" not in message.split("failed:")[1]
+    assert "this is not C" in e.value.detail or "error" in e.value.detail  # the log
 
 
 def _unique_features(scene, tag: str):

@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
 
-from ..errors import BuildError, OutputError, SceneError, UserError
+from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
 from . import bench, devices, info, profile, render, tradeoff, validate
 
+VERBOSE_ENV = "PYCL_RENDER_VERBOSE"
 COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench,
             "tradeoff": tradeoff, "profile": profile, "info": info}
 
@@ -21,7 +23,19 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True)
     for module in COMMANDS.values():
         module.add_parser(sub)
+    for command in sub.choices.values():
+        command.add_argument(
+            "--verbose", action="store_true",
+            help=f"after an error's line, the rest: a compiler's log and the options of the "
+                 f"build ({VERBOSE_ENV}=1 does the same)")
     return top
+
+
+def _report(exc: Exception, verbose: bool) -> None:
+    print(f"pycl-render: {exc}", file=sys.stderr)
+    detail = getattr(exc, "detail", "")
+    if verbose and detail:
+        print(detail.rstrip(), file=sys.stderr)
 
 
 def _terminated(signum, frame):
@@ -36,13 +50,14 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread() and \
             signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:
         previous = signal.signal(signal.SIGTERM, _terminated)
+    args.verbose = args.verbose or os.environ.get(VERBOSE_ENV, "").strip() not in ("", "0")
     try:
         return COMMANDS[args.command].run(args)
     except (SceneError, UserError) as exc:
-        print(f"pycl-render: {exc}", file=sys.stderr)
+        _report(exc, args.verbose)
         return 2
-    except (BuildError, OutputError) as exc:  # the device's compiler, or the disk: not the input
-        print(f"pycl-render: {exc}", file=sys.stderr)
+    except (BuildError, DeviceError, OutputError) as exc:  # the device, or the disk: not the input
+        _report(exc, args.verbose)
         return 1
     except KeyboardInterrupt:
         return 130

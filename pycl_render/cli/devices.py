@@ -6,19 +6,26 @@ import argparse
 
 
 def add_parser(sub) -> None:
-    sub.add_parser("devices", help="list OpenCL platforms and devices",
+    command = sub.add_parser("devices", help="list OpenCL platforms and devices",
                    description="Every platform and device with its P:D index (for --device), "
                                "OpenCL version, compute units, global memory, maximum "
-                               "work-group size and fp64 support; the default device (no "
+                               "work-group size, fp64 support and runtime; a device that "
+                               "cannot render says why, and the default device (no "
                                "--device) is marked, with why it is the default.")
+    command.add_argument("--probe-again", action="store_true",
+                         help="probe every device again instead of using the answers "
+                              "remembered in ~/.cache/pycl-render/devices.json")
 
 
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..device import all_devices, describe_devices, device_spec
+    from ..device import all_devices, device_spec
     from ..render import default_choice
+    from ..usable import describe_devices, health
 
+    if args.probe_again:
+        health(all_devices(), fresh=True)
     if not all_devices():
         print("\n".join(describe_devices()))
         return 0

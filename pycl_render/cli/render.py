@@ -125,7 +125,10 @@ def run(args: argparse.Namespace) -> int:
         results.append(result)
         job = result.job
         if not result.ok:
-            progress.line(f"pycl-render: {result.error}", sys.stderr)
+            detail = getattr(result.error, "detail", "") if getattr(args, "verbose", False) \
+                else ""
+            progress.line(f"pycl-render: {result.error}"
+                          + (f"\n{detail.rstrip()}" if detail else ""), sys.stderr)
         elif not result.skipped and not args.quiet:
             s = job.static_scene().render
             t = result.timings
