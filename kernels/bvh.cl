@@ -90,36 +90,20 @@ PR_INLINE void pr_slab(real lo, real hi, realN o, realN inv, maskN flat, bool an
     }
 }
 
-#define pr_node_float(node, field, k) (((__global const float*)&(node)->field)[k])
-
-/* Lanes whose rays meet child k's box within (0, tmax); *near gets their entry distance. */
-PR_INLINE maskN pr_child_hit(__global const pr_node8* node, int k, const pr_rays* rays,
-                             const pr_box_rays* br, realN tmax, realN* near)
+/* Lanes whose rays meet the box [lo, hi] within (0, tmax); *near gets their
+ * entry distance. The one box test of both paths (a packet's lanes, or the
+ * rays path's one ray). */
+PR_INLINE maskN pr_box_hit(float lo_x, float hi_x, float lo_y, float hi_y, float lo_z, float hi_z,
+                           const pr_rays* rays, const pr_box_rays* br, realN tmax, realN* near)
 {
     realN x0, x1, y0, y1, z0, z1;
-    pr_slab(pr_node_float(node, lo_x, k), pr_node_float(node, hi_x, k), rays->o.x, br->inv.x,
-            br->flat_x, br->any_flat, &x0, &x1);
-    pr_slab(pr_node_float(node, lo_y, k), pr_node_float(node, hi_y, k), rays->o.y, br->inv.y,
-            br->flat_y, br->any_flat, &y0, &y1);
-    pr_slab(pr_node_float(node, lo_z, k), pr_node_float(node, hi_z, k), rays->o.z, br->inv.z,
-            br->flat_z, br->any_flat, &z0, &z1);
+    pr_slab(lo_x, hi_x, rays->o.x, br->inv.x, br->flat_x, br->any_flat, &x0, &x1);
+    pr_slab(lo_y, hi_y, rays->o.y, br->inv.y, br->flat_y, br->any_flat, &y0, &y1);
+    pr_slab(lo_z, hi_z, rays->o.z, br->inv.z, br->flat_z, br->any_flat, &z0, &z1);
     const realN t_in = pr_vmax(pr_vmax(x0, y0), pr_vmax(z0, (realN)0));
     const realN t_out = pr_vmin(pr_vmin(x1, y1), pr_vmin(z1, tmax)) * (realN)PR_BOX_GROW;
     *near = t_in;
     return t_in <= t_out;
-}
-
-/* The least of a packet value's lanes. */
-PR_INLINE real pr_hmin(realN v)
-{
-#if PR_LANES == 16
-    const PR_VEC(PR_REAL_T, 8) v8 = pr_select(v.lo, v.hi, v.hi < v.lo);
-#else
-    const PR_VEC(PR_REAL_T, 8) v8 = v;
-#endif
-    const PR_VEC(PR_REAL_T, 4) v4 = pr_select(v8.lo, v8.hi, v8.hi < v8.lo);
-    const PR_VEC(PR_REAL_T, 2) v2 = pr_select(v4.lo, v4.hi, v4.hi < v4.lo);
-    return pr_min(v2.x, v2.y);
 }
 
 PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
@@ -142,6 +126,52 @@ PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const
         }
     }
 #endif
+}
+
+/* Lanes blocked by a primitive of a leaf other than their own `skip`. */
+PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
+                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
+{
+    int first, end;
+    if (!pr_leaf_range(code, &first, &end))
+        return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
+#if PR_HAS_SPHERES
+    for (int k = first; k < end; ++k) {
+        PR_COUNT(spheres, counters->want & pr_not(blocked));
+        const int sphere = scene->bvh_items[k];
+        const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
+        blocked |= (t > (realN)0) & (skip != (maskN)sphere);
+    }
+#endif
+    return blocked;
+}
+
+#if !PR_RAYS
+/* The packet traversal of the 8-wide tree (the rays path's is bvh_ray.cl). */
+
+#define pr_node_float(node, field, k) (((__global const float*)&(node)->field)[k])
+
+/* Lanes whose rays meet child k's box within (0, tmax); *near gets their entry distance. */
+PR_INLINE maskN pr_child_hit(__global const pr_node8* node, int k, const pr_rays* rays,
+                             const pr_box_rays* br, realN tmax, realN* near)
+{
+    return pr_box_hit(pr_node_float(node, lo_x, k), pr_node_float(node, hi_x, k),
+                      pr_node_float(node, lo_y, k), pr_node_float(node, hi_y, k),
+                      pr_node_float(node, lo_z, k), pr_node_float(node, hi_z, k), rays, br,
+                      tmax, near);
+}
+
+/* The least of a packet value's lanes. */
+PR_INLINE real pr_hmin(realN v)
+{
+#if PR_LANES == 16
+    const PR_VEC(PR_REAL_T, 8) v8 = pr_select(v.lo, v.hi, v.hi < v.lo);
+#else
+    const PR_VEC(PR_REAL_T, 8) v8 = v;
+#endif
+    const PR_VEC(PR_REAL_T, 4) v4 = pr_select(v8.lo, v8.hi, v8.hi < v8.lo);
+    const PR_VEC(PR_REAL_T, 2) v2 = pr_select(v4.lo, v4.hi, v4.hi < v4.lo);
+    return pr_min(v2.x, v2.y);
 }
 
 /* Nearest hits of the packet over the tree, merged into *hit. */
@@ -199,24 +229,6 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
     }
 }
 
-/* Lanes blocked by a primitive of a leaf other than their own `skip`. */
-PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
-                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
-{
-    int first, end;
-    if (!pr_leaf_range(code, &first, &end))
-        return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
-#if PR_HAS_SPHERES
-    for (int k = first; k < end; ++k) {
-        PR_COUNT(spheres, counters->want & ~blocked);
-        const int sphere = scene->bvh_items[k];
-        const realN t = pr_intersect_sphere(scene->spheres[sphere].center_radius, rays, tmax);
-        blocked |= (t > (realN)0) & (skip != (maskN)sphere);
-    }
-#endif
-    return blocked;
-}
-
 /* Lanes blocked by a primitive of the tree other than their own `skip`. */
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
@@ -225,19 +237,19 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     int stack_node[PR_BVH_STACK];
 #if PR_COUNTERS
     maskN stack_want[PR_BVH_STACK];
-    maskN want = ~blocked;
+    maskN want = pr_not(blocked);
 #endif
     int top = 0;
     int node = 0;
     for (;;) {
         __global const pr_node8* n = scene->bvh_nodes + node;
-        PR_COUNT(nodes, want & ~blocked);
+        PR_COUNT(nodes, want & pr_not(blocked));
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
             if (c == 0)
                 break;
             realN near;
-            PR_COUNT(boxes, want & ~blocked);
+            PR_COUNT(boxes, want & pr_not(blocked));
             /* blocked == 0 rather than ~blocked: a comparison, so the mask
              * and its test stay in mask registers (shading 0.92x and 0.955x
              * of its time on 1M-triangle meshes, the same lanes). */
@@ -264,6 +276,8 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
 #endif
     }
 }
+
+#endif /* !PR_RAYS */
 
 #endif /* PR_HAS_BVH */
 

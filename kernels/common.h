@@ -18,8 +18,9 @@
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES)
 #error "a PR_ feature flag is missing from the build options"
 #endif
-#if !defined(PR_BVH_STACK) || !defined(PR_LEAF_COUNT_BITS) || !defined(PR_TILE_W)
-#error "PR_BVH_STACK, PR_LEAF_COUNT_BITS and PR_TILE_W must be set by the host"
+#if !defined(PR_BVH_STACK) || !defined(PR_RAY_STACK) || !defined(PR_LEAF_COUNT_BITS) || \
+    !defined(PR_TILE_W) || !defined(PR_TILE_PIXELS)
+#error "PR_BVH_STACK, PR_RAY_STACK, PR_LEAF_COUNT_BITS, PR_TILE_W and PR_TILE_PIXELS must be set by the host"
 #endif
 #if !defined(PR_FAR) || !defined(PR_OFFSET_ULPS) || !defined(PR_OFFSET_NEAR_ORIGIN) || \
     !defined(PR_NEAR_ORIGIN_ZONE) || !defined(PR_MIN_LENGTH2) || !defined(PR_TRIANGLE_REACH)
@@ -106,22 +107,45 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
     return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
 }
 
-/* Rays are traced in packets of PR_LANES (8 or 16: the host matches the
- * device's native vector width), one per vector lane, so each work-item's
- * arithmetic is SIMD on CPUs (PoCL does not vectorise the divergent loops of
- * a ray tracer across work-items). */
-#if !defined(PR_LANES) || (PR_LANES != 8 && PR_LANES != 16)
-#error "PR_LANES must be set to 8 or 16 by the host"
+/* Two kernel paths share this code. Packets (CPUs): PR_LANES = 8 or 16
+ * rays per work-item (the host matches the device's native vector width),
+ * one per vector lane, so each work-item's arithmetic is SIMD (PoCL does not
+ * vectorise the divergent loops of a ray tracer across work-items). Rays
+ * (GPUs): PR_LANES = 1, one ray per work-item, where a "packet" value is a
+ * scalar (PR_RAYS). Everything over realN and maskN serves both; only the
+ * BVH traversal loops differ (bvh.cl, bvh_ray.cl).
+ *
+ * A lane mask is -1 (true) or 0 in a packet, as vector comparisons give;
+ * in the rays path any non-zero is true (a scalar comparison gives 1). Code
+ * on masks uses only &, |, pr_not, ?: (pr_select) and comparisons, which
+ * mean the same in both, and PR_ONES to count. */
+#if !defined(PR_LANES) || (PR_LANES != 1 && PR_LANES != 8 && PR_LANES != 16)
+#error "PR_LANES must be set to 1, 8 or 16 by the host"
 #endif
-#if PR_LANES % PR_TILE_W != 0
-#error "PR_TILE_W must divide PR_LANES"
+#define PR_RAYS (PR_LANES == 1)
+/* Primary rays and their shading run over the image in tiles of
+ * PR_TILE_PIXELS pixels, PR_TILE_W wide (pycl_render/tiles.py): a packet's
+ * lanes are one tile; in the rays path, a tile is one work-group's rays. */
+#if !defined(PR_TILE_PIXELS) || PR_TILE_PIXELS % PR_TILE_W != 0 || \
+    PR_TILE_PIXELS % PR_LANES != 0
+#error "PR_TILE_PIXELS must be a multiple of PR_TILE_W and of PR_LANES"
 #endif
 #define PR_CAT_(a, b) a##b
 #define PR_CAT(a, b) PR_CAT_(a, b)  /* expands a and b first */
 #define PR_VEC(t, n) PR_CAT(t, n)
+typedef PR_MASK_T mask_t;
+#if PR_RAYS
+typedef PR_REAL_T realN;                    /* the one ray's value */
+typedef PR_MASK_T maskN;                    /* its mask (non-zero true) and integers */
+#define as_maskN PR_CAT(as_, PR_MASK_T)
+#define as_realN PR_CAT(as_, PR_REAL_T)
+#define convert_maskN PR_CAT(convert_, PR_MASK_T)
+#define convert_realN PR_CAT(convert_, PR_REAL_T)
+#define pr_not(m) (!(m))
+#define PR_ONES(m) ((m) != 0)               /* 1 where the mask is set, else 0 */
+#else
 typedef PR_VEC(PR_REAL_T, PR_LANES) realN;  /* one value per lane of a ray packet */
 typedef PR_VEC(PR_MASK_T, PR_LANES) maskN;  /* lane masks (-1 true) and lane integers */
-typedef PR_MASK_T mask_t;
 typedef PR_VEC(PR_MASK_T, 8) mask8_t;
 typedef PR_VEC(PR_MASK_T, 4) mask4_t;
 typedef PR_VEC(PR_MASK_T, 2) mask2_t;
@@ -129,6 +153,9 @@ typedef PR_VEC(PR_MASK_T, 2) mask2_t;
 #define as_realN PR_CAT(as_, PR_VEC(PR_REAL_T, PR_LANES))
 #define convert_maskN PR_CAT(convert_, PR_VEC(PR_MASK_T, PR_LANES))
 #define convert_realN PR_CAT(convert_, PR_VEC(PR_REAL_T, PR_LANES))
+#define pr_not(m) (~(m))
+#define PR_ONES(m) (-(m))
+#endif
 
 /* Lengths are squared only where the square stays a number: at scale
  * 1e-12 a triangle's cross product squared (1e-48) left float's range and
@@ -219,7 +246,17 @@ PR_INLINE real3 pr_unit_normal(real3 e1, real3 e2)
 #endif
 #endif
 
-#ifdef PR_REDUCE_BUILTINS_
+#if PR_RAYS
+PR_INLINE bool pr_any(maskN m)
+{
+    return m != 0;
+}
+
+PR_INLINE bool pr_all(maskN m)
+{
+    return m != 0;
+}
+#elif defined(PR_REDUCE_BUILTINS_)
 PR_INLINE bool pr_any(maskN m)
 {
     return __builtin_reduce_or(m) != 0;
@@ -250,10 +287,14 @@ PR_INLINE bool pr_all(maskN m)
 /* How many lanes of a mask are set. */
 PR_INLINE int pr_count(maskN m)
 {
+#if PR_RAYS
+    return m != 0;
+#else
     const mask8_t m8 = PR_TO8(m, +);
     const mask4_t m4 = m8.lo + m8.hi;
     const mask2_t m2 = m4.lo + m4.hi;
     return (int)-(m2.x + m2.y);
+#endif
 }
 
 /* A packet value with per-lane access, for gathering and scattering. */
@@ -282,7 +323,7 @@ typedef struct {
 } pr_counters;
 #define PR_COUNTERS_PARAM , pr_counters* counters
 #define PR_COUNTERS_ARG , counters
-#define PR_COUNT(field, lanes) (counters->field -= (lanes))  /* a mask is -1 where set */
+#define PR_COUNT(field, lanes) (counters->field += PR_ONES(lanes))
 #define PR_COUNT_WANT(lanes) (counters->want = (lanes))
 /* A kernel's (or a shadow ray's) fresh counts, as `counters`. */
 #define PR_COUNTERS_BEGIN pr_counters tally = pr_counters_zero(); pr_counters* counters = &tally
@@ -374,6 +415,24 @@ typedef struct {
     float8 lo_x, hi_x, lo_y, hi_y, lo_z, hi_z;
     int8 child;
 } pr_node8;
+
+/* One node of the binary BVH of the rays path (Aila and Laine 2009: 64
+ * bytes, fp32 in every precision, boxes rounded outward): the boxes of its
+ * two children, read in three 16-byte loads, and their codes (as
+ * pr_node8's: > 0 an inner node, < 0 a leaf, 0 none). */
+typedef struct {
+    float4 c0_xy;              /* child 0: lo.x, hi.x, lo.y, hi.y */
+    float4 c1_xy;              /* child 1: the same */
+    float4 z;                  /* lo.z, hi.z of child 0, then of child 1 */
+    int4 child;                /* the two codes; z, w unused */
+} pr_node2;
+
+/* The tree of the build's path: 8-wide for packets, binary for rays. */
+#if PR_RAYS
+typedef pr_node2 pr_bvh_node;
+#else
+typedef pr_node8 pr_bvh_node;
+#endif
 
 typedef struct {
     real4 n0, n1, n2;          /* unit vertex normals of one smooth triangle */

@@ -1,5 +1,6 @@
-/* Ray/primitive tests for packets of PR_LANES rays. Each test returns, per
- * lane, the ray parameter of the nearest hit in (0, tmax), or -1 for a
+/* Ray/primitive tests for packets of PR_LANES rays (one ray in the rays
+ * path, where realN is a scalar: the same arithmetic). Each test returns,
+ * per lane, the ray parameter of the nearest hit in (0, tmax), or -1 for a
  * miss. The primitive is the same for every lane (uniform); the rays differ. */
 #ifndef PR_INTERSECT_CL
 #define PR_INTERSECT_CL
@@ -14,7 +15,7 @@ typedef struct {
     __global const pr_vertex_normals* vertex_normals;
     __global const pr_material* materials;
     __global const pr_light* lights;
-    __global const pr_node8* bvh_nodes;  /* see bvh.cl */
+    __global const pr_bvh_node* bvh_nodes;  /* see bvh.cl and bvh_ray.cl */
     __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
     __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_TEXTURES) */
     __global const pr_texture* textures;
@@ -99,8 +100,8 @@ PR_INLINE pr_tri_rays pr_triangle_setup(const pr_rays* rays)
     const realN ax = pr_vabs(rays->d.x), ay = pr_vabs(rays->d.y), az = pr_vabs(rays->d.z);
     const maskN x_gt_y = ax > ay;
     const maskN k0 = x_gt_y & (ax > az);          /* kz = 0 */
-    const maskN k1 = ~x_gt_y & (ay > az);         /* kz = 1 */
-    const maskN k2 = ~(k0 | k1);                  /* kz = 2 */
+    const maskN k1 = pr_not(x_gt_y) & (ay > az);         /* kz = 1 */
+    const maskN k2 = pr_not(k0 | k1);                  /* kz = 2 */
     const realN dz = pr_select(pr_select(rays->d.z, rays->d.y, k1), rays->d.x, k0);
     /* kx = kz + 1 and ky = kz + 2 (mod 3), swapped where dz < 0. */
     const maskN flip = dz < (realN)0;
@@ -187,7 +188,7 @@ PR_INLINE pr_edges pr_triangle_edges(real3 v0, real3 v1, real3 v2, const pr_tri_
     const maskN negative = (e.eu < (realN)0) | (e.ev < (realN)0) | (e.ew < (realN)0);
     const maskN positive = (e.eu > (realN)0) | (e.ev > (realN)0) | (e.ew > (realN)0);
     e.det = e.eu + e.ev + e.ew;
-    e.inside = ~(negative & positive) & (e.det != (realN)0);
+    e.inside = pr_not(negative & positive) & (e.det != (realN)0);
     return e;
 }
 
@@ -289,7 +290,7 @@ PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, i
 {
     const int first_triangle = scene->n_spheres + scene->n_planes;
     for (int i = first; i < end; ++i) {
-        PR_COUNT(triangles, counters->want & ~blocked);
+        PR_COUNT(triangles, counters->want & pr_not(blocked));
         __global const pr_triangle* tri = scene->triangles + i;
         blocked |= pr_triangle_blocks(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax) &
                    (skip != (maskN)(first_triangle + i));

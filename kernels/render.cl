@@ -3,7 +3,8 @@
  *   pr_trace_primary  primary rays -> nearest hits     (hits[])
  *   pr_shade          hits -> colour with shadow rays  (accum[] += colour)
  * Two kernels, so profiling events time intersection and shading apart.
- * Each work-item handles PR_LANES consecutive pixels as one ray packet. */
+ * Each work-item handles PR_LANES consecutive pixels as one ray packet, or
+ * in the rays path (PR_LANES = 1) one ray. */
 #include "common.h"
 #include "camera.cl"
 #include "intersect.cl"
@@ -15,7 +16,7 @@
     __global const pr_plane *restrict planes, __global const pr_triangle *restrict triangles, \
     __global const pr_vertex_normals *restrict vertex_normals,                      \
     __global const pr_material *restrict materials, __global const pr_light *restrict lights, \
-    __global const pr_node8 *restrict bvh_nodes, __global const int *restrict bvh_items, \
+    __global const pr_bvh_node *restrict bvh_nodes, __global const int *restrict bvh_items, \
     __global const pr_texcoords *restrict texcoords, __global const pr_texture *restrict textures, \
     __global const uchar4 *restrict texels, __global const real *restrict srgb
 
@@ -50,30 +51,45 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 #define PR_COUNTERS_OUT
 #endif
 
+/* The packet kernels are vector code already (one work-item, PR_LANES
+ * rays). Intel's CPU compiler would vectorise them across work-items on
+ * top of that (16 at a time, every packet op a gather or a scatter) unless
+ * told their vector type: on a Zen 5, a 1M-triangle frame took 1.94 s
+ * instead of 0.31 s and a build 15 s instead of 1-2 s (issue 21). PoCL
+ * takes it as a hint and renders the same, as fast. */
+#ifdef PR_AB_NO_HINT
+#define PR_PACKET_KERNEL __kernel
+#else
+#define PR_PACKET_KERNEL __kernel __attribute__((vec_type_hint(realN)))
+#endif
+
 #define PR_MAKE_SCENE \
     pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, \
                   bvh_items, texcoords, textures, texels, srgb)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
- * (PR_TILE_W from the host: pycl_render/tiles.py maps pixels the same way),
- * one tile per packet: a tile's rays stay closer together through the BVH
- * than a row's (measured 1.3x on a 1M-triangle mesh). Sample index i of a
- * pass is lane i % PR_LANES of tile i / PR_LANES, tiles row by row over the
- * image padded to whole tiles; the host crops the padding. */
-#define PR_TILE_H (PR_LANES / PR_TILE_W)
+ * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/tiles.py maps
+ * pixels the same way): a packet is one tile (a tile's rays stay closer
+ * together through the BVH than a row's, measured 1.3x on a 1M-triangle
+ * mesh); in the rays path a tile is 64 work-items, one work-group. Sample
+ * index i of a pass is position i % PR_TILE_PIXELS of tile
+ * i / PR_TILE_PIXELS, tiles row by row over the image padded to whole
+ * tiles; the host crops the padding. */
+#define PR_TILE_H (PR_TILE_PIXELS / PR_TILE_W)
 
-/* Top-left pixel of the tile whose first sample index is `index` (a
- * multiple of PR_LANES): one division per packet, not per lane. */
+/* Top-left pixel of the tile of sample index `index`: one division per
+ * work-item, not per lane. */
 PR_INLINE int2 pr_tile_corner(__global const pr_frame* frame, int index)
 {
     const int tiles_x = (frame->width + PR_TILE_W - 1) / PR_TILE_W;
-    const int tile = index / PR_LANES;
+    const int tile = index / PR_TILE_PIXELS;
     return (int2)((tile % tiles_x) * PR_TILE_W, (tile / tiles_x) * PR_TILE_H);
 }
 
-PR_INLINE int2 pr_tile_pixel(__global const pr_frame* frame, int2 corner, int lane)
+/* The pixel at position `at` of the tile whose corner is `corner`. */
+PR_INLINE int2 pr_tile_pixel(__global const pr_frame* frame, int2 corner, int at)
 {
-    const int px = corner.x + lane % PR_TILE_W, py = corner.y + lane / PR_TILE_W;
+    const int px = corner.x + at % PR_TILE_W, py = corner.y + at / PR_TILE_W;
     /* Padding lanes trace the nearest real pixel's ray; nobody reads them. */
     return (int2)(px < frame->width ? px : frame->width - 1, py < frame->height ? py : frame->height - 1);
 }
@@ -100,21 +116,23 @@ PR_INLINE void pr_store_hits(pr_hits packet, __global pr_hit* hits, int first, i
     }
 }
 
-__kernel void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
+PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                                __global pr_hit *restrict hits PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
         return;
     const pr_scene scene = PR_MAKE_SCENE;
-    /* Bands and passes hold whole tiles, so the packet is exactly one tile. */
+    /* Bands and passes hold whole tiles, so a packet is exactly one tile
+     * (at = 0); a ray is one position of its tile. */
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
+    const int at = (first_pixel + first) % PR_TILE_PIXELS;
     pr_lanes ox, oy, oz, dx, dy, dz;
     /* Unrolled, so lanes are assembled in registers: a vector load after
      * eight scalar stores would stall on store forwarding. */
 #pragma unroll
     for (int lane = 0; lane < PR_LANES; ++lane) {
-        const int2 pixel = pr_tile_pixel(frame, corner, lane);
+        const int2 pixel = pr_tile_pixel(frame, corner, at + lane);
         const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
         ox.s[lane] = ray.o.x; oy.s[lane] = ray.o.y; oz.s[lane] = ray.o.z;
         dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
@@ -136,7 +154,7 @@ typedef struct {
     int prim, active;
 } pr_lane_input;
 
-__kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
+PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                        __global const pr_hit *restrict hits, __global real4 *restrict accum,
                        __global int *restrict shadow_rays PR_COUNTERS_OUT)
 {
@@ -154,6 +172,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
      * would stall on store forwarding). */
     pr_lane_input in[PR_LANES];
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
+    const int at = (first_pixel + first) % PR_TILE_PIXELS;
     for (int lane = 0; lane < PR_LANES; ++lane) {
         const int i = first + lane;  /* whole tiles: every lane is a sample of this pass */
         const pr_hit hit = hits[i];
@@ -168,7 +187,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
             o->prim = -1;
             o->active = 0;
         } else {
-            const int2 pixel = pr_tile_pixel(frame, corner, lane);
+            const int2 pixel = pr_tile_pixel(frame, corner, at + lane);
             const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
             const pr_surface s = pr_surface_at(&scene, ray, hit);
             __global const pr_material* m = scene.materials + s.material;
@@ -242,7 +261,7 @@ __kernel void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
 
 /* Arbitrary rays, for tests and benchmarks: the nearest hit of each ray
  * (directions need not be unit; t is in their units). */
-__kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
+PR_PACKET_KERNEL void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
                             __global const real4 *restrict directions, __global pr_hit *restrict hits
                             PR_COUNTERS_OUT)
 {
@@ -266,7 +285,7 @@ __kernel void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const real4 *re
 }
 
 /* Arbitrary shadow rays: 1 where anything lies within (0, tmax). */
-__kernel void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
+PR_PACKET_KERNEL void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global const real4 *restrict origins,
                                __global const real4 *restrict directions,
                                __global const real *restrict tmax, __global int *restrict occluded
                                PR_COUNTERS_OUT)

@@ -272,7 +272,7 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
             pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
             realN dd = pr_vdot(to_light, to_light);
             realN up = (realN)1;  /* the power of two to_light was scaled down by */
-            if (!pr_all(((dd >= (realN)PR_SQUARE_MIN) & (dd <= (realN)PR_SQUARE_MAX)) | ~lit)) {
+            if (!pr_all(((dd >= (realN)PR_SQUARE_MIN) & (dd <= (realN)PR_SQUARE_MAX)) | pr_not(lit))) {
                 /* a distance whose square under- or overflows: see common.h */
                 const realN big = pr_vmax(pr_vmax(pr_vabs(to_light.x), pr_vabs(to_light.y)),
                                           pr_vabs(to_light.z));
@@ -319,7 +319,7 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
          * crosses it again after the chord -2 r (Ng.L) (Ng outward), so a
          * light beyond that is outside the sphere and blocked. Decided in
          * closed form, not by re-intersecting the surface the ray leaves. */
-        lit &= ~(flip & (s->radius > (realN)0) & (dist > (realN)-2 * s->radius * ngdotl));
+        lit &= pr_not(flip & (s->radius > (realN)0) & (dist > (realN)-2 * s->radius * ngdotl));
         if (!pr_any(lit))
             continue;
 #endif
@@ -333,7 +333,7 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
 #if PR_COUNTERS
         const maskN traced = lit;
 #endif
-        lit &= ~pr_any_hit(scene, &shadow, dist, s->prim, lit PR_COUNTERS_ARG);
+        lit &= pr_not(pr_any_hit(scene, &shadow, dist, s->prim, lit PR_COUNTERS_ARG));
 #if PR_COUNTERS
         pr_store_counters(counters, traced, counters_left, counters_out + 4 * i, scene->n_lights);
 #endif

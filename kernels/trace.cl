@@ -7,6 +7,7 @@
 #include "common.h"
 #include "intersect.cl"
 #include "bvh.cl"
+#include "bvh_ray.cl"
 
 /* The nearest hit of every lane over every primitive. */
 PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_COUNTERS_PARAM)
@@ -51,10 +52,10 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_C
 PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
                            maskN active PR_COUNTERS_PARAM)
 {
-    maskN blocked = ~active;
+    maskN blocked = pr_not(active);
 #if PR_HAS_SPHERES && !PR_HAS_BVH
     for (int i = 0; i < scene->n_spheres; ++i) {
-        PR_COUNT(spheres, ~blocked);
+        PR_COUNT(spheres, pr_not(blocked));
         const realN t = pr_intersect_sphere(scene->spheres[i].center_radius, rays, tmax);
         blocked |= (t > (realN)0) & (skip != (maskN)i);
         if (pr_all(blocked))

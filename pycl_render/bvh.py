@@ -109,6 +109,7 @@ class BinaryTree:
 @dataclass
 class BVH:
     nodes: np.ndarray           # (M,) structured: layout's pr_node8
+    binary_nodes: np.ndarray    # (B,) structured: layout's pr_node2, the rays path's tree
     triangle_order: np.ndarray  # (T,) the triangles in leaf order
     sphere_items: np.ndarray    # (S,) int32 the spheres in leaf order
     build_s: float
@@ -123,9 +124,16 @@ class BVH:
     def node_count(self) -> int:
         return len(self.nodes)
 
-    def nbytes(self) -> int:
-        """Device bytes of the tree itself (nodes and sphere items)."""
-        return self.nodes.nbytes + self.sphere_items.nbytes
+    def nbytes(self, kernels: str = "packets") -> int:
+        """Device bytes of the tree itself (the path's nodes and sphere items)."""
+        nodes = self.binary_nodes if kernels == "rays" else self.nodes
+        return nodes.nbytes + self.sphere_items.nbytes
+
+    @property
+    def ray_stack_need(self) -> int:
+        """The most stack entries a ray through the binary tree can use (one
+        per level below the root: bvh_ray.cl pushes one child per node)."""
+        return max(self.depth - 1, 0)
 
 
 def _spread_bits(x: np.ndarray) -> np.ndarray:
@@ -184,8 +192,36 @@ def build(tri_lo: np.ndarray, tri_hi: np.ndarray, sphere_lo: np.ndarray | None =
     sphere_items = (order[n_tri:] - n_tri).astype(np.int32)
     if not len(sphere_items):
         sphere_items = np.full(1, -1, np.int32)  # OpenCL has no empty buffers
-    return BVH(nodes, order[:n_tri], sphere_items, time.perf_counter() - start_time,
-               tree.depth, wide_depth, stack_need, binary_sah_cost(tree), params)
+    return BVH(nodes, binary_nodes(tree, codes), order[:n_tri], sphere_items,
+               time.perf_counter() - start_time, tree.depth, wide_depth, stack_need,
+               binary_sah_cost(tree), params)
+
+
+def binary_nodes(tree: BinaryTree, codes: np.ndarray) -> np.ndarray:
+    """The pr_node2 array of the binary tree itself (the rays path's,
+    kernels/bvh_ray.cl): one node per inner node, the root first, each
+    holding its two children's boxes and codes (leaves as in pr_node8: the
+    same `codes`, the same leaf order). A tree that is one leaf becomes a
+    root whose second slot is empty (code 0)."""
+    left = tree.left
+    inner = np.flatnonzero(left >= 0)
+    nodes = np.zeros(max(len(inner), 1), struct_dtype("pr_node2", "fp32"))
+    if not len(inner):  # one leaf: the root's first child
+        lo, hi = tree.lo[0], tree.hi[0]
+        nodes["c0_xy"][0] = (lo[0], hi[0], lo[1], hi[1])
+        nodes["z"][0, :2] = (lo[2], hi[2])
+        nodes["child"][0, 0] = codes[0]
+        return nodes
+    index = np.full(len(left), -1, np.int64)
+    index[inner] = np.arange(len(inner))  # breadth first: the root is node 0
+    children = np.stack([left[inner], left[inner] + 1], axis=1)     # (B, 2) binary ids
+    code = np.where(left[children] >= 0, index[children], codes[children])
+    lo, hi = tree.lo[children], tree.hi[children]                   # (B, 2, 3) float32
+    nodes["c0_xy"] = np.stack([lo[:, 0, 0], hi[:, 0, 0], lo[:, 0, 1], hi[:, 0, 1]], axis=1)
+    nodes["c1_xy"] = np.stack([lo[:, 1, 0], hi[:, 1, 0], lo[:, 1, 1], hi[:, 1, 1]], axis=1)
+    nodes["z"] = np.stack([lo[:, 0, 2], hi[:, 0, 2], lo[:, 1, 2], hi[:, 1, 2]], axis=1)
+    nodes["child"][:, :2] = code
+    return nodes
 
 
 def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, params: BvhParams) -> BinaryTree:

@@ -16,6 +16,17 @@ BVH_STACK = 128
 LEAF_COUNT_BITS = 3
 LEAF_MAX_PRIMITIVES = 1 << LEAF_COUNT_BITS
 
+# The rays path's traversal stack (kernels/bvh_ray.cl), in entries: a ray
+# through the binary tree pushes at most one entry per level below the root,
+# and bvh.py refuses a tree of more than MAX_BINARY_DEPTH = 64 levels, so 64
+# entries always suffice (packing.py checks the tree it sends).
+RAY_STACK = 64
+
+# The rays path runs one ray per work-item, a work-group of RAY_TILE_PIXELS
+# (64) being one 8x8 tile of pixels: its rays stay close through the BVH.
+RAY_TILE_WIDTH = 8
+RAY_TILE_PIXELS = 64
+
 # Primary-ray packets are tiles TILE_WIDTH pixels wide and (lanes / TILE_WIDTH)
 # high: a tile's rays stay closer together through the BVH than a row's
 # (measured 1.3x on a 1M-triangle mesh against rows of 16).

@@ -65,7 +65,8 @@ def probe_here(device: cl.Device, fail: bool = False) -> Health:
     """Build and run the probe on `device` in this process."""
     lanes = packet_lanes(device, "fp32")
     features = Features(spheres=True, planes=False, triangles=False, smooth=False,
-                        spot=False, directional=False, shadows=False, bvh=False, lanes=lanes)
+                        spot=False, directional=False, shadows=False,
+                        bvh=False).for_device("packets", lanes)
     options = features.build_options() + (["-DPR_PROBE_FAIL=1"] if fail else [])
     try:
         context = cl.Context([device])

@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass
 
 from . import constants
-from .scene import Mesh, Plane, Scene, Sphere, Triangle
+from .scene import KERNEL_PATHS, Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import textured_faces
 
 # Spheres and triangles go through a BVH from this many on; below it a
@@ -22,6 +22,9 @@ from .scene_arrays import textured_faces
 BVH_MIN_PRIMITIVES = 8
 
 PACKET_LANES = (8, 16)
+# The kernel paths (scene.KERNEL_PATHS): ray packets (PR_LANES rays per
+# work-item, for CPUs) or one ray per work-item (for GPUs), the same
+# contract (common.h).
 _NAME = re.compile(r"[A-Za-z_]\w*")
 
 
@@ -47,10 +50,14 @@ class Features:
     # coordinates. A material's property, like the model: generic() keeps it
     # as the scene needs (texture code makes a build 1.3x slower to compile).
     textures: bool = False
-    # Rays per packet, 8 or 16; None: the device's native vector width,
-    # filled in by Renderer.resolve before a build.
+    # "packets" or "rays"; None: the device's (rays on a GPU, packets on a
+    # CPU), filled in by Renderer.resolve with the lanes.
+    kernels: str | None = None
+    # Rays per work-item: 8 or 16 for packets (None: the device's native
+    # vector width), 1 for rays; filled in by Renderer.resolve before a build.
     lanes: int | None = None
-    # Primary-ray tiles are tile_width pixels wide, lanes / tile_width high.
+    # Primary-ray tiles are tile_width pixels wide and tile_pixels / tile_width
+    # high (tile_pixels: a packet's lanes, or a work-group of the rays path).
     tile_width: int = constants.TILE_WIDTH
     # Further -D NAME=VALUE options, for experiments that switch code in the
     # kernels (scripts/ab_kernels.py); they may not set a name set above.
@@ -59,11 +66,17 @@ class Features:
     def __post_init__(self):
         if self.precision not in ("fp32", "fp64"):
             raise ValueError(f"precision must be 'fp32' or 'fp64', got {self.precision!r}")
+        if self.kernels is not None and self.kernels not in KERNEL_PATHS:
+            raise ValueError(f"kernels must be one of {KERNEL_PATHS}, got {self.kernels!r}")
         if self.lanes is not None:
-            if self.lanes not in PACKET_LANES:
-                raise ValueError(f"lanes must be one of {PACKET_LANES}, got {self.lanes}")
-            if self.tile_width < 1 or self.lanes % self.tile_width:
-                raise ValueError(f"tile_width must divide lanes ({self.lanes}), "
+            if self.kernels is None:  # the lanes say the path
+                object.__setattr__(self, "kernels", "rays" if self.lanes == 1 else "packets")
+            allowed = (1,) if self.kernels == "rays" else PACKET_LANES
+            if self.lanes not in allowed:
+                raise ValueError(f"lanes must be one of {allowed} for {self.kernels}, "
+                                 f"got {self.lanes}")
+            if self.tile_width < 1 or self.tile_pixels % self.tile_width:
+                raise ValueError(f"tile_width must divide the tile's {self.tile_pixels} pixels, "
                                  f"got {self.tile_width}")
         own = self._own_defines()
         for name, value in self.extra_defines:
@@ -71,6 +84,20 @@ class Features:
                 raise ValueError(f"extra define {name}={value!r}: need NAME=VALUE without spaces")
             if name in own:
                 raise ValueError(f"extra define {name}: set by Features itself (use its field)")
+
+    @property
+    def tile_pixels(self) -> int:
+        """Pixels of a primary-ray tile: a packet's lanes, or in the rays
+        path a work-group's rays (lanes must be resolved)."""
+        return constants.RAY_TILE_PIXELS if self.kernels == "rays" else self.lanes
+
+    def for_device(self, kernels: str, lanes: int) -> Features:
+        """These features on a kernel path with its lanes: what
+        Renderer.resolve fills in (the rays path's 8x8 tiles too)."""
+        if kernels == "rays":
+            return dataclasses.replace(self, kernels=kernels, lanes=1,
+                                       tile_width=constants.RAY_TILE_WIDTH)
+        return dataclasses.replace(self, kernels=kernels, lanes=lanes)
 
     def _own_defines(self) -> dict[str, str]:
         real = "" if self.precision == "fp64" else "f"  # C literal suffix of a `real`
@@ -98,7 +125,9 @@ class Features:
         defines.update({
             "PR_LANES": str(self.lanes),
             "PR_TILE_W": str(self.tile_width),
+            "PR_TILE_PIXELS": str(self.tile_pixels if self.lanes else None),
             "PR_BVH_STACK": str(constants.BVH_STACK),
+            "PR_RAY_STACK": str(constants.RAY_STACK),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
             "PR_FAR": literal(constants.FAR[self.precision]),
             "PR_TRIANGLE_REACH": literal(constants.TRIANGLE_REACH[self.precision]),
@@ -112,7 +141,7 @@ class Features:
         return defines
 
     def defines(self) -> dict[str, str]:
-        """Every -D NAME=VALUE of the build (lanes must be resolved)."""
+        """Every -D NAME=VALUE of the build (the path and lanes must be resolved)."""
         if self.lanes is None:
             raise ValueError("Features.lanes is unresolved (Renderer.resolve sets the device's)")
         return {**self._own_defines(), **dict(self.extra_defines)}
@@ -157,6 +186,7 @@ def features_for(scene: Scene) -> Features:
         model=r.model,
         shadows=r.shadows and bool(lights),
         triangle_test=r.triangle_test,
+        kernels=r.kernels,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
         textures=any(len(textured_faces(scene, m)) for m in meshes),
     )
@@ -167,14 +197,16 @@ def features_for(scene: Scene) -> Features:
 # (tests/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
-                 "lanes16", "counters", "textures")
+                 "lanes16", "counters", "textures", "rays")
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
     """Whether features_for (plus profile's counting build) can produce this
     choice: smooth normals and textures need triangles, a BVH spheres or triangles,
-    shadows a light, and a scene has some primitive."""
+    shadows a light, and a scene has some primitive; the rays path has one
+    lane."""
     return ((row["triangles"] or not (row["smooth"] or row["textures"])) and
+            not (row["rays"] and row["lanes16"]) and
             (row["spheres"] or row["triangles"] or not row["bvh"]) and
             (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
             (row["spheres"] or row["planes"] or row["triangles"]))
@@ -194,6 +226,6 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     smooth=c["smooth"], point=c["point"], spot=c["spot"],
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
-                    bvh=c["bvh"],
-                    lanes=16 if c["lanes16"] else 8, counters=c["counters"],
-                    textures=c["textures"])
+                    bvh=c["bvh"], counters=c["counters"],
+                    textures=c["textures"]).for_device("rays" if c["rays"] else "packets",
+                                                       16 if c["lanes16"] else 8)

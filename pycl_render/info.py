@@ -55,7 +55,7 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
 def scene_info(scene: Scene) -> dict[str, Any]:
     features = features_for(scene)
     tiles = Tiles(scene.render.width, scene.render.height, LANES, features.tile_width)
-    estimate = memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles))
+    estimate = memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles, LANES))
     bounds = scene_bounds(scene.objects)
     objects = [object_info(scene, i) for i in range(len(scene.objects))]
     return {

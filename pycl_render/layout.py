@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 # (name, kind) in C declaration order; kind "real4", "real", "int", or
-# "float8" / "int8" (fp32 in every precision).
+# "float4" / "float8" / "int4" / "int8" (fp32 in every precision).
 STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
                     ("emission_shininess", "real4"), ("texture", "int")],
@@ -25,6 +25,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_texture": [("offset", "int"), ("width", "int"), ("height", "int"), ("unused", "int")],
     "pr_node8": [(f"{end}_{axis}", "float8") for axis in "xyz" for end in ("lo", "hi")] +
                 [("child", "int8")],
+    "pr_node2": [("c0_xy", "float4"), ("c1_xy", "float4"), ("z", "float4"), ("child", "int4")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
@@ -62,10 +63,9 @@ def struct_dtype(name: str, precision: str) -> np.dtype:
             fmt, size = (real, (4,)), 4 * real.itemsize
         elif kind == "real":
             fmt, size = real, real.itemsize
-        elif kind == "int8":
-            fmt, size = (np.int32, (8,)), 32
-        elif kind == "float8":
-            fmt, size = (np.float32, (8,)), 32
+        elif kind in ("int4", "int8", "float4", "float8"):
+            width = int(kind[-1])
+            fmt, size = (np.int32 if kind.startswith("int") else np.float32, (width,)), 4 * width
         else:
             fmt, size = np.int32, 4
         align = size  # power-of-two sized, so its own alignment

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import bvh
+from . import bvh, constants
 from .constants import LIGHT_KINDS
+from .errors import UserError
 from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
 from .scene import Plane, Scene, Sphere
 from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_texcoords, scene_triangles
@@ -32,7 +33,7 @@ class PackedScene:
     triangle_order: np.ndarray  # scene triangle index of each entry of `triangles`
     vertex_normals: np.ndarray
     lights: np.ndarray
-    bvh_nodes: np.ndarray  # pr_node8 (see bvh.py)
+    bvh_nodes: np.ndarray  # pr_node8, or pr_node2 for the rays path (see bvh.py)
     bvh_items: np.ndarray  # int32 sphere ids of the sphere leaves
     accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: bvh.BVH | None = None
@@ -40,6 +41,7 @@ class PackedScene:
     textures: np.ndarray = None   # pr_texture per texture
     texels: np.ndarray = None     # (N, 4) uint8: every texture's sRGB texels
     srgb: np.ndarray = None       # 256 reals: 8-bit sRGB -> linear (textures.SRGB_TO_LINEAR)
+    kernels: str = "packets"      # the path whose tree bvh_nodes is
 
     def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
         """(name, array) in the order of the kernels' scene parameters
@@ -50,7 +52,8 @@ class PackedScene:
         """Device bytes of the triangles and the BVH (the intersection data;
         vertex normals, shading data, are `normal_bytes`)."""
         n = len(self.triangle_order)
-        return self.triangles.itemsize * n + (self.bvh.nbytes() if self.bvh is not None else 0)
+        return self.triangles.itemsize * n + (self.bvh.nbytes(self.kernels)
+                                              if self.bvh is not None else 0)
 
     def normal_bytes(self) -> int:
         n = len(self.triangle_order)
@@ -123,15 +126,17 @@ GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nod
 
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
-               cache: BvhCache | None = None, geometry: PackedScene | None = None
-               ) -> PackedScene:
+               cache: BvhCache | None = None, geometry: PackedScene | None = None,
+               kernels: str = "packets") -> PackedScene:
     """Scene (one frame) -> arrays of layout's dtypes in `precision`; with
     `bvh_params`, the BVH over its spheres and triangles too (from `cache`
     when it has the tree; the triangles then in the order the tree's leaves
-    hold them). `geometry`: an earlier packing of the same objects (equal
-    geometry_fingerprint, precision and BVH parameters), whose geometry
-    arrays are taken as they are; only the frame, materials and lights are
-    packed anew."""
+    hold them), as the `kernels` path reads it: 8-wide nodes for packets,
+    binary ones for rays. `geometry`: an earlier packing of the same objects
+    (equal geometry_fingerprint, precision, BVH parameters and path), whose
+    geometry arrays are taken as they are; only the frame, materials and
+    lights are packed anew. A tree deeper than the rays path's stack is a
+    UserError (never a silent wrong answer; see kernels/bvh_ray.cl)."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
@@ -156,14 +161,20 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
         plane_arr[i] = (_vec4(p.point), _vec4(normalize(p.normal)), p.material)
 
     tree, accel_s = None, 0.0
-    nodes = np.zeros(1, dt["pr_node8"])  # no tree, or an empty one: a root of empty slots
+    rays = kernels == "rays"
+    # no tree, or an empty one: a root of empty slots
+    nodes = np.zeros(1, dt["pr_node2" if rays else "pr_node8"])
     items = np.full(4, -1, np.int32)
     if bvh_params is not None and len(spheres) + len(corners):
         if cache is not None:
             tree = cache.tree(spheres, corners, bvh_params)
         else:
             tree = bvh.build(*primitive_boxes(spheres, corners), params=bvh_params)
-        nodes, items = tree.nodes, tree.sphere_items
+        if rays and tree.ray_stack_need > constants.RAY_STACK:
+            raise UserError(f"{scene.source}: its BVH is {tree.depth} levels deep, more than "
+                            f"the rays path's stack of {constants.RAY_STACK} entries allows; "
+                            "render it with --kernels packets")
+        nodes, items = (tree.binary_nodes if rays else tree.nodes), tree.sphere_items
         accel_s = 0.0 if tree.reused else tree.build_s
         order = tree.triangle_order
     else:
@@ -182,7 +193,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
 
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
-                         **_texture_arrays(scene, texcoords, dt, precision))
+                         **_texture_arrays(scene, texcoords, dt, precision), kernels=kernels)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
 
 

@@ -87,7 +87,7 @@ def same_rays(renderer: Renderer, scene: Scene, repeat: int) -> Rays:
     # Pixel centres in the renderer's tile order (packets of nearby rays);
     # the peers get the very same arrays.
     shape = renderer.resolve(features_for(only))
-    tiles = Tiles(scene.render.width, scene.render.height, shape.lanes, shape.tile_width)
+    tiles = Tiles(scene.render.width, scene.render.height, shape.tile_pixels, shape.tile_width)
     origins, directions = primary_ray(only, tiles.pixel_order(), 0)
     o32 = np.ascontiguousarray(origins, np.float32)
     d32 = np.ascontiguousarray(directions, np.float32)

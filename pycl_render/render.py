@@ -51,8 +51,13 @@ MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and
 # "smallgrid" variant, which the warm-up launch compiles) and again for any
 # wider grid: a band of more work-items (fp64's 8-ray packets, 1M pixels)
 # compiled that second variant in the middle of the render (0.8 s of the
-# first render_s of the showcase at 1920x1080 in fp64). No launch is wider.
+# first render_s of the showcase at 1920x1080 in fp64). No launch on a CPU
+# device is wider.
 MAX_LAUNCH_ITEMS = 65534
+# A GPU needs far wider launches to fill (65,534 items are some 2,000 warps:
+# a data-centre GPU holds 132 x 64 at once): its cap is this many work-items
+# per compute unit, four times what an NVIDIA SM or an AMD CU keeps resident.
+GPU_ITEMS_PER_UNIT = 8192
 # A band's launches (every sample pass of its pixels) are sized from the time
 # per pixel that the band before measured, to about BAND_SECONDS: no launch
 # runs long enough for a display GPU's watchdog (about 1-2 s) to kill it, and
@@ -80,12 +85,22 @@ def _next_band(launched: list[cl.Event], count: int, most: int, row: int) -> int
     return max(row, min(most, fit, BAND_GROWTH * count) // row * row)
 
 
-def band_pixels(tiles: Tiles, local_size: int | None = LOCAL_SIZE) -> int:
+def launch_items(device: cl.Device) -> int:
+    """The most work-items one launch has on `device` (see MAX_LAUNCH_ITEMS)."""
+    if device.type & cl.device_type.GPU:
+        return max(MAX_LAUNCH_ITEMS, device.max_compute_units * GPU_ITEMS_PER_UNIT)
+    return MAX_LAUNCH_ITEMS
+
+
+def band_pixels(tiles: Tiles, lanes: int, local_size: int | None = LOCAL_SIZE,
+                most_items: int | None = None) -> int:
     """Pixels rendered per launch: whole rows of tiles (so each band is whole
-    image rows), as many as fit MAX_BAND_PIXELS and a grid of MAX_LAUNCH_ITEMS
-    work-items of packets (rounded to `local_size`), at least one row."""
+    image rows), as many as fit MAX_BAND_PIXELS and a grid of `most_items`
+    (default MAX_LAUNCH_ITEMS) work-items of `lanes` rays each (rounded to
+    `local_size`), at least one row."""
     multiple = local_size or LOCAL_SIZE
-    most = min(MAX_BAND_PIXELS, MAX_LAUNCH_ITEMS // multiple * multiple * tiles.lanes)
+    items = MAX_LAUNCH_ITEMS if most_items is None else most_items
+    most = min(MAX_BAND_PIXELS, items // multiple * multiple * lanes)
     per_row = tiles.row_pixels
     return min(tiles.padded_pixels, max(1, most // per_row) * per_row)
 
@@ -186,21 +201,24 @@ class Renderer:
         return device_label(self.device)
 
     def resolve(self, features: Features) -> Features:
-        """`features` with the packet width filled in: the device's native one
-        unless it is set."""
+        """`features` with the kernel path and the lanes filled in where they
+        are not set: one ray per work-item on a GPU, else packets of the
+        device's native vector width."""
         if features.lanes is not None:
             return features
-        return dataclasses.replace(features, lanes=packet_lanes(self.device, features.precision))
+        kernels = features.kernels or ("rays" if self.device.type & cl.device_type.GPU
+                                       else "packets")
+        return features.for_device(kernels, packet_lanes(self.device, features.precision))
 
     def memory_estimate(self, scene: Scene, features: Features | None = None, *,
                         streamed: bool = False) -> memory.MemoryEstimate:
         """What rendering `scene` will hold (see memory.estimate); `streamed`:
         its rows go to a `rows` callback, not into a whole image."""
         features = self.resolve(features or features_for(scene))
-        tiles = Tiles(scene.render.width, scene.render.height, features.lanes,
+        tiles = Tiles(scene.render.width, scene.render.height, features.tile_pixels,
                       features.tile_width)
-        return memory.estimate(scene, features.precision,
-                               band_pixels=band_pixels(tiles, self.local_size),
+        band = band_pixels(tiles, features.lanes, self.local_size, launch_items(self.device))
+        return memory.estimate(scene, features.precision, band_pixels=band,
                                streamed=streamed)
 
     def device_memory(self) -> memory.DeviceMemory:
@@ -306,9 +324,9 @@ class Renderer:
             start += time.perf_counter() - waiting  # the build's time, not the render's
             width, height, samples = scene.render.width, scene.render.height, scene.render.samples
             lanes = features.lanes
-            tiles = Tiles(width, height, lanes, features.tile_width)
+            tiles = Tiles(width, height, features.tile_pixels, features.tile_width)
             pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
-            band = band_pixels(tiles, self.local_size)
+            band = band_pixels(tiles, lanes, self.local_size, launch_items(self.device))
             if features.counters:  # a band's counts stay within COUNTER_BAND_BYTES
                 band = counters_band(band, tiles.row_pixels, samples, len(scene.lights))
             real = real_dtype(features.precision)
@@ -389,7 +407,7 @@ class Renderer:
         # packs nor sends 48 MB per million triangles again. Fingerprints
         # (a hash of every mesh array) are taken only for another object.
         params = (bvh_params or BvhParams()) if features.bvh else None
-        key = (features.precision, params)
+        key = (features.precision, params, features.kernels)
         if self._uploaded is not None:
             last, last_key, packed, buffers = self._uploaded
             if last_key == key and (last is scene or last.fingerprint == scene.fingerprint):
@@ -405,7 +423,8 @@ class Renderer:
                 self._uploaded = (scene, key, packed, buffers)
                 return packed, buffers, True
         self._uploaded = None  # free the previous scene's buffers first
-        packed = pack_scene(scene, features.precision, params, self.bvh_cache)
+        packed = pack_scene(scene, features.precision, params, self.bvh_cache,
+                            kernels=features.kernels)
         buffers = [recorder.upload(name, array, "scene") for name, array in packed.kernel_arrays()]
         self._uploaded = (scene, key, packed, buffers)
         return packed, buffers, True

@@ -52,6 +52,7 @@ EXTENT_RANGE = {"fp32": (1e-12, 1e12), "fp64": (1e-30, 1e30)}
 MODELS = ("phong", "blinn")
 PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
+KERNEL_PATHS = ("packets", "rays")
 LIGHT_KINDS = tuple(constants.LIGHT_KINDS)  # "point", "spot", "directional"
 OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
 
@@ -72,6 +73,7 @@ class RenderSettings:
     precision: str = "fp32"
     fast_math: bool = False
     triangle_test: str = "watertight"
+    kernels: str | None = None  # "packets" | "rays"; None: the device's (see features.py)
 
     @property
     def samples_per_axis(self) -> int:
@@ -568,6 +570,8 @@ class _Reader:
             fast_math=self.boolean(t.get("fast_math", d.fast_math), "render.fast_math"),
             triangle_test=self.choice(t.get("triangle_test", d.triangle_test),
                                       "render.triangle_test", TRIANGLE_TESTS),
+            kernels=(None if t.get("kernels") is None else
+                     self.choice(t["kernels"], "render.kernels", KERNEL_PATHS)),
         )
 
     def camera(self, value: Any) -> Camera:

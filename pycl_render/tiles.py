@@ -11,18 +11,19 @@ from .constants import TILE_WIDTH
 
 @dataclass(frozen=True)
 class Tiles:
-    """Packets are tiles of tile_width x (lanes / tile_width) pixels, tiles
-    row by row over the image padded to whole tiles (the kernels get the same
-    tile_width as PR_TILE_W, from Features)."""
+    """Tiles of tile_width x (tile_pixels / tile_width) pixels, row by row
+    over the image padded to whole tiles: a packet's lanes, or in the rays
+    path a work-group's rays (the kernels get the same sizes as PR_TILE_W
+    and PR_TILE_PIXELS, from Features)."""
 
     width: int
     height: int
-    lanes: int
+    tile_pixels: int
     tile_width: int = TILE_WIDTH
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.tile_width, self.lanes // self.tile_width
+        return self.tile_width, self.tile_pixels // self.tile_width
 
     @property
     def padded_pixels(self) -> int:
@@ -33,7 +34,7 @@ class Tiles:
         """Row-major indices of the image's pixels, in tile order (padding left out)."""
         tw, th = self.shape
         index = np.arange(self.padded_pixels)
-        tile, lane = np.divmod(index, self.lanes)
+        tile, lane = np.divmod(index, self.tile_pixels)
         tile_y, tile_x = np.divmod(tile, -(-self.width // tw))
         px, py = tile_x * tw + lane % tw, tile_y * th + lane // tw
         inside = (px < self.width) & (py < self.height)

@@ -158,7 +158,7 @@ def test_no_band_launches_more_work_items_than_one_kernel_variant_covers(lanes, 
     from pycl_render.tiles import Tiles
 
     tiles = Tiles(*size, lanes)
-    band = band_pixels(tiles, local_size)
+    band = band_pixels(tiles, lanes, local_size)
     assert band % tiles.row_pixels == 0 or band == tiles.padded_pixels
     assert _global_size(band, lanes, local_size)[0] <= MAX_LAUNCH_ITEMS < 65535
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy, quoted
 from ..memory import parse_size
-from ..scene import MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, TRIANGLE_TESTS
+from ..scene import KERNEL_PATHS, MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, TRIANGLE_TESTS
 
 
 def add_allow_path(parser: argparse.ArgumentParser) -> None:
@@ -103,6 +103,9 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--triangle-test", choices=TRIANGLE_TESTS,
                        help="render.triangle_test: watertight (Woop et al. 2013: no ray slips "
                             "between triangles sharing an edge) or moller (Moller-Trumbore)")
+    group.add_argument("--kernels", choices=KERNEL_PATHS,
+                       help="render.kernels: packets (PR_LANES rays per work-item, the default "
+                            "on CPUs) or rays (one ray per work-item, the default on GPUs)")
     group.add_argument("--model", choices=MODELS,
                        help="render.model: phong (R.V)^n or blinn (N.H)^n specular")
     group.add_argument("--no-shadows", action="store_true",
@@ -152,6 +155,8 @@ def overrides(args: argparse.Namespace) -> dict:
         changes["triangle_test"] = args.triangle_test
     if args.model:
         changes["model"] = args.model
+    if args.kernels:
+        changes["kernels"] = args.kernels
     if args.no_shadows:
         changes["shadows"] = False
     return changes
