@@ -51,6 +51,13 @@ typedef float4 real4;
 #define PR_MASK_T int
 #endif
 
+/* On a CPU without AVX-512, clang notes that a function returning a
+ * 16-lane vector "changes the ABI" (a warning, an error under -Werror):
+ * every such function is inlined (PR_INLINE), so no ABI is crossed. */
+#ifdef __clang__
+#pragma clang diagnostic ignored "-Wpsabi"
+#endif
+
 /* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
  * then passes private structs through memory: inlining measured 2-3x faster. */
 #define PR_INLINE inline __attribute__((always_inline))
@@ -59,12 +66,18 @@ typedef float4 real4;
  * fabs, sqrt, normalize, ...) as out-of-line library calls; these inline
  * forms measured 1.4x faster there and are the same arithmetic anywhere.
  * No NaN ever reaches them, so the NaN rules of fmin/fmax do not matter. */
-#if defined(__clang__) && PR_FP64
-#define pr_sqrt(x) __builtin_sqrt(x)
-#elif defined(__clang__)
-#define pr_sqrt(x) __builtin_sqrtf(x)
-#else
+/* PR_NO_LLVM_BUILTINS (set by the host for Oclgrind, device.build_options):
+ * OpenCL's sqrt() and the halving mask reductions below, for a device whose
+ * compiler cannot run the LLVM intrinsics clang's builtins become
+ * (llvm.sqrt, llvm.vector.reduce.or: "Undefined external function"). */
+#if defined(PR_NO_LLVM_BUILTINS) || !defined(__clang__)
 #define pr_sqrt(x) sqrt(x)
+#else
+#if PR_FP64
+#define pr_sqrt(x) __builtin_sqrt(x)
+#else
+#define pr_sqrt(x) __builtin_sqrtf(x)
+#endif
 #endif
 
 PR_INLINE real pr_dot(real3 a, real3 b)
@@ -240,7 +253,7 @@ PR_INLINE real3 pr_unit_normal(real3 e1, real3 e2)
  * 0.89-0.95x of their time on 1M-triangle meshes, on both PoCL builds.
  * Elsewhere the halving, inline (any() and all() are library calls on
  * PoCL, 1.4x slower). */
-#if defined(__has_builtin)
+#if defined(__has_builtin) && !defined(PR_NO_LLVM_BUILTINS)
 #if __has_builtin(__builtin_reduce_or) && __has_builtin(__builtin_reduce_and)
 #define PR_REDUCE_BUILTINS_ 1  /* not a build flag: set here, never by the host */
 #endif

@@ -27,6 +27,10 @@ __kernel void pr_probe_device(__global real* out)
         zero.s[lane] = (real)0;
         minus.s[lane] = (real)-1;
     }
+    /* the direction through pr_normalize, as primary rays' (its pr_sqrt) */
+    const real3 d = pr_normalize((real3)((real)0, (real)0, (real)-2));
+    for (int lane = 0; lane < PR_LANES; ++lane)
+        minus.s[lane] = d.z;
     const pr_rays rays = {{ox.v, zero.v, oz.v}, {zero.v, zero.v, minus.v}};
     const pr_lanes t = {pr_intersect_sphere((real4)((real)0, (real)0, (real)-3, (real)1), &rays,
                                             (realN)PR_FAR)};

@@ -53,15 +53,14 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 
 /* The packet kernels are vector code already (one work-item, PR_LANES
  * rays). Intel's CPU compiler would vectorise them across work-items on
- * top of that (16 at a time, every packet op a gather or a scatter) unless
- * told their vector type: on a Zen 5, a 1M-triangle frame took 1.94 s
- * instead of 0.31 s and a build 15 s instead of 1-2 s (issue 21). PoCL
- * takes it as a hint and renders the same, as fast. */
-#ifdef PR_AB_NO_HINT
-#define PR_PACKET_KERNEL __kernel
-#else
+ * top of that (every packet op then a gather or a scatter) unless told
+ * their vector type: without the hint, primary rays took 11.3-11.5x as
+ * long on Intel's runtime (1M-triangle torus and terrain, Zen 3, 8 lanes;
+ * on a Zen 5 with 16 lanes a whole frame 6x, and a build 15 s instead of
+ * 1-2 s), shading the same. PoCL takes it as a hint: without it 0.94-0.99x
+ * the time, quartiles across 1.0 (scripts/ab_kernels.py, 9 pairs). In the
+ * rays path realN is a scalar, and the hint says so. */
 #define PR_PACKET_KERNEL __kernel __attribute__((vec_type_hint(realN)))
-#endif
 
 #define PR_MAKE_SCENE \
     pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, \

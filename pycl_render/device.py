@@ -100,3 +100,20 @@ def packet_lanes(device: cl.Device, precision: str) -> int:
     width = (device.native_vector_width_double if precision == "fp64"
              else device.native_vector_width_float)
     return 16 if width >= 16 else 8
+
+
+# OpenCL simulators: usable when named (Oclgrind checks every access), far
+# too slow to be anyone's default device.
+SIMULATORS = ("Oclgrind",)
+
+
+def is_simulator(device: cl.Device) -> bool:
+    return any(name.lower() in device.platform.name.lower() for name in SIMULATORS)
+
+
+def build_options(device: cl.Device) -> list[str]:
+    """The build options a device needs beyond a scene's features: Oclgrind
+    (LLVM of 2021) cannot run the LLVM intrinsics that clang's
+    __builtin_sqrtf and __builtin_reduce_or become, so it gets OpenCL's
+    sqrt() and plain mask reductions (kernels/common.h)."""
+    return ["-DPR_NO_LLVM_BUILTINS=1"] if is_simulator(device) else []

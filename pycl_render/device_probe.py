@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pyopencl as cl
 
-from .device import all_devices, packet_lanes, signature
+from .device import all_devices, build_options, packet_lanes, signature
 from .errors import BuildError
 from .features import Features
 from .program import build_program, failure_reason, source_hash
@@ -67,7 +67,8 @@ def probe_here(device: cl.Device, fail: bool = False) -> Health:
     features = Features(spheres=True, planes=False, triangles=False, smooth=False,
                         spot=False, directional=False, shadows=False,
                         bvh=False).for_device("packets", lanes)
-    options = features.build_options() + (["-DPR_PROBE_FAIL=1"] if fail else [])
+    options = (features.build_options() + build_options(device)
+               + (["-DPR_PROBE_FAIL=1"] if fail else []))
     try:
         context = cl.Context([device])
         queue = cl.CommandQueue(context)

@@ -88,8 +88,8 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     # With the disk caches warm now; built into the renderer's own cache,
     # unless it had the program already: then one build is timed apart.
     if renderer.program(features)[1] == 0.0:
-        renderer.warm_up(build_program(renderer.context, "render.cl", features.build_options()),
-                         features)
+        renderer.warm_up(build_program(renderer.context, "render.cl",
+                                       renderer.build_options(features)), features)
     start = step("build", start)
     warm_s = host[-1][2] - host[-1][1]
     packed, _, _ = renderer.upload(scene, features)  # packed, the BVH built, copies made

@@ -60,7 +60,9 @@ def failure_reason(device: cl.Device, log: str) -> str:
                if pocl else device.platform.name.strip())
         return f"{who} cannot compile for this CPU (\"unknown target CPU '{cpu.group(1)}'\")"
     lines = [line.strip() for line in log.splitlines() if line.strip()]
-    error = next((line for line in lines if "error" in line.lower()), "")
+    error = next((line for line in lines if re.search(r"\berror\b:", line, re.IGNORECASE)),
+                 next((line for line in lines if "error" in line.lower()
+                       and not line.startswith("Options used")), ""))
     # "<temporary file>.cl:13:2: error: what": what
     error = re.sub(r"^.*?\berror:\s*(\S+\.(cl|h):\d+(:\d+)?:\s*)?", "", error,
                    flags=re.IGNORECASE)

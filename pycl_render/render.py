@@ -28,6 +28,7 @@ from .calibration import (
     fastest_with_seconds,
 )
 from .counters import CounterBuffers, counters_band
+from .device import build_options as device_build_options
 from .device import device_label, device_spec, has_fp64, packet_lanes, signature
 from .errors import DeviceError, UserError
 from .features import Features, features_for
@@ -35,7 +36,7 @@ from .layout import real_dtype, struct_dtype
 from .packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedScene, pack_scene
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
-from .scene import Scene, check_extent
+from .scene import KERNEL_PATHS, Scene, check_extent
 from .tiles import Tiles
 from .timeline import Recorder
 from .usable import device_candidates
@@ -163,13 +164,19 @@ class Renderer:
     kind = "opencl"
 
     def __init__(self, device: cl.Device | str | None = None, *, program_cache_size: int = 32,
-                 bvh_cache_size: int = 4, local_size: int | None = LOCAL_SIZE):
+                 bvh_cache_size: int = 4, local_size: int | None = LOCAL_SIZE,
+                 kernels: str | None = None):
         if device is not None and not isinstance(device, (cl.Device, str)):
             raise UserError(f"Renderer: device must be a pyopencl Device or a --device spec "
                             f"string, got {type(device).__name__}")
         if not isinstance(device, cl.Device):
             device = default_device(device)
         self.device = device
+        if kernels is not None and kernels not in KERNEL_PATHS:
+            raise UserError(f"kernels: must be one of {', '.join(KERNEL_PATHS)}, got {kernels!r}")
+        # The kernel path of scenes that do not set render.kernels (None: the
+        # device's, see resolve).
+        self.kernels = kernels
         limit = device.max_work_group_size
         if local_size is not None and not (isinstance(local_size, int) and
                                            1 <= local_size <= limit):
@@ -206,9 +213,13 @@ class Renderer:
         device's native vector width."""
         if features.lanes is not None:
             return features
-        kernels = features.kernels or ("rays" if self.device.type & cl.device_type.GPU
-                                       else "packets")
+        kernels = features.kernels or self.kernels or self.default_kernels()
         return features.for_device(kernels, packet_lanes(self.device, features.precision))
+
+    def default_kernels(self) -> str:
+        """The device's kernel path: one ray per work-item on a GPU, else
+        packets (bench, profile and devices say which ran)."""
+        return "rays" if self.device.type & cl.device_type.GPU else "packets"
 
     def memory_estimate(self, scene: Scene, features: Features | None = None, *,
                         streamed: bool = False) -> memory.MemoryEstimate:
@@ -235,6 +246,10 @@ class Renderer:
             raise UserError(f"device {self.label} has no fp64 support (cl_khr_fp64); "
                             "use --precision fp32")
 
+    def build_options(self, features: Features) -> list[str]:
+        """The build options of `features` (resolved) on this device."""
+        return features.build_options() + device_build_options(self.device)
+
     def program(self, features: Features) -> tuple[cl.Program, float]:
         """The built program for `features`, its render kernels compiled, and
         the seconds that took (0 when cached). A new build launches both
@@ -243,7 +258,7 @@ class Renderer:
         1.0 s for the showcase) does it here, and the seconds count it."""
         self._check_precision(features)
         features = self.resolve(features)
-        return self.programs.get("render.cl", features.build_options(),
+        return self.programs.get("render.cl", self.build_options(features),
                                  lambda program: self.warm_up(program, features))
 
     def warm_up(self, program: cl.Program, features: Features) -> None:
@@ -310,7 +325,7 @@ class Renderer:
         self._check_precision(features)
         # A new program builds (and its kernels compile) on the build thread
         # while this one packs the scene: the driver's compiler releases the GIL.
-        building = (None if self.programs.has("render.cl", features.build_options())
+        building = (None if self.programs.has("render.cl", self.build_options(features))
                     else self._builder.submit(self.program, features))
         with self._lock:
             start = time.perf_counter()

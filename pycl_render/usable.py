@@ -13,7 +13,7 @@ import os
 
 import pyopencl as cl
 
-from .device import all_devices, device_label, has_fp64, runtime_line
+from .device import all_devices, device_label, has_fp64, is_simulator, runtime_line
 from .device_probe import INSTALL_HINT, Health, health_of
 from .errors import UserError
 
@@ -43,7 +43,8 @@ def _none_usable(devices: list[Entry], healths: list[Health]) -> UserError:
 def device_candidates(spec: str | None = None) -> list[cl.Device]:
     """The device named by `spec`, else by PYOPENCL_CTX, as a list of one;
     without either, the first usable GPU; else every usable device (the
-    caller picks the fastest of several CPU devices, see calibration.py).
+    caller picks the fastest of several CPU devices, see calibration.py),
+    simulators (Oclgrind) only when nothing else can render.
     A named device that cannot render, or no usable device at all, is a
     UserError of one line (its detail: the compiler's log).
 
@@ -62,6 +63,7 @@ def device_candidates(spec: str | None = None) -> list[cl.Device]:
         usable = [d for (_, _, d), h in zip(devices, healths, strict=True) if h.usable]
         if not usable:
             raise _none_usable(devices, healths)
+        usable = [d for d in usable if not is_simulator(d)] or usable
         gpus = [d for d in usable if d.type & cl.device_type.GPU]
         return gpus[:1] or usable
     entry = _named(devices, spec.strip(), origin)

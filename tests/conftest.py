@@ -44,16 +44,58 @@ def renderer(request):
     return Renderer(request.param)
 
 
+def _pocl_first() -> str | None:
+    """The first usable PoCL device, else the first usable device: the one
+    whose clang front end the warnings-as-errors builds are written for."""
+    from pycl_render.device import all_devices
+
+    pocl = [f"{p}:{d}" for p, d, dev in all_devices()
+            if "portable computing" in dev.platform.name.lower()]
+    return next((spec for spec in pocl if spec in DEVICES), DEVICES[0] if DEVICES else None)
+
+
+POCL_FIRST = _pocl_first()
+
+
 @pytest.fixture(scope="session")
-def first_renderer(request):
-    """A renderer on the first usable device only: for the big matrices of
-    modes (every precision, math mode and triangle test), whose portability
-    the per-device tests already check, kept to one device's builds."""
+def pocl_renderer():
+    """A renderer on the first usable PoCL device (else the first usable one)."""
     if not DEVICES:
         pytest.skip(NO_DEVICE)
     from pycl_render.render import Renderer
 
-    return Renderer(DEVICES[0])
+    return Renderer(POCL_FIRST)
+
+
+PATHS = ("packets", "rays")  # the kernel paths (features.py): both are tested alike
+
+
+@pytest.fixture(scope="session", params=[f"{spec}-{path}" for spec in ALL_DEVICES or ["none"]
+                                         for path in PATHS])
+def path_renderer(request):
+    """A renderer on each device and kernel path (the kernels against the
+    reference: the rays path passes what the packets pass)."""
+    spec, path = request.param.rsplit("-", 1)
+    if not DEVICES:
+        pytest.skip(NO_DEVICE)
+    if not HEALTH[spec].usable:
+        pytest.skip(f"device {spec} cannot render: {HEALTH[spec].reason}")
+    from pycl_render.render import Renderer
+
+    return Renderer(spec, kernels=path)
+
+
+@pytest.fixture(scope="session", params=PATHS)
+def first_renderer(request):
+    """A renderer on the first usable device only, on each kernel path: for
+    the big matrices of modes (every precision, math mode and triangle
+    test), whose portability the per-device tests already check, kept to
+    one device's builds."""
+    if not DEVICES:
+        pytest.skip(NO_DEVICE)
+    from pycl_render.render import Renderer
+
+    return Renderer(DEVICES[0], kernels=request.param)
 
 
 def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):

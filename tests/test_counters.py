@@ -1,6 +1,7 @@
 """Traversal counters (issue 11, item 2): the counting build's per-ray counts
 equal those of a NumPy walk of the same tree that follows the kernels'
-packet traversal step for step (kernels/bvh.cl), on a small scene of
+traversal step for step (kernels/bvh.cl for packets, bvh_ray.cl for rays:
+both paths, first_renderer), on a small scene of
 triangles and spheres; a ray that misses the root box visits one node;
 and counting changes no pixel."""
 
@@ -114,6 +115,62 @@ class PacketWalk:
             node, want, _ = stack.pop()
 
 
+class RayWalk(PacketWalk):
+    """kernels/bvh_ray.cl's traversal of the binary tree (the rays path), one
+    ray at a time, counting as its PR_COUNTERS build does: each node
+    fetched, its non-empty child boxes tested, the primitives tested."""
+
+    def _box(self, node, k, o, inv, tmax):
+        n = self.nodes[node]
+        xy = n["c0_xy" if k == 0 else "c1_xy"]
+        z = n["z"][2 * k: 2 * k + 2]
+        lo, hi = np.array([xy[0], xy[2], z[0]], float), np.array([xy[1], xy[3], z[1]], float)
+        a, b = (lo - o[0]) * inv[0], (hi - o[0]) * inv[0]
+        t_in = max(np.minimum(a, b).max(), 0.0)
+        t_out = min(np.maximum(a, b).min(), tmax) * BOX_GROW
+        return t_in <= t_out, t_in
+
+    def walk(self, o, d, tmax=None):
+        assert len(o) == 1 and not (d == 0).any()
+        inv, shear = 1.0 / d, triangle_setup(d)
+        nearest = tmax is None
+        t = FAR["fp64"] if nearest else float(tmax[0])
+        count = np.zeros((1, 4), np.int64)
+        stack, node = [], 0
+        while True:
+            n = self.nodes[node]
+            count[0, 0] += 1
+            codes = [int(c) for c in n["child"][:2]]
+            hits = []
+            for k, c in enumerate(codes):
+                count[0, 1] += c != 0
+                hits.append((False, 0.0) if c == 0 else self._box(node, k, o, inv, t))
+            met = [hit for hit, _ in hits]
+            for k, c in enumerate(codes):
+                if met[k] and c < 0:
+                    met[k] = False
+                    sphere, first, end = self._leaf(c)
+                    blocked = False
+                    for i in range(first, end):
+                        count[0, 3 if sphere else 2] += not blocked
+                        hit = self._test(sphere, i, o, d, shear, t)[0]
+                        if nearest and hit > 0:
+                            t = hit
+                        blocked |= not nearest and hit > 0
+                    if blocked:
+                        return count
+            if met[0] and met[1]:
+                first = 0 if nearest and hits[0][1] <= hits[1][1] or not nearest else 1
+                stack.append(codes[1 - first])
+                node = codes[first]
+            elif met[0] or met[1]:
+                node = codes[0] if met[0] else codes[1]
+            elif stack:
+                node = stack.pop()
+            else:
+                return count
+
+
 def walk_all(walk, origins, directions, lanes, tmax=None):
     out = []
     for first in range(0, len(origins), lanes):
@@ -153,7 +210,7 @@ def test_counts_equal_a_numpy_walk_of_the_same_tree(first_renderer, scene):
     f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
     assert f.bvh and f.precision == "fp64"  # fp64: the walk's float64 box tests are the kernels'
     packed, _, _ = first_renderer.upload(scene, f)
-    walk = PacketWalk(packed)
+    walk = RayWalk(packed) if f.kernels == "rays" else PacketWalk(packed)
     rng = np.random.default_rng(3)
     origins, directions = rays(rng, 960)
 

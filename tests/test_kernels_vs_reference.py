@@ -8,6 +8,12 @@ Tolerances, and why:
 - fp32 and fp32 with fast math: PSNR >= 60 dB, and at most 0.1 % of pixels
   off by more than 1/255 (a silhouette or shadow-edge sample that single
   precision decides the other way flips a whole sample).
+
+Every device and both kernel paths (path_renderer). The scenes render with
+their generic build (every primitive and light kind compiled in, the
+scene's model and shadows), so that the scenes share a few builds per
+mode: that a scene's own, specialised build renders the generic build's
+image bit for bit is tests/test_features.py's.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import pytest
 from conftest import SCENES, fraction_off, psnr
 
 from pycl_render import load_scene
+from pycl_render.features import features_for
 from pycl_render.reference import render_reference
 
 FEATURE_SCENES = ["showcase.toml", "point_attenuation.toml", "blinn.toml", "spot.toml",
@@ -42,6 +49,11 @@ def reference(name: str, changes: tuple = ()) -> np.ndarray:
     return render_reference(small(name, **dict(changes)))
 
 
+def generic(renderer, scene):
+    """The scene's image from its generic build (see the module's docstring)."""
+    return renderer.render(scene, features_for(scene).generic())
+
+
 def check_fp32(image, ref):
     assert np.isfinite(image).all() and (image >= 0).all()
     assert psnr(image, ref) >= 60.0
@@ -49,8 +61,8 @@ def check_fp32(image, ref):
 
 
 @pytest.mark.parametrize("name", FEATURE_SCENES)
-def test_fp64_matches_reference(renderer, name):
-    image = renderer.render(small(name, precision="fp64")).image
+def test_fp64_matches_reference(path_renderer, name):
+    image = generic(path_renderer, small(name, precision="fp64")).image
     assert image.dtype == np.float64
     diff = np.abs(image - reference(name)).max(axis=-1)
     assert np.mean(diff > 1e-9) <= 0.0005
@@ -58,34 +70,35 @@ def test_fp64_matches_reference(renderer, name):
 
 
 @pytest.mark.parametrize("name", FEATURE_SCENES)
-def test_fp32_matches_reference(renderer, name):
-    check_fp32(renderer.render(small(name, precision="fp32")).image.astype(np.float64),
+def test_fp32_matches_reference(path_renderer, name):
+    check_fp32(generic(path_renderer, small(name, precision="fp32")).image.astype(np.float64),
                reference(name))
 
 
 @pytest.mark.parametrize("name", FEATURE_SCENES)
-def test_fast_math_matches_reference(renderer, name):
-    check_fp32(renderer.render(small(name, fast_math=True)).image.astype(np.float64),
+def test_fast_math_matches_reference(path_renderer, name):
+    check_fp32(generic(path_renderer, small(name, fast_math=True)).image.astype(np.float64),
                reference(name))
 
 
 @pytest.mark.parametrize("changes", [(("model", "blinn"),), (("shadows", False),),
                                      (("samples", 1),)], ids=["blinn", "no-shadows", "1spp"])
-def test_showcase_variants(renderer, changes):
-    image = renderer.render(small("showcase.toml", **dict(changes))).image.astype(np.float64)
+def test_showcase_variants(path_renderer, changes):
+    image = generic(path_renderer, small("showcase.toml", **dict(changes))).image.astype(np.float64)
     check_fp32(image, reference("showcase.toml", changes))
 
 
 @pytest.mark.parametrize("precision", ["fp32", "fp64"])
-def test_moller_trumbore_matches_reference(renderer, precision):
+def test_moller_trumbore_matches_reference(path_renderer, precision):
     changes = (("triangle_test", "moller"),)
-    image = renderer.render(small("triangles.toml", precision=precision, **dict(changes))).image
+    image = generic(path_renderer, small("triangles.toml", precision=precision,
+                                       **dict(changes))).image
     check_fp32(image.astype(np.float64), reference("triangles.toml", changes))
 
 
-def test_every_animation_frame_differs_and_matches(renderer):
+def test_every_animation_frame_differs_and_matches(path_renderer):
     scene = load_scene(SCENES / "animated.toml").with_render(width=48, height=36)
-    first, last = (renderer.render(scene.at_frame(f)).image for f in (1, scene.frame_count))
+    first, last = (generic(path_renderer, scene.at_frame(f)).image for f in (1, scene.frame_count))
     assert psnr(first, last) < 30  # the camera really moved
     check_fp32(last.astype(np.float64), render_reference(scene.at_frame(scene.frame_count)))
 
@@ -97,15 +110,13 @@ def mesh_scene():
 
 
 @pytest.mark.slow
-def test_mesh_scene_through_the_bvh_matches_reference(renderer):
+def test_mesh_scene_through_the_bvh_matches_reference(path_renderer):
     # 7,000 triangles (smooth torus with file normals, flat fan-triangulated
     # quads) through the BVH, against the reference through its grid.
-    from pycl_render.features import features_for
-
     scene, ref = mesh_scene()
     assert features_for(scene).bvh and features_for(scene).smooth
     for changes in ({"precision": "fp64"}, {}, {"fast_math": True}):
-        image = renderer.render(scene.with_render(**changes)).image.astype(np.float64)
+        image = generic(path_renderer, scene.with_render(**changes)).image.astype(np.float64)
         if changes.get("precision") == "fp64":
             assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.0005
         else:
@@ -133,7 +144,8 @@ def generated_mesh(shape: str, triangles: int, folder: str):
 @pytest.mark.parametrize("shape,triangles", [("torus", 70_000), ("terrain", 50_000)])
 def test_meshes_of_real_size_match_the_reference(first_renderer, tmp_path_factory, shape,
                                                   triangles):
-    # On the first device only: the BVH on both is the mesh_torus test's.
+    # On the first device only (both paths): the BVH on every device is the
+    # mesh_torus test's.
     renderer = first_renderer
     scene, ref = generated_mesh(shape, triangles, str(tmp_path_factory.getbasetemp()))
     assert sum(len(o.corners) for o in scene.objects if hasattr(o, "corners")) >= triangles * 0.9

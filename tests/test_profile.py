@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import DEVICES, base_scene, requires_device
+from conftest import DEVICES, POCL_FIRST, base_scene, requires_device
 
 from pycl_render.cli import main
 from pycl_render.profile import profile_scene
@@ -54,7 +54,9 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
 @requires_device
 def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     out, trace = tmp_path / "p.json", tmp_path / "trace.json"
-    assert main(["profile", str(scene_file), "--device", DEVICES[0], "--repeat", "2",
+    # On PoCL, whose disk cache makes the warm build faster than the cold
+    # one (Intel's runtime compiles as long either way).
+    assert main(["profile", str(scene_file), "--device", POCL_FIRST, "--repeat", "2",
                  "--json", str(out), "--trace", str(trace), "--counters"]) == 0
     printed = capsys.readouterr().out
     assert "pr_shade" in printed and "cold (empty caches)" in printed and "Mrays/s" in printed
