@@ -43,10 +43,13 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     total_s = median(r.stage_s["primary"] + r.stage_s["shade"] for r in runs)
     rays = warm.rays
     triangles = len(packed.triangle_order)
+    ran = warm.features  # resolved: the kernel path and its lanes
     result = {
         "scene": str(path),
         "device": renderer.label,
         "versions": versions(renderer.device),
+        "kernels": ran.kernels,
+        "lanes": ran.lanes,
         "local_size": renderer.local_size,
         "width": scene.render.width,
         "height": scene.render.height,
@@ -63,7 +66,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         spheres = [o for o in scene.objects if isinstance(o, Sphere)]
         boxes = primitive_boxes(spheres, scene_triangles(scene)[0])  # for the comparison build only
         result["accel"] = {
-            "nodes": packed.bvh.node_count,
+            "nodes": len(packed.bvh_nodes),
+            "layout": "binary" if ran.kernels == "rays" else "8-wide",
             "depth": packed.bvh.wide_depth,
             "binary_depth": packed.bvh.depth,
             "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
@@ -86,7 +90,9 @@ def format_result(r: dict) -> list[str]:
     lines = [
         f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, "
         f"{r['triangles']} triangles, {r['device']}",
-        f"  versions {version_line(r['versions'])}, local size {r['local_size'] or 'driver'}",
+        f"  versions {version_line(r['versions'])}, local size {r['local_size'] or 'driver'}, "
+        f"kernels {r['kernels']} ({r['lanes']} {'ray' if r['lanes'] == 1 else 'rays'} a "
+        "work-item)",
         f"  build   load {b['load']:.3f} s  program {b['program']:.3f} s  accel {b['accel']:.3f} s",
         f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  "
         f"total {s['total']:.4f} s",
@@ -98,7 +104,8 @@ def format_result(r: dict) -> list[str]:
         per_triangle = (f"{a['bytes_per_triangle']:.1f} B/triangle "
                         f"(+{a['normal_bytes_per_triangle']:.1f} vertex normals), "
                         if a["bytes_per_triangle"] else "")
-        lines.append(f"  bvh     {a['nodes']} 8-wide nodes, depth {a['depth']}, "
+        depth = a["binary_depth"] if a["layout"] == "binary" else a["depth"]
+        lines.append(f"  bvh     {a['nodes']} {a['layout']} nodes, depth {depth}, "
                      f"{per_triangle}SAH cost {a['sah_cost']:.1f} "
                      f"(median split: {a['sah_cost_median_split']:.1f})")
     if "embree" in r:

@@ -117,3 +117,11 @@ def build_options(device: cl.Device) -> list[str]:
     __builtin_sqrtf and __builtin_reduce_or become, so it gets OpenCL's
     sqrt() and plain mask reductions (kernels/common.h)."""
     return ["-DPR_NO_LLVM_BUILTINS=1"] if is_simulator(device) else []
+
+
+def default_kernels(device: cl.Device) -> str:
+    """The kernel path a device renders with unless told otherwise: one ray
+    per work-item on a GPU (packets would use it badly: pr_shade at 8 lanes
+    needs 512 VGPRs and spills on gfx90a, README "GPU resources"), packets
+    elsewhere."""
+    return "rays" if device.type & cl.device_type.GPU else "packets"

@@ -130,6 +130,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         counts = traversal.summary(counted.counters)
     return {
         "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
+        "path": features.kernels, "lanes": features.lanes,
         "width": scene.render.width, "height": scene.render.height,
         "samples": scene.render.samples, "triangles": len(packed.triangle_order),
         "build_s": {"cold": cold_s, "warm": warm_s, "accel": accel_s,
@@ -217,7 +218,8 @@ def format_profile(r: dict[str, Any]) -> list[str]:
     v = r["versions"]
     lines = [f"{r['scene']} on {r['device']} ({r['width']}x{r['height']}, {r['samples']} spp, "
              f"{r['triangles']} triangles)",
-             f"  versions  {version_line(v)}"]
+             f"  versions  {version_line(v)}; kernels {r['path']} ({r['lanes']} "
+             f"{'ray' if r['lanes'] == 1 else 'rays'} a work-item)"]
     b = r["build_s"]
     cold = f"{b['cold']:.3f} s cold (empty caches), " if b["cold"] is not None else ""
     lines.append(f"  build     program {cold}{b['warm']:.3f} s warm; first launches "

@@ -29,7 +29,14 @@ from .calibration import (
 )
 from .counters import CounterBuffers, counters_band
 from .device import build_options as device_build_options
-from .device import device_label, device_spec, has_fp64, packet_lanes, signature
+from .device import (
+    default_kernels,
+    device_label,
+    device_spec,
+    has_fp64,
+    packet_lanes,
+    signature,
+)
 from .errors import DeviceError, UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
@@ -217,9 +224,8 @@ class Renderer:
         return features.for_device(kernels, packet_lanes(self.device, features.precision))
 
     def default_kernels(self) -> str:
-        """The device's kernel path: one ray per work-item on a GPU, else
-        packets (bench, profile and devices say which ran)."""
-        return "rays" if self.device.type & cl.device_type.GPU else "packets"
+        """The device's kernel path (device.default_kernels)."""
+        return default_kernels(self.device)
 
     def memory_estimate(self, scene: Scene, features: Features | None = None, *,
                         streamed: bool = False) -> memory.MemoryEstimate:

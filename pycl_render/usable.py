@@ -13,7 +13,14 @@ import os
 
 import pyopencl as cl
 
-from .device import all_devices, device_label, has_fp64, is_simulator, runtime_line
+from .device import (
+    all_devices,
+    default_kernels,
+    device_label,
+    has_fp64,
+    is_simulator,
+    runtime_line,
+)
 from .device_probe import INSTALL_HINT, Health, health_of
 from .errors import UserError
 
@@ -113,7 +120,8 @@ def describe_devices(default: cl.Device | None = None) -> list[str]:
             f"compute units {device.max_compute_units}  "
             f"global memory {device.global_mem_size / 2**30:.1f} GiB  "
             f"max work-group {device.max_work_group_size}  "
-            f"fp64 {'yes' if has_fp64(device) else 'no'}  {runtime_line(device)}")
+            f"fp64 {'yes' if has_fp64(device) else 'no'}  kernels {default_kernels(device)}  "
+            f"{runtime_line(device)}")
         if not why.usable:
             lines.append(f"      unusable: {why.reason}; fix: {INSTALL_HINT}")
     return lines or ["no OpenCL platforms found"]

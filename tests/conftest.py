@@ -11,11 +11,21 @@ REPO = Path(__file__).resolve().parent.parent
 SCENES = REPO / "scenes"
 
 
+# A comma-separated list of P:D specs: the tests run on those devices only
+# (scripts/gpu_check.sh: the GPU alone, where the CPU devices are tested
+# elsewhere). Unset: every device.
+TEST_DEVICES_ENV = "PYCL_RENDER_TEST_DEVICES"
+
+
 def _device_health() -> dict:
     """Every device's spec and its probe's Health (device_probe.py)."""
+    import os
+
     from pycl_render.usable import usable_specs
 
-    return usable_specs()
+    wanted = [s.strip() for s in os.environ.get(TEST_DEVICES_ENV, "").split(",") if s.strip()]
+    health = usable_specs()
+    return {spec: h for spec, h in health.items() if not wanted or spec in wanted}
 
 
 HEALTH = _device_health()

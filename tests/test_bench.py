@@ -34,6 +34,19 @@ def test_bench_json(tmp_path, capsys):
     assert mesh["triangles"] == 160 and 48 < mesh["accel"]["bytes_per_triangle"] < 64
     assert mesh["accel"]["normal_bytes_per_triangle"] == 48 / 2
     assert mesh["accel"]["sah_cost"] <= mesh["accel"]["sah_cost_median_split"]
+    # which path ran, said: the device's default here (a CPU: packets)
+    assert mesh["kernels"] == "packets" and mesh["lanes"] in (8, 16)
+    assert mesh["accel"]["layout"] == "8-wide" and "kernels packets (" in printed
+
+
+@requires_device
+def test_bench_says_the_rays_path_ran(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", str(SCENES / "mesh_smooth.toml"), "--repeat", "1", "--width", "32",
+                 "--height", "24", "--kernels", "rays", "--json", str(out)]) == 0
+    (r,) = json.loads(out.read_text())
+    assert r["kernels"] == "rays" and r["lanes"] == 1 and r["accel"]["layout"] == "binary"
+    assert "kernels rays (1 ray a work-item)" in capsys.readouterr().out
 
 
 def test_bench_shadow_rays_are_counted_exactly(renderer):

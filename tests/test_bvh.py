@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pycl_render import bvh, scene_from_dict
+from pycl_render import UserError, bvh, constants, scene_from_dict
 from pycl_render.constants import BVH_STACK, LEAF_MAX_PRIMITIVES
 from pycl_render.features import features_for
 from pycl_render.reference import geometry_of, nearest_hit
@@ -74,10 +74,11 @@ def _tree_and_linear(renderer, scene, origins, directions):
 
 
 @pytest.mark.parametrize("precision", ["fp32", "fp64"])
-def test_bvh_matches_linear_loops(renderer, scene, precision):
+def test_bvh_matches_linear_loops(path_renderer, scene, precision):
     scene = scene.with_render(precision=precision)
     origins, directions = hard_rays(np.random.default_rng(1))
-    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(renderer, scene, origins, directions)
+    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(path_renderer, scene, origins,
+                                                            directions)
     # The same primitive tests in another order: identical t. The primitive
     # may differ only where two are hit at exactly the same t (a shared edge
     # or vertex), which both orders resolve by whichever came first.
@@ -88,9 +89,9 @@ def test_bvh_matches_linear_loops(renderer, scene, precision):
     assert 0.3 < hit_rate < 0.99
 
 
-def test_bvh_matches_reference(renderer, scene):
+def test_bvh_matches_reference(path_renderer, scene):
     origins, directions = hard_rays(np.random.default_rng(2), 3000)
-    t, prim, _ = renderer.trace_rays(scene.with_render(precision="fp64"), origins, directions)
+    t, prim, _ = path_renderer.trace_rays(scene.with_render(precision="fp64"), origins, directions)
     t_ref, prim_ref, _, _ = nearest_hit(geometry_of(scene), origins, directions)
     hit = prim_ref >= 0
     assert np.array_equal(prim >= 0, hit)
@@ -98,14 +99,14 @@ def test_bvh_matches_reference(renderer, scene):
     assert np.mean(prim[hit] != prim_ref[hit]) < 0.01  # ties at shared edges only
 
 
-def test_any_hit_agrees_with_nearest_hit(renderer, scene):
+def test_any_hit_agrees_with_nearest_hit(path_renderer, scene):
     origins, directions = hard_rays(np.random.default_rng(3))
-    t, prim, _ = renderer.trace_rays(scene, origins, directions)
+    t, prim, _ = path_renderer.trace_rays(scene, origins, directions)
     hit = prim >= 0
     far = np.where(hit, t * (1 + 1e-5), 1e30)
     near = np.where(hit, t * (1 - 1e-5), 1e30)
-    blocked_far, _ = renderer.occluded_rays(scene, origins, directions, far)
-    blocked_near, _ = renderer.occluded_rays(scene, origins, directions, near)
+    blocked_far, _ = path_renderer.occluded_rays(scene, origins, directions, far)
+    blocked_near, _ = path_renderer.occluded_rays(scene, origins, directions, near)
     assert np.array_equal(blocked_far, hit)
     assert not blocked_near[hit].any()
 
@@ -156,6 +157,45 @@ def _check_layout(tree, lo, hi, s_lo, s_hi):
         member_lo, member_hi = (s_lo, s_hi) if kind else (lo, hi)
         assert (member_lo[members] >= box_lo).all() and (member_hi[members] <= box_hi).all()
     assert (covered[0] == 1).all() and (covered[1] == 1).all()
+    _check_binary_layout(tree, lo, hi, s_lo, s_hi)
+
+
+def _check_binary_layout(tree, lo, hi, s_lo, s_hi):
+    """The rays path's binary nodes: the root first, every inner node one
+    parent's child, each child box holding what is below it, every
+    primitive in exactly one leaf (the same leaves as the wide tree's)."""
+    nodes = tree.binary_nodes
+    refs = np.zeros(len(nodes), int)
+    covered = {0: np.zeros(len(lo), int), 1: np.zeros(len(s_lo), int)}
+
+    def box(n, k):
+        xy = nodes[n]["c0_xy" if k == 0 else "c1_xy"]
+        z = nodes[n]["z"][2 * k: 2 * k + 2]
+        return np.array([xy[0], xy[2], z[0]]), np.array([xy[1], xy[3], z[1]])
+
+    for n in range(len(nodes)):
+        assert (nodes[n]["child"][2:] == 0).all()
+        for k in range(2):
+            code = int(nodes[n]["child"][k])
+            if code == 0:
+                assert len(nodes) == 1 and k == 1  # only a root that is one leaf
+                continue
+            box_lo, box_hi = box(n, k)
+            if code > 0:
+                refs[code] += 1
+                for j in range(2):
+                    if nodes[code]["child"][j] != 0:
+                        inner_lo, inner_hi = box(code, j)
+                        assert (inner_lo >= box_lo).all() and (inner_hi <= box_hi).all()
+                continue
+            kind, count, first = bvh.decode_leaf(code)
+            covered[kind][first:first + count] += 1
+            members = (tree.sphere_items if kind else tree.triangle_order)[first:first + count]
+            member_lo, member_hi = (s_lo, s_hi) if kind else (lo, hi)
+            assert (member_lo[members] >= box_lo).all() and (member_hi[members] <= box_hi).all()
+    assert refs[0] == 0 and (refs[1:] == 1).all()
+    assert (covered[0] == 1).all() and (covered[1] == 1).all()
+    assert tree.ray_stack_need <= constants.RAY_STACK
 
 
 def test_build_quality_and_layout():
@@ -227,7 +267,7 @@ def test_deep_nesting_stays_within_the_kernel_stack():
         bvh.build(lo, hi, params=bvh.BvhParams(sah_levels=10**6))
 
 
-def test_nested_spheres_through_the_kernels(renderer):
+def test_nested_spheres_through_the_kernels(path_renderer):
     # 400 concentric spheres, rays from the centre: every ray passes every
     # box, the traversal's deepest stack; the tree must give the linear answer.
     spheres = [{"type": "sphere", "center": [0, 0, 0], "radius": 1.02 ** k, "material": "m"}
@@ -238,6 +278,30 @@ def test_nested_spheres_through_the_kernels(renderer):
     directions = rng.standard_normal((2000, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     origins = rng.uniform(-0.5, 0.5, (2000, 3))
-    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(renderer, scene, origins, directions)
+    (t_bvh, prim_bvh), (t_lin, prim_lin) = _tree_and_linear(path_renderer, scene, origins,
+                                                            directions)
     np.testing.assert_array_equal(t_bvh, t_lin)
     np.testing.assert_array_equal(prim_bvh, prim_lin)
+
+
+def test_a_tree_deeper_than_the_rays_stack_is_refused_in_one_line(path_renderer, monkeypatch):
+    """The rays path's overflow policy: no tree the builder makes needs more
+    than its 64 entries (the nested spheres above need the most); a tree
+    that would is refused before anything runs, never traced wrong."""
+    from pycl_render import constants as shared
+
+    if path_renderer.kernels != "rays":
+        return  # the packets' stack bound is test_deep_nesting_stays_within_the_kernel_stack's
+    spheres = [{"type": "sphere", "center": [0, 0, 0], "radius": 1.02 ** k, "material": "m"}
+               for k in range(400)]
+    scene = scene_from_dict({"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+                             "render": {"width": 8, "height": 8},
+                             "materials": {"m": {}}, "objects": spheres}, source="nested.toml")
+    packed, _, _ = path_renderer.upload(scene, features_for(scene))
+    assert 4 < packed.bvh.ray_stack_need <= shared.RAY_STACK
+    monkeypatch.setattr(shared, "RAY_STACK", packed.bvh.ray_stack_need - 1)
+    fresh = type(path_renderer)(path_renderer.device, kernels="rays")  # nothing uploaded yet
+    with pytest.raises(UserError, match=r"nested.toml: its BVH is \d+ levels deep, more than "
+                                        r"the rays path's stack of \d+ entries allows; render "
+                                        r"it with --kernels packets"):
+        fresh.render(scene)

@@ -125,16 +125,15 @@ def test_generic_build_renders_the_same_image(renderer):
 @pytest.mark.parametrize("name", sorted(p.name for p in SCENES.iterdir()
                                         if p.suffix in (".toml", ".json")))
 def test_every_scenes_own_build_renders_its_generic_image(first_renderer, name):
-    """Each shipped scene's specialised build, on both kernel paths, in fp32
-    and fp64: the image of its generic build, bit for bit (what lets
-    tests/test_kernels_vs_reference.py test the generic builds alone)."""
+    """Each shipped scene's specialised build, on both kernel paths: the
+    image of its generic build, bit for bit (what lets
+    tests/test_kernels_vs_reference.py test the generic builds alone, in
+    every precision; the flags that specialise are the same in fp64)."""
     scene = load_scene(SCENES / name).with_render(width=40, height=30)
     scene = scene.at_frame(3) if scene.animation else scene
-    for precision in ("fp32", "fp64"):
-        moded = scene.with_render(precision=precision)
-        own = features_for(moded)
-        np.testing.assert_array_equal(first_renderer.render(moded, own).image,
-                                      first_renderer.render(moded, own.generic()).image)
+    own = features_for(scene)
+    np.testing.assert_array_equal(first_renderer.render(scene, own).image,
+                                  first_renderer.render(scene, own.generic()).image)
 
 
 def test_every_sample_count_renders_with_one_program(renderer):

@@ -11,8 +11,8 @@ from conftest import DEVICES, POCL_FIRST, base_scene, requires_device
 from pycl_render.cli import main
 from pycl_render.profile import profile_scene
 
-KEYS = {"scene", "device", "versions", "build_s", "kernels", "transfers", "wall_s", "host_s",
-        "mrays_per_s"}
+KEYS = {"scene", "device", "versions", "path", "build_s", "kernels", "transfers", "wall_s",
+        "host_s", "mrays_per_s"}
 
 
 @pytest.fixture

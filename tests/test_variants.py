@@ -1,13 +1,13 @@
 """Every program variant stays buildable (issue 11, item 4): the kernels are
-built with warnings as errors (-Werror) on the PoCL device for a covering
-array of strength 3 over the 16 build choices (features.VARIANT_FLAGS):
+built with warnings as errors (-Werror) on a PoCL device for a covering
+array of strength 3 over the 17 build choices (features.VARIANT_FLAGS):
 every combination of values of any three choices appears in some build.
 A flag interaction that breaks a build takes code under one #if that uses
 a name only another declares, or a variable set under one and read under
-two others: three choices at a time catch both. All 35,520 reachable
+two others: three choices at a time catch both. All 53,280 reachable
 variants are compiled by scripts/check_variants.py (clang's OpenCL front
-end, the one PoCL runs, with -Werror: 698 s on 2 cores with clang 15), too
-long for this suite."""
+end, the one PoCL runs, with -Werror: 698 s on 2 cores with clang 15 for
+the 35,520 of the packets path), too long for this suite."""
 
 from __future__ import annotations
 
