@@ -45,9 +45,9 @@ def installed_library(distribution: str, library: str) -> Path | None:
     return None
 
 
-def _vendor_libraries() -> list[str]:
+def _vendor_libraries(env) -> list[str]:
     """The library names the loader's vendors folder already registers."""
-    folder = os.environ.get(VENDORS_ENV) or "/etc/OpenCL/vendors"
+    folder = env.get(VENDORS_ENV) or "/etc/OpenCL/vendors"
     try:
         icds = [p for p in Path(folder).iterdir() if p.suffix == ".icd"]
     except OSError:  # no folder, or OCL_ICD_VENDORS names a single .icd file
@@ -70,7 +70,7 @@ def register(environ: os._Environ | dict | None = None) -> list[Path]:
     if env.get(OPT_OUT_ENV, "").strip() not in ("", "0"):
         return []
     present = [p for p in env.get(FILENAMES_ENV, "").split(":") if p]
-    known = {Path(p).name for p in present} | set(_vendor_libraries())
+    known = {Path(p).name for p in present} | set(_vendor_libraries(env))
     added = []
     for distribution, library in PIP_RUNTIMES:
         path = installed_library(distribution, library)

@@ -78,22 +78,27 @@ def test_max_memory_refuses_before_anything_is_made(tmp_path, capsys, monkeypatc
 def test_a_big_render_is_streamed_to_its_file(tmp_path):
     # 4096 x 2048 pixels: held whole, the float32 RGBA sums, the image and
     # the 8-bit conversion's float64 copies came to about 0.9 GB; streamed in
-    # bands the peak is the process plus one band.
-    scene = tmp_path / "big.json"
-    data = base_scene(width=4096, height=2048, shadows=False)
-    scene.write_text(json.dumps(data))
-    script = f"""
+    # bands the peak is the process plus one band. The process's own part
+    # (the OpenCL runtimes: Intel's alone is some 200 MB) is measured by a
+    # tiny render of the same scene.
+    def peak(width: int, height: int, name: str) -> int:
+        scene = tmp_path / f"{name}.json"
+        scene.write_text(json.dumps(base_scene(width=width, height=height, shadows=False)))
+        script = f"""
 import sys
 from pycl_render.cli import main
-status = main(["render", {str(scene)!r}, "-o", {str(tmp_path / "big.png")!r}, "-q"])
+status = main(["render", {str(scene)!r}, "-o", {str(tmp_path / f"{name}.png")!r}, "-q"])
 hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")][0]
 print(status, int(hwm.split()[1]) * 1024)
 """
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300, check=True)
-    status, peak = (int(x) for x in proc.stdout.split())
-    assert status == 0
-    assert peak < 450 << 20, f"peak {peak / 2**20:.0f} MiB"
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              timeout=300, check=True)
+        status, bytes_ = (int(x) for x in proc.stdout.split())
+        assert status == 0
+        return bytes_
+
+    base, big = peak(64, 32, "tiny"), peak(4096, 2048, "big")
+    assert big - base < 250 << 20, f"peak {big / 2**20:.0f} MiB, {base / 2**20:.0f} MiB tiny"
     import imageio.v3 as iio
 
     png = iio.imread(tmp_path / "big.png")

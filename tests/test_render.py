@@ -210,3 +210,34 @@ def test_bands_are_sized_by_measured_time_and_give_the_same_image(renderer, monk
     assert len(reads) == len(rows) > 2 and len({len(r) for r in rows}) == 1
     kernels = [op for op in whole.timeline if op.kind == "kernel"]
     assert max(op.seconds for op in kernels) < budget
+
+
+def test_a_gpu_defaults_to_the_rays_path_and_wide_launches():
+    """Chosen without a GPU at hand: from the device's type and compute units."""
+    from types import SimpleNamespace
+
+    import pyopencl as cl
+
+    from pycl_render.device import default_kernels
+    from pycl_render.render import GPU_ITEMS_PER_UNIT, MAX_LAUNCH_ITEMS, launch_items
+
+    gpu = SimpleNamespace(type=cl.device_type.GPU, max_compute_units=132)
+    cpu = SimpleNamespace(type=cl.device_type.CPU, max_compute_units=2)
+    assert default_kernels(gpu) == "rays" and default_kernels(cpu) == "packets"
+    assert launch_items(gpu) == 132 * GPU_ITEMS_PER_UNIT > 1_000_000
+    assert launch_items(cpu) == MAX_LAUNCH_ITEMS
+    assert launch_items(SimpleNamespace(type=cl.device_type.GPU, max_compute_units=1)) == \
+        MAX_LAUNCH_ITEMS  # never fewer than a CPU's
+
+
+def test_the_rays_path_tiles_a_work_group_as_8x8_pixels(renderer):
+    from pycl_render.features import features_for
+
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=21, height=13)
+    rays = renderer.resolve(dataclasses.replace(features_for(scene), kernels="rays"))
+    assert (rays.lanes, rays.tile_width, rays.tile_pixels) == (1, 8, 64)
+    assert "-DPR_TILE_PIXELS=64" in rays.build_options()
+    packets = renderer.resolve(features_for(scene))
+    # the same image either way, padding cropped (21 x 13 fills no tile)
+    np.testing.assert_array_equal(renderer.render(scene, rays).image,
+                                  renderer.render(scene, packets).image)
