@@ -193,7 +193,7 @@ def test_the_suite_runs_and_skips_a_broken_device_with_its_reason(tmp_path):
     usable ones and skips the broken one, saying why in the summary."""
     spec = broken_one()
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "0",
          "tests/test_closed_form.py", "tests/test_cli.py::test_devices_lists_every_device"],
         capture_output=True, text=True, timeout=600, cwd=SCENES.parent,
         env={**os.environ, device_probe.FAIL_ENV: spec})
