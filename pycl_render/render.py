@@ -28,8 +28,8 @@ from .calibration import (
     fastest_with_seconds,
 )
 from .counters import CounterBuffers, counters_band
-from .device import build_options as device_build_options
 from .device import (
+    all_devices,
     default_kernels,
     device_label,
     device_spec,
@@ -37,6 +37,7 @@ from .device import (
     packet_lanes,
     signature,
 )
+from .device import build_options as device_build_options
 from .errors import DeviceError, UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
@@ -123,7 +124,10 @@ def default_choice(progress: Callable[[str], None] = lambda message: None
         device = devices[0]
         if os.environ.get("PYOPENCL_CTX"):
             return device, f"named by PYOPENCL_CTX={os.environ['PYOPENCL_CTX']}"
-        return device, "the first GPU" if device.type & cl.device_type.GPU else "the only device"
+        if device.type & cl.device_type.GPU:
+            return device, "the first GPU that can render"
+        alone = len(all_devices()) == 1
+        return device, "the only device" if alone else "the only device that can render"
     if cached_calibration(devices) is None:
         progress("finding the fastest CPU device (once per machine: a few seconds)...")
     device, seconds = _fastest(devices)

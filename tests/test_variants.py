@@ -78,6 +78,18 @@ def test_every_variant_builds_with_warnings_as_errors(pocl_renderer, index):
         from pycl_render.device import has_fp64
 
         assert has_fp64(pocl_renderer.device)  # PoCL's CPU devices have it
-    werror = ["-Werror"] if "portable computing" in pocl_renderer.device.platform.name.lower() \
-        else []
+    device = pocl_renderer.device
+    werror = []
+    if "portable computing" in device.platform.name.lower():
+        werror = ["-Werror"]
+    elif f.kernels == "packets":
+        # Elsewhere (no PoCL can render: Intel's runtime alone), each row at a
+        # packet width the device is given: Intel's JIT has no
+        # native_sqrt(double16) for a 16-lane fp64 build with fast math, and
+        # no device of it reports 16 doubles as its native width.
+        import dataclasses
+
+        from pycl_render.device import packet_lanes
+
+        f = dataclasses.replace(f, lanes=min(f.lanes, packet_lanes(device, f.precision)))
     build_program(pocl_renderer.context, "render.cl", f.build_options() + werror)
