@@ -20,18 +20,44 @@
 
 #if PR_HAS_BVH && PR_RAYS
 
-/* Whether the ray meets each child's box within (0, tmax), with the entry
- * distances; an empty slot (code 0, a root that is a leaf) is never met. */
-PR_INLINE void pr_node2_hits(const pr_node2* n, const pr_rays* rays, const pr_box_rays* br,
-                             realN tmax, bool* hit0, bool* hit1, realN* near0, realN* near1)
+/* Fetch node `node` and test the ray against each child's box within
+ * (0, tmax), with the entry distances; an empty slot (code 0, a root that
+ * is a leaf) is never met. Counted as the packet traversal counts: the
+ * node, and each child box tested. */
+PR_INLINE pr_node2 pr_node2_visit(const pr_scene* scene, int node, const pr_rays* rays,
+                                  const pr_box_rays* br, realN tmax, bool* hit0, bool* hit1,
+                                  realN* near0, realN* near1 PR_COUNTERS_PARAM)
 {
-    *hit0 = n->child.x != 0 && pr_box_hit(n->c0_xy.x, n->c0_xy.y, n->c0_xy.z, n->c0_xy.w,
-                                          n->z.x, n->z.y, rays, br, tmax, near0);
-    *hit1 = n->child.y != 0 && pr_box_hit(n->c1_xy.x, n->c1_xy.y, n->c1_xy.z, n->c1_xy.w,
-                                          n->z.z, n->z.w, rays, br, tmax, near1);
+    const pr_node2 n = scene->bvh_nodes[node];
+    PR_COUNT(nodes, (maskN)1);
+    PR_COUNT(boxes, (maskN)(n.child.x != 0));
+    PR_COUNT(boxes, (maskN)(n.child.y != 0));
+    *hit0 = n.child.x != 0 && pr_box_hit(n.c0_xy.x, n.c0_xy.y, n.c0_xy.z, n.c0_xy.w, n.z.x, n.z.y,
+                                         rays, br, tmax, near0);
+    *hit1 = n.child.y != 0 && pr_box_hit(n.c1_xy.x, n.c1_xy.y, n.c1_xy.z, n.c1_xy.w, n.z.z, n.z.w,
+                                         rays, br, tmax, near1);
+    return n;
 }
 
-/* The nearest hit of the ray over the tree, merged into *hit. */
+/* The next node to visit, given which inner children the ray entered
+ * (leaves already tested): both, the first (child 0 if `first0`) and the
+ * other pushed; one, it; none, the top of the stack; 0 when the stack is
+ * empty too (the root is no node's child). */
+PR_INLINE int pr_node2_next(const pr_node2* n, bool hit0, bool hit1, bool first0, int* stack,
+                            int* top)
+{
+    if (hit0 && hit1) {
+        if (*top < PR_RAY_STACK)
+            stack[(*top)++] = first0 ? n->child.y : n->child.x;
+        return first0 ? n->child.x : n->child.y;
+    }
+    if (hit0 || hit1)
+        return hit0 ? n->child.x : n->child.y;
+    return *top > 0 ? stack[--*top] : 0;
+}
+
+/* The nearest hit of the ray over the tree, merged into *hit: the nearer
+ * child first. */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit PR_COUNTERS_PARAM)
 {
@@ -40,14 +66,11 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
     int top = 0;
     int node = 0;
     PR_COUNT_WANT((maskN)1);
-    for (;;) {
-        const pr_node2 n = scene->bvh_nodes[node];
-        PR_COUNT(nodes, (maskN)1);
+    do {
         bool hit0, hit1;
         realN near0, near1;
-        pr_node2_hits(&n, rays, &br, hit->t, &hit0, &hit1, &near0, &near1);
-        PR_COUNT(boxes, (maskN)(n.child.x != 0));
-        PR_COUNT(boxes, (maskN)(n.child.y != 0));
+        const pr_node2 n = pr_node2_visit(scene, node, rays, &br, hit->t, &hit0, &hit1, &near0,
+                                          &near1 PR_COUNTERS_ARG);
         if (hit0 && n.child.x < 0) {
             pr_leaf_nearest(scene, rays, tr, n.child.x, hit PR_COUNTERS_ARG);
             hit0 = false;
@@ -56,23 +79,13 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
             pr_leaf_nearest(scene, rays, tr, n.child.y, hit PR_COUNTERS_ARG);
             hit1 = false;
         }
-        if (hit0 && hit1) {
-            const bool first0 = near0 <= near1;
-            if (top < PR_RAY_STACK)
-                stack[top++] = first0 ? n.child.y : n.child.x;
-            node = first0 ? n.child.x : n.child.y;
-        } else if (hit0 || hit1) {
-            node = hit0 ? n.child.x : n.child.y;
-        } else if (top > 0) {
-            node = stack[--top];
-        } else {
-            return;
-        }
-    }
+        node = pr_node2_next(&n, hit0, hit1, near0 <= near1, stack, &top);
+    } while (node);
 }
 
 /* Whether the ray is blocked within (0, tmax) by a primitive of the tree
- * other than its `skip` (or already `blocked`). */
+ * other than its `skip` (or already `blocked`): any order, the first
+ * blocker ends it. */
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
@@ -83,14 +96,11 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     int top = 0;
     int node = 0;
     PR_COUNT_WANT((maskN)1);
-    for (;;) {
-        const pr_node2 n = scene->bvh_nodes[node];
-        PR_COUNT(nodes, (maskN)1);
+    do {
         bool hit0, hit1;
         realN near0, near1;
-        pr_node2_hits(&n, rays, &br, tmax, &hit0, &hit1, &near0, &near1);
-        PR_COUNT(boxes, (maskN)(n.child.x != 0));
-        PR_COUNT(boxes, (maskN)(n.child.y != 0));
+        const pr_node2 n = pr_node2_visit(scene, node, rays, &br, tmax, &hit0, &hit1, &near0,
+                                          &near1 PR_COUNTERS_ARG);
         if (hit0 && n.child.x < 0) {
             if (pr_leaf_any(scene, rays, tr, n.child.x, tmax, skip, (maskN)0 PR_COUNTERS_ARG))
                 return (maskN)1;
@@ -101,18 +111,9 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
                 return (maskN)1;
             hit1 = false;
         }
-        if (hit0 && hit1) {
-            if (top < PR_RAY_STACK)
-                stack[top++] = n.child.y;
-            node = n.child.x;
-        } else if (hit0 || hit1) {
-            node = hit0 ? n.child.x : n.child.y;
-        } else if (top > 0) {
-            node = stack[--top];
-        } else {
-            return (maskN)0;
-        }
-    }
+        node = pr_node2_next(&n, hit0, hit1, true, stack, &top);
+    } while (node);
+    return (maskN)0;
 }
 
 #endif /* PR_HAS_BVH && PR_RAYS */
