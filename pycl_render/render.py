@@ -102,14 +102,13 @@ def launch_items(device: cl.Device) -> int:
 
 
 def band_pixels(tiles: Tiles, lanes: int, local_size: int | None = LOCAL_SIZE,
-                most_items: int | None = None) -> int:
+                most_items: int = MAX_LAUNCH_ITEMS) -> int:
     """Pixels rendered per launch: whole rows of tiles (so each band is whole
     image rows), as many as fit MAX_BAND_PIXELS and a grid of `most_items`
-    (default MAX_LAUNCH_ITEMS) work-items of `lanes` rays each (rounded to
+    work-items (launch_items) of `lanes` rays each (rounded to
     `local_size`), at least one row."""
     multiple = local_size or LOCAL_SIZE
-    items = MAX_LAUNCH_ITEMS if most_items is None else most_items
-    most = min(MAX_BAND_PIXELS, items // multiple * multiple * lanes)
+    most = min(MAX_BAND_PIXELS, most_items // multiple * multiple * lanes)
     per_row = tiles.row_pixels
     return min(tiles.padded_pixels, max(1, most // per_row) * per_row)
 
@@ -131,6 +130,7 @@ def default_choice(progress: Callable[[str], None] = lambda message: None
     if cached_calibration(devices) is None:
         progress("finding the fastest CPU device (once per machine: a few seconds)...")
     device, seconds = _fastest(devices)
+
     def took(d: cl.Device) -> str:
         s = seconds.get(signature(d))
         return "failed" if s is None else f"{1e3 * s:.1f} ms"
