@@ -162,14 +162,15 @@ def health_of(devices: list[tuple[str, cl.Device]], fresh: bool = False) -> list
     children, then remembered). `fresh`: probe every one again."""
     keys = [probe_key(spec, device) for spec, device in devices]
     with _lock:
-        cached = {} if fresh else _read_cache()
-        for key in keys:
-            if key not in _answers or fresh:
-                health = None if fresh else _from_json(cached.get(key))
+        if fresh:
+            for key in keys:
+                _answers.pop(key, None)
+        elif any(key not in _answers for key in keys):
+            cached = _read_cache()
+            for key in keys:
+                health = _answers.get(key) or _from_json(cached.get(key))
                 if health is not None:
                     _answers[key] = health
-                elif fresh:
-                    _answers.pop(key, None)
         missing = [(key, spec, device) for key, (spec, device) in zip(keys, devices, strict=True)
                    if key not in _answers]
         if missing:

@@ -26,6 +26,8 @@ VENDORS_ENV = "OCL_ICD_VENDORS"
 # Intel's runtime their own way, or wants only the system's vendors).
 OPT_OUT_ENV = "PYCL_RENDER_NO_PIP_RUNTIMES"
 
+_registered = False  # os.environ done (the loader reads it at the first platform query)
+
 # (PyPI distribution, the ICD library it ships)
 PIP_RUNTIMES = (("intel-opencl-rt", "libintelocl.so"),)
 
@@ -66,7 +68,11 @@ def register(environ: os._Environ | dict | None = None) -> list[Path]:
     `environ` (default os.environ), unless the loader already has it (in
     that variable, or through a vendors file naming a library of that name)
     or PYCL_RENDER_NO_PIP_RUNTIMES=1. Returns the libraries added."""
+    global _registered
+    if environ is None and _registered:  # the loader reads the variable once anyway
+        return []
     env = os.environ if environ is None else environ
+    _registered = _registered or environ is None
     if env.get(OPT_OUT_ENV, "").strip() not in ("", "0"):
         return []
     present = [p for p in env.get(FILENAMES_ENV, "").split(":") if p]
