@@ -15,6 +15,7 @@
 # without an ICD file for it: the script then writes one.
 set -uo pipefail
 out=${OUT:-$(mktemp -d)}
+mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 if ! python3 -c "import pyopencl" 2>/dev/null; then
     [ -d .whl ] || { echo "gpu_check: no pyopencl and no .whl/ (see this script's header)"; exit 2; }
