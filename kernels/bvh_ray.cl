@@ -57,7 +57,9 @@ PR_INLINE int pr_node2_next(const pr_node2* n, bool hit0, bool hit1, bool first0
 }
 
 /* The nearest hit of the ray over the tree, merged into *hit: the nearer
- * child first. */
+ * child first. The two children's leaf tests are written out, here and in
+ * pr_bvh_any: as a loop over arrays of two they cost gfx90a 2-4 VGPRs more
+ * (pr_trace_rays 94 -> 98, one wave per SIMD fewer; gpu_resources.py). */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit PR_COUNTERS_PARAM)
 {

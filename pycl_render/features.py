@@ -22,9 +22,6 @@ from .scene_arrays import textured_faces
 BVH_MIN_PRIMITIVES = 8
 
 PACKET_LANES = (8, 16)
-# The kernel paths (scene.KERNEL_PATHS): ray packets (PR_LANES rays per
-# work-item, for CPUs) or one ray per work-item (for GPUs), the same
-# contract (common.h).
 _NAME = re.compile(r"[A-Za-z_]\w*")
 
 
@@ -50,8 +47,10 @@ class Features:
     # coordinates. A material's property, like the model: generic() keeps it
     # as the scene needs (texture code makes a build 1.3x slower to compile).
     textures: bool = False
-    # "packets" or "rays"; None: the device's (rays on a GPU, packets on a
-    # CPU), filled in by Renderer.resolve with the lanes.
+    # The kernel path (scene.KERNEL_PATHS): "packets" (PR_LANES rays per
+    # work-item, for CPUs) or "rays" (one ray per work-item, for GPUs), the
+    # same contract; None: the device's, filled in by Renderer.resolve with
+    # the lanes.
     kernels: str | None = None
     # Rays per work-item: 8 or 16 for packets (None: the device's native
     # vector width), 1 for rays; filled in by Renderer.resolve before a build.
@@ -125,7 +124,7 @@ class Features:
         defines.update({
             "PR_LANES": str(self.lanes),
             "PR_TILE_W": str(self.tile_width),
-            "PR_TILE_PIXELS": str(self.tile_pixels if self.lanes else None),
+            "PR_TILE_PIXELS": str(self.tile_pixels),
             "PR_BVH_STACK": str(constants.BVH_STACK),
             "PR_RAY_STACK": str(constants.RAY_STACK),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),

@@ -224,21 +224,22 @@ class Renderer:
         device's native vector width."""
         if features.lanes is not None:
             return features
-        kernels = features.kernels or self.kernels or self.default_kernels()
+        kernels = features.kernels or self.kernels or default_kernels(self.device)
         return features.for_device(kernels, packet_lanes(self.device, features.precision))
 
-    def default_kernels(self) -> str:
-        """The device's kernel path (device.default_kernels)."""
-        return default_kernels(self.device)
+    def _tiles_and_band(self, scene: Scene, features: Features) -> tuple[Tiles, int]:
+        """The image's tiles for `features` (resolved) and the pixels of a band."""
+        tiles = Tiles(scene.render.width, scene.render.height, features.tile_pixels,
+                      features.tile_width)
+        return tiles, band_pixels(tiles, features.lanes, self.local_size,
+                                  launch_items(self.device))
 
     def memory_estimate(self, scene: Scene, features: Features | None = None, *,
                         streamed: bool = False) -> memory.MemoryEstimate:
         """What rendering `scene` will hold (see memory.estimate); `streamed`:
         its rows go to a `rows` callback, not into a whole image."""
         features = self.resolve(features or features_for(scene))
-        tiles = Tiles(scene.render.width, scene.render.height, features.tile_pixels,
-                      features.tile_width)
-        band = band_pixels(tiles, features.lanes, self.local_size, launch_items(self.device))
+        _, band = self._tiles_and_band(scene, features)
         return memory.estimate(scene, features.precision, band_pixels=band,
                                streamed=streamed)
 
@@ -349,9 +350,8 @@ class Renderer:
             start += time.perf_counter() - waiting  # the build's time, not the render's
             width, height, samples = scene.render.width, scene.render.height, scene.render.samples
             lanes = features.lanes
-            tiles = Tiles(width, height, features.tile_pixels, features.tile_width)
+            tiles, band = self._tiles_and_band(scene, features)
             pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
-            band = band_pixels(tiles, lanes, self.local_size, launch_items(self.device))
             if features.counters:  # a band's counts stay within COUNTER_BAND_BYTES
                 band = counters_band(band, tiles.row_pixels, samples, len(scene.lights))
             real = real_dtype(features.precision)
@@ -471,7 +471,8 @@ class Renderer:
         packed scene, that array, the kernel seconds and, for a counting
         build, each ray's traversal counts ((rays, 4), else None)."""
         features = self.resolve(features or features_for(scene))
-        program, _ = self.program(features)
+        with self._device_errors():
+            program, _ = self.program(features)
         real = real_dtype(features.precision)
         count = len(origins)
         with self._lock, self._device_errors():

@@ -40,18 +40,24 @@ NO_DEVICE = ("no usable OpenCL device (pip install '.[intel]', or pyopencl[pocl]
 requires_device = pytest.mark.skipif(not DEVICES, reason=NO_DEVICE)
 
 
+def renderer_on(spec: str, **options):
+    """A Renderer on device `spec`; the test is skipped, saying why, where
+    no device or this one cannot render."""
+    if not DEVICES:
+        pytest.skip(NO_DEVICE)
+    if not HEALTH[spec].usable:
+        pytest.skip(f"device {spec} cannot render: {HEALTH[spec].reason}")
+    from pycl_render.render import Renderer
+
+    return Renderer(spec, **options)
+
+
 @pytest.fixture(scope="session", params=ALL_DEVICES or ["none"])
 def renderer(request):
     """A renderer on each OpenCL device present (two PoCL builds and Intel's
     runtime in CI: three implementations of the same kernels, one
     portability check); a device that cannot render is skipped, saying why."""
-    if not DEVICES:
-        pytest.skip(NO_DEVICE)
-    if not HEALTH[request.param].usable:
-        pytest.skip(f"device {request.param} cannot render: {HEALTH[request.param].reason}")
-    from pycl_render.render import Renderer
-
-    return Renderer(request.param)
+    return renderer_on(request.param)
 
 
 def _pocl_first() -> str | None:
@@ -70,11 +76,7 @@ POCL_FIRST = _pocl_first()
 @pytest.fixture(scope="session")
 def pocl_renderer():
     """A renderer on the first usable PoCL device (else the first usable one)."""
-    if not DEVICES:
-        pytest.skip(NO_DEVICE)
-    from pycl_render.render import Renderer
-
-    return Renderer(POCL_FIRST)
+    return renderer_on(POCL_FIRST or "none")
 
 
 PATHS = ("packets", "rays")  # the kernel paths (features.py): both are tested alike
@@ -86,13 +88,7 @@ def path_renderer(request):
     """A renderer on each device and kernel path (the kernels against the
     reference: the rays path passes what the packets pass)."""
     spec, path = request.param.rsplit("-", 1)
-    if not DEVICES:
-        pytest.skip(NO_DEVICE)
-    if not HEALTH[spec].usable:
-        pytest.skip(f"device {spec} cannot render: {HEALTH[spec].reason}")
-    from pycl_render.render import Renderer
-
-    return Renderer(spec, kernels=path)
+    return renderer_on(spec, kernels=path)
 
 
 @pytest.fixture(scope="session", params=PATHS)
@@ -101,11 +97,7 @@ def first_renderer(request):
     the big matrices of modes (every precision, math mode and triangle
     test), whose portability the per-device tests already check, kept to
     one device's builds."""
-    if not DEVICES:
-        pytest.skip(NO_DEVICE)
-    from pycl_render.render import Renderer
-
-    return Renderer(DEVICES[0], kernels=request.param)
+    return renderer_on(DEVICES[0] if DEVICES else "none", kernels=request.param)
 
 
 def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):

@@ -11,6 +11,7 @@ import threading
 
 from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
 from . import bench, devices, info, profile, render, tradeoff, validate
+from .options import error_text
 
 VERBOSE_ENV = "PYCL_RENDER_VERBOSE"
 COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench,
@@ -32,10 +33,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _report(exc: Exception, verbose: bool) -> None:
-    print(f"pycl-render: {exc}", file=sys.stderr)
-    detail = getattr(exc, "detail", "")
-    if verbose and detail:
-        print(detail.rstrip(), file=sys.stderr)
+    print(error_text(exc, verbose), file=sys.stderr)
 
 
 def _terminated(signum, frame):

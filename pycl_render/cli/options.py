@@ -170,3 +170,10 @@ def output_file(value: str | None) -> Path | None:
     if not path.parent.is_dir():
         raise UserError(f"{path}: directory {path.parent} does not exist")
     return path
+
+
+def error_text(exc: Exception, verbose: bool) -> str:
+    """An error as the CLI prints it: its one line, and with --verbose its
+    detail (a compiler's log, the build's options) after it."""
+    detail = getattr(exc, "detail", "") if verbose else ""
+    return f"pycl-render: {exc}" + (f"\n{detail.rstrip()}" if detail else "")

@@ -125,10 +125,8 @@ def run(args: argparse.Namespace) -> int:
         results.append(result)
         job = result.job
         if not result.ok:
-            detail = getattr(result.error, "detail", "") if getattr(args, "verbose", False) \
-                else ""
-            progress.line(f"pycl-render: {result.error}"
-                          + (f"\n{detail.rstrip()}" if detail else ""), sys.stderr)
+            progress.line(options.error_text(result.error, getattr(args, "verbose", False)),
+                          sys.stderr)
         elif not result.skipped and not args.quiet:
             s = job.static_scene().render
             t = result.timings
