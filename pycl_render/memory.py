@@ -23,7 +23,7 @@ PACK_SCRATCH_PER_TRIANGLE = 320  # BVH build and packing temporaries, beside the
 BVH_BYTES_PER_TRIANGLE = 16      # measured 8.4 (8-wide nodes, leaves of up to 8)
 BAND_HOST_BYTES_PER_PIXEL = 128  # read-back, tile reordering, the writer's float and 8-bit copies
 PROCESS_BYTES = 256 << 20        # Python, NumPy, pyopencl and the OpenCL driver, loaded
-_SIZE = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(i?b?)\s*", re.IGNORECASE)
+_SIZE = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(i?b?)\s*", re.IGNORECASE | re.ASCII)
 
 
 @dataclass(frozen=True)
@@ -71,14 +71,16 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     smooth = sum(len(m.corners) for m in meshes if m.shaded_smooth)
     loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords)
                  if a is not None)
-    texels = textures.memory_bytes(scene.textures)
+    texels = textures.memory_bytes(scene.textures)  # from the files' headers: decoded later
     # coordinates are uploaded only for faces whose material has a texture
     textured = sum(len(textured_faces(scene, m)) for m in meshes)
-    loaded += texels
     real = real_dtype(precision).itemsize
     width, height = scene.render.width, scene.render.height
     image = 0 if streamed else width * height * 3 * (8 if reference else real)
     host = {"process": PROCESS_BYTES, "scene": loaded}  # held already: see refusal()
+    if texels:  # not held yet: decoded at packing, one at a time
+        host.update(textures=texels,
+                    **{"texture decoding": textures.decode_scratch_bytes(scene.textures)})
     if reference:
         band = 1 << 16  # reference.RAYS_PER_CHUNK rays, ~40 float64 arrays of 3 each
         host.update(reference=band * 40 * 24 + triangles * 200, image=image)

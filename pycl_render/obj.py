@@ -1,6 +1,7 @@
-"""Wavefront OBJ meshes -> world-space triangles, with their shading normals,
-texture coordinates and per-face material names (obj_parse.py reads the
-text).
+"""Mesh files -> world-space triangles, with their shading normals, texture
+coordinates and per-face material names. The file's extension picks its
+reader (mesh_formats.py: OBJ through obj_parse.py, PLY, STL, glTF); each
+gives the OBJ reader's ObjData, so everything below applies to them all.
 
 Shading normals (the mesh's `smooth` key, docs/scene-format.md):
 - unset: the file's `vn` where it has them on every corner, else flat;
@@ -13,10 +14,15 @@ Shading normals (the mesh's `smooth` key, docs/scene-format.md):
   edges sharper than ANGLE stay sharp.
 Computed normals honour the file's `s` smoothing groups when it has any:
 faces share normals only within one group, and `s off` faces are flat.
+
+Texture coordinates are reduced per face by whole numbers (the texture
+wraps, so the colour is the same) so that a file's vt of 1e6 reach the fp32
+kernels as small numbers.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +31,12 @@ import numpy as np
 
 from .files import display
 from .geometry import edges_and_normals, is_degenerate, length2, unit_normals
-from .obj_parse import ObjData, ObjError, parse
+from .mesh_formats import FileMaterial, parse_mesh
+from .obj_parse import ObjData, ObjError
+from .resources import available_host_bytes, gib
 
-__all__ = ["MeshData", "ObjError", "load_mesh", "PEAK_BYTES_PER_FILE_BYTE"]
+__all__ = ["MeshData", "ObjError", "load_mesh", "peak_bytes_per_file_byte",
+           "PEAK_BYTES_PER_FILE_BYTE"]
 
 # Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
 # token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
@@ -35,10 +44,27 @@ __all__ = ["MeshData", "ObjError", "load_mesh", "PEAK_BYTES_PER_FILE_BYTE"]
 PEAK_BYTES_PER_FILE_BYTE = 16
 # Corner pairs compared at once by the crease-angle normals (bounds memory).
 _PAIR_BATCH = 1 << 22
+# A vertex with this many corners or more is compared as one matrix product
+# (a few nanoseconds a pair, against some hundred for the gathers of the
+# batched pairs, which suit the many vertices of ordinary valence).
+_MATRIX_VALENCE = 48
+# Peak memory of a loaded mesh per triangle, beside the parse's (float64
+# corners, edges and normals, shading normals, texture coordinates and
+# the masks between them): checked once the triangles are counted, since
+# a file of short face lines holds more triangles per byte than the
+# estimate above assumes.
+PEAK_BYTES_PER_TRIANGLE = 640
 # A vertex shared by more faces than this (a fan of a million, in a hostile
 # file) is not compared pair by pair, which would take their count squared:
 # its corners take the area-weighted sum of all its faces.
 CREASE_MAX_VALENCE = 1024
+# The crease test's pairs in all: this many per corner (a closed mesh of
+# valence 6 needs 6), so that many vertices each just under the valence
+# cap cannot square the work either (200k faces with ~900 at every vertex
+# took 88 s before). Vertices past it, the most crowded
+# first, take the plain area-weighted sum too (a warning counts them).
+CREASE_PAIRS_PER_CORNER = 64
+CREASE_MIN_PAIRS = 1 << 20
 
 
 @dataclass
@@ -50,13 +76,34 @@ class MeshData:
     dropped: int                       # degenerate faces left out
     obj: ObjData                       # what the file said (names, mtllib lines, ...)
     shading: str                       # "flat", "file", "computed" or "crease"
+    warnings: tuple[str, ...] = ()     # for the scene to show after the file's name
+    # The materials the file brings itself (glTF), indexed as
+    # obj.material_names; empty where they come from MTL libraries (OBJ)
+    # or the format has none (PLY, STL).
+    file_materials: tuple[FileMaterial, ...] = ()
+
+
+def peak_bytes_per_file_byte(name: str) -> int:
+    """Peak memory of reading the mesh file `name` per byte of it, by its
+    format's reader (glTF: per byte of the file and each buffer and image
+    it reads). A name no reader takes gets OBJ's (parse_mesh refuses it)."""
+    from . import mesh_gltf, mesh_ply, mesh_stl
+
+    lower = name.lower()
+    for extensions, module in (((".ply",), mesh_ply), ((".stl",), mesh_stl),
+                               ((".gltf", ".glb"), mesh_gltf)):
+        if lower.endswith(extensions):
+            return module.PEAK_BYTES_PER_FILE_BYTE
+    return PEAK_BYTES_PER_FILE_BYTE
 
 
 def load_mesh(path: Path, transform, smooth: bool | float | None = None,
-              data: bytes | None = None) -> MeshData:
-    """The mesh of the OBJ file at `path`, or of its bytes `data` (already
-    read by the scene's files.ReadPolicy), placed by `transform`; `smooth`
-    as the module says."""
+              data: bytes | None = None, read_sibling=None) -> MeshData:
+    """The mesh of the file at `path` (its extension picks the format), or
+    of its bytes `data` (already read by the scene's files.ReadPolicy),
+    placed by `transform`; `smooth` as the module says. `read_sibling`
+    reads the files a glTF names (mesh_formats.parse_mesh); without it a
+    glTF's external buffers and images cannot be read."""
     if data is None:
         try:
             data = path.read_bytes()
@@ -64,7 +111,43 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
             raise ObjError(f"{display(path)}: no such file") from None
         except OSError as exc:
             raise ObjError(f"{display(path)}: cannot read: {exc.strerror}") from None
-    parsed = parse(data, display(path.name))
+    name = display(path.name)
+    try:
+        mesh_file = parse_mesh(data, name, read_sibling)
+        parsed = mesh_file.obj
+        _check_memory(parsed, name)
+        mesh = _build(parsed, name, transform, smooth)
+    except MemoryError:  # an address-space limit the OS's figures do not show
+        raise ObjError(f"{name}: not enough memory to read it") from None
+    # The readers' warnings name their file; the scene puts its name in front.
+    reader_warnings = tuple(w.removeprefix(f"{name}: ") for w in mesh_file.warnings)
+    return dataclasses.replace(mesh, warnings=reader_warnings + _file_warnings(parsed) +
+                               mesh.warnings, file_materials=mesh_file.materials)
+
+
+def _check_memory(parsed: ObjData, name: str) -> None:
+    need = len(parsed.faces) * PEAK_BYTES_PER_TRIANGLE
+    available = available_host_bytes()
+    if available is not None and need > available:
+        raise ObjError(f"{name}: its {len(parsed.faces):,} triangles need about {gib(need)}, "
+                       f"more than the {gib(available)} of memory available")
+
+
+def _file_warnings(parsed: ObjData) -> tuple[str, ...]:
+    """What the file had that is not rendered as written, each kind counted in one line."""
+    out = []
+    if parsed.dropped:
+        counts = " and ".join(f"{count:,} {kind}" for kind, (count, _) in parsed.dropped.items())
+        first = min(line for _, line in parsed.dropped.values())
+        out.append(f"line {first}: {counts} indices out of range (the first on this line) "
+                   "dropped: those face corners have no vt or vn")
+    if parsed.subdivision_tags:
+        out.append(f"{parsed.subdivision_tags:,} subdivision tags (t) ignored: the polygons "
+                   "render as they are")
+    return tuple(out)
+
+
+def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
     world_from_object = _matrix(transform)
     positions = parsed.positions
     if not np.array_equal(world_from_object, np.eye(4)):
@@ -81,12 +164,8 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
             a[keep] for a in (faces, face_normals, face_texcoords, face_material, groups,
                               corners, cross, e1, e2))
     if len(faces) == 0:
-        raise ObjError(f"{display(path.name)}: no usable triangles")
-    texcoords = None
-    if (face_texcoords >= 0).any():  # corners without one take (0, 0)
-        texcoords = np.where((face_texcoords >= 0)[..., None],
-                             parsed.texcoords[np.maximum(face_texcoords, 0)]
-                             if len(parsed.texcoords) else 0.0, 0.0)
+        raise ObjError(f"{name}: no usable triangles")
+    texcoords = _face_texcoords(parsed.texcoords, face_texcoords)
     materials = face_material if parsed.material_names else None
     has_vn = len(parsed.normals) > 0 and bool((face_normals >= 0).all())
     if smooth is False or (smooth is None and not has_vn):
@@ -94,9 +173,12 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
     # File normals transform by the inverse transpose.
     normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
     if smooth is not True and smooth is not None:
-        normals = _crease_normals(faces, cross, e1, e2, groups, float(smooth))
+        normals, plain = _crease_normals(faces, cross, e1, e2, groups, float(smooth))
+        warnings = () if not plain else (
+            f"{plain:,} vertices shared by too many faces for the crease test take the plain "
+            "area-weighted normal (their edges are smoothed)",)
         return MeshData(corners, _oriented(normals, cross), texcoords, materials, dropped, parsed,
-                        "crease")
+                        "crease", warnings)
     if has_vn:
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
@@ -112,6 +194,20 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
         computed[has] = given[face_normals[has]]
     return MeshData(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
                     materials, dropped, parsed, "computed")
+
+
+def _face_texcoords(texcoords: np.ndarray, face_texcoords: np.ndarray) -> np.ndarray | None:
+    """(T, 3, 2) coordinates of the faces' corners ((0, 0) for a corner
+    without one), each face moved by the whole numbers that bring its
+    smallest u and v into [0, 1): the texture wraps (u - floor(u)), so the
+    colour is the same, and fp32 keeps their fraction (a vt of 1e6 holds
+    it to 1/16 in fp32)."""
+    if not (face_texcoords >= 0).any():
+        return None
+    uv = np.where((face_texcoords >= 0)[..., None],
+                  texcoords[np.maximum(face_texcoords, 0)] if len(texcoords) else 0.0, 0.0)
+    uv -= np.floor(uv.min(axis=1, keepdims=True))
+    return uv
 
 
 def _oriented(normals: np.ndarray, cross: np.ndarray) -> np.ndarray:
@@ -162,10 +258,11 @@ def _vertex_normals(faces: np.ndarray, cross: np.ndarray, groups: np.ndarray) ->
 
 
 def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.ndarray,
-                    angle: float) -> np.ndarray:
+                    angle: float) -> tuple[np.ndarray, int]:
     """Per corner, the area-weighted sum of the normals of the faces around
     its vertex (in its smoothing group) within `angle` degrees of its own
-    face's, normalised."""
+    face's, normalised; and how many vertices took the plain sum instead
+    (see crease_plan)."""
     unit = unit_normals(e1, e2, cross)
     key, _ = _vertex_keys(faces, groups)
     face_of = np.repeat(np.arange(len(faces)), 3)
@@ -173,15 +270,23 @@ def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.nda
     sorted_key = key[order]
     starts = np.flatnonzero(np.concatenate([[True], sorted_key[1:] != sorted_key[:-1]]))
     sizes = np.diff(np.append(starts, len(sorted_key)))
+    compared = crease_plan(sizes)
     block_start = np.repeat(starts, sizes)  # per sorted corner, its vertex's first
     block_size = np.repeat(sizes, sizes)
     cos_limit = math.cos(math.radians(min(max(angle, 0.0), 180.0)))
     out = np.zeros((len(key), 3))
-    crowded = block_size > CREASE_MAX_VALENCE
-    if crowded.any():  # see CREASE_MAX_VALENCE: every face of the vertex, no crease test
+    crowded = ~np.repeat(compared, sizes)
+    if crowded.any():  # see crease_plan: every face of the vertex, no crease test
         plain = _vertex_normals(faces, cross, groups).reshape(-1, 3)
         out[order[crowded]] = plain[order[crowded]]
-    pairwise = np.flatnonzero(~crowded)
+    wide = compared & (sizes >= _MATRIX_VALENCE)
+    for b in np.flatnonzero(wide):  # few (at most corners / _MATRIX_VALENCE): a product each
+        corners = order[starts[b]:starts[b] + sizes[b]]
+        faces_here = face_of[corners]
+        near = unit[faces_here] @ unit[faces_here].T >= cos_limit
+        np.fill_diagonal(near, True)  # a face always counts itself
+        out[corners] = near.astype(np.float64) @ cross[faces_here]
+    pairwise = np.flatnonzero(~crowded & ~np.repeat(wide, sizes))
     widest = int(block_size[pairwise].max()) if len(pairwise) else 1
     step = max(1, _PAIR_BATCH // widest)
     # Corner i of the sorted order meets every corner j of its block.
@@ -198,7 +303,21 @@ def _crease_normals(faces: np.ndarray, cross: np.ndarray, e1, e2, groups: np.nda
         slot = np.repeat(np.arange(len(rows)), count)
         for c in range(3):
             out[order[rows], c] = np.bincount(slot, weights=weighted[:, c], minlength=len(rows))
-    return _unit_or_face(out.reshape(-1, 3, 3), e1, e2, cross)
+    return (_unit_or_face(out.reshape(-1, 3, 3), e1, e2, cross),
+            int(np.count_nonzero(~compared & (sizes > 1))))
+
+
+def crease_plan(sizes: np.ndarray) -> np.ndarray:
+    """Which vertices (of `sizes` corners each) the crease test compares
+    pair by pair: those of at most CREASE_MAX_VALENCE corners, the least
+    crowded first, while their pairs (size squared each) add up to at most
+    CREASE_PAIRS_PER_CORNER per corner of the mesh."""
+    budget = max(CREASE_MIN_PAIRS, CREASE_PAIRS_PER_CORNER * int(sizes.sum()))
+    by_size = np.argsort(sizes, kind="stable")
+    pairs = np.cumsum(sizes[by_size].astype(np.int64) ** 2)
+    compared = np.zeros(len(sizes), bool)
+    compared[by_size] = (pairs <= budget) & (sizes[by_size] <= CREASE_MAX_VALENCE)
+    return compared
 
 
 def _matrix(transform) -> np.ndarray:

@@ -20,6 +20,9 @@ any error. The fast one gives way to the exact one on anything irregular.
 
 from __future__ import annotations
 
+import math
+import re
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +34,9 @@ SKIPPED = {"o", "g", "l", "p", "vp"}
 FREE_FORM = {"cstype", "deg", "bmat", "step", "curv", "curv2", "surf", "parm", "trim", "hole",
              "scrv", "sp", "end", "con", "mg", "ctech", "stech", "bevel", "c_interp", "d_interp",
              "lod", "maplib", "usemap", "shadow_obj", "trace_obj", "call", "csh"}
+# Subdivision-surface tags (`t crease ...`, as OpenSubdiv's and tinyobjloader's
+# files have): skipped, and counted for a warning; the polygons render as they are.
+SUBDIVISION_TAGS = {"t"}
 BOM = b"\xef\xbb\xbf"
 
 
@@ -52,6 +58,10 @@ class ObjData:
     material_lines: tuple[int, ...] = ()       # the line of each name's first usemtl
     mtllibs: tuple[tuple[str, int], ...] = ()  # (file name, line)
     free_form: dict[str, int] = field(default_factory=dict)  # statement -> count
+    # "normal" / "texture" -> (corners whose index was out of range, first line):
+    # those corners read as having none
+    dropped: dict[str, tuple[int, int]] = field(default_factory=dict)
+    subdivision_tags: int = 0                  # `t` statements skipped
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
@@ -81,87 +91,183 @@ def decode(data: bytes) -> str:
 def logical_lines(text: str):
     """(line number, line without its comment) of each statement: CRLF and
     CR end lines, a `\\` at the end of a line joins the next to it (the
-    number is the first line's)."""
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    i = 0
-    while i < len(lines):
-        lineno, line = i + 1, lines[i]
-        while line.endswith("\\") and i + 1 < len(lines):
-            i += 1
-            line = line[:-1] + " " + lines[i]
-        i += 1
+    number is the first line's). One line at a time, and a run of joined
+    lines is joined once (joining piece by piece took the run's length
+    squared)."""
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    start, lineno, size = 0, 0, len(text)
+
+    def next_line() -> str:
+        nonlocal start, lineno
+        end = text.find("\n", start)
+        end = size if end < 0 else end
+        line, start, lineno = text[start:end], end + 1, lineno + 1
+        return line
+
+    while start <= size:
+        line = next_line()
+        first = lineno
+        if line.endswith("\\") and start <= size:
+            pieces = []
+            while line.endswith("\\") and start <= size:
+                pieces.append(line[:-1])
+                line = next_line()
+            pieces.append(line)
+            line = " ".join(pieces)
         hash_at = line.find("#")
-        yield lineno, line if hash_at < 0 else line[:hash_at]
+        yield first, line if hash_at < 0 else line[:hash_at]
+
+
+# --------------------------------------------------------------------------
+# Numbers, as C's strtod and strtol read them (Python's float() and int()
+# also take `1_0`, other scripts' digits and spaces around them)
+
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_NON_FINITE = re.compile(r"[+-]?(?:inf(?:inity)?|nan(?:\(\w*\))?)", re.ASCII | re.IGNORECASE)
+_INTEGER = re.compile(r"[+-]?\d+", re.ASCII)
+_TOKEN = re.compile(r"\S+")
+# What a message quotes of a file's own text: a few characters, escaped,
+# so that a file that is not OBJ or MTL at all is not echoed.
+QUOTE_LIMIT = 16
+
+
+def parse_number(token: str) -> float | None:
+    """The value of a decimal number token (inf and nan read as themselves,
+    for the caller to refuse), or None when it is not one."""
+    if _DECIMAL.fullmatch(token):
+        return float(token)  # an exponent past the double range gives inf
+    if _NON_FINITE.fullmatch(token):
+        return math.nan
+    return None
+
+
+def parse_integer(token: str) -> int | None:
+    return int(token) if _INTEGER.fullmatch(token) else None
+
+
+def short(text: str) -> str:
+    """`text` quoted for a message: escaped, and cut to QUOTE_LIMIT characters."""
+    return quoted(text, QUOTE_LIMIT)
 
 
 # --------------------------------------------------------------------------
 # The exact parser
 
 
+@dataclass
+class _Dropped:
+    """Face corners whose vt or vn index is out of range: counted, with the
+    first line, and read as corners without one."""
+
+    counts: dict[str, list[int]] = field(default_factory=dict)  # kind -> [count, first line]
+
+    def add(self, kind: str, lineno: int) -> None:
+        entry = self.counts.setdefault(kind, [0, lineno])
+        entry[0] += 1
+
+    def result(self) -> dict[str, tuple[int, int]]:
+        return {kind: (count, line) for kind, (count, line) in self.counts.items()}
+
+
 def parse_exact(data: bytes, name: str) -> ObjData:
-    """Line by line: slow, but names the line of any error."""
-    positions: list[list[float]] = []
-    normals: list[list[float]] = []
-    texcoords: list[list[float]] = []
-    corners_out: list[tuple] = []  # per triangle: ((v, vt, vn) x 3)
-    face_state: list[tuple[int, int]] = []
+    """Line by line: slow, but names the line of any error. Its memory is
+    the arrays' (no Python object per vertex or corner), and a line is
+    read token by token, so that one huge line costs no more than many."""
+    elements = {"v": array("d"), "vn": array("d"), "vt": array("d")}
+    corners = {"v": array("q"), "vt": array("q"), "vn": array("q")}
+    polygon_sizes, polygon_material, polygon_group = array("q"), array("q"), array("q")
     names: dict[str, int] = {}
     name_lines: list[int] = []
     mtllibs: list[tuple[str, int]] = []
     free_form: dict[str, int] = {}
+    dropped = _Dropped()
+    tags = 0
     material, group = -1, 0
     for lineno, line in logical_lines(decode(data)):
-        parts = line.split()
-        if not parts:
+        head = line.split(None, 1)
+        if not head:
             continue
-        tag = parts[0]
-        if tag in ("v", "vn", "vt"):
-            values = _numbers(parts[1:], tag, name, lineno)
-            counts = {"v": (3, None), "vn": (3, 3), "vt": (1, 3)}[tag]
-            if len(values) < counts[0] or (counts[1] and len(values) > counts[1]):
-                need = {"v": "at least 3", "vn": "3", "vt": "1 to 3"}[tag]
-                raise ObjError(f"{name}: line {lineno}: {tag!r} needs {need} finite numbers")
-            if tag == "vt":
-                texcoords.append((values + [0.0])[:2])
-            else:
-                (positions if tag == "v" else normals).append(values[:3])
+        tag, rest = head[0], head[1] if len(head) > 1 else ""
+        if tag in elements:
+            _element(elements[tag], tag, rest, name, lineno)
         elif tag == "f":
-            if len(parts) < 4:
-                raise ObjError(f"{name}: line {lineno}: a face needs at least 3 vertices")
-            corners = [_corner(p, len(positions), len(texcoords), len(normals), name, lineno)
-                       for p in parts[1:]]
-            for i in range(1, len(corners) - 1):
-                corners_out.append((corners[0], corners[i], corners[i + 1]))
-                face_state.append((material, group))
+            counts = {k: len(elements[k]) // (2 if k == "vt" else 3) for k in elements}
+            size = _polygon(rest, counts, corners, dropped, name, lineno)
+            polygon_sizes.append(size)
+            polygon_material.append(material)
+            polygon_group.append(group)
         elif tag == "usemtl":
             material = _material_id(line, names, name_lines, lineno)
         elif tag == "mtllib":
             mtllibs += [(file, lineno) for file in mtllib_files(line)]
         elif tag == "s":
-            group = _smoothing_group(parts, name, lineno)
+            group = _smoothing_group(line.split(), name, lineno)
         elif tag in FREE_FORM:
             free_form[tag] = free_form.get(tag, 0) + 1
+        elif tag in SUBDIVISION_TAGS:
+            tags += 1
         elif tag not in SKIPPED:
-            raise ObjError(f"{name}: line {lineno}: unknown statement {quoted(tag, 16)}")
-    if not corners_out:
+            raise ObjError(f"{name}: line {lineno}: unknown statement {short(tag)}")
+    if not len(polygon_sizes):
         raise ObjError(f"{name}: no faces")
-    c = np.array(corners_out, dtype=np.int64).reshape(-1, 3, 3)
-    state = np.array(face_state, dtype=np.int64).reshape(-1, 2)
-    return ObjData(np.array(positions, dtype=np.float64).reshape(-1, 3),
-                   np.array(normals, dtype=np.float64).reshape(-1, 3),
-                   np.array(texcoords, dtype=np.float64).reshape(-1, 2),
-                   c[..., 0], c[..., 2], c[..., 1], state[:, 0], state[:, 1],
-                   tuple(names), tuple(name_lines), tuple(mtllibs), free_form)
+    sizes = np.frombuffer(polygon_sizes, np.int64)
+    corner_ids = fan_triangles(sizes)
+    per_triangle = np.repeat(np.arange(len(sizes)), sizes - 2)
+    v, vt, vn = (np.frombuffer(corners[k], np.int64)[corner_ids] for k in ("v", "vt", "vn"))
+    return ObjData(np.frombuffer(elements["v"], np.float64).reshape(-1, 3),
+                   np.frombuffer(elements["vn"], np.float64).reshape(-1, 3),
+                   np.frombuffer(elements["vt"], np.float64).reshape(-1, 2),
+                   v, vn, vt, np.frombuffer(polygon_material, np.int64)[per_triangle],
+                   np.frombuffer(polygon_group, np.int64)[per_triangle],
+                   tuple(names), tuple(name_lines), tuple(mtllibs), free_form, dropped.result(),
+                   tags)
 
 
-def _numbers(tokens: list[str], tag: str, name: str, lineno: int) -> list[float]:
-    try:
-        values = [float(p) for p in tokens]
-    except ValueError:
-        raise ObjError(f"{name}: line {lineno}: bad number in {tag!r}") from None
-    if not all(np.isfinite(values)):
-        raise ObjError(f"{name}: line {lineno}: {tag!r} needs finite numbers")
-    return values
+def _element(out: array, tag: str, rest: str, name: str, lineno: int) -> None:
+    """The numbers of a v, vn or vt line appended to `out`: v's first 3, vn's
+    3, vt's u and v (0 where absent)."""
+    least, most, take = {"v": (3, None, 3), "vn": (3, 3, 3), "vt": (1, 3, 2)}[tag]
+    values, count = [], 0
+    for match in _TOKEN.finditer(rest):
+        value = parse_number(match.group())
+        if value is None:
+            raise ObjError(f"{name}: line {lineno}: bad number in {tag!r}")
+        if not math.isfinite(value):
+            raise ObjError(f"{name}: line {lineno}: {tag!r} needs finite numbers")
+        count += 1
+        if most is not None and count > most:
+            break
+        if count <= take:
+            values.append(value)
+    if count < least or (most is not None and count > most):
+        need = {"v": "at least 3", "vn": "3", "vt": "1 to 3"}[tag]
+        raise ObjError(f"{name}: line {lineno}: {tag!r} needs {need} finite numbers")
+    out.extend(values + [0.0] * (take - len(values)))
+
+
+def _polygon(rest: str, counts: dict[str, int], corners: dict[str, array], dropped: _Dropped,
+             name: str, lineno: int) -> int:
+    """The corners of an f line appended to `corners`; how many there are."""
+    size = 0
+    for match in _TOKEN.finditer(rest):
+        v, vt, vn = _corner(match.group(), counts, dropped, name, lineno)
+        corners["v"].append(v)
+        corners["vt"].append(vt)
+        corners["vn"].append(vn)
+        size += 1
+    if size < 3:
+        raise ObjError(f"{name}: line {lineno}: a face needs at least 3 vertices")
+    return size
+
+
+def fan_triangles(sizes: np.ndarray) -> np.ndarray:
+    """(T, 3) corner indices of polygons of `sizes` corners laid end to end,
+    fan-triangulated: corners (0, j, j+1) for j = 1 .. n-2 of each."""
+    tris = sizes - 2
+    fan0 = np.repeat(np.cumsum(sizes) - sizes, tris)
+    step = np.arange(int(tris.sum())) - np.repeat(np.cumsum(tris) - tris, tris)
+    return np.stack([fan0, fan0 + step + 1, fan0 + step + 2], axis=1)
 
 
 def _material_id(line: str, names: dict[str, int], name_lines: list[int], lineno: int) -> int:
@@ -186,43 +292,60 @@ def mtllib_files(line: str) -> list[str]:
     return [rest] if rest else []
 
 
+_MAX_GROUP = (1 << 63) - 1  # the groups are int64 arrays
+
+
 def _smoothing_group(parts: list[str], name: str, lineno: int) -> int:
     value = parts[1] if len(parts) > 1 else "off"
     if value in ("off", "0"):
         return 0
     if value == "on":
         return 1
-    try:
-        group = int(value)
-    except ValueError:
-        raise ObjError(f"{name}: line {lineno}: bad smoothing group {quoted(value, 16)}") from None
-    if group < 0:
-        raise ObjError(f"{name}: line {lineno}: bad smoothing group {group}")
+    group = parse_integer(value)
+    if group is None or group < 0:
+        raise ObjError(f"{name}: line {lineno}: bad smoothing group {short(value)}")
+    if group > _MAX_GROUP:
+        shown = value if len(value) <= 24 else value[:24] + "..."  # digits: parsed already
+        raise ObjError(f"{name}: line {lineno}: smoothing group {shown} is past the largest "
+                       "(2^63 - 1)")
     return group
 
 
-def _corner(token: str, n_positions: int, n_texcoords: int, n_normals: int, name: str,
+_KINDS = (("v", "vertex"), ("vt", "texture"), ("vn", "normal"))
+
+
+def _corner(token: str, counts: dict[str, int], dropped: _Dropped, name: str,
             lineno: int) -> tuple[int, int, int]:
+    """(v, vt, vn) 0-based of a face corner, -1 for a vt or vn it has not;
+    a vt or vn index out of range is dropped (counted), as other readers do."""
     fields = token.split("/")
     if len(fields) > 3 or not fields[0]:
-        raise ObjError(f"{name}: line {lineno}: bad face corner {quoted(token, 24)}")
-    v = _index(fields[0], n_positions, "vertex", name, lineno)
-    vt = _index(fields[1], n_texcoords, "texture", name, lineno) if len(fields) > 1 and \
-        fields[1] else -1
-    vn = _index(fields[2], n_normals, "normal", name, lineno) if len(fields) == 3 and \
-        fields[2] else -1
-    return v, vt, vn
+        raise ObjError(f"{name}: line {lineno}: bad face corner {short(token)}")
+    out = [-1, -1, -1]
+    for k, (key, what) in enumerate(_KINDS):
+        if k >= len(fields) or not fields[k]:
+            continue
+        index = _index(fields[k], counts[key], what, name, lineno)
+        if index is None:
+            if key == "v":
+                shown = str(int(fields[k])) if len(fields[k]) <= QUOTE_LIMIT else \
+                    fields[k][:QUOTE_LIMIT] + "..."  # digits only: parsed already
+                raise ObjError(f"{name}: line {lineno}: {what} index {shown} out of range "
+                               f"(1..{counts[key]})")
+            dropped.add(what, lineno)
+        else:
+            out[k] = index
+    return out[0], out[1], out[2]
 
 
-def _index(text: str, count: int, what: str, name: str, lineno: int) -> int:
-    try:
-        i = int(text)
-    except ValueError:
-        raise ObjError(f"{name}: line {lineno}: bad {what} index {quoted(text, 24)}") from None
+def _index(text: str, count: int, what: str, name: str, lineno: int) -> int | None:
+    """The 0-based index of an OBJ index (negative ones count back from the
+    `count` defined so far); None when out of range."""
+    i = parse_integer(text)
+    if i is None:
+        raise ObjError(f"{name}: line {lineno}: bad {what} index {short(text)}")
     resolved = i - 1 if i > 0 else count + i
-    if i == 0 or not 0 <= resolved < count:
-        raise ObjError(f"{name}: line {lineno}: {what} index {i} out of range (1..{count})")
-    return resolved
+    return resolved if i != 0 and 0 <= resolved < count else None
 
 
 # --------------------------------------------------------------------------
@@ -279,13 +402,14 @@ def parse_fast(data: bytes) -> ObjData | None:
     faces = _faces(data, buf, starts, ends, lengths, is_f, is_v, is_vt, is_vn)
     if faces is None:
         return None
-    v_index, vt_index, vn_index, tris_per_line = faces
+    v_index, vt_index, vn_index, tris_per_line, dropped = faces
     f_lines = np.flatnonzero(is_f)
     material = np.repeat(_state_at(rest.material_changes, f_lines, -1), tris_per_line)
     smoothing = np.repeat(_state_at(rest.smoothing_changes, f_lines, 0), tris_per_line)
     return ObjData(positions, normals, texcoords, v_index, vn_index, vt_index, material,
                    smoothing, tuple(rest.names), tuple(rest.name_lines), tuple(rest.mtllibs),
-                   rest.free_form)
+                   rest.free_form, {k: dropped[k] for k in ("texture", "normal") if k in dropped},
+                   rest.subdivision_tags)
 
 
 def _blank_comments(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> None:
@@ -315,6 +439,7 @@ class _Rest:
     name_lines: list[int]
     mtllibs: list[tuple[str, int]]
     free_form: dict[str, int]
+    subdivision_tags: int
 
 
 def _rest_lines(data: bytes, arr: np.ndarray, starts, ends, mask) -> _Rest | None:
@@ -326,6 +451,7 @@ def _rest_lines(data: bytes, arr: np.ndarray, starts, ends, mask) -> _Rest | Non
     name_lines: list[int] = []
     mtllibs: list[tuple[str, int]] = []
     free_form: dict[str, int] = {}
+    tags = 0
     candidates = np.flatnonzero(mask & (ends > starts))
     if len(candidates) > 4096:  # many (a comment per face): skip the blank ones in one pass
         counts = np.concatenate([[0], np.cumsum(arr != _SPACE, dtype=np.int32)])
@@ -348,11 +474,13 @@ def _rest_lines(data: bytes, arr: np.ndarray, starts, ends, mask) -> _Rest | Non
             mtllibs += [(file, int(k) + 1) for file in mtllib_files(line)]
         elif tag in FREE_FORM:
             free_form[tag] = free_form.get(tag, 0) + 1
+        elif tag in SUBDIVISION_TAGS:
+            tags += 1
         elif tag not in SKIPPED:
             return None
     return _Rest((np.array(material_lines, np.int64), np.array(materials, np.int64)),
                  (np.array(smoothing_lines, np.int64), np.array(groups, np.int64)),
-                 list(names), name_lines, mtllibs, free_form)
+                 list(names), name_lines, mtllibs, free_form, tags)
 
 
 def _state_at(changes: tuple[np.ndarray, np.ndarray], lines: np.ndarray, default: int):
@@ -399,22 +527,33 @@ def _faces(data, buf, starts, ends, lengths, is_f, is_v, is_vt, is_vn):
         return None
     values = values.reshape(total, per_corner)
 
-    def resolve(column: int, is_kind: np.ndarray):
+    f_lines = np.flatnonzero(is_f)
+    dropped: dict[str, tuple[int, int]] = {}
+
+    def resolve(column: int, is_kind: np.ndarray, what: str | None = None):
         # Negative indices count back from the elements defined before the line.
-        return _resolve(values[:, column], np.repeat(np.cumsum(is_kind)[is_f], corners_per_line))
+        index = values[:, column]
+        defined = np.repeat(np.cumsum(is_kind)[is_f], corners_per_line)
+        resolved = np.where(index > 0, index - 1, defined + index)
+        bad = (index == 0) | (resolved < 0) | (resolved >= defined)
+        if not bad.any():
+            return resolved
+        if what is None:
+            return None  # a vertex index: the exact parser names its line
+        first = int(np.flatnonzero(bad)[0])
+        line = f_lines[np.searchsorted(np.cumsum(corners_per_line), first, side="right")]
+        dropped[what] = (int(np.count_nonzero(bad)), int(line) + 1)
+        return np.where(bad, -1, resolved)
 
     v_index = resolve(0, is_v)
-    vt_index = resolve(1, is_vt) if slashes >= 1 and not has_double else np.full(total, -1)
-    vn_index = resolve(per_corner - 1, is_vn) if slashes == 2 else np.full(total, -1)
-    if v_index is None or vt_index is None or vn_index is None:
+    vt_index = resolve(1, is_vt, "texture") if slashes >= 1 and not has_double else \
+        np.full(total, -1)
+    vn_index = resolve(per_corner - 1, is_vn, "normal") if slashes == 2 else np.full(total, -1)
+    if v_index is None:
         return None
-    # Fan-triangulate: polygon corners (0, j, j+1) for j = 1 .. n-2.
-    tris_per_line = corners_per_line - 2
-    fan0 = np.repeat(np.cumsum(corners_per_line) - corners_per_line, tris_per_line)
-    step = np.arange(int(tris_per_line.sum())) - np.repeat(np.cumsum(tris_per_line) - tris_per_line,
-                                                           tris_per_line)
-    corner_ids = np.stack([fan0, fan0 + step + 1, fan0 + step + 2], axis=1)
-    return v_index[corner_ids], vt_index[corner_ids], vn_index[corner_ids], tris_per_line
+    corner_ids = fan_triangles(corners_per_line)
+    return (v_index[corner_ids], vt_index[corner_ids], vn_index[corner_ids],
+            corners_per_line - 2, dropped)
 
 
 def _tokens_per_line(region: np.ndarray, n_lines: int) -> np.ndarray:
@@ -449,11 +588,3 @@ def _floats(buf: np.ndarray, is_kind: np.ndarray, lengths: np.ndarray, least: in
         has = per_line > k
         out[has, k] = values[offsets[has] + k]
     return out
-
-
-def _resolve(index: np.ndarray, defined_before: np.ndarray):
-    """1-based and negative OBJ indices -> 0-based, or None if any is out of range."""
-    resolved = np.where(index > 0, index - 1, defined_before + index)
-    if (index == 0).any() or (resolved < 0).any() or (resolved >= defined_before).any():
-        return None
-    return resolved

@@ -5,6 +5,9 @@ irregular files fall back to the exact parser, whose errors name the line."""
 
 from __future__ import annotations
 
+import time
+import tracemalloc
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -56,8 +59,9 @@ def test_fast_path_matches_exact_parser(tmp_path, name):
 def _same(a, b):
     for got, want in zip(a.arrays(), b.arrays(), strict=True):
         np.testing.assert_array_equal(got, want)
-    assert (a.material_names, a.material_lines, a.mtllibs, a.free_form) == (
-        b.material_names, b.material_lines, b.mtllibs, b.free_form)
+    assert (a.material_names, a.material_lines, a.mtllibs, a.free_form, a.dropped,
+            a.subdivision_tags) == (b.material_names, b.material_lines, b.mtllibs, b.free_form,
+                                    b.dropped, b.subdivision_tags)
 
 
 FAST = ["plain", "polygon", "normal", "negative", "interleaved", "ignored", "crlf", "full",
@@ -107,11 +111,22 @@ def test_free_form_statements_are_counted_not_errors():
     (QUAD + "f 1 2 9\n", "line 7: vertex index 9 out of range (1..4)"),
     (QUAD + "f 1 2 0\n", "line 7: vertex index 0 out of range"),
     (QUAD + "f -5 1 2\n", "line 7: vertex index -5 out of range"),
-    (QUAD + "f 1//3 2//1 3//1\n", "line 7: normal index 3 out of range (1..2)"),
+    (QUAD + "f 1//1 2//1 -9//1\n", "line 7: vertex index -9 out of range (1..4)"),
     ("v 0 0\n" + "f 1 1 1\n", "line 1: 'v' needs at least 3 finite numbers"),
     ("v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "line 1: 'v' needs finite numbers"),
     (QUAD + "vn 1 0\nf 1 2 3\n", "line 7: 'vn' needs 3 finite numbers"),
-    (QUAD + "f 1/1 2/1 3/1\n", "line 7: texture index 1 out of range (1..0)"),
+    (QUAD + "f 1 2 3\ns 9223372036854775808\n", "line 8: smoothing group 9223372036854775808 "
+                                                "is past the largest"),
+    (QUAD + "f 1 2 99999999999999999999999999999999\n",
+     "line 7: vertex index 9999999999999999... out of range (1..4)"),
+    (QUAD + "f 1 2 3\ns 1_0\n", "line 8: bad smoothing group '1_0'"),
+    (QUAD + "f 1 2 \u0663\n", "line 7: bad vertex index '\\u0663'"),
+    ("v 1_0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "line 1: bad number in 'v'"),
+    ("v \uff11 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "line 1: bad number in 'v'"),
+    ("v 0x10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "line 1: bad number in 'v'"),
+    (QUAD + "vt 1e 0\nf 1 2 3\n", "line 7: bad number in 'vt'"),
+    (QUAD + "f 1 2 3\n" + "DUMMY_SECRET=hunter2-and-more\n", "line 8: unknown statement "
+                                                             "'DUMMY_SECRET=hun...'"),
     (QUAD + "s smooth\nf 1 2 3\n", "line 7: bad smoothing group 'smooth'"),
     ("v 0 0 x\n", "line 1: bad number in 'v'"),
     (QUAD + "curve 1 2\nf 1 2 3\n", "line 7: unknown statement 'curve'"),
@@ -122,8 +137,9 @@ def test_free_form_statements_are_counted_not_errors():
 def test_malformed_files_name_the_line(tmp_path, text, error):
     path = tmp_path / "bad.obj"
     path.write_text(text)
-    with pytest.raises(obj.ObjError, match=error.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(obj.ObjError) as info:
         obj.load_mesh(path, Transform(), smooth=False)
+    assert error in str(info.value) and "\n" not in str(info.value)
 
 
 def test_smooth_normals_transform_and_partial_vn(tmp_path):
@@ -301,3 +317,184 @@ def test_files_that_mix_corner_forms_take_the_exact_parser():
     faces = obj_parse.parse(FILES["joined-forms"].encode(), "j.obj").faces
     assert faces.tolist() == [[0, 1, 2], [3, 4, 5], [1, 2, 3]]
     assert obj_parse.parse_fast((QUAD + "f 1//1 2//2//2 3 4//2\n").encode()) is None
+
+
+# Issue 22: files other readers take, and hostile ones, in bounded time and memory.
+
+# tinyobjloader's catmark_torus_creases0.obj, in small: corners name vn that
+# the file never defines, and subdivision tags (`t`) follow the faces.
+CATMARK = (QUAD + "vt 0 0\nvt 1 0\nvt 1 1\nf 1/1/1 2/2/2 3/3/3 4/1/4\nf 1/1/5 3/3/6 4/2/7\n"
+           "t crease 2/1/0 1 2 4.7\n")
+
+
+@pytest.mark.parametrize("parser", ["fast", "exact"])
+def test_out_of_range_vt_and_vn_are_dropped_with_one_warning(tmp_path, parser):
+    text = CATMARK.replace("vn 0 0 1\nvn 0 0.6 0.8\n", "")  # no vn at all: (1..0)
+    read = obj_parse.parse_fast if parser == "fast" else \
+        (lambda data: obj_parse.parse_exact(data, "c.obj"))
+    parsed = read(text.encode())
+    assert parsed.dropped == {"normal": (7, 8)} and parsed.subdivision_tags == 1
+    assert (parsed.face_normals == -1).all() and (parsed.face_texcoords >= 0).all()
+    path = tmp_path / "c.obj"
+    path.write_text(text)
+    flat = obj.load_mesh(path, Transform())  # smooth unset: no vn on a corner, so flat
+    assert flat.shading == "flat" and len(flat.corners) == 3
+    assert flat.warnings == ("line 8: 7 normal indices out of range (the first on this line) "
+                             "dropped: those face corners have no vt or vn",
+                             "1 subdivision tags (t) ignored: the polygons render as they are")
+    smooth = obj.load_mesh(path, Transform(), smooth=True)  # computed where they are missing
+    assert smooth.shading == "computed" and np.isfinite(smooth.normals).all()
+
+
+def test_dropped_indices_read_the_same_on_both_parsers():
+    # Some in range, some past the end, some negative past the start, some 0.
+    text = QUAD + "vt 0 0\nf 1/1/1 2/5/2 3/-3/9\nf 1/0/0 3/1/-1 4/1/-7\n"
+    fast = obj_parse.parse_fast(text.encode())
+    assert fast is not None
+    _same(fast, obj_parse.parse_exact(text.encode(), "d.obj"))
+    assert fast.dropped == {"texture": (3, 8), "normal": (3, 8)}
+    assert fast.face_texcoords.tolist() == [[0, -1, -1], [-1, 0, 0]]
+    assert fast.face_normals.tolist() == [[0, 1, -1], [-1, 1, -1]]
+
+
+def test_numbers_are_what_strtod_reads():
+    data = obj_parse.parse((b"v +.5e+1 1. -0\nv 1 0 0\nv 0 1 0\nvt 1E-1 +2\nf +1/1 2/1 -1/1\n")
+, "n.obj")
+    np.testing.assert_array_equal(data.positions[0], [5, 1, 0])
+    np.testing.assert_array_equal(data.texcoords, [[0.1, 2]])
+    for bad in ("1_0", "\u0661", "\uff11", "0x1", "1e", "e1", ".", "1.0.0", " 1"):
+        assert obj_parse.parse_number(bad) is None
+    for bad in ("1_0", "\u0661", "1.0", "0x1", ""):
+        assert obj_parse.parse_integer(bad) is None
+    assert np.isnan(obj_parse.parse_number("-nan")) and np.isnan(obj_parse.parse_number("Inf"))
+
+
+def _seconds(function, *args) -> float:
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        function(*args)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def test_continued_lines_take_linear_time():
+    # One statement continued over n lines: joining them piece by piece took
+    # n squared (a 1.3 MB file took 21 s). 4x the lines must take about 4x.
+    def text(n):
+        return (QUAD + "g " + "".join(f"name{k} \\\n" for k in range(n)) + "x\nf 1 2 3\n").encode()
+
+    small, large = text(4000), text(16000)
+    assert len(obj_parse.parse(large, "c.obj").faces) == 1
+    ratio = _seconds(obj_parse.parse, large, "c.obj") / _seconds(obj_parse.parse, small, "c.obj")
+    assert ratio < 9, ratio  # linear: ~4; the quadratic join: ~16
+
+
+def test_one_huge_polygon_line_holds_no_python_object_per_corner():
+    # One f line of 30k corners through the exact parser (the continued
+    # line sends it there): it used to hold a tuple per triangle, 130 bytes
+    # a file byte; now the arrays' 24 bytes a corner and the fan.
+    n = 30_000
+    text = (QUAD + "f " + " ".join(str(1 + k % 4) for k in range(n)) + " \\\n 1 2\n").encode()
+    tracemalloc.start()
+    try:
+        parsed = obj_parse.parse(text, "p.obj")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert len(parsed.faces) == n
+    assert peak < obj.PEAK_BYTES_PER_FILE_BYTE * len(text) + 200 * n, peak / len(text)
+
+
+def test_crease_pairs_are_bounded_in_all_not_only_per_vertex():
+    # Many vertices each just under the per-vertex cap: their pairs add up to
+    # corners * valence; the plan compares vertices while the pairs stay
+    # within CREASE_PAIRS_PER_CORNER per corner, the least crowded first.
+    sizes = np.array([6] * 10_000 + [900] * 2_000)
+    compared = obj.crease_plan(sizes)
+    pairs = int((sizes[compared].astype(np.int64) ** 2).sum())
+    assert pairs <= obj.CREASE_PAIRS_PER_CORNER * int(sizes.sum())
+    assert compared[:10_000].all() and not compared[10_000:].all()
+    assert (sizes[~compared] == 900).all()
+    assert obj.crease_plan(np.array([6] * 1000)).all()  # ordinary meshes: every vertex
+
+
+def test_crowded_vertices_get_plain_normals_and_a_warning(tmp_path):
+    # 600 random triangles among 20 points on a sphere: ~90 corners at every
+    # vertex; with a small pair budget most vertices take the plain sum.
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(20, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+    faces = np.array([rng.choice(20, 3, replace=False) for _ in range(600)]) + 1
+    text = "".join(f"v {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in points) + \
+        "".join(f"f {a} {b} {c}\n" for a, b, c in faces)
+    matrix = _mesh(tmp_path, text, 30.0)  # the matrix path (>= 48 corners a vertex)
+    assert matrix.warnings == ()
+    valence = obj._MATRIX_VALENCE
+    try:
+        obj._MATRIX_VALENCE = 10 ** 9
+        np.testing.assert_allclose(matrix.normals, _mesh(tmp_path, text, 30.0).normals,
+                                   atol=1e-12)
+    finally:
+        obj._MATRIX_VALENCE = valence
+    budget = obj.CREASE_PAIRS_PER_CORNER
+    try:
+        obj.CREASE_PAIRS_PER_CORNER, obj.CREASE_MIN_PAIRS = 4, 0
+        crowded = _mesh(tmp_path, text, 30.0)
+    finally:
+        obj.CREASE_PAIRS_PER_CORNER, obj.CREASE_MIN_PAIRS = budget, 1 << 20
+    assert np.isfinite(crowded.normals).all()
+    assert "vertices shared by too many faces for the crease test" in crowded.warnings[0]
+
+
+def test_the_matrix_crease_path_agrees_with_the_pairwise_one(tmp_path):
+    # A cone of 60 faces around its apex: the apex block takes the matrix
+    # product, its rim vertices the batched pairs; with the matrix path
+    # off, the same normals.
+    n = 60
+    angles = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = "".join(f"v {np.cos(a):.6f} {np.sin(a):.6f} 0\n" for a in angles)
+    text = "v 0 0 1\n" + ring + "".join(f"f 1 {k + 2} {(k + 1) % n + 2}\n" for k in range(n))
+    matrix = _mesh(tmp_path, text, 10.0).normals
+    valence = obj._MATRIX_VALENCE
+    try:
+        obj._MATRIX_VALENCE = 10 ** 9
+        pairwise = _mesh(tmp_path, text, 10.0).normals
+    finally:
+        obj._MATRIX_VALENCE = valence
+    np.testing.assert_allclose(matrix, pairwise, atol=1e-12)
+    assert not np.allclose(matrix[:, 0], matrix[:1, 0])  # 10 degrees: the apex stays creased
+
+
+def test_texture_coordinates_are_reduced_per_face_by_whole_numbers(tmp_path):
+    # vt near 1e6 reached the fp32 kernels as they were (13.9 dB); each face
+    # is moved by whole numbers, which the wrapping texture does not see.
+    text = QUAD + "vt 1000000.25 -2000000.5\nvt 1000001.75 -1999999.25\nvt 0.5 3\n" \
+                  "f 1/1 2/2 3/3\nf 1/1 3/2 4/1\n"
+    mesh = _mesh(tmp_path, text, False)
+    original = obj_parse.parse(text.encode(), "t.obj")
+    given = original.texcoords[original.face_texcoords]
+    assert mesh.texcoords.min() >= 0 and (mesh.texcoords.min(axis=1) < 1).all()
+    shift = given - mesh.texcoords
+    np.testing.assert_array_equal(shift, np.round(shift))  # whole numbers, exactly
+    np.testing.assert_array_equal(shift[:, :1], shift[:, 1:2])  # the same for a face's corners
+    np.testing.assert_array_equal(mesh.texcoords[1], [[0.25, 0.5], [1.75, 1.75], [0.25, 0.5]])
+
+
+def test_memory_errors_end_in_one_line(tmp_path, monkeypatch):
+    # Under an address-space limit NumPy raises MemoryError: the loader
+    # says it in one line. And a file of more triangles than memory holds is
+    # refused before the triangles are built.
+    path = tmp_path / "m.obj"
+    path.write_text(QUAD + "f 1 2 3\n")
+
+    def out_of_memory(*args):
+        raise MemoryError
+
+    monkeypatch.setattr(obj, "_build", out_of_memory)
+    with pytest.raises(obj.ObjError, match="m.obj: not enough memory to read it$"):
+        obj.load_mesh(path, Transform())
+    monkeypatch.undo()
+    monkeypatch.setattr(obj, "available_host_bytes", lambda: 100)
+    with pytest.raises(obj.ObjError, match="its 1 triangles need about .* more than the"):
+        obj.load_mesh(path, Transform())

@@ -6,7 +6,9 @@ programs whose scenes have textures; unusable files are warnings."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
+import re
 import struct
 import zlib
 
@@ -16,6 +18,7 @@ import pytest
 from conftest import SCENES, fraction_off, requires_device
 
 from pycl_render import load_scene
+from pycl_render.errors import SceneError
 from pycl_render.features import features_for
 from pycl_render.layout import struct_dtype
 from pycl_render.reference import render_reference
@@ -172,3 +175,117 @@ def test_the_shipped_textured_scene_matches_the_reference(first_renderer):
             assert np.mean(np.abs(image - ref).max(axis=-1) > 1e-9) <= 0.0005
         else:
             assert fraction_off(image.astype(np.float64), ref) <= 0.001
+
+
+# Issue 22: decoding after the memory check, corrupt data refused, every
+# 16-bit layout rounded, CMYK converted.
+
+
+def _png(pixels: np.ndarray, interlaced: bool = False) -> bytes:
+    """A PNG of (H, W[, C]) uint8 or uint16 pixels (1-4 channels), each row
+    unfiltered; Adam7-interlaced on request (Pillow writes neither 16-bit
+    colour nor interlacing)."""
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    height, width, channels = pixels.shape
+    depth = 16 if pixels.dtype == np.uint16 else 8
+    colour = {1: 0, 2: 4, 3: 2, 4: 6}[channels]
+    samples = pixels.astype(">u2" if depth == 16 else np.uint8)
+    passes = [(0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2),
+              (0, 1, 1, 2)] if interlaced else [(0, 0, 1, 1)]
+    raw = b"".join(b"\x00" + row.tobytes() for x0, y0, dx, dy in passes
+                   for row in samples[y0::dy, x0::dx] if row.size)
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(kind + body))
+        return struct.pack(">I", len(body)) + kind + body + crc
+
+    header = struct.pack(">IIBBBBB", width, height, depth, colour, 0, 0, int(interlaced))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw))
+            + chunk(b"IEND", b""))
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize("interlaced", [False, True])
+def test_every_16_bit_layout_is_rounded_to_8_bits(channels, interlaced):
+    rng = np.random.default_rng(channels)
+    deep = rng.integers(0, 65536, (5, 9, channels)).astype(np.uint16)
+    deep[0, 0] = 0x80FF  # 128.498 -> 128 (its high byte would say 128 too)
+    deep[0, 1] = 0x7F80  # 127.5..: 127.49 -> 127
+    deep[0, 2] = 0x8081  # 128.5019 -> 129, where the high byte says 128
+    texels = decode(_png(deep, interlaced), "deep.png").texels
+    want = np.rint(deep.astype(np.float64) * 255 / 65535).astype(np.uint8)
+    colour = want[..., :3] if channels >= 3 else np.repeat(want[..., :1], 3, axis=2)
+    np.testing.assert_array_equal(texels[..., :3], colour)
+    assert (texels[..., 3] == 255).all()  # alpha is ignored
+    eight = decode(_png(deep.astype(np.uint8), interlaced), "eight.png").texels
+    np.testing.assert_array_equal(eight[..., 0], deep[..., 0].astype(np.uint8))
+
+
+def _jpeg_claiming(width: int, height: int) -> bytes:
+    data = bytearray(iio.imwrite("<bytes>", np.full((8, 8, 3), 100, np.uint8), extension=".jpg"))
+    frame = data.index(b"\xff\xc0")
+    data[frame + 5:frame + 9] = struct.pack(">HH", height, width)
+    return bytes(data)
+
+
+def test_truncated_or_corrupt_pixel_data_is_refused_in_one_line():
+    # An 8x8 JPEG whose header claims 16384x4096 decoded silently to grey
+    # (917 MB); a PNG whose data is short decoded to black.
+    with pytest.raises(SceneError, match=r"^s.toml: map_Kd: its pixel data is truncated "
+                                         r"\(\d+ bytes cannot hold 16384x4096 texels\)$"):
+        _ = decode(_jpeg_claiming(16384, 4096), "big.jpg", "s.toml: map_Kd").texels
+    short = bytearray(_png(CHECKER))
+    ihdr = short.index(b"IHDR")
+    short[ihdr + 8:ihdr + 12] = struct.pack(">I", 40)  # 40 rows, data for 2
+    short[ihdr + 17:ihdr + 21] = struct.pack(">I", zlib.crc32(bytes(short[ihdr:ihdr + 17])))
+    with pytest.raises(SceneError, match=r"truncated or corrupt \(20 of 400 bytes\)$"):
+        _ = decode(bytes(short), "short.png").texels
+    cut = _png(np.repeat(CHECKER, 50, axis=0))
+    with pytest.raises(SceneError, match="t.png: its pixel data is truncated or corrupt"):
+        _ = decode(cut[:len(cut) // 2], "t.png").texels
+
+
+def test_a_cmyk_jpeg_is_converted_to_rgb():
+    from PIL import Image
+
+    cmyk = np.zeros((16, 16, 4), np.uint8)
+    cmyk[:, :8, 0] = 255  # cyan
+    cmyk[:, 8:, 1] = 255  # magenta
+    out = io.BytesIO()
+    Image.fromarray(cmyk, "CMYK").save(out, format="JPEG", quality=100)
+    texels = decode(out.getvalue(), "cmyk.jpg").texels.astype(int)
+    assert (np.abs(texels[4, 2, :3] - [0, 255, 255]) <= 8).all()
+    assert (np.abs(texels[4, 13, :3] - [255, 0, 255]) <= 8).all()
+
+
+def test_textures_are_counted_from_their_headers_before_any_is_decoded(tmp_path):
+    # 1 MB of PNGs took 1.7 GB and 27 s before --max-memory said no: now
+    # the estimate counts their header's size and refuses with nothing decoded.
+    from pycl_render.memory import estimate, refusal
+
+    iio.imwrite(tmp_path / "big.png", np.zeros((1024, 2048, 3), np.uint8))
+    plain = estimate(textured_scene(tmp_path, map_line=""), "fp32", band_pixels=1024)
+    scene = textured_scene(tmp_path, map_line="map_Kd big.png")
+    (texture,) = scene.textures
+    assert "texels" not in texture.__dict__ and texture.nbytes == 1024 * 2048 * 4
+    est = estimate(scene, "fp32", band_pixels=1024)
+    assert est.host["textures"] == texture.nbytes and est.host["texture decoding"] > 0
+    limit = plain.host_bytes + plain.device_bytes + texture.nbytes
+    assert refusal("scene.json", plain, None, None, limit) is None
+    why = refusal("scene.json", est, None, None, limit)
+    assert why is not None and "more than --max-memory" in why
+    assert "texels" not in texture.__dict__  # still not decoded
+    assert texture.texels.shape == (1024, 2048, 4)
+    assert estimate(scene, "fp32", band_pixels=1024).host["texture decoding"] == 0
+
+
+def test_a_corrupt_texture_fails_the_render_naming_its_material(tmp_path):
+    (tmp_path / "big.jpg").write_bytes(_jpeg_claiming(2048, 2048))
+    scene = textured_scene(tmp_path, map_line="map_Kd big.jpg")
+    assert scene.warnings == ()  # its header is fine
+    with pytest.raises(SceneError) as info:
+        render_reference(scene.with_render(width=8, height=6))
+    assert re.search(r"scene.json: objects\[0\]\.file: quad.mtl: line 4: map_Kd 'big.jpg': its "
+                     r"pixel data is truncated \(\d+ bytes cannot hold 2048x2048 texels\)$",
+                     str(info.value))
