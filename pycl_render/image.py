@@ -1,17 +1,19 @@
-"""Writing images: PNG (8-bit, gamma), .npy and .pfm (linear float32), atomically.
+"""Writing images: PNG (8-bit, sRGB or power-law encoded), .npy, .pfm and
+.exr (linear float32, or half in EXR), atomically.
 
 Images are written as they are rendered, a band of rows at a time
 (`ImageWriter`), so writing a 16384x16384 frame never holds it whole: a PNG
 is deflated band by band, .npy and .pfm rows go straight to their place in
-the file.
+the file, and OpenEXR's writer takes the rows as they come (see _Exr).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
-import secrets
 import signal
+import stat
 import struct
 import threading
 import time
@@ -21,15 +23,88 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OutputError, UserError
+from .files import create_temporary
 
-FORMATS = (".png", ".npy", ".pfm")
+FORMATS = (".png", ".npy", ".pfm", ".exr")
 ROWS_PER_CHUNK = 64  # rows converted at a time by write_image: bounds its copies
+SRGB = "srgb"  # render.gamma's default: the sRGB curve, not a power law
+# A PNG's deflate stream is cut into IDAT chunks of this many bytes (the
+# last one shorter), whatever bands the rows came in: the same image gives
+# the same bytes from a local render and a cluster's.
+IDAT_BYTES = 1 << 16
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_IEND = struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
+EXR_INSTALL_HINT = "EXR output needs OpenEXR's bindings: pip install 'pycl-render[exr]'"
 
 
-def encode_8bit(image: np.ndarray, gamma: float) -> np.ndarray:
-    """stored = floor(255 * clamp(c, 0, 1)^(1/gamma) + 0.5), as uint8."""
-    clamped = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
-    return np.floor(255.0 * clamped ** (1.0 / gamma) + 0.5).astype(np.uint8)
+def encode_8bit(image: np.ndarray, gamma: float | str = SRGB) -> np.ndarray:
+    """stored = floor(255 * encode(clamp(c, 0, 1)) + 0.5), as uint8, where
+    encode is the sRGB curve (IEC 61966-2-1, the inverse of the textures'
+    decode) for gamma "srgb" and c^(1/gamma) for a number; computed in
+    float64, or for float32 and float16 images looked up (_StepTable)."""
+    if isinstance(gamma, str) and gamma != SRGB:
+        raise ValueError(f"gamma must be {SRGB!r} or a number, got {gamma!r}")
+    image = np.asarray(image)
+    table = _StepTable.of(gamma) if image.dtype in (np.float32, np.float16) else None
+    if table is not None:
+        return table.encode(image.astype(np.float32, copy=False))
+    return _stored(np.clip(image.astype(np.float64), 0.0, 1.0), gamma).astype(np.uint8)
+
+
+def _stored(clamped: np.ndarray, gamma: float | str) -> np.ndarray:
+    """encode_8bit's formula on float64 values in [0, 1] (float64 result)."""
+    if gamma == SRGB:
+        encoded = np.where(clamped <= 0.0031308, 12.92 * clamped,
+                           1.055 * clamped ** (1 / 2.4) - 0.055)
+    else:
+        encoded = clamped ** (1.0 / gamma)
+    return np.floor(255.0 * encoded + 0.5)
+
+
+_ONE_BITS = 0x3F800000  # 1.0f's bit pattern: float32 in [0, 1] sort as their patterns do
+
+
+class _StepTable:
+    """encode_8bit of float32 values without a power per value (the sRGB
+    curve in float64 cost 1.6 s a 16384x256 band, ten times the rest of
+    the PNG): the stored byte only steps up, 255 times between 0 and 1, and
+    the float32 values group by the top 16 bits of their pattern (sign,
+    exponent, 7 bits of mantissa) into groups at most one step holds. So a
+    value's byte is its group's first byte, plus one from the step's
+    pattern on: two look-ups and a comparison, the same bytes as the
+    formula (the steps are found on it, to the bit). A gamma whose curve
+    takes two steps within a group (below about 0.5) has no table."""
+
+    def __init__(self, first: np.ndarray, step: np.ndarray):
+        self.first, self.step = first, step  # per group: uint8, uint32 pattern (none: 2^32-1)
+
+    @staticmethod
+    @functools.lru_cache(maxsize=8)
+    def of(gamma: float | str) -> _StepTable | None:
+        def stored(bits: np.ndarray) -> np.ndarray:
+            return _stored(bits.astype(np.uint32).view(np.float32).astype(np.float64), gamma)
+
+        # Bisection on the patterns, all steps at once: the first reaching byte k.
+        k = np.arange(1, 256)
+        low, high = np.zeros(255, np.int64), np.full(255, _ONE_BITS, np.int64)
+        while (low < high).any():
+            middle = (low + high) // 2
+            reached = stored(middle) >= k
+            high, low = np.where(reached, middle, high), np.where(reached, low, middle + 1)
+        starts = np.arange((_ONE_BITS >> 16) + 1, dtype=np.int64) << 16
+        inside = low[low & 0xFFFF != 0]  # a step at a group's start is in its first byte
+        if len(np.unique(inside >> 16)) < len(inside):
+            return None
+        step = np.full(len(starts), 0xFFFFFFFF, np.uint32)
+        step[inside >> 16] = inside
+        return _StepTable(stored(starts).astype(np.uint8), step)
+
+    def encode(self, image: np.ndarray) -> np.ndarray:
+        bits = image.view(np.uint32)
+        # clamp on the patterns: negatives (-0.0 too) to 0; past 1 (+inf, NaN) to 1
+        bits = np.where(bits >= 0x80000000, np.uint32(0), np.minimum(bits, np.uint32(_ONE_BITS)))
+        groups = bits >> 16
+        return self.first[groups] + (bits >= self.step[groups])
 
 
 def read_pfm(path: str | Path) -> np.ndarray:
@@ -56,14 +131,19 @@ def read_pfm(path: str | Path) -> np.ndarray:
 class _Png:
     """8-bit RGB PNG, deflated as rows arrive. Every row uses the Up filter
     (the byte above subtracted), which rendered images compress well with
-    and which costs one vectorised subtraction."""
+    and which costs one vectorised subtraction. An sRGB-encoded image says
+    so (an sRGB chunk); a power-law one carries no colour chunk, as
+    before."""
 
-    def __init__(self, f, width: int, height: int, gamma: float):
+    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
         self.f, self.gamma = f, gamma
         self.above = np.zeros((width, 3), np.uint8)  # the row before the first is zeros
         self.deflate = zlib.compressobj(6)
-        f.write(b"\x89PNG\r\n\x1a\n")
+        self.pending = b""  # deflated bytes not yet in an IDAT chunk (< IDAT_BYTES)
+        f.write(PNG_SIGNATURE)
         self._chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+        if gamma == SRGB:
+            self._chunk(b"sRGB", b"\x00")  # rendering intent: perceptual
 
     def _chunk(self, kind: bytes, data: bytes) -> None:
         self.f.write(struct.pack(">I", len(data)) + kind + data +
@@ -76,19 +156,27 @@ class _Png:
         lines[:, 0] = 2  # filter type Up
         lines[:, 1:] = (pixels - above).reshape(len(pixels), -1)  # modulo 256, as PNG wants
         self.above = pixels[-1]
-        data = self.deflate.compress(lines.tobytes())
-        if data:
-            self._chunk(b"IDAT", data)
+        self._idat(self.deflate.compress(lines.tobytes()))
+
+    def _idat(self, data: bytes, last: bool = False) -> None:
+        data = self.pending + data
+        whole = len(data) if last else len(data) - len(data) % IDAT_BYTES
+        for start in range(0, whole, IDAT_BYTES):
+            self._chunk(b"IDAT", data[start:start + IDAT_BYTES])
+        self.pending = data[whole:]
 
     def finish(self) -> None:
-        self._chunk(b"IDAT", self.deflate.flush())
+        self._idat(self.deflate.flush(), last=True)
         self._chunk(b"IEND", b"")
+
+    def close(self) -> None:
+        pass
 
 
 class _Npy:
     """The .npy format (version 1.0 header), float32 rows in order."""
 
-    def __init__(self, f, width: int, height: int, gamma: float):
+    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
         self.f = f
         np.lib.format.write_array_header_1_0(
             f, {"descr": np.dtype("<f4").str, "fortran_order": False, "shape": (height, width, 3)})
@@ -99,11 +187,14 @@ class _Npy:
     def finish(self) -> None:
         pass
 
+    def close(self) -> None:
+        pass
+
 
 class _Pfm:
     """PFM: rows bottom to top, so each band goes to its place from the end."""
 
-    def __init__(self, f, width: int, height: int, gamma: float):
+    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
         self.f, self.height, self.row_bytes = f, height, width * 12
         header = f"PF\n{width} {height}\n-1.0\n".encode("ascii")  # -1.0: little-endian
         f.write(header)
@@ -116,8 +207,77 @@ class _Pfm:
     def finish(self) -> None:
         pass
 
+    def close(self) -> None:
+        pass
 
-_ENCODERS = {".png": _Png, ".npy": _Npy, ".pfm": _Pfm}
+
+def _openexr(path: Path):
+    """The OpenEXR module, or UserError naming `path` and what to install."""
+    try:
+        import Imath  # noqa: F401 - shipped with OpenEXR's bindings; _Exr's header needs it
+        import OpenEXR
+    except ImportError:
+        raise UserError(f"{path}: {EXR_INSTALL_HINT}") from None
+    return OpenEXR
+
+
+def require_format(path: str | Path) -> None:
+    """UserError if the format of `path` needs a library that is not
+    installed (an EXR without OpenEXR's bindings): said before a run
+    renders anything."""
+    if Path(path).suffix.lower() == ".exr":
+        _openexr(Path(path))
+
+
+class _Exr:
+    """OpenEXR: a scanline image, ZIP-compressed, channels R, G, B, float32
+    or (`half`) 16-bit half floats. The bindings' OutputFile takes rows as
+    they come and writes each 16-row block as it fills: the file grows
+    while rows arrive and memory stays one band, as for PNG. OutputFile is
+    deprecated in openexr 3.x, whose own writer (OpenEXR.File) writes a
+    whole image: where OutputFile is gone, the frame is gathered here and
+    written at the end through File, holding 12 (half: 6) bytes a pixel.
+    Both open the temporary file by name (neither takes a Python file
+    object before openexr 3.5)."""
+
+    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
+        self.f = f
+        self.exr = _openexr(Path(f.temporary))
+        self.dtype = np.float16 if half else np.float32
+        self.out = self.whole = None
+        if hasattr(self.exr, "OutputFile"):
+            import Imath
+
+            pixel_type = Imath.PixelType(Imath.PixelType.HALF if half else Imath.PixelType.FLOAT)
+            header = self.exr.Header(width, height)
+            header["channels"] = {c: Imath.Channel(pixel_type) for c in "RGB"}  # ZIP by default
+            self.out = self.exr.OutputFile(os.fspath(f.temporary), header)
+        else:
+            self.whole = np.empty((height, width, 3), self.dtype)
+
+    def rows(self, y: int, linear: np.ndarray) -> None:
+        if self.out is None:
+            self.whole[y:y + len(linear)] = linear
+            return
+        planes = np.ascontiguousarray(np.moveaxis(linear.astype(self.dtype, copy=False), -1, 0))
+        self.out.writePixels({c: planes[i].tobytes() for i, c in enumerate("RGB")},
+                             len(linear))
+
+    def finish(self) -> None:
+        if self.out is None:
+            header = {"compression": self.exr.ZIP_COMPRESSION, "type": self.exr.scanlineimage}
+            self.exr.File(header, {"RGB": self.whole}).write(os.fspath(self.f.temporary))
+        self.close()
+
+    def close(self) -> None:
+        """Closes OutputFile's own handle on the temporary file (before it is
+        renamed or removed); again is harmless."""
+        if self.out is not None:
+            self.out.close()
+            self.out = None
+
+
+_ENCODERS = {".png": _Png, ".npy": _Npy, ".pfm": _Pfm, ".exr": _Exr}
 
 
 class ImageWriter:
@@ -128,23 +288,30 @@ class ImageWriter:
             out.write_rows(rows)   # (n, width, 3), any float dtype
             ...
 
+    `gamma` encodes a PNG ("srgb", or a power-law exponent; see
+    encode_8bit); the float formats are linear. `half` writes an EXR's
+    channels as 16-bit half floats (other formats have none: ignored).
+
     The file appears complete when the block ends, or not at all: it is
     written under a temporary name (see `atomic_file`) and renamed once every
     row has come and every pixel is finite. An image with NaN or infinite
     pixels is never written (a PNG would show them as black or white
-    without a word): UserError, naming the count. `seconds` is the time
+    without a word): UserError, naming the count; in half floats, a value
+    beyond 65504 is infinite too. `seconds` is the time
     spent converting and writing. With `exclusive`, a file already at
     `path` is kept (see atomic_file).
     """
 
-    def __init__(self, path: str | Path, width: int, height: int, gamma: float = 1.0, *,
-                 exclusive: bool = False):
+    def __init__(self, path: str | Path, width: int, height: int, gamma: float | str = SRGB, *,
+                 exclusive: bool = False, half: bool = False):
         self.path = Path(path)
         self.exclusive = exclusive  # see atomic_file
         suffix = self.path.suffix.lower()
         if suffix not in _ENCODERS:
             raise ValueError(f"unsupported image format {suffix!r}")
         self.width, self.height, self.gamma = width, height, gamma
+        self.half = half and suffix == ".exr"
+        self._dtype = np.float16 if self.half else np.float32  # what the file holds
         self._encoder_type = _ENCODERS[suffix]
         self._stack = contextlib.ExitStack()
         self.rows_written = 0
@@ -156,7 +323,9 @@ class ImageWriter:
         try:
             with _interrupts_held():  # until the file's removal is registered
                 f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive))
-            self._encoder = self._encoder_type(f, self.width, self.height, self.gamma)
+            self._encoder = self._encoder_type(f, self.width, self.height, self.gamma,
+                                               self.half)
+            self._stack.callback(self._encoder.close)  # runs before the file is renamed
         except BaseException as exc:
             self._abort(exc)
         self.seconds += time.perf_counter() - start
@@ -174,8 +343,8 @@ class ImageWriter:
                 self.rows_written + len(rows) > self.height:
             raise ValueError(f"{self.path}: rows of shape {rows.shape} do not continue a "
                              f"{self.width}x{self.height} image at row {self.rows_written}")
-        with np.errstate(over="ignore"):  # a float64 value beyond float32 becomes inf: counted
-            linear = np.asarray(rows, dtype=np.float32)
+        with np.errstate(over="ignore"):  # a value beyond the file's floats becomes inf: counted
+            linear = np.asarray(rows, dtype=self._dtype)
         self.bad_pixels += int(np.count_nonzero(~np.isfinite(linear).all(axis=-1)))
         if not self.bad_pixels:  # once one is bad, nothing will be written: stop encoding
             self._encoder.rows(self.rows_written, linear)
@@ -187,10 +356,11 @@ class ImageWriter:
         if kind is None:
             try:
                 if self.bad_pixels:
+                    why = ("values beyond 65504, the largest half float: leave out --exr-half?"
+                           if self.half else "values beyond what the precision holds?")
                     raise UserError(
                         f"{self.path}: {self.bad_pixels} of {self.width * self.height} pixels are "
-                        "NaN or infinite (values beyond what the precision holds?); nothing "
-                        "written")
+                        f"NaN or infinite ({why}); nothing written")
                 if self.rows_written != self.height:
                     raise ValueError(f"{self.path}: {self.rows_written} of {self.height} rows "
                                      "were given")
@@ -202,18 +372,80 @@ class ImageWriter:
         return result
 
 
-def write_image(path: str | Path, image: np.ndarray, gamma: float = 1.0) -> None:
+def write_image(path: str | Path, image: np.ndarray, gamma: float | str = SRGB, *,
+                half: bool = False) -> None:
     """Write the whole (H, W, 3) linear image to `path` (see ImageWriter)."""
     image = np.asarray(image)
     height, width = image.shape[:2]
-    with ImageWriter(path, width, height, gamma) as out:
+    with ImageWriter(path, width, height, gamma, half=half) as out:
         for y in range(0, height, ROWS_PER_CHUNK):
             out.write_rows(image[y:y + ROWS_PER_CHUNK])
 
 
+def is_complete_image(path: str | Path, width: int, height: int) -> bool:
+    """Whether `path` is a regular file holding a whole `width` x `height`
+    image of the format its suffix names, as ImageWriter writes it (for
+    --skip-existing: a stub, an empty file or a directory is not one). PNG:
+    the signature, IHDR's size and the IEND chunk at the end; .npy: the
+    header's float32 (height, width, 3) and the file's length; .pfm: the
+    header's colour image and size and the length; .exr: OpenEXR opens its
+    header and the data window is that size (a cut-off tail is not seen:
+    ImageWriter's files are whole or absent). Reads headers only."""
+    path = Path(path)
+    check = _COMPLETE.get(path.suffix.lower())
+    if check is None:
+        raise ValueError(f"unsupported image format {path.suffix!r}")
+    if path.suffix.lower() == ".exr":
+        _openexr(path)  # a missing library is the user's to fix, not a missing file
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return False
+        with open(path, "rb") as f:
+            return check(f, os.fstat(f.fileno()).st_size, width, height)
+    except (OSError, ValueError, RuntimeError):  # unreadable, or a header that does not parse
+        return False
+
+
+def _complete_png(f, size: int, width: int, height: int) -> bool:
+    head = f.read(24)  # the signature, then IHDR's length, type, width and height
+    if len(head) < 24 or head[:8] != PNG_SIGNATURE or head[12:16] != b"IHDR":
+        return False
+    f.seek(max(size - len(PNG_IEND), 0))
+    return struct.unpack(">II", head[16:24]) == (width, height) and f.read() == PNG_IEND
+
+
+def _complete_npy(f, size: int, width: int, height: int) -> bool:
+    version = np.lib.format.read_magic(f)
+    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0) else
+                   np.lib.format.read_array_header_2_0)
+    shape, fortran_order, dtype = read_header(f)
+    return (shape == (height, width, 3) and not fortran_order and dtype == np.dtype("<f4")
+            and size == f.tell() + height * width * 12)
+
+
+def _complete_pfm(f, size: int, width: int, height: int) -> bool:
+    parts = f.read(64).split(b"\n", 3)
+    if len(parts) < 4 or parts[0] != b"PF":
+        return False
+    header = sum(len(part) + 1 for part in parts[:3])
+    return ([int(x) for x in parts[1].split()] == [width, height] and float(parts[2]) != 0
+            and size >= header + width * height * 12)
+
+
+def _complete_exr(f, size: int, width: int, height: int) -> bool:
+    exr = _openexr(Path(f.name))
+    low, high = exr.File(str(f.name), header_only=True).header()["dataWindow"]
+    return (int(high[0]) - int(low[0]) + 1, int(high[1]) - int(low[1]) + 1) == (width, height)
+
+
+_COMPLETE = {".png": _complete_png, ".npy": _complete_npy, ".pfm": _complete_pfm,
+             ".exr": _complete_exr}
+
+
 # Held back while a temporary file is made or removed: an interrupt landing
 # between the OS call and the bookkeeping would leave the file behind.
-_INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+_INTERRUPTS = (signal.SIGINT, signal.SIGTERM,
+               *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else []))  # cli.main stops on each
 
 
 @contextlib.contextmanager
@@ -246,16 +478,7 @@ def _interrupts_held():
 
 
 def _create_beside(path: Path) -> tuple[int, Path]:
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    for _ in range(16):
-        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-        try:
-            return os.open(tmp, flags, 0o666), tmp
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    raise OutputError(f"{path}: cannot write: no free temporary name in {path.parent}")
+    return create_temporary(path)  # named and locked as files.remove_stale_temporaries expects
 
 
 @contextlib.contextmanager
@@ -281,6 +504,7 @@ def atomic_file(path: str | Path, *, exclusive: bool = False):
             fd, tmp = _create_beside(path)
         with os.fdopen(fd, "wb") as f:
             fd = None  # the file object closes it now
+            f.temporary = tmp  # for a writer that opens the file by name (OpenEXR's)
             yield f
         if not exclusive:
             os.replace(tmp, path)

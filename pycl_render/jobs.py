@@ -6,6 +6,7 @@ its output path each; running them gives, per job, its timings or its error.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -13,10 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import memory
+from .batch import FrameRanges
 from .errors import OutputError, SceneError, UserError
-from .files import ReadPolicy
-from .image import FORMATS, ImageWriter
+from .files import ReadPolicy, display, name_too_long, quoted, remove_stale_temporaries
+from .image import FORMATS, ImageWriter, is_complete_image, require_format
 from .resources import available_host_bytes
 from .scene import Scene, check_extent, load_scene
 
@@ -27,6 +31,7 @@ class Job:
     frame: int         # 1-based; 1 for a static scene
     output: Path
     load_s: float = 0.0  # seconds loading the file: on its first frame's job, 0 on the others
+    exr_half: bool = False  # an .exr output's channels in half floats (--exr-half)
 
     def static_scene(self) -> Scene:
         return self.scene.at_frame(self.frame)
@@ -83,8 +88,9 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
     return loaded
 
 
-def output_paths(scenes: list[Scene], output: Path, reserved: dict[Path, str] | None = None,
-                 fmt: str | None = None, frames: frozenset[int] | None = None,
+def output_paths(scenes: list[Scene], output: str | Path,
+                 reserved: dict[Path, str] | None = None, fmt: str | None = None,
+                 frames: FrameRanges | None = None,
                  inputs: int | None = None) -> list[list[tuple[int, Path]]]:
     """Per scene, the (frame, file) pairs to write; checks the output path
     (run_jobs creates a missing output directory, once the renderer is made).
@@ -92,19 +98,25 @@ def output_paths(scenes: list[Scene], output: Path, reserved: dict[Path, str] | 
     An `output` with an image extension is one file (its suffix the format),
     so it takes one scene (`inputs`: how many were given, default
     len(scenes)); an animation then writes `<stem>_0001<suffix>` ... beside
-    it. Any other `output` is a directory receiving `<stem><fmt>` (default
-    .png). `frames` keeps only those frames of an animation. No file may be
-    planned twice, nor be one of `reserved` (other outputs: path -> what
-    writes it).
+    it. Any other `output`, or one ending in a slash, is a directory
+    receiving `<stem><fmt>` (default .png). `frames` keeps only those frames
+    of an animation. No file may be planned twice, nor be one of `reserved`
+    (other outputs: path -> what writes it), nor be anything but a regular
+    file where it exists, nor have a name the file system refuses.
     """
     inputs = len(scenes) if inputs is None else inputs
+    as_folder = str(output).endswith(("/", os.sep))  # Path() drops the slash that says so
+    output = Path(output)
     suffix = output.suffix.lower()
-    if output.name.lower() in FORMATS:  # '.png' would become a directory of that name
+    why = name_too_long(output, folder=as_folder or suffix not in FORMATS)
+    if why:
+        raise UserError(f"{display(str(output), 80)}: {why}")
+    if output.name.lower() in FORMATS and not as_folder:  # '.png' would become a folder
         raise UserError(f"{output}: -o needs a name before the extension (e.g. image{output.name})")
-    if suffix in FORMATS:  # an image extension means one file
+    if suffix in FORMATS and not as_folder:  # an image extension means one file
         if inputs > 1:
             raise UserError(f"{output}: an image file takes one scene, not {inputs}: give a "
-                            f"directory, with --format png|npy|pfm for its images")
+                            f"directory, with --format png|npy|pfm|exr for its images")
         if fmt is not None and fmt != suffix:
             raise UserError(f"{output}: --format {fmt[1:]} contradicts the extension {suffix}")
         if output.is_dir():
@@ -113,30 +125,93 @@ def output_paths(scenes: list[Scene], output: Path, reserved: dict[Path, str] | 
             raise UserError(f"{output}: directory {output.parent} does not exist")
         folder, files = output.parent, [(output.stem, output.suffix)] * len(scenes)
     else:
-        if inputs == 1 and suffix and not output.is_dir():
+        if inputs == 1 and suffix and not output.is_dir() and not output.exists() and \
+                not as_folder:
             raise UserError(f"{output}: unsupported output format {output.suffix!r} "
                             f"(use {', '.join(FORMATS)}, or a directory)")
         if output.exists() and not output.is_dir():
-            raise UserError(f"{output}: -o must be a directory when rendering several scenes")
+            raise UserError(_not_a_folder(output, inputs))
         folder, files = output, [(s.stem, fmt or ".png") for s in scenes]
+    check_folder(folder)
     targets = []
     for scene, (stem, ext) in zip(scenes, files, strict=True):
         if scene.animation is None:
             targets.append([(1, folder / f"{stem}{ext}")])
         else:
             n = scene.frame_count
-            chosen = range(1, n + 1) if frames is None else sorted(f for f in frames if f <= n)
+            chosen = range(1, n + 1) if frames is None else frames.of(n)
             targets.append([(f, folder / f"{stem}{frame_suffix(f, n)}{ext}") for f in chosen])
     # Compared by real path: a folder reached through a symlink is the same folder.
     planned = {Path(os.path.realpath(p)): what for p, what in (reserved or {}).items()}
     for scene, frames_of in zip(scenes, targets, strict=True):
-        for frame, path in frames_of:
+        for index, (frame, path) in enumerate(frames_of):
             what = f"{scene.source}" + (f" frame {frame}" if scene.animation is not None else "")
+            frames_of[index] = (frame, check_output_file(path))
             key = Path(os.path.realpath(path))
             if key in planned:
                 raise UserError(f"{path}: written twice, by {planned[key]} and by {what}")
             planned[key] = what
     return targets
+
+
+def _process_file(path: Path) -> bool:
+    """Whether `path` is a link to a process's open file (/dev/stdout,
+    /dev/fd/1, /proc/self/fd/1): a rename there would replace the link."""
+    return path.is_symlink() and (os.readlink(path).startswith(("/proc/", "/dev/fd/")) or
+                                  os.path.realpath(path.parent).startswith("/proc/"))
+
+
+def _not_a_folder(output: Path, inputs: int) -> str:
+    """Why `output`, which exists and is not a directory, cannot be -o."""
+    if _process_file(output):
+        return (f"{output}: a link to a process's open file (stdout, ...), not an image file "
+                f"or a directory to write into")
+    if not output.is_file():
+        return (f"{output}: not a regular file or a directory (a device, pipe or socket): -o "
+                f"names an image file ({', '.join(FORMATS)}) or a directory to write into; to "
+                f"render without keeping the images, use pycl-render bench")
+    if inputs > 1:
+        return f"{output}: -o must be a directory when rendering several scenes"
+    return (f"{output}: an existing file without an image extension: -o names an image file "
+            f"({', '.join(FORMATS)}) or a directory")
+
+
+def check_folder(folder: Path) -> None:
+    """UserError unless `folder` is, or can be made, a directory to write in:
+    its nearest existing part a directory this process may write in."""
+    for existing in (folder, *folder.parents):
+        if existing.exists():
+            if not existing.is_dir():
+                raise UserError(f"{folder}: {existing} is not a directory")
+            if not os.access(existing, os.W_OK | os.X_OK):
+                raise UserError(f"{folder}: no permission to write in {existing}")
+            return
+        if existing.is_symlink():  # a dangling one: mkdir would fail on it
+            raise UserError(f"{folder}: {existing} is a broken symbolic link")
+
+
+def check_output_file(path: Path) -> Path:
+    """The file to write for an output at `path`: `path`, or the file a
+    symlink there names (the rename replaces that file, and the link
+    stays). UserError if the file system refuses its name, if something
+    other than a regular file is there (a directory, a device: a rename
+    would replace it), or if it is a link to a process's open file
+    (/dev/stdout: a rename would replace the link itself)."""
+    why = name_too_long(path)
+    if why:
+        raise UserError(f"{display(str(path), 80)}: {why}")
+    if path.is_symlink():
+        if _process_file(path):
+            raise UserError(f"{path}: a link to a process's open file, not a file to write "
+                            f"(images and timings are written to files)")
+        target = Path(os.path.realpath(path))
+        if not target.parent.is_dir():
+            raise UserError(f"{path}: a symbolic link to {target}, whose directory does not "
+                            f"exist")
+        path = target
+    if path.exists() and not path.is_file():
+        raise UserError(f"{path}: exists and is not a regular file")
+    return path
 
 
 def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
@@ -152,15 +227,19 @@ def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | N
 def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
                warn: Callable[[str], None] | None = None, policy: ReadPolicy | None = None,
                reserved: dict[Path, str] | None = None, *, fmt: str | None = None,
-               frames: frozenset[int] | None = None, strict: bool = True) -> Plan:
+               frames: FrameRanges | None = None, strict: bool = True,
+               exr_half: bool = False) -> Plan:
     """plan_jobs for a batch: `fmt` is the image format of a directory
-    output ('.png', '.npy', '.pfm'), `frames` the animation frames to
-    render (all by default; a static scene renders regardless). When not
-    `strict`, a scene that does not load is left out and listed in the
-    plan's `broken`, and the rest is planned; the output path's own errors
-    are raised either way."""
+    output ('.png', '.npy', '.pfm', '.exr'), `frames` the animation frames
+    to render (all by default; a static scene renders regardless),
+    `exr_half` writes .exr channels as half floats. When not `strict`, a
+    scene that does not load is left out and listed in the plan's
+    `broken`, and the rest is planned; the output path's own errors (a
+    format whose library is missing among them) are raised either way."""
     if not str(output).strip():  # Path("") would be the current directory
-        raise UserError("-o: needs a file or directory name, got ''")
+        raise UserError(f"-o: needs a file or directory name, got {quoted(str(output))}")
+    if str(output) == "-":
+        raise UserError("-o -: images are not written to stdout; give a file or a directory")
     paths = list(paths)
     loaded, broken = [], []
     for path in paths:
@@ -171,13 +250,19 @@ def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | 
                 raise
             broken.append(Broken(str(path), exc))
     scenes = [scene for scene, _ in loaded]
-    targets = output_paths(scenes, Path(output), reserved, fmt, frames, inputs=len(paths))
+    targets = output_paths(scenes, output, reserved, fmt, frames, inputs=len(paths))
     jobs = []
     for (scene, load_s), frames_of in zip(loaded, targets, strict=True):
         if not frames_of and warn is not None:
             warn(f"{scene.source}: --frames selects none of its {scene.frame_count} frames")
         for index, (frame, path) in enumerate(frames_of):
-            jobs.append(Job(scene, frame, path, load_s if index == 0 else 0.0))
+            jobs.append(Job(scene, frame, path, load_s if index == 0 else 0.0,
+                            exr_half=exr_half))
+    suffixes = {job.output.suffix.lower(): job.output for job in jobs}
+    for output_file in suffixes.values():
+        require_format(output_file)
+    if exr_half and set(suffixes) - {".exr"}:
+        raise UserError("--exr-half: applies to .exr outputs only (-o NAME.exr, or --format exr)")
     return Plan(jobs, broken)
 
 
@@ -191,17 +276,24 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     return entry
 
 
-def run_job(job: Job, renderer, exclusive: bool = False) -> JobResult:
+def run_job(job: Job, renderer, exclusive: bool = False,
+            on_rows: Callable[[int], None] | None = None) -> JobResult:
     """Render one job, writing its image band by band as it is made (see
     image.ImageWriter: the file appears complete, or not at all; with
-    `exclusive`, a file already there is kept); any error becomes the
-    result's."""
+    `exclusive`, a file already there is kept); `on_rows(pixels)` follows
+    each band written; any error becomes the result's."""
     try:
         scene = job.static_scene()
         settings = scene.render
         with ImageWriter(job.output, settings.width, settings.height, settings.gamma,
-                         exclusive=exclusive) as out:
-            result = renderer.render(scene, rows=out.write_rows)
+                         exclusive=exclusive, half=job.exr_half) as out:
+
+            def write(rows: np.ndarray) -> None:
+                out.write_rows(rows)
+                if on_rows is not None:
+                    on_rows(rows.shape[0] * rows.shape[1])
+
+            result = renderer.render(scene, rows=write)
         write_s = out.seconds
     except Exception as exc:  # the job's own failure: reported, the loop decides
         return JobResult(job, error=exc)
@@ -226,10 +318,11 @@ class ResultLog:
 
     def unless_existing(self, jobs: list[Job], skip_existing: bool) -> list[Job]:
         """`jobs` less, with `skip_existing`, those whose output is there
-        already: each of those is added as a skipped result."""
+        already, a whole image of the frame's size (not a stub, an empty
+        file or a folder): each of those is added as a skipped result."""
         todo = []
         for job in jobs:
-            if skip_existing and job.output.exists():
+            if skip_existing and _already_there(job):
                 self.add(JobResult(job, skipped=True))
             else:
                 todo.append(job)
@@ -256,23 +349,32 @@ def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict
     return refused
 
 
+def _already_there(job: Job) -> bool:
+    settings = job.scene.render
+    return is_complete_image(job.output, settings.width, settings.height)
+
+
 def make_folders(jobs: Iterable[Job]) -> None:
     """The output folders of `jobs`, created (only once a run can start: a
-    run that cannot creates nothing)."""
+    run that cannot creates nothing), less the temporary files that killed
+    runs left in them (files.remove_stale_temporaries)."""
     for folder in dict.fromkeys(job.output.parent for job in jobs):
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"{folder}: cannot create the directory: {exc.strerror}") from None
+        remove_stale_temporaries(folder)
 
 
 def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
              progress: Callable[[int, int, JobResult], None] | None = None,
              keep_going: bool = False, max_memory: int | None = None,
-             skip_existing: bool = False) -> list[JobResult]:
+             skip_existing: bool = False,
+             bands: Callable[[Job, int], None] | None = None) -> list[JobResult]:
     """Run `jobs` in order with one renderer from `renderer_factory()` (made
     before the first job: a renderer that cannot be made is an error of the
-    whole run, raised). `progress(done, total, result)` follows each job.
+    whole run, raised). `progress(done, total, result)` follows each job,
+    `bands(job, pixels)` each band of its image written (0 as it starts).
 
     A job that would not fit in memory, or in `max_memory` bytes (see
     memory_refusals), is refused before anything renders: the run raises
@@ -293,7 +395,10 @@ def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
     runnable = [job for job in jobs if id(job.scene) not in refused]
     make_folders(runnable)
     for job in log.unless_existing(runnable, skip_existing):
-        log.add(run_job(job, renderer))
+        if bands is not None:
+            bands(job, 0)
+        log.add(run_job(job, renderer,
+                        on_rows=None if bands is None else functools.partial(bands, job)))
         if not log.results[-1].ok and not keep_going:
             break
     return log.results

@@ -11,6 +11,8 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -42,16 +44,31 @@ def test_inputs_are_files_folders_and_globs(tmp_path):
                                            "matches no .toml or .json file"]
 
 
-@pytest.mark.parametrize("text, frames", [("3", {3}), ("1-3,7", {1, 2, 3, 7}),
-                                          (" 2-2 , 5-6", {2, 5, 6})])
+@pytest.mark.parametrize("text, frames", [("3", [3]), ("1-3,7", [1, 2, 3, 7]),
+                                          (" 2-2 , 5-6", [2, 5, 6]), ("7,1-3,2-4", [1, 2, 3, 4, 7]),
+                                          ("5-99999999999", [5, 6, 7, 8, 9, 10])])
 def test_frame_lists(text, frames):
-    assert parse_frames(text) == frames
+    assert parse_frames(text).of(10) == frames
 
 
-@pytest.mark.parametrize("text", ["", "0", "3-1", "a-b", "1-", "-4", "1-99999999"])
+@pytest.mark.parametrize("text", ["", "0", "3-1", "a-b", "1-", "-4", "1,,2", "9" * 5000])
 def test_bad_frame_lists(text):
     with pytest.raises(UserError, match="--frames"):
         parse_frames(text)
+
+
+def test_frame_ranges_far_past_the_end_cost_nothing():
+    import tracemalloc
+
+    text = ",".join(f"{i}-10000000" for i in range(1, 41))  # 40 ranges: 400M frames unclipped
+    tracemalloc.start()
+    started = time.perf_counter()
+    frames = parse_frames(text).of(12)
+    seconds = time.perf_counter() - started
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert frames == list(range(1, 13))
+    assert seconds < 0.1 and peak < 1 << 20, (seconds, peak)
 
 
 @requires_device
@@ -159,6 +176,28 @@ def test_output_paths_say_what_they_mean(tmp_path, capsys):
     assert "--format npy contradicts the extension .png" in capsys.readouterr().err
 
 
+def test_a_long_frame_is_counted_in_pixels_too(capsys):
+    job = SimpleNamespace(output=Path("big.png"), static_scene=lambda: SimpleNamespace(
+        render=SimpleNamespace(width=16384, height=16384)))
+    shown = Progress(1, enabled=True, band_after_s=0.0)  # as if the frame had taken long
+    shown.band(job, 0)
+    for _ in range(4):
+        shown.band(job, 16384 * 1024)
+    assert shown.pixels.n == 4 * 16384 * 1024 and shown.pixels.total == 16384 * 16384
+    shown.advance()
+    assert shown.pixels is None  # each frame gets a bar of its own
+    shown.close()
+    assert "big.png" in capsys.readouterr().err  # the pixel bar was drawn, named by its file
+    quick = Progress(1, enabled=True)  # the default: only past BAND_BAR_AFTER_S
+    quick.band(job, 0)
+    quick.band(job, 100)
+    quick.close()
+    assert "big.png" not in capsys.readouterr().err
+    silent = Progress(1, enabled=False)  # -q, or not a terminal: nothing at all
+    silent.band(job, 0)
+    assert silent.pixels is None
+
+
 def test_the_progress_bar_only_on_a_terminal(capsys):
     quiet = Progress(5)  # stderr is captured here, not a terminal
     assert quiet.bar is None
@@ -258,3 +297,56 @@ frame = 100
     assert len(list((tmp_path / "out").iterdir())) == 100
     assert len(builds) == 1  # the tree, once
     assert packed.count(True) == 1  # the mesh packed and uploaded once, 99 frames reuse it
+
+
+# The CLI in a child process, each --reference frame made to take 0.1 s:
+# long enough for a signal or a closed pipe to land mid-batch.
+SLOW_CLI = """
+import sys, time
+from pycl_render import reference
+real = reference.ReferenceRenderer.render
+def slow(self, *args, **kwargs):
+    time.sleep(0.1)
+    return real(self, *args, **kwargs)
+reference.ReferenceRenderer.render = slow
+from pycl_render.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def slow_render(out, *extra):
+    return subprocess.Popen([sys.executable, "-c", SLOW_CLI, "render",
+                             str(SCENES / "animated.toml"), "-o", str(out), "--reference",
+                             "--width", "4", "--height", "2", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_end_as_ctrl_c_does(tmp_path, signum):
+    out = tmp_path / "out"
+    proc = slow_render(out)
+    assert proc.stdout.readline().startswith(str(out / "animated_0001.png"))
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signum, err
+    name = signal.Signals(signum).name
+    (line,) = err.splitlines()
+    assert line.startswith(f"pycl-render: interrupted by {name} after ") and \
+        line.endswith("outputs written, none partial; --skip-existing resumes"), line
+    names = sorted(p.name for p in out.iterdir())
+    assert 1 <= len(names) < 12 and not [n for n in names if n.endswith(".tmp")]
+    resumed = slow_render(out, "--skip-existing", "-q")
+    _, err = resumed.communicate(timeout=60)
+    assert resumed.returncode == 0 and f"{12 - len(names)} rendered, {len(names)} skipped" in err
+
+
+def test_a_reader_that_stops_reading_does_not_stop_the_batch(tmp_path):
+    # `pycl-render render ... | head -1`: the lines go nowhere, the frames are all written.
+    out = tmp_path / "out"
+    proc = slow_render(out)
+    assert proc.stdout.readline().startswith(str(out / "animated_0001.png"))
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) == 0, err
+    assert err == "pycl-render: 12 rendered, 0 failed\n"
+    assert len(list(out.iterdir())) == 12

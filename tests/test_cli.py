@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -13,6 +14,7 @@ import pytest
 from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
+from pycl_render.errors import OutputError
 from pycl_render.image import encode_8bit, read_pfm
 
 TIMING_KEYS = {"scene", "renderer", "device", "load_s", "build_s", "render_s", "write_s"}
@@ -142,14 +144,34 @@ def test_timings_on_the_image_is_refused(tmp_path, scene_file, capsys):
     assert not out.exists()
 
 
-def test_write_failures_exit_1_in_one_line(tmp_path, scene_file, capsys):
-    folder = tmp_path / "a_dir"
-    folder.mkdir()
+def test_write_failures_exit_1_in_one_line(tmp_path, scene_file, capsys, monkeypatch):
+    from pycl_render.cli import render
+
+    def full_disk(path, write):
+        raise OutputError(f"{path}: cannot write: No space left on device")
+
+    monkeypatch.setattr(render, "atomic_write", full_disk)
+    timings = tmp_path / "t.json"
     assert main(["render", str(scene_file), "-o", str(tmp_path / "x.npy"), "--reference",
-                 "--timings", str(folder)]) == 1
+                 "--timings", str(timings)]) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"{folder}: cannot write" in err
-    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+    assert err == f"pycl-render: {timings}: cannot write: No space left on device\n"
+
+
+@pytest.mark.parametrize("timings, message", [
+    ("a_dir", "a_dir: is a directory; --timings needs a file name"),
+    ("", "--timings: needs a file name, got ''"),
+    ("t" * 256 + ".json", "the file name is longer than this file system allows"),
+    ("no_dir/t.json", "directory .*no_dir does not exist"),
+    ("/dev/stdout", "/dev/stdout: a link to a process's open file")])
+def test_timings_paths_are_checked_before_anything_renders(tmp_path, scene_file, capsys,
+                                                           timings, message):
+    (tmp_path / "a_dir").mkdir()
+    argv = ["render", str(scene_file), "-o", str(tmp_path / "x.npy"), "--reference"]
+    assert main([*argv, "--timings", str(tmp_path / timings) if timings else timings]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert re.search(message, line), line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_dir", "ball.json"]
 
 
 def test_a_run_that_cannot_start_creates_nothing(tmp_path, scene_file):

@@ -6,14 +6,25 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 import threading
+import time
+from pathlib import Path
 
 import pytest
 from conftest import base_scene
 
 from pycl_render import SceneError, load_scene
 from pycl_render.cli import main
-from pycl_render.files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy, quoted
+from pycl_render.files import (
+    ALLOW_PATHS_ENV,
+    MAX_FILE_BYTES_ENV,
+    ReadPolicy,
+    create_temporary,
+    quoted,
+    remove_stale_temporaries,
+)
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
 SECRET = "root:x:0:0:SECRET-LINE-THAT-MUST-NOT-LEAK:/root:/bin/bash"
@@ -145,3 +156,73 @@ def test_keys_with_control_characters_give_one_line(tmp_path):
         load_scene(path)
     assert "\n" not in str(info.value) and "\x1b" not in str(info.value)
     assert "unknown key" in str(info.value)
+
+
+# A process that writes an output's temporary file (files.create_temporary),
+# then either holds it (a run still writing) or dies without cleaning up.
+WRITER = """
+import os, sys, time
+from pathlib import Path
+from pycl_render.files import create_temporary
+fd, tmp = create_temporary(Path(sys.argv[1]))
+print(tmp, flush=True)
+if sys.argv[2] == "hold":
+    time.sleep(60)
+os._exit(0)  # as SIGKILL or a crash would: no cleanup
+"""
+
+
+def temporary_of(output, mode):
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(output), mode],
+                            stdout=subprocess.PIPE, text=True)
+    tmp = Path(proc.stdout.readline().strip())
+    assert tmp.exists() and tmp.name.startswith(f".{output.name}.")
+    if mode != "hold":
+        proc.wait(timeout=30)
+    return proc, tmp
+
+
+def age(path, seconds=60):
+    past = time.time() - seconds
+    os.utime(path, (past, past))
+
+
+def test_only_the_temporaries_of_dead_writers_are_removed(tmp_path):
+    _, dead = temporary_of(tmp_path / "a.png", "exit")
+    holder, live = temporary_of(tmp_path / "b.png", "hold")
+    try:
+        _, young = temporary_of(tmp_path / "c.png", "exit")
+        others = [tmp_path / ".a.png.0123456789ab.tmp", tmp_path / "notes.tmp"]
+        for path in others:
+            path.write_text("not ours")
+        for path in (dead, live, *others):
+            age(path)
+        assert remove_stale_temporaries(tmp_path) == [dead]
+        assert live.exists() and young.exists() and all(p.exists() for p in others)
+        age(young)  # a file this young may be one its writer has not locked yet
+        assert remove_stale_temporaries(tmp_path) == [young]
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+    assert remove_stale_temporaries(tmp_path) == [live]  # its writer is gone now
+
+
+def test_a_run_into_a_folder_removes_what_killed_runs_left(tmp_path):
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps(base_scene()))
+    out = tmp_path / "out"
+    out.mkdir()
+    _, stale = temporary_of(out / "s.png", "exit")
+    age(stale)
+    assert main(["render", str(scene), "-o", str(out), "--reference", "--width", "4",
+                 "--height", "2", "-q"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["s.png"]
+
+
+def test_a_name_the_file_system_takes_is_written_whatever_its_length(tmp_path):
+    # The temporary name adds its PID and tag: the name in it is cut to fit.
+    output = tmp_path / ("n" * (250 - len(".png")) + ".png")
+    fd, tmp = create_temporary(output)
+    os.close(fd)
+    assert len(tmp.name) <= 255 and tmp.name.startswith(".nnn")
+    assert remove_stale_temporaries(tmp_path) == []  # ours, and young

@@ -121,7 +121,15 @@ def test_no_file_is_planned_twice(tmp_path):
 
 
 @pytest.mark.parametrize("output, message", [
-    ("", "-o: needs a file or directory name"), (".png", "-o needs a name before the extension")])
+    ("", "-o: needs a file or directory name"), (".png", "-o needs a name before the extension"),
+    ("-", "-o -: images are not written to stdout"),
+    ("/dev/null", "not a regular file or a directory .*use pycl-render bench"),
+    ("a.json", "an existing file without an image extension: -o names an image file"),
+    ("a.json/x", "a.json is not a directory"),
+    ("/dev/stdout", "a link to a process's open file"), ("/dev/fd/1", "a process's open file"),
+    ("y" * 300, "the folder name 'yyy.* is longer than this file system allows"),
+    ("y" * 300 + ".png", "the file name is longer than this file system allows \\(304 bytes"),
+])
 def test_output_names_that_mean_nothing(tmp_path, scenes, output, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(UserError, match=message):
@@ -162,3 +170,49 @@ def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, mo
     (result,) = run_jobs(plan_jobs(scenes[:1], "/proc/x.png"), FakeRenderer)
     assert isinstance(result.error, OutputError)
     assert "/proc/x.png: cannot write" in str(result.error)
+
+
+def test_a_trailing_slash_means_a_directory(tmp_path, scenes):
+    jobs = plan_jobs(scenes[:1], f"{tmp_path / 'new.png'}/")
+    assert [job.output for job in jobs] == [tmp_path / "new.png" / "a.png"]
+    (tmp_path / "file.png").write_text("")
+    with pytest.raises(UserError, match="file.png: an existing file without an image extension"):
+        plan_jobs(scenes[:1], f"{tmp_path / 'file.png'}/")
+
+
+def test_something_not_a_file_at_an_output_path_is_refused_before_rendering(tmp_path, scenes):
+    (tmp_path / "out" / "a.png").mkdir(parents=True)
+    with pytest.raises(UserError, match="a.png: exists and is not a regular file"):
+        plan_jobs(scenes[:1], tmp_path / "out")
+
+
+def test_skip_existing_renders_again_what_is_not_a_whole_image(tmp_path, scenes):
+    jobs = plan_jobs([scenes[0], scenes[2]], tmp_path / "out")
+    first = run_jobs(jobs, FakeRenderer)
+    assert all(r.ok and not r.skipped for r in first)
+    (tmp_path / "out" / "c.png").write_bytes(b"\x89PNG\r\n\x1a\n")  # a stub: the header only
+    again = run_jobs(jobs, FakeRenderer, skip_existing=True)
+    assert [(r.job.output.name, r.skipped) for r in again] == [("a.png", True), ("c.png", False)]
+    (tmp_path / "out" / "a.png").write_bytes(b"")
+    resized = plan_jobs([scenes[2]], tmp_path / "out", {"width": 8})  # a whole image, wrong size
+    assert [r.skipped for r in run_jobs(resized, FakeRenderer, skip_existing=True)] == [False]
+    # a.png empty, c.png 8 pixels wide: both again, and then both are there
+    assert [r.skipped for r in run_jobs(jobs, FakeRenderer, skip_existing=True)] == [False, False]
+    assert [r.skipped for r in run_jobs(jobs, FakeRenderer, skip_existing=True)] == [True, True]
+
+
+def test_bands_are_reported_as_they_are_written(tmp_path, scenes):
+    jobs = plan_jobs([scenes[0], scenes[2]], tmp_path / "out")
+    seen = []
+    run_jobs(jobs, FakeRenderer, bands=lambda job, pixels: seen.append((job.output.name, pixels)))
+    # FakeRenderer writes each 32x24 image as a band of 1 row and one of 23
+    assert seen == [("a.png", 0), ("a.png", 32), ("a.png", 32 * 23),
+                    ("c.png", 0), ("c.png", 32), ("c.png", 32 * 23)]
+
+
+def test_an_output_through_a_symlink_replaces_the_file_it_names(tmp_path, scenes):
+    (tmp_path / "link.png").symlink_to("real.png")
+    (job,) = plan_jobs(scenes[:1], tmp_path / "link.png")
+    assert job.output == tmp_path / "real.png"
+    run_jobs([job], FakeRenderer)
+    assert (tmp_path / "link.png").is_symlink() and (tmp_path / "real.png").stat().st_size > 0

@@ -8,7 +8,9 @@ import os
 import signal
 import sys
 import threading
+import warnings
 
+from ..batch import STOP_SIGNALS, discard, raise_interrupted
 from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
 from . import bench, devices, info, profile, render, tradeoff, validate
 from .options import error_text
@@ -36,32 +38,45 @@ def _report(exc: Exception, verbose: bool) -> None:
     print(error_text(exc, verbose), file=sys.stderr)
 
 
-def _terminated(signum, frame):
-    # SIGTERM unwinds like Ctrl-C: temporary files are removed on the way out.
-    raise SystemExit(128 + signum)
+def _stop_on_signals() -> dict:
+    """SIGTERM and SIGHUP unwind like Ctrl-C (temporary files are removed on
+    the way out); only in the main thread, and not where the caller chose
+    to ignore them (`nohup`). Returns the handlers replaced."""
+    replaced = {}
+    if threading.current_thread() is not threading.main_thread():
+        return replaced
+    for signum in STOP_SIGNALS:
+        if signum != signal.SIGINT and signal.getsignal(signum) is signal.SIG_DFL:
+            replaced[signum] = signal.signal(signum, raise_interrupted)
+    return replaced
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    # Only in the main thread, and not where the caller chose to ignore SIGTERM.
-    previous = None
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:
-        previous = signal.signal(signal.SIGTERM, _terminated)
+    replaced = _stop_on_signals()
     args.verbose = args.verbose or os.environ.get(VERBOSE_ENV, "").strip() not in ("", "0")
     try:
-        return COMMANDS[args.command].run(args)
+        with warnings.catch_warnings():
+            # NumPy's RuntimeWarnings (overflow, invalid value) name a line of
+            # our code, not the user's input: every input they could come from
+            # is checked and said in one line, and images are checked finite
+            # before they are written. They are for the tests, not a terminal.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return COMMANDS[args.command].run(args)
     except (SceneError, UserError) as exc:
         _report(exc, args.verbose)
         return 2
     except (BuildError, DeviceError, OutputError) as exc:  # the device, or the disk: not the input
         _report(exc, args.verbose)
         return 1
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt as exc:
+        return 128 + getattr(exc, "signum", signal.SIGINT)
+    except BrokenPipeError:  # `pycl-render devices | head -1`: the reader has what it wanted
+        discard(sys.stdout)
+        return 1
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in replaced.items():
+            signal.signal(signum, handler)
 
 
 __all__ = ["main", "parser"]

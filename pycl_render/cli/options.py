@@ -9,7 +9,15 @@ import os
 from pathlib import Path
 
 from ..errors import UserError
-from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy, quoted
+from ..files import (
+    ALLOW_PATHS_ENV,
+    MAX_FILE_BYTES_ENV,
+    ReadPolicy,
+    display,
+    name_too_long,
+    quoted,
+)
+from ..jobs import check_output_file
 from ..memory import parse_size
 from ..scene import KERNEL_PATHS, MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, TRIANGLE_TESTS
 
@@ -162,14 +170,24 @@ def overrides(args: argparse.Namespace) -> dict:
     return changes
 
 
-def output_file(value: str | None) -> Path | None:
-    """The path of an output file option, whose directory must exist."""
-    if not value:
+def output_file(value: str | None, option: str = "the output file") -> Path | None:
+    """The path of the output file option `option` (None when not given),
+    checked as the images' paths are, before anything runs: its directory
+    exists, nothing but a regular file is there, the file system takes its
+    name."""
+    if value is None:
         return None
+    if not value.strip() or value.endswith(("/", os.sep)):
+        raise UserError(f"{option}: needs a file name, got {quoted(value)}")
     path = Path(value)
+    why = name_too_long(path)  # first: a stat of such a name fails
+    if why:
+        raise UserError(f"{display(value, 80)}: {why}")
     if not path.parent.is_dir():
         raise UserError(f"{path}: directory {path.parent} does not exist")
-    return path
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory; {option} needs a file name")
+    return check_output_file(path)
 
 
 def error_text(exc: Exception, verbose: bool) -> str:

@@ -5,12 +5,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
-from pathlib import Path
 
-from ..batch import Progress, expand_inputs, parse_frames, second_interrupt_kills, summary
+from ..batch import (
+    Progress,
+    expand_inputs,
+    parse_frames,
+    second_interrupt_kills,
+    summary,
+    write_line,
+)
 from ..errors import SceneError, UserError
+from ..files import remove_stale_temporaries
 from ..image import FORMATS, atomic_write
 from ..jobs import JobResult, plan_batch, run_jobs
 from . import options
@@ -23,27 +31,36 @@ def add_parser(sub) -> None:
                     "checked first: the broken ones are reported, the rest render, and the run "
                     "ends with a summary (exit 1 if anything failed; 2 if nothing could render). "
                     "Every file is written under a temporary name and renamed, so a failed or "
-                    "interrupted render leaves nothing behind. Ctrl-C stops after the band being "
-                    "rendered; a second Ctrl-C kills at once.")
+                    "interrupted render leaves nothing behind (and what a killed one left, the "
+                    "next run into the folder removes). Ctrl-C, SIGTERM and SIGHUP stop after the "
+                    "band being rendered; a second one kills at once.")
     p.add_argument("scenes", nargs="+", metavar="SCENE",
                    help=".toml or .json scene files, folders (their .toml and .json files) or "
                         "glob patterns ('shots/*.toml', 'shots/**/*.json')")
     p.add_argument("-o", "--output", required=True, metavar="OUT",
-                   help="an image file for one scene, its extension the format (.png 8-bit "
-                        "gamma-encoded; .npy, .pfm linear float32); an animation then writes "
-                        "<OUT stem>_0001<ext> ... beside it. Otherwise a directory (created if "
-                        "missing) receiving <scene stem>.<--format> and <stem>_0001.<--format> ...")
+                   help="an image file for one scene, its extension the format (.png 8-bit, "
+                        "sRGB-encoded unless render.gamma says otherwise; .npy, .pfm, .exr "
+                        "linear float32; .exr needs pip install 'pycl-render[exr]'); an "
+                        "animation then writes "
+                        "<OUT stem>_0001<ext> ... beside it. Otherwise, or ending in '/', a "
+                        "directory (created if missing) receiving <scene stem>.<--format> and "
+                        "<stem>_0001.<--format> ...")
     p.add_argument("--format", choices=[f[1:] for f in FORMATS],
                    help="the image format of a directory -o (default png)")
+    p.add_argument("--exr-half", action="store_true",
+                   help=".exr outputs in 16-bit half floats (half the size; values up to 65504, "
+                        "about 3 significant digits) instead of float32")
     p.add_argument("--frames", metavar="LIST",
                    help="render only these frames of each animation, e.g. 1-10,20,30-40 (from 1; "
                         "static scenes render regardless), to split an animation between machines")
     p.add_argument("--skip-existing", action="store_true",
-                   help="leave outputs that exist alone: resumes an interrupted batch")
+                   help="leave outputs alone that are already whole images of the frame's size "
+                        "(not a stub or an empty file): resumes an interrupted batch")
     p.add_argument("--strict", action="store_true",
                    help="refuse the whole batch, rendering nothing, if any scene is broken")
     p.add_argument("-q", "--quiet", action="store_true",
-                   help="no line per output on stdout (errors and the summary still go to stderr)")
+                   help="no line per output on stdout and no progress bars (errors and the "
+                        "summary still go to stderr)")
     options.add_overrides(p)
     p.add_argument("--reference", action="store_true",
                    help="render with the NumPy float64 reference instead of OpenCL (slow)")
@@ -92,8 +109,8 @@ def run(args: argparse.Namespace) -> int:
     changes = options.overrides(args)
     if args.reference:  # float64 NumPy: the scene is checked against fp64's range of scales
         changes["precision"] = "fp64"
-    frames = parse_frames(args.frames) if args.frames else None
-    timings_path = options.output_file(args.timings)
+    frames = parse_frames(args.frames) if args.frames is not None else None
+    timings_path = options.output_file(args.timings, "--timings")
     limit = options.max_memory(args)
     paths, nothing = expand_inputs(args.scenes)
     if nothing and args.strict:
@@ -101,24 +118,26 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{item}: {why}")
 
     def warn(warning: str) -> None:
-        print(f"warning: {warning}", file=sys.stderr)
+        write_line(f"warning: {warning}", sys.stderr)
 
-    plan = plan_batch(paths, Path(args.output), changes, warn=warn,
+    plan = plan_batch(paths, args.output, changes, warn=warn,
                       policy=options.read_policy(args),
                       reserved={timings_path: "--timings"} if timings_path else None,
                       fmt=f".{args.format}" if args.format else None, frames=frames,
-                      strict=args.strict)
+                      strict=args.strict, exr_half=args.exr_half)
     errors: list[Exception] = [UserError(f"{item}: {why}") for item, why in nothing]
     errors += [b.error for b in plan.broken]
     for error in errors:
-        print(f"pycl-render: {error}", file=sys.stderr)
+        write_line(f"pycl-render: {error}", sys.stderr)
     if not plan.jobs:
         if not errors:
-            print("pycl-render: nothing to render (--frames selects no frame)", file=sys.stderr)
+            write_line("pycl-render: nothing to render (--frames selects no frame)", sys.stderr)
         return _exit_status(errors, rendered_any=False)
+    if timings_path:
+        remove_stale_temporaries(timings_path.parent)
 
     results: list[JobResult] = []
-    progress = Progress(len(plan.jobs))
+    progress = Progress(len(plan.jobs), enabled=False if args.quiet else None)
     started = time.perf_counter()
 
     def follow(done: int, total: int, result: JobResult) -> None:
@@ -137,17 +156,20 @@ def run(args: argparse.Namespace) -> int:
     try:
         with second_interrupt_kills():
             if args.scheduler or args.workers is not None:
-                _run_on_cluster(args, plan.jobs, follow)
+                _run_on_cluster(args, plan.jobs, follow, limit)
             else:
                 run_jobs(plan.jobs, _renderer_factory(args), follow, keep_going=not args.strict,
-                         max_memory=limit, skip_existing=args.skip_existing)
-    except KeyboardInterrupt:
+                         max_memory=limit, skip_existing=args.skip_existing,
+                         bands=progress.band)
+    except KeyboardInterrupt as exc:
         progress.close()
+        signum = getattr(exc, "signum", signal.SIGINT)
         written = sum(1 for r in results if r.ok and not r.skipped)
-        print(f"pycl-render: interrupted after {time.perf_counter() - started:.1f} s: "
-              f"{written} of {len(plan.jobs)} outputs written, none partial; --skip-existing "
-              "resumes", file=sys.stderr)
-        return 130
+        by = "" if signum == signal.SIGINT else f" by {signal.Signals(signum).name}"
+        write_line(f"pycl-render: interrupted{by} after {time.perf_counter() - started:.1f} s: "
+                   f"{written} of {len(plan.jobs)} outputs written, none partial; "
+                   "--skip-existing resumes", sys.stderr)
+        return 128 + signum
     finally:
         progress.close()
     rendered = sum(1 for r in results if r.ok and not r.skipped)
@@ -158,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
         text = json.dumps(entries, indent=2) + "\n"
         atomic_write(timings_path, lambda f: f.write(text.encode()))
     if len(plan.jobs) + len(plan.broken) + len(nothing) > 1 or skipped:
-        print(f"pycl-render: {summary(rendered, skipped, len(errors))}", file=sys.stderr)
+        write_line(f"pycl-render: {summary(rendered, skipped, len(errors))}", sys.stderr)
     return _exit_status(errors, rendered_any=rendered + skipped > 0)
 
 
@@ -172,9 +194,10 @@ def _exit_status(errors: list[Exception], rendered_any: bool) -> int:
     return 2 if users and not rendered_any else 1
 
 
-def _run_on_cluster(args: argparse.Namespace, jobs, follow) -> None:
+def _run_on_cluster(args: argparse.Namespace, jobs, follow, max_memory: int | None) -> None:
     from ..cluster import connect, run_on_cluster
 
     with connect(args.scheduler, args.workers) as client:
         run_on_cluster(jobs, client, args.device, shared_output=args.shared_output,
-                       skip_existing=args.skip_existing, progress=follow)
+                       skip_existing=args.skip_existing, progress=follow,
+                       max_memory=max_memory, keep_going=not args.strict)
