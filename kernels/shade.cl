@@ -39,17 +39,25 @@ PR_INLINE real3 pr_texel(const pr_scene* scene, pr_texture t, int x, int y)
 }
 
 /* Bilinear, wrapping, in linear light (textures.py: the reference's same
- * arithmetic): v runs up the image, texel centres at half-integers. */
+ * arithmetic): v runs up the image, texel centres at half-integers.
+ * Whatever the coordinates (an infinite or NaN one included), the texels
+ * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
+ * NaN to 0), and the indices checked again after the conversion to int,
+ * which fast math's finite-only assumption could otherwise leave wild. */
 PR_INLINE real3 pr_sample_texture(const pr_scene* scene, int index, real2 uv)
 {
     const pr_texture t = scene->textures[index];
-    const real u = uv.x - floor(uv.x), v = uv.y - floor(uv.y);
+    real u = uv.x - floor(uv.x), v = uv.y - floor(uv.y);
+    u = u > (real)0 ? (u < (real)1 ? u : (real)1) : (real)0;
+    v = v > (real)0 ? (v < (real)1 ? v : (real)1) : (real)0;
     const real x = u * (real)t.width - (real)0.5, y = ((real)1 - v) * (real)t.height - (real)0.5;
     const real fx0 = floor(x), fy0 = floor(y);
     const real fx = x - fx0, fy = y - fy0;
     int x0 = (int)fx0, y0 = (int)fy0;
     x0 = x0 < 0 ? x0 + t.width : x0;
     y0 = y0 < 0 ? y0 + t.height : y0;
+    x0 = x0 >= 0 && x0 < t.width ? x0 : 0;
+    y0 = y0 >= 0 && y0 < t.height ? y0 : 0;
     const int x1 = x0 + 1 == t.width ? 0 : x0 + 1, y1 = y0 + 1 == t.height ? 0 : y0 + 1;
     const real3 a = pr_texel(scene, t, x0, y0), b = pr_texel(scene, t, x1, y0);
     const real3 c = pr_texel(scene, t, x0, y1), d = pr_texel(scene, t, x1, y1);

@@ -3,20 +3,24 @@
 A fitted camera keeps its viewing direction (look_at - position), `up` and
 `fov`: look_at moves to the centre of the bounds of every object but
 planes (which have none), and position backs away along the viewing
-direction until the bounds' bounding sphere fits the narrower of the
-vertical and horizontal fields of view (docs/scene-format.md, "Camera").
+direction until the eight corners of the bounds project inside the frame,
+less `fit_margin` of each half-width and half-height (docs/scene-format.md,
+"Camera"). Fitting the corners, not the bounds' bounding sphere, lets a
+model fill the frame: the sphere left a typical model at 55-65% of it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
 
-# A hint that a mesh was written Z-up: z its longest extent, at least this many times
-# its y extent (a figure standing on the xy plane looks lying down in Y-up).
-Z_UP_RATIO = 1.5
+from .geometry import unit_vectors
+
+DEFAULT_FIT_MARGIN = 0.05
+MAX_FIT_MARGIN = 0.45  # beyond it the frame left to the model is a sliver
 
 
 def object_bounds(obj) -> tuple[np.ndarray, np.ndarray] | None:
@@ -43,25 +47,25 @@ def scene_bounds(objects) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def fit_camera(camera, bounds: tuple[np.ndarray, np.ndarray], width: int,
-               height: int):
+               height: int, margin: float = DEFAULT_FIT_MARGIN):
     """`camera` moved so that `bounds` fill its view (see the module)."""
-    lo, hi = bounds
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
     centre = (lo + hi) / 2
-    radius = float(np.linalg.norm(hi - lo)) / 2
-    direction = np.subtract(camera.look_at, camera.position, dtype=np.float64)
-    direction /= np.linalg.norm(direction)
-    half_v = math.radians(camera.fov) / 2
-    half_h = math.atan(math.tan(half_v) * width / height)
-    distance = radius / math.sin(min(half_v, half_h))
-    position = centre - direction * distance
+    forward = unit_vectors(np.subtract(camera.look_at, camera.position, dtype=np.float64))
+    right = unit_vectors(np.cross(forward, unit_vectors(camera.up)))
+    up = np.cross(right, forward)
+    tan_v = math.tan(math.radians(camera.fov) / 2) * (1 - margin)
+    tan_h = tan_v * width / height
+    # Each corner, relative to the centre, in the camera's frame: it is in
+    # view from distance D when |x| <= tan_h (D + z) and |y| <= tan_v (D + z).
+    corners = np.array(list(itertools.product(*zip(lo, hi, strict=True)))) - centre
+    x, y, z = corners @ right, corners @ up, corners @ forward
+    with np.errstate(over="ignore", invalid="ignore"):  # a tiny fov: the caller checks
+        distance = float(np.max(np.maximum(np.abs(x) / tan_h, np.abs(y) / tan_v) - z))
+        # A box seen edge-on could put a corner on the eye: keep every corner
+        # in front of it, by a sliver of the box's size.
+        size = float(np.max(hi - lo))
+        distance = max(distance, float(np.max(-z)) + 1e-3 * size, 1e-3 * size)
+        position = centre - forward * distance
     return dataclasses.replace(camera, position=tuple(map(float, position)),
                                look_at=tuple(map(float, centre)))
-
-
-def looks_z_up(lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether a model's bounds suggest it was written with z up: its longest
-    extent along z, and much longer than along y (a conservative hint: a
-    model as wide as it is tall says nothing)."""
-    extent = hi - lo
-    return bool(extent[2] >= Z_UP_RATIO * extent[1] and extent[2] >= extent[0] and
-                extent[2] > 0)

@@ -98,3 +98,14 @@ def unit_normals(e1: np.ndarray, e2: np.ndarray, normal: np.ndarray | None = Non
         (m,) = _unit_scaled(cross(*_unit_scaled(e1[again], e2[again])))
         out[again] = m / np.sqrt(length2(m))[:, None]
     return out.reshape(shape)
+
+
+def unit_vectors(v) -> np.ndarray:
+    """normalize(v) of (..., 3) vectors of any finite size, scaled exactly to
+    unit size first: a 1e-300 vector (whose squared length underflows) gives
+    its direction, not zero or NaN. Zero vectors stay zero."""
+    v = np.asarray(v, dtype=np.float64)
+    (scaled,) = _unit_scaled(v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = scaled / np.sqrt(length2(scaled))[..., None]
+    return np.where(np.isfinite(out), out, 0.0)

@@ -1,18 +1,20 @@
 """`pycl-render info`: what a scene holds, per object and in total, before
 anything is rendered: bounds, triangle and vertex counts, materials and
-textures, shading, the device memory it will take and the features its
-program compiles, with a hint when a mesh looks Z-up."""
+textures, shading, each mesh's file format, the device memory it will take
+and the features its program compiles."""
 
 from __future__ import annotations
 
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import memory
 from .features import Features, features_for
-from .framing import looks_z_up, object_bounds, scene_bounds
+from .files import display
+from .framing import object_bounds, scene_bounds
 from .render import band_pixels
 from .resources import gib
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
@@ -40,16 +42,18 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
         return entry
     assert isinstance(obj, Mesh)
     counts = Counter(np.asarray(obj.face_materials()).tolist())
-    entry.update(file=str(obj.file), triangles=len(obj.corners), vertices=obj.vertices,
+    entry.update(file=str(obj.file), format=mesh_format(obj.file), triangles=len(obj.corners),
+                 vertices=obj.vertices,
                  shading="smooth" if obj.shaded_smooth else "flat",
                  texcoords=obj.texcoords is not None,
                  materials={scene.materials[k].name: n for k, n in sorted(counts.items())})
-    if bounds is not None and looks_z_up(*bounds):
-        size = bounds[1] - bounds[0]
-        entry["hint"] = (f"looks Z-up (its z extent is {size[2] / max(size[1], 1e-300):.1f} "
-                         "times its y extent): transform.rotate = [-90, 0, 0] stands it up in "
-                         "this renderer's Y-up world")
     return entry
+
+
+def mesh_format(file) -> str:
+    """The format of a mesh file, as its extension names it ("obj", "ply",
+    "stl", "gltf", "glb"): the extension picks the reader."""
+    return Path(file).suffix.lower().lstrip(".")
 
 
 def scene_info(scene: Scene) -> dict[str, Any]:
@@ -87,20 +91,28 @@ def _box(bounds) -> str:
             f"  (size {', '.join(f'{b - a:.4g}' for a, b in zip(lo, hi, strict=True))})")
 
 
+MATERIALS_LISTED = 20  # per object: a mesh may name thousands
+
+
 def format_info(info: dict[str, Any]) -> list[str]:
-    lines = [info["scene"]]
+    """The text `info` prints. Every name that comes from a file (the
+    scene's, a mesh's, MTL material names) is escaped: none may reach the
+    terminal as a control sequence."""
+    lines = [display(info["scene"], 200)]
     for o in info["objects"]:
         head = f"  objects[{o['index']}] {o['type']}"
         if o["type"] == "mesh":
-            head += (f" {o['file']}: {o['triangles']:,} triangles, {o['vertices']:,} vertices, "
+            head += (f" {display(o['file'], 200)} ({o['format']}): {o['triangles']:,} triangles, "
+                     f"{o['vertices']:,} vertices, "
                      f"{o['shading']}{', texture coordinates' if o['texcoords'] else ''}")
         lines.append(head)
         lines.append(f"    bounds     {_box(o.get('bounds'))}")
-        mats = ", ".join(f"{name} ({n:,} faces)" if o["type"] == "mesh" else name
-                         for name, n in o["materials"].items())
+        named = list(o["materials"].items())
+        mats = ", ".join(f"{display(name)} ({n:,} faces)" if o["type"] == "mesh" else
+                         display(name) for name, n in named[:MATERIALS_LISTED])
+        if len(named) > MATERIALS_LISTED:
+            mats += f", and {len(named) - MATERIALS_LISTED:,} more"
         lines.append(f"    materials  {mats}")
-        if "hint" in o:
-            lines.append(f"    hint       {o['hint']}")
     t = info["total"]
     lines.append(f"  total      {t['objects']} objects, {t['triangles']:,} triangles, "
                  f"{t['vertices']:,} mesh vertices, {t['materials']} materials, "

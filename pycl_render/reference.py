@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import constants
-from .geometry import unit_normals
+from .geometry import unit_normals, unit_vectors
 from .memory import estimate
 from .reference_grid import TriangleGrid
 from .result import RenderResult
@@ -77,7 +77,7 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
     tri_normals = unit_normals(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     plane_normals = np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3)
     if len(planes):
-        plane_normals /= np.linalg.norm(plane_normals, axis=1, keepdims=True)
+        plane_normals = unit_vectors(plane_normals)  # scaled first: a 1e-300 normal too
     material = np.concatenate([[s.material for s in spheres], [p.material for p in planes],
                                tri_material]).astype(np.int64)
     return Geometry(
@@ -415,8 +415,7 @@ def light_direction(light, p):
     point light, inside a spot's cone) and spot_i * fat_i."""
     factor = np.ones(len(p))
     if light.kind == "directional":
-        to_light_dir = np.broadcast_to(
-            -_normalize(np.asarray(light.direction, dtype=np.float64)), p.shape)
+        to_light_dir = np.broadcast_to(-unit_vectors(light.direction), p.shape)
         return to_light_dir, np.full(len(p), FAR), np.ones(len(p), dtype=bool), factor
     to_light = np.asarray(light.position) - p
     dist = np.linalg.norm(to_light, axis=1)
@@ -426,7 +425,7 @@ def light_direction(light, p):
     denom = c + (lin + q * dist) * dist
     factor = np.where(denom > 1, 1.0 / np.where(denom > 1, denom, 1.0), 1.0)
     if light.kind == "spot":
-        axis = _normalize(np.asarray(light.direction, dtype=np.float64))
+        axis = unit_vectors(light.direction)
         cos_angle = -(to_light_dir @ axis)
         inside = cos_angle > math.cos(math.radians(light.cutoff))
         lit &= inside

@@ -9,6 +9,7 @@ every problem is a `SceneError` whose message names the file and the key path
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -26,7 +27,7 @@ from . import constants
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .errors import SceneError
 from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
-from .framing import fit_camera, scene_bounds
+from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds
 from .geometry import degenerate_triangles
 from .mesh_materials import FileMaterials
 from .resources import available_host_bytes, gib
@@ -69,7 +70,7 @@ class RenderSettings:
     background: Vec3 = (0.0, 0.0, 0.0)
     model: str = "phong"
     shadows: bool = True
-    gamma: float = 1.0
+    gamma: float | str = "srgb"  # 8-bit output: "srgb", or a power-law exponent
     precision: str = "fp32"
     fast_math: bool = False
     triangle_test: str = "watertight"
@@ -86,6 +87,7 @@ class Camera:
     look_at: Vec3
     up: Vec3 = (0.0, 1.0, 0.0)
     fov: float = 45.0
+    fitted: bool = False  # placed by camera.fit (its range errors say so)
 
 
 @dataclass(frozen=True)
@@ -321,6 +323,8 @@ def check_extent(scene: Scene, precision: str | None = None) -> None:
     says when fp64 would. Checked where the precision is final: by the job
     loop once overrides apply, by `validate`, and by Renderer.render."""
     precision = precision or scene.render.precision
+    if precision == "fp32":
+        _check_fp32_texcoords(scene)
     lo, hi = EXTENT_RANGE[precision]
     extent = scene.extent
     if lo <= extent <= hi:
@@ -329,9 +333,30 @@ def check_extent(scene: Scene, precision: str | None = None) -> None:
     fp64_lo, fp64_hi = EXTENT_RANGE["fp64"]
     if precision == "fp32" and fp64_lo <= extent <= fp64_hi:
         advice = "use --precision fp64 (render.precision = \"fp64\"), or scale the scene"
+    cause = ""
+    camera = scene.camera
+    if camera.fitted and max(map(abs, camera.position)) == extent:
+        cause = (f" (camera.fit put the camera there, to frame the scene in a "
+                 f"{_fmt(camera.fov)} degree fov)")
+        advice = "widen camera.fov, or place the camera without camera.fit"
     raise SceneError(f"{scene.source}: render.precision: {precision} renders scenes whose largest "
-                     f"coordinate is in [{_fmt(lo)}, {_fmt(hi)}], this one's is {_fmt(extent)}; "
-                     f"{advice}")
+                     f"coordinate is in [{_fmt(lo)}, {_fmt(hi)}], this one's is {extent:.4g}"
+                     f"{cause}; {advice}")
+
+
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_fp32_texcoords(scene: Scene) -> None:
+    """SceneError when a mesh's texture coordinates (as packed: reduced per
+    face) overflow float32: an infinite coordinate has no texel."""
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Mesh) and obj.texcoords is not None and len(obj.texcoords):
+            largest = float(np.max(np.abs(obj.texcoords)))
+            if largest > FLOAT32_MAX:
+                raise SceneError(f"{scene.source}: objects[{i}].file: texture coordinates up to "
+                                 f"{largest:.4g} are beyond fp32's range ({FLOAT32_MAX:.4g}); "
+                                 "use --precision fp64 (render.precision = \"fp64\")")
 
 
 def _check_shape(data: Any, source: str) -> None:
@@ -445,7 +470,9 @@ class _Reader:
         for key in value:
             if key not in allowed:
                 where = f"{path}.{display(key)}" if path else display(key)
-                raise self.fail(where, "unknown key")
+                guess = suggest(key, allowed)
+                raise self.fail(where, "unknown key" + (f" (did you mean {guess}?)" if guess
+                                                        else ""))
         return value
 
     def require(self, table: dict, key: str, path: str) -> Any:
@@ -494,7 +521,9 @@ class _Reader:
     def choice(self, value: Any, path: str, options: tuple[str, ...]) -> str:
         if not isinstance(value, str) or value not in options:
             listed = " | ".join(f'"{o}"' for o in options)
-            raise self.fail(path, f"must be one of {listed}, got {_fmt(value)}")
+            guess = suggest(value, options)
+            raise self.fail(path, f"must be one of {listed}, got {_fmt(value)}" +
+                            (f' (did you mean "{guess}"?)' if guess else ""))
         return value
 
     def vec3(self, value: Any, path: str, nonneg: bool = False, nonzero: bool = False,
@@ -565,7 +594,7 @@ class _Reader:
             background=self.color(t.get("background", list(d.background)), "render.background"),
             model=self.choice(t.get("model", d.model), "render.model", MODELS),
             shadows=self.boolean(t.get("shadows", d.shadows), "render.shadows"),
-            gamma=self.number(t.get("gamma", d.gamma), "render.gamma", lo=0.0, lo_open=True),
+            gamma=self.gamma(t.get("gamma", d.gamma)),
             precision=self.choice(t.get("precision", d.precision), "render.precision", PRECISIONS),
             fast_math=self.boolean(t.get("fast_math", d.fast_math), "render.fast_math"),
             triangle_test=self.choice(t.get("triangle_test", d.triangle_test),
@@ -574,9 +603,22 @@ class _Reader:
                      self.choice(t["kernels"], "render.kernels", KERNEL_PATHS)),
         )
 
+    def gamma(self, value: Any) -> float | str:
+        if value == "srgb":
+            return value
+        if not _is_number(value):
+            raise self.fail("render.gamma",
+                            f'must be "srgb" or a number > 0, got {_type_name(value)}')
+        return self.number(value, "render.gamma", lo=0.0, lo_open=True)
+
     def camera(self, value: Any) -> Camera:
-        t = self.table(value, "camera", ("position", "look_at", "up", "fov", "fit"))
+        t = self.table(value, "camera", ("position", "look_at", "up", "fov", "fit", "fit_margin"))
         self.fit = self.boolean(t.get("fit", False), "camera.fit")
+        self.fit_margin = self.number(t.get("fit_margin", DEFAULT_FIT_MARGIN), "camera.fit_margin",
+                                      0.0, MAX_FIT_MARGIN)
+        if "fit_margin" in t and not self.fit:
+            self.warnings.append(f"{self.source}: camera.fit_margin: has no effect without "
+                                 "camera.fit = true")
         return Camera(
             position=self.vec3(self.require(t, "position", "camera"), "camera.position"),
             look_at=self.vec3(self.require(t, "look_at", "camera"), "camera.look_at"),
@@ -702,7 +744,7 @@ class _Reader:
     def mesh(self, t: dict, path: str, material: int | None) -> Mesh:
         """A mesh object; `material` None when the scene names none (the
         file's materials then apply, and the default where it has none)."""
-        from . import obj  # OBJ parsing is only needed by mesh scenes
+        from . import obj  # mesh parsing is only needed by mesh scenes
 
         file = self.require(t, "file", path)
         if not isinstance(file, str) or not file:
@@ -711,13 +753,15 @@ class _Reader:
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         data = self.read_file(file, f"{path}.file")
-        needed, available = len(data) * obj.PEAK_BYTES_PER_FILE_BYTE, available_host_bytes()
+        peak = obj.peak_bytes_per_file_byte(file)
+        needed, available = len(data) * peak, available_host_bytes()
         if available is not None and needed > available:  # planned before it is spent
             raise self.fail(f"{path}.file", f"{display(file)}: reading it needs about "
                                             f"{gib(needed)}, more than the {gib(available)} of "
                                             "memory available")
         try:
-            mesh = obj.load_mesh(full, transform, smooth, data)
+            mesh = obj.load_mesh(full, transform, smooth, data,
+                                 self.sibling_reader(file, len(data), peak))
         except obj.ObjError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
         where = f"{self.source}: {path}.file: {display(file)}"
@@ -728,21 +772,56 @@ class _Reader:
             kinds = ", ".join(sorted(mesh.obj.free_form))
             self.warnings.append(f"{where}: {sum(mesh.obj.free_form.values())} free-form "
                                  f"geometry statements ({kinds}) ignored: only polygons render")
+        self.warnings += [f"{where}: {w}" for w in mesh.warnings]
         face_material = None
         if material is None:
             if not mesh.obj.material_names:
-                raise self.fail(f"{path}.material", "missing required key (its file has no "
-                                                    "usemtl to take materials from)")
+                raise self.fail(f"{path}.material", "missing required key (its file brings no "
+                                                    f"materials: {_no_materials(file)})")
             face_material = self.file_materials.faces(file, path, mesh)
             material = self.file_materials.default()
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
                     mesh.texcoords, len(mesh.obj.positions))
 
+    def sibling_reader(self, file: str, read: int, peak: int):
+        """The read_sibling of the mesh file `file` (mesh_formats.parse_mesh):
+        the files it names (a glTF's buffers and images), relative to its
+        folder, under the scene's read policy, so that `..` and absolute
+        paths are checked as the scene's own are. Its parse takes `peak`
+        bytes per byte read (the file's own `read` bytes and these): checked
+        after each file is read, before that memory is spent."""
+        folder = Path(file.replace("\\", "/")).parent
+        held = read
+
+        def read_sibling(relative: str) -> bytes:
+            nonlocal held
+            try:
+                data = self.policy.read(folder / relative, self.base_dir)
+            except ReadError:
+                raise
+            except ValueError:  # a lone surrogate in the uri (the policy refuses NUL bytes)
+                raise ReadError("not a usable path") from None
+            held += len(data)
+            needed, available = held * peak, available_host_bytes()
+            if available is not None and needed > available:
+                raise ReadError(f"reading it with {display(file)} needs about {gib(needed)}, "
+                                f"more than the {gib(available)} of memory available")
+            return data
+
+        return read_sibling
+
     def fitted(self, camera: Camera, objects: tuple, render: RenderSettings) -> Camera:
         bounds = scene_bounds(objects)
         if bounds is None:
             raise self.fail("camera.fit", "the scene has no bounded object to fit (only planes)")
-        return fit_camera(camera, bounds, render.width, render.height)
+        # fit keeps the view direction and up: check them as check_frame would,
+        # before they are used.
+        self.check_camera(camera, "camera.fit: ")
+        fitted = fit_camera(camera, bounds, render.width, render.height, self.fit_margin)
+        if not all(map(math.isfinite, fitted.position)):
+            raise self.fail("camera.fit", "placed the camera beyond the double range "
+                                          "(the scene's bounds are too large to frame)")
+        return dataclasses.replace(fitted, fitted=True)
 
     def smooth(self, value: Any, path: str) -> bool | float | None:
         """A mesh's `smooth`: unset (None), true, false, or a crease angle in degrees."""
@@ -815,19 +894,61 @@ class _Reader:
 
     def check_frame(self, scene: Scene, prefix: str) -> None:
         """Checks that depend on several keys (and so on each animation frame)."""
-        cam = scene.camera
-        view = [cam.look_at[k] - cam.position[k] for k in range(3)]
-        if not any(view):
-            raise self.fail("camera.look_at", prefix + "must differ from camera.position")
-        vlen, ulen = math.hypot(*view), math.hypot(*cam.up)
-        cross = (view[1] * cam.up[2] - view[2] * cam.up[1],
-                 view[2] * cam.up[0] - view[0] * cam.up[2],
-                 view[0] * cam.up[1] - view[1] * cam.up[0])
-        if math.hypot(*cross) <= 1e-9 * vlen * ulen:
-            raise self.fail("camera.up", prefix + "must not be parallel to the view direction")
+        self.check_camera(scene.camera, prefix)
         for i, light in enumerate(scene.lights):
             if light.direction is not None and not any(light.direction):
                 raise self.fail(f"lights[{i}].direction", prefix + "must not be the zero vector")
+
+    def check_camera(self, cam: Camera, prefix: str) -> None:
+        if tuple(cam.look_at) == tuple(cam.position):
+            raise self.fail("camera.look_at", prefix + "must differ from camera.position")
+        # Halves, so that points 1e308 apart still give a finite difference;
+        # both vectors scaled to unit size first, so that 1e-300 components
+        # are judged by direction alone (their products would underflow to
+        # "parallel"). Plain Python: this runs for every animation frame.
+        view = _unit_scaled([a / 2 - b / 2 for a, b in zip(cam.look_at, cam.position,
+                                                           strict=True)])
+        up = _unit_scaled(cam.up)
+        cross = (view[1] * up[2] - view[2] * up[1], view[2] * up[0] - view[0] * up[2],
+                 view[0] * up[1] - view[1] * up[0])
+        if math.hypot(*cross) <= 1e-9 * math.hypot(*view) * math.hypot(*up):
+            raise self.fail("camera.up", prefix + "must not be parallel to the view direction")
+
+
+def _unit_scaled(v) -> tuple[float, float, float]:
+    """`v` times the power of two that brings its largest component into
+    [0.5, 1) (exact: geometry.unit_vectors' scaling, for three floats)."""
+    exponent = math.frexp(max(map(abs, v)))[1]
+    return tuple(math.ldexp(c, -exponent) for c in v)
+
+
+def suggest(key: Any, allowed: tuple[str, ...]) -> str | None:
+    """The valid key a mistyped `key` most likely meant, or None: a close
+    spelling (difflib), else the key whose initials the words of `key` give
+    (`field_of_view` -> fov), else one that is a word of `key` or has `key`
+    as a word (`margin` -> fit_margin)."""
+    if not isinstance(key, str) or len(key) > 64:
+        return None
+    lower = key.lower()
+    close = difflib.get_close_matches(lower, allowed, n=1, cutoff=0.8)
+    if close:  # 0.8: "widht" -> width, but not "fp16" -> fp64
+        return close[0]
+    words = [w for w in re.split(r"[_\W]+", lower) if w]
+    initials = "".join(w[0] for w in words)
+    for name in allowed:
+        if len(name) > 1 and (initials == name or name in words or lower in name.split("_")):
+            return name
+    return None
+
+
+def _no_materials(file: str) -> str:
+    """Why the mesh file `file` brings no materials, by its format."""
+    lower = file.lower()
+    if lower.endswith((".ply", ".stl")):
+        return f"{lower.rsplit('.', 1)[1].upper()} files have none"
+    if lower.endswith((".gltf", ".glb")):
+        return "no primitive names a material"
+    return "no usemtl to take them from"
 
 
 def _join(path: str, key: str) -> str:

@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 
+from .geometry import unit_vectors
 from .scene import Mesh, Scene, Triangle
 
 
 def normalize(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v)
+    return unit_vectors(v)
 
 
 def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

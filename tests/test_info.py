@@ -56,16 +56,42 @@ def test_info_gives_bounds_counts_materials_memory_and_features(tmp_path):
                                             "bvh"]
 
 
-def test_info_hints_at_a_z_up_mesh(tmp_path, capsys):
-    info = scene_info(load_scene(mesh_scene(tmp_path, z_up=True)))
-    assert "looks Z-up" in info["objects"][0]["hint"]
-    assert main(["info", str(tmp_path / "scene.json")]) == 0
-    out = capsys.readouterr().out
-    assert "12 triangles, 8 vertices, flat" in out and "hint       looks Z-up" in out
-    assert main(["info", "--json", str(tmp_path / "scene.json")]) == 0
-    assert json.loads(capsys.readouterr().out)[0]["total"]["objects"] == 3
+def test_info_reports_folders_globs_and_every_bad_scene(tmp_path, capsys):
+    mesh_scene(tmp_path, z_up=False)
     (tmp_path / "bad.json").write_text("{}")
-    assert main(["info", str(tmp_path / "bad.json")]) == 2
+    (tmp_path / "worse.toml").write_text("[camera]\nfeild_of_view = 3\n")
+    assert main(["info", str(tmp_path)]) == 2  # a folder: all three, sorted
+    captured = capsys.readouterr()
+    assert "12 triangles, 8 vertices, flat" in captured.out
+    assert "bad.json: camera: missing required key" in captured.err
+    assert "worse.toml: camera.feild_of_view: unknown key (did you mean fov?)" in captured.err
+    assert main(["info", "--json", str(tmp_path / "*.json")]) == 2
+    infos = json.loads(capsys.readouterr().out)
+    assert [i["total"]["objects"] for i in infos] == [3]
+    assert main(["info", str(tmp_path / "scene.json")]) == 0
+    assert main(["info", str(tmp_path / "nothing*.toml")]) == 2
+    assert "matches no .toml or .json file" in capsys.readouterr().err
+
+
+def test_validate_reports_every_bad_scene(tmp_path, capsys):
+    mesh_scene(tmp_path, z_up=False)
+    for name in ("a.json", "b.json"):
+        (tmp_path / name).write_text("[]")
+    assert main(["validate", str(tmp_path / "*.json")]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("must be a table") == 2 and "scene.json: ok" in captured.out
+
+
+def test_info_escapes_names_from_files(tmp_path, capsys):
+    (tmp_path / "m.mtl").write_text("newmtl \x1b[2Jevil\x1b]0;title\x07\nKd 1 0 0\n")
+    (tmp_path / "t.obj").write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+                                    "usemtl \x1b[2Jevil\x1b]0;title\x07\nf 1 2 3\n")
+    (tmp_path / "s.json").write_text(json.dumps({
+        "camera": {"position": [0, 0, 3], "look_at": [0, 0, 0]},
+        "objects": [{"type": "mesh", "file": "t.obj"}]}))
+    assert main(["info", str(tmp_path / "s.json")]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\x07" not in out and "\\x1b[2Jevil" in out
 
 
 def test_camera_fit_keeps_the_direction_and_frames_the_bounds(tmp_path):
@@ -78,12 +104,30 @@ def test_camera_fit_keeps_the_direction_and_frames_the_bounds(tmp_path):
     np.testing.assert_allclose(direction / np.linalg.norm(direction), -np.array([1, 0.5, 1]) / 1.5)
     # Every corner of the bounds projects inside the image.
     eye, forward, right, up = camera_basis(scene)
+    extremes = []
     for i in range(8):
         corner = np.where([(i >> k) & 1 for k in range(3)], hi, lo)
         v = corner - eye
         depth = v @ forward
         x, y = (v @ right) / (right @ right) / depth, (v @ up) / (up @ up) / depth
-        assert depth > 0 and abs(x) < 1 and abs(y) < 1
+        assert depth > 0 and abs(x) <= 0.95 + 1e-12 and abs(y) <= 0.95 + 1e-12
+        extremes.append(max(abs(x), abs(y)))
+    # And tightly: the outermost corner touches the margin (not the bounding
+    # sphere's loose fit, which left a model at 55-65% of the frame).
+    assert max(extremes) == pytest.approx(0.95)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.2])
+def test_camera_fit_margin(tmp_path, margin):
+    scene = load_scene(mesh_scene(tmp_path, z_up=False, position=[3, 2, 5], look_at=[0, 1, 0],
+                                  fit=True, fit_margin=margin))
+    eye, forward, right, up = camera_basis(scene)
+    lo, hi = scene_bounds(scene.objects)
+    corners = np.array([np.where([(i >> k) & 1 for k in range(3)], hi, lo) for i in range(8)])
+    v = corners - eye
+    depth = v @ forward
+    x, y = (v @ right) / (right @ right) / depth, (v @ up) / (up @ up) / depth
+    assert np.max(np.maximum(abs(x), abs(y))) == pytest.approx(1 - margin)
 
 
 def test_a_fitted_view_shows_all_of_a_far_object():
@@ -103,6 +147,12 @@ def test_a_fitted_view_shows_all_of_a_far_object():
      "camera.fit: the scene has no bounded object"),
     ({"animation": {"frames": 2, "keys": [{"frame": 2, "camera.position": [0, 0, 9]}]}},
      "camera.fit: cannot be combined with animated camera.position"),
+    ({"camera": {"position": [1, 2, 3], "look_at": [1, 2, 3], "fit": True}},
+     r"camera.look_at: camera.fit: must differ from camera.position$"),
+    ({"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True, "fit_margin": 0.5}},
+     r"camera.fit_margin: must be in \[0, 0.45\], got 0.5"),
+    ({"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True, "fov": 1e-320}},
+     "camera.fit: placed the camera beyond the double range"),
 ])
 def test_camera_fit_errors(change, error):
     data = {"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True},
@@ -113,6 +163,19 @@ def test_camera_fit_errors(change, error):
         scene_from_dict(data, source="fit.json")
 
 
+def test_a_fit_past_the_fp32_range_says_fit_did_it():
+    from pycl_render.scene import check_extent
+
+    data = {"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True, "fov": 1e-12},
+            "materials": {"m": {}},
+            "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "material": "m"}]}
+    scene = scene_from_dict(data, source="fit.json")
+    with pytest.raises(SceneError, match="this one.s is 1.206e[+]14 [(]camera.fit put the camera "
+                       "there, to frame the scene in a 1e-12 degree fov[)]; widen camera.fov"):
+        check_extent(scene)
+    check_extent(scene, "fp64")  # fp64 renders it
+
+
 def test_fit_camera_uses_the_narrower_field_of_view():
     from pycl_render.scene import Camera
 
@@ -120,5 +183,6 @@ def test_fit_camera_uses_the_narrower_field_of_view():
     wide = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 400, 100)
     tall = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 100, 400)
     # 60 degrees vertical is the narrower view when wide; when tall, the horizontal one is.
-    assert wide.position[2] == pytest.approx(np.sqrt(3) / np.sin(np.radians(30)))
+    # The box's near face (z = 1) fills the height, less the 5% margin.
+    assert wide.position[2] == pytest.approx(1 + 1 / (np.tan(np.radians(30)) * 0.95))
     assert tall.position[2] > wide.position[2]

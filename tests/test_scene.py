@@ -46,8 +46,19 @@ TRI = {"type": "triangle", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "mater
 CASES = [
     # (id, mutation, key path and message fragment expected)
     ("unknown-key", _set("render.foo", 1), "render.foo: unknown key"),
-    ("unknown-top-key", _set("cameras", {}), "cameras: unknown key"),
+    ("unknown-top-key", _set("cameras", {}), "cameras: unknown key (did you mean camera?)"),
     ("unknown-light-key", _set("lights.0.cutoff", 10), "lights[0].cutoff: unknown key"),
+    # A "did you mean" from the keys valid at that place: a close spelling,
+    # the initials of the words, a word of the key; none when nothing is near.
+    ("misspelt-key", _set("camera.feild_of_view", 10),
+     "camera.feild_of_view: unknown key (did you mean fov?)"),
+    ("misspelt-render-key", _set("render.widht", 10),
+     "render.widht: unknown key (did you mean width?)"),
+    ("misspelt-material-key", _set("materials.m.difuse", [1, 1, 1]),
+     "materials.m.difuse: unknown key (did you mean diffuse?)"),
+    ("misspelt-light-kind", _set("lights.0.type", "pont"),
+     """, got 'pont' (did you mean "point"?)"""),
+    ("far-key", _set("render.zzz", 1), "render.zzz: unknown key"),
     ("missing-camera", _set("camera", _DELETE), "camera: missing required key"),
     ("missing-position", _set("camera.position", _DELETE), "camera.position: missing required key"),
     ("missing-light-type", _set("lights.0.type", _DELETE), "lights[0].type: missing required key"),
@@ -142,6 +153,8 @@ def test_bad_scene_message_names_file_and_key(tmp_path, mutate, expected):
     assert message.startswith(f"{path}: "), message
     assert expected in message, message
     assert "\n" not in message
+    if "did you mean" not in expected:
+        assert "did you mean" not in message, message
 
 
 @pytest.mark.parametrize("mutate,expected", [c[1:] for c in CASES[::4]],

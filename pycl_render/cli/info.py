@@ -7,8 +7,8 @@ import argparse
 import json
 import sys
 
-from ..scene import load_scene
 from . import options
+from .scene_list import each_scene, printable
 
 
 def add_parser(sub) -> None:
@@ -16,9 +16,11 @@ def add_parser(sub) -> None:
         "info", help="what a scene holds: bounds, counts, materials, memory, features",
         description="Print, per object and in total, the bounds, the triangle and vertex "
                     "counts, the materials (per face for meshes), the device and host memory "
-                    "a render will take, and the features its program compiles; a hint when "
-                    "a mesh looks Z-up. Nothing is rendered and no device is needed.")
-    p.add_argument("scenes", nargs="+", metavar="SCENE", help=".toml or .json scene files")
+                    "a render will take, and the features its program compiles. Nothing is "
+                    "rendered and no device is needed. Every scene is reported: a broken one "
+                    "gets its error on stderr, and the exit status is 2 if any was.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE",
+                   help=".toml or .json scene files, folders of them, or glob patterns")
     p.add_argument("--json", action="store_true", help="print a JSON list instead")
     options.add_allow_path(p)
 
@@ -26,14 +28,18 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..info import format_info, scene_info
 
-    policy = options.read_policy(args)
-    scenes = [load_scene(name, policy) for name in args.scenes]  # all checked first
-    infos = [scene_info(scene) for scene in scenes]
+    infos, status = [], 0
+    for _, scene in each_scene(args):
+        if scene is None:
+            status = 2
+            continue
+        info = scene_info(scene)
+        if args.json:
+            infos.append(info)
+            continue
+        for warning in scene.warnings:
+            print(f"warning: {printable(warning)}", file=sys.stderr)
+        print("\n".join(format_info(info)))
     if args.json:
         print(json.dumps(infos, indent=2))
-        return 0
-    for scene, info in zip(scenes, infos, strict=True):
-        for warning in scene.warnings:
-            print(f"warning: {warning}", file=sys.stderr)
-        print("\n".join(format_info(info)))
-    return 0
+    return status
