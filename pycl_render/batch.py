@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import UserError
-from .files import quoted
+from .files import printable, quoted
 
 SCENE_SUFFIXES = (".toml", ".json")
 
@@ -93,7 +93,7 @@ def write_line(text: str, stream=None) -> None:
     batch goes on writing its files."""
     stream = stream or sys.stdout
     try:
-        print(text, file=stream, flush=True)
+        print(printable(text), file=stream, flush=True)
     except BrokenPipeError:
         discard(stream)
 
@@ -135,7 +135,7 @@ class Progress:
         stream = stream or sys.stdout
         if self.bar is not None:
             try:
-                self.bar.write(text, file=stream)
+                self.bar.write(printable(text), file=stream)
             except BrokenPipeError:
                 discard(stream)
         else:

@@ -53,6 +53,13 @@ def quoted(text: str, limit: int = 40) -> str:
     return "'" + (escaped if len(escaped) <= limit else escaped[:limit] + "...") + "'"
 
 
+def printable(text: str) -> str:
+    """`text` whole, with every non-printable character escaped: lines
+    that quote names from files or folders (a render farm's, not the
+    user's) never reach a terminal as a control sequence."""
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in str(text))
+
+
 def display(text: str, limit: int = 40) -> str:
     """`text` as written when it is short and printable, else `quoted`."""
     text = str(text)

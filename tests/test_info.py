@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import SCENES
 
 from pycl_render import load_scene, scene_from_dict
 from pycl_render.cli import main
@@ -186,3 +187,18 @@ def test_fit_camera_uses_the_narrower_field_of_view():
     # The box's near face (z = 1) fills the height, less the 5% margin.
     assert wide.position[2] == pytest.approx(1 + 1 / (np.tan(np.radians(30)) * 0.95))
     assert tall.position[2] > wide.position[2]
+
+
+def test_render_lines_escape_names_from_folders(tmp_path, capsys):
+    """A render farm's folder names scenes the user never typed: the lines
+    that name them are escaped, output and errors alike."""
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    (shots / "a\x1b[2Jb.toml").write_text((SCENES / "triangles.toml").read_text())
+    (shots / "c\x1b]0;t\x07.toml").write_text("[camera]\n")
+    assert main(["render", str(shots), "-o", str(tmp_path / "out") + "/", "--width", "8",
+                 "--height", "4"]) == 1
+    captured = capsys.readouterr()
+    for text in (captured.out, captured.err):
+        assert "\x1b" not in text and "\x07" not in text
+    assert "a\\x1b[2Jb.png" in captured.out and "c\\x1b]0;t\\x07.toml" in captured.err

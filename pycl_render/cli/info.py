@@ -7,8 +7,9 @@ import argparse
 import json
 import sys
 
+from ..files import printable
 from . import options
-from .scene_list import each_scene, printable
+from .scene_list import each_scene
 
 
 def add_parser(sub) -> None:

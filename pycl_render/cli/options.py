@@ -15,6 +15,7 @@ from ..files import (
     ReadPolicy,
     display,
     name_too_long,
+    printable,
     quoted,
 )
 from ..jobs import check_output_file
@@ -194,4 +195,5 @@ def error_text(exc: Exception, verbose: bool) -> str:
     """An error as the CLI prints it: its one line, and with --verbose its
     detail (a compiler's log, the build's options) after it."""
     detail = getattr(exc, "detail", "") if verbose else ""
-    return f"pycl-render: {exc}" + (f"\n{detail.rstrip()}" if detail else "")
+    # Escaped: a message may hold a path from a folder the user did not name.
+    return f"pycl-render: {printable(exc)}" + (f"\n{detail.rstrip()}" if detail else "")

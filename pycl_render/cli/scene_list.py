@@ -11,15 +11,9 @@ from pathlib import Path
 
 from ..batch import expand_inputs
 from ..errors import SceneError, UserError
-from ..files import quoted
+from ..files import printable, quoted
 from ..scene import Scene, load_scene
 from . import options
-
-
-def printable(text: str) -> str:
-    """`text` with every non-printable character escaped: messages quote
-    names from files, and none may reach a terminal as a control sequence."""
-    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in str(text))
 
 
 def each_scene(args: argparse.Namespace, check: Callable[[Scene], None] | None = None

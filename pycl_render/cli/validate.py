@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..files import display
+from ..files import display, printable
 from ..scene import check_extent
 from . import options
-from .scene_list import each_scene, printable
+from .scene_list import each_scene
 
 
 def add_parser(sub) -> None:
