@@ -29,6 +29,28 @@
 #if !defined(PR_LIGHT_POINT) || !defined(PR_LIGHT_SPOT) || !defined(PR_LIGHT_DIRECTIONAL)
 #error "the PR_LIGHT_ kind codes must be set by the host"
 #endif
+#if !defined(PR_PASS_DEPTH) || !defined(PR_PASS_Z) || !defined(PR_PASS_NORMAL) || \
+    !defined(PR_PASS_ALBEDO) || !defined(PR_PASS_OBJECT) || !defined(PR_PASS_MATERIAL) || \
+    !defined(PR_PASS_UV)
+#error "a PR_PASS_ flag is missing from the build options"
+#endif
+
+/* Texture coordinates at a hit are needed for textures and for the uv pass. */
+#define PR_HAS_UV (PR_HAS_TEXTURES || PR_PASS_UV)
+/* Passes (kernels/passes.cl): the float ones are summed over a pixel's
+ * samples, PR_PASS_FLOATS reals a pixel (each pass that is on at its offset,
+ * then the count of samples that hit), each offset a plane of the band; the
+ * ids are two planes of ints (the primitive, the material).
+ * pycl_render/passes.py mirrors the offsets. */
+#define PR_PASS_SUMS (PR_PASS_DEPTH || PR_PASS_Z || PR_PASS_NORMAL || PR_PASS_ALBEDO || PR_PASS_UV)
+#define PR_PASS_IDS (PR_PASS_OBJECT || PR_PASS_MATERIAL)
+#define PR_PASS_AT_DEPTH 0
+#define PR_PASS_AT_Z (PR_PASS_AT_DEPTH + PR_PASS_DEPTH)
+#define PR_PASS_AT_NORMAL (PR_PASS_AT_Z + PR_PASS_Z)
+#define PR_PASS_AT_ALBEDO (PR_PASS_AT_NORMAL + 3 * PR_PASS_NORMAL)
+#define PR_PASS_AT_UV (PR_PASS_AT_ALBEDO + 3 * PR_PASS_ALBEDO)
+#define PR_PASS_AT_COUNT (PR_PASS_AT_UV + 2 * PR_PASS_UV)
+#define PR_PASS_FLOATS (PR_PASS_AT_COUNT + 1)
 
 /* No fused multiply-add contraction: the watertight triangle test relies on
  * a shared edge giving the same edge function, negated, in both triangles. */

@@ -2,6 +2,7 @@
  * pixel, k*k passes) and each band of pixels:
  *   pr_trace_primary  primary rays -> nearest hits     (hits[])
  *   pr_shade          hits -> colour with shadow rays  (accum[] += colour)
+ *                     and the passes asked for        (pass_sums[] +=, pass_ids[])
  * Two kernels, so profiling events time intersection and shading apart.
  * Each work-item handles PR_LANES consecutive pixels as one ray packet, or
  * in the rays path (PR_LANES = 1) one ray. */
@@ -10,6 +11,7 @@
 #include "intersect.cl"
 #include "trace.cl"
 #include "shade.cl"
+#include "passes.cl"
 
 #define PR_SCENE_PARAMS                                                              \
     __global const pr_frame *restrict frame, __global const pr_sphere *restrict spheres, \
@@ -155,7 +157,8 @@ typedef struct {
 
 PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
                        __global const pr_hit *restrict hits, __global real4 *restrict accum,
-                       __global int *restrict shadow_rays PR_COUNTERS_OUT)
+                       __global int *restrict shadow_rays PR_PASS_SUMS_PARAM PR_PASS_IDS_PARAM
+                       PR_COUNTERS_OUT)
 {
     const int first = get_global_id(0) * PR_LANES;
     if (first >= count)
@@ -172,10 +175,16 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
     pr_lane_input in[PR_LANES];
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
     const int at = (first_pixel + first) % PR_TILE_PIXELS;
+#if PR_PASS_SUMS || PR_PASS_IDS
+    const int band_top = pr_tile_corner(frame, first_pixel).y;  /* bands are whole tile rows */
+#endif
     for (int lane = 0; lane < PR_LANES; ++lane) {
         const int i = first + lane;  /* whole tiles: every lane is a sample of this pass */
         const pr_hit hit = hits[i];
         pr_lane_input* o = in + lane;
+#if PR_PASS_SUMS || PR_PASS_IDS
+        pr_pass_values pass = pr_pass_miss();
+#endif
         if (hit.prim < 0) {
             o->color = frame->background.xyz;
             o->p = o->ps = (real3)((real)0);
@@ -211,7 +220,21 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
             o->ks = m->specular.xyz;
             o->prim = hit.prim;
             o->active = -1;
+#if PR_PASS_SUMS || PR_PASS_IDS
+            pass = pr_pass_hit(frame, ray, hit, &s, kd);
+#endif
         }
+#if PR_PASS_SUMS || PR_PASS_IDS
+        const int in_band = pr_band_pixel(frame, band_top, corner, at + lane);
+#endif
+#if PR_PASS_SUMS
+        if (in_band >= 0)
+            pr_store_pass_sums(&pass, pass_sums, count, in_band, sample == 0);
+#endif
+#if PR_PASS_IDS
+        if (in_band >= 0 && sample == pr_centre_sample(frame->samples_k))
+            pr_store_pass_ids(&pass, pass_ids, count, in_band);
+#endif
     }
     pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
     pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;

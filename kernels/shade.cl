@@ -24,7 +24,7 @@ typedef struct {
     real scale;       /* largest coordinate of the primitive and p: bounds p's error */
     real radius;      /* the hit sphere's radius; 0 on flat primitives */
     int material;
-#if PR_HAS_TEXTURES
+#if PR_HAS_UV
     int textured;     /* whether the hit triangle has texture coordinates */
     real2 uv;         /* its texture coordinates at the hit */
 #endif
@@ -89,7 +89,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     const real3 p = ray.o + hit.t * ray.d;
     int prim = hit.prim;
     s.radius = (real)0;
-#if PR_HAS_TEXTURES
+#if PR_HAS_UV
     s.textured = 0;
     s.uv = (real2)((real)0, (real)0);
 #endif
@@ -144,7 +144,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #endif
         s.ps = s.p;
         s.material = pr_triangle_material(tri);
-#if PR_HAS_TEXTURES
+#if PR_HAS_UV
         const int coords = pr_triangle_texcoords(tri);
         if (coords >= 0) {
             __global const pr_texcoords* tc = scene->texcoords + coords;

@@ -28,9 +28,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from .camera_metadata import camera_json
 from .errors import BuildError, DeviceError, OutputError, SceneError, UserError
 from .files import quoted, remove_stale_temporaries
-from .image import write_image
+from .image import pass_file_dtype, write_image
 from .jobs import Job, JobResult, ResultLog, make_folders, memory_refusals, run_job, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"
@@ -52,9 +55,12 @@ def _renderer(device: str | None):
 def render_task(scene, frame: int, device: str | None, output: str | None,
                 exr_half: bool = False) -> dict[str, Any]:
     """Runs on a worker: frame `frame` of `scene`, rendered; with `output`
-    (a shared directory's file) written there by jobs.run_job, else the
-    image returned. The job's own error is returned too, as the frame's
-    failure: raised, it would end the client's wait for the other frames."""
+    (a shared directory's file) written there by jobs.run_job with its
+    passes and camera metadata, else the image returned with its passes
+    (as their files hold them: float32 and int32, image.pass_file_dtype,
+    which halves an fp64 render's transfer). The job's own error is
+    returned too, as the frame's failure: raised, it would end the
+    client's wait for the other frames."""
     from distributed import get_worker
 
     worker = get_worker().address
@@ -63,7 +69,10 @@ def render_task(scene, frame: int, device: str | None, output: str | None,
         job = Job(scene, frame, Path(output or "-"), exr_half=exr_half)
         if output is None:
             result = renderer.render(job.static_scene())
-            return {"image": result.image, "worker": worker,
+            with np.errstate(over="ignore"):  # a depth past float32's range is inf, as a miss
+                passes = {name: values.astype(pass_file_dtype(name), copy=False)
+                          for name, values in result.passes.items()}
+            return {"image": result.image, "passes": passes, "worker": worker,
                     "timings": timings_entry(job, renderer, result, 0.0)}
         done = run_job(job, renderer)
         if done.ok:
@@ -288,15 +297,16 @@ def _memory_checked(todo: list[Job], submitter: _Submitter, limit: int | None,
 
 
 def _collect(job: Job, reply: dict[str, Any]) -> JobResult:
-    """The JobResult of a task's reply; the client writes the image (once:
-    each future's result arrives once)."""
+    """The JobResult of a task's reply; the client writes the image with its
+    passes and camera metadata (once: each future's result arrives once)."""
     if "error" in reply:
         return JobResult(job, error=reply["error"])
     timings = dict(reply["timings"], load_s=job.load_s, worker=reply["worker"])
     if "image" in reply:
         start = time.perf_counter()
         try:
-            write_image(job.output, reply["image"], job.scene.render.gamma, half=job.exr_half)
+            write_image(job.output, reply["image"], job.scene.render.gamma, half=job.exr_half,
+                        passes=reply["passes"], camera=camera_json(job.static_scene(), job.frame))
         except Exception as exc:  # a write failure is this job's
             return JobResult(job, error=exc)
         timings["write_s"] = time.perf_counter() - start

@@ -14,6 +14,8 @@ import re
 from dataclasses import dataclass
 
 from . import constants
+from .passes import PASSES
+from .passes import normalise as normalise_passes
 from .scene import KERNEL_PATHS, Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import textured_faces
 
@@ -47,6 +49,10 @@ class Features:
     # coordinates. A material's property, like the model: generic() keeps it
     # as the scene needs (texture code makes a build 1.3x slower to compile).
     textures: bool = False
+    # The per-pixel passes the render delivers (passes.PASSES, in that order):
+    # each compiles its own code in, PR_PASS_<NAME>; none in a render that
+    # asks for none.
+    passes: tuple[str, ...] = ()
     # The kernel path (scene.KERNEL_PATHS): "packets" (PR_LANES rays per
     # work-item, for CPUs) or "rays" (one ray per work-item, for GPUs), the
     # same contract; None: the device's, filled in by Renderer.resolve with
@@ -65,6 +71,9 @@ class Features:
     def __post_init__(self):
         if self.precision not in ("fp32", "fp64"):
             raise ValueError(f"precision must be 'fp32' or 'fp64', got {self.precision!r}")
+        if tuple(self.passes) != normalise_passes(self.passes):
+            raise ValueError(f"passes must be names of {PASSES} in that order, "
+                             f"got {self.passes!r}")
         if self.kernels is not None and self.kernels not in KERNEL_PATHS:
             raise ValueError(f"kernels must be one of {KERNEL_PATHS}, got {self.kernels!r}")
         if self.lanes is not None:
@@ -119,6 +128,7 @@ class Features:
             "PR_HAS_BVH": self.bvh,
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
+            **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
         defines.update({
@@ -154,8 +164,8 @@ class Features:
     def generic(self) -> Features:
         """The same render settings with every primitive, light kind, smooth
         normals and the BVH compiled in: a superset of the scene's geometry
-        and lights (the baseline of the specialisation gain); textures stay
-        as the scene needs them."""
+        and lights (the baseline of the specialisation gain); textures and
+        passes stay as the scene needs them."""
         kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
         return dataclasses.replace(self, **dict.fromkeys(kinds, True))
 
@@ -188,15 +198,18 @@ def features_for(scene: Scene) -> Features:
         kernels=r.kernels,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
         textures=any(len(textured_faces(scene, m)) for m in meshes),
+        passes=r.passes,
     )
 
 
 # Every build the host can produce, as one boolean per choice: each field
-# of Features, with lanes as 8 or 16. The kernels' build tests cover them
+# of Features, with lanes as 8 or 16 and the passes as none or all seven
+# (each pass's code stands alone under its own flag: tests/test_passes.py
+# builds each one alone). The kernels' build tests cover them
 # (tests/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
-                 "lanes16", "counters", "textures", "rays")
+                 "lanes16", "counters", "textures", "rays", "passes")
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
@@ -226,5 +239,5 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
                     bvh=c["bvh"], counters=c["counters"],
-                    textures=c["textures"]).for_device("rays" if c["rays"] else "packets",
-                                                       16 if c["lanes16"] else 8)
+                    textures=c["textures"], passes=PASSES if c["passes"] else ()
+                    ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

@@ -1,16 +1,21 @@
 """Writing images: PNG (8-bit, sRGB or power-law encoded), .npy, .pfm and
-.exr (linear float32, or half in EXR), atomically.
+.exr (linear float32, or half in EXR), atomically, with their passes
+(depth, normals, ids, ...: passes.py) and camera metadata beside them.
 
 Images are written as they are rendered, a band of rows at a time
 (`ImageWriter`), so writing a 16384x16384 frame never holds it whole: a PNG
 is deflated band by band, .npy and .pfm rows go straight to their place in
-the file, and OpenEXR's writer takes the rows as they come (see _Exr).
+the file, and OpenEXR's writer takes the rows as they come (see _Exr). The
+passes of an EXR are more channels of the same file; beside a PNG or .npy
+image each pass is its own `<stem>.<pass>.npy`, streamed the same way.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import json
+import math
 import os
 import signal
 import stat
@@ -24,8 +29,21 @@ import numpy as np
 
 from .errors import OutputError, UserError
 from .files import create_temporary
+from .passes import ID_PASSES, PASSES, pass_shape
 
 FORMATS = (".png", ".npy", ".pfm", ".exr")
+PASS_FORMATS = (".png", ".npy", ".exr")  # a .pfm holds one colour image and nothing beside it
+# An EXR's channels per pass (the layer, then its channels); ids as UINT,
+# a miss's -1 as 0xFFFFFFFF.
+EXR_PASS_CHANNELS = {
+    "depth": ("depth.Z",), "z": ("z.Z",), "normal": ("normal.X", "normal.Y", "normal.Z"),
+    "albedo": ("albedo.R", "albedo.G", "albedo.B"), "object": ("object.id", "object.face"),
+    "material": ("material.id",), "uv": ("uv.U", "uv.V"),
+}
+# Passes whose values locate things (distances, texture coordinates) stay
+# float32 in a half-float EXR: half's 11 bits put a point 100 units away
+# 0.06 units off.
+EXR_FULL_FLOAT_PASSES = ("depth", "z", "uv")
 ROWS_PER_CHUNK = 64  # rows converted at a time by write_image: bounds its copies
 SRGB = "srgb"  # render.gamma's default: the sRGB curve, not a power law
 # A PNG's deflate stream is cut into IDAT chunks of this many bytes (the
@@ -35,6 +53,35 @@ IDAT_BYTES = 1 << 16
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
 EXR_INSTALL_HINT = "EXR output needs OpenEXR's bindings: pip install 'pycl-render[exr]'"
+CAMERA_SUFFIX = ".camera.json"
+
+
+def pass_path(output: str | Path, name: str) -> Path:
+    """Where pass `name` of a PNG or .npy image `output` goes: `<stem>.<name>.npy`."""
+    output = Path(output)
+    return output.with_name(f"{output.stem}.{name}.npy")
+
+
+def camera_path(output: str | Path) -> Path:
+    """Where the camera metadata of the image `output` goes: `<stem>.camera.json`."""
+    output = Path(output)
+    return output.with_name(output.stem + CAMERA_SUFFIX)
+
+
+def sidecar_paths(output: str | Path, passes: tuple[str, ...] = (),
+                  camera: bool = False) -> list[Path]:
+    """The files ImageWriter writes beside the image `output`: a pass file
+    per pass (none for an EXR, whose channels hold them), then the camera
+    metadata's."""
+    output = Path(output)
+    files = [] if output.suffix.lower() == ".exr" else [pass_path(output, n) for n in passes]
+    return files + ([camera_path(output)] if camera else [])
+
+
+def pass_file_dtype(name: str) -> np.dtype:
+    """The dtype of a pass's .npy file: int32 ids, float32 otherwise (the
+    render's float64 is rounded, as the .npy image's is)."""
+    return np.dtype("<i4") if name in ID_PASSES else np.dtype("<f4")
 
 
 def encode_8bit(image: np.ndarray, gamma: float | str = SRGB) -> np.ndarray:
@@ -173,16 +220,28 @@ class _Png:
         pass
 
 
+class _NpyRows:
+    """A .npy file (version 1.0 header) of `shape` and the little-endian
+    `dtype`, filled by bands of rows in order."""
+
+    def __init__(self, f, shape: tuple[int, ...], dtype: np.dtype):
+        self.f, self.dtype = f, dtype
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": dtype.str, "fortran_order": False, "shape": shape})
+
+    def rows(self, band: np.ndarray) -> None:
+        with np.errstate(over="ignore"):  # a float64 depth past float32's range is inf, as a miss
+            self.f.write(np.ascontiguousarray(band, self.dtype).tobytes())
+
+
 class _Npy:
     """The .npy format (version 1.0 header), float32 rows in order."""
 
     def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
-        self.f = f
-        np.lib.format.write_array_header_1_0(
-            f, {"descr": np.dtype("<f4").str, "fortran_order": False, "shape": (height, width, 3)})
+        self.f, self.out = f, _NpyRows(f, (height, width, 3), np.dtype("<f4"))
 
     def rows(self, y: int, linear: np.ndarray) -> None:
-        self.f.write(np.ascontiguousarray(linear, "<f4").tobytes())
+        self.out.rows(linear)
 
     def finish(self) -> None:
         pass
@@ -231,7 +290,10 @@ def require_format(path: str | Path) -> None:
 
 class _Exr:
     """OpenEXR: a scanline image, ZIP-compressed, channels R, G, B, float32
-    or (`half`) 16-bit half floats. The bindings' OutputFile takes rows as
+    or (`half`) 16-bit half floats, then the `passes` as layers
+    (EXR_PASS_CHANNELS: ids UINT, depth, z and uv float32, normal and albedo
+    as the colour), and `camera` (JSON text) as the string attribute
+    "camera" of the header. The bindings' OutputFile takes rows as
     they come and writes each 16-row block as it fills: the file grows
     while rows arrive and memory stays one band, as for PNG. OutputFile is
     deprecated in openexr 3.x, whose own writer (OpenEXR.File) writes a
@@ -240,33 +302,67 @@ class _Exr:
     Both open the temporary file by name (neither takes a Python file
     object before openexr 3.5)."""
 
-    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool):
-        self.f = f
+    def __init__(self, f, width: int, height: int, gamma: float | str, half: bool, *,
+                 passes: tuple[str, ...] = (), camera: str | None = None):
+        self.f, self.passes, self.camera = f, passes, camera
         self.exr = _openexr(Path(f.temporary))
         self.dtype = np.float16 if half else np.float32
         self.out = self.whole = None
         if hasattr(self.exr, "OutputFile"):
             import Imath
 
-            pixel_type = Imath.PixelType(Imath.PixelType.HALF if half else Imath.PixelType.FLOAT)
+            kinds = {np.dtype(np.float16): Imath.PixelType.HALF,
+                     np.dtype(np.float32): Imath.PixelType.FLOAT,
+                     np.dtype(np.uint32): Imath.PixelType.UINT}
             header = self.exr.Header(width, height)
-            header["channels"] = {c: Imath.Channel(pixel_type) for c in "RGB"}  # ZIP by default
+            header["channels"] = {  # ZIP by default
+                name: Imath.Channel(Imath.PixelType(kinds[dtype]))
+                for name, dtype in self._channel_types().items()}
+            if camera is not None:
+                header["camera"] = camera.encode()  # the bindings write bytes as a string attribute
             self.out = self.exr.OutputFile(os.fspath(f.temporary), header)
         else:
-            self.whole = np.empty((height, width, 3), self.dtype)
+            self.whole = {name: np.empty((height, width), dtype)
+                          for name, dtype in self._channel_types().items()}
 
-    def rows(self, y: int, linear: np.ndarray) -> None:
+    def _channel_types(self) -> dict[str, np.dtype]:
+        types = {c: np.dtype(self.dtype) for c in "RGB"}
+        for name in self.passes:
+            dtype = (np.uint32 if name in ID_PASSES else
+                     np.float32 if name in EXR_FULL_FLOAT_PASSES else self.dtype)
+            types.update(dict.fromkeys(EXR_PASS_CHANNELS[name], np.dtype(dtype)))
+        return types
+
+    def _planes(self, linear: np.ndarray, passes_band: dict[str, np.ndarray]):
+        """(channel name, (n, width) array of the file's type) of a band."""
+        yield from zip("RGB", np.moveaxis(linear.astype(self.dtype, copy=False), -1, 0),
+                       strict=True)
+        types = self._channel_types()
+        for name in self.passes:
+            band = passes_band[name]
+            if name in ID_PASSES:
+                band = band.astype(np.int32, copy=False).view(np.uint32)  # -1: 0xFFFFFFFF
+            planes = [band] if band.ndim == 2 else np.moveaxis(band, -1, 0)
+            for channel, plane in zip(EXR_PASS_CHANNELS[name], planes, strict=True):
+                with np.errstate(over="ignore"):  # past the file's floats is inf, as a miss
+                    yield channel, plane.astype(types[channel], copy=False)
+
+    def rows(self, y: int, linear: np.ndarray,
+             passes_band: dict[str, np.ndarray] | None = None) -> None:
+        planes = self._planes(linear, passes_band or {})
         if self.out is None:
-            self.whole[y:y + len(linear)] = linear
+            for channel, plane in planes:
+                self.whole[channel][y:y + len(linear)] = plane
             return
-        planes = np.ascontiguousarray(np.moveaxis(linear.astype(self.dtype, copy=False), -1, 0))
-        self.out.writePixels({c: planes[i].tobytes() for i, c in enumerate("RGB")},
+        self.out.writePixels({c: np.ascontiguousarray(plane).tobytes() for c, plane in planes},
                              len(linear))
 
     def finish(self) -> None:
         if self.out is None:
             header = {"compression": self.exr.ZIP_COMPRESSION, "type": self.exr.scanlineimage}
-            self.exr.File(header, {"RGB": self.whole}).write(os.fspath(self.f.temporary))
+            if self.camera is not None:
+                header["camera"] = self.camera
+            self.exr.File(header, self.whole).write(os.fspath(self.f.temporary))
         self.close()
 
     def close(self) -> None:
@@ -292,28 +388,47 @@ class ImageWriter:
     encode_8bit); the float formats are linear. `half` writes an EXR's
     channels as 16-bit half floats (other formats have none: ignored).
 
-    The file appears complete when the block ends, or not at all: it is
+    `passes` (names, passes.PASSES order) are written with the image:
+    write_rows then takes each band's passes too, a dict name -> (n,
+    width[, channels]) array. An EXR holds them as layers (see _Exr); beside
+    a PNG or .npy image each is a .npy file (pass_path: float32, ids
+    int32); a .pfm holds none (ValueError). `camera`, JSON text (see
+    camera_metadata.py), is written to camera_path(path), and into an EXR's
+    header.
+
+    The files appear complete when the block ends, or not at all: each is
     written under a temporary name (see `atomic_file`) and renamed once every
-    row has come and every pixel is finite. An image with NaN or infinite
+    row has come and every pixel is finite, the files beside the image first
+    and the image last; should a rename fail, the files already renamed are
+    removed (a pass file is never left without its image, nor the image
+    without its passes). An image with NaN or infinite
     pixels is never written (a PNG would show them as black or white
     without a word): UserError, naming the count; in half floats, a value
     beyond 65504 is infinite too. `seconds` is the time
     spent converting and writing. With `exclusive`, a file already at
-    `path` is kept (see atomic_file).
+    `path` is kept (see atomic_file), and so is each file beside it.
     """
 
     def __init__(self, path: str | Path, width: int, height: int, gamma: float | str = SRGB, *,
-                 exclusive: bool = False, half: bool = False):
+                 exclusive: bool = False, half: bool = False, passes: tuple[str, ...] = (),
+                 camera: str | None = None):
         self.path = Path(path)
         self.exclusive = exclusive  # see atomic_file
         suffix = self.path.suffix.lower()
         if suffix not in _ENCODERS:
             raise ValueError(f"unsupported image format {suffix!r}")
+        self.passes, self.camera = tuple(passes), camera
+        unknown = [name for name in self.passes if name not in PASSES]
+        if unknown or (self.passes and suffix not in PASS_FORMATS):
+            raise ValueError(f"{self.path}: cannot hold the passes {', '.join(self.passes)}")
         self.width, self.height, self.gamma = width, height, gamma
         self.half = half and suffix == ".exr"
         self._dtype = np.float16 if self.half else np.float32  # what the file holds
+        self._exr = suffix == ".exr"
         self._encoder_type = _ENCODERS[suffix]
         self._stack = contextlib.ExitStack()
+        self._pass_files: dict[str, _NpyRows] = {}
+        self._renamed: list[Path] = []  # the files beside the image, once renamed into place
         self.rows_written = 0
         self.bad_pixels = 0
         self.seconds = 0.0
@@ -321,15 +436,47 @@ class ImageWriter:
     def __enter__(self) -> ImageWriter:
         start = time.perf_counter()
         try:
+            self._stack.push(self._remove_renamed)  # exits last: after the image's rename
             with _interrupts_held():  # until the file's removal is registered
                 f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive))
-            self._encoder = self._encoder_type(f, self.width, self.height, self.gamma,
-                                               self.half)
+            if self._exr:
+                self._encoder = _Exr(f, self.width, self.height, self.gamma, self.half,
+                                     passes=self.passes, camera=self.camera)
+            else:
+                self._encoder = self._encoder_type(f, self.width, self.height, self.gamma,
+                                                   self.half)
             self._stack.callback(self._encoder.close)  # runs before the file is renamed
+            if self.camera is not None:
+                self._beside(camera_path(self.path)).write(self.camera.encode())
+            for name in () if self._exr else self.passes:
+                self._pass_files[name] = _NpyRows(
+                    self._beside(pass_path(self.path, name)),
+                    pass_shape(name, self.height, self.width), pass_file_dtype(name))
         except BaseException as exc:
             self._abort(exc)
         self.seconds += time.perf_counter() - start
         return self
+
+    def _beside(self, path: Path):
+        """A file to write beside the image, renamed into place before it
+        (entered after the image's: the stack exits in reverse)."""
+        def note_renamed(kind, value, traceback) -> bool:
+            if kind is None:  # atomic_file's block ended and renamed the file
+                self._renamed.append(path)
+            return False
+
+        self._stack.push(note_renamed)
+        with _interrupts_held():
+            return self._stack.enter_context(atomic_file(path, exclusive=self.exclusive))
+
+    def _remove_renamed(self, kind, value, traceback) -> bool:
+        """On an error once some files beside the image were renamed (the
+        image's own rename failed, or a later file's): remove them."""
+        if kind is not None:
+            with _interrupts_held():
+                for path in self._renamed:
+                    path.unlink(missing_ok=True)
+        return False
 
     def _abort(self, exc: BaseException):
         """Remove the temporary file and raise: atomic_file's OutputError for
@@ -337,22 +484,40 @@ class ImageWriter:
         self._stack.__exit__(type(exc), exc, exc.__traceback__)
         raise exc
 
-    def write_rows(self, rows: np.ndarray) -> None:
+    def write_rows(self, rows: np.ndarray,
+                   passes_band: dict[str, np.ndarray] | None = None) -> None:
         start = time.perf_counter()
         if rows.ndim != 3 or rows.shape[1:] != (self.width, 3) or \
                 self.rows_written + len(rows) > self.height:
             raise ValueError(f"{self.path}: rows of shape {rows.shape} do not continue a "
                              f"{self.width}x{self.height} image at row {self.rows_written}")
+        passes_band = {} if passes_band is None else passes_band
+        self._check_passes(passes_band, len(rows))
         with np.errstate(over="ignore"):  # a value beyond the file's floats becomes inf: counted
             linear = np.asarray(rows, dtype=self._dtype)
         self.bad_pixels += int(np.count_nonzero(~np.isfinite(linear).all(axis=-1)))
         if not self.bad_pixels:  # once one is bad, nothing will be written: stop encoding
-            self._encoder.rows(self.rows_written, linear)
+            if self._exr:
+                self._encoder.rows(self.rows_written, linear, passes_band)
+            else:
+                self._encoder.rows(self.rows_written, linear)
+            for name, out in self._pass_files.items():
+                out.rows(passes_band[name])
         self.rows_written += len(rows)
         self.seconds += time.perf_counter() - start
 
+    def _check_passes(self, passes_band: dict[str, np.ndarray], count: int) -> None:
+        if set(passes_band) != set(self.passes):
+            raise ValueError(f"{self.path}: a band with the passes {sorted(passes_band)}, not "
+                             f"{list(self.passes)}")
+        for name, band in passes_band.items():
+            if np.shape(band) != pass_shape(name, count, self.width):
+                raise ValueError(f"{self.path}: pass {name!r} of shape {np.shape(band)} for "
+                                 f"{count} rows of {self.width}")
+
     def __exit__(self, kind, value, traceback) -> bool:
         start = time.perf_counter()
+        held = _interrupts_held() if kind is None else contextlib.nullcontext()
         if kind is None:
             try:
                 if self.bad_pixels:
@@ -367,19 +532,25 @@ class ImageWriter:
                 self._encoder.finish()
             except BaseException as exc:
                 self._abort(exc)
-        result = self._stack.__exit__(kind, value, traceback)
+        with held:  # the renames, image and files beside it, are done together
+            result = self._stack.__exit__(kind, value, traceback)
         self.seconds += time.perf_counter() - start
         return result
 
 
 def write_image(path: str | Path, image: np.ndarray, gamma: float | str = SRGB, *,
-                half: bool = False) -> None:
-    """Write the whole (H, W, 3) linear image to `path` (see ImageWriter)."""
+                half: bool = False, passes: dict[str, np.ndarray] | None = None,
+                camera: str | None = None) -> None:
+    """Write the whole (H, W, 3) linear image to `path`, with its `passes`
+    (name -> full-frame array) and `camera` metadata (see ImageWriter)."""
     image = np.asarray(image)
+    passes = passes or {}
     height, width = image.shape[:2]
-    with ImageWriter(path, width, height, gamma, half=half) as out:
+    names = tuple(passes)
+    with ImageWriter(path, width, height, gamma, half=half, passes=names, camera=camera) as out:
         for y in range(0, height, ROWS_PER_CHUNK):
-            out.write_rows(image[y:y + ROWS_PER_CHUNK])
+            out.write_rows(image[y:y + ROWS_PER_CHUNK],
+                           {name: passes[name][y:y + ROWS_PER_CHUNK] for name in names})
 
 
 def is_complete_image(path: str | Path, width: int, height: int) -> bool:
@@ -406,6 +577,69 @@ def is_complete_image(path: str | Path, width: int, height: int) -> bool:
         return False
 
 
+def is_complete_output(path: str | Path, width: int, height: int,
+                       passes: tuple[str, ...] = (), camera: bool = False) -> bool:
+    """Whether the image `path` and every file ImageWriter writes with it
+    for `passes` and `camera` are there and whole (is_complete_image; a
+    pass file: its .npy header's shape and dtype and its length; an EXR's
+    passes: their channels in its header; the camera's: a JSON object of
+    that width and height)."""
+    path = Path(path)
+    if not is_complete_image(path, width, height):
+        return False
+    if path.suffix.lower() == ".exr":
+        if passes and not _exr_has_channels(path, passes):
+            return False
+    else:
+        for name in passes:
+            if not _complete_file(pass_path(path, name), _complete_pass(name, width, height)):
+                return False
+    return not camera or _complete_file(camera_path(path), _complete_camera(width, height))
+
+
+def _complete_file(path: Path, check) -> bool:
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return False
+        with open(path, "rb") as f:
+            return check(f, os.fstat(f.fileno()).st_size)
+    except (OSError, ValueError):  # unreadable, or a header that does not parse
+        return False
+
+
+def _complete_pass(name: str, width: int, height: int):
+    def check(f, size: int) -> bool:
+        shape, fortran_order, dtype = _npy_header(f)
+        return (shape == pass_shape(name, height, width) and not fortran_order and
+                dtype == pass_file_dtype(name) and
+                size == f.tell() + math.prod(shape) * dtype.itemsize)
+    return check
+
+
+def _complete_camera(width: int, height: int):
+    def check(f, size: int) -> bool:
+        data = json.loads(f.read(size))
+        return (isinstance(data, dict) and data.get("width") == width and
+                data.get("height") == height)
+    return check
+
+
+def _exr_has_channels(path: Path, passes: tuple[str, ...]) -> bool:
+    exr = _openexr(path)
+    try:
+        channels = {c.name for c in exr.File(str(path), header_only=True).header()["channels"]}
+    except (OSError, ValueError, RuntimeError):
+        return False
+    return all(set(EXR_PASS_CHANNELS[name]) <= channels for name in passes)
+
+
+def _npy_header(f):
+    version = np.lib.format.read_magic(f)
+    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0) else
+                   np.lib.format.read_array_header_2_0)
+    return read_header(f)
+
+
 def _complete_png(f, size: int, width: int, height: int) -> bool:
     head = f.read(24)  # the signature, then IHDR's length, type, width and height
     if len(head) < 24 or head[:8] != PNG_SIGNATURE or head[12:16] != b"IHDR":
@@ -415,10 +649,7 @@ def _complete_png(f, size: int, width: int, height: int) -> bool:
 
 
 def _complete_npy(f, size: int, width: int, height: int) -> bool:
-    version = np.lib.format.read_magic(f)
-    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0) else
-                   np.lib.format.read_array_header_2_0)
-    shape, fortran_order, dtype = read_header(f)
+    shape, fortran_order, dtype = _npy_header(f)
     return (shape == (height, width, 3) and not fortran_order and dtype == np.dtype("<f4")
             and size == f.tell() + height * width * 12)
 

@@ -18,9 +18,17 @@ import numpy as np
 
 from . import memory
 from .batch import FrameRanges
+from .camera_metadata import camera_json
 from .errors import OutputError, SceneError, UserError
 from .files import ReadPolicy, display, name_too_long, quoted, remove_stale_temporaries
-from .image import FORMATS, ImageWriter, is_complete_image, require_format
+from .image import (
+    FORMATS,
+    PASS_FORMATS,
+    ImageWriter,
+    is_complete_output,
+    require_format,
+    sidecar_paths,
+)
 from .resources import available_host_bytes
 from .scene import Scene, check_extent, load_scene
 
@@ -261,9 +269,37 @@ def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | 
     suffixes = {job.output.suffix.lower(): job.output for job in jobs}
     for output_file in suffixes.values():
         require_format(output_file)
+    for job in jobs:
+        if job.scene.render.passes and job.output.suffix.lower() not in PASS_FORMATS:
+            raise UserError(f"{job.output}: {job.output.suffix} holds one colour image: write "
+                            f"the passes {', '.join(job.scene.render.passes)} with "
+                            f"{', '.join(f[1:] for f in PASS_FORMATS)} (-o NAME.exr, or --format)")
+    _check_beside(jobs, reserved)
     if exr_half and set(suffixes) - {".exr"}:
         raise UserError("--exr-half: applies to .exr outputs only (-o NAME.exr, or --format exr)")
     return Plan(jobs, broken)
+
+
+def beside(job: Job) -> list[Path]:
+    """The files written with the image of `job` (image.sidecar_paths):
+    its passes' files and its camera metadata."""
+    return sidecar_paths(job.output, job.scene.render.passes, camera=True)
+
+
+def _check_beside(jobs: list[Job], reserved: dict[Path, str] | None) -> None:
+    """UserError if a file written beside an image is another output (an
+    image, the --timings file, another's pass) or cannot be written there
+    (see check_output_file)."""
+    planned = {Path(os.path.realpath(p)): what for p, what in (reserved or {}).items()}
+    planned.update((Path(os.path.realpath(job.output)), str(job.output)) for job in jobs)
+    for job in jobs:
+        for path in beside(job):
+            check_output_file(path)
+            key = Path(os.path.realpath(path))
+            if key in planned:
+                raise UserError(f"{path}: written twice, by {planned[key]} and beside "
+                                f"{job.output}")
+            planned[key] = f"beside {job.output}"
 
 
 def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
@@ -271,6 +307,12 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     entry = {"scene": job.scene.source, "renderer": renderer.kind, "device": renderer.label,
              "load_s": job.load_s, "build_s": result.build_s, "render_s": result.render_s,
              "write_s": write_s}
+    # Where render_s went on the device (profiling events): kernels, and
+    # copies between host and device; the rest is the host's (packing, BVH).
+    timeline = getattr(result, "timeline", ()) or ()
+    if timeline:
+        entry["kernel_s"] = sum(op.seconds for op in timeline if op.kind == "kernel")
+        entry["copy_s"] = sum(op.seconds for op in timeline if op.kind != "kernel")
     if job.scene.animation is not None:
         entry["frame"] = job.frame
     return entry
@@ -278,18 +320,20 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
 
 def run_job(job: Job, renderer, exclusive: bool = False,
             on_rows: Callable[[int], None] | None = None) -> JobResult:
-    """Render one job, writing its image band by band as it is made (see
-    image.ImageWriter: the file appears complete, or not at all; with
-    `exclusive`, a file already there is kept); `on_rows(pixels)` follows
-    each band written; any error becomes the result's."""
+    """Render one job, writing its image, its passes and its camera
+    metadata band by band as they are made (see image.ImageWriter: the
+    files appear complete, or not at all; with `exclusive`, a file already
+    there is kept); `on_rows(pixels)` follows each band written; any error
+    becomes the result's."""
     try:
         scene = job.static_scene()
         settings = scene.render
         with ImageWriter(job.output, settings.width, settings.height, settings.gamma,
-                         exclusive=exclusive, half=job.exr_half) as out:
+                         exclusive=exclusive, half=job.exr_half, passes=settings.passes,
+                         camera=camera_json(scene, job.frame)) as out:
 
-            def write(rows: np.ndarray) -> None:
-                out.write_rows(rows)
+            def write(rows: np.ndarray, passes_band: dict[str, np.ndarray]) -> None:
+                out.write_rows(rows, passes_band)
                 if on_rows is not None:
                     on_rows(rows.shape[0] * rows.shape[1])
 
@@ -319,7 +363,8 @@ class ResultLog:
     def unless_existing(self, jobs: list[Job], skip_existing: bool) -> list[Job]:
         """`jobs` less, with `skip_existing`, those whose output is there
         already, a whole image of the frame's size (not a stub, an empty
-        file or a folder): each of those is added as a skipped result."""
+        file or a folder) with every file beside it (its passes', its
+        camera's): each of those is added as a skipped result."""
         todo = []
         for job in jobs:
             if skip_existing and _already_there(job):
@@ -351,7 +396,8 @@ def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict
 
 def _already_there(job: Job) -> bool:
     settings = job.scene.render
-    return is_complete_image(job.output, settings.width, settings.height)
+    return is_complete_output(job.output, settings.width, settings.height, settings.passes,
+                              camera=True)
 
 
 def make_folders(jobs: Iterable[Job]) -> None:

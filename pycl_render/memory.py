@@ -13,8 +13,11 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import textures
 from .layout import real_dtype, struct_dtype
+from .passes import PASS_DTYPES, has_ids, has_sums, sum_layout
 from .resources import gib
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import textured_faces
@@ -72,12 +75,27 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords)
                  if a is not None)
     texels = textures.memory_bytes(scene.textures)  # from the files' headers: decoded later
-    # coordinates are uploaded only for faces whose material has a texture
-    textured = sum(len(textured_faces(scene, m)) for m in meshes)
+    # coordinates are uploaded only for faces whose material has a texture,
+    # and with the uv pass for every face that has them
+    textured = sum(len(m.corners) if "uv" in scene.render.passes and m.texcoords is not None
+                   else len(textured_faces(scene, m)) for m in meshes)
     real = real_dtype(precision).itemsize
     width, height = scene.render.width, scene.render.height
     image = 0 if streamed else width * height * 3 * (8 if reference else real)
     host = {"process": PROCESS_BYTES, "scene": loaded}  # held already: see refusal()
+    passes = scene.render.passes
+    # Per pixel of a band: the float passes' sums and their hit count, and
+    # two ids (passes.sum_layout): on the device, read back on the host, and
+    # the band's means there; the whole frame's passes unless streamed.
+    sums = (sum_layout(passes)[1] + 1) * real if has_sums(passes) else 0
+    ids = 8 if has_ids(passes) else 0
+    frame_passes = 0 if streamed else width * height * sum(
+        PASS_DTYPES[n][1] * (PASS_DTYPES[n][0] or np.dtype(real_dtype(precision))).itemsize
+        for n in passes)
+    pass_band = band_pixels * (sums + ids)
+    object_table = (triangles + len(scene.objects) + 1) * 8 if "object" in passes else 0
+    if passes:
+        host["passes"] = frame_passes + (0 if reference else 2 * pass_band + object_table)
     if texels:  # not held yet: decoded at packing, one at a time
         host.update(textures=texels,
                     **{"texture decoding": textures.decode_scratch_bytes(scene.textures)})
@@ -95,7 +113,7 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     hits = band_pixels * struct_dtype("pr_hit", precision).itemsize
     texture_bytes = texels + textured * struct_dtype("pr_texcoords", precision).itemsize
     device = {"scene": tri_bytes + normal_bytes + others + bvh + texture_bytes,
-              "band": hits + band_pixels * 4 * real}
+              "band": hits + band_pixels * 4 * real + pass_band}
     host.update(packing=triangles * PACK_SCRATCH_PER_TRIANGLE + device["scene"],
                 band=band_pixels * (BAND_HOST_BYTES_PER_PIXEL + 4 * real), image=image)
     return MemoryEstimate(host, device, max(tri_bytes, normal_bytes, bvh, hits))

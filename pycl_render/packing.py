@@ -16,7 +16,7 @@ from . import bvh, constants
 from .constants import LIGHT_KINDS
 from .errors import UserError
 from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
-from .scene import Plane, Scene, Sphere
+from .scene import Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_texcoords, scene_triangles
 from .textures import SRGB_TO_LINEAR
 
@@ -42,6 +42,7 @@ class PackedScene:
     texels: np.ndarray = None     # (N, 4) uint8: every texture's sRGB texels
     srgb: np.ndarray = None       # 256 reals: 8-bit sRGB -> linear (textures.SRGB_TO_LINEAR)
     kernels: str = "packets"      # the path whose tree bvh_nodes is
+    _object_ids: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
         """(name, array) in the order of the kernels' scene parameters
@@ -59,6 +60,18 @@ class PackedScene:
         n = len(self.triangle_order)
         smooth = w_ints(np.ascontiguousarray(self.triangles["v1"][:n, 3])) >= 0
         return self.vertex_normals.itemsize * int(smooth.sum())
+
+    def object_ids(self, scene: Scene) -> np.ndarray:
+        """(kernel primitives + 1, 2) int32: the (object, face) of each kernel
+        primitive id (object_table, through the BVH's triangle order), then
+        (-1, -1), which a miss's id -1 picks. Made once per packing."""
+        if self._object_ids is None:
+            n = int(self.frame["n_spheres"][0] + self.frame["n_planes"][0]) + \
+                len(self.triangle_order)
+            table = object_table(scene)
+            self._object_ids = np.concatenate([table[self.scene_prims(np.arange(n))],
+                                               [[-1, -1]]]).astype(np.int32)
+        return self._object_ids
 
     def scene_prims(self, prims: np.ndarray) -> np.ndarray:
         """Kernel primitive ids (triangles in leaf order) -> the scene's numbering:
@@ -127,16 +140,18 @@ GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nod
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
                cache: BvhCache | None = None, geometry: PackedScene | None = None,
-               kernels: str = "packets") -> PackedScene:
+               kernels: str = "packets", uv_pass: bool = False) -> PackedScene:
     """Scene (one frame) -> arrays of layout's dtypes in `precision`; with
     `bvh_params`, the BVH over its spheres and triangles too (from `cache`
     when it has the tree; the triangles then in the order the tree's leaves
     hold them), as the `kernels` path reads it: 8-wide nodes for packets,
-    binary ones for rays. `geometry`: an earlier packing of the same objects
-    (equal geometry_fingerprint, precision, BVH parameters and path), whose
-    geometry arrays are taken as they are; only the frame, materials and
-    lights are packed anew. A tree deeper than the rays path's stack is a
-    UserError (never a silent wrong answer; see kernels/bvh_ray.cl)."""
+    binary ones for rays; `uv_pass`: every mesh face's texture coordinates
+    packed, textured or not (uv_texcoords). `geometry`: an earlier
+    packing of the same objects (equal geometry_fingerprint, precision, BVH
+    parameters, path and uv_pass), whose geometry arrays are taken as they
+    are; only the frame, materials and lights are packed anew. A tree deeper
+    than the rays path's stack is a UserError (never a silent wrong answer;
+    see kernels/bvh_ray.cl)."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
@@ -150,7 +165,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, smooth_normals = scene_triangles(scene)
-    tex_index, texcoords = scene_texcoords(scene)
+    tex_index, texcoords = uv_texcoords(scene) if uv_pass else scene_texcoords(scene)
 
     sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
     for i, s in enumerate(spheres):
@@ -233,3 +248,41 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
                 scene.render.height, n_spheres, n_planes, len(geometry.triangle_order),
                 len(scene.lights), scene.render.samples_per_axis)
     return {"lights": light_arr, "frame": frame}
+
+
+def object_table(scene) -> np.ndarray:
+    """(primitives, 2) int32: each primitive's (index into scene.objects, face
+    index within a mesh, else 0), primitives numbered as the kernels' prim
+    ids before the BVH's order: spheres, planes, then every triangle (single
+    triangles and meshes' faces) in object order."""
+    def rows(kind) -> list[np.ndarray]:
+        return [np.array([[i, 0]]) for i, o in enumerate(scene.objects) if isinstance(o, kind)]
+
+    triangles = []
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Triangle):
+            triangles.append(np.array([[i, 0]]))
+        elif isinstance(obj, Mesh):
+            faces = np.arange(len(obj.corners))
+            triangles.append(np.stack([np.full_like(faces, i), faces], axis=1))
+    parts = rows(Sphere) + rows(Plane) + triangles
+    return (np.concatenate(parts).astype(np.int32) if parts else np.zeros((0, 2), np.int32))
+
+
+def uv_texcoords(scene) -> tuple[np.ndarray, np.ndarray]:
+    """As scene_texcoords, for the uv pass: every mesh face with
+    texture coordinates gets its own, textured or not (a face the file gave
+    none holds 0)."""
+    index, coords, count = [], [], 0
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            index.append(np.array([-1]))
+        elif isinstance(obj, Mesh):
+            faces = np.full(len(obj.corners), -1)
+            if obj.texcoords is not None and len(obj.texcoords):
+                faces = count + np.arange(len(obj.corners))
+                coords.append(np.asarray(obj.texcoords, np.float64))
+                count += len(obj.corners)
+            index.append(faces)
+    return (np.concatenate(index) if index else np.zeros(0, np.int64),
+            np.concatenate(coords) if coords else np.zeros((0, 3, 2)))

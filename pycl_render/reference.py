@@ -7,6 +7,7 @@ instead of one work-item per ray:
     kernels/intersect.cl  intersect_sphere, intersect_plane, intersect_triangle,
                           nearest_hit, any_hit
     kernels/shade.cl      surface_at, offset_origin, specular, shade_hit
+    kernels/passes.cl     pass_values, PassSums
 
 Used to test the kernels, and by `pycl-render render --reference`.
 """
@@ -23,9 +24,10 @@ import numpy as np
 from . import constants
 from .geometry import unit_normals, unit_vectors
 from .memory import estimate
+from .passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .reference_grid import TriangleGrid
 from .result import RenderResult
-from .scene import Plane, Scene, Sphere
+from .scene import Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import camera_basis, scene_texcoords, scene_triangles
 from .textures import sample as sample_texture
 
@@ -515,19 +517,116 @@ def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
 
 
 # --------------------------------------------------------------------------
+# passes.cl (spec, "Passes"), from the reference's own surfaces and tables
+
+
+def object_faces(scene: Scene) -> np.ndarray:
+    """(S + P + T, 2): each primitive of Geometry's numbering as (index into
+    scene.objects, face within a mesh, else 0)."""
+    spheres = [i for i, o in enumerate(scene.objects) if isinstance(o, Sphere)]
+    planes = [i for i, o in enumerate(scene.objects) if isinstance(o, Plane)]
+    rows = [(i, 0) for i in spheres + planes]
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Triangle):
+            rows.append((i, 0))
+        elif isinstance(obj, Mesh):
+            rows.extend((i, face) for face in range(len(obj.corners)))
+    return np.array(rows, dtype=np.int64).reshape(-1, 2)
+
+
+def hit_texcoords(scene: Scene, objects: np.ndarray, prim, u, v) -> np.ndarray:
+    """(N, 2) the texture coordinates at each hit: a mesh face's corners'
+    (the file's, whether or not a texture uses them) at weights 1 - u - v,
+    u, v; 0 elsewhere."""
+    uv = np.zeros((len(prim), 2))
+    owner, face = objects[prim, 0], objects[prim, 1]
+    for k in np.unique(owner):
+        obj = scene.objects[k]
+        if not isinstance(obj, Mesh) or obj.texcoords is None or not len(obj.texcoords):
+            continue
+        rows = np.flatnonzero(owner == k)
+        c = np.asarray(obj.texcoords, np.float64)[face[rows]]
+        w = (1 - u[rows] - v[rows])[:, None]
+        uv[rows] = w * c[:, 0] + u[rows, None] * c[:, 1] + v[rows, None] * c[:, 2]
+    return uv
+
+
+def pass_values(scene: Scene, geo: Geometry, objects: np.ndarray, o, d, t, prim, u, v
+                ) -> dict[str, np.ndarray]:
+    """Every pass's value at hits (o, d, t, prim, u, v): depth t along the
+    unit ray, z along the camera's axis, the shading normal N as the colour
+    lights it, kd times the texture, the texture coordinates, (object, face)
+    and the material index."""
+    _, forward, _, _ = camera_basis(scene)
+    _, _, n, _, _, mat = surface_at(geo, o, d, t, prim, u, v)
+    kd = np.array([m.diffuse for m in scene.materials])[mat]
+    return {"depth": t, "z": t * (d @ forward), "normal": n,
+            "albedo": kd * texture_colours(scene, geo, prim, u, v, mat),
+            "object": objects[prim], "material": mat,
+            "uv": hit_texcoords(scene, objects, prim, u, v)}
+
+
+class PassSums:
+    """One band's passes over its samples: float passes summed over the
+    samples that hit, with their count, ids kept from the centre sample
+    (i = j = k // 2)."""
+
+    def __init__(self, names: tuple[str, ...], pixels: int, k: int):
+        self.names = names
+        self.centre = (k // 2) * k + k // 2
+        self.count = np.zeros(pixels)
+        self.sums = {name: np.zeros((pixels, PASS_DTYPES[name][1]))
+                     for name in names if name in FLOAT_PASSES}
+        self.ids = {name: np.full((pixels, PASS_DTYPES[name][1]), -1, np.int64)
+                    for name in names if name in ID_PASSES}
+
+    def add(self, sample: int, hit: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self.count[hit] += 1
+        for name, total in self.sums.items():
+            total[hit] += values[name].reshape(int(hit.sum()), -1)
+        if sample == self.centre:
+            for name, ids in self.ids.items():
+                ids[hit] = values[name].reshape(int(hit.sum()), -1)
+
+    def band(self, width: int) -> dict[str, np.ndarray]:
+        """{name: (n, W[, C])}: float means (the miss value where no sample
+        hit) in float64, ids int32."""
+        out = {}
+        seen = self.count > 0
+        for name, total in self.sums.items():
+            mean = np.full(total.shape, MISS_VALUES[name])
+            mean[seen] = total[seen] / self.count[seen, None]
+            out[name] = mean
+        for name, ids in self.ids.items():
+            out[name] = ids.astype(np.int32)
+        return {name: _pass_rows(out[name], name, width) for name in self.names}
+
+
+def _pass_rows(values: np.ndarray, name: str, width: int) -> np.ndarray:
+    channels = PASS_DTYPES[name][1]
+    shaped = values.reshape(-1, width, channels)
+    return shaped[..., 0] if channels == 1 else shaped
+
+
+# --------------------------------------------------------------------------
 # render.cl
 
 
-def reference_rows(scene: Scene) -> Iterator[np.ndarray]:
+def reference_bands(scene: Scene) -> Iterator[tuple[np.ndarray, dict[str, np.ndarray]]]:
     """The float64 linear image of a static scene as successive (n, W, 3)
-    bands of whole rows, top to bottom (about RAYS_PER_CHUNK pixels each)."""
+    bands of whole rows, top to bottom (about RAYS_PER_CHUNK pixels each),
+    each with the same rows of the passes the scene asks for
+    (scene.render.passes; {} without)."""
     geo = geometry_of(scene)
+    names = scene.render.passes
+    objects = object_faces(scene) if names else None
     width, height, samples = scene.render.width, scene.render.height, scene.render.samples
     band = max(1, RAYS_PER_CHUNK // width) * width
     background = np.asarray(scene.render.background, dtype=np.float64)
     for first in range(0, width * height, band):
         idx = np.arange(first, min(first + band, width * height))
         sums = np.zeros((len(idx), 3))
+        pass_sums = PassSums(names, len(idx), scene.render.samples_per_axis)
         for sample in range(samples):
             o, d = primary_ray(scene, idx, sample)
             t, prim, u, v = nearest_hit(geo, o, d)
@@ -536,13 +635,32 @@ def reference_rows(scene: Scene) -> Iterator[np.ndarray]:
             if hit.any():
                 color[hit] = shade_hit(scene, geo, o[hit], d[hit], t[hit], prim[hit],
                                        u[hit], v[hit])
+                if names:
+                    pass_sums.add(sample, hit, pass_values(
+                        scene, geo, objects, o[hit], d[hit], t[hit], prim[hit], u[hit], v[hit]))
             sums += color
-        yield (sums / samples).reshape(-1, width, 3)
+        yield (sums / samples).reshape(-1, width, 3), pass_sums.band(width)
+
+
+def reference_rows(scene: Scene) -> Iterator[np.ndarray]:
+    """The float64 linear image of a static scene as successive (n, W, 3)
+    bands of whole rows, top to bottom (about RAYS_PER_CHUNK pixels each)."""
+    for band, _ in reference_bands(scene):
+        yield band
 
 
 def render_reference(scene: Scene) -> np.ndarray:
     """The (H, W, 3) float64 linear image of a static scene."""
     return np.concatenate(list(reference_rows(scene)))
+
+
+def render_reference_passes(scene: Scene) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The (H, W, 3) float64 linear image of a static scene and its passes
+    ({name: (H, W[, C])}, scene.render.passes)."""
+    bands = list(reference_bands(scene))
+    passes = {name: np.concatenate([p[name] for _, p in bands])
+              for name in scene.render.passes}
+    return np.concatenate([band for band, _ in bands]), passes
 
 
 class ReferenceRenderer:
@@ -560,16 +678,19 @@ class ReferenceRenderer:
     def device_memory(self) -> None:
         return None
 
-    def render(self, scene: Scene, *, rows: Callable[[np.ndarray], None] | None = None
+    def render(self, scene: Scene, *,
+               rows: Callable[[np.ndarray, dict[str, np.ndarray]], None] | None = None
                ) -> RenderResult:
-        """As Renderer.render: with `rows`, the bands go there and the
-        result's image is None (their time left out of render_s)."""
+        """As Renderer.render: with `rows`, the bands go there as
+        rows(band, passes_band) and the result's image is None and its
+        passes {} (their time left out of render_s)."""
         start = time.perf_counter()
         if rows is None:
-            return RenderResult(render_reference(scene), render_s=time.perf_counter() - start)
+            image, passes = render_reference_passes(scene)
+            return RenderResult(image, render_s=time.perf_counter() - start, passes=passes)
         output_s = 0.0
-        for band in reference_rows(scene):
+        for band, passes_band in reference_bands(scene):
             handed = time.perf_counter()
-            rows(band)
+            rows(band, passes_band)
             output_s += time.perf_counter() - handed
         return RenderResult(None, render_s=time.perf_counter() - start - output_s)

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import pyopencl as cl
 
-from . import memory
+from . import memory, passes
 from .bvh import BvhParams
 from .calibration import (
     DESCRIPTION,
@@ -41,7 +41,13 @@ from .device import build_options as device_build_options
 from .errors import DeviceError, UserError
 from .features import Features, features_for
 from .layout import real_dtype, struct_dtype
-from .packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedScene, pack_scene
+from .packing import (
+    GEOMETRY_BUFFERS,
+    KERNEL_ARRAYS,
+    BvhCache,
+    PackedScene,
+    pack_scene,
+)
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
 from .scene import KERNEL_PATHS, Scene, check_extent
@@ -159,6 +165,43 @@ def _fastest(devices: list[cl.Device]) -> tuple[cl.Device, dict[str, float]]:
         return calibration_timer(Renderer(device), scene[0])
 
     return fastest_with_seconds(devices, make_timer)
+
+
+class _PassBuffers:
+    """The device buffers of a render's passes (kernels/passes.cl), one band
+    of pixels: the float passes' per-pixel sums and the centre sample's ids
+    (primitive, material), only those the passes need, in image row order
+    (kernels/passes.cl); read back per band."""
+
+    def __init__(self, context: cl.Context, names: tuple[str, ...], band: int, real: np.dtype):
+        self.names, self.real = names, real
+        _, at_count = passes.sum_layout(names)
+        self.planes = at_count + 1
+        self.sums = np.empty(band * self.planes, real) if passes.has_sums(names) else None
+        self.ids = np.empty(band * 2, np.int32) if passes.has_ids(names) else None
+        self.buffers = [cl.Buffer(context, cl.mem_flags.READ_WRITE, host.nbytes)
+                        for host in (self.sums, self.ids) if host is not None]
+
+    def read(self, recorder: Recorder, count: int) -> None:
+        hosts = [(name, host, planes) for name, host, planes in (
+            ("pass sums", self.sums, self.planes), ("pass ids", self.ids, 2)) if host is not None]
+        for (name, host, planes), buffer in zip(hosts, self.buffers, strict=True):
+            recorder.read(name, host[:planes * count], buffer, "readback")
+
+    def band(self, tiles: Tiles, tile_row: int, count: int, scene: Scene,
+             packed: PackedScene) -> dict[str, np.ndarray]:
+        """The passes of the band just read, as image rows {name: (n, W[, C])}
+        (the kernels wrote them in row order: nothing to reorder)."""
+        rows = min(count // tiles.row_pixels * tiles.shape[1],
+                   tiles.height - tile_row * tiles.shape[1])
+        out: dict[str, np.ndarray] = {}
+        if self.sums is not None:
+            out.update(passes.mean_passes(self.names, self.sums, count, rows, tiles.width,
+                                          self.real))
+        if self.ids is not None:
+            objects = packed.object_ids(scene) if "object" in self.names else None
+            out.update(passes.id_passes(self.names, self.ids, count, rows, tiles.width, objects))
+        return {name: out[name] for name in self.names}
 
 
 class Renderer:
@@ -289,7 +332,8 @@ class Renderer:
             counting = [dummy] if features.counters else []
             size = (self.local_size,)
             events = []
-            for name, outputs in (("pr_trace_primary", 1), ("pr_shade", 3)):
+            shade_outputs = 3 + passes.has_sums(features.passes) + passes.has_ids(features.passes)
+            for name, outputs in (("pr_trace_primary", 1), ("pr_shade", shade_outputs)):
                 kernel = cl.Kernel(program, name)
                 kernel.set_args(*[dummy] * len(KERNEL_ARRAYS), *tail,
                                 *[dummy] * outputs, *counting)
@@ -298,7 +342,8 @@ class Renderer:
 
     def render(self, scene: Scene, features: Features | None = None,
                bvh_params: BvhParams | None = None, *,
-               rows: Callable[[np.ndarray], None] | None = None) -> RenderResult:
+               rows: Callable[[np.ndarray, dict[str, np.ndarray]], None] | None = None
+               ) -> RenderResult:
         """Render a static scene (one animation frame: `scene.at_frame(n)`).
 
         `features` defaults to what the scene needs; a superset (e.g. the
@@ -306,9 +351,12 @@ class Renderer:
         with generic kernels.
         `bvh_params` sets how the BVH is built (default: BvhParams()).
         `rows`, when given, receives the image as it is made: successive
-        (n, width, 3) bands of rows, top to bottom (an image.ImageWriter's
-        write_rows), and the result's image is None; the time it takes is
-        left out of render_s. Without it the whole image is the result's.
+        (n, width, 3) bands of rows, top to bottom, each with the same rows
+        of the passes the features ask for ({name: (n, width[, C])}, {}
+        without passes; passes.py), as rows(band, passes_band) (an
+        image.ImageWriter's write_rows), and the result's image and passes
+        are None and {}; the time it takes is left out of render_s. Without
+        it the whole image and passes are the result's.
         """
         if not isinstance(scene, Scene):
             raise UserError(f"Renderer.render: needs a Scene (load_scene, scene_from_dict), "
@@ -330,7 +378,8 @@ class Renderer:
             raise DeviceError(f"device {self.label} failed: {what}", detail=str(exc)) from None
 
     def _render(self, scene: Scene, features: Features | None, bvh_params: BvhParams | None,
-                rows: Callable[[np.ndarray], None] | None) -> RenderResult:
+                rows: Callable[[np.ndarray, dict[str, np.ndarray]], None] | None
+                ) -> RenderResult:
         features = self.resolve(features or features_for(scene))
         check_extent(scene, features.precision)
         self._check_precision(features)
@@ -365,10 +414,15 @@ class Renderer:
             tally = (CounterBuffers(self.context, band, samples,
                                     len(scene.lights) if features.shadows else 0)
                      if features.counters else None)
+            pass_out = _PassBuffers(self.context, features.passes, band, real)
             trace = cl.Kernel(program, "pr_trace_primary")
             shade = cl.Kernel(program, "pr_shade")
             readback = np.empty((band, 4), real)
             image = None if rows is not None else np.empty((height, width, 3), real)
+            frame_passes = ({} if rows is not None else
+                            {name: np.empty(passes.pass_shape(name, height, width),
+                                            passes.pass_dtype(name, real))
+                             for name in features.passes})
             output_s = 0.0  # spent in `rows`: not the renderer's time
             row = tiles.row_pixels
             measured = (features, scene.geometry_fingerprint, samples)
@@ -388,9 +442,10 @@ class Renderer:
                                    *([tally.primary] if tally else []))
                     launched.append(recorder.launch(trace, global_size, local, "primary"))
                     shade.set_args(*scene_buffers, *tail, hits, accum, counter,
-                                   *([tally.shadow] if tally else []))
+                                   *pass_out.buffers, *([tally.shadow] if tally else []))
                     launched.append(recorder.launch(shade, global_size, local, "shade"))
                 recorder.read("image", readback[:count], accum, "readback")
+                pass_out.read(recorder, count)
                 next_count = _next_band(launched, count, band, row)
                 if len(self._band_pixels) > 256:  # a long batch of distinct scenes
                     self._band_pixels.clear()
@@ -401,19 +456,22 @@ class Renderer:
                 if tally is not None:
                     tally.read(recorder, tiles, tile_row, count)
                 band_rows = tiles.to_rows(readback[:count, :3], tile_row) / real.type(samples)
+                passes_band = pass_out.band(tiles, tile_row, count, scene, packed)
                 y = tile_row * tiles.shape[1]
                 if image is not None:
                     image[y:y + len(band_rows)] = band_rows
+                    for name, values in passes_band.items():
+                        frame_passes[name][y:y + len(band_rows)] = values
                 else:
                     handed = time.perf_counter()
-                    rows(band_rows)
+                    rows(band_rows, passes_band)
                     output_s += time.perf_counter() - handed
                 first += count
             timeline = recorder.operations()
             render_s = time.perf_counter() - start - output_s
         rays = {"primary": width * height * samples, "shadow": shadow_rays}
         return RenderResult(image, build_s, packed.accel_s if fresh else 0.0, render_s, timeline,
-                            rays, features, tally.counts() if tally else None)
+                            rays, features, tally.counts() if tally else None, frame_passes)
 
     def upload(self, scene: Scene, features: Features, bvh_params: BvhParams | None = None
                ) -> tuple[PackedScene, list[cl.Buffer], bool]:
@@ -432,7 +490,8 @@ class Renderer:
         # packs nor sends 48 MB per million triangles again. Fingerprints
         # (a hash of every mesh array) are taken only for another object.
         params = (bvh_params or BvhParams()) if features.bvh else None
-        key = (features.precision, params, features.kernels)
+        uv_pass = "uv" in features.passes  # every mesh face's coordinates packed
+        key = (features.precision, params, features.kernels, uv_pass)
         if self._uploaded is not None:
             last, last_key, packed, buffers = self._uploaded
             if last_key == key and (last is scene or last.fingerprint == scene.fingerprint):
@@ -449,7 +508,7 @@ class Renderer:
                 return packed, buffers, True
         self._uploaded = None  # free the previous scene's buffers first
         packed = pack_scene(scene, features.precision, params, self.bvh_cache,
-                            kernels=features.kernels)
+                            kernels=features.kernels, uv_pass=uv_pass)
         buffers = [recorder.upload(name, array, "scene") for name, array in packed.kernel_arrays()]
         self._uploaded = (scene, key, packed, buffers)
         return packed, buffers, True

@@ -80,6 +80,10 @@ class RenderResult:
     # Counting builds only (Features.counters): per ray kind ("primary",
     # "shadow"), each ray's (nodes, boxes, triangles, spheres), see counters.py.
     counters: dict[str, np.ndarray] | None = None
+    # The per-pixel passes the render asked for (passes.py): {name: (H, W) or
+    # (H, W, C)}, floats in the render's precision, ids int32; {} without
+    # passes, and when the rows went to a `rows` callback (with their bands).
+    passes: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def stage_s(self) -> dict[str, float]:

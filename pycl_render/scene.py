@@ -30,6 +30,7 @@ from .files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read
 from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds
 from .geometry import degenerate_triangles
 from .mesh_materials import FileMaterials
+from .passes import PASSES
 from .resources import available_host_bytes, gib
 
 Vec3 = tuple[float, float, float]
@@ -75,6 +76,7 @@ class RenderSettings:
     fast_math: bool = False
     triangle_test: str = "watertight"
     kernels: str | None = None  # "packets" | "rays"; None: the device's (see features.py)
+    passes: tuple[str, ...] = ()  # per-pixel passes (passes.PASSES), in PASSES order
 
     @property
     def samples_per_axis(self) -> int:
@@ -601,7 +603,23 @@ class _Reader:
                                       "render.triangle_test", TRIANGLE_TESTS),
             kernels=(None if t.get("kernels") is None else
                      self.choice(t["kernels"], "render.kernels", KERNEL_PATHS)),
+            passes=self.passes(t.get("passes", [])),
         )
+
+    def passes(self, value: Any) -> tuple[str, ...]:
+        """render.passes: a list of pass names, each once, kept in PASSES order."""
+        if not isinstance(value, (list, tuple)):
+            raise self.fail("render.passes", f"must be a list of pass names, got {_fmt(value)}")
+        listed = ", ".join(f'"{name}"' for name in PASSES)
+        for i, name in enumerate(value):
+            if not isinstance(name, str) or name not in PASSES:
+                guess = suggest(name, PASSES)
+                raise self.fail(f"render.passes[{i}]",
+                                f"must be one of {listed}, got {_fmt(name)}" +
+                                (f' (did you mean "{guess}"?)' if guess else ""))
+            if name in value[:i]:
+                raise self.fail(f"render.passes[{i}]", f'"{name}" is listed twice')
+        return tuple(name for name in PASSES if name in value)
 
     def gamma(self, value: Any) -> float | str:
         if value == "srgb":

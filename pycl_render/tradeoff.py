@@ -205,7 +205,7 @@ def measure(renderer, scene: Scene, modes: Iterable[Mode], samples: Iterable[int
     references = {n: render_reference(small.with_render(samples=n)) for n in samples}
     aa = render_reference(small.with_render(samples=AA_SAMPLES)) if len(samples) > 1 else None
     jobs = _jobs(renderer, scene, modes, samples, generic, warn)
-    discard = lambda band: None  # noqa: E731  (times need no image)
+    discard = lambda band, passes_band: None  # noqa: E731  (times need no image)
 
     def kernel_s(job: Job) -> float:
         return sum(renderer.render(job.scene, job.features, rows=discard).stage_s.values())

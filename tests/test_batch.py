@@ -80,7 +80,7 @@ def test_a_broken_scene_does_not_stop_the_batch(tmp_path, capsys):
     status = main(["render", str(good[0]), str(broken), str(good[1]), "-o", str(out)])
     captured = capsys.readouterr()
     assert status == 1
-    assert sorted(p.name for p in out.iterdir()) == ["good0.png", "good1.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["good0.png", "good1.png"]
     assert f"pycl-render: {broken}: camera.look_at: missing required key" in captured.err
     assert "pycl-render: 2 rendered, 1 failed" in captured.err
     lines = captured.out.splitlines()  # one per output: path, size, seconds
@@ -122,7 +122,7 @@ def test_a_device_failing_mid_batch_fails_that_frame_in_one_line(tmp_path, capsy
     status = main(["render", *map(str, scenes), "-o", str(out), "--device", DEVICES[0]])
     err = capsys.readouterr().err
     assert status == 1
-    assert sorted(p.name for p in out.iterdir()) == ["s0.png", "s2.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["s0.png", "s2.png"]
     failed = [line for line in err.splitlines() if "OUT_OF_RESOURCES" in line]
     assert len(failed) == 1 and failed[0].startswith("pycl-render: device ")
     assert " failed: clEnqueueNDRangeKernel failed: OUT_OF_RESOURCES" in failed[0]
@@ -135,7 +135,8 @@ def test_skip_existing_resumes_and_renders_nothing_again(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["render", *map(str, scenes), "-o", str(out)]) == 0
     (out / "s1.png").unlink()  # as if the batch had been interrupted there
-    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    # (s1's camera metadata is written again with it)
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.stem != "s1.camera"}
     capsys.readouterr()
     assert main(["render", *map(str, scenes), "-o", str(out), "--skip-existing"]) == 0
     captured = capsys.readouterr()
@@ -153,8 +154,8 @@ def test_frames_renders_exactly_the_frames_it_names(tmp_path, capsys):
     timings = tmp_path / "t.json"
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--frames", "2-3,11",
                  "--width", "16", "--height", "12", "--timings", str(timings)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["animated_0002.png", "animated_0003.png",
-                                                     "animated_0011.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["animated_0002.png",
+                                                         "animated_0003.png", "animated_0011.png"]
     assert [e["frame"] for e in json.loads(timings.read_text())] == [2, 3, 11]
     # Frames past the end select nothing of this 12-frame animation: said, not an error.
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(tmp_path / "none"),
@@ -170,7 +171,7 @@ def test_output_paths_say_what_they_mean(tmp_path, capsys):
         in capsys.readouterr().err
     assert not (tmp_path / "two.npy").exists()
     assert main(["render", str(a), str(b), "-o", str(tmp_path / "linear"), "--format", "npy"]) == 0
-    assert sorted(p.name for p in (tmp_path / "linear").iterdir()) == ["a.npy", "b.npy"]
+    assert sorted(p.name for p in (tmp_path / "linear").glob("*.npy")) == ["a.npy", "b.npy"]
     assert np.load(tmp_path / "linear" / "a.npy").shape == (24, 32, 3)
     assert main(["render", str(a), "-o", str(tmp_path / "x.png"), "--format", "npy"]) == 2
     assert "--format npy contradicts the extension .png" in capsys.readouterr().err
@@ -226,8 +227,9 @@ def test_ctrl_c_stops_at_once_and_leaves_nothing_partial(tmp_path):
     stopped = time.perf_counter() - sent
     assert proc.returncode == 130 and stopped < 1.5, (proc.returncode, stopped, err)
     assert "interrupted after" in err and "outputs written, none partial" in err
-    names = sorted(p.name for p in out.iterdir())
-    assert not [n for n in names if n.endswith(".tmp")] and 1 <= len(names) < 40
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+    names = sorted(p.name for p in out.glob("*.png"))
+    assert 1 <= len(names) < 40
     import imageio.v3 as iio
 
     for name in names:  # each one complete
@@ -294,7 +296,7 @@ frame = 100
 """)
     assert main(["render", str(scene), "-o", str(tmp_path / "out"), "-q", "--allow-path",
                  str(SCENES)]) == 0
-    assert len(list((tmp_path / "out").iterdir())) == 100
+    assert len(list((tmp_path / "out").glob("*.png"))) == 100
     assert len(builds) == 1  # the tree, once
     assert packed.count(True) == 1  # the mesh packed and uploaded once, 99 frames reuse it
 
@@ -333,8 +335,9 @@ def test_sigterm_and_sighup_end_as_ctrl_c_does(tmp_path, signum):
     (line,) = err.splitlines()
     assert line.startswith(f"pycl-render: interrupted by {name} after ") and \
         line.endswith("outputs written, none partial; --skip-existing resumes"), line
-    names = sorted(p.name for p in out.iterdir())
-    assert 1 <= len(names) < 12 and not [n for n in names if n.endswith(".tmp")]
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+    names = sorted(p.name for p in out.glob("*.png"))
+    assert 1 <= len(names) < 12
     resumed = slow_render(out, "--skip-existing", "-q")
     _, err = resumed.communicate(timeout=60)
     assert resumed.returncode == 0 and f"{12 - len(names)} rendered, {len(names)} skipped" in err
@@ -349,4 +352,4 @@ def test_a_reader_that_stops_reading_does_not_stop_the_batch(tmp_path):
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 0, err
     assert err == "pycl-render: 12 rendered, 0 failed\n"
-    assert len(list(out.iterdir())) == 12
+    assert len(list(out.glob("*.png"))) == 12

@@ -18,6 +18,7 @@ from pycl_render.errors import OutputError
 from pycl_render.image import encode_8bit, read_pfm
 
 TIMING_KEYS = {"scene", "renderer", "device", "load_s", "build_s", "render_s", "write_s"}
+DEVICE_TIMING_KEYS = TIMING_KEYS | {"kernel_s", "copy_s"}  # OpenCL renders' profiled share
 
 
 @pytest.fixture
@@ -36,8 +37,9 @@ def test_png_npy_pfm_agree(tmp_path, scene_file):
     np.testing.assert_array_equal(read_pfm(tmp_path / "out.pfm"), linear)
     png = iio.imread(tmp_path / "out.png")
     np.testing.assert_array_equal(png, encode_8bit(linear, 2.2))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json", "out.npy", "out.pfm",
-                                                          "out.png"]
+    # the three images share a stem, so one camera metadata file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ball.json", "out.camera.json",
+                                                          "out.npy", "out.pfm", "out.png"]
 
 
 @requires_device
@@ -48,13 +50,15 @@ def test_several_scenes_to_a_directory_with_timings(tmp_path, scene_file):
     out = tmp_path / "renders"
     assert main(["render", str(scene_file), str(other), "-o", str(out), "--timings", str(timings),
                  "--width", "20", "--height", "10"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["ball.png", "other.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["ball.camera.json", "ball.png",
+                                                     "other.camera.json", "other.png"]
     assert iio.imread(out / "other.png").shape == (10, 20, 3)
     entries = json.loads(timings.read_text())
     assert [e["scene"] for e in entries] == [str(scene_file), str(other)]
     for e in entries:
-        assert set(e) == TIMING_KEYS and e["renderer"] == "opencl"
-        assert all(e[k] >= 0 for k in TIMING_KEYS - {"scene", "renderer", "device"})
+        assert set(e) == DEVICE_TIMING_KEYS and e["renderer"] == "opencl"
+        assert all(e[k] >= 0 for k in DEVICE_TIMING_KEYS - {"scene", "renderer", "device"})
+        assert e["kernel_s"] + e["copy_s"] <= e["render_s"]
 
 
 @requires_device
@@ -84,7 +88,8 @@ def test_animation_writes_numbered_frames(tmp_path):
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--width", "16",
                  "--height", "12"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == [f"animated_{i:04d}.png" for i in range(1, 13)]
+    assert names == [f"animated_{i:04d}{end}" for i in range(1, 13)
+                     for end in (".camera.json", ".png")]
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(tmp_path / "clip.npy"),
                  "--width", "16", "--height", "12"]) == 0
     assert (tmp_path / "clip_0001.npy").exists() and (tmp_path / "clip_0012.npy").exists()

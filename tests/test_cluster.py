@@ -29,7 +29,7 @@ def local_frames(tmp_path, scene) -> dict[str, np.ndarray]:
     out = tmp_path / "local"
     assert main(["render", str(scene), "-o", str(out), "--format", "npy", "-q", "--device",
                  DEVICES[0], *SMALL]) == 0
-    return {p.name: np.load(p) for p in out.iterdir()}
+    return {p.name: np.load(p) for p in out.glob("*.npy")}
 
 
 @requires_device
@@ -65,20 +65,20 @@ def test_a_worker_killed_mid_run_loses_no_frame(tmp_path, monkeypatch):
                     if busy:  # kill a worker in the middle of a frame
                         killed.append(busy[0])
                         os.kill(pids[busy[0]], signal.SIGKILL)
-                if done == total:
+                elif killed:  # seen while the retried task is still held (it is released once done)
                     retried.append(client.run_on_scheduler(lost_tasks))
 
             results = cluster.run_on_cluster(jobs, client, DEVICES[0], progress=progress)
         assert killed and all(r.ok for r in results), [r.error for r in results if not r.ok]
         assert sorted(r.job.frame for r in results) == list(range(1, 41))
         assert set(written.values()) == {1} and len(written) == 40  # each frame written once
-        if retried[0] >= 1:
+        if max(retried, default=0) >= 1:
             break
-    assert retried[0] >= 1  # the frame it was rendering ran again elsewhere
+    assert max(retried, default=0) >= 1  # the frame it was rendering ran again elsewhere
     reference = tmp_path / "reference"
     assert main(["render", str(scene), "-o", str(reference), "--format", "npy", "-q",
                  "--device", DEVICES[0], *SMALL, "--samples", "4"]) == 0
-    for path in reference.iterdir():
+    for path in reference.glob("*.npy"):
         np.testing.assert_array_equal(np.load(out / path.name), np.load(path))
     assert not [p for p in out.iterdir() if p.suffix == ".tmp"]
 
@@ -120,14 +120,16 @@ def test_workers_write_to_a_shared_directory(tmp_path, capsys):
     captured = capsys.readouterr()
     assert len(captured.out.splitlines()) == 12 and "12 rendered, 0 failed" in captured.err
     local = local_frames(tmp_path, SCENES / "animated.toml")
-    assert sorted(p.name for p in out.iterdir()) == sorted(local)
+    assert sorted(p.name for p in out.glob("*.npy")) == sorted(local)
     for name, image in local.items():
         np.testing.assert_array_equal(np.load(out / name), image)
+        camera = name.replace(".npy", ".camera.json")  # the workers wrote it beside the image
+        assert (out / camera).read_text() == (tmp_path / "local" / camera).read_text()
     # A second run replaces the images, as on one machine (not keeps the old ones).
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--format", "npy",
                  "--workers", "2", "--shared-output", "--device", DEVICES[0], "--width", "8",
                  "--height", "4", "-q"]) == 0
-    assert {np.load(p).shape for p in out.iterdir()} == {(4, 8, 3)}
+    assert {np.load(p).shape for p in out.glob("*.npy")} == {(4, 8, 3)}
 
 
 @requires_device
@@ -152,14 +154,22 @@ def test_without_dask_the_cluster_options_say_how_to_install_it(tmp_path, monkey
 
 @requires_device
 def test_render_on_a_running_cluster_by_its_address(tmp_path, capsys, monkeypatch):
+    passes = ["--passes", "depth,object"]
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                       dashboard_address=":0") as running:
         out = tmp_path / "frames"
         assert main(["render", str(SCENES / "animated.toml"), "-o", str(out), "--frames", "1-3",
                      "--scheduler", running.scheduler_address, "--device", DEVICES[0],
-                     *SMALL]) == 0
-    assert sorted(p.name for p in out.iterdir()) == [f"animated_000{i}.png" for i in (1, 2, 3)]
+                     *SMALL, *passes]) == 0
+    beside = (".camera.json", ".depth.npy", ".object.npy", ".png")  # sent back with the image
+    assert sorted(p.name for p in out.iterdir()) == \
+        [f"animated_000{i}{end}" for i in (1, 2, 3) for end in beside]
     assert "3 rendered, 0 failed" in capsys.readouterr().err
+    local = tmp_path / "local"
+    assert main(["render", str(SCENES / "animated.toml"), "-o", str(local), "--frames", "1-3",
+                 "--device", DEVICES[0], "-q", *SMALL, *passes]) == 0
+    for path in local.iterdir():
+        assert path.read_bytes() == (out / path.name).read_bytes(), path.name
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", "1s")
     assert main(["render", str(SCENES / "animated.toml"), "-o", str(out),
                  "--scheduler", "tcp://127.0.0.1:9"]) == 2  # nobody listens there
@@ -188,7 +198,7 @@ def test_a_lone_worker_killed_mid_frame_loses_no_frame(tmp_path):
         results = cluster.run_on_cluster(jobs, client, DEVICES[0], progress=progress)
     assert killed and all(r.ok for r in results), [r.error for r in results if not r.ok][:1]
     assert sorted(r.job.frame for r in results) == list(range(1, 13))
-    assert len(list((tmp_path / "out").iterdir())) == 12
+    assert len(list((tmp_path / "out").glob("*.npy"))) == 12
 
 
 @requires_device

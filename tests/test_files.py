@@ -216,7 +216,7 @@ def test_a_run_into_a_folder_removes_what_killed_runs_left(tmp_path):
     age(stale)
     assert main(["render", str(scene), "-o", str(out), "--reference", "--width", "4",
                  "--height", "2", "-q"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["s.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["s.camera.json", "s.png"]
 
 
 def test_a_name_the_file_system_takes_is_written_whatever_its_length(tmp_path):

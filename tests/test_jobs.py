@@ -12,12 +12,22 @@ import pytest
 from conftest import SCENES, base_scene
 
 from pycl_render import UserError
-from pycl_render.jobs import plan_jobs, run_jobs
+from pycl_render.jobs import plan_batch, plan_jobs, run_jobs
+from pycl_render.passes import pass_dtype, pass_shape
 from pycl_render.reference import ReferenceRenderer
 
 
+def fake_passes(scene) -> dict[str, np.ndarray]:
+    """Each pass the scene asks for, numbered pixel by pixel (each value its own)."""
+    height, width = scene.render.height, scene.render.width
+    return {name: np.arange(np.prod(pass_shape(name, height, width)))
+            .reshape(pass_shape(name, height, width)).astype(pass_dtype(name, np.float64))
+            for name in scene.render.passes}
+
+
 class FakeRenderer:
-    """Renders a flat image of the scene's size; fails on scenes named 'bad'."""
+    """Renders a flat image of the scene's size, with numbered passes; fails
+    on scenes named 'bad'."""
 
     kind, label = "fake", "fake device"
 
@@ -25,11 +35,13 @@ class FakeRenderer:
         if scene.stem == "bad":
             raise UserError(f"{scene.source}: cannot render")
         image = np.full((scene.render.height, scene.render.width, 3), 0.5)
+        passes = fake_passes(scene)
         if rows is not None:  # the job loop streams: two bands
-            rows(image[:1])
-            rows(image[1:])
-            image = None
-        return SimpleNamespace(image=image, build_s=0.0, render_s=0.001, timeline=())
+            rows(image[:1], {name: values[:1] for name, values in passes.items()})
+            rows(image[1:], {name: values[1:] for name, values in passes.items()})
+            image, passes = None, {}
+        return SimpleNamespace(image=image, passes=passes, build_s=0.0, render_s=0.001,
+                               timeline=())
 
 
 @pytest.fixture
@@ -64,7 +76,8 @@ def test_run_stops_at_the_first_failure_unless_asked(tmp_path, scenes):
                        progress=lambda done, total, r: seen.append((done, total)))
     assert [r.ok for r in results] == [True, False] and seen == [(1, 3), (2, 3)]
     assert "cannot render" in str(results[1].error) and results[1].timings is None
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png"]
+    # the failed job left nothing, not even its camera metadata
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.camera.json", "a.png"]
     results = run_jobs(jobs, FakeRenderer, keep_going=True)
     assert [r.ok for r in results] == [True, False, True]
     timings = results[2].timings
@@ -216,3 +229,34 @@ def test_an_output_through_a_symlink_replaces_the_file_it_names(tmp_path, scenes
     assert job.output == tmp_path / "real.png"
     run_jobs([job], FakeRenderer)
     assert (tmp_path / "link.png").is_symlink() and (tmp_path / "real.png").stat().st_size > 0
+
+
+def test_passes_and_the_camera_are_written_with_each_frame(tmp_path):
+    jobs = plan_jobs([SCENES / "animated.toml"], tmp_path / "clip.npy",
+                     {"width": 6, "height": 4, "passes": ("material", "depth")})[:2]
+    assert all(r.ok for r in run_jobs(jobs, FakeRenderer))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f"clip_{f:04d}{end}" for f in (1, 2)
+        for end in (".npy", ".camera.json", ".depth.npy", ".material.npy"))
+    expected = fake_passes(jobs[0].static_scene())
+    np.testing.assert_array_equal(np.load(tmp_path / "clip_0001.depth.npy"),
+                                  expected["depth"].astype(np.float32))
+    np.testing.assert_array_equal(np.load(tmp_path / "clip_0002.material.npy"),
+                                  expected["material"])
+    cameras = [json.loads((tmp_path / f"clip_{f:04d}.camera.json").read_text()) for f in (1, 2)]
+    assert [c["frame"] for c in cameras] == [1, 2]
+    assert cameras[0]["world_from_camera"] != cameras[1]["world_from_camera"]  # it orbits
+
+
+def test_a_file_beside_an_image_that_is_another_output_is_refused(tmp_path):
+    for stem in ("x", "x.depth"):
+        (tmp_path / f"{stem}.json").write_text(json.dumps(base_scene()))
+    scenes = [tmp_path / "x.json", tmp_path / "x.depth.json"]
+    with pytest.raises(UserError, match=r"x.depth.npy: written twice, by .*x.depth.npy and "
+                                        r"beside .*x.npy"):
+        plan_batch(scenes, tmp_path / "out", {"passes": ("depth",)}, fmt=".npy")
+    assert len(plan_batch(scenes, tmp_path / "out", fmt=".npy").jobs) == 2  # no pass: no clash
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "x.camera.json").mkdir()
+    with pytest.raises(UserError, match="x.camera.json: exists and is not a regular file"):
+        plan_batch(scenes[:1], tmp_path / "out", fmt=".npy")

@@ -42,6 +42,21 @@ def test_estimate_grows_with_the_mesh_the_image_and_the_precision():
     assert streamed.host_bytes == fp32.host_bytes  # streamed: the size costs no host memory
 
 
+def test_estimate_counts_the_passes():
+    """Each pass's band buffers (device and host) and, unless streamed, its
+    whole-frame array: all seven at 640x480 in fp32 are 13 values a pixel
+    (depth, z, normal 3, albedo 3, object 2, material, uv 2)."""
+    scene = scene_from_dict(base_scene(width=640, height=480))
+    plain = estimate(scene, "fp32", band_pixels=4096, streamed=False)
+    every = estimate(scene.with_render(passes=["depth", "z", "normal", "albedo", "object",
+                                               "material", "uv"]),
+                     "fp32", band_pixels=4096, streamed=False)
+    assert every.host["passes"] >= 640 * 480 * 13 * 4
+    assert every.device["band"] - plain.device["band"] == 4096 * (4 * 11 + 8)
+    streamed = estimate(scene.with_render(passes=["depth"]), "fp32", band_pixels=4096)
+    assert streamed.host["passes"] < 640 * 480  # bands only
+
+
 def test_refusals_name_the_scene_and_the_limit():
     est = estimate(scene_from_dict(base_scene()), "fp32", band_pixels=1 << 20)
     cpu = DeviceMemory(64 * GIB, 16 * GIB, unified=True)

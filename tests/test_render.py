@@ -140,7 +140,7 @@ def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
     whole = renderer.render(scene).image
     monkeypatch.setattr(render, "MAX_BAND_PIXELS", 300)  # under one row of tiles: one row each
     bands = []
-    result = renderer.render(scene, rows=bands.append)
+    result = renderer.render(scene, rows=lambda band, passes_band: bands.append(band))
     assert result.image is None and len(bands) > 3
     assert all(b.shape[1:] == (45, 3) and b.dtype == whole.dtype for b in bands)
     np.testing.assert_array_equal(np.concatenate(bands), whole)
@@ -203,7 +203,8 @@ def test_bands_are_sized_by_measured_time_and_give_the_same_image(renderer, monk
     monkeypatch.setattr(render_module, "BAND_SECONDS", 1e-9)
     monkeypatch.setattr(render_module, "FIRST_BAND_PIXELS", 1)
     rows = []
-    banded = Renderer(renderer.device).render(scene, rows=rows.append)
+    banded = Renderer(renderer.device).render(scene, rows=lambda band, passes_band:
+                                              rows.append(band))
     np.testing.assert_array_equal(np.concatenate(rows), whole.image)
     assert banded.rays == whole.rays
     reads = [op for op in banded.timeline if op.name == "image"]

@@ -62,3 +62,12 @@ def test_make_mesh_writes_the_benchmark_scenes(tmp_path, lights):
     # the four-light frame is diffuse, as Mitsuba's comparison renders it
     specular = scene.materials[mesh.material].specular
     assert (specular == (0.0, 0.0, 0.0)) == (lights == 4)
+
+
+@pytest.mark.slow
+@requires_device
+def test_ab_passes(spheres):
+    out = run("scripts/ab_passes.py", str(spheres), "--rounds", "2")
+    lines = out.splitlines()
+    assert [line.split()[0] for line in lines[1:]] == ["none", "depth", "z", "normal", "albedo",
+                                                       "object", "material", "uv", "all"]

@@ -21,6 +21,7 @@ from ..errors import SceneError, UserError
 from ..files import remove_stale_temporaries
 from ..image import FORMATS, atomic_write
 from ..jobs import JobResult, plan_batch, run_jobs
+from ..passes import PASSES, normalise
 from . import options
 
 
@@ -50,12 +51,18 @@ def add_parser(sub) -> None:
     p.add_argument("--exr-half", action="store_true",
                    help=".exr outputs in 16-bit half floats (half the size; values up to 65504, "
                         "about 3 significant digits) instead of float32")
+    p.add_argument("--passes", metavar="LIST",
+                   help=f"render.passes: per-pixel passes written with each image, comma "
+                        f"separated, of {', '.join(PASSES)}; an .exr holds them as layers "
+                        f"(depth.Z, normal.X ...), beside a .png or .npy each is "
+                        f"<stem>.<pass>.npy ('' for none)")
     p.add_argument("--frames", metavar="LIST",
                    help="render only these frames of each animation, e.g. 1-10,20,30-40 (from 1; "
                         "static scenes render regardless), to split an animation between machines")
     p.add_argument("--skip-existing", action="store_true",
                    help="leave outputs alone that are already whole images of the frame's size "
-                        "(not a stub or an empty file): resumes an interrupted batch")
+                        "(not a stub or an empty file), with every file written beside them "
+                        "(passes, camera metadata): resumes an interrupted batch")
     p.add_argument("--strict", action="store_true",
                    help="refuse the whole batch, rendering nothing, if any scene is broken")
     p.add_argument("-q", "--quiet", action="store_true",
@@ -107,6 +114,8 @@ def _check_cluster_options(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     _check_cluster_options(args)
     changes = options.overrides(args)
+    if args.passes is not None:
+        changes["passes"] = pass_list(args.passes)
     if args.reference:  # float64 NumPy: the scene is checked against fp64's range of scales
         changes["precision"] = "fp64"
     frames = parse_frames(args.frames) if args.frames is not None else None
@@ -182,6 +191,16 @@ def run(args: argparse.Namespace) -> int:
     if len(plan.jobs) + len(plan.broken) + len(nothing) > 1 or skipped:
         write_line(f"pycl-render: {summary(rendered, skipped, len(errors))}", sys.stderr)
     return _exit_status(errors, rendered_any=rendered + skipped > 0)
+
+
+def pass_list(text: str) -> tuple[str, ...]:
+    """--passes LIST as render.passes (checked: UserError naming the valid
+    passes for an unknown one)."""
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    try:
+        return normalise(names)
+    except ValueError as exc:
+        raise UserError(f"--passes: {exc}") from None
 
 
 def _exit_status(errors: list[Exception], rendered_any: bool) -> int:
