@@ -2,6 +2,7 @@
 terrain of about N triangles (the shapes of the peers' benchmark meshes).
 
     python scripts/make_mesh.py torus 1000000 out.obj [--normals] [--quads] [--scene out.toml]
+                                [--lights 1|4] [--size WxH] [--turntable FRAMES]
 
 --scene also writes the benchmark scene the README's figures use: the mesh
 (smooth) at 1280x720 under one point light, seen from above at an angle.
@@ -10,6 +11,7 @@ terrain of about N triangles (the shapes of the peers' benchmark meshes).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 
 import numpy as np
@@ -95,12 +97,27 @@ position = [2, 4, 3]
 """
 
 
-def write_scene(path: str, mesh: str, shape: str, lights: int = 1) -> None:
+def turntable(shape: str, frames: int) -> str:
+    """An [animation] that keys the camera every frame on a circle round the
+    y axis, at the height and distance of the still scene's camera."""
+    x, y, z = (float(c) for c in CAMERAS[shape].strip("[]").split(","))
+    radius = math.hypot(x, z)
+    keys = "".join(f"""
+[[animation.keys]]
+frame = {k + 1}
+"camera.position" = [{radius * math.sin(2 * math.pi * k / frames):.6f}, {y}, \
+{radius * math.cos(2 * math.pi * k / frames):.6f}]
+""" for k in range(frames))
+    return f"\n[animation]\nframes = {frames}\n{keys}"
+
+
+def write_scene(path: str, mesh: str, shape: str, lights: int = 1, size=(1280, 720),
+                frames: int = 0) -> None:
     relative = os.path.relpath(os.path.abspath(mesh), os.path.dirname(os.path.abspath(path)))
     with open(path, "w") as f:
         f.write(f"""[render]
-width = 1280
-height = 720
+width = {size[0]}
+height = {size[1]}
 
 [camera]
 position = {CAMERAS[shape]}
@@ -116,7 +133,7 @@ type = "mesh"
 file = "{relative}"
 smooth = true
 material = "m"
-""")
+""" + (turntable(shape, frames) if frames else ""))
 
 
 def main():
@@ -133,13 +150,17 @@ def main():
     parser.add_argument("--lights", type=int, choices=(1, 4), default=1,
                         help="the scene's lights: 1 (a point light, Phong highlights) or 4 "
                              "(four point lights, diffuse: the frame of the Mitsuba comparison)")
+    parser.add_argument("--size", default="1280x720", help="the scene's WIDTHxHEIGHT")
+    parser.add_argument("--turntable", type=int, metavar="FRAMES", default=0,
+                        help="key the scene's camera round the mesh, one key a frame")
     args = parser.parse_args()
+    size = tuple(int(n) for n in args.size.lower().split("x"))
     rng = np.random.default_rng(args.seed)
     positions, vertex_normals, rows, cols, wrap = (torus if args.shape == "torus" else terrain)(
         args.triangles, rng)
     write(args.output, positions, vertex_normals, rows, cols, wrap, args.normals, args.quads)
     if args.scene:
-        write_scene(args.scene, args.output, args.shape, args.lights)
+        write_scene(args.scene, args.output, args.shape, args.lights, size, args.turntable)
 
 
 if __name__ == "__main__":
