@@ -434,7 +434,7 @@ typedef struct {
 /* The texture coordinates of one textured triangle's corners. */
 typedef struct {
     real4 uv01;                /* u0, v0, u1, v1 */
-    real4 uv2;                 /* u2, v2 */
+    real4 uv2;                 /* u2, v2; with the uv pass, the face's shift (Mesh.texcoord_shift) */
 } pr_texcoords;
 
 /* One texture: width x height texels, rows from the image's top, from

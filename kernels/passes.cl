@@ -44,7 +44,9 @@ PR_INLINE pr_pass_values pr_pass_hit(__global const pr_frame* frame, pr_ray ray,
     v.z = hit.t * pr_dot(ray.d, frame->forward.xyz);
     v.n = s->n;
     v.albedo = albedo;
-#if PR_HAS_UV
+#if PR_PASS_UV
+    v.uv = s->uv + s->uv_shift;
+#elif PR_HAS_UV
     v.uv = s->uv;
 #else
     v.uv = (real2)((real)0);

@@ -28,6 +28,9 @@ typedef struct {
     int textured;     /* whether the hit triangle has texture coordinates */
     real2 uv;         /* its texture coordinates at the hit */
 #endif
+#if PR_PASS_UV
+    real2 uv_shift;   /* what makes uv the file's (the packing moved each face's) */
+#endif
 } pr_surface;
 
 #if PR_HAS_TEXTURES
@@ -93,6 +96,9 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     s.textured = 0;
     s.uv = (real2)((real)0, (real)0);
 #endif
+#if PR_PASS_UV
+    s.uv_shift = (real2)((real)0, (real)0);
+#endif
     /* Re-deriving P from the primitive makes its error relative to the
      * primitive's coordinates, not to the eye distance, which the ulp-sized
      * shadow-ray offset below relies on. */
@@ -150,6 +156,9 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
             __global const pr_texcoords* tc = scene->texcoords + coords;
             s.textured = 1;
             s.uv = w * tc->uv01.xy + hit.u * tc->uv01.zw + hit.v * tc->uv2.xy;
+#if PR_PASS_UV
+            s.uv_shift = tc->uv2.zw;
+#endif
         }
 #endif
     }

@@ -93,7 +93,9 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
         PASS_DTYPES[n][1] * (PASS_DTYPES[n][0] or np.dtype(real_dtype(precision))).itemsize
         for n in passes)
     pass_band = band_pixels * (sums + ids)
-    object_table = (triangles + len(scene.objects) + 1) * 8 if "object" in passes else 0
+    # The (object, face) table, 8 bytes a primitive, is built through int64
+    # temporaries (arange, stack, concatenate): about 64 bytes a primitive.
+    object_table = (triangles + len(scene.objects) + 1) * 64 if "object" in passes else 0
     if passes:
         host["passes"] = frame_passes + (0 if reference else 2 * pass_band + object_table)
     if texels:  # not held yet: decoded at packing, one at a time

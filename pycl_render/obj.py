@@ -81,6 +81,7 @@ class MeshData:
     # obj.material_names; empty where they come from MTL libraries (OBJ)
     # or the format has none (PLY, STL).
     file_materials: tuple[FileMaterial, ...] = ()
+    texcoord_shift: np.ndarray | None = None  # (T, 2): each face's texcoords + it = the file's
 
 
 def peak_bytes_per_file_byte(name: str) -> int:
@@ -165,11 +166,12 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
                               corners, cross, e1, e2))
     if len(faces) == 0:
         raise ObjError(f"{name}: no usable triangles")
-    texcoords = _face_texcoords(parsed.texcoords, face_texcoords)
+    texcoords, shift = _face_texcoords(parsed.texcoords, face_texcoords)
     materials = face_material if parsed.material_names else None
     has_vn = len(parsed.normals) > 0 and bool((face_normals >= 0).all())
     if smooth is False or (smooth is None and not has_vn):
-        return MeshData(corners, None, texcoords, materials, dropped, parsed, "flat")
+        return MeshData(corners, None, texcoords, materials, dropped, parsed, "flat",
+                        texcoord_shift=shift)
     # File normals transform by the inverse transpose.
     normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
     if smooth is not True and smooth is not None:
@@ -178,7 +180,7 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
             f"{plain:,} vertices shared by too many faces for the crease test take the plain "
             "area-weighted normal (their edges are smoothed)",)
         return MeshData(corners, _oriented(normals, cross), texcoords, materials, dropped, parsed,
-                        "crease", warnings)
+                        "crease", warnings, texcoord_shift=shift)
     if has_vn:
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
@@ -186,28 +188,31 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
         length = np.sqrt(length2(given))
         if (length > 0).all():
             return MeshData(corners, _oriented((given / length[:, None])[face_normals], cross),
-                            texcoords, materials, dropped, parsed, "file")
+                            texcoords, materials, dropped, parsed, "file", texcoord_shift=shift)
     computed = _vertex_normals(faces, cross, groups)
     if len(parsed.normals):
         given = parsed.normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
     return MeshData(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
-                    materials, dropped, parsed, "computed")
+                    materials, dropped, parsed, "computed", texcoord_shift=shift)
 
 
-def _face_texcoords(texcoords: np.ndarray, face_texcoords: np.ndarray) -> np.ndarray | None:
+def _face_texcoords(texcoords: np.ndarray, face_texcoords: np.ndarray
+                    ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """(T, 3, 2) coordinates of the faces' corners ((0, 0) for a corner
     without one), each face moved by the whole numbers that bring its
     smallest u and v into [0, 1): the texture wraps (u - floor(u)), so the
     colour is the same, and fp32 keeps their fraction (a vt of 1e6 holds
-    it to 1/16 in fp32)."""
+    it to 1/16 in fp32); and (T, 2) those whole numbers, which the uv pass
+    adds back (it gives the file's coordinates)."""
     if not (face_texcoords >= 0).any():
-        return None
+        return None, None
     uv = np.where((face_texcoords >= 0)[..., None],
                   texcoords[np.maximum(face_texcoords, 0)] if len(texcoords) else 0.0, 0.0)
-    uv -= np.floor(uv.min(axis=1, keepdims=True))
-    return uv
+    shift = np.floor(uv.min(axis=1))
+    uv -= shift[:, None]
+    return uv, shift
 
 
 def _oriented(normals: np.ndarray, cross: np.ndarray) -> np.ndarray:

@@ -165,7 +165,8 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, smooth_normals = scene_triangles(scene)
-    tex_index, texcoords = uv_texcoords(scene) if uv_pass else scene_texcoords(scene)
+    tex_index, texcoords, shifts = (uv_texcoords(scene) if uv_pass else
+                                    (*scene_texcoords(scene), None))
 
     sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
     for i, s in enumerate(spheres):
@@ -208,16 +209,21 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
 
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
-                         **_texture_arrays(scene, texcoords, dt, precision), kernels=kernels)
+                         **_texture_arrays(scene, texcoords, shifts, dt, precision),
+                         kernels=kernels)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
 
 
-def _texture_arrays(scene: Scene, texcoords: np.ndarray, dt: dict, precision: str) -> dict:
-    """The textured triangles' coordinates and every texture's texels."""
+def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | None, dt: dict,
+                    precision: str) -> dict:
+    """The textured triangles' coordinates and every texture's texels;
+    with the uv pass, each face's shift (Mesh.texcoord_shift) in uv2.zw."""
     coords = np.zeros(max(len(texcoords), 1), dt["pr_texcoords"])
     if len(texcoords):
         coords["uv01"][: len(texcoords)] = texcoords[:, :2].reshape(-1, 4)
         coords["uv2"][: len(texcoords), :2] = texcoords[:, 2]
+        if shifts is not None:
+            coords["uv2"][: len(texcoords), 2:] = shifts
     table = np.zeros(max(len(scene.textures), 1), dt["pr_texture"])
     offset = 0
     for i, t in enumerate(scene.textures):
@@ -269,11 +275,11 @@ def object_table(scene) -> np.ndarray:
     return (np.concatenate(parts).astype(np.int32) if parts else np.zeros((0, 2), np.int32))
 
 
-def uv_texcoords(scene) -> tuple[np.ndarray, np.ndarray]:
+def uv_texcoords(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """As scene_texcoords, for the uv pass: every mesh face with
     texture coordinates gets its own, textured or not (a face the file gave
-    none holds 0)."""
-    index, coords, count = [], [], 0
+    none holds 0), and (K, 2) the whole numbers that make them the file's."""
+    index, coords, shifts, count = [], [], [], 0
     for obj in scene.objects:
         if isinstance(obj, Triangle):
             index.append(np.array([-1]))
@@ -282,7 +288,10 @@ def uv_texcoords(scene) -> tuple[np.ndarray, np.ndarray]:
             if obj.texcoords is not None and len(obj.texcoords):
                 faces = count + np.arange(len(obj.corners))
                 coords.append(np.asarray(obj.texcoords, np.float64))
+                shifts.append(np.zeros((len(obj.corners), 2)) if obj.texcoord_shift is None
+                              else np.asarray(obj.texcoord_shift, np.float64))
                 count += len(obj.corners)
             index.append(faces)
     return (np.concatenate(index) if index else np.zeros(0, np.int64),
-            np.concatenate(coords) if coords else np.zeros((0, 3, 2)))
+            np.concatenate(coords) if coords else np.zeros((0, 3, 2)),
+            np.concatenate(shifts) if shifts else np.zeros((0, 2)))

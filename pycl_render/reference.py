@@ -546,6 +546,8 @@ def hit_texcoords(scene: Scene, objects: np.ndarray, prim, u, v) -> np.ndarray:
             continue
         rows = np.flatnonzero(owner == k)
         c = np.asarray(obj.texcoords, np.float64)[face[rows]]
+        if obj.texcoord_shift is not None:  # back to the file's coordinates
+            c = c + np.asarray(obj.texcoord_shift, np.float64)[face[rows], None]
         w = (1 - u[rows] - v[rows])[:, None]
         uv[rows] = w * c[:, 0] + u[rows, None] * c[:, 1] + v[rows, None] * c[:, 2]
     return uv

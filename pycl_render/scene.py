@@ -156,6 +156,9 @@ class Mesh:
     face_material: Any = None
     texcoords: Any = None
     vertices: int = 0  # in its file
+    # (T, 2) whole numbers each face's texcoords were moved by (obj.py):
+    # texcoords + texcoord_shift are the file's, which the uv pass gives.
+    texcoord_shift: Any = None
 
     @property
     def shaded_smooth(self) -> bool:
@@ -181,7 +184,8 @@ class Mesh:
         arrays (not the file's name). Hashed once per loaded mesh."""
         digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
                                  digest_size=16)
-        for array in (self.corners, self.normals, self.face_material, self.texcoords):
+        for array in (self.corners, self.normals, self.face_material, self.texcoords,
+                      self.texcoord_shift):
             if array is not None:
                 array = np.ascontiguousarray(array)
                 digest.update(f"{array.dtype}{array.shape}".encode())
@@ -799,7 +803,7 @@ class _Reader:
             face_material = self.file_materials.faces(file, path, mesh)
             material = self.file_materials.default()
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
-                    mesh.texcoords, len(mesh.obj.positions))
+                    mesh.texcoords, len(mesh.obj.positions), mesh.texcoord_shift)
 
     def sibling_reader(self, file: str, read: int, peak: int):
         """The read_sibling of the mesh file `file` (mesh_formats.parse_mesh):

@@ -2,7 +2,9 @@
 reference's, each computed on its own side, and both against closed forms.
 
 Tolerances, and why (those of the colour, tests/test_kernels_vs_reference.py):
-- ids (object, material) are equal at every pixel in fp64. In fp32, at most
+- ids (object, material) are equal at every pixel in fp64 on these scenes,
+  none of whose pixel centres sees an edge two faces share at the same t
+  (there either face may be named: docs/scene-format.md, "Passes"). In fp32, at most
   0.5 % of pixels may differ: where single precision decides a silhouette
   the other way for the centre sample, its whole id changes (none did on
   these scenes on PoCL and Intel's runtime: the margin is for other devices).
@@ -196,11 +198,13 @@ def test_the_plane_has_its_normal_and_each_object_its_index(path_renderer):
     np.testing.assert_allclose(passes["depth"][sure], expected_t.min(0)[sure], rtol=1e-12)
 
 
-def quad_scene(tmp_path, samples=1):
-    """Two objects, the second a mesh of two faces (one quad in its plane z = 0)."""
-    (tmp_path / "quad.obj").write_text("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
-                                       "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
-                                       "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
+def quad_scene(tmp_path, samples=1, offset=(0.0, 0.0)):
+    """Two objects, the second a mesh of two faces (one quad in its plane z = 0),
+    its texture coordinates (x + 1) / 2, (y + 1) / 2 plus `offset`."""
+    du, dv = offset
+    (tmp_path / "quad.obj").write_text("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n" + "".join(
+        f"vt {u + du!r} {v + dv!r}\n" for u, v in ((0, 0), (1, 0), (1, 1), (0, 1))) +
+        "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
     d = base_scene(width=33, height=25, precision="fp64", samples=samples,
                    passes=["object", "uv", "depth"])
     d["camera"] = {"position": [0, 0, 3], "look_at": [0, 0, 0]}
@@ -209,8 +213,12 @@ def quad_scene(tmp_path, samples=1):
     return scene_from_dict(d, base_dir=tmp_path)
 
 
-def test_a_mesh_face_has_its_object_and_face_index_and_uv(path_renderer, tmp_path):
-    scene = quad_scene(tmp_path)
+# Coordinates outside [0, 1) too: the loader moves each face's by whole
+# numbers (the texture wraps, and fp32 keeps their fraction); the pass gives
+# the file's back.
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (1.25, -3.5), (1000.0, 7.75)])
+def test_a_mesh_face_has_its_object_and_face_index_and_uv(path_renderer, tmp_path, offset):
+    scene = quad_scene(tmp_path, offset=offset)
     passes = path_renderer.render(scene).passes
     o, d = centre_rays(scene, 0)
     t = -o[..., 2] / d[..., 2]
@@ -222,8 +230,9 @@ def test_a_mesh_face_has_its_object_and_face_index_and_uv(path_renderer, tmp_pat
     face = np.where(p[..., 0] > p[..., 1], 0, 1)  # face 0 below the diagonal x = y
     assert (passes["object"][sure][:, 0] == 1).all()
     assert (passes["object"][sure][:, 1] == face[sure]).all()
-    # the file's texture coordinates are (x + 1) / 2, (y + 1) / 2 at the corners
-    np.testing.assert_allclose(passes["uv"][inside], (p[inside][:, :2] + 1) / 2, atol=1e-12)
+    # the file's texture coordinates are (x + 1) / 2, (y + 1) / 2 + offset at the corners
+    np.testing.assert_allclose(passes["uv"][inside], (p[inside][:, :2] + 1) / 2 + offset,
+                               atol=1e-9)
 
 
 def test_k_by_k_samples_average_the_hits_and_take_ids_from_the_centre(path_renderer):
