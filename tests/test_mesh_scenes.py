@@ -11,6 +11,7 @@ import base64
 import io
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,7 +161,8 @@ def public_scene(folder, file: str, **mesh) -> str:
 PUBLIC = {"bunny_res4.ply": {"material": "m", "smooth": True},
           "Moon_binary.stl": {"material": "m", "smooth": 40},
           "HalfDonut_binary.stl": {"material": "m", "smooth": True},
-          "Box.gltf": {}}  # its own material
+          "Box.gltf": {},  # its own material
+          "BoxTextured.gltf": {}}  # its own textured material
 
 
 @pytest.fixture(scope="module")
@@ -195,6 +197,25 @@ def test_the_khronos_box_renders_in_its_own_red(tmp_path):
     lit = image[np.any(image > 0, axis=-1)]
     # red but for the dielectric's grey highlight (ks = 0.04)
     assert len(lit) > 200 and (lit[:, 0] > 5 * lit[:, 1:].max(axis=1)).all()
+
+
+def test_the_khronos_textured_box_takes_its_colours_from_its_texture(tmp_path):
+    """BoxTextured: its base-colour texture (the Cesium logo: green hills and
+    a blue disc on light grey) through a data URI, tiled 6 times along u;
+    lit only by ambient light, the faces show the texture's colours."""
+    (tmp_path / "BoxTextured.gltf").write_bytes((DATA / "BoxTextured.gltf").read_bytes())
+    path = public_scene(tmp_path, "BoxTextured.gltf")
+    data = json.loads(Path(path).read_text())
+    data["lights"], data["ambient"] = [], {"intensity": [1, 1, 1]}
+    Path(path).write_text(json.dumps(data))
+    scene = load_scene(path)
+    assert len(scene.textures) == 1 and scene.objects[0].texcoords is not None
+    image = render_reference(scene)
+    lit = image[np.any(image > 0, axis=-1)]
+    assert len(lit) > 200
+    greenish = lit[:, 1] > 1.2 * np.maximum(lit[:, 0], lit[:, 2])
+    greyish = np.ptp(lit, axis=1) < 0.05
+    assert greenish.mean() > 0.05 and greyish.mean() > 0.2
 
 
 def test_an_stl_reader_warning_names_the_scene_key_and_file_once(tmp_path):
