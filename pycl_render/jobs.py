@@ -311,7 +311,7 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     # copies between host and device; the rest is the host's (packing, BVH).
     timeline = getattr(result, "timeline", ()) or ()
     if timeline:
-        entry["kernel_s"] = sum(op.seconds for op in timeline if op.kind == "kernel")
+        entry["kernel_s"] = sum(result.stage_s.values())
         entry["copy_s"] = sum(op.seconds for op in timeline if op.kind != "kernel")
     if job.scene.animation is not None:
         entry["frame"] = job.frame

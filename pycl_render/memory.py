@@ -13,11 +13,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from . import textures
 from .layout import real_dtype, struct_dtype
-from .passes import PASS_DTYPES, has_ids, has_sums, sum_layout
+from .passes import PASS_DTYPES, has_ids, has_sums, pass_dtype, sum_layout
 from .resources import gib
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import textured_faces
@@ -90,8 +88,7 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     sums = (sum_layout(passes)[1] + 1) * real if has_sums(passes) else 0
     ids = 8 if has_ids(passes) else 0
     frame_passes = 0 if streamed else width * height * sum(
-        PASS_DTYPES[n][1] * (PASS_DTYPES[n][0] or np.dtype(real_dtype(precision))).itemsize
-        for n in passes)
+        PASS_DTYPES[n][1] * pass_dtype(n, real_dtype(precision)).itemsize for n in passes)
     pass_band = band_pixels * (sums + ids)
     # The (object, face) table, 8 bytes a primitive, is built through int64
     # temporaries (arange, stack, concatenate): about 64 bytes a primitive.

@@ -208,27 +208,22 @@ class _Reader:
 
     def view_elements(self, info: dict, where: str, dtype, width: int, count: int):
         view_index = info["bufferView"]
+        raw = np.frombuffer(self.view(view_index, where), np.uint8)
         view = self.item("bufferViews", view_index, where)
-        vwhere = f"bufferView {view_index}"
-        data = self.buffer(self.integer(view, "buffer", vwhere), vwhere)
-        v_offset = self.integer(view, "byteOffset", vwhere, 0)
-        v_length = self.integer(view, "byteLength", vwhere, least=1)
-        if v_offset + v_length > len(data):
-            self.fail(f"{vwhere}: bytes {v_offset:,}..{v_offset + v_length:,} lie past the end "
-                      f"of its buffer ({len(data):,} bytes)")
         element = dtype.itemsize * width
-        stride = self.integer(view, "byteStride", vwhere, element, least=element) \
-            if "byteStride" in view else element
+        stride = self.integer(view, "byteStride", f"bufferView {view_index}", element,
+                              least=element) if "byteStride" in view else element
         offset = self.integer(info, "byteOffset", where, 0)
         end = offset + stride * (count - 1) + element
-        if end > v_length:
+        if end > len(raw):
             self.fail(f"{where}: its {count:,} elements need bytes {offset:,}..{end:,} of "
-                      f"bufferView {view_index}, which has {v_length:,}")
-        raw = np.frombuffer(data, np.uint8, v_length, v_offset)
+                      f"bufferView {view_index}, which has {len(raw):,}")
         rows = np.lib.stride_tricks.as_strided(raw[offset:], (count, element), (stride, 1))
         return np.ascontiguousarray(rows).view(dtype.newbyteorder("<")).reshape(count, width)
 
-    def view_bytes(self, view_index, where: str) -> bytes:
+    def view(self, view_index, where: str) -> memoryview:
+        """The bytes of bufferView `view_index` (checked to lie in its
+        buffer), without a copy."""
         view = self.item("bufferViews", view_index, where)
         vwhere = f"bufferView {view_index}"
         data = self.buffer(self.integer(view, "buffer", vwhere), vwhere)
@@ -237,8 +232,10 @@ class _Reader:
         if offset + length > len(data):
             self.fail(f"{vwhere}: bytes {offset:,}..{offset + length:,} lie past the end of "
                       f"its buffer ({len(data):,} bytes)")
-        return data[offset:offset + length]
+        return memoryview(data)[offset:offset + length]
 
+    def view_bytes(self, view_index, where: str) -> bytes:
+        return bytes(self.view(view_index, where))
 
 def parse(data: bytes, name: str, read_sibling: Callable[[str], bytes] | None = None
           ) -> MeshFile:

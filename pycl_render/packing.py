@@ -15,9 +15,10 @@ import numpy as np
 from . import bvh, constants
 from .constants import LIGHT_KINDS
 from .errors import UserError
+from .geometry import unit_vectors
 from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
 from .scene import Mesh, Plane, Scene, Sphere, Triangle
-from .scene_arrays import camera_basis, normalize, primitive_boxes, scene_texcoords, scene_triangles
+from .scene_arrays import camera_basis, primitive_boxes, scene_texcoords, scene_triangles
 from .textures import SRGB_TO_LINEAR
 
 
@@ -174,7 +175,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
 
     plane_arr = np.zeros(max(len(planes), 1), dt["pr_plane"])
     for i, p in enumerate(planes):
-        plane_arr[i] = (_vec4(p.point), _vec4(normalize(p.normal)), p.material)
+        plane_arr[i] = (_vec4(p.point), _vec4(unit_vectors(p.normal)), p.material)
 
     tree, accel_s = None, 0.0
     rays = kernels == "rays"
@@ -240,7 +241,7 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
     `geometry` packed."""
     light_arr = np.zeros(max(len(scene.lights), 1), dt["pr_light"])
     for i, light in enumerate(scene.lights):
-        direction = normalize(light.direction) if light.direction is not None else np.zeros(3)
+        direction = unit_vectors(light.direction) if light.direction is not None else np.zeros(3)
         cos_cutoff = math.cos(math.radians(light.cutoff)) if light.cutoff is not None else -1.0
         light_arr[i] = (_vec4(light.position or (0, 0, 0)), _vec4(direction),
                         _vec4(light.intensity), _vec4(light.attenuation),

@@ -11,16 +11,12 @@ from .geometry import unit_vectors
 from .scene import Mesh, Scene, Triangle
 
 
-def normalize(v) -> np.ndarray:
-    return unit_vectors(v)
-
-
 def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(eye, forward, right * half width, up * half height) in float64."""
     cam, render = scene.camera, scene.render
     eye = np.asarray(cam.position, dtype=np.float64)
-    forward = normalize(np.subtract(cam.look_at, cam.position))
-    right = normalize(np.cross(forward, cam.up))
+    forward = unit_vectors(np.subtract(cam.look_at, cam.position))
+    right = unit_vectors(np.cross(forward, cam.up))
     up = np.cross(right, forward)
     half_h = math.tan(math.radians(cam.fov) / 2.0)
     half_w = half_h * render.width / render.height
