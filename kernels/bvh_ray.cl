@@ -3,14 +3,15 @@
  * the Efficiency of Ray Traversal on GPUs", HPG 2009; LuxCoreRender, Radeon
  * Rays, tinybvh): a 64-byte node holds both children's boxes, so one fetch
  * decides which of them the ray enters, and the nearer is taken first, the
- * other pushed. Leaves are tested as they are met. The box, triangle and
- * sphere tests are bvh.cl's and intersect.cl's, over a scalar realN.
+ * other left for later. Leaves are tested as they are met. The box,
+ * triangle and sphere tests are bvh.cl's and intersect.cl's, over a scalar
+ * realN.
  *
- * The stack: PR_RAY_STACK private entries. A ray pushes at most one entry
- * per level below the root, bvh.py builds no tree of more than 64 levels,
- * and packing.py refuses to send a tree deeper than the stack (a one-line
- * error: never a silent wrong answer); the bound checked here only keeps a
- * tree that got past that from writing outside the stack. */
+ * What is left for later is kept in one bit per level of the path (see
+ * pr_ray_walk), PR_RAY_LEVELS levels at most: bvh.py builds no tree of more
+ * than 64 levels, and packing.py refuses to send a tree deeper than that
+ * (a one-line error: never a silent wrong answer); the bound checked here
+ * only keeps a tree that got past that from shifting past its bits. */
 #ifndef PR_BVH_RAY_CL
 #define PR_BVH_RAY_CL
 
@@ -39,21 +40,87 @@ PR_INLINE pr_node2 pr_node2_visit(const pr_scene* scene, int node, const pr_rays
     return n;
 }
 
-/* The next node to visit, given which inner children the ray entered
- * (leaves already tested): both, the first (child 0 if `first0`) and the
- * other pushed; one, it; none, the top of the stack; 0 when the stack is
- * empty too (the root is no node's child). */
-PR_INLINE int pr_node2_next(const pr_node2* n, bool hit0, bool hit1, bool first0, int* stack,
-                            int* top)
+/* Where the walk stands. The default keeps no stack: a trail of one bit
+ * per level says which nodes on the path down from the root still have
+ * their farther child to visit (Laine 2010's restart trail, resumed from
+ * the path's own node through parent links instead of from the root, as
+ * in Afra and Szirmay-Kalos 2014); each inner node's spare fields hold
+ * its parent and its sibling (bvh.binary_nodes). A ray thus needs three
+ * registers where a stack needs PR_RAY_LEVELS entries, which a GPU's
+ * compiler puts in scratch memory (README "GPU resources": 260 bytes a
+ * work-item on gfx90a), at the cost of one 16-byte fetch of links per
+ * level walked back up past the first (on PoCL 3.1, a CPU: 1.08-1.14x the
+ * stack's time). It visits the nodes a stack would, in the same order, so
+ * images and counts are the stack's. PR_RAY_STACKED = 1 builds the stack
+ * instead, kept so that a GPU can time one against the other
+ * (scripts/gpu_check.sh); no build option of the host sets it. */
+#ifndef PR_RAY_STACKED
+#define PR_RAY_STACKED 0
+#endif
+#if !PR_RAY_STACKED && PR_RAY_LEVELS > 64
+#error "the trail holds one level a bit: PR_RAY_LEVELS must be at most 64"
+#endif
+
+typedef struct {
+#if PR_RAY_STACKED
+    int stack[PR_RAY_LEVELS];
+    int top;
+#else
+    ulong trail;  /* bit d: the path's node at depth d has its farther child to visit */
+    int depth;    /* of the node being visited, the root 0 */
+#endif
+} pr_ray_walk;
+
+PR_INLINE pr_ray_walk pr_ray_walk_start(void)
 {
+    pr_ray_walk w;
+#if PR_RAY_STACKED
+    w.top = 0;
+#else
+    w.trail = 0;
+    w.depth = 0;
+#endif
+    return w;
+}
+
+/* The next node to visit after `n`, given which inner children
+ * the ray entered (leaves already tested): both, the first (child 0 if
+ * `first0`), the other left for later; one, it; none, the last one left
+ * for later; 0 when none is (the root is no node's child). Past
+ * PR_RAY_LEVELS levels nothing more is left for later (packing.py sends
+ * no tree that deep: this only bounds the walk's state). */
+PR_INLINE int pr_node2_next(const pr_scene* scene, const pr_node2* n, bool hit0, bool hit1,
+                            bool first0, pr_ray_walk* w)
+{
+#if PR_RAY_STACKED
+    (void)scene;
     if (hit0 && hit1) {
-        if (*top < PR_RAY_STACK)
-            stack[(*top)++] = first0 ? n->child.y : n->child.x;
+        if (w->top < PR_RAY_LEVELS)
+            w->stack[w->top++] = first0 ? n->child.y : n->child.x;
         return first0 ? n->child.x : n->child.y;
     }
     if (hit0 || hit1)
         return hit0 ? n->child.x : n->child.y;
-    return *top > 0 ? stack[--*top] : 0;
+    return w->top > 0 ? w->stack[--w->top] : 0;
+#else
+    /* this level's bit, none past the trail's levels; here - 1: those above */
+    const ulong here = w->depth < PR_RAY_LEVELS ? (ulong)1 << w->depth : 0;
+    if (hit0 || hit1) {
+        const bool both = hit0 && hit1;
+        w->trail = (w->trail & (here - 1)) | (both ? here : 0);
+        ++w->depth;
+        return (both ? first0 : hit0) ? n->child.x : n->child.y;
+    }
+    const ulong left = w->trail & (here - 1);
+    if (!left)
+        return 0;
+    const int level = 63 - (int)clz(left);  /* the deepest node with a child left */
+    w->trail = left ^ ((ulong)1 << level);
+    int4 links = n->child;  /* this node's parent (z) and sibling (w) */
+    for (; w->depth > level + 1; --w->depth)  /* up to that node's child on the path */
+        links = scene->bvh_nodes[links.z].child;
+    return links.w;  /* whose sibling is the child left */
+#endif
 }
 
 /* The nearest hit of the ray over the tree, merged into *hit: the nearer
@@ -64,8 +131,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
                               pr_hits* hit PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
-    int stack[PR_RAY_STACK];
-    int top = 0;
+    pr_ray_walk walk = pr_ray_walk_start();
     int node = 0;
     PR_COUNT_WANT((maskN)1);
     do {
@@ -81,7 +147,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
             pr_leaf_nearest(scene, rays, tr, n.child.y, hit PR_COUNTERS_ARG);
             hit1 = false;
         }
-        node = pr_node2_next(&n, hit0, hit1, near0 <= near1, stack, &top);
+        node = pr_node2_next(scene, &n, hit0, hit1, near0 <= near1, &walk);
     } while (node);
 }
 
@@ -94,8 +160,7 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     if (blocked)
         return blocked;
     const pr_box_rays br = pr_box_setup(rays);
-    int stack[PR_RAY_STACK];
-    int top = 0;
+    pr_ray_walk walk = pr_ray_walk_start();
     int node = 0;
     PR_COUNT_WANT((maskN)1);
     do {
@@ -113,7 +178,7 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
                 return (maskN)1;
             hit1 = false;
         }
-        node = pr_node2_next(&n, hit0, hit1, true, stack, &top);
+        node = pr_node2_next(scene, &n, hit0, hit1, true, &walk);
     } while (node);
     return (maskN)0;
 }

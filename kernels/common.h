@@ -18,9 +18,9 @@
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES)
 #error "a PR_ feature flag is missing from the build options"
 #endif
-#if !defined(PR_BVH_STACK) || !defined(PR_RAY_STACK) || !defined(PR_LEAF_COUNT_BITS) || \
+#if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
     !defined(PR_TILE_W) || !defined(PR_TILE_PIXELS)
-#error "PR_BVH_STACK, PR_RAY_STACK, PR_LEAF_COUNT_BITS, PR_TILE_W and PR_TILE_PIXELS must be set by the host"
+#error "PR_BVH_STACK, PR_RAY_LEVELS, PR_LEAF_COUNT_BITS, PR_TILE_W and PR_TILE_PIXELS must be set by the host"
 #endif
 #if !defined(PR_FAR) || !defined(PR_OFFSET_ULPS) || !defined(PR_OFFSET_NEAR_ORIGIN) || \
     !defined(PR_NEAR_ORIGIN_ZONE) || !defined(PR_MIN_LENGTH2) || !defined(PR_TRIANGLE_REACH)
@@ -459,7 +459,8 @@ typedef struct {
     float4 c0_xy;              /* child 0: lo.x, hi.x, lo.y, hi.y */
     float4 c1_xy;              /* child 1: the same */
     float4 z;                  /* lo.z, hi.z of child 0, then of child 1 */
-    int4 child;                /* the two codes; z, w unused */
+    int4 child;                /* the two codes; then the node's parent and
+                                  its sibling's code (the root's 0) */
 } pr_node2;
 
 /* The tree of the build's path: 8-wide for packets, binary for rays. */

@@ -130,9 +130,10 @@ class BVH:
         return nodes.nbytes + self.sphere_items.nbytes
 
     @property
-    def ray_stack_need(self) -> int:
-        """The most stack entries a ray through the binary tree can use (one
-        per level below the root: bvh_ray.cl pushes one child per node)."""
+    def ray_levels_need(self) -> int:
+        """The levels of inner nodes of the binary tree, which the rays
+        path's walk keeps track of (bvh_ray.cl: a bit of its trail, or an
+        entry of its stack build, per level below the root)."""
         return max(self.depth - 1, 0)
 
 
@@ -201,8 +202,9 @@ def binary_nodes(tree: BinaryTree, codes: np.ndarray) -> np.ndarray:
     """The pr_node2 array of the binary tree itself (the rays path's,
     kernels/bvh_ray.cl): one node per inner node, the root first, each
     holding its two children's boxes and codes (leaves as in pr_node8: the
-    same `codes`, the same leaf order). A tree that is one leaf becomes a
-    root whose second slot is empty (code 0)."""
+    same `codes`, the same leaf order), then its parent and its sibling's
+    code. A tree that is one leaf becomes a root whose second slot is empty
+    (code 0)."""
     left = tree.left
     inner = np.flatnonzero(left >= 0)
     nodes = np.zeros(max(len(inner), 1), struct_dtype("pr_node2", "fp32"))
@@ -221,6 +223,12 @@ def binary_nodes(tree: BinaryTree, codes: np.ndarray) -> np.ndarray:
     nodes["c1_xy"] = np.stack([lo[:, 1, 0], hi[:, 1, 0], lo[:, 1, 1], hi[:, 1, 1]], axis=1)
     nodes["z"] = np.stack([lo[:, 0, 2], hi[:, 0, 2], lo[:, 1, 2], hi[:, 1, 2]], axis=1)
     nodes["child"][:, :2] = code
+    # The links the walk back up uses (bvh_ray.cl, pr_node2_next): an inner
+    # node's parent and its sibling's code; the root's are 0, never read.
+    inner_children = index[children] >= 0
+    rows = index[children[inner_children]]
+    nodes["child"][rows, 2] = np.nonzero(inner_children)[0]
+    nodes["child"][rows, 3] = code[:, ::-1][inner_children]
     return nodes
 
 

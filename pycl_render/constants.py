@@ -16,11 +16,11 @@ BVH_STACK = 128
 LEAF_COUNT_BITS = 3
 LEAF_MAX_PRIMITIVES = 1 << LEAF_COUNT_BITS
 
-# The rays path's traversal stack (kernels/bvh_ray.cl), in entries: a ray
-# through the binary tree pushes at most one entry per level below the root,
-# and bvh.py refuses a tree of more than MAX_BINARY_DEPTH = 64 levels, so 64
-# entries always suffice (packing.py checks the tree it sends).
-RAY_STACK = 64
+# The levels of inner nodes the rays path's walk keeps track of
+# (kernels/bvh_ray.cl: one bit of its trail a level, at most 64, or one entry
+# of its stack build): bvh.py refuses a tree of more than MAX_BINARY_DEPTH =
+# 64 levels, so 64 always suffice (packing.py checks the tree it sends).
+RAY_LEVELS = 64
 
 # The rays path runs one ray per work-item, a work-group of RAY_TILE_PIXELS
 # (64) being one 8x8 tile of pixels: its rays stay close through the BVH.

@@ -136,7 +136,7 @@ class Features:
             "PR_TILE_W": str(self.tile_width),
             "PR_TILE_PIXELS": str(self.tile_pixels),
             "PR_BVH_STACK": str(constants.BVH_STACK),
-            "PR_RAY_STACK": str(constants.RAY_STACK),
+            "PR_RAY_LEVELS": str(constants.RAY_LEVELS),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
             "PR_FAR": literal(constants.FAR[self.precision]),
             "PR_TRIANGLE_REACH": literal(constants.TRIANGLE_REACH[self.precision]),

@@ -187,10 +187,10 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
             tree = cache.tree(spheres, corners, bvh_params)
         else:
             tree = bvh.build(*primitive_boxes(spheres, corners), params=bvh_params)
-        if rays and tree.ray_stack_need > constants.RAY_STACK:
+        if rays and tree.ray_levels_need > constants.RAY_LEVELS:
             raise UserError(f"{scene.source}: its BVH is {tree.depth} levels deep, more than "
-                            f"the rays path's stack of {constants.RAY_STACK} entries allows; "
-                            "render it with --kernels packets")
+                            f"the {constants.RAY_LEVELS} levels of inner nodes the rays path's "
+                            "walk keeps track of; render it with --kernels packets")
         nodes, items = (tree.binary_nodes if rays else tree.nodes), tree.sphere_items
         accel_s = 0.0 if tree.reused else tree.build_s
         order = tree.triangle_order

@@ -3,6 +3,7 @@
     python scripts/ab_kernels.py --b=-DNAME=VALUE[,-DOTHER=1] SCENE... [--runs 15]
     python scripts/ab_kernels.py --b= --b-lanes 8 SCENE...
     python scripts/ab_kernels.py --b= --b-tile-width 8 SCENE...
+    python scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device 0:0 SCENE...
 
 A is the build the scene needs; B is the same Features with the given -D
 options added (Features.extra_defines, for code an experiment switches in
@@ -44,8 +45,13 @@ def main() -> None:
     parser.add_argument("--b-lanes", type=int, choices=PACKET_LANES, help="rays per packet in B")
     parser.add_argument("--b-tile-width", type=int, help="primary-ray tile width in B")
     parser.add_argument("--runs", type=int, default=15)
+    parser.add_argument("--device", help="a --device spec (default: as render chooses)")
+    parser.add_argument("--kernels", choices=("packets", "rays"),
+                        help="the kernel path (default: the device's)")
+    parser.add_argument("--local-size", type=int, help="work-group size (default: as render's)")
     args = parser.parse_args()
-    renderer = Renderer()
+    options = {"local_size": args.local_size} if args.local_size else {}
+    renderer = Renderer(args.device, kernels=args.kernels, **options)
 
     for path in args.scenes:
         scene = load_scene(path).at_frame(1)

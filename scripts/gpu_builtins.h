@@ -64,6 +64,9 @@ PR_MATH(floor, __builtin_floorf, __builtin_floor)
 PR_MATH(exp2, __builtin_exp2f, __builtin_exp2)
 PR_MATH(log2, __builtin_log2f, __builtin_log2)
 
+/* OpenCL's clz is defined at 0 (the width), the builtin is not. */
+PR_OVERLOAD ulong clz(ulong x) { return x ? (ulong)__builtin_clzl(x) : 64; }
+
 /* One dimension of work-groups of PR_GPU_LOCAL_SIZE items, as the host launches. */
 #ifndef PR_GPU_LOCAL_SIZE
 #define PR_GPU_LOCAL_SIZE 64

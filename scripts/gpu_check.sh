@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The GPU check (README "GPU resources"): the suite's kernel tests on the
 # GPU alone, then `bench` of both kernel paths at local sizes 64 and 128 on
-# the 1M-triangle torus and terrain (make_mesh.py --lights 4), in under 10
+# the 1M-triangle torus and terrain (make_mesh.py --lights 4), and the rays
+# path's trail of bits against its stack build (bvh_ray.cl), in under 10
 # minutes. Run from the repository root on a machine with an OpenCL GPU;
 # what it writes goes to $OUT (a temporary folder if unset).
 #
@@ -54,8 +55,14 @@ for shape in torus terrain; do
 done
 for local in 64 128; do
     for kernels in rays packets; do
-        timeout 90 python3 -m pycl_render bench /tmp/torus4.toml /tmp/terrain4.toml --device "$gpu" \
+        timeout 75 python3 -m pycl_render bench /tmp/torus4.toml /tmp/terrain4.toml --device "$gpu" \
             --kernels $kernels --local-size $local --repeat 5 \
             --json "$out/bench-$kernels-$local.json" 2>&1 | tee -a "$out/bench.txt"
     done
+done
+# The rays path's walk, kept in a trail of bits (no scratch), against the
+# stack it replaced (PR_RAY_STACKED = 1): B/A below 1 means the stack is faster.
+for local in 64 128; do
+    timeout 60 python3 scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device "$gpu" \
+        --local-size $local --runs 5 /tmp/torus4.toml /tmp/terrain4.toml 2>&1 | tee -a "$out/ab_walk.txt"
 done

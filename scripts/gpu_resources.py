@@ -25,9 +25,9 @@ with `kernel`, `path`, `target`, `features`, `vgprs`, `sgprs`,
 `scratch_bytes`, `spills`, `occupancy`.
 
 --check fails (exit 1) when the rays path on gfx90a needs more than 128
-VGPRs, spills, or holds anything in scratch beyond its traversal stack
-(PR_RAY_STACK ints; README "GPU resources" says why the stack is there),
-in the builds scenes get (the showcase's and the mesh scene's); the
+VGPRs, spills, or holds anything in scratch (its traversal keeps a trail
+of bits instead of a stack for that: kernels/bvh_ray.cl), in the builds
+scenes get (the showcase's and the mesh scene's); the
 generic build, which no scene gets, is reported beside them to show what
 specialisation saves.
 """
@@ -46,7 +46,6 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from pycl_render import constants  # noqa: E402
 from pycl_render.features import Features, features_for  # noqa: E402
 from pycl_render.scene import load_scene  # noqa: E402
 
@@ -129,7 +128,6 @@ def table(rows: list[dict]) -> str:
 
 def regressions(rows: list[dict]) -> list[str]:
     """Why the rays path on gfx90a is past its budget, one line per row."""
-    stack = 4 * constants.RAY_STACK + 4  # the ints of the stack, and their alignment
     bad = []
     for r in rows:
         if r["path"] != "rays" or r["target"] != "gfx90a" or r["features"] == "generic":
@@ -139,9 +137,8 @@ def regressions(rows: list[dict]) -> list[str]:
             bad.append(f"{where}: {r['vgprs']} VGPRs, more than {RAYS_VGPR_BUDGET}")
         if r["spills"]:
             bad.append(f"{where}: {r['spills']} registers spilled")
-        if r["scratch_bytes"] > stack:
-            bad.append(f"{where}: {r['scratch_bytes']} bytes of scratch, more than the "
-                       f"traversal stack's {stack}")
+        if r["scratch_bytes"]:
+            bad.append(f"{where}: {r['scratch_bytes']} bytes of scratch")
     return bad
 
 

@@ -173,8 +173,8 @@ def _check_binary_layout(tree, lo, hi, s_lo, s_hi):
         z = nodes[n]["z"][2 * k: 2 * k + 2]
         return np.array([xy[0], xy[2], z[0]]), np.array([xy[1], xy[3], z[1]])
 
+    assert (nodes[0]["child"][2:] == 0).all()  # the root: no parent, no sibling
     for n in range(len(nodes)):
-        assert (nodes[n]["child"][2:] == 0).all()
         for k in range(2):
             code = int(nodes[n]["child"][k])
             if code == 0:
@@ -183,6 +183,9 @@ def _check_binary_layout(tree, lo, hi, s_lo, s_hi):
             box_lo, box_hi = box(n, k)
             if code > 0:
                 refs[code] += 1
+                # the links the rays path walks back up by (bvh_ray.cl)
+                assert nodes[code]["child"][2] == n
+                assert nodes[code]["child"][3] == nodes[n]["child"][1 - k]
                 for j in range(2):
                     if nodes[code]["child"][j] != 0:
                         inner_lo, inner_hi = box(code, j)
@@ -195,7 +198,7 @@ def _check_binary_layout(tree, lo, hi, s_lo, s_hi):
             assert (member_lo[members] >= box_lo).all() and (member_hi[members] <= box_hi).all()
     assert refs[0] == 0 and (refs[1:] == 1).all()
     assert (covered[0] == 1).all() and (covered[1] == 1).all()
-    assert tree.ray_stack_need <= constants.RAY_STACK
+    assert tree.ray_levels_need <= constants.RAY_LEVELS
 
 
 def test_build_quality_and_layout():
@@ -284,10 +287,11 @@ def test_nested_spheres_through_the_kernels(path_renderer):
     np.testing.assert_array_equal(prim_bvh, prim_lin)
 
 
-def test_a_tree_deeper_than_the_rays_stack_is_refused_in_one_line(path_renderer, monkeypatch):
+def test_a_tree_deeper_than_the_rays_walk_is_refused_in_one_line(path_renderer, monkeypatch):
     """The rays path's overflow policy: no tree the builder makes needs more
-    than its 64 entries (the nested spheres above need the most); a tree
-    that would is refused before anything runs, never traced wrong."""
+    than the 64 levels its walk keeps track of (the nested spheres above
+    need the most); a tree that would is refused before anything runs,
+    never traced wrong."""
     from pycl_render import constants as shared
 
     if path_renderer.kernels != "rays":
@@ -298,10 +302,10 @@ def test_a_tree_deeper_than_the_rays_stack_is_refused_in_one_line(path_renderer,
                              "render": {"width": 8, "height": 8},
                              "materials": {"m": {}}, "objects": spheres}, source="nested.toml")
     packed, _, _ = path_renderer.upload(scene, features_for(scene))
-    assert 4 < packed.bvh.ray_stack_need <= shared.RAY_STACK
-    monkeypatch.setattr(shared, "RAY_STACK", packed.bvh.ray_stack_need - 1)
+    assert 4 < packed.bvh.ray_levels_need <= shared.RAY_LEVELS
+    monkeypatch.setattr(shared, "RAY_LEVELS", packed.bvh.ray_levels_need - 1)
     fresh = type(path_renderer)(path_renderer.device, kernels="rays")  # nothing uploaded yet
     with pytest.raises(UserError, match=r"nested.toml: its BVH is \d+ levels deep, more than "
-                                        r"the rays path's stack of \d+ entries allows; render "
-                                        r"it with --kernels packets"):
+                                        r"the \d+ levels of inner nodes the rays path's walk "
+                                        r"keeps track of; render it with --kernels packets"):
         fresh.render(scene)

@@ -1,7 +1,8 @@
 """Traversal counters (issue 11, item 2): the counting build's per-ray counts
 equal those of a NumPy walk of the same tree that follows the kernels'
 traversal step for step (kernels/bvh.cl for packets, bvh_ray.cl for rays:
-both paths, first_renderer), on a small scene of
+both paths, first_renderer; the rays' trail and stack builds alike), on a
+small scene of
 triangles and spheres; a ray that misses the root box visits one node;
 and counting changes no pixel."""
 
@@ -11,7 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import requires_device
+from conftest import DEVICES, renderer_on, requires_device
 
 from pycl_render import counters, scene_from_dict
 from pycl_render.constants import FAR
@@ -224,6 +225,30 @@ def test_counts_equal_a_numpy_walk_of_the_same_tree(first_renderer, scene):
     expected = walk_all(walk, origins, directions, f.lanes, tmax)
     assert (shadow == expected).all(), np.argwhere(shadow != expected)[:5]
     assert (shadow[:, 0] < nearest[:, 0]).any()  # shadow rays stop at the first blocker
+
+
+@requires_device
+def test_the_rays_stack_build_walks_as_the_trail(scene):
+    """bvh_ray.cl's default walk keeps a trail of bits where its stack
+    build (PR_RAY_STACKED = 1, kept for a GPU to time the two) keeps a
+    stack: both must visit the walk's nodes in the walk's order, so their
+    counts, hits and images are the same."""
+    renderer = renderer_on(DEVICES[0], kernels="rays")
+    trail = dataclasses.replace(renderer.resolve(features_for(scene)), counters=True)
+    stacked = dataclasses.replace(trail, extra_defines=(("PR_RAY_STACKED", "1"),))
+    packed, _, _ = renderer.upload(scene, trail)
+    walk = RayWalk(packed)
+    rng = np.random.default_rng(4)
+    origins, directions = rays(rng, 640)
+    tmax = rng.uniform(0.1, 3.0, len(origins))
+    for limit in (None, tmax):
+        expected = walk_all(walk, origins, directions, 1, limit)
+        for f in (trail, stacked):
+            counts = renderer.count_rays(scene, origins, directions, limit, features=f)
+            assert (counts == expected).all(), np.argwhere(counts != expected)[:5]
+    plain = [dataclasses.replace(f, counters=False) for f in (trail, stacked)]
+    images = [renderer.render(scene, f).image for f in plain]
+    np.testing.assert_array_equal(images[0], images[1])
 
 
 @requires_device

@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REPO, requires_device
+from conftest import DEVICES, REPO, requires_device
 
 
 @pytest.fixture
@@ -37,6 +37,15 @@ def test_ab_kernels(spheres):
     # Every knob of B at once: an extra define, the packet width, the tile width.
     out = run("scripts/ab_kernels.py", "--b=-DPR_UNUSED=1", "--b-lanes", "8", "--b-tile-width",
               "2", "--runs", "2", str(spheres))
+    assert "B/A primary" in out
+
+
+@pytest.mark.slow
+@requires_device
+def test_ab_kernels_of_the_rays_walk(spheres):
+    # As scripts/gpu_check.sh times the rays path's trail against its stack build.
+    out = run("scripts/ab_kernels.py", "--b=-DPR_RAY_STACKED=1", "--kernels", "rays", "--device",
+              DEVICES[0], "--local-size", "64", "--runs", "2", str(spheres))
     assert "B/A primary" in out
 
 
