@@ -1,7 +1,8 @@
 /* Traversal of the 8-wide BVH for ray packets (compiled in when
- * PR_HAS_BVH): spheres and triangles sit in the tree (pycl_render/bvh.py
- * builds it and documents the layout); planes are unbounded and stay in
- * trace.cl's linear loop.
+ * PR_HAS_BVH; also the rays path's walk of its quantised 8-wide tree, one
+ * ray a packet, PR_RAY_WIDE): spheres and triangles sit in the tree
+ * (pycl_render/bvh.py builds it and documents the layout); planes are
+ * unbounded and stay in trace.cl's linear loop.
  *
  * A node holds the boxes of up to eight children. Each child is tested
  * against every lane of the packet (realN arithmetic), so one node fetch
@@ -146,9 +147,37 @@ PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr
     return blocked;
 }
 
-#if !PR_RAYS
-/* The packet traversal of the 8-wide tree (the rays path's is bvh_ray.cl). */
+#if !PR_RAYS || PR_RAY_WIDE
+/* The traversal of the 8-wide tree: by packets, or by one ray through the
+ * quantised nodes of the rays path's "wide8" tree (PR_RAY_WIDE; the
+ * binary tree's walk is bvh_ray.cl's). */
 
+#if PR_RAY_WIDE
+/* A quantised bound, origin + q * 2^e (bvh.quantised_nodes): q * 2^e is
+ * exact, so the sum's one rounding is the one the host checked. */
+#define pr_node_bound(node, field, origin, step, k) \
+    ((node)->origin + (float)((__global const uchar*)&(node)->field)[k] * (step))
+
+/* 2^(b - 127) from the biased exponent byte b at `shift` of `exponents`. */
+PR_INLINE float pr_grid_step(uint exponents, int shift)
+{
+    return as_float(((exponents >> shift) & 255u) << 23);
+}
+
+/* Lanes whose rays meet child k's box within (0, tmax); *near gets their entry distance. */
+PR_INLINE maskN pr_child_hit(__global const pr_node8q* node, int k, const pr_rays* rays,
+                             const pr_box_rays* br, realN tmax, realN* near)
+{
+    const uint e = node->exponents;
+    const float sx = pr_grid_step(e, 0), sy = pr_grid_step(e, 8), sz = pr_grid_step(e, 16);
+    return pr_box_hit(pr_node_bound(node, lo_x, origin_x, sx, k),
+                      pr_node_bound(node, hi_x, origin_x, sx, k),
+                      pr_node_bound(node, lo_y, origin_y, sy, k),
+                      pr_node_bound(node, hi_y, origin_y, sy, k),
+                      pr_node_bound(node, lo_z, origin_z, sz, k),
+                      pr_node_bound(node, hi_z, origin_z, sz, k), rays, br, tmax, near);
+}
+#else
 #define pr_node_float(node, field, k) (((__global const float*)&(node)->field)[k])
 
 /* Lanes whose rays meet child k's box within (0, tmax); *near gets their entry distance. */
@@ -160,10 +189,14 @@ PR_INLINE maskN pr_child_hit(__global const pr_node8* node, int k, const pr_rays
                       pr_node_float(node, lo_z, k), pr_node_float(node, hi_z, k), rays, br,
                       tmax, near);
 }
+#endif
 
 /* The least of a packet value's lanes. */
 PR_INLINE real pr_hmin(realN v)
 {
+#if PR_LANES == 1
+    return v;
+#else
 #if PR_LANES == 16
     const PR_VEC(PR_REAL_T, 8) v8 = pr_select(v.lo, v.hi, v.hi < v.lo);
 #else
@@ -172,6 +205,7 @@ PR_INLINE real pr_hmin(realN v)
     const PR_VEC(PR_REAL_T, 4) v4 = pr_select(v8.lo, v8.hi, v8.hi < v8.lo);
     const PR_VEC(PR_REAL_T, 2) v2 = pr_select(v4.lo, v4.hi, v4.hi < v4.lo);
     return pr_min(v2.x, v2.y);
+#endif
 }
 
 /* Nearest hits of the packet over the tree, merged into *hit. */
@@ -188,7 +222,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
     int top = 0;
     int node = 0;
     for (;;) {
-        __global const pr_node8* n = scene->bvh_nodes + node;
+        __global const pr_bvh_node* n = scene->bvh_nodes + node;
         const int base = top;
         PR_COUNT(nodes, want);
         for (int k = 0; k < 8; ++k) {
@@ -242,7 +276,7 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     int top = 0;
     int node = 0;
     for (;;) {
-        __global const pr_node8* n = scene->bvh_nodes + node;
+        __global const pr_bvh_node* n = scene->bvh_nodes + node;
         PR_COUNT(nodes, want & pr_not(blocked));
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
@@ -277,7 +311,7 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     }
 }
 
-#endif /* !PR_RAYS */
+#endif /* !PR_RAYS || PR_RAY_WIDE */
 
 #endif /* PR_HAS_BVH */
 

@@ -19,7 +19,7 @@
 #include "intersect.cl"
 #include "bvh.cl"
 
-#if PR_HAS_BVH && PR_RAYS
+#if PR_HAS_BVH && PR_RAYS && !PR_RAY_WIDE
 
 /* Fetch node `node` and test the ray against each child's box within
  * (0, tmax), with the entry distances; an empty slot (code 0, a root that
@@ -183,6 +183,6 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     return (maskN)0;
 }
 
-#endif /* PR_HAS_BVH && PR_RAYS */
+#endif /* PR_HAS_BVH && PR_RAYS && !PR_RAY_WIDE */
 
 #endif

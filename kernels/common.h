@@ -15,7 +15,8 @@
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
     !defined(PR_SHADOWS) || !defined(PR_TRIANGLE_MOLLER) || \
-    !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES)
+    !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES) || \
+    !defined(PR_RAY_WIDE)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -463,8 +464,23 @@ typedef struct {
                                   its sibling's code (the root's 0) */
 } pr_node2;
 
-/* The tree of the build's path: 8-wide for packets, binary for rays. */
-#if PR_RAYS
+/* One node of the rays path's 8-wide tree (PR_RAY_WIDE; Ylitie, Karras
+ * and Laine 2017's quantised boxes): pr_node8's children and codes, each
+ * box bound a byte q on a grid from the node's low corner, origin + q *
+ * 2^e per axis, rounded outward (bvh.quantised_nodes). 96 bytes, against
+ * pr_node8's 224. */
+typedef struct {
+    float origin_x, origin_y, origin_z;
+    uint exponents;            /* bytes 0, 1, 2: the x, y, z steps' biased exponents */
+    uchar8 lo_x, hi_x, lo_y, hi_y, lo_z, hi_z;
+    int8 child;                /* as pr_node8's */
+} pr_node8q;
+
+/* The tree of the build's path: 8-wide for packets, binary for rays (or
+ * 8-wide and quantised, PR_RAY_WIDE). */
+#if PR_RAYS && PR_RAY_WIDE
+typedef pr_node8q pr_bvh_node;
+#elif PR_RAYS
 typedef pr_node2 pr_bvh_node;
 #else
 typedef pr_node8 pr_bvh_node;

@@ -10,7 +10,7 @@ from .device import version_line, versions
 from .features import features_for
 from .files import ReadPolicy
 from .render import Renderer
-from .result import median, mrays_per_s
+from .result import median, mrays_per_s, path_text
 from .scene import Sphere, load_scene
 from .scene_arrays import primitive_boxes, scene_triangles
 
@@ -50,6 +50,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         "versions": versions(renderer.device),
         "kernels": ran.kernels,
         "lanes": ran.lanes,
+        "ray_bvh": ran.ray_bvh,
         "local_size": renderer.local_size,
         "width": scene.render.width,
         "height": scene.render.height,
@@ -67,7 +68,8 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
         boxes = primitive_boxes(spheres, scene_triangles(scene)[0])  # for the comparison build only
         result["accel"] = {
             "nodes": len(packed.bvh_nodes),
-            "layout": "binary" if ran.kernels == "rays" else "8-wide",
+            "layout": {"wide": "8-wide", "binary": "binary",
+                       "wide_quantised": "8-wide quantised"}[ran.tree_layout],
             "depth": packed.bvh.wide_depth,
             "binary_depth": packed.bvh.depth,
             "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
@@ -91,8 +93,7 @@ def format_result(r: dict) -> list[str]:
         f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, "
         f"{r['triangles']} triangles, {r['device']}",
         f"  versions {version_line(r['versions'])}, local size {r['local_size'] or 'driver'}, "
-        f"kernels {r['kernels']} ({r['lanes']} {'ray' if r['lanes'] == 1 else 'rays'} a "
-        "work-item)",
+        f"kernels {path_text(r['kernels'], r['lanes'], r.get('ray_bvh'))}",
         f"  build   load {b['load']:.3f} s  program {b['program']:.3f} s  accel {b['accel']:.3f} s",
         f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  "
         f"total {s['total']:.4f} s",

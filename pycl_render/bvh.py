@@ -47,6 +47,13 @@ MAX_BINARY_DEPTH = 64  # sah_levels (40) + log2 of the most primitives (2^24)
 TRAVERSAL_COST = 1.0   # binary SAH cost (a report): a node visit against one primitive test
 PARALLEL_MIN = 2048    # nodes in a level worth splitting over two threads
 LEAF_FIRST_SHIFT = 1 + LEAF_COUNT_BITS  # a leaf code's bits: kind, count - 1, first
+# The trees a build can send (Features.tree_layout), by their node structs:
+# the packets' 8-wide tree, the rays path's binary or quantised 8-wide one.
+NODE_STRUCTS = {"wide": "pr_node8", "binary": "pr_node2", "wide_quantised": "pr_node8q"}
+LAYOUTS = tuple(NODE_STRUCTS)
+QUANT_STEPS = 255      # a quantised bound is a byte: 0..255 steps from the node's corner
+EXPONENT_BIAS = 127    # the steps' exponents are stored as float32's (2^(b - 127))
+MIN_EXPONENT = -126    # the least normal float32 power of two: q * 2^e stays exact
 
 
 @dataclass(frozen=True)
@@ -124,10 +131,24 @@ class BVH:
     def node_count(self) -> int:
         return len(self.nodes)
 
-    def nbytes(self, kernels: str = "packets") -> int:
-        """Device bytes of the tree itself (the path's nodes and sphere items)."""
-        nodes = self.binary_nodes if kernels == "rays" else self.nodes
-        return nodes.nbytes + self.sphere_items.nbytes
+    @functools.cached_property
+    def quantised_nodes(self) -> np.ndarray:
+        """The 8-wide tree as pr_node8q (quantised_nodes), made on first use."""
+        return quantised_nodes(self.nodes)
+
+    def layout_nodes(self, layout: str = "wide") -> np.ndarray:
+        """The nodes of the tree in `layout` (LAYOUTS)."""
+        if layout == "wide":
+            return self.nodes
+        if layout == "binary":
+            return self.binary_nodes
+        if layout == "wide_quantised":
+            return self.quantised_nodes
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+
+    def nbytes(self, layout: str = "wide") -> int:
+        """Device bytes of the tree itself (the layout's nodes and sphere items)."""
+        return self.layout_nodes(layout).nbytes + self.sphere_items.nbytes
 
     @property
     def ray_levels_need(self) -> int:
@@ -230,6 +251,80 @@ def binary_nodes(tree: BinaryTree, codes: np.ndarray) -> np.ndarray:
     nodes["child"][rows, 2] = np.nonzero(inner_children)[0]
     nodes["child"][rows, 3] = code[:, ::-1][inner_children]
     return nodes
+
+
+def quantised_nodes(nodes: np.ndarray) -> np.ndarray:
+    """The pr_node8q array of the 8-wide tree `nodes` (pr_node8), the rays
+    path's "wide8" tree (kernels/bvh.cl): per node and axis, a grid of
+    QUANT_STEPS steps of 2^e from the low corner of the node's box, e the
+    least that spans the box; each child bound becomes the grid byte below
+    (lo) or above (hi) it (Ylitie, Karras and Laine, "Efficient Incoherent
+    Ray Traversal on GPUs Through Compressed Wide BVHs", HPG 2017). The
+    kernel decodes a bound as origin + q * 2^e in float32: q * 2^e is
+    exact (8 bits on a normal power of two), so that one rounding is the
+    only one, and each byte here is moved outward until the decoded bound,
+    computed so, holds the child's box. The codes are pr_node8's."""
+    out = np.zeros(len(nodes), struct_dtype("pr_node8q", "fp32"))
+    out["child"] = nodes["child"]
+    filled = nodes["child"] != 0
+    any_filled = filled.any(axis=1)
+    exponents = np.zeros(len(nodes), np.int64)
+    for axis, name in enumerate("xyz"):
+        lo = nodes[f"lo_{name}"]
+        hi = nodes[f"hi_{name}"]
+        origin = np.where(any_filled, np.where(filled, lo, np.inf).min(axis=1), 0).astype(
+            np.float32)
+        top = np.where(any_filled, np.where(filled, hi, -np.inf).max(axis=1), 0).astype(
+            np.float32)
+        extent = top.astype(np.float64) - origin.astype(np.float64)
+        with np.errstate(divide="ignore"):
+            e = np.ceil(np.log2(np.maximum(extent, 0) / QUANT_STEPS))
+        e = np.clip(np.where(np.isfinite(e), e, MIN_EXPONENT), MIN_EXPONENT, None).astype(np.int64)
+        while True:  # the whole grid must reach the top, as the kernel rounds it
+            short = _decode(origin, np.full(len(e), QUANT_STEPS), e) < top
+            if not short.any():
+                break
+            e[short] += 1
+        exponents |= (e + EXPONENT_BIAS) << (8 * axis)
+        step = np.ldexp(1.0, e)[:, None]
+        q_lo = np.clip(np.floor((lo - origin[:, None].astype(np.float64)) / step), 0, QUANT_STEPS)
+        q_hi = np.clip(np.ceil((hi - origin[:, None].astype(np.float64)) / step), 0, QUANT_STEPS)
+        q_lo, q_hi = q_lo.astype(np.int64), q_hi.astype(np.int64)
+        e_rows = np.broadcast_to(e[:, None], lo.shape)
+        o_rows = np.broadcast_to(origin[:, None], lo.shape)
+        while True:  # outward until each decoded bound holds its child's
+            low = filled & (_decode(o_rows, q_lo, e_rows) > lo)
+            high = filled & (_decode(o_rows, q_hi, e_rows) < hi)
+            if not (low.any() or high.any()):
+                break
+            q_lo[low] -= 1  # q 0 decodes to origin itself, the least bound
+            q_hi[high] += 1  # q QUANT_STEPS reaches the top (the exponent loop)
+        out[f"origin_{name}"] = origin
+        out[f"lo_{name}"] = np.where(filled, q_lo, 0)
+        out[f"hi_{name}"] = np.where(filled, q_hi, 0)
+    out["exponents"] = exponents
+    return out
+
+
+def _decode(origin: np.ndarray, q: np.ndarray, exponent: np.ndarray) -> np.ndarray:
+    """A quantised bound as the kernel computes it: origin + q * 2^e in
+    float32 (the product exact, one rounding to nearest)."""
+    step = np.ldexp(np.float32(1), exponent).astype(np.float32)
+    return origin + q.astype(np.float32) * step
+
+
+def decoded_boxes(quantised: np.ndarray) -> np.ndarray:
+    """pr_node8q -> the pr_node8 of the boxes the kernel decodes from it
+    (what a walk of the tree must test: tests/test_counters.py)."""
+    out = np.zeros(len(quantised), struct_dtype("pr_node8", "fp32"))
+    out["child"] = quantised["child"]
+    for axis, name in enumerate("xyz"):
+        e = ((quantised["exponents"].astype(np.int64) >> (8 * axis)) & 255) - EXPONENT_BIAS
+        origin = quantised[f"origin_{name}"][:, None]
+        for end in ("lo", "hi"):
+            out[f"{end}_{name}"] = _decode(origin, quantised[f"{end}_{name}"],
+                                           np.broadcast_to(e[:, None], origin.shape[:1] + (8,)))
+    return out
 
 
 def _binary_tree(lo: np.ndarray, hi: np.ndarray, n_tri: int, params: BvhParams) -> BinaryTree:

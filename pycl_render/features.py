@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from . import constants
 from .passes import PASSES
 from .passes import normalise as normalise_passes
-from .scene import KERNEL_PATHS, Mesh, Plane, Scene, Sphere, Triangle
+from .scene import KERNEL_PATHS, RAY_BVHS, Mesh, Plane, Scene, Sphere, Triangle
 from .scene_arrays import textured_faces
 
 # Spheres and triangles go through a BVH from this many on; below it a
@@ -58,6 +58,13 @@ class Features:
     # same contract; None: the device's, filled in by Renderer.resolve with
     # the lanes.
     kernels: str | None = None
+    # The rays path's tree (scene.RAY_BVHS): "binary", 64-byte nodes of two
+    # children walked with a trail of bits (kernels/bvh_ray.cl), or "wide8",
+    # the packets' 8-wide tree with its boxes quantised to bytes, walked as
+    # the packets walk it (kernels/bvh.cl) with a stack; None: the
+    # renderer's choice, else binary. The packets' own tree is always
+    # 8-wide (for_device clears the field there: one build).
+    ray_bvh: str | None = None
     # Rays per work-item: 8 or 16 for packets (None: the device's native
     # vector width), 1 for rays; filled in by Renderer.resolve before a build.
     lanes: int | None = None
@@ -76,6 +83,8 @@ class Features:
                              f"got {self.passes!r}")
         if self.kernels is not None and self.kernels not in KERNEL_PATHS:
             raise ValueError(f"kernels must be one of {KERNEL_PATHS}, got {self.kernels!r}")
+        if self.ray_bvh is not None and self.ray_bvh not in RAY_BVHS:
+            raise ValueError(f"ray_bvh must be one of {RAY_BVHS}, got {self.ray_bvh!r}")
         if self.lanes is not None:
             if self.kernels is None:  # the lanes say the path
                 object.__setattr__(self, "kernels", "rays" if self.lanes == 1 else "packets")
@@ -99,13 +108,23 @@ class Features:
         path a work-group's rays (lanes must be resolved)."""
         return constants.RAY_TILE_PIXELS if self.kernels == "rays" else self.lanes
 
-    def for_device(self, kernels: str, lanes: int) -> Features:
+    def for_device(self, kernels: str, lanes: int, ray_bvh: str | None = None) -> Features:
         """These features on a kernel path with its lanes: what
-        Renderer.resolve fills in (the rays path's 8x8 tiles too)."""
+        Renderer.resolve fills in (the rays path's 8x8 tiles too, and its
+        tree: this one's, else `ray_bvh`, else binary)."""
         if kernels == "rays":
             return dataclasses.replace(self, kernels=kernels, lanes=1,
-                                       tile_width=constants.RAY_TILE_WIDTH)
-        return dataclasses.replace(self, kernels=kernels, lanes=lanes)
+                                       tile_width=constants.RAY_TILE_WIDTH,
+                                       ray_bvh=self.ray_bvh or ray_bvh or "binary")
+        return dataclasses.replace(self, kernels=kernels, lanes=lanes, ray_bvh=None)
+
+    @property
+    def tree_layout(self) -> str:
+        """The BVH layout the build reads (bvh.LAYOUTS): "wide" for packets,
+        "binary" or "wide_quantised" for rays (the path must be resolved)."""
+        if self.kernels != "rays":
+            return "wide"
+        return "wide_quantised" if self.ray_bvh == "wide8" else "binary"
 
     def _own_defines(self) -> dict[str, str]:
         real = "" if self.precision == "fp64" else "f"  # C literal suffix of a `real`
@@ -128,6 +147,7 @@ class Features:
             "PR_HAS_BVH": self.bvh,
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
+            "PR_RAY_WIDE": self.kernels == "rays" and self.ray_bvh == "wide8",
             **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
@@ -196,6 +216,7 @@ def features_for(scene: Scene) -> Features:
         shadows=r.shadows and bool(lights),
         triangle_test=r.triangle_test,
         kernels=r.kernels,
+        ray_bvh=r.ray_bvh,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
         textures=any(len(textured_faces(scene, m)) for m in meshes),
         passes=r.passes,
@@ -209,16 +230,17 @@ def features_for(scene: Scene) -> Features:
 # (tests/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
-                 "lanes16", "counters", "textures", "rays", "passes")
+                 "lanes16", "counters", "textures", "rays", "ray_wide", "passes")
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
     """Whether features_for (plus profile's counting build) can produce this
     choice: smooth normals and textures need triangles, a BVH spheres or triangles,
     shadows a light, and a scene has some primitive; the rays path has one
-    lane."""
+    lane, and only it has a choice of tree."""
     return ((row["triangles"] or not (row["smooth"] or row["textures"])) and
             not (row["rays"] and row["lanes16"]) and
+            (row["rays"] or not row["ray_wide"]) and
             (row["spheres"] or row["triangles"] or not row["bvh"]) and
             (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
             (row["spheres"] or row["planes"] or row["triangles"]))
@@ -238,6 +260,7 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     smooth=c["smooth"], point=c["point"], spot=c["spot"],
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
-                    bvh=c["bvh"], counters=c["counters"],
-                    textures=c["textures"], passes=PASSES if c["passes"] else ()
+                    bvh=c["bvh"], counters=c["counters"], textures=c["textures"],
+                    ray_bvh="wide8" if c["ray_wide"] else "binary",
+                    passes=PASSES if c["passes"] else ()
                     ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 # (name, kind) in C declaration order; kind "real4", "real", "int", or
-# "float4" / "float8" / "int4" / "int8" (fp32 in every precision).
+# "float" / "float4" / "float8" / "int4" / "int8" / "uchar8" (the same in
+# every precision).
 STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
                     ("emission_shininess", "real4"), ("texture", "int")],
@@ -26,6 +27,10 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_node8": [(f"{end}_{axis}", "float8") for axis in "xyz" for end in ("lo", "hi")] +
                 [("child", "int8")],
     "pr_node2": [("c0_xy", "float4"), ("c1_xy", "float4"), ("z", "float4"), ("child", "int4")],
+    "pr_node8q": [("origin_x", "float"), ("origin_y", "float"), ("origin_z", "float"),
+                  ("exponents", "int")] +
+                 [(f"{end}_{axis}", "uchar8") for axis in "xyz" for end in ("lo", "hi")] +
+                 [("child", "int8")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
@@ -66,6 +71,10 @@ def struct_dtype(name: str, precision: str) -> np.dtype:
         elif kind in ("int4", "int8", "float4", "float8"):
             width = int(kind[-1])
             fmt, size = (np.int32 if kind.startswith("int") else np.float32, (width,)), 4 * width
+        elif kind == "uchar8":
+            fmt, size = (np.uint8, (8,)), 8
+        elif kind == "float":
+            fmt, size = np.float32, 4
         else:
             fmt, size = np.int32, 4
         align = size  # power-of-two sized, so its own alignment

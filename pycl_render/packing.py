@@ -34,7 +34,7 @@ class PackedScene:
     triangle_order: np.ndarray  # scene triangle index of each entry of `triangles`
     vertex_normals: np.ndarray
     lights: np.ndarray
-    bvh_nodes: np.ndarray  # pr_node8, or pr_node2 for the rays path (see bvh.py)
+    bvh_nodes: np.ndarray  # the nodes of `layout` (bvh.NODE_STRUCTS)
     bvh_items: np.ndarray  # int32 sphere ids of the sphere leaves
     accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: bvh.BVH | None = None
@@ -42,7 +42,7 @@ class PackedScene:
     textures: np.ndarray = None   # pr_texture per texture
     texels: np.ndarray = None     # (N, 4) uint8: every texture's sRGB texels
     srgb: np.ndarray = None       # 256 reals: 8-bit sRGB -> linear (textures.SRGB_TO_LINEAR)
-    kernels: str = "packets"      # the path whose tree bvh_nodes is
+    layout: str = "wide"          # the tree bvh_nodes holds (bvh.LAYOUTS)
     _object_ids: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def kernel_arrays(self) -> list[tuple[str, np.ndarray]]:
@@ -54,7 +54,7 @@ class PackedScene:
         """Device bytes of the triangles and the BVH (the intersection data;
         vertex normals, shading data, are `normal_bytes`)."""
         n = len(self.triangle_order)
-        return self.triangles.itemsize * n + (self.bvh.nbytes(self.kernels)
+        return self.triangles.itemsize * n + (self.bvh.nbytes(self.layout)
                                               if self.bvh is not None else 0)
 
     def normal_bytes(self) -> int:
@@ -141,18 +141,18 @@ GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nod
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
                cache: BvhCache | None = None, geometry: PackedScene | None = None,
-               kernels: str = "packets", uv_pass: bool = False) -> PackedScene:
+               layout: str = "wide", uv_pass: bool = False) -> PackedScene:
     """Scene (one frame) -> arrays of layout's dtypes in `precision`; with
     `bvh_params`, the BVH over its spheres and triangles too (from `cache`
     when it has the tree; the triangles then in the order the tree's leaves
-    hold them), as the `kernels` path reads it: 8-wide nodes for packets,
-    binary ones for rays; `uv_pass`: every mesh face's texture coordinates
+    hold them), in the tree `layout` the build reads (bvh.LAYOUTS,
+    Features.tree_layout); `uv_pass`: every mesh face's texture coordinates
     packed, textured or not (uv_texcoords). `geometry`: an earlier
     packing of the same objects (equal geometry_fingerprint, precision, BVH
     parameters, path and uv_pass), whose geometry arrays are taken as they
-    are; only the frame, materials and lights are packed anew. A tree deeper
-    than the rays path's stack is a UserError (never a silent wrong answer;
-    see kernels/bvh_ray.cl)."""
+    are; only the frame, materials and lights are packed anew. A binary
+    tree deeper than the rays path's walk follows is a UserError (never a
+    silent wrong answer; see kernels/bvh_ray.cl)."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
     materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
@@ -178,20 +178,21 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
         plane_arr[i] = (_vec4(p.point), _vec4(unit_vectors(p.normal)), p.material)
 
     tree, accel_s = None, 0.0
-    rays = kernels == "rays"
+    binary = layout == "binary"
     # no tree, or an empty one: a root of empty slots
-    nodes = np.zeros(1, dt["pr_node2" if rays else "pr_node8"])
+    nodes = np.zeros(1, dt[bvh.NODE_STRUCTS[layout]])
     items = np.full(4, -1, np.int32)
     if bvh_params is not None and len(spheres) + len(corners):
         if cache is not None:
             tree = cache.tree(spheres, corners, bvh_params)
         else:
             tree = bvh.build(*primitive_boxes(spheres, corners), params=bvh_params)
-        if rays and tree.ray_levels_need > constants.RAY_LEVELS:
+        if binary and tree.ray_levels_need > constants.RAY_LEVELS:
             raise UserError(f"{scene.source}: its BVH is {tree.depth} levels deep, more than "
                             f"the {constants.RAY_LEVELS} levels of inner nodes the rays path's "
-                            "walk keeps track of; render it with --kernels packets")
-        nodes, items = (tree.binary_nodes if rays else tree.nodes), tree.sphere_items
+                            "walk keeps track of; render it with --kernels packets or "
+                            "--ray-bvh wide8")
+        nodes, items = tree.layout_nodes(layout), tree.sphere_items
         accel_s = 0.0 if tree.reused else tree.build_s
         order = tree.triangle_order
     else:
@@ -211,7 +212,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
                          **_texture_arrays(scene, texcoords, shifts, dt, precision),
-                         kernels=kernels)
+                         layout=layout)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
 
 

@@ -24,7 +24,7 @@ from .features import Features, features_for
 from .files import ReadPolicy
 from .program import build_program
 from .render import LOCAL_SIZE, Renderer
-from .result import mrays_per_s
+from .result import mrays_per_s, path_text
 from .scene import load_scene
 
 _COLD_BUILD = """
@@ -130,7 +130,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         counts = traversal.summary(counted.counters)
     return {
         "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
-        "path": features.kernels, "lanes": features.lanes,
+        "path": features.kernels, "lanes": features.lanes, "ray_bvh": features.ray_bvh,
         "width": scene.render.width, "height": scene.render.height,
         "samples": scene.render.samples, "triangles": len(packed.triangle_order),
         "build_s": {"cold": cold_s, "warm": warm_s, "accel": accel_s,
@@ -218,8 +218,8 @@ def format_profile(r: dict[str, Any]) -> list[str]:
     v = r["versions"]
     lines = [f"{r['scene']} on {r['device']} ({r['width']}x{r['height']}, {r['samples']} spp, "
              f"{r['triangles']} triangles)",
-             f"  versions  {version_line(v)}; kernels {r['path']} ({r['lanes']} "
-             f"{'ray' if r['lanes'] == 1 else 'rays'} a work-item)"]
+             f"  versions  {version_line(v)}; kernels "
+             f"{path_text(r['path'], r['lanes'], r.get('ray_bvh'))}"]
     b = r["build_s"]
     cold = f"{b['cold']:.3f} s cold (empty caches), " if b["cold"] is not None else ""
     lines.append(f"  build     program {cold}{b['warm']:.3f} s warm; first launches "

@@ -50,7 +50,7 @@ from .packing import (
 )
 from .program import ProgramCache
 from .result import Operation, RenderResult, stage_seconds
-from .scene import KERNEL_PATHS, Scene, check_extent
+from .scene import KERNEL_PATHS, RAY_BVHS, Scene, check_extent
 from .tiles import Tiles
 from .timeline import Recorder
 from .usable import device_candidates
@@ -212,14 +212,17 @@ class Renderer:
     queue, the programs it built (at most `program_cache_size`), the BVHs of
     the last `bvh_cache_size` geometries, and the device buffers of the last
     scene it rendered (reused for a scene of equal content). One renderer may
-    be shared by threads; its renders then run one at a time.
+    be shared by threads; its renders then run one at a time. `kernels` and
+    `ray_bvh` are the kernel path and the rays path's tree of scenes that
+    set none (render.kernels, render.ray_bvh; None: the device's path, the
+    binary tree).
     """
 
     kind = "opencl"
 
     def __init__(self, device: cl.Device | str | None = None, *, program_cache_size: int = 32,
                  bvh_cache_size: int = 4, local_size: int | None = LOCAL_SIZE,
-                 kernels: str | None = None):
+                 kernels: str | None = None, ray_bvh: str | None = None):
         if device is not None and not isinstance(device, (cl.Device, str)):
             raise UserError(f"Renderer: device must be a pyopencl Device or a --device spec "
                             f"string, got {type(device).__name__}")
@@ -231,6 +234,9 @@ class Renderer:
         # The kernel path of scenes that do not set render.kernels (None: the
         # device's, see resolve).
         self.kernels = kernels
+        if ray_bvh is not None and ray_bvh not in RAY_BVHS:
+            raise UserError(f"ray_bvh: must be one of {', '.join(RAY_BVHS)}, got {ray_bvh!r}")
+        self.ray_bvh = ray_bvh  # the rays path's tree where a scene sets none (None: binary)
         limit = device.max_work_group_size
         if local_size is not None and not (isinstance(local_size, int) and
                                            1 <= local_size <= limit):
@@ -268,7 +274,8 @@ class Renderer:
         if features.lanes is not None:
             return features
         kernels = features.kernels or self.kernels or default_kernels(self.device)
-        return features.for_device(kernels, packet_lanes(self.device, features.precision))
+        return features.for_device(kernels, packet_lanes(self.device, features.precision),
+                                   self.ray_bvh)
 
     def _tiles_and_band(self, scene: Scene, features: Features) -> tuple[Tiles, int]:
         """The image's tiles for `features` (resolved) and the pixels of a band."""
@@ -491,7 +498,7 @@ class Renderer:
         # (a hash of every mesh array) are taken only for another object.
         params = (bvh_params or BvhParams()) if features.bvh else None
         uv_pass = "uv" in features.passes  # every mesh face's coordinates packed
-        key = (features.precision, params, features.kernels, uv_pass)
+        key = (features.precision, params, features.tree_layout, uv_pass)
         if self._uploaded is not None:
             last, last_key, packed, buffers = self._uploaded
             if last_key == key and (last is scene or last.fingerprint == scene.fingerprint):
@@ -508,7 +515,7 @@ class Renderer:
                 return packed, buffers, True
         self._uploaded = None  # free the previous scene's buffers first
         packed = pack_scene(scene, features.precision, params, self.bvh_cache,
-                            kernels=features.kernels, uv_pass=uv_pass)
+                            layout=features.tree_layout, uv_pass=uv_pass)
         buffers = [recorder.upload(name, array, "scene") for name, array in packed.kernel_arrays()]
         self._uploaded = (scene, key, packed, buffers)
         return packed, buffers, True

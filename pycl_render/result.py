@@ -56,6 +56,13 @@ def median(values) -> float:
     return float(statistics.median(values))
 
 
+def path_text(kernels: str, lanes: int, ray_bvh: str | None = None) -> str:
+    """How `bench` and `profile` name the kernel path that ran: "packets
+    (8 rays a work-item)", "rays (1 ray a work-item, binary tree)"."""
+    tree = f", {ray_bvh or 'binary'} tree" if kernels == "rays" else ""
+    return f"{kernels} ({lanes} {'ray' if lanes == 1 else 'rays'} a work-item{tree})"
+
+
 def mrays_per_s(rays: dict[str, int], primary_s: float, shade_s: float,
                 total_s: float) -> dict[str, float]:
     """Ray throughput of a render's stage times: primary rays per second of

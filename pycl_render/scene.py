@@ -55,6 +55,7 @@ MODELS = ("phong", "blinn")
 PRECISIONS = ("fp32", "fp64")
 TRIANGLE_TESTS = ("watertight", "moller")
 KERNEL_PATHS = ("packets", "rays")
+RAY_BVHS = ("binary", "wide8")  # the rays path's tree (features.py, Features.ray_bvh)
 LIGHT_KINDS = tuple(constants.LIGHT_KINDS)  # "point", "spot", "directional"
 OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
 
@@ -76,6 +77,7 @@ class RenderSettings:
     fast_math: bool = False
     triangle_test: str = "watertight"
     kernels: str | None = None  # "packets" | "rays"; None: the device's (see features.py)
+    ray_bvh: str | None = None  # the rays path's tree: "binary" | "wide8" (see features.py)
     passes: tuple[str, ...] = ()  # per-pixel passes (passes.PASSES), in PASSES order
 
     @property
@@ -607,6 +609,8 @@ class _Reader:
                                       "render.triangle_test", TRIANGLE_TESTS),
             kernels=(None if t.get("kernels") is None else
                      self.choice(t["kernels"], "render.kernels", KERNEL_PATHS)),
+            ray_bvh=(None if t.get("ray_bvh") is None else
+                     self.choice(t["ray_bvh"], "render.ray_bvh", RAY_BVHS)),
             passes=self.passes(t.get("passes", [])),
         )
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The GPU check (README "GPU resources"): the suite's kernel tests on the
-# GPU alone, then `bench` of both kernel paths at local sizes 64 and 128 on
-# the 1M-triangle torus and terrain (make_mesh.py --lights 4), and the rays
+# GPU alone, then `bench` of both kernel paths (the rays path on both its
+# trees, binary and quantised 8-wide) at local sizes 64 and 128 on the
+# 1M-triangle torus and terrain (make_mesh.py --lights 4), and the rays
 # path's trail of bits against its stack build (bvh_ray.cl), in under 10
 # minutes. Run from the repository root on a machine with an OpenCL GPU;
 # what it writes goes to $OUT (a temporary folder if unset).
@@ -44,8 +45,8 @@ print(next((f"{p}:{d}" for p, d, dev in all_devices()
             if dev.type & cl.device_type.GPU and usable[f"{p}:{d}"].usable), ""))')
 [ -n "$gpu" ] || { echo "gpu_check: no usable OpenCL GPU (devices.txt says why)"; exit 1; }
 echo "gpu_check: GPU $gpu"
-# The kernel tests on the GPU alone (4 minutes at most).
-PYCL_RENDER_TEST_DEVICES=$gpu timeout 240 python3 -m pytest -q -x -p no:cacheprovider \
+# The kernel tests on the GPU alone (3 minutes at most).
+PYCL_RENDER_TEST_DEVICES=$gpu timeout 180 python3 -m pytest -q -x -p no:cacheprovider \
     tests/test_kernels_vs_reference.py tests/test_closed_form.py tests/test_bvh.py \
     tests/test_render.py tests/test_layout.py tests/test_textures.py 2>&1 | tee "$out/pytest.txt"
 for shape in torus terrain; do
@@ -54,15 +55,19 @@ for shape in torus terrain; do
         --scene "/tmp/${shape}4.toml" --lights 4 >/dev/null
 done
 for local in 64 128; do
-    for kernels in rays packets; do
-        timeout 75 python3 -m pycl_render bench /tmp/torus4.toml /tmp/terrain4.toml --device "$gpu" \
-            --kernels $kernels --local-size $local --repeat 5 \
-            --json "$out/bench-$kernels-$local.json" 2>&1 | tee -a "$out/bench.txt"
+    for path in rays wide8 packets; do  # wide8: the rays path on the quantised 8-wide tree
+        case $path in
+            wide8) options="--kernels rays --ray-bvh wide8" ;;
+            *) options="--kernels $path" ;;
+        esac
+        timeout 50 python3 -m pycl_render bench /tmp/torus4.toml /tmp/terrain4.toml --device "$gpu" \
+            $options --local-size $local --repeat 5 \
+            --json "$out/bench-$path-$local.json" 2>&1 | tee -a "$out/bench.txt"
     done
 done
 # The rays path's walk, kept in a trail of bits (no scratch), against the
 # stack it replaced (PR_RAY_STACKED = 1): B/A below 1 means the stack is faster.
 for local in 64 128; do
-    timeout 60 python3 scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device "$gpu" \
+    timeout 45 python3 scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device "$gpu" \
         --local-size $local --runs 5 /tmp/torus4.toml /tmp/terrain4.toml 2>&1 | tee -a "$out/ab_walk.txt"
 done

@@ -9,7 +9,9 @@ OpenCL C 1.2 for each target: AMD `gfx90a` (CDNA 2, wave64) and `gfx1030`
 allocates them), and clang 15's front end crashes compiling our OpenCL C
 for `-target nvptx64-nvidia-cuda` (tried, December 2026). The build options are those the
 host gives a GPU (features.py): PR_LANES = 8 for packets (what
-packet_lanes gives a GPU), 1 for rays, fp32, for three feature sets: the
+packet_lanes gives a GPU), 1 for rays, on its binary tree (path `rays`)
+and on its quantised 8-wide one (`rays-wide8`, render.ray_bvh), fp32,
+for three feature sets: the
 showcase's, a mesh scene's (mesh_torus.toml: the BVH, smooth normals) and
 the generic build (every feature, textures too). There is no device
 library: the few OpenCL builtins the kernels call come from
@@ -27,7 +29,8 @@ with `kernel`, `path`, `target`, `features`, `vgprs`, `sgprs`,
 --check fails (exit 1) when the rays path on gfx90a needs more than 128
 VGPRs, spills, or holds anything in scratch (its traversal keeps a trail
 of bits instead of a stack for that: kernels/bvh_ray.cl), in the builds
-scenes get (the showcase's and the mesh scene's); the
+scenes get (the showcase's and the mesh scene's); `rays-wide8`, whose
+8-wide walk needs a stack (scratch), is reported, not checked; the
 generic build, which no scene gets, is reported beside them to show what
 specialisation saves.
 """
@@ -62,8 +65,13 @@ def feature_sets() -> dict[str, Features]:
     return {"showcase": showcase, "mesh": mesh, "generic": Features(textures=True)}
 
 
+# The builds compared: the packets, and the rays path on each of its trees.
+PATHS = {"packets": ("packets", None), "rays": ("rays", "binary"), "rays-wide8": ("rays", "wide8")}
+
+
 def build_options(features: Features, path: str) -> list[str]:
-    resolved = features.for_device(path, GPU_PACKET_LANES)
+    kernels, ray_bvh = PATHS[path]
+    resolved = features.for_device(kernels, GPU_PACKET_LANES, ray_bvh)
     return ["-x", "cl", "-cl-std=CL1.2", "-O3", "-S", "-nogpulib",
             "-include", str(REPO / "scripts" / "gpu_builtins.h"), f"-I{REPO / 'kernels'}",
             "-DPR_SOURCE_HASH=0x0", *resolved.build_options()]
@@ -105,7 +113,7 @@ def measure(targets: list[str]) -> list[dict]:
     out = []
     with tempfile.TemporaryDirectory() as folder:
         for features_name, features in feature_sets().items():
-            for path in ("packets", "rays"):
+            for path in PATHS:
                 options = build_options(features, path)
                 for target in targets:
                     file = Path(folder) / f"{features_name}-{path}-{target}.s"
@@ -117,10 +125,10 @@ def measure(targets: list[str]) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    lines = [f"{'kernel':<18} {'path':<8} {'target':<8} {'features':<9} {'vgprs':>6} "
+    lines = [f"{'kernel':<18} {'path':<10} {'target':<8} {'features':<9} {'vgprs':>6} "
              f"{'sgprs':>6} {'scratch':>8} {'spills':>7} {'occupancy':>9}"]
     for r in rows:
-        lines.append(f"{r['kernel']:<18} {r['path']:<8} {r['target']:<8} {r['features']:<9} "
+        lines.append(f"{r['kernel']:<18} {r['path']:<10} {r['target']:<8} {r['features']:<9} "
                      f"{r['vgprs']:>6} {r['sgprs']:>6} {r['scratch_bytes']:>8} {r['spills']:>7} "
                      f"{r['occupancy'] if r['occupancy'] is not None else '-':>9}")
     return "\n".join(lines)

@@ -79,16 +79,24 @@ def pocl_renderer():
     return renderer_on(POCL_FIRST or "none")
 
 
-PATHS = ("packets", "rays")  # the kernel paths (features.py): both are tested alike
+# The kernel paths (features.py), tested alike: packets, rays through the
+# binary tree, and rays through the quantised 8-wide tree (render.ray_bvh =
+# "wide8", an alternative kept for a GPU to time: tested on the first
+# device only, where its arithmetic differs from the others' in the box
+# decoding alone).
+PATHS = ("packets", "rays", "wide8")
+PATH_OPTIONS = {"packets": {"kernels": "packets"}, "rays": {"kernels": "rays"},
+                "wide8": {"kernels": "rays", "ray_bvh": "wide8"}}
+FIRST = (DEVICES or ALL_DEVICES or ["none"])[0]
 
 
 @pytest.fixture(scope="session", params=[f"{spec}-{path}" for spec in ALL_DEVICES or ["none"]
-                                         for path in PATHS])
+                                         for path in PATHS if spec == FIRST or path != "wide8"])
 def path_renderer(request):
     """A renderer on each device and kernel path (the kernels against the
     reference: the rays path passes what the packets pass)."""
     spec, path = request.param.rsplit("-", 1)
-    return renderer_on(spec, kernels=path)
+    return renderer_on(spec, **PATH_OPTIONS[path])
 
 
 @pytest.fixture(scope="session", params=PATHS)
@@ -97,7 +105,7 @@ def first_renderer(request):
     the big matrices of modes (every precision, math mode and triangle
     test), whose portability the per-device tests already check, kept to
     one device's builds."""
-    return renderer_on(DEVICES[0] if DEVICES else "none", kernels=request.param)
+    return renderer_on(DEVICES[0] if DEVICES else "none", **PATH_OPTIONS[request.param])
 
 
 def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):

@@ -40,13 +40,18 @@ def test_bench_json(tmp_path, capsys):
 
 
 @requires_device
-def test_bench_says_the_rays_path_ran(tmp_path, capsys):
+@pytest.mark.parametrize("tree, layout", [(None, "binary"), ("wide8", "8-wide quantised")])
+def test_bench_says_the_rays_path_ran(tmp_path, capsys, tree, layout):
     out = tmp_path / "bench.json"
+    options = ["--ray-bvh", tree] if tree else []
     assert main(["bench", str(SCENES / "mesh_smooth.toml"), "--repeat", "1", "--width", "32",
-                 "--height", "24", "--kernels", "rays", "--json", str(out)]) == 0
+                 "--height", "24", "--kernels", "rays", *options, "--json", str(out)]) == 0
     (r,) = json.loads(out.read_text())
-    assert r["kernels"] == "rays" and r["lanes"] == 1 and r["accel"]["layout"] == "binary"
-    assert "kernels rays (1 ray a work-item)" in capsys.readouterr().out
+    assert r["kernels"] == "rays" and r["lanes"] == 1 and r["accel"]["layout"] == layout
+    assert r["ray_bvh"] == (tree or "binary")
+    printed = capsys.readouterr().out
+    assert f"kernels rays (1 ray a work-item, {tree or 'binary'} tree)" in printed
+    assert f" {layout} nodes, depth" in printed
 
 
 def test_bench_shadow_rays_are_counted_exactly(renderer):

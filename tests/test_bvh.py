@@ -8,6 +8,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pycl_render import UserError, bvh, constants, scene_from_dict
 from pycl_render.constants import BVH_STACK, LEAF_MAX_PRIMITIVES
@@ -307,5 +309,39 @@ def test_a_tree_deeper_than_the_rays_walk_is_refused_in_one_line(path_renderer, 
     fresh = type(path_renderer)(path_renderer.device, kernels="rays")  # nothing uploaded yet
     with pytest.raises(UserError, match=r"nested.toml: its BVH is \d+ levels deep, more than "
                                         r"the \d+ levels of inner nodes the rays path's walk "
-                                        r"keeps track of; render it with --kernels packets"):
+                                        r"keeps track of; render it with --kernels packets or "
+                                        r"--ray-bvh wide8"):
         fresh.render(scene)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scale=st.sampled_from([1e-30, 1e-4, 1.0, 1e6, 1e30]),
+       offset=st.sampled_from([0.0, 1.0, -3e4, 1e6]), flat_axis=st.sampled_from([None, 0, 1, 2]),
+       seed=st.integers(0, 2**16))
+def test_quantised_boxes_hold_their_children(scale, offset, flat_axis, seed):
+    """The rays path's wide8 tree (bvh.quantised_nodes): every box the
+    kernel decodes holds the child's float32 box (so no hit is lost), at
+    scene scales from 1e-30 to 1e30, far from the origin, on flat boxes;
+    and it is tight: each bound within one step of its node's grid (plus
+    float32's own spacing there) of the child's."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-1, 1, (600, 3)) * scale + offset * max(scale, 1.0)
+    half = rng.uniform(0, 0.02, (600, 3)) * scale
+    if flat_axis is not None:
+        half[:, flat_axis] = 0.0
+    tree = bvh.build(centres - half, centres + half)
+    q = tree.quantised_nodes
+    assert q.dtype.itemsize == 96 and len(q) == len(tree.nodes)
+    decoded, nodes = bvh.decoded_boxes(q), tree.nodes
+    filled = nodes["child"] != 0
+    assert (q["child"] == nodes["child"]).all()
+    for k, axis in enumerate("xyz"):
+        lo, hi = nodes[f"lo_{axis}"][filled], nodes[f"hi_{axis}"][filled]
+        d_lo, d_hi = decoded[f"lo_{axis}"][filled], decoded[f"hi_{axis}"][filled]
+        assert (d_lo <= lo).all() and (d_hi >= hi).all()
+        assert np.isfinite(d_lo).all() and np.isfinite(d_hi).all()
+        exponent = ((q["exponents"].astype(np.int64) >> (8 * k)) & 255) - bvh.EXPONENT_BIAS
+        step = np.broadcast_to(np.ldexp(1.0, exponent)[:, None], filled.shape)[filled]
+        slack = step + np.spacing(np.maximum(np.abs(lo), np.abs(hi))).astype(np.float64)
+        assert (lo - d_lo.astype(np.float64) <= slack).all()
+        assert (d_hi.astype(np.float64) - hi <= slack).all()

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import DEVICES, renderer_on, requires_device
 
-from pycl_render import counters, scene_from_dict
+from pycl_render import bvh, counters, scene_from_dict
 from pycl_render.constants import FAR
 from pycl_render.features import features_for
 from pycl_render.reference import intersect_sphere, intersect_triangle, triangle_setup
@@ -29,7 +29,9 @@ class PacketWalk:
     tested at them, primitives tested for it)."""
 
     def __init__(self, packed):
-        self.nodes = packed.bvh_nodes
+        # the rays path's wide8 tree is walked as its kernel decodes it
+        quantised = packed.layout == "wide_quantised"
+        self.nodes = bvh.decoded_boxes(packed.bvh_nodes) if quantised else packed.bvh_nodes
         self.items = packed.bvh_items
         tri = packed.triangles
         self.corners = np.stack([tri[k][:, :3] for k in ("v0", "v1", "v2")], axis=1)
@@ -211,7 +213,7 @@ def test_counts_equal_a_numpy_walk_of_the_same_tree(first_renderer, scene):
     f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
     assert f.bvh and f.precision == "fp64"  # fp64: the walk's float64 box tests are the kernels'
     packed, _, _ = first_renderer.upload(scene, f)
-    walk = RayWalk(packed) if f.kernels == "rays" else PacketWalk(packed)
+    walk = RayWalk(packed) if f.tree_layout == "binary" else PacketWalk(packed)
     rng = np.random.default_rng(3)
     origins, directions = rays(rng, 960)
 

@@ -76,6 +76,27 @@ def test_features_check_their_knobs():
         Features().build_options()
     extra = Features(lanes=8, extra_defines=(("PR_EXP", "1"),))
     assert "-DPR_EXP=1" in extra.build_options()
+    with pytest.raises(ValueError, match="ray_bvh"):
+        Features(ray_bvh="wide4")
+
+
+def test_the_rays_tree_is_the_scenes_else_the_renderers_else_binary():
+    # render.ray_bvh reaches the build; the packets' tree is always 8-wide,
+    # so their build is one whatever the key says (one program, one cache entry).
+    data = base_scene()
+    data.setdefault("render", {})["ray_bvh"] = "wide8"
+    wide = features_for(scene_from_dict(data))
+    assert wide.ray_bvh == "wide8" and Features().ray_bvh is None
+    rays = wide.for_device("rays", 8)
+    assert rays.tree_layout == "wide_quantised" and rays.defines()["PR_RAY_WIDE"] == "1"
+    packets = wide.for_device("packets", 8)
+    assert packets.ray_bvh is None
+    assert packets.tree_layout == "wide" and packets.defines()["PR_RAY_WIDE"] == "0"
+    assert packets == dataclasses.replace(wide, ray_bvh=None).for_device("packets", 8)
+    plain = Features().for_device("rays", 8)
+    assert plain.tree_layout == "binary" and plain.defines()["PR_RAY_WIDE"] == "0"
+    assert Features().for_device("rays", 8, "wide8").tree_layout == "wide_quantised"
+    assert wide.for_device("rays", 8, "binary").tree_layout == "wide_quantised"  # the scene's
 
 
 def test_every_host_define_is_required_by_the_kernels(renderer):

@@ -43,7 +43,8 @@ def test_no_float3_sized_fields():
     # Every vector field is a real4: a 12-byte float3 dtype would silently
     # disagree with the device's 16-byte float3.
     kinds = {kind for fields in STRUCTS.values() for _, kind in fields}
-    assert kinds <= {"real4", "real", "int", "float4", "float8", "int4", "int8"}
+    assert kinds <= {"real4", "real", "int", "float", "float4", "float8", "int4", "int8",
+                     "uchar8"}
 
 
 def test_triangle_is_48_bytes_in_fp32():

@@ -20,7 +20,15 @@ from ..files import (
 )
 from ..jobs import check_output_file
 from ..memory import parse_size
-from ..scene import KERNEL_PATHS, MAX_SAMPLES, MAX_SIZE, MODELS, PRECISIONS, TRIANGLE_TESTS
+from ..scene import (
+    KERNEL_PATHS,
+    MAX_SAMPLES,
+    MAX_SIZE,
+    MODELS,
+    PRECISIONS,
+    RAY_BVHS,
+    TRIANGLE_TESTS,
+)
 
 
 def add_allow_path(parser: argparse.ArgumentParser) -> None:
@@ -115,6 +123,9 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--kernels", choices=KERNEL_PATHS,
                        help="render.kernels: packets (PR_LANES rays per work-item, the default "
                             "on CPUs) or rays (one ray per work-item, the default on GPUs)")
+    group.add_argument("--ray-bvh", choices=RAY_BVHS,
+                       help="render.ray_bvh: the rays path's tree, binary (the default: no "
+                            "stack) or wide8 (8-wide nodes, boxes quantised to bytes)")
     group.add_argument("--model", choices=MODELS,
                        help="render.model: phong (R.V)^n or blinn (N.H)^n specular")
     group.add_argument("--no-shadows", action="store_true",
@@ -166,6 +177,8 @@ def overrides(args: argparse.Namespace) -> dict:
         changes["model"] = args.model
     if args.kernels:
         changes["kernels"] = args.kernels
+    if args.ray_bvh:
+        changes["ray_bvh"] = args.ray_bvh
     if args.no_shadows:
         changes["shadows"] = False
     return changes
