@@ -76,7 +76,11 @@ def parse(data: bytes, name: str) -> MeshFile:
 
 def _binary(data: bytes, count: int, name: str, warnings: tuple[str, ...]) -> MeshFile:
     triangles = np.frombuffer(data, _BINARY, count, HEADER_BYTES + 4)
-    return _mesh(triangles["corners"].reshape(-1, 3).astype(np.float64), name, warnings)
+    # A signalling NaN (any bytes may be) raises the invalid flag as it is
+    # widened; non-finite corners are refused after, in one line.
+    with np.errstate(invalid="ignore"):
+        corners = triangles["corners"].reshape(-1, 3).astype(np.float64)
+    return _mesh(corners, name, warnings)
 
 
 def _ascii(data: bytes, name: str) -> MeshFile:

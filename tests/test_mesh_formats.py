@@ -181,6 +181,17 @@ def test_a_binary_stl_whose_header_begins_with_solid_is_read_as_binary():
     np.testing.assert_array_equal(corners(parsed.obj), f32(triangles))
 
 
+def test_a_signalling_nan_in_a_binary_stl_is_one_line_and_no_warning():
+    # Any bytes may be a signalling NaN, which raises the invalid flag as it
+    # is widened to float64: still the one line of a non-finite coordinate.
+    facet = b"\0" * 12 + struct.pack("<I", 0x7F800001) + b"\0" * 32 + b"\0\0"
+    data = b"\0" * 80 + struct.pack("<I", 1) + facet
+    with np.errstate(all="raise"), pytest.raises(obj.ObjError,
+                                                 match=r"^x.stl: triangle 0: a vertex "
+                                                       r"coordinate is not finite$"):
+        mesh_stl.parse(data, "x.stl")
+
+
 @pytest.mark.parametrize("container", ["embedded", "glb", "external"])
 def test_gltf_icosphere_matches_the_obj(container):
     doc, blob = ico_gltf()
