@@ -81,9 +81,9 @@ def pocl_renderer():
 
 # The kernel paths (features.py), tested alike: packets, rays through the
 # binary tree, and rays through the quantised 8-wide tree (render.ray_bvh =
-# "wide8", an alternative kept for a GPU to time: tested on the first
-# device only, where its arithmetic differs from the others' in the box
-# decoding alone).
+# "wide8", an alternative kept for a GPU to time; it differs from the rays
+# path only in its tree: tested on the first device, against the reference
+# on every scene and in the matrices where a tree matters, tree_renderer).
 PATHS = ("packets", "rays", "wide8")
 PATH_OPTIONS = {"packets": {"kernels": "packets"}, "rays": {"kernels": "rays"},
                 "wide8": {"kernels": "rays", "ray_bvh": "wide8"}}
@@ -99,13 +99,20 @@ def path_renderer(request):
     return renderer_on(spec, **PATH_OPTIONS[path])
 
 
-@pytest.fixture(scope="session", params=PATHS)
+@pytest.fixture(scope="session", params=PATHS[:2])
 def first_renderer(request):
     """A renderer on the first usable device only, on each kernel path: for
     the big matrices of modes (every precision, math mode and triangle
     test), whose portability the per-device tests already check, kept to
     one device's builds."""
-    return renderer_on(DEVICES[0] if DEVICES else "none", **PATH_OPTIONS[request.param])
+    return renderer_on(FIRST, **PATH_OPTIONS[request.param])
+
+
+@pytest.fixture(scope="session", params=PATHS)
+def tree_renderer(request):
+    """first_renderer with the rays path's wide8 tree too: for the matrices
+    where the tree decides (scene scales, extremes, shared edges, counts)."""
+    return renderer_on(FIRST, **PATH_OPTIONS[request.param])
 
 
 def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):

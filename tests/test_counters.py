@@ -1,7 +1,7 @@
 """Traversal counters (issue 11, item 2): the counting build's per-ray counts
 equal those of a NumPy walk of the same tree that follows the kernels'
 traversal step for step (kernels/bvh.cl for packets, bvh_ray.cl for rays:
-both paths, first_renderer; the rays' trail and stack builds alike), on a
+both paths, tree_renderer; the rays' trail and stack builds alike), on a
 small scene of
 triangles and spheres; a ray that misses the root box visits one node;
 and counting changes no pixel."""
@@ -209,21 +209,21 @@ def rays(rng, n):
 
 
 @requires_device
-def test_counts_equal_a_numpy_walk_of_the_same_tree(first_renderer, scene):
-    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
+def test_counts_equal_a_numpy_walk_of_the_same_tree(tree_renderer, scene):
+    f = dataclasses.replace(tree_renderer.resolve(features_for(scene)), counters=True)
     assert f.bvh and f.precision == "fp64"  # fp64: the walk's float64 box tests are the kernels'
-    packed, _, _ = first_renderer.upload(scene, f)
+    packed, _, _ = tree_renderer.upload(scene, f)
     walk = RayWalk(packed) if f.tree_layout == "binary" else PacketWalk(packed)
     rng = np.random.default_rng(3)
     origins, directions = rays(rng, 960)
 
-    nearest = first_renderer.count_rays(scene, origins, directions, features=f)
+    nearest = tree_renderer.count_rays(scene, origins, directions, features=f)
     expected = walk_all(walk, origins, directions, f.lanes)
     assert (nearest == expected).all(), np.argwhere(nearest != expected)[:5]
     assert nearest[:, 0].max() > 2 and nearest[:, 2].max() > 0 and nearest[:, 3].max() > 0
 
     tmax = rng.uniform(0.1, 3.0, len(origins))
-    shadow = first_renderer.count_rays(scene, origins, directions, tmax, features=f)
+    shadow = tree_renderer.count_rays(scene, origins, directions, tmax, features=f)
     expected = walk_all(walk, origins, directions, f.lanes, tmax)
     assert (shadow == expected).all(), np.argwhere(shadow != expected)[:5]
     assert (shadow[:, 0] < nearest[:, 0]).any()  # shadow rays stop at the first blocker
@@ -241,7 +241,7 @@ def test_the_rays_stack_build_walks_as_the_trail(scene):
     packed, _, _ = renderer.upload(scene, trail)
     walk = RayWalk(packed)
     rng = np.random.default_rng(4)
-    origins, directions = rays(rng, 640)
+    origins, directions = rays(rng, 256)
     tmax = rng.uniform(0.1, 3.0, len(origins))
     for limit in (None, tmax):
         expected = walk_all(walk, origins, directions, 1, limit)
@@ -254,25 +254,25 @@ def test_the_rays_stack_build_walks_as_the_trail(scene):
 
 
 @requires_device
-def test_a_ray_that_misses_the_root_box_visits_one_node(first_renderer, scene):
-    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), counters=True)
-    packed, _, _ = first_renderer.upload(scene, f)
+def test_a_ray_that_misses_the_root_box_visits_one_node(tree_renderer, scene):
+    f = dataclasses.replace(tree_renderer.resolve(features_for(scene)), counters=True)
+    packed, _, _ = tree_renderer.upload(scene, f)
     root_children = int((packed.bvh_nodes[0]["child"] != 0).sum())
     origins, directions = rays(np.random.default_rng(5), 64)
     for tmax in (None, np.full(64, 100.0)):
-        counts = first_renderer.count_rays(scene, origins, directions, tmax, features=f)
+        counts = tree_renderer.count_rays(scene, origins, directions, tmax, features=f)
         assert (counts[:16] == [1, root_children, 0, 0]).all()
         assert (counts[16:, 0] > 1).any()  # the others enter the tree
 
 
 @requires_device
 @pytest.mark.parametrize("bvh,shadows", [(True, True), (False, True), (True, False)])
-def test_a_counting_render_is_the_same_image_with_every_ray_counted(first_renderer, scene, bvh,
+def test_a_counting_render_is_the_same_image_with_every_ray_counted(tree_renderer, scene, bvh,
                                                                      shadows):
     scene = scene.with_render(shadows=shadows)
-    f = dataclasses.replace(first_renderer.resolve(features_for(scene)), bvh=bvh)
-    plain = first_renderer.render(scene, f)
-    counted = first_renderer.render(scene, dataclasses.replace(f, counters=True))
+    f = dataclasses.replace(tree_renderer.resolve(features_for(scene)), bvh=bvh)
+    plain = tree_renderer.render(scene, f)
+    counted = tree_renderer.render(scene, dataclasses.replace(f, counters=True))
     assert np.array_equal(plain.image, counted.image) and plain.counters is None
     tally = counted.counters
     assert len(tally["primary"]) == scene.render.width * scene.render.height

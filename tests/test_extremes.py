@@ -112,7 +112,7 @@ def references():
 
 @pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_extreme_case_in_every_mode(first_renderer, references, case, precision, fast_math,
+def test_extreme_case_in_every_mode(tree_renderer, references, case, precision, fast_math,
                                     triangle_test):
     scene = scene_from_dict(CASES[case], source=case, base_dir=SCENES)
     if case not in references:
@@ -121,7 +121,7 @@ def test_extreme_case_in_every_mode(first_renderer, references, case, precision,
     moded = scene.with_render(precision=precision, fast_math=fast_math,
                               triangle_test=triangle_test)
     generic = generic_features(precision, fast_math, triangle_test)  # one build per mode
-    image = first_renderer.render(moded, generic).image.astype(np.float64)
+    image = tree_renderer.render(moded, generic).image.astype(np.float64)
     assert np.isfinite(image).all() and (image >= 0).all()
     if case.startswith("shininess"):  # kd + ks + ka*Ia <= 1 with one light of 1
         assert image.max() <= 1 + 1e-6
@@ -175,7 +175,7 @@ def thin_gap(gap: float, at: float) -> dict:
 
 @pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
 @pytest.mark.parametrize("at", [1.0, 1000.0])
-def test_the_smallest_feature_each_precision_resolves(first_renderer, at, precision, fast_math,
+def test_the_smallest_feature_each_precision_resolves(tree_renderer, at, precision, fast_math,
                                                       triangle_test):
     # Measured, not hidden: a gap (or a slab) thinner than the shadow rays'
     # offset, 256 ulps of its coordinates, lets light through. That is
@@ -186,7 +186,7 @@ def test_the_smallest_feature_each_precision_resolves(first_renderer, at, precis
     for gap, dark in ((holds, True), (leaks, False)):
         scene = scene_from_dict(thin_gap(gap * at, at)).with_render(
             precision=precision, fast_math=fast_math, triangle_test=triangle_test)
-        image = first_renderer.render(scene, generic).image
+        image = tree_renderer.render(scene, generic).image
         assert np.isfinite(image).all()
         lit = np.abs(image - 0.08).max(axis=-1) > 1e-4  # ambient 0.1 x kd 0.8 in the shade
         assert (lit.mean() == 0) == dark, (gap, lit.mean())

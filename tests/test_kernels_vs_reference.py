@@ -142,11 +142,11 @@ def generated_mesh(shape: str, triangles: int, folder: str):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("shape,triangles", [("torus", 70_000), ("terrain", 50_000)])
-def test_meshes_of_real_size_match_the_reference(first_renderer, tmp_path_factory, shape,
+def test_meshes_of_real_size_match_the_reference(tree_renderer, tmp_path_factory, shape,
                                                   triangles):
     # On the first device only (both paths): the BVH on every device is the
     # mesh_torus test's.
-    renderer = first_renderer
+    renderer = tree_renderer
     scene, ref = generated_mesh(shape, triangles, str(tmp_path_factory.getbasetemp()))
     assert sum(len(o.corners) for o in scene.objects if hasattr(o, "corners")) >= triangles * 0.9
     image = renderer.render(scene.with_render(precision="fp64")).image

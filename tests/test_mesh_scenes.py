@@ -172,7 +172,7 @@ def public_references():
 
 @requires_device
 @pytest.mark.parametrize("file", list(PUBLIC))
-def test_public_models_render_on_the_kernels_as_the_reference(first_renderer, tmp_path, file,
+def test_public_models_render_on_the_kernels_as_the_reference(tree_renderer, tmp_path, file,
                                                              public_references):
     (tmp_path / file).write_bytes((DATA / file).read_bytes())
     scene = load_scene(public_scene(tmp_path, file, **PUBLIC[file]))
@@ -181,7 +181,7 @@ def test_public_models_render_on_the_kernels_as_the_reference(first_renderer, tm
     ref = public_references[file]
     covered = np.mean(np.any(ref > 0, axis=-1))  # the background is black
     assert np.isfinite(ref).all() and covered > 0.1, covered
-    image = first_renderer.render(scene).image.astype(np.float64)
+    image = tree_renderer.render(scene).image.astype(np.float64)
     # tests/test_kernels_vs_reference.py's fp32 bounds
     assert np.isfinite(image).all() and (image >= 0).all()
     assert psnr(image, ref) >= 60.0

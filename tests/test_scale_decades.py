@@ -133,10 +133,10 @@ def closed_form(s: float) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
 @pytest.mark.parametrize("s", DECADES)
-def test_no_shadow_acne_at_any_decade(first_renderer, s, precision, fast_math, triangle_test):
+def test_no_shadow_acne_at_any_decade(tree_renderer, s, precision, fast_math, triangle_test):
     scene = scene_from_dict(lit_from_above(s)).with_render(
         precision=precision, fast_math=fast_math, triangle_test=triangle_test)
-    image = first_renderer.render(scene, generic_features(precision, fast_math, triangle_test))
+    image = tree_renderer.render(scene, generic_features(precision, fast_math, triangle_test))
     image = image.image.astype(np.float64)
     expected, uncertain = closed_form(s)
     assert np.isfinite(image).all()
@@ -187,11 +187,11 @@ def closed_sphere(s: float, mesh: bool) -> dict:
 @pytest.mark.parametrize("precision,fast_math,triangle_test", MODES)
 @pytest.mark.parametrize("mesh", [False, True], ids=["sphere", "icosphere"])
 @pytest.mark.parametrize("s", DECADES)
-def test_no_light_leaks_into_a_closed_sphere(first_renderer, s, mesh, precision, fast_math,
+def test_no_light_leaks_into_a_closed_sphere(tree_renderer, s, mesh, precision, fast_math,
                                             triangle_test):
     scene = scene_from_dict(closed_sphere(s, mesh), base_dir=SCENES).with_render(
         precision=precision, fast_math=fast_math, triangle_test=triangle_test)
-    image = first_renderer.render(scene, generic_features(precision, fast_math, triangle_test))
+    image = tree_renderer.render(scene, generic_features(precision, fast_math, triangle_test))
     leaked = np.abs(image.image - np.array(GLOW, dtype=np.float32)).max(axis=-1) > 1e-6
     assert not leaked.any(), f"{leaked.sum()} of {leaked.size} pixels lit from outside"
 

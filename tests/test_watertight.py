@@ -94,7 +94,7 @@ def meshes(tmp_path_factory):
 
 
 @requires_device
-def test_no_ray_slips_through_shared_edges(first_renderer, meshes):
+def test_no_ray_slips_through_shared_edges(tree_renderer, meshes):
     table = []
     for name, scene in meshes.items():
         (mesh,) = scene.objects
@@ -103,7 +103,7 @@ def test_no_ray_slips_through_shared_edges(first_renderer, meshes):
         for precision, fast_math, test in MODES:
             moded = scene.with_render(precision=precision, fast_math=fast_math,
                                       triangle_test=test)
-            leaks = slipped_through(first_renderer, moded, origins, directions, distance)
+            leaks = slipped_through(tree_renderer, moded, origins, directions, distance)
             table.append((name, precision, fast_math, test, leaks, len(origins)))
     for row in table:
         print("{}: {} fast_math={} {}: {} of {} rays slipped through".format(*row))
@@ -133,7 +133,7 @@ def t_junctions(levels: int) -> tuple[np.ndarray, np.ndarray, list]:
 
 
 @requires_device
-def test_slivers_closing_t_junctions_are_kept(first_renderer, tmp_path):
+def test_slivers_closing_t_junctions_are_kept(tree_renderer, tmp_path):
     # Why nearly degenerate faces are kept, not dropped (README, "Degenerate
     # triangles"): rays at the seams of a T-junction mesh slip through less
     # often with its slivers than without. Neither is watertight, in any
@@ -160,7 +160,7 @@ def test_slivers_closing_t_junctions_are_kept(first_renderer, tmp_path):
             moded = scene.with_render(precision=precision, fast_math=fast_math,
                                       triangle_test=test)
             counts[name, precision, fast_math, test] = slipped_through(
-                first_renderer, moded, origins, directions, distance)
+                tree_renderer, moded, origins, directions, distance)
     for (name, *mode), leaks in counts.items():
         print(f"T-junctions, slivers {name}, {mode}: {leaks} of {len(origins)} rays slipped "
               "through")
