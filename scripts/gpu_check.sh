@@ -15,6 +15,11 @@
 #       -d .whl pyopencl==2026.1.5 pytools platformdirs siphash24
 # and the run carries .whl. NVIDIA's driver may ship libnvidia-opencl
 # without an ICD file for it: the script then writes one.
+#
+# To rehearse it where there is no GPU (each step's flow, not its figures):
+#   GPU_CHECK_DEVICE=1:0 GPU_CHECK_TRIANGLES=20000 bash scripts/gpu_check.sh
+# names the device to use instead of the first usable GPU, and the meshes'
+# triangle count instead of 1,000,000.
 set -uo pipefail
 out=${OUT:-$(mktemp -d)}
 mkdir -p "$out"
@@ -36,13 +41,13 @@ if ! grep -qs nvidia-opencl /etc/OpenCL/vendors/*.icd; then
     fi
 fi
 python3 -m pycl_render devices 2>&1 | tee "$out/devices.txt"
-gpu=$(python3 -c '
+gpu=${GPU_CHECK_DEVICE:-$(python3 -c '
 import pyopencl as cl
 from pycl_render.device import all_devices
 from pycl_render.usable import usable_specs
 usable = usable_specs()
 print(next((f"{p}:{d}" for p, d, dev in all_devices()
-            if dev.type & cl.device_type.GPU and usable[f"{p}:{d}"].usable), ""))')
+            if dev.type & cl.device_type.GPU and usable[f"{p}:{d}"].usable), ""))')}
 [ -n "$gpu" ] || { echo "gpu_check: no usable OpenCL GPU (devices.txt says why)"; exit 1; }
 echo "gpu_check: GPU $gpu"
 # The kernel tests on the GPU alone (3 minutes at most).
@@ -51,7 +56,7 @@ PYCL_RENDER_TEST_DEVICES=$gpu timeout 180 python3 -m pytest -q -x -p no:cachepro
     tests/test_render.py tests/test_layout.py tests/test_textures.py 2>&1 | tee "$out/pytest.txt"
 for shape in torus terrain; do
     quads=$([ $shape = terrain ] && echo --quads || true)
-    python3 scripts/make_mesh.py $shape 1000000 "/tmp/$shape.obj" $quads --seed 7 \
+    python3 scripts/make_mesh.py $shape "${GPU_CHECK_TRIANGLES:-1000000}" "/tmp/$shape.obj" $quads --seed 7 \
         --scene "/tmp/${shape}4.toml" --lights 4 >/dev/null
 done
 for local in 64 128; do
