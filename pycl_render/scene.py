@@ -45,6 +45,11 @@ MAX_KEY_LENGTH = 256    # characters in one key (the format's longest is under 4
 # (I * kd ~ 1e24, summed over every light and 1024 samples) stays far inside
 # float32's 3.4e38, so no valid scene overflows to inf or NaN.
 MAX_COLOUR = 1e12
+# The Phong exponents (shininess n, spot falloff e) are at most this, as
+# colours are (tests/test_extremes.py renders n = 1e9 against the
+# reference): past float32's 3.4e38 an exponent became inf, and (R.V)^inf
+# at R.V = 1 (a highlight's centre, a spot's axis) NaN.
+MAX_EXPONENT = 1e12
 # The largest coordinate magnitude of a scene (Scene.extent) each precision
 # renders correctly. Measured by scaling the stability tests' scenes (the
 # extent is 5 to 50 times the scale): fp32 matched the reference (PSNR over
@@ -667,7 +672,8 @@ class _Reader:
                 diffuse=diffuse,
                 ambient=self.color(t.get("ambient", list(diffuse)), f"{path}.ambient"),
                 specular=self.color(t.get("specular", [0, 0, 0]), f"{path}.specular"),
-                shininess=self.number(t.get("shininess", 1), f"{path}.shininess", lo=0.0),
+                shininess=self.number(t.get("shininess", 1), f"{path}.shininess", lo=0.0,
+                                      hi=MAX_EXPONENT),
                 emission=self.color(t.get("emission", [0, 0, 0]), f"{path}.emission"),
             ))
             names[name] = len(out) - 1
@@ -706,7 +712,8 @@ class _Reader:
                     light,
                     cutoff=self.number(self.require(t, "cutoff", path), f"{path}.cutoff", 0.0, 90.0,
                                        lo_open=True),
-                    falloff=self.number(t.get("falloff", 0), f"{path}.falloff", lo=0.0))
+                    falloff=self.number(t.get("falloff", 0), f"{path}.falloff", lo=0.0,
+                                        hi=MAX_EXPONENT))
             out.append(light)
         return tuple(out)
 

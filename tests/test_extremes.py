@@ -190,3 +190,24 @@ def test_the_smallest_feature_each_precision_resolves(tree_renderer, at, precisi
         assert np.isfinite(image).all()
         lit = np.abs(image - 0.08).max(axis=-1) > 1e-4  # ambient 0.1 x kd 0.8 in the shade
         assert (lit.mean() == 0) == dark, (gap, lit.mean())
+
+
+def test_the_largest_exponents_keep_the_highlights_centre(tree_renderer):
+    # R.V = 1 and Vl.D = 1 exactly: camera and spot light on the axis of a
+    # plane, at the centre pixel of an odd image. At their bound
+    # (scene.MAX_EXPONENT) 1^n is 1; past float32's range an exponent was
+    # inf in fp32, inf * log2(1) NaN, and that one pixel spoiled the image.
+    from pycl_render.scene import MAX_EXPONENT
+
+    scene = scene_from_dict({
+        "render": {"width": 65, "height": 65},
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+        "materials": {"m": {"specular": [1, 1, 1], "shininess": MAX_EXPONENT}},
+        "lights": [{"type": "spot", "position": [0, 0, 5], "direction": [0, 0, -1],
+                    "cutoff": 30, "falloff": MAX_EXPONENT}],
+        "objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1],
+                     "material": "m"}]}, source="axis.toml")
+    image, reference = tree_renderer.render(scene).image, render_reference(scene)
+    assert np.isfinite(image).all()
+    assert reference[32, 32, 0] > 1.5  # diffuse and the whole highlight: 0.8 + 1
+    np.testing.assert_allclose(image, reference, atol=1e-6)
