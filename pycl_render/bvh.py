@@ -136,7 +136,7 @@ class BVH:
         """The 8-wide tree as pr_node8q (quantised_nodes), made on first use."""
         return quantised_nodes(self.nodes)
 
-    def layout_nodes(self, layout: str = "wide") -> np.ndarray:
+    def layout_nodes(self, layout: str) -> np.ndarray:
         """The nodes of the tree in `layout` (LAYOUTS)."""
         if layout == "wide":
             return self.nodes
@@ -146,7 +146,7 @@ class BVH:
             return self.quantised_nodes
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
 
-    def nbytes(self, layout: str = "wide") -> int:
+    def nbytes(self, layout: str) -> int:
         """Device bytes of the tree itself (the layout's nodes and sphere items)."""
         return self.layout_nodes(layout).nbytes + self.sphere_items.nbytes
 

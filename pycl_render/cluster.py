@@ -236,7 +236,6 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
 
     log = ResultLog(len(jobs), progress)
     todo = log.unless_existing(jobs, skip_existing)
-    make_folders(todo)
     if todo:
         try:
             client.wait_for_workers(1, timeout=60)
@@ -244,6 +243,7 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
             raise UserError("the cluster has no worker (none joined in 60 s)") from None
     submitter = _Submitter(client, device, shared_output)
     todo = _memory_checked(todo, submitter, max_memory, keep_going, log)
+    make_folders(todo)  # after the refusals, as run_jobs: a refused scene creates nothing
     futures = {submitter.frame(job): job for job in todo}
     resubmits: dict[int, int] = {}
     try:

@@ -147,7 +147,7 @@ class Features:
             "PR_HAS_BVH": self.bvh,
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
-            "PR_RAY_WIDE": self.kernels == "rays" and self.ray_bvh == "wide8",
+            "PR_RAY_WIDE": self.tree_layout == "wide_quantised",
             **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}

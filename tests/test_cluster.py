@@ -208,7 +208,7 @@ def test_max_memory_applies_on_the_workers_too(tmp_path, capsys):
                  "--max-memory", "1K", "--device", DEVICES[0], *SMALL]) == 2
     err = capsys.readouterr().err
     assert err.count("more than --max-memory 0.0 MiB") == 12, err
-    assert "0 rendered, 12 failed" in err and not list(out.glob("*.png"))
+    assert "0 rendered, 12 failed" in err and not out.exists()  # no folder for a refusal
 
 
 @pytest.mark.parametrize("address, message", [
