@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import UserError
-from .files import printable, quoted
+from .files import STOP_SIGNALS, printable, quoted
 
 SCENE_SUFFIXES = (".toml", ".json")
 
@@ -149,7 +149,7 @@ class Progress:
             from tqdm import tqdm
 
             self._close_pixels()
-            settings = job.static_scene().render
+            settings = job.scene.render  # animation never changes the render settings
             self._frame = job
             self.pixels = tqdm(total=settings.width * settings.height, unit="px",
                                unit_scale=True, file=sys.stderr, dynamic_ncols=True,
@@ -185,9 +185,6 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-# SIGHUP: the terminal closed, or `kill -HUP`; `nohup` sets it ignored, and stays so.
-STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
-                     if hasattr(signal, name))
 
 
 def raise_interrupted(signum, frame):

@@ -1,5 +1,7 @@
-"""A frame's camera as other tools read it: the pose and the pinhole
-intrinsics in OpenCV's convention, written beside each output as
+"""A frame's camera as other tools read it: the pose in OpenCV's axes (x
+right, y down, z forward) and the pinhole intrinsics with pixel centres at
++0.5 (OpenCV puts them at whole numbers: its cx, cy are ours less 0.5),
+written beside each output as
 `<stem>.camera.json` (and into an EXR's header) so that depth can be
 lifted back to world points.
 
@@ -16,7 +18,6 @@ import json
 
 import numpy as np
 
-from .image import camera_path  # noqa: F401 - where the metadata goes, beside the image
 from .scene import Scene
 from .scene_arrays import camera_basis
 

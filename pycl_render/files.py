@@ -21,6 +21,7 @@ import hashlib
 import os
 import re
 import secrets
+import signal
 import socket
 import stat
 import time
@@ -28,6 +29,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import OutputError
+
+# The signals that stop a batch (cli.main) and that writing a file holds back
+# (image.atomic_file). SIGHUP: the terminal closed, or `kill -HUP`; `nohup`
+# sets it ignored, and stays so.
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, name))
 
 try:
     import fcntl

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OutputError, UserError
-from .files import create_temporary
+from .files import STOP_SIGNALS, create_temporary
 from .passes import ID_PASSES, PASSES, pass_shape
 
 FORMATS = (".png", ".npy", ".pfm", ".exr")
@@ -405,15 +405,13 @@ class ImageWriter:
     pixels is never written (a PNG would show them as black or white
     without a word): UserError, naming the count; in half floats, a value
     beyond 65504 is infinite too. `seconds` is the time
-    spent converting and writing. With `exclusive`, a file already at
-    `path` is kept (see atomic_file), and so is each file beside it.
+    spent converting and writing.
     """
 
     def __init__(self, path: str | Path, width: int, height: int, gamma: float | str = SRGB, *,
-                 exclusive: bool = False, half: bool = False, passes: tuple[str, ...] = (),
+                 half: bool = False, passes: tuple[str, ...] = (),
                  camera: str | None = None):
         self.path = Path(path)
-        self.exclusive = exclusive  # see atomic_file
         suffix = self.path.suffix.lower()
         if suffix not in _ENCODERS:
             raise ValueError(f"unsupported image format {suffix!r}")
@@ -438,7 +436,7 @@ class ImageWriter:
         try:
             self._stack.push(self._remove_renamed)  # exits last: after the image's rename
             with _interrupts_held():  # until the file's removal is registered
-                f = self._stack.enter_context(atomic_file(self.path, exclusive=self.exclusive))
+                f = self._stack.enter_context(atomic_file(self.path))
             if self._exr:
                 self._encoder = _Exr(f, self.width, self.height, self.gamma, self.half,
                                      passes=self.passes, camera=self.camera)
@@ -467,7 +465,7 @@ class ImageWriter:
 
         self._stack.push(note_renamed)
         with _interrupts_held():
-            return self._stack.enter_context(atomic_file(path, exclusive=self.exclusive))
+            return self._stack.enter_context(atomic_file(path))
 
     def _remove_renamed(self, kind, value, traceback) -> bool:
         """On an error once some files beside the image were renamed (the
@@ -608,10 +606,14 @@ def _complete_file(path: Path, check) -> bool:
 
 
 def _complete_pass(name: str, width: int, height: int):
+    return _complete_array(pass_shape(name, height, width), pass_file_dtype(name))
+
+
+def _complete_array(shape: tuple[int, ...], dtype: np.dtype):
+    """The check of a whole .npy file of `shape` and `dtype`."""
     def check(f, size: int) -> bool:
-        shape, fortran_order, dtype = _npy_header(f)
-        return (shape == pass_shape(name, height, width) and not fortran_order and
-                dtype == pass_file_dtype(name) and
+        got_shape, fortran_order, got_dtype = _npy_header(f)
+        return (got_shape == shape and not fortran_order and got_dtype == dtype and
                 size == f.tell() + math.prod(shape) * dtype.itemsize)
     return check
 
@@ -649,9 +651,7 @@ def _complete_png(f, size: int, width: int, height: int) -> bool:
 
 
 def _complete_npy(f, size: int, width: int, height: int) -> bool:
-    shape, fortran_order, dtype = _npy_header(f)
-    return (shape == (height, width, 3) and not fortran_order and dtype == np.dtype("<f4")
-            and size == f.tell() + height * width * 12)
+    return _complete_array((height, width, 3), np.dtype("<f4"))(f, size)
 
 
 def _complete_pfm(f, size: int, width: int, height: int) -> bool:
@@ -673,12 +673,6 @@ _COMPLETE = {".png": _complete_png, ".npy": _complete_npy, ".pfm": _complete_pfm
              ".exr": _complete_exr}
 
 
-# Held back while a temporary file is made or removed: an interrupt landing
-# between the OS call and the bookkeeping would leave the file behind.
-_INTERRUPTS = (signal.SIGINT, signal.SIGTERM,
-               *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else []))  # cli.main stops on each
-
-
 @contextlib.contextmanager
 def _interrupts_held():
     """Neither Ctrl-C nor SIGTERM acts inside the block; one that came is
@@ -689,13 +683,13 @@ def _interrupts_held():
     deferred: list[tuple[int, object]] = []
     saved = {}
     if threading.current_thread() is threading.main_thread():
-        for signum in _INTERRUPTS:
+        for signum in STOP_SIGNALS:
             handler = signal.getsignal(signum)
             if callable(handler):
                 saved[signum] = handler
                 signal.signal(signum, lambda number, frame: deferred.append((number, frame)))
     blocked = hasattr(signal, "pthread_sigmask")
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS) if blocked else None
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS) if blocked else None
     try:
         yield
     finally:
@@ -708,10 +702,6 @@ def _interrupts_held():
             saved[number](number, frame)
 
 
-def _create_beside(path: Path) -> tuple[int, Path]:
-    return create_temporary(path)  # named and locked as files.remove_stale_temporaries expects
-
-
 @contextlib.contextmanager
 def atomic_file(path: str | Path, *, exclusive: bool = False):
     """A binary file to write, under a temporary name beside `path`; renamed
@@ -721,8 +711,7 @@ def atomic_file(path: str | Path, *, exclusive: bool = False):
 
     With `exclusive`, the file is linked to `path` only if nothing is there
     yet (hard links are atomic and never replace), so of several writers of
-    the same file (a task retried after its worker seemed lost) exactly one
-    writes it; the others drop theirs.
+    the same file exactly one writes it; the others drop theirs.
 
     The file gets the usual mode, 0666 less the umask, applied by the OS as it
     creates the file (reading the umask means setting it, which races
@@ -732,7 +721,7 @@ def atomic_file(path: str | Path, *, exclusive: bool = False):
     fd = tmp = None
     try:
         with _interrupts_held():
-            fd, tmp = _create_beside(path)
+            fd, tmp = create_temporary(path)  # as files.remove_stale_temporaries expects
         with os.fdopen(fd, "wb") as f:
             fd = None  # the file object closes it now
             f.temporary = tmp  # for a writer that opens the file by name (OpenEXR's)

@@ -318,18 +318,17 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     return entry
 
 
-def run_job(job: Job, renderer, exclusive: bool = False,
-            on_rows: Callable[[int], None] | None = None) -> JobResult:
+def run_job(job: Job, renderer, on_rows: Callable[[int], None] | None = None) -> JobResult:
     """Render one job, writing its image, its passes and its camera
     metadata band by band as they are made (see image.ImageWriter: the
-    files appear complete, or not at all; with `exclusive`, a file already
-    there is kept); `on_rows(pixels)` follows each band written; any error
+    files appear complete, or not at all); `on_rows(pixels)` follows each
+    band written; any error
     becomes the result's."""
     try:
         scene = job.static_scene()
         settings = scene.render
         with ImageWriter(job.output, settings.width, settings.height, settings.gamma,
-                         exclusive=exclusive, half=job.exr_half, passes=settings.passes,
+                         half=job.exr_half, passes=settings.passes,
                          camera=camera_json(scene, job.frame)) as out:
 
             def write(rows: np.ndarray, passes_band: dict[str, np.ndarray]) -> None:

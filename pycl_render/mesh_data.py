@@ -52,8 +52,9 @@ def obj_data(positions: np.ndarray, faces: np.ndarray, name: str, *,
              face_material: np.ndarray | None = None,
              material_names: tuple[str, ...] = ()) -> ObjData:
     """ObjData of a mesh whose normals and texcoords (when given) are per
-    vertex, indexed as the positions are; faces (T, 3) 0-based, checked
-    against the positions. Arrays that only repeat one value take no memory
+    vertex, indexed as the positions are; faces (T, 3) 0-based, which each
+    reader checks against the positions (naming its own rows). Arrays that
+    only repeat one value take no memory
     and are read-only, as is `faces` when it is shared with face_normals
     or face_texcoords."""
     if len(faces) == 0:
@@ -88,15 +89,6 @@ def check_finite(values: np.ndarray, name: str, what: str) -> None:
         row = int(np.flatnonzero(bad.any(axis=tuple(range(1, values.ndim))))[0])
         raise ObjError(f"{name}: {what}: number {row:,} is not finite")
 
-
-def check_indices(faces: np.ndarray, count: int, name: str, what: str) -> None:
-    """Every index of `faces` in 0..count-1, else an ObjError naming the first."""
-    bad = (faces < 0) | (faces >= count)
-    if bad.any():
-        at = int(np.flatnonzero(bad.reshape(len(faces), -1).any(axis=1))[0])
-        value = int(faces.reshape(len(faces), -1)[at][bad.reshape(len(faces), -1)[at]][0])
-        raise ObjError(f"{name}: {what} {at:,}: vertex index {value:,} out of range "
-                       f"(0..{count - 1:,})")
 
 
 def short_name(text: str | bytes) -> str:

@@ -21,14 +21,9 @@ from . import mesh_gltf, mesh_ply, mesh_stl
 from .mesh_data import FileMaterial, MeshFile, obj_data
 from .obj_parse import ObjError, parse
 
-__all__ = ["EXTENSIONS", "FileMaterial", "MeshFile", "ObjError", "parse_mesh", "obj_data",
-           "is_mesh_file"]
+__all__ = ["EXTENSIONS", "FileMaterial", "MeshFile", "ObjError", "parse_mesh", "obj_data"]
 
 EXTENSIONS = (".obj", ".ply", ".stl", ".gltf", ".glb")
-
-
-def is_mesh_file(name: str) -> bool:
-    return name.lower().endswith(EXTENSIONS)
 
 
 def parse_mesh(data: bytes, name: str,

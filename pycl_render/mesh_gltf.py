@@ -76,6 +76,7 @@ class _Reader:
         self.doc, self.name, self.glb_bin, self.read_sibling = doc, name, glb_bin, read_sibling
         self.bytes_read = size
         self.buffers: dict[int, bytes] = {}
+        self.images: dict[int, tuple[bytes, str]] = {}  # read once, however many use one
         self.warnings: list[str] = []
 
     def fail(self, message: str):
@@ -501,6 +502,9 @@ def _assemble(reader: _Reader, blocks, materials) -> MeshFile:
     if not with_normals and any(b[1] is not None for b in blocks):
         reader.warnings.append(f"{reader.name}: some primitives have no NORMAL: the mesh's "
                                "file normals are not used (computed or flat ones instead)")
+    if not with_texcoords and any(b[2] is not None for b in blocks):
+        reader.warnings.append(f"{reader.name}: some primitives have no TEXCOORD_0: the mesh's "
+                               "texture coordinates are not used (it renders untextured)")
     names = tuple(m.name for m in materials)
     obj = obj_data(positions, faces, reader.name, normals=normals, texcoords=texcoords,
                    face_material=face_material, material_names=names)
@@ -550,16 +554,22 @@ def _base_texture(reader: _Reader, pbr: dict, where: str) -> tuple[bytes | None,
         image_index = texture.get("source")
         image = reader.item("images", image_index, f"texture {info.get('index')}")
         _check_sampler(reader, texture)
-        if "uri" in image:
-            return reader.uri_bytes(image["uri"], f"image {image_index}"), \
-                f"image {image_index} ({display(str(image['uri'])[:40])})"
-        if "bufferView" in image:
-            return reader.view_bytes(image["bufferView"], f"image {image_index}"), \
-                f"image {image_index}"
-        reader.fail(f"image {image_index}: neither 'uri' nor 'bufferView'")
+        if image_index not in reader.images:  # item() took it: an index in range
+            reader.images[image_index] = _image(reader, image_index, image)
+        return reader.images[image_index]
     except ObjError as exc:
         reader.warnings.append(f"{exc}; {where} renders untextured")
     return None, ""
+
+
+def _image(reader: _Reader, index: int, image: dict) -> tuple[bytes, str]:
+    """images[index]'s file and its name for messages."""
+    if "uri" in image:
+        return reader.uri_bytes(image["uri"], f"image {index}"), \
+            f"image {index} ({display(str(image['uri'])[:40])})"
+    if "bufferView" in image:
+        return reader.view_bytes(image["bufferView"], f"image {index}"), f"image {index}"
+    reader.fail(f"image {index}: neither 'uri' nor 'bufferView'")
 
 
 def _check_sampler(reader: _Reader, texture: dict) -> None:

@@ -178,7 +178,7 @@ def test_output_paths_say_what_they_mean(tmp_path, capsys):
 
 
 def test_a_long_frame_is_counted_in_pixels_too(capsys):
-    job = SimpleNamespace(output=Path("big.png"), static_scene=lambda: SimpleNamespace(
+    job = SimpleNamespace(output=Path("big.png"), scene=SimpleNamespace(
         render=SimpleNamespace(width=16384, height=16384)))
     shown = Progress(1, enabled=True, band_after_s=0.0)  # as if the frame had taken long
     shown.band(job, 0)

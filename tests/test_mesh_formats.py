@@ -314,6 +314,36 @@ def test_gltf_materials_map_to_phong_and_textures_come_as_bytes():
     assert (m.obj.texcoords[:, 1] == 1).all()  # v flipped
 
 
+def test_an_image_several_materials_share_is_read_once():
+    png = (SCENES / "meshes" / "crate.png").read_bytes()
+    textured = {"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}
+    doc, blob = ico_gltf(texcoords=np.zeros((len(ICO.positions), 2)),
+                         materials=[textured, {**textured, "name": "other"}])
+    primitives = doc["meshes"][0]["primitives"]
+    primitives.append({**primitives[0], "material": 1})
+    doc["textures"] = [{"source": 0}]
+    doc["images"] = [{"uri": "crate.png"}]
+    asked = []
+
+    def read_sibling(uri):
+        asked.append(uri)
+        return png
+
+    m = mesh_gltf.parse(glb(doc, blob), "shared.glb", read_sibling)
+    assert [material.texture for material in m.materials] == [png, png]
+    assert asked == ["crate.png"]
+
+
+def test_primitives_without_texcoords_beside_some_with_are_said():
+    doc, blob = ico_gltf(texcoords=np.zeros((len(ICO.positions), 2)))
+    primitives = doc["meshes"][0]["primitives"]
+    bare = {**primitives[0], "attributes": {"POSITION": primitives[0]["attributes"]["POSITION"]}}
+    primitives.append(bare)
+    m = mesh_gltf.parse(glb(doc, blob), "half.glb")
+    assert len(m.obj.texcoords) == 0
+    assert any("some primitives have no TEXCOORD_0" in w for w in m.warnings), m.warnings
+
+
 def test_through_obj_build_the_formats_give_the_same_mesh():
     """What load_mesh makes of each format's ObjData (it passes it to
     obj._build): the same world triangles and normals."""

@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
             progress.line(options.error_text(result.error, getattr(args, "verbose", False)),
                           sys.stderr)
         elif not result.skipped and not args.quiet:
-            s = job.static_scene().render
+            s = job.scene.render  # animation never changes the render settings
             t = result.timings
             seconds = t["load_s"] + t["build_s"] + t["render_s"] + t["write_s"]
             progress.line(f"{job.output}  {s.width}x{s.height}  {seconds:.2f} s")
