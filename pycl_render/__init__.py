@@ -6,7 +6,7 @@
 """
 
 from .errors import SceneError, UserError
-from .scene import Scene, load_scene, scene_from_dict
+from .scene.reader import Scene, load_scene, scene_from_dict
 
 __all__ = ["Renderer", "Scene", "SceneError", "UserError", "load_scene", "render_reference",
            "scene_from_dict"]
@@ -17,9 +17,9 @@ def __getattr__(name):
     # pyopencl is imported only when the OpenCL renderer is asked for, so the
     # scene API and the reference work (and load fast) without a device.
     if name == "Renderer":
-        from .render import Renderer
+        from .opencl.renderer import Renderer
         return Renderer
     if name == "render_reference":
-        from .reference import render_reference
+        from .reference.renderer import render_reference
         return render_reference
     raise AttributeError(name)

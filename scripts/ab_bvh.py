@@ -2,7 +2,7 @@
 
     python scripts/ab_bvh.py '[{}, {"leaf_max": 4}]' SCENE...
 
-Each entry of the JSON list sets fields of pycl_render.bvh.BvhParams (the
+Each entry of the JSON list sets fields of pycl_render.kernel.bvh.BvhParams (the
 empty one: the defaults; names are case-insensitive, so the older
 '{"LEAF_MAX": 4}' still works). Every setting builds its tree twice and
 renders 4 times per build, alternating with the others; medians of stage
@@ -16,11 +16,11 @@ import sys
 
 import numpy as np
 
-from pycl_render.bvh import BvhParams, build
-from pycl_render.features import features_for
-from pycl_render.render import Renderer
-from pycl_render.scene import Sphere, load_scene
-from pycl_render.scene_arrays import primitive_boxes, scene_triangles
+from pycl_render.kernel.bvh import BvhParams, build
+from pycl_render.kernel.features import features_for
+from pycl_render.opencl.renderer import Renderer
+from pycl_render.scene.arrays import primitive_boxes, scene_triangles
+from pycl_render.scene.reader import Sphere, load_scene
 
 
 def main() -> None:

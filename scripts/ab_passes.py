@@ -21,8 +21,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from pycl_render import load_scene  # noqa: E402
-from pycl_render.passes import PASSES  # noqa: E402
-from pycl_render.render import Renderer  # noqa: E402
+from pycl_render.opencl.renderer import Renderer  # noqa: E402
+from pycl_render.scene.passes import PASSES  # noqa: E402
 
 
 def main() -> int:

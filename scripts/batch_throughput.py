@@ -23,9 +23,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from pycl_render.cluster import connect, run_on_cluster  # noqa: E402
-from pycl_render.jobs import plan_batch, run_jobs  # noqa: E402
-from pycl_render.render import Renderer  # noqa: E402
+from pycl_render.jobs.cluster import connect, run_on_cluster  # noqa: E402
+from pycl_render.jobs.loop import plan_batch, run_jobs  # noqa: E402
+from pycl_render.opencl.renderer import Renderer  # noqa: E402
 
 
 def plan(scene: Path, out: Path, frames: int, changes: dict | None = None):

@@ -28,8 +28,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pycl_render.features import VARIANT_FLAGS, variant_features, variant_rows  # noqa: E402
-from pycl_render.program import kernel_dir, source_hash  # noqa: E402
+from pycl_render.kernel.features import VARIANT_FLAGS, variant_features, variant_rows  # noqa: E402
+from pycl_render.opencl.program import kernel_dir, source_hash  # noqa: E402
 
 
 def clang_options(row) -> list[str]:
@@ -58,8 +58,8 @@ def main() -> int:
     start = time.perf_counter()
     failures = []
     if args.pocl:
-        from pycl_render.program import build_program
-        from pycl_render.render import Renderer
+        from pycl_render.opencl.program import build_program
+        from pycl_render.opencl.renderer import Renderer
 
         context = Renderer(args.pocl).context
         for n, row in enumerate(rows, 1):

@@ -43,8 +43,8 @@ fi
 python3 -m pycl_render devices 2>&1 | tee "$out/devices.txt"
 gpu=${GPU_CHECK_DEVICE:-$(python3 -c '
 import pyopencl as cl
-from pycl_render.device import all_devices
-from pycl_render.usable import usable_specs
+from pycl_render.opencl.devices import all_devices
+from pycl_render.opencl.choice import usable_specs
 usable = usable_specs()
 print(next((f"{p}:{d}" for p, d, dev in all_devices()
             if dev.type & cl.device_type.GPU and usable[f"{p}:{d}"].usable), ""))')}

@@ -21,7 +21,7 @@ def _device_health() -> dict:
     """Every device's spec and its probe's Health (device_probe.py)."""
     import os
 
-    from pycl_render.usable import usable_specs
+    from pycl_render.opencl.choice import usable_specs
 
     wanted = [s.strip() for s in os.environ.get(TEST_DEVICES_ENV, "").split(",") if s.strip()]
     health = usable_specs()
@@ -47,7 +47,7 @@ def renderer_on(spec: str, **options):
         pytest.skip(NO_DEVICE)
     if not HEALTH[spec].usable:
         pytest.skip(f"device {spec} cannot render: {HEALTH[spec].reason}")
-    from pycl_render.render import Renderer
+    from pycl_render.opencl.renderer import Renderer
 
     return Renderer(spec, **options)
 
@@ -63,7 +63,7 @@ def renderer(request):
 def _pocl_first() -> str | None:
     """The first usable PoCL device, else the first usable device: the one
     whose clang front end the warnings-as-errors builds are written for."""
-    from pycl_render.device import all_devices
+    from pycl_render.opencl.devices import all_devices
 
     pocl = [f"{p}:{d}" for p, d, dev in all_devices()
             if "portable computing" in dev.platform.name.lower()]
@@ -118,7 +118,7 @@ def tree_renderer(request):
 def generic_features(precision: str, fast_math: bool, triangle_test: str = "watertight"):
     """Every feature compiled in (the same image as a scene's own build), so
     that tests over many scenes share one build per mode."""
-    from pycl_render.features import Features
+    from pycl_render.kernel.features import Features
 
     return Features(precision=precision, fast_math=fast_math, triangle_test=triangle_test)
 

@@ -6,7 +6,7 @@ import pytest
 from conftest import SCENES
 
 from pycl_render import load_scene
-from pycl_render.animation import Animation, KeyPath, apply_values, parse_path
+from pycl_render.scene.animation import Animation, KeyPath, apply_values, parse_path
 
 
 @pytest.mark.parametrize("name, path", [

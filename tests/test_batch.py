@@ -19,8 +19,8 @@ import pytest
 from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render import UserError
-from pycl_render.batch import Progress, expand_inputs, parse_frames
 from pycl_render.cli import main
+from pycl_render.jobs.batch import Progress, expand_inputs, parse_frames
 
 
 def write_scene(path, **render):
@@ -103,7 +103,7 @@ def test_a_device_failing_mid_batch_fails_that_frame_in_one_line(tmp_path, capsy
     traceback, no partial file; the batch goes on with the others."""
     import pyopencl as cl
 
-    from pycl_render import timeline
+    from pycl_render.opencl import timeline
 
     scenes = [write_scene(tmp_path / f"s{i}.json") for i in range(3)]
     real, launches = timeline.Recorder.launch, []
@@ -240,7 +240,7 @@ def test_a_second_ctrl_c_kills():
     script = """
 import os, signal, sys, time
 sys.argv = ["pycl-render"]
-from pycl_render.batch import second_interrupt_kills
+from pycl_render.jobs.batch import second_interrupt_kills
 with second_interrupt_kills():
     try:
         os.kill(os.getpid(), signal.SIGINT)
@@ -258,7 +258,7 @@ with second_interrupt_kills():
 
 @requires_device
 def test_a_hundred_frames_of_one_mesh_build_its_bvh_once(tmp_path, monkeypatch):
-    from pycl_render import bvh, packing
+    from pycl_render.kernel import bvh, packing
 
     builds = []
     real_build = bvh.build
@@ -266,7 +266,7 @@ def test_a_hundred_frames_of_one_mesh_build_its_bvh_once(tmp_path, monkeypatch):
                         real_build(*a, **k))
     packed = []
     real_pack = packing.pack_scene
-    monkeypatch.setattr("pycl_render.render.pack_scene",
+    monkeypatch.setattr("pycl_render.opencl.renderer.pack_scene",
                         lambda *a, **k: packed.append(k.get("geometry") is None) or
                         real_pack(*a, **k))
     scene = tmp_path / "turntable.toml"
@@ -305,7 +305,7 @@ frame = 100
 # long enough for a signal or a closed pipe to land mid-batch.
 SLOW_CLI = """
 import sys, time
-from pycl_render import reference
+from pycl_render.reference import renderer as reference
 real = reference.ReferenceRenderer.render
 def slow(self, *args, **kwargs):
     time.sleep(0.1)

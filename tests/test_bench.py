@@ -108,7 +108,7 @@ def test_compare_embree_hit_counts_match(capsys, tmp_path):
 
 def _mitsuba_works() -> bool:
     try:
-        from pycl_render.peers import _mitsuba
+        from pycl_render.tools.peers import _mitsuba
 
         _mitsuba()
         return True
@@ -140,7 +140,7 @@ def test_compare_mitsuba_without_its_llvm_is_a_clear_error(capsys, monkeypatch, 
     import subprocess
     from types import SimpleNamespace
 
-    from pycl_render import peers
+    from pycl_render.tools import peers
 
     # the probe's answer is kept per process: ask anew, and forget the fake one after
     peers.backend_failure.cache_clear()
@@ -157,8 +157,8 @@ def test_compare_mitsuba_without_its_llvm_is_a_clear_error(capsys, monkeypatch, 
 def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     # The second bench of the same scene finds its BVH in the cache: it must
     # still report what the build took, while the render does not pay it.
-    from pycl_render.bench import bench_scene
-    from pycl_render.render import Renderer
+    from pycl_render.opencl.renderer import Renderer
+    from pycl_render.tools.bench import bench_scene
 
     renderer = Renderer()
     first = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})

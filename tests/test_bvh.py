@@ -11,10 +11,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pycl_render import UserError, bvh, constants, scene_from_dict
+from pycl_render import UserError, constants, scene_from_dict
 from pycl_render.constants import BVH_STACK, LEAF_MAX_PRIMITIVES
-from pycl_render.features import features_for
-from pycl_render.reference import geometry_of, nearest_hit
+from pycl_render.kernel import bvh
+from pycl_render.kernel.features import features_for
+from pycl_render.reference.renderer import geometry_of, nearest_hit
 
 
 def grid_obj(path, n: int, rng) -> None:

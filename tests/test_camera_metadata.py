@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from conftest import base_scene
 
-from pycl_render.camera_metadata import camera_json, camera_metadata
-from pycl_render.jobs import plan_jobs, run_jobs
-from pycl_render.reference import ReferenceRenderer, primary_ray
-from pycl_render.scene import scene_from_dict
+from pycl_render.jobs.loop import plan_jobs, run_jobs
+from pycl_render.output.camera import camera_json, camera_metadata
+from pycl_render.reference.renderer import ReferenceRenderer, primary_ray
+from pycl_render.scene.reader import scene_from_dict
 
 
 def tilted_scene(width=40, height=30, fov=50.0, **camera):

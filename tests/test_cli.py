@@ -15,7 +15,7 @@ from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
 from pycl_render.errors import OutputError
-from pycl_render.image import encode_8bit, read_pfm
+from pycl_render.output.image import encode_8bit, read_pfm
 
 TIMING_KEYS = {"scene", "renderer", "device", "load_s", "build_s", "render_s", "write_s"}
 DEVICE_TIMING_KEYS = TIMING_KEYS | {"kernel_s", "copy_s"}  # OpenCL renders' profiled share
@@ -112,8 +112,8 @@ def test_devices_lists_every_device(capsys):
 
 @requires_device
 def test_device_by_index_name_and_env(tmp_path, scene_file, monkeypatch):
-    from pycl_render.device import device_label
-    from pycl_render.usable import device_candidates
+    from pycl_render.opencl.choice import device_candidates
+    from pycl_render.opencl.devices import device_label
 
     spec = DEVICES[0]  # a usable one: index 0:0 may be a device that cannot render
     name = device_label(device_candidates(spec)[0]).split(" / ")[1]
@@ -188,7 +188,7 @@ def test_a_run_that_cannot_start_creates_nothing(tmp_path, scene_file):
 def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path, scene_file):
     script = f"""
 import os, signal, sys, time
-from pycl_render import image
+from pycl_render.output import image
 from pycl_render.cli import main
 def rows(self, y, linear):
     self.f.write(b"partial")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pycl_render import scene_from_dict
-from pycl_render.reference import render_reference
+from pycl_render.reference.renderer import render_reference
 
 KD, KA, KS, KE, IA = ([0.6, 0.3, 0.2], [0.2, 0.4, 0.1], [0.5, 0.25, 0.1], [0.01, 0.02, 0.03],
                       [0.1, 0.2, 0.3])

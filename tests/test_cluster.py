@@ -18,9 +18,10 @@ import pytest
 from conftest import DEVICES, SCENES, requires_device
 from distributed import Client, LocalCluster
 
-from pycl_render import UserError, cluster
+from pycl_render import UserError
 from pycl_render.cli import main
-from pycl_render.jobs import plan_batch
+from pycl_render.jobs import cluster
+from pycl_render.jobs.loop import plan_batch
 
 SMALL = ["--width", "48", "--height", "36"]
 

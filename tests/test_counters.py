@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 from conftest import DEVICES, renderer_on, requires_device
 
-from pycl_render import bvh, counters, scene_from_dict
+from pycl_render import scene_from_dict
 from pycl_render.constants import FAR
-from pycl_render.features import features_for
-from pycl_render.reference import intersect_sphere, intersect_triangle, triangle_setup
+from pycl_render.kernel import bvh
+from pycl_render.kernel.features import features_for
+from pycl_render.opencl import counters
+from pycl_render.reference.renderer import intersect_sphere, intersect_triangle, triangle_setup
 
 BOX_GROW = 1.0000000000000007  # kernels/bvh.cl PR_BOX_GROW in fp64
 

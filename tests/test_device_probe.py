@@ -14,10 +14,11 @@ from types import SimpleNamespace
 import pytest
 from conftest import ALL_DEVICES, DEVICES, SCENES, requires_device
 
-from pycl_render import calibration, device_probe
-from pycl_render.device_probe import Health
 from pycl_render.errors import BuildError
-from pycl_render.program import failure_reason
+from pycl_render.opencl import calibration
+from pycl_render.opencl import probe as device_probe
+from pycl_render.opencl.probe import Health
+from pycl_render.opencl.program import failure_reason
 
 # The log the wheel's PoCL 3.0 (LLVM 14) gives for every build on a Zen 5.
 POCL_ZEN5_LOG = """Build on <pyopencl.Device 'pthread-AMD EPYC 9R45' on 'Portable Computing':
@@ -129,7 +130,7 @@ def probe_cache(monkeypatch, tmp_path):
 
 @requires_device
 def test_a_probe_runs_once_per_device_and_driver_then_is_remembered(probe_cache, monkeypatch):
-    from pycl_render.device import all_devices
+    from pycl_render.opencl.devices import all_devices
 
     p, d, device = next(e for e in all_devices() if f"{e[0]}:{e[1]}" == DEVICES[0])
     assert device_probe.health_of([(DEVICES[0], device)]) == [Health(True)]

@@ -19,7 +19,7 @@ import pytest
 from conftest import SCENES, fraction_off, generic_features, psnr
 
 from pycl_render import scene_from_dict
-from pycl_render.reference import render_reference
+from pycl_render.reference.renderer import render_reference
 
 MODES = [(p, f, t) for p in ("fp32", "fp64") for f in (False, True)
          for t in ("watertight", "moller")]
@@ -197,7 +197,7 @@ def test_the_largest_exponents_keep_the_highlights_centre(tree_renderer):
     # plane, at the centre pixel of an odd image. At their bound
     # (scene.MAX_EXPONENT) 1^n is 1; past float32's range an exponent was
     # inf in fp32, inf * log2(1) NaN, and that one pixel spoiled the image.
-    from pycl_render.scene import MAX_EXPONENT
+    from pycl_render.scene.reader import MAX_EXPONENT
 
     scene = scene_from_dict({
         "render": {"width": 65, "height": 65},

@@ -13,8 +13,8 @@ from conftest import SCENES, base_scene
 
 from pycl_render import constants, load_scene, scene_from_dict
 from pycl_render.errors import BuildError
-from pycl_render.features import Features, features_for
-from pycl_render.program import build_program, kernel_dir
+from pycl_render.kernel.features import Features, features_for
+from pycl_render.opencl.program import build_program, kernel_dir
 
 
 def test_flags_follow_the_scene():
@@ -49,7 +49,7 @@ def test_shared_constants_come_from_the_host():
 def test_triangle_reach_exceeds_every_distance_in_a_renderable_scene():
     # Points within the extent are at most 2 sqrt(3) extent apart; any-hit
     # triangle tests cut tmax to the reach, which must not cut a real hit.
-    from pycl_render.scene import EXTENT_RANGE
+    from pycl_render.scene.reader import EXTENT_RANGE
 
     for precision, (_, largest) in EXTENT_RANGE.items():
         assert constants.TRIANGLE_REACH[precision] >= 2 * 3 ** 0.5 * largest
@@ -103,7 +103,7 @@ def test_every_host_define_is_required_by_the_kernels(renderer):
     # Each -D Features sets is checked by an #error in common.h: a build
     # that lacks one fails before any code could use a wrong value.
     # (probe.cl includes only common.h, where every check is: a quick build.)
-    from pycl_render.layout import probe_fields
+    from pycl_render.kernel.layout import probe_fields
 
     options = Features(lanes=8).build_options()
     build_program(renderer.context, "probe.cl", [*options, f"-DPR_PROBE_FIELDS={probe_fields()}"])
@@ -160,7 +160,7 @@ def test_every_scenes_own_build_renders_its_generic_image(first_renderer, name):
 def test_every_sample_count_renders_with_one_program(renderer):
     # The samples per pixel are a value in the frame: a preview at 1 spp and
     # a render at 16 share the build (each used to compile its own).
-    from pycl_render.reference import render_reference
+    from pycl_render.reference.renderer import render_reference
 
     scene = load_scene(SCENES / "showcase.toml").with_render(width=24, height=16,
                                                             precision="fp64")

@@ -17,7 +17,8 @@ import pytest
 
 from pycl_render import SceneError, UserError, scene_from_dict
 from pycl_render.cli import main
-from pycl_render.image import (
+from pycl_render.meshes.textures import SRGB_TO_LINEAR
+from pycl_render.output.image import (
     IDAT_BYTES,
     ImageWriter,
     atomic_write,
@@ -26,7 +27,6 @@ from pycl_render.image import (
     read_pfm,
     write_image,
 )
-from pycl_render.textures import SRGB_TO_LINEAR
 
 
 def test_encode_8bit_formula():
@@ -44,7 +44,7 @@ def test_encode_8bit_formula():
 def test_float32_images_are_encoded_as_the_float64_formula(gamma):
     # float32 bands are looked up (_StepTable), not computed: the same bytes
     # where it matters most, on each side of every step, and anywhere else.
-    from pycl_render.image import _StepTable
+    from pycl_render.output.image import _StepTable
 
     table = _StepTable.of(gamma)
     assert (table is None) == (gamma == 0.4)  # two steps in a group: the formula serves
@@ -368,7 +368,7 @@ def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, mon
     # name left a 201 MB .tmp once in 25 tries: now no interrupt can land there.
     import signal
 
-    from pycl_render import image
+    from pycl_render.output import image
 
     held = []
     real_open, real_unlink = image.os.open, image.Path.unlink
@@ -402,7 +402,7 @@ def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
     import signal
     import threading
 
-    from pycl_render.image import _interrupts_held
+    from pycl_render.output.image import _interrupts_held
 
     go = threading.Event()
     receiver = threading.Thread(
@@ -421,7 +421,7 @@ def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
 
 def test_an_exclusive_write_keeps_the_file_already_there(tmp_path):
     # --shared-output: a frame rendered twice (its task retried) is written once.
-    from pycl_render.image import atomic_file
+    from pycl_render.output.image import atomic_file
 
     path = tmp_path / "frame.png"
     with atomic_file(path, exclusive=True) as f:

@@ -1,10 +1,14 @@
-"""Dependencies inside the package point one way: no module imports one
-that (directly or not) imports it back, at any level (function-level
-imports count too); errors.py and constants.py import nothing of the package."""
+"""Dependencies inside the package point one way. The subpackages are
+layers (LAYERS, bottom first): a module imports only from its own layer and
+those below it, and no module imports one that (directly or not) imports it
+back, at any level (function-level imports count too). The leaves import
+nothing of the package, only opencl/ imports pyopencl, and `import
+pycl_render` imports no OpenCL."""
 
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
 
@@ -35,12 +39,23 @@ def package_imports(path: Path) -> set[str]:
                 target = node.module or ""
             if not target.startswith("pycl_render"):
                 continue
-            for alias in node.names:  # `from . import bvh` imports the module pycl_render.bvh
+            for alias in node.names:  # `from . import bvh`: the module pycl_render.kernel.bvh
                 sub = f"{target}.{alias.name}"
                 out.add(sub if (PACKAGE.parent / (sub.replace(".", "/") + ".py")).is_file()
                         or (PACKAGE.parent / sub.replace(".", "/")).is_dir() else target)
     out.discard(name)
     return out
+
+
+def imports_of(path: Path, top: str) -> bool:
+    """Whether `path` imports the top-level package `top`, anywhere in it."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == top for a in node.names):
+            return True
+        if isinstance(node, ast.ImportFrom) and not node.level and \
+                (node.module or "").split(".")[0] == top:
+            return True
+    return False
 
 
 def graph() -> dict[str, set[str]]:
@@ -74,7 +89,8 @@ def test_no_import_cycles():
 def test_leaf_modules_import_nothing_of_the_package():
     edges = graph()
     for leaf in ("pycl_render.errors", "pycl_render.constants", "pycl_render.geometry",
-                 "pycl_render.animation", "pycl_render.layout"):
+                 "pycl_render.result", "pycl_render.resources", "pycl_render.scene.animation",
+                 "pycl_render.kernel.layout"):
         assert edges[leaf] == set(), (leaf, edges[leaf])
 
 
@@ -88,3 +104,57 @@ def test_the_checker_sees_a_cycle(tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "PACKAGE", fake)
     with pytest.raises(AssertionError, match="import cycle"):
         test_no_import_cycles()
+
+
+# The layers, bottom first: the modules at the package's top level (leaves
+# and small shared helpers), then each subpackage. A layer may import from
+# itself and the layers before it; "pycl_render" (its __init__ and
+# __main__) sits on top of all.
+LAYERS = ("base", "meshes", "scene", "kernel", "output", "reference", "opencl", "jobs", "tools",
+          "cli", "pycl_render")
+
+
+def layer_of(module: str) -> str:
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in ("__main__",):
+        return "pycl_render"
+    if (PACKAGE / parts[1]).is_dir():
+        return parts[1]
+    return "base"
+
+
+def test_every_subpackage_is_a_layer():
+    folders = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert folders == set(LAYERS) - {"base", "pycl_render"}
+
+
+def test_layers_import_only_from_below():
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    wrong = [f"{module} ({layer_of(module)}) imports {target} ({layer_of(target)})"
+             for module, targets in graph().items() for target in sorted(targets)
+             if rank[layer_of(target)] > rank[layer_of(module)]]
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_layer_check_can_fail(monkeypatch):
+    edges = graph()
+    edges["pycl_render.meshes.load"] = {"pycl_render.scene.reader"}
+    monkeypatch.setattr(sys.modules[__name__], "graph", lambda: edges)
+    with pytest.raises(AssertionError, match="meshes.load .meshes. imports pycl_render.scene"):
+        test_layers_import_only_from_below()
+
+
+def test_only_the_opencl_layer_imports_pyopencl():
+    importers = {module_name(p) for p in PACKAGE.rglob("*.py") if imports_of(p, "pyopencl")}
+    assert importers and all(layer_of(m) == "opencl" for m in importers), sorted(importers)
+
+
+def test_importing_the_package_imports_no_opencl():
+    # A fresh interpreter: the scene API and the reference load without a device.
+    code = ("import sys, pycl_render\n"
+            "from pycl_render import Scene, SceneError, UserError, load_scene, scene_from_dict\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pyopencl'"
+            " or m.startswith('pycl_render.opencl')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=PACKAGE.parent).stdout
+    assert out.strip() == "[]"

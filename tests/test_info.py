@@ -12,10 +12,10 @@ from conftest import SCENES
 from pycl_render import load_scene, scene_from_dict
 from pycl_render.cli import main
 from pycl_render.errors import SceneError
-from pycl_render.framing import fit_camera, scene_bounds
-from pycl_render.info import scene_info
-from pycl_render.reference import render_reference
-from pycl_render.scene_arrays import camera_basis
+from pycl_render.reference.renderer import render_reference
+from pycl_render.scene.arrays import camera_basis
+from pycl_render.scene.framing import fit_camera, scene_bounds
+from pycl_render.tools.info import scene_info
 
 
 def figure_obj(path, z_up: bool) -> None:
@@ -165,7 +165,7 @@ def test_camera_fit_errors(change, error):
 
 
 def test_a_fit_past_the_fp32_range_says_fit_did_it():
-    from pycl_render.scene import check_extent
+    from pycl_render.scene.reader import check_extent
 
     data = {"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True, "fov": 1e-12},
             "materials": {"m": {}},
@@ -178,7 +178,7 @@ def test_a_fit_past_the_fp32_range_says_fit_did_it():
 
 
 def test_fit_camera_uses_the_narrower_field_of_view():
-    from pycl_render.scene import Camera
+    from pycl_render.scene.reader import Camera
 
     bounds = (np.array([-1.0, -1, -1]), np.array([1.0, 1, 1]))
     wide = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 400, 100)

@@ -12,9 +12,9 @@ import pytest
 from conftest import SCENES, base_scene
 
 from pycl_render import UserError
-from pycl_render.jobs import plan_batch, plan_jobs, run_jobs
-from pycl_render.passes import pass_dtype, pass_shape
-from pycl_render.reference import ReferenceRenderer
+from pycl_render.jobs.loop import plan_batch, plan_jobs, run_jobs
+from pycl_render.reference.renderer import ReferenceRenderer
+from pycl_render.scene.passes import pass_dtype, pass_shape
 
 
 def fake_passes(scene) -> dict[str, np.ndarray]:
@@ -153,8 +153,8 @@ def test_output_names_that_mean_nothing(tmp_path, scenes, output, message, monke
 def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, monkeypatch):
     import errno
 
-    from pycl_render import image
     from pycl_render.errors import OutputError
+    from pycl_render.output import image
 
     class FullDisk:
         """A file on a disk that fills up after 100 bytes."""

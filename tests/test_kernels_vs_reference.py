@@ -25,8 +25,8 @@ import pytest
 from conftest import SCENES, fraction_off, psnr
 
 from pycl_render import load_scene
-from pycl_render.features import features_for
-from pycl_render.reference import render_reference
+from pycl_render.kernel.features import features_for
+from pycl_render.reference.renderer import render_reference
 
 FEATURE_SCENES = ["showcase.toml", "point_attenuation.toml", "blinn.toml", "spot.toml",
                   "directional.toml", "triangles.toml", "emission_ambient.toml",

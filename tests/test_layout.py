@@ -4,10 +4,10 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
-from pycl_render.device import has_fp64
-from pycl_render.features import Features
-from pycl_render.layout import STRUCTS, probe_expected, probe_fields, struct_dtype
-from pycl_render.program import build_program
+from pycl_render.kernel.features import Features
+from pycl_render.kernel.layout import STRUCTS, probe_expected, probe_fields, struct_dtype
+from pycl_render.opencl.devices import has_fp64
+from pycl_render.opencl.program import build_program
 
 
 @pytest.mark.parametrize("precision", ["fp32", "fp64"])

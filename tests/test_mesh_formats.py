@@ -23,9 +23,14 @@ from conftest import SCENES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pycl_render import mesh_formats, mesh_gltf, mesh_ply, mesh_stl, obj, obj_parse
 from pycl_render.files import ReadError
-from pycl_render.scene import Transform
+from pycl_render.meshes import formats as mesh_formats
+from pycl_render.meshes import gltf as mesh_gltf
+from pycl_render.meshes import load as obj
+from pycl_render.meshes import obj as obj_parse
+from pycl_render.meshes import ply as mesh_ply
+from pycl_render.meshes import stl as mesh_stl
+from pycl_render.scene.reader import Transform
 
 DATA = Path(__file__).parent / "data" / "meshes"
 ICO = obj_parse.parse((SCENES / "meshes" / "icosphere.obj").read_bytes(), "icosphere.obj")

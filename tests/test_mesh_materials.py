@@ -16,8 +16,8 @@ from conftest import requires_device
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
 from pycl_render.files import ReadError, ReadPolicy, read_regular
-from pycl_render.mtl import MAX_COLOUR, MAX_SHININESS, CappedWarnings, parse_mtl
-from pycl_render.reference import render_reference
+from pycl_render.meshes.mtl import MAX_COLOUR, MAX_SHININESS, CappedWarnings, parse_mtl
+from pycl_render.reference.renderer import render_reference
 
 CUBE = """v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1
 f 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\nf 5 1 4 8\n"""
@@ -240,7 +240,7 @@ def test_thousands_of_textures_are_counted_once_each(tmp_path, monkeypatch):
     # new one (16k textures took 64 s): count the texel sums' reads of sizes.
     import imageio.v3 as iio
 
-    from pycl_render import textures
+    from pycl_render.meshes import textures
 
     n = 300
     png = iio.imwrite("<bytes>", np.zeros((2, 2, 3), np.uint8), extension=".png")

@@ -13,8 +13,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pycl_render import obj, obj_parse
-from pycl_render.scene import Transform
+from pycl_render.meshes import load as obj
+from pycl_render.meshes import obj as obj_parse
+from pycl_render.scene.reader import Transform
 
 QUAD = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nvn 0 0.6 0.8\n"
 

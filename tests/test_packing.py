@@ -7,8 +7,8 @@ import pytest
 from conftest import SCENES
 
 from pycl_render import load_scene
-from pycl_render.bvh import BvhParams
-from pycl_render.packing import BvhCache, pack_scene
+from pycl_render.kernel.bvh import BvhParams
+from pycl_render.kernel.packing import BvhCache, pack_scene
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,8 @@ import pytest
 from conftest import base_scene
 
 from pycl_render.cli import main
-from pycl_render.image import (
-    ImageWriter,
-    is_complete_output,
-    pass_path,
-    write_image,
-)
-from pycl_render.passes import ID_PASSES, PASSES, miss_array, pass_dtype, pass_shape
+from pycl_render.output.image import ImageWriter, is_complete_output, pass_path, write_image
+from pycl_render.scene.passes import ID_PASSES, PASSES, miss_array, pass_dtype, pass_shape
 
 H, W = 5, 7
 CAMERA = json.dumps({"width": W, "height": H, "K": [[1, 0, 3.5], [0, 1, 2.5], [0, 0, 1]]})

@@ -28,11 +28,11 @@ from conftest import SCENES, base_scene
 
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
-from pycl_render.features import features_for
-from pycl_render.passes import MISS_VALUES, PASS_DTYPES, PASSES, normalise, sum_layout
-from pycl_render.reference import ReferenceRenderer, primary_ray, render_reference_passes
-from pycl_render.scene import scene_from_dict
-from pycl_render.scene_arrays import camera_basis
+from pycl_render.kernel.features import features_for
+from pycl_render.reference.renderer import ReferenceRenderer, primary_ray, render_reference_passes
+from pycl_render.scene.arrays import camera_basis
+from pycl_render.scene.passes import MISS_VALUES, PASS_DTYPES, PASSES, normalise, sum_layout
+from pycl_render.scene.reader import scene_from_dict
 
 # spheres + plane + a triangle; a textured OBJ mesh; a smooth mesh
 PASS_SCENES = ["showcase.toml", "mtl_textures.toml", "mesh_smooth.toml"]
@@ -282,7 +282,7 @@ def test_a_render_without_passes_has_no_pass_code_and_the_same_colour(path_rende
 
 
 def test_passes_come_with_their_bands_to_the_rows_callback(path_renderer, monkeypatch):
-    from pycl_render import render
+    from pycl_render.opencl import renderer as render
 
     scene = sphere_scene(samples=4).with_render(width=45, height=29)
     whole = path_renderer.render(scene)
@@ -337,7 +337,7 @@ def test_the_sum_layout_mirrors_the_kernels_offsets():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PASSES)
 def test_each_pass_alone_builds_with_warnings_as_errors(pocl_renderer, name):
-    from pycl_render.program import build_program
+    from pycl_render.opencl.program import build_program
 
     features = pocl_renderer.resolve(features_for(sphere_scene().with_render(passes=(name,))))
     werror = (["-Werror"] if "portable computing" in pocl_renderer.device.platform.name.lower()

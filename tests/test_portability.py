@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import re
 
-from pycl_render.program import kernel_dir
+from pycl_render.opencl.program import kernel_dir
 
 SOURCES = sorted(p for p in kernel_dir().iterdir() if p.suffix in (".cl", ".h"))
 # OpenCL 2.x and beyond, and what a 1.2 device need not have.

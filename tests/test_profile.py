@@ -9,7 +9,7 @@ import pytest
 from conftest import DEVICES, POCL_FIRST, base_scene, requires_device
 
 from pycl_render.cli import main
-from pycl_render.profile import profile_scene
+from pycl_render.tools.profile import profile_scene
 
 KEYS = {"scene", "device", "versions", "path", "build_s", "kernels", "transfers", "wall_s",
         "host_s", "mrays_per_s"}

@@ -8,8 +8,8 @@ from conftest import base_scene
 
 from pycl_render import scene_from_dict
 from pycl_render.errors import BuildError
-from pycl_render.features import features_for
-from pycl_render.program import ProgramCache
+from pycl_render.kernel.features import features_for
+from pycl_render.opencl.program import ProgramCache
 
 
 def test_programs_are_built_once_per_options(renderer):
@@ -20,7 +20,7 @@ def test_programs_are_built_once_per_options(renderer):
 
 
 def test_program_cache_is_bounded(renderer, tmp_path, monkeypatch):
-    import pycl_render.program as program
+    import pycl_render.opencl.program as program
 
     (tmp_path / "k.cl").write_text("__kernel void k(__global int *x) { x[0] = VALUE; }\n")
     monkeypatch.setattr(program, "kernel_dir", lambda: tmp_path)
@@ -37,7 +37,7 @@ def test_program_cache_is_bounded(renderer, tmp_path, monkeypatch):
 
 
 def test_build_failure_carries_options_and_log(renderer, tmp_path, monkeypatch):
-    import pycl_render.program as program
+    import pycl_render.opencl.program as program
 
     (tmp_path / "broken.cl").write_text("__kernel void k(void) { this is not C; }\n")
     monkeypatch.setattr(program, "kernel_dir", lambda: tmp_path)

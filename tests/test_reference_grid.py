@@ -12,9 +12,10 @@ from conftest import SCENES
 from test_bvh import hard_rays
 from test_bvh import scene as bvh_scene  # noqa: F401 - the fixture, reused
 
-from pycl_render import load_scene, reference
-from pycl_render.reference import any_hit, geometry_of, nearest_hit, render_reference
-from pycl_render.reference_grid import TriangleGrid
+from pycl_render import load_scene
+from pycl_render.reference import renderer as reference
+from pycl_render.reference.grid import TriangleGrid
+from pycl_render.reference.renderer import any_hit, geometry_of, nearest_hit, render_reference
 
 
 def brute(geo):

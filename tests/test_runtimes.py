@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pycl_render import runtimes
+from pycl_render.opencl import runtimes
 
 
 @pytest.fixture

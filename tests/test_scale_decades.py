@@ -25,7 +25,7 @@ import pytest
 from conftest import SCENES, generic_features
 
 from pycl_render import scene_from_dict
-from pycl_render.reference import primary_ray, render_reference
+from pycl_render.reference.renderer import primary_ray, render_reference
 
 MODES = [(p, f, t) for p in ("fp32", "fp64") for f in (False, True)
          for t in ("watertight", "moller")]

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pycl_render import scene_from_dict
-from pycl_render.reference import render_reference
+from pycl_render.reference.renderer import render_reference
 
 # Down to the smallest and up to the largest scale each precision accepts
 # (scene.EXTENT_RANGE: these scenes' largest coordinate is 5 to 50 x s).
@@ -142,7 +142,7 @@ def test_scaled_scene_renders_the_same(first_renderer, s, precision, fast_math):
 def test_fp32_beyond_its_scales_is_refused_and_the_kernels_stay_finite(renderer, s, fast_math,
                                                                        monkeypatch):
     from pycl_render import SceneError
-    from pycl_render import render as render_module
+    from pycl_render.opencl import renderer as render_module
 
     scene = scene_from_dict(scaled(SHOWCASE_LIKE, s)).with_render(fast_math=fast_math)
     with pytest.raises(SceneError, match=r"render\.precision: fp32 renders scenes whose largest "

@@ -18,7 +18,7 @@ import pytest
 from conftest import SCENES, requires_device
 
 from pycl_render import scene_from_dict
-from pycl_render.reference import render_reference
+from pycl_render.reference.renderer import render_reference
 
 AMBIENT = 0.05  # Ia * ka of an unlit pixel: the lit ones are brighter
 

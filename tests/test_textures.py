@@ -19,10 +19,17 @@ from conftest import SCENES, fraction_off, requires_device
 
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
-from pycl_render.features import features_for
-from pycl_render.layout import struct_dtype
-from pycl_render.reference import render_reference
-from pycl_render.textures import SRGB_TO_LINEAR, Texture, TextureError, decode, sample, to_rgba8
+from pycl_render.kernel.features import features_for
+from pycl_render.kernel.layout import struct_dtype
+from pycl_render.meshes.textures import (
+    SRGB_TO_LINEAR,
+    Texture,
+    TextureError,
+    decode,
+    sample,
+    to_rgba8,
+)
+from pycl_render.reference.renderer import render_reference
 
 CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
                     [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
@@ -134,7 +141,7 @@ def test_an_unlit_material_reads_no_texture(tmp_path):
 
 
 def test_texture_coordinates_count_only_where_a_texture_applies(tmp_path):
-    from pycl_render.memory import estimate
+    from pycl_render.kernel.memory import estimate
 
     with_texture = estimate(textured_scene(tmp_path), "fp32", band_pixels=1024)
     without = estimate(textured_scene(tmp_path, map_line=""), "fp32", band_pixels=1024)
@@ -262,7 +269,7 @@ def test_a_cmyk_jpeg_is_converted_to_rgb():
 def test_textures_are_counted_from_their_headers_before_any_is_decoded(tmp_path):
     # 1 MB of PNGs took 1.7 GB and 27 s before --max-memory said no: now
     # the estimate counts their header's size and refuses with nothing decoded.
-    from pycl_render.memory import estimate, refusal
+    from pycl_render.kernel.memory import estimate, refusal
 
     iio.imwrite(tmp_path / "big.png", np.zeros((1024, 2048, 3), np.uint8))
     plain = estimate(textured_scene(tmp_path, map_line=""), "fp32", band_pixels=1024)

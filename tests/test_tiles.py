@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pycl_render.tiles import Tiles
+from pycl_render.kernel.tiles import Tiles
 
 
 @pytest.mark.parametrize("width,height,lanes,tile_width", [(7, 5, 16, 4), (16, 8, 16, 4),

@@ -13,8 +13,8 @@ from conftest import base_scene, generic_features
 
 from pycl_render import scene_from_dict
 from pycl_render.errors import SceneError
-from pycl_render.packing import pack_scene
-from pycl_render.reference import render_reference
+from pycl_render.kernel.packing import pack_scene
+from pycl_render.reference.renderer import render_reference
 
 
 def lit_scene() -> dict:

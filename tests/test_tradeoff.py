@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from conftest import SCENES, requires_device
 
-from pycl_render import tradeoff_plot
 from pycl_render.cli import main
 from pycl_render.cli.tradeoff import DEFAULT_REPEAT
-from pycl_render.reference import render_reference
-from pycl_render.tradeoff import (
+from pycl_render.reference.renderer import render_reference
+from pycl_render.tools import tradeoff_plot
+from pycl_render.tools.tradeoff import (
     ALL_MODES,
     CONFIDENCE,
     MIN_REPEAT,
@@ -190,8 +190,8 @@ def test_one_build_under_two_names_is_a_tie(tmp_path, monkeypatch, capsys):
     # drift; in alternation the two names see the same machine. And the
     # busy rounds, divided out, leave fp64 apart from both.
     twins = [Mode("fp32"), Renamed("fp32", label="fp32-again"), Mode("fp64")]
-    monkeypatch.setattr("pycl_render.tradeoff.parse_modes", lambda text: twins)
-    monkeypatch.setattr("pycl_render.render.Renderer", DriftingMachine)
+    monkeypatch.setattr("pycl_render.tools.tradeoff.parse_modes", lambda text: twins)
+    monkeypatch.setattr("pycl_render.opencl.renderer.Renderer", DriftingMachine)
     out_json = tmp_path / "t.json"
     assert main(["tradeoff", str(SCENES / "triangles.toml"), "--width", "12", "--height", "9",
                  "--samples", "1", "--repeat", "12", "--target-psnr", "30", "--min-gain", "0",
@@ -225,7 +225,7 @@ def test_round_loads_are_what_slowed_every_job_in_a_round():
 
 
 def test_few_repeats_and_noisy_times_are_warned_of(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr("pycl_render.render.Renderer", DriftingMachine)
+    monkeypatch.setattr("pycl_render.opencl.renderer.Renderer", DriftingMachine)
     assert main(["tradeoff", str(SCENES / "triangles.toml"), "--width", "12", "--height", "9",
                  "--modes", "fp32", "--samples", "1", "--repeat", "3"]) == 0
     err = capsys.readouterr().err

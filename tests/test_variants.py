@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from conftest import requires_device
 
-from pycl_render.features import VARIANT_FLAGS, variant_features, variant_rows
-from pycl_render.program import build_program
+from pycl_render.kernel.features import VARIANT_FLAGS, variant_features, variant_rows
+from pycl_render.opencl.program import build_program
 
 STRENGTH = 3
 UNIVERSE = np.array(variant_rows(), dtype=np.uint8)
@@ -76,7 +76,7 @@ def test_every_variant_builds_with_warnings_as_errors(pocl_renderer, index):
     # which is what the hint asks of it (kernels/render.cl).
     f = variant_features(tuple(bool(v) for v in ROWS[index]))
     if f.precision == "fp64":
-        from pycl_render.device import has_fp64
+        from pycl_render.opencl.devices import has_fp64
 
         assert has_fp64(pocl_renderer.device)  # PoCL's CPU devices have it
     device = pocl_renderer.device
@@ -90,7 +90,7 @@ def test_every_variant_builds_with_warnings_as_errors(pocl_renderer, index):
         # no device of it reports 16 doubles as its native width.
         import dataclasses
 
-        from pycl_render.device import packet_lanes
+        from pycl_render.opencl.devices import packet_lanes
 
         f = dataclasses.replace(f, lanes=min(f.lanes, packet_lanes(device, f.precision)))
     build_program(pocl_renderer.context, "render.cl", f.build_options() + werror)

@@ -10,8 +10,8 @@ import sys
 import threading
 import warnings
 
-from ..batch import STOP_SIGNALS, discard, raise_interrupted
 from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
+from ..jobs.batch import STOP_SIGNALS, discard, raise_interrupted
 from . import bench, devices, info, profile, render, tradeoff, validate
 from .options import error_text
 

@@ -6,8 +6,8 @@ import argparse
 import json
 
 from ..errors import UserError
-from ..image import atomic_write
-from ..scene import load_scene
+from ..output.image import atomic_write
+from ..scene.reader import load_scene
 from . import options
 
 
@@ -39,8 +39,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bench import bench_scene, format_result
-    from ..render import Renderer
+    from ..opencl.renderer import Renderer
+    from ..tools.bench import bench_scene, format_result
 
     if args.repeat < 1:
         raise UserError(f"--repeat: must be >= 1, got {args.repeat}")

@@ -20,9 +20,9 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..device import all_devices, device_spec
-    from ..render import default_choice
-    from ..usable import describe_devices, health
+    from ..opencl.choice import describe_devices, health
+    from ..opencl.devices import all_devices, device_spec
+    from ..opencl.renderer import default_choice
 
     if args.probe_again:
         health(all_devices(), fresh=True)

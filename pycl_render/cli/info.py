@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..info import format_info, scene_info
+    from ..tools.info import format_info, scene_info
 
     infos, status = [], 0
     for _, scene in each_scene(args):

@@ -18,9 +18,9 @@ from ..files import (
     printable,
     quoted,
 )
-from ..jobs import check_output_file
-from ..memory import parse_size
-from ..scene import (
+from ..jobs.loop import check_output_file
+from ..kernel.memory import parse_size
+from ..scene.reader import (
     KERNEL_PATHS,
     MAX_SAMPLES,
     MAX_SIZE,

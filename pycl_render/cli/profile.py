@@ -8,8 +8,8 @@ import json
 import sys
 
 from ..errors import UserError
-from ..image import atomic_write
-from ..scene import load_scene
+from ..output.image import atomic_write
+from ..scene.reader import load_scene
 from . import options
 
 
@@ -44,8 +44,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..profile import format_profile, format_side_by_side, profile_scene, write_trace
-    from ..render import Renderer
+    from ..opencl.renderer import Renderer
+    from ..tools.profile import format_profile, format_side_by_side, profile_scene, write_trace
 
     if args.repeat < 1:
         raise UserError(f"--repeat: must be >= 1, got {args.repeat}")

@@ -9,7 +9,9 @@ import signal
 import sys
 import time
 
-from ..batch import (
+from ..errors import SceneError, UserError
+from ..files import remove_stale_temporaries
+from ..jobs.batch import (
     Progress,
     expand_inputs,
     parse_frames,
@@ -17,11 +19,9 @@ from ..batch import (
     summary,
     write_line,
 )
-from ..errors import SceneError, UserError
-from ..files import remove_stale_temporaries
-from ..image import FORMATS, atomic_write
-from ..jobs import JobResult, plan_batch, run_jobs
-from ..passes import PASSES, normalise
+from ..jobs.loop import JobResult, plan_batch, run_jobs
+from ..output.image import FORMATS, atomic_write
+from ..scene.passes import PASSES, normalise
 from . import options
 
 
@@ -91,10 +91,10 @@ def add_parser(sub) -> None:
 
 def _renderer_factory(args: argparse.Namespace):
     if args.reference:
-        from ..reference import ReferenceRenderer
+        from ..reference.renderer import ReferenceRenderer
 
         return ReferenceRenderer
-    from ..render import Renderer  # importing pyopencl is only needed here
+    from ..opencl.renderer import Renderer  # importing pyopencl is only needed here
 
     return lambda: Renderer(args.device)
 
@@ -214,7 +214,7 @@ def _exit_status(errors: list[Exception], rendered_any: bool) -> int:
 
 
 def _run_on_cluster(args: argparse.Namespace, jobs, follow, max_memory: int | None) -> None:
-    from ..cluster import connect, run_on_cluster
+    from ..jobs.cluster import connect, run_on_cluster
 
     with connect(args.scheduler, args.workers) as client:
         run_on_cluster(jobs, client, args.device, shared_output=args.shared_output,

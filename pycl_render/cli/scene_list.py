@@ -9,10 +9,10 @@ import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from ..batch import expand_inputs
 from ..errors import SceneError, UserError
 from ..files import printable, quoted
-from ..scene import Scene, load_scene
+from ..jobs.batch import expand_inputs
+from ..scene.reader import Scene, load_scene
 from . import options
 
 

@@ -9,8 +9,8 @@ import json
 import sys
 
 from ..errors import UserError
-from ..image import atomic_write
-from ..scene import load_scene
+from ..output.image import atomic_write
+from ..scene.reader import load_scene
 from . import options
 
 DEFAULT_REFERENCE_PIXELS = 160 * 120
@@ -113,8 +113,8 @@ def format_table(rows: list[dict]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..render import Renderer
-    from ..tradeoff import MIN_REPEAT, measure, parse_modes
+    from ..opencl.renderer import Renderer
+    from ..tools.tradeoff import MIN_REPEAT, measure, parse_modes
 
     try:
         modes = parse_modes(args.modes)
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     if plot_path is not None:
         if plot_path.suffix.lower() != ".png":
             raise UserError(f"{plot_path}: --plot writes a PNG (name it .png)")
-        from ..tradeoff_plot import require_matplotlib
+        from ..tools.tradeoff_plot import require_matplotlib
 
         require_matplotlib()  # before the measuring, not after it
     policy = options.read_policy(args)
@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     if plot_path and not rows:
         warn(f"{plot_path}: not written: no mode could be measured")
     elif plot_path:
-        from ..tradeoff_plot import write_plot
+        from ..tools.tradeoff_plot import write_plot
 
         write_plot(rows, plot_path)
     return 0
@@ -174,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
 def _warn_noise(scene: str, rows: list[dict], repeat: int, warn) -> None:
     """One warning when some interval is wide: on a busy machine every
     comparison turns into a tie."""
-    from ..tradeoff import NOISY, noisy
+    from ..tools.tradeoff import NOISY, noisy
 
     loads = rows[0]["round_loads"] if rows else []
     if loads and max(loads) > (1 + NOISY) * min(loads):
@@ -195,7 +195,7 @@ def _warn_noise(scene: str, rows: list[dict], repeat: int, warn) -> None:
 def _recommendation(scene: str, rows: list[dict], target: float, min_gain: float) -> list[str]:
     """The recommendation's lines (tradeoff.recommend), marking its row in
     `rows` for the JSON."""
-    from ..tradeoff import recommend
+    from ..tools.tradeoff import recommend
 
     for row in rows:
         row["recommended"] = False

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..files import display, printable
-from ..scene import check_extent
+from ..scene.reader import check_extent
 from . import options
 from .scene_list import each_scene
 

@@ -1,0 +1,266 @@
+"""What a scene needs -> the kernels' build options, decided in one place.
+
+A scene without spot lights compiles no spot code, one without spheres no
+sphere loop, and so on. Every -D option the kernels read is set here: the
+feature flags, the packet and tile shape, and the constants shared with the
+host (constants.py); kernels/common.h refuses to compile if one is missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import re
+from dataclasses import dataclass
+
+from .. import constants
+from ..scene.arrays import textured_faces
+from ..scene.passes import PASSES
+from ..scene.passes import normalise as normalise_passes
+from ..scene.reader import KERNEL_PATHS, RAY_BVHS, Mesh, Plane, Scene, Sphere, Triangle
+
+# Spheres and triangles go through a BVH from this many on; below it a
+# linear loop is as fast and needs no build.
+BVH_MIN_PRIMITIVES = 8
+
+PACKET_LANES = (8, 16)
+_NAME = re.compile(r"[A-Za-z_]\w*")
+
+
+@dataclass(frozen=True)
+class Features:
+    precision: str = "fp32"
+    fast_math: bool = False
+    spheres: bool = True
+    planes: bool = True
+    triangles: bool = True
+    smooth: bool = True
+    point: bool = True
+    spot: bool = True
+    directional: bool = True
+    model: str = "phong"
+    shadows: bool = True
+    triangle_test: str = "watertight"
+    bvh: bool = True
+    # Traversal counters (profile --counters): every kernel also writes each
+    # ray's counts (kernels/common.h); never on in a normal render.
+    counters: bool = False
+    # Diffuse textures (MTL map_Kd) on some triangle that has texture
+    # coordinates. A material's property, like the model: generic() keeps it
+    # as the scene needs (texture code makes a build 1.3x slower to compile).
+    textures: bool = False
+    # The per-pixel passes the render delivers (passes.PASSES, in that order):
+    # each compiles its own code in, PR_PASS_<NAME>; none in a render that
+    # asks for none.
+    passes: tuple[str, ...] = ()
+    # The kernel path (scene.KERNEL_PATHS): "packets" (PR_LANES rays per
+    # work-item, for CPUs) or "rays" (one ray per work-item, for GPUs), the
+    # same contract; None: the device's, filled in by Renderer.resolve with
+    # the lanes.
+    kernels: str | None = None
+    # The rays path's tree (scene.RAY_BVHS): "binary", 64-byte nodes of two
+    # children walked with a trail of bits (kernels/bvh_ray.cl), or "wide8",
+    # the packets' 8-wide tree with its boxes quantised to bytes, walked as
+    # the packets walk it (kernels/bvh.cl) with a stack; None: the
+    # renderer's choice, else binary. The packets' own tree is always
+    # 8-wide (for_device clears the field there: one build).
+    ray_bvh: str | None = None
+    # Rays per work-item: 8 or 16 for packets (None: the device's native
+    # vector width), 1 for rays; filled in by Renderer.resolve before a build.
+    lanes: int | None = None
+    # Primary-ray tiles are tile_width pixels wide and tile_pixels / tile_width
+    # high (tile_pixels: a packet's lanes, or a work-group of the rays path).
+    tile_width: int = constants.TILE_WIDTH
+    # Further -D NAME=VALUE options, for experiments that switch code in the
+    # kernels (scripts/ab_kernels.py); they may not set a name set above.
+    extra_defines: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self):
+        if self.precision not in ("fp32", "fp64"):
+            raise ValueError(f"precision must be 'fp32' or 'fp64', got {self.precision!r}")
+        if tuple(self.passes) != normalise_passes(self.passes):
+            raise ValueError(f"passes must be names of {PASSES} in that order, "
+                             f"got {self.passes!r}")
+        if self.kernels is not None and self.kernels not in KERNEL_PATHS:
+            raise ValueError(f"kernels must be one of {KERNEL_PATHS}, got {self.kernels!r}")
+        if self.ray_bvh is not None and self.ray_bvh not in RAY_BVHS:
+            raise ValueError(f"ray_bvh must be one of {RAY_BVHS}, got {self.ray_bvh!r}")
+        if self.lanes is not None:
+            if self.kernels is None:  # the lanes say the path
+                object.__setattr__(self, "kernels", "rays" if self.lanes == 1 else "packets")
+            allowed = (1,) if self.kernels == "rays" else PACKET_LANES
+            if self.lanes not in allowed:
+                raise ValueError(f"lanes must be one of {allowed} for {self.kernels}, "
+                                 f"got {self.lanes}")
+            if self.tile_width < 1 or self.tile_pixels % self.tile_width:
+                raise ValueError(f"tile_width must divide the tile's {self.tile_pixels} pixels, "
+                                 f"got {self.tile_width}")
+        own = self._own_defines()
+        for name, value in self.extra_defines:
+            if not _NAME.fullmatch(name) or not str(value) or re.search(r"\s", str(value)):
+                raise ValueError(f"extra define {name}={value!r}: need NAME=VALUE without spaces")
+            if name in own:
+                raise ValueError(f"extra define {name}: set by Features itself (use its field)")
+
+    @property
+    def tile_pixels(self) -> int:
+        """Pixels of a primary-ray tile: a packet's lanes, or in the rays
+        path a work-group's rays (lanes must be resolved)."""
+        return constants.RAY_TILE_PIXELS if self.kernels == "rays" else self.lanes
+
+    def for_device(self, kernels: str, lanes: int, ray_bvh: str | None = None) -> Features:
+        """These features on a kernel path with its lanes: what
+        Renderer.resolve fills in (the rays path's 8x8 tiles too, and its
+        tree: this one's, else `ray_bvh`, else binary)."""
+        if kernels == "rays":
+            return dataclasses.replace(self, kernels=kernels, lanes=1,
+                                       tile_width=constants.RAY_TILE_WIDTH,
+                                       ray_bvh=self.ray_bvh or ray_bvh or "binary")
+        return dataclasses.replace(self, kernels=kernels, lanes=lanes, ray_bvh=None)
+
+    @property
+    def tree_layout(self) -> str:
+        """The BVH layout the build reads (bvh.LAYOUTS): "wide" for packets,
+        "binary" or "wide_quantised" for rays (the path must be resolved)."""
+        if self.kernels != "rays":
+            return "wide"
+        return "wide_quantised" if self.ray_bvh == "wide8" else "binary"
+
+    def _own_defines(self) -> dict[str, str]:
+        real = "" if self.precision == "fp64" else "f"  # C literal suffix of a `real`
+
+        def literal(value: float) -> str:
+            return f"{float(value)!r}{real}"
+
+        flags = {
+            "PR_FP64": self.precision == "fp64",
+            "PR_HAS_SPHERES": self.spheres,
+            "PR_HAS_PLANES": self.planes,
+            "PR_HAS_TRIANGLES": self.triangles,
+            "PR_HAS_SMOOTH": self.smooth,
+            "PR_HAS_POINT": self.point,
+            "PR_HAS_SPOT": self.spot,
+            "PR_HAS_DIRECTIONAL": self.directional,
+            "PR_MODEL_BLINN": self.model == "blinn",
+            "PR_SHADOWS": self.shadows,
+            "PR_TRIANGLE_MOLLER": self.triangle_test == "moller",
+            "PR_HAS_BVH": self.bvh,
+            "PR_COUNTERS": self.counters,
+            "PR_HAS_TEXTURES": self.textures,
+            "PR_RAY_WIDE": self.tree_layout == "wide_quantised",
+            **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
+        }
+        defines = {name: str(int(value)) for name, value in flags.items()}
+        defines.update({
+            "PR_LANES": str(self.lanes),
+            "PR_TILE_W": str(self.tile_width),
+            "PR_TILE_PIXELS": str(self.tile_pixels),
+            "PR_BVH_STACK": str(constants.BVH_STACK),
+            "PR_RAY_LEVELS": str(constants.RAY_LEVELS),
+            "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
+            "PR_FAR": literal(constants.FAR[self.precision]),
+            "PR_TRIANGLE_REACH": literal(constants.TRIANGLE_REACH[self.precision]),
+            "PR_OFFSET_ULPS": literal(constants.OFFSET_ULPS),
+            "PR_OFFSET_NEAR_ORIGIN": literal(constants.OFFSET_NEAR_ORIGIN[self.precision]),
+            "PR_NEAR_ORIGIN_ZONE": literal(constants.NEAR_ORIGIN_ZONE),
+            "PR_MIN_LENGTH2": repr(float(constants.MIN_LENGTH2)),
+        })
+        defines.update({f"PR_LIGHT_{kind.upper()}": str(code)
+                        for kind, code in constants.LIGHT_KINDS.items()})
+        return defines
+
+    def defines(self) -> dict[str, str]:
+        """Every -D NAME=VALUE of the build (the path and lanes must be resolved)."""
+        if self.lanes is None:
+            raise ValueError("Features.lanes is unresolved (Renderer.resolve sets the device's)")
+        return {**self._own_defines(), **dict(self.extra_defines)}
+
+    def build_options(self) -> list[str]:
+        options = [f"-D{name}={value}" for name, value in self.defines().items()]
+        if self.fast_math:
+            options.append("-cl-fast-relaxed-math")
+        return options
+
+    def generic(self) -> Features:
+        """The same render settings with every primitive, light kind, smooth
+        normals and the BVH compiled in: a superset of the scene's geometry
+        and lights (the baseline of the specialisation gain); textures and
+        passes stay as the scene needs them."""
+        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
+        return dataclasses.replace(self, **dict.fromkeys(kinds, True))
+
+
+def features_for(scene: Scene) -> Features:
+    """The features of `scene` as it will be rendered (overrides already applied).
+
+    Animation changes values, never which kinds exist, so one set serves
+    every frame.
+    """
+    kinds = {type(o) for o in scene.objects}
+    lights = {light.kind for light in scene.lights}
+    meshes = [o for o in scene.objects if isinstance(o, Mesh)]
+    bounded = sum(isinstance(o, (Sphere, Triangle)) for o in scene.objects) + \
+        sum(len(m.corners) for m in meshes)
+    r = scene.render
+    return Features(
+        precision=r.precision,
+        fast_math=r.fast_math,
+        spheres=Sphere in kinds,
+        planes=Plane in kinds,
+        triangles=Triangle in kinds or bool(meshes),
+        smooth=any(m.shaded_smooth for m in meshes),
+        point="point" in lights,
+        spot="spot" in lights,
+        directional="directional" in lights,
+        model=r.model,
+        shadows=r.shadows and bool(lights),
+        triangle_test=r.triangle_test,
+        kernels=r.kernels,
+        ray_bvh=r.ray_bvh,
+        bvh=bounded >= BVH_MIN_PRIMITIVES,
+        textures=any(len(textured_faces(scene, m)) for m in meshes),
+        passes=r.passes,
+    )
+
+
+# Every build the host can produce, as one boolean per choice: each field
+# of Features, with lanes as 8 or 16 and the passes as none or all seven
+# (each pass's code stands alone under its own flag: tests/test_passes.py
+# builds each one alone). The kernels' build tests cover them
+# (tests/test_variants.py, scripts/check_variants.py).
+VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
+                 "spot", "directional", "blinn", "shadows", "moller", "bvh",
+                 "lanes16", "counters", "textures", "rays", "ray_wide", "passes")
+
+
+def variant_reachable(row: dict[str, bool]) -> bool:
+    """Whether features_for (plus profile's counting build) can produce this
+    choice: smooth normals and textures need triangles, a BVH spheres or triangles,
+    shadows a light, and a scene has some primitive; the rays path has one
+    lane, and only it has a choice of tree."""
+    return ((row["triangles"] or not (row["smooth"] or row["textures"])) and
+            not (row["rays"] and row["lanes16"]) and
+            (row["rays"] or not row["ray_wide"]) and
+            (row["spheres"] or row["triangles"] or not row["bvh"]) and
+            (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
+            (row["spheres"] or row["planes"] or row["triangles"]))
+
+
+def variant_rows() -> list[tuple[bool, ...]]:
+    """Every reachable choice, as a tuple in VARIANT_FLAGS order."""
+    return [r for r in itertools.product((False, True), repeat=len(VARIANT_FLAGS))
+            if variant_reachable(dict(zip(VARIANT_FLAGS, r, strict=True)))]
+
+
+def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
+    """The Features of one choice (lanes resolved: 8 or 16)."""
+    c = row if isinstance(row, dict) else dict(zip(VARIANT_FLAGS, row, strict=True))
+    return Features(precision="fp64" if c["fp64"] else "fp32", fast_math=c["fast_math"],
+                    spheres=c["spheres"], planes=c["planes"], triangles=c["triangles"],
+                    smooth=c["smooth"], point=c["point"], spot=c["spot"],
+                    directional=c["directional"], model="blinn" if c["blinn"] else "phong",
+                    shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
+                    bvh=c["bvh"], counters=c["counters"], textures=c["textures"],
+                    ray_bvh="wide8" if c["ray_wide"] else "binary",
+                    passes=PASSES if c["passes"] else ()
+                    ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

@@ -1,0 +1,597 @@
+"""glTF 2.0 files (`.gltf` JSON with external or data: URI buffers, and
+binary `.glb`) -> ObjData and the Phong materials they bring. Our own
+reader over the standard json module: pygltflib (the usual library) turns
+bad input into TypeError, AttributeError or OverflowError and coerces
+types silently, and reads no accessor data, which is most of the work.
+
+Read: the default scene (`scene`, else scene 0) and its node trees, each
+node's transform (`matrix`, or translation, rotation and scale) applied
+down the tree and baked into the positions (normals by the inverse
+transpose; a mirroring transform keeps the faces' winding); each mesh
+primitive of mode 4 (triangles), indexed or not, its POSITION, NORMAL and
+TEXCOORD_0, from accessors of any component type, strided or not,
+normalised integers as the specification scales them. Other primitive
+modes, morph targets and skins are skipped with a warning; sparse
+accessors and required extensions other than KHR_mesh_quantization and
+KHR_materials_emissive_strength are refused. glTF's texture v runs down
+the image; this renderer's runs up (docs/scene-format.md, "Textures"): v
+is read as 1 - v.
+
+Materials (pbrMetallicRoughness, mapped to the Phong model):
+- diffuse kd = baseColorFactor's RGB (alpha ignored), its texture the
+  baseColorTexture's image (read, not decoded: the scene decodes it);
+- emission Ke = emissiveFactor (times KHR_materials_emissive_strength);
+- shininess n = 2 / max(r^4, 1e-4) - 2, at least 1, r = roughnessFactor:
+  glTF's alpha is r^2 (specification, appendix B), and a Blinn-Phong
+  exponent n matches a microfacet distribution of width alpha when
+  n = 2 / alpha^2 - 2 (Walter et al., "Microfacet Models for Refraction
+  through Rough Surfaces", EGSR 2007, section 5.2);
+- specular ks = 0.04 grey, the reflectance the specification gives a
+  dielectric (F0 = 0.04); metallicFactor is ignored (a metal's colour is
+  in its reflections, which a Phong model without an environment lacks).
+Primitives without a material take the scene's default (index -1).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+import re
+import urllib.parse
+from collections.abc import Callable
+
+import numpy as np
+
+from ..files import ReadError, display, quoted
+from ..resources import available_host_bytes, gib
+from .arrays import FileMaterial, MeshFile, check_finite, obj_data
+from .obj import ObjError
+
+# Peak memory of a parse per byte read (the file, its buffers and images),
+# measured in the tests: the worst is uint8 indices, a byte each becoming
+# an int64 in the faces (8) and its share of the per-triangle arrays.
+PEAK_BYTES_PER_FILE_BYTE = 32
+# A loaded triangle's bytes, beside the parse's: obj.PEAK_BYTES_PER_TRIANGLE.
+# A node tree may place one mesh many times; those copies are checked
+# against the memory available before any is made.
+LOADED_BYTES_PER_TRIANGLE = 640 + 100
+DATA_URI_MAX_BYTES = 1 << 28  # decoded; a data: URI is base64 inside the JSON
+MAX_NODE_DEPTH = 1024
+SUPPORTED_REQUIRED = {"KHR_mesh_quantization", "KHR_materials_emissive_strength"}
+SPECULAR = (0.04, 0.04, 0.04)
+GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = b"glTF", 0x4E4F534A, 0x004E4942
+
+_COMPONENTS = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+# Normalised integers to floats, as the specification decodes them:
+# signed max(c / (2^(n-1) - 1), -1), unsigned c / (2^n - 1).
+_NORMALISE = {"i1": 127.0, "u1": 255.0, "<i2": 32767.0, "<u2": 65535.0}
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*:")
+
+
+class _Reader:
+    def __init__(self, doc: dict, name: str, glb_bin: bytes | None, read_sibling, size: int):
+        self.doc, self.name, self.glb_bin, self.read_sibling = doc, name, glb_bin, read_sibling
+        self.bytes_read = size
+        self.buffers: dict[int, bytes] = {}
+        self.images: dict[int, tuple[bytes, str]] = {}  # read once, however many use one
+        self.warnings: list[str] = []
+
+    def fail(self, message: str):
+        raise ObjError(f"{self.name}: {message}")
+
+    # -- the JSON, checked as it is read -----------------------------------
+
+    def array(self, key: str) -> list:
+        value = self.doc.get(key, [])
+        if not isinstance(value, list):
+            self.fail(f"'{key}' must be an array")
+        return value
+
+    def item(self, key: str, index, where: str) -> dict:
+        items = self.array(key)
+        if not _is_int(index) or not 0 <= index < len(items):
+            self.fail(f"{where}: {key} index {_shown(index)} out of range "
+                      f"(0..{len(items) - 1})")
+        value = items[index]
+        if not isinstance(value, dict):
+            self.fail(f"{key} {index} must be an object")
+        return value
+
+    def integer(self, obj: dict, key: str, where: str, default=None, least: int = 0) -> int:
+        value = obj.get(key, default)
+        if not _is_int(value) or value < least:
+            self.fail(f"{where}: '{key}' must be an integer of at least {least}, "
+                      f"not {_shown(value)}")
+        return value
+
+    def numbers(self, obj: dict, key: str, size: int, where: str, default) -> tuple:
+        value = obj.get(key, default)
+        if not isinstance(value, list) or len(value) != size or not all(
+                _is_number(v) and math.isfinite(v) for v in value):
+            self.fail(f"{where}: '{key}' must be {size} finite numbers")
+        return tuple(float(v) for v in value)
+
+    # -- buffers -----------------------------------------------------------
+
+    def buffer(self, index: int, where: str) -> bytes:
+        if index not in self.buffers:
+            info = self.item("buffers", index, where)
+            where = f"buffer {index}"
+            length = self.integer(info, "byteLength", where, least=1)
+            uri = info.get("uri")
+            if uri is None:
+                if index != 0 or self.glb_bin is None:
+                    self.fail(f"{where}: no 'uri', and no GLB binary chunk")
+                data = self.glb_bin
+            else:
+                data = self.uri_bytes(uri, where)
+            if len(data) < length:
+                self.fail(f"{where}: byteLength {length:,}, but it holds {len(data):,} bytes")
+            self.buffers[index] = data[:length]
+        return self.buffers[index]
+
+    def uri_bytes(self, uri, where: str) -> bytes:
+        if not isinstance(uri, str) or not uri:
+            self.fail(f"{where}: 'uri' must be a non-empty string")
+        if uri.startswith("data:"):
+            return self.data_uri(uri, where)
+        if _SCHEME.match(uri):
+            self.fail(f"{where}: uri {quoted(uri, 40)}: only relative file paths and data: "
+                      "URIs are read")
+        if self.read_sibling is None:
+            self.fail(f"{where}: uri {quoted(uri, 40)}: an external file, and nothing to "
+                      "read it with")
+        path = urllib.parse.unquote(uri)
+        try:
+            data = self.read_sibling(path)
+        except ReadError as exc:
+            self.fail(f"{where}: {display(path)}: {exc}")
+        except FileNotFoundError:
+            self.fail(f"{where}: {display(path)}: no such file")
+        except OSError as exc:
+            self.fail(f"{where}: {display(path)}: cannot read: {exc.strerror or exc}")
+        self.bytes_read += len(data)
+        return data
+
+    def data_uri(self, uri: str, where: str) -> bytes:
+        head, comma, body = uri.partition(",")
+        if not comma:
+            self.fail(f"{where}: a data: URI without a comma")
+        if len(body) // 4 * 3 > DATA_URI_MAX_BYTES:
+            self.fail(f"{where}: a data: URI of more than {DATA_URI_MAX_BYTES:,} bytes "
+                      "(keep large buffers in a .bin file or a .glb)")
+        try:
+            if head.endswith(";base64"):
+                return base64.b64decode(body, validate=True)
+            return urllib.parse.unquote_to_bytes(body)
+        except (binascii.Error, ValueError):
+            self.fail(f"{where}: bad base64 in its data: URI")
+
+    # -- accessors ---------------------------------------------------------
+
+    def accessor(self, index, where: str, kinds: tuple[str, ...]) -> np.ndarray:
+        """The accessor's elements as float64 (count, width), or int64 for
+        SCALAR integer data (indices)."""
+        info = self.item("accessors", index, where)
+        where = f"accessor {index}"
+        kind = info.get("type")
+        if kind not in kinds:
+            self.fail(f"{where}: type {_shown(kind)}, expected {' or '.join(kinds)}")
+        component = info.get("componentType")
+        if component not in _COMPONENTS:
+            self.fail(f"{where}: componentType {_shown(component)} is not one glTF allows")
+        if "sparse" in info:
+            self.fail(f"{where}: sparse accessors are not supported")
+        count = self.integer(info, "count", where, least=1)
+        normalized = info.get("normalized", False)
+        if not isinstance(normalized, bool):
+            self.fail(f"{where}: 'normalized' must be true or false")
+        dtype, width = np.dtype(_COMPONENTS[component]), _WIDTH[kind]
+        element = dtype.itemsize * width
+        if "bufferView" not in info:  # all zeros, by the specification
+            if count * element > 16 * self.bytes_read:
+                self.fail(f"{where}: {count:,} elements of zeros, more than the file can mean")
+            raw = np.zeros((count, width), dtype)
+        else:
+            raw = self.view_elements(info, where, dtype, width, count)
+        if normalized:
+            if _COMPONENTS[component] not in _NORMALISE:
+                self.fail(f"{where}: 'normalized' is for 8- and 16-bit integers only")
+            values = np.maximum(raw / _NORMALISE[_COMPONENTS[component]], -1.0)
+        elif kind == "SCALAR" and dtype.kind in "iu":
+            return raw[:, 0].astype(np.int64)
+        else:
+            values = raw.astype(np.float64)
+        return values
+
+    def view_elements(self, info: dict, where: str, dtype, width: int, count: int):
+        view_index = info["bufferView"]
+        raw = np.frombuffer(self.view(view_index, where), np.uint8)
+        view = self.item("bufferViews", view_index, where)
+        element = dtype.itemsize * width
+        stride = self.integer(view, "byteStride", f"bufferView {view_index}", element,
+                              least=element) if "byteStride" in view else element
+        offset = self.integer(info, "byteOffset", where, 0)
+        end = offset + stride * (count - 1) + element
+        if end > len(raw):
+            self.fail(f"{where}: its {count:,} elements need bytes {offset:,}..{end:,} of "
+                      f"bufferView {view_index}, which has {len(raw):,}")
+        rows = np.lib.stride_tricks.as_strided(raw[offset:], (count, element), (stride, 1))
+        return np.ascontiguousarray(rows).view(dtype.newbyteorder("<")).reshape(count, width)
+
+    def view(self, view_index, where: str) -> memoryview:
+        """The bytes of bufferView `view_index` (checked to lie in its
+        buffer), without a copy."""
+        view = self.item("bufferViews", view_index, where)
+        vwhere = f"bufferView {view_index}"
+        data = self.buffer(self.integer(view, "buffer", vwhere), vwhere)
+        offset = self.integer(view, "byteOffset", vwhere, 0)
+        length = self.integer(view, "byteLength", vwhere, least=1)
+        if offset + length > len(data):
+            self.fail(f"{vwhere}: bytes {offset:,}..{offset + length:,} lie past the end of "
+                      f"its buffer ({len(data):,} bytes)")
+        return memoryview(data)[offset:offset + length]
+
+    def view_bytes(self, view_index, where: str) -> bytes:
+        return bytes(self.view(view_index, where))
+
+def parse(data: bytes, name: str, read_sibling: Callable[[str], bytes] | None = None
+          ) -> MeshFile:
+    """The glTF or GLB file `name` (for messages) of bytes `data`; files it
+    names are read through `read_sibling(relative path)`."""
+    try:
+        with np.errstate(all="ignore"):  # overflow is found as non-finite numbers, and named
+            return _parse(data, name, read_sibling)
+    except MemoryError:
+        raise ObjError(f"{name}: not enough memory to read it") from None
+
+
+def _parse(data: bytes, name: str, read_sibling) -> MeshFile:
+    glb_bin = None
+    if data.startswith(GLB_MAGIC):
+        text, glb_bin = _glb_chunks(data, name)
+    else:
+        text = data
+    doc = _json(text, name)
+    reader = _Reader(doc, name, glb_bin, read_sibling, len(data))
+    _check_asset(reader)
+    instances = _instances(reader)
+    blocks, materials = _primitives(reader, instances)
+    return _assemble(reader, blocks, materials)
+
+
+def _glb_chunks(data: bytes, name: str) -> tuple[bytes, bytes | None]:
+    if len(data) < 20:
+        raise ObjError(f"{name}: a GLB file cut short ({len(data)} bytes)")
+    version, length = int.from_bytes(data[4:8], "little"), int.from_bytes(data[8:12], "little")
+    if version != 2:
+        raise ObjError(f"{name}: GLB version {version}; this reader reads glTF 2.0")
+    if length > len(data):
+        raise ObjError(f"{name}: GLB cut short: its header says {length:,} bytes, the file "
+                       f"has {len(data):,}")
+    chunks, at = [], 12
+    while at + 8 <= length:
+        size = int.from_bytes(data[at:at + 4], "little")
+        kind = int.from_bytes(data[at + 4:at + 8], "little")
+        if at + 8 + size > length:
+            raise ObjError(f"{name}: GLB chunk at byte {at:,} ({size:,} bytes) runs past the "
+                           f"file's {length:,}")
+        chunks.append((kind, data[at + 8:at + 8 + size]))
+        at += 8 + size
+    if not chunks or chunks[0][0] != JSON_CHUNK:
+        raise ObjError(f"{name}: GLB without a JSON chunk first")
+    binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == BIN_CHUNK else None
+    return chunks[0][1], binary
+
+
+def _json(text: bytes, name: str) -> dict:
+    if text.startswith(b"\xef\xbb\xbf"):
+        text = text[3:]
+
+    def no_constants(token):
+        raise ValueError(f"{token} is not JSON")
+
+    try:
+        doc = json.loads(text.decode("utf-8"), parse_constant=no_constants)
+    except UnicodeDecodeError as exc:
+        raise ObjError(f"{name}: not UTF-8 JSON (byte {exc.start:,})") from None
+    except json.JSONDecodeError as exc:
+        raise ObjError(f"{name}: bad JSON at line {exc.lineno}, column {exc.colno}: "
+                       f"{exc.msg}") from None
+    except (ValueError, RecursionError) as exc:
+        raise ObjError(f"{name}: bad JSON: {str(exc)[:60] or 'nested too deeply'}") from None
+    if not isinstance(doc, dict):
+        raise ObjError(f"{name}: not a glTF file (its JSON is not an object)")
+    return doc
+
+
+def _check_asset(reader: _Reader) -> None:
+    asset = reader.doc.get("asset")
+    version = asset.get("version") if isinstance(asset, dict) else None
+    if not isinstance(version, str) or not version.startswith("2."):
+        reader.fail(f"asset.version {_shown(version)}: this reader reads glTF 2.0")
+    required = reader.array("extensionsRequired")
+    missing = [e for e in required if e not in SUPPORTED_REQUIRED]
+    if missing:
+        reader.fail(f"requires the extension {quoted(str(missing[0]), 40)}, which this "
+                    "reader does not support")
+
+
+def _instances(reader: _Reader) -> list[tuple[int, np.ndarray, int]]:
+    """(mesh, world matrix, node) for each node with a mesh in the default scene's trees."""
+    scenes = reader.array("scenes")
+    index = reader.doc.get("scene", 0)
+    if not scenes:
+        reader.fail("no scenes to render")
+    scene = reader.item("scenes", index, "scene")
+    roots = scene.get("nodes", [])
+    if not isinstance(roots, list):
+        reader.fail(f"scene {index}: 'nodes' must be an array")
+    out, seen = [], set()
+    stack = [(root, np.eye(4), 0) for root in reversed(roots)]
+    while stack:
+        node_index, parent, depth = stack.pop()
+        node = reader.item("nodes", node_index, f"scene {index}")
+        if node_index in seen:
+            reader.fail(f"node {node_index} is reached twice (the node hierarchy must be "
+                        "trees)")
+        if depth > MAX_NODE_DEPTH:
+            reader.fail(f"node {node_index}: nested more than {MAX_NODE_DEPTH} deep")
+        seen.add(node_index)
+        world = parent @ _local_matrix(reader, node, f"node {node_index}")
+        if "mesh" in node:
+            if "skin" in node:
+                reader.warnings.append(f"{reader.name}: node {node_index}: its skin is "
+                                       "ignored (the mesh renders in its bind pose)")
+            out.append((node["mesh"], world, node_index))
+        children = node.get("children", [])
+        if not isinstance(children, list):
+            reader.fail(f"node {node_index}: 'children' must be an array")
+        stack += [(child, world, depth + 1) for child in reversed(children)]
+    return out
+
+
+def _local_matrix(reader: _Reader, node: dict, where: str) -> np.ndarray:
+    if "matrix" in node:
+        values = reader.numbers(node, "matrix", 16, where, None)
+        return np.array(values).reshape(4, 4).T  # column-major
+    t = reader.numbers(node, "translation", 3, where, [0, 0, 0])
+    x, y, z, w = reader.numbers(node, "rotation", 4, where, [0, 0, 0, 1])
+    s = reader.numbers(node, "scale", 3, where, [1, 1, 1])
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm == 0:
+        reader.fail(f"{where}: 'rotation' must be a unit quaternion")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    rotation = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = rotation * np.array(s)
+    m[:3, 3] = t
+    return m
+
+
+def _primitives(reader: _Reader, instances):
+    """The blocks (positions, normals, texcoords, faces, material) of every
+    instance's triangle primitives, and the materials they use."""
+    cache: dict[int, list] = {}
+    material_ids: dict[int, int] = {}
+    skipped: dict[int, int] = {}
+    total = 0
+    for mesh_index, _, node_index in instances:
+        if mesh_index not in cache:
+            cache[mesh_index] = _mesh_primitives(reader, mesh_index, f"node {node_index}",
+                                                 skipped)
+        total += sum(len(p[3]) for p in cache[mesh_index])
+    _check_memory(reader, total)
+    if skipped:
+        modes = ", ".join(f"{count} of mode {mode}" for mode, count in sorted(skipped.items()))
+        reader.warnings.append(f"{reader.name}: primitives that are not triangles skipped "
+                               f"({modes})")
+    blocks = []
+    for mesh_index, world, node in instances:
+        for positions, normals, texcoords, faces, material in cache[mesh_index]:
+            local = -1 if material is None else material_ids.setdefault(material,
+                                                                        len(material_ids))
+            blocks.append(_placed(reader, node, world, positions, normals, texcoords, faces,
+                                  local))
+    if not blocks:
+        reader.fail("no triangles to render" + (" (only primitives of other modes)"
+                                                if skipped else ""))
+    materials = [_material(reader, index) for index in material_ids]
+    return blocks, materials
+
+
+def _check_memory(reader: _Reader, triangles: int) -> None:
+    need = triangles * LOADED_BYTES_PER_TRIANGLE
+    available = available_host_bytes()
+    if available is not None and need > available:
+        reader.fail(f"its scene places {triangles:,} triangles, which need about {gib(need)}, "
+                    f"more than the {gib(available)} of memory available")
+
+
+def _mesh_primitives(reader: _Reader, mesh_index, where: str, skipped: dict) -> list:
+    mesh = reader.item("meshes", mesh_index, where)
+    primitives = mesh.get("primitives")
+    if not isinstance(primitives, list) or not primitives:
+        reader.fail(f"mesh {mesh_index}: 'primitives' must be a non-empty array")
+    out = []
+    for k, primitive in enumerate(primitives):
+        pwhere = f"mesh {mesh_index} primitive {k}"
+        if not isinstance(primitive, dict):
+            reader.fail(f"{pwhere}: must be an object")
+        mode = primitive.get("mode", 4)
+        if not _is_int(mode):
+            reader.fail(f"{pwhere}: 'mode' must be an integer")
+        attributes = primitive.get("attributes")
+        if not isinstance(attributes, dict):
+            reader.fail(f"{pwhere}: 'attributes' must be an object")
+        if mode != 4 or "POSITION" not in attributes:
+            skipped[mode] = skipped.get(mode, 0) + 1
+            continue
+        if primitive.get("targets"):
+            reader.warnings.append(f"{reader.name}: {pwhere}: morph targets ignored")
+        out.append(_primitive(reader, primitive, attributes, pwhere))
+    return out
+
+
+def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
+    positions = reader.accessor(attributes["POSITION"], f"{where} POSITION", ("VEC3",))
+    check_finite(positions, reader.name, f"{where} POSITION")
+    normals = reader.accessor(attributes["NORMAL"], f"{where} NORMAL", ("VEC3",)) \
+        if "NORMAL" in attributes else None
+    texcoords = reader.accessor(attributes["TEXCOORD_0"], f"{where} TEXCOORD_0", ("VEC2",)) \
+        if "TEXCOORD_0" in attributes else None
+    for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords)):
+        if values is not None:
+            check_finite(values, reader.name, f"{where} {what}")
+            if len(values) != len(positions):
+                reader.fail(f"{where}: {what} has {len(values):,} elements, POSITION "
+                            f"{len(positions):,}")
+    if "indices" in primitive:
+        indices = reader.accessor(primitive["indices"], f"{where} indices", ("SCALAR",))
+        if indices.dtype.kind == "f":
+            reader.fail(f"{where}: indices must be unsigned integers")
+    else:
+        indices = np.arange(len(positions), dtype=np.int64)
+    if len(indices) % 3:
+        reader.fail(f"{where}: {len(indices):,} indices, not a multiple of 3")
+    bad = (indices < 0) | (indices >= len(positions))
+    if bad.any():
+        at = int(np.flatnonzero(bad)[0])
+        reader.fail(f"{where}: index {at:,} is {int(indices[at]):,}, out of range "
+                    f"(0..{len(positions) - 1:,})")
+    if texcoords is not None:
+        texcoords = np.stack([texcoords[:, 0], 1.0 - texcoords[:, 1]], axis=1)
+    material = primitive.get("material")
+    if material is not None:
+        reader.item("materials", material, where)
+    return positions, normals, texcoords, indices.reshape(-1, 3), material
+
+
+def _placed(reader: _Reader, node: int, world, positions, normals, texcoords, faces,
+            material):
+    placed = positions @ world[:3, :3].T + world[:3, 3]
+    check_finite(placed, reader.name, f"node {node}: placed vertex coordinates")
+    determinant = np.linalg.det(world[:3, :3])
+    if normals is not None:
+        try:
+            normals = normals @ np.linalg.inv(world[:3, :3])  # rows: n @ M^-1 = (M^-T n)^T
+        except np.linalg.LinAlgError:
+            normals = None  # a flattening transform: no usable normals, flat shading
+        if normals is not None and not np.isfinite(normals).all():
+            normals = None
+    if determinant < 0:  # a mirror: keep the faces' winding outward
+        faces = faces[:, [0, 2, 1]]
+    return placed, normals, texcoords, faces, material
+
+
+def _assemble(reader: _Reader, blocks, materials) -> MeshFile:
+    with_normals = all(b[1] is not None for b in blocks)
+    with_texcoords = all(b[2] is not None for b in blocks)
+    offsets = np.cumsum([0] + [len(b[0]) for b in blocks])
+    faces = np.concatenate([b[3] + offsets[k] for k, b in enumerate(blocks)])
+    face_material = np.concatenate([np.full(len(b[3]), b[4], np.int64) for b in blocks])
+    positions = np.concatenate([b[0] for b in blocks])
+    normals = np.concatenate([b[1] for b in blocks]) if with_normals else None
+    texcoords = np.concatenate([b[2] for b in blocks]) if with_texcoords else None
+    if not with_normals and any(b[1] is not None for b in blocks):
+        reader.warnings.append(f"{reader.name}: some primitives have no NORMAL: the mesh's "
+                               "file normals are not used (computed or flat ones instead)")
+    if not with_texcoords and any(b[2] is not None for b in blocks):
+        reader.warnings.append(f"{reader.name}: some primitives have no TEXCOORD_0: the mesh's "
+                               "texture coordinates are not used (it renders untextured)")
+    names = tuple(m.name for m in materials)
+    obj = obj_data(positions, faces, reader.name, normals=normals, texcoords=texcoords,
+                   face_material=face_material, material_names=names)
+    return MeshFile(obj, tuple(materials), tuple(reader.warnings))
+
+
+def _material(reader: _Reader, index: int) -> FileMaterial:
+    info = reader.item("materials", index, "primitive")
+    where = f"material {index}"
+    pbr = info.get("pbrMetallicRoughness", {})
+    if not isinstance(pbr, dict):
+        reader.fail(f"{where}: 'pbrMetallicRoughness' must be an object")
+    base = reader.numbers(pbr, "baseColorFactor", 4, where, [1, 1, 1, 1])
+    roughness = pbr.get("roughnessFactor", 1.0)
+    if not (_is_number(roughness) and math.isfinite(roughness)):
+        reader.fail(f"{where}: 'roughnessFactor' must be a number")
+    emissive = reader.numbers(info, "emissiveFactor", 3, where, [0, 0, 0])
+    extensions = info.get("extensions", {})
+    strength = extensions.get("KHR_materials_emissive_strength", {}) \
+        if isinstance(extensions, dict) else {}
+    factor = strength.get("emissiveStrength", 1.0) if isinstance(strength, dict) else 1.0
+    if not (_is_number(factor) and math.isfinite(factor) and factor >= 0):
+        reader.fail(f"{where}: emissiveStrength must be a number of at least 0")
+    roughness = min(max(roughness, 0.0), 1.0)
+    shininess = max(1.0, 2.0 / max(roughness ** 4, 1e-4) - 2.0)
+    texture, texture_name = _base_texture(reader, pbr, where)
+    name = info.get("name") if isinstance(info.get("name"), str) else ""
+    return FileMaterial(f"{name or 'material'} ({index})", tuple(min(max(c, 0.0), 1.0)
+                                                               for c in base[:3]),
+                        SPECULAR, shininess, tuple(c * factor for c in emissive), texture,
+                        texture_name)
+
+
+def _base_texture(reader: _Reader, pbr: dict, where: str) -> tuple[bytes | None, str]:
+    """The baseColorTexture's image file and its name for messages; (None,
+    "") with a warning when it cannot be read (it renders untextured)."""
+    info = pbr.get("baseColorTexture")
+    if info is None:
+        return None, ""
+    try:
+        if not isinstance(info, dict):
+            reader.fail(f"{where}: 'baseColorTexture' must be an object")
+        if info.get("texCoord", 0) != 0:
+            reader.fail(f"{where}: its texture uses TEXCOORD_{_shown(info.get('texCoord'))}; "
+                        "only TEXCOORD_0 is read")
+        texture = reader.item("textures", info.get("index"), where)
+        image_index = texture.get("source")
+        image = reader.item("images", image_index, f"texture {info.get('index')}")
+        _check_sampler(reader, texture)
+        if image_index not in reader.images:  # item() took it: an index in range
+            reader.images[image_index] = _image(reader, image_index, image)
+        return reader.images[image_index]
+    except ObjError as exc:
+        reader.warnings.append(f"{exc}; {where} renders untextured")
+    return None, ""
+
+
+def _image(reader: _Reader, index: int, image: dict) -> tuple[bytes, str]:
+    """images[index]'s file and its name for messages."""
+    if "uri" in image:
+        return reader.uri_bytes(image["uri"], f"image {index}"), \
+            f"image {index} ({display(str(image['uri'])[:40])})"
+    if "bufferView" in image:
+        return reader.view_bytes(image["bufferView"], f"image {index}"), f"image {index}"
+    reader.fail(f"image {index}: neither 'uri' nor 'bufferView'")
+
+
+def _check_sampler(reader: _Reader, texture: dict) -> None:
+    if "sampler" not in texture:
+        return
+    sampler = reader.item("samplers", texture["sampler"], "texture")
+    if sampler.get("wrapS", 10497) != 10497 or sampler.get("wrapT", 10497) != 10497:
+        reader.warnings.append(f"{reader.name}: sampler {texture['sampler']}: only REPEAT "
+                               "wrapping is rendered (the texture repeats)")
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _shown(value) -> str:
+    """A value of the file's JSON for a message: strings quoted, others as JSON, short."""
+    if isinstance(value, str):
+        return quoted(value, 20)
+    text = json.dumps(value)
+    return text if len(text) <= 20 else quoted(text, 20)

@@ -1,0 +1,127 @@
+"""The devices that can render: what `--device`, PYOPENCL_CTX and the
+default choice pick from, and the devices list with why a device cannot.
+
+Every device is probed before it is used (device_probe.py): a device that
+cannot render is left out of the default choice (and so of calibration,
+bench, profile, tradeoff, batches and Dask workers, which all choose through
+here), refused in one line when named, and listed with its reason.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pyopencl as cl
+
+from ..errors import UserError
+from .devices import (
+    all_devices,
+    default_kernels,
+    device_label,
+    has_fp64,
+    is_simulator,
+    runtime_line,
+)
+from .probe import INSTALL_HINT, Health, health_of
+
+Entry = tuple[int, int, cl.Device]   # (platform index, device index, device)
+
+
+def health(devices: list[Entry], fresh: bool = False) -> list[Health]:
+    """The Health of each (platform, index, device), probed if not yet known
+    (`fresh`: probed again)."""
+    return health_of([(f"{p}:{d}", device) for p, d, device in devices], fresh)
+
+
+def _refused(entry: Entry, why: Health, origin: str) -> UserError:
+    p, d, device = entry
+    return UserError(f"{origin} {p}:{d}: {device_label(device)} cannot render: {why.reason} "
+                     "(see 'pycl-render devices'; --verbose shows the compiler's log)",
+                     detail=why.log)
+
+
+def _none_usable(devices: list[Entry], healths: list[Health]) -> UserError:
+    found = "; ".join(f"{p}:{d} {device_label(device)}: {h.reason}"
+                      for (p, d, device), h in zip(devices, healths, strict=True))
+    return UserError(f"no OpenCL device here can render ({found}); {INSTALL_HINT}",
+                     detail="\n\n".join(h.log for h in healths if h.log))
+
+
+def device_candidates(spec: str | None = None) -> list[cl.Device]:
+    """The device named by `spec`, else by PYOPENCL_CTX, as a list of one;
+    without either, the first usable GPU; else every usable device (the
+    caller picks the fastest of several CPU devices, see calibration.py),
+    simulators (Oclgrind) only when nothing else can render.
+    A named device that cannot render, or no usable device at all, is a
+    UserError of one line (its detail: the compiler's log).
+
+    A spec is `P:D` (platform and device index, as `pycl-render devices`
+    lists them), `P` (device 0 of platform P), or a case-insensitive
+    substring of "platform name / device name".
+    """
+    devices = all_devices()
+    if not devices:
+        raise UserError(f"no OpenCL device found; {INSTALL_HINT}")
+    origin = "--device"
+    if spec is None and os.environ.get("PYOPENCL_CTX"):
+        spec, origin = os.environ["PYOPENCL_CTX"], "PYOPENCL_CTX"
+    if spec is None:
+        healths = health(devices)
+        usable = [d for (_, _, d), h in zip(devices, healths, strict=True) if h.usable]
+        if not usable:
+            raise _none_usable(devices, healths)
+        usable = [d for d in usable if not is_simulator(d)] or usable
+        gpus = [d for d in usable if d.type & cl.device_type.GPU]
+        return gpus[:1] or usable
+    entry = _named(devices, spec.strip(), origin)
+    why = health([entry])[0]
+    if not why.usable:
+        raise _refused(entry, why, origin)
+    return [entry[2]]
+
+
+def _named(devices: list[Entry], spec: str, origin: str) -> Entry:
+    parts = spec.split(":")
+    if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
+        p = int(parts[0])
+        d = int(parts[1]) if len(parts) == 2 and parts[1] else 0
+        for entry in devices:
+            if entry[:2] == (p, d):
+                return entry
+        raise UserError(f"{origin}: no OpenCL device {p}:{d} (see 'pycl-render devices')")
+    for entry in devices:
+        if spec.lower() in device_label(entry[2]).lower():
+            return entry
+    raise UserError(f"{origin}: no OpenCL device matches {spec!r} (see 'pycl-render devices')")
+
+
+def usable_specs() -> dict[str, Health]:
+    """Every device's `P:D` spec and Health."""
+    devices = all_devices()
+    return {f"{p}:{d}": h for (p, d, _), h in zip(devices, health(devices), strict=True)}
+
+
+def describe_devices(default: cl.Device | None = None) -> list[str]:
+    """One block of lines per platform, for `pycl-render devices`; the
+    `default` device's line starts with '*'; a device that cannot render
+    has a second line saying why and what fixes it."""
+    lines = []
+    last_platform = None
+    devices = all_devices()
+    for (p, d, device), why in zip(devices, health(devices), strict=True):
+        if p != last_platform:
+            lines.append(f"platform {p}: {device.platform.name.strip()} "
+                         f"({device.platform.version.strip()})")
+            last_platform = p
+        kind = cl.device_type.to_string(device.type)
+        lines.append(
+            f"{'*' if device == default else ' '} {p}:{d}  {device.name.strip()} [{kind}]  "
+            f"{device.version.strip()}  "
+            f"compute units {device.max_compute_units}  "
+            f"global memory {device.global_mem_size / 2**30:.1f} GiB  "
+            f"max work-group {device.max_work_group_size}  "
+            f"fp64 {'yes' if has_fp64(device) else 'no'}  kernels {default_kernels(device)}  "
+            f"{runtime_line(device)}")
+        if not why.usable:
+            lines.append(f"      unusable: {why.reason}; fix: {INSTALL_HINT}")
+    return lines or ["no OpenCL platforms found"]

@@ -1,0 +1,90 @@
+"""A static scene's camera and geometry as float64 arrays: the common ground
+of the device packing (packing.py), the BVH boxes and the NumPy reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..geometry import unit_vectors
+from .reader import Mesh, Scene, Triangle
+
+
+def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(eye, forward, right * half width, up * half height) in float64."""
+    cam, render = scene.camera, scene.render
+    eye = np.asarray(cam.position, dtype=np.float64)
+    forward = unit_vectors(np.subtract(cam.look_at, cam.position))
+    right = unit_vectors(np.cross(forward, cam.up))
+    up = np.cross(right, forward)
+    half_h = math.tan(math.radians(cam.fov) / 2.0)
+    half_w = half_h * render.width / render.height
+    return eye, forward, right * half_w, up * half_h
+
+
+def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All triangles, single and mesh, in float64.
+
+    Returns corners (T,3,3), material (T,), smooth index (T,) into the vertex
+    normals (S,3,3) of smooth mesh faces, -1 for flat ones, and those normals.
+    """
+    corners, materials, smooth_index, smooth = [], [], [], []
+    n_smooth = 0
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            corners.append(np.asarray(obj.vertices, dtype=np.float64)[None])
+            materials.append(np.array([obj.material]))
+            smooth_index.append(np.array([-1]))
+        elif isinstance(obj, Mesh):
+            count = len(obj.corners)
+            corners.append(obj.corners)
+            materials.append(obj.face_materials())
+            if obj.normals is not None:
+                smooth.append(obj.normals)
+                smooth_index.append(np.arange(n_smooth, n_smooth + count))
+                n_smooth += count
+            else:
+                smooth_index.append(np.full(count, -1))
+    if not corners:
+        return (np.zeros((0, 3, 3)), np.zeros(0, np.int32), np.zeros(0, np.int64),
+                np.zeros((0, 3, 3)))
+    return (np.concatenate(corners), np.concatenate(materials).astype(np.int32),
+            np.concatenate(smooth_index), np.concatenate(smooth) if smooth else np.zeros((0, 3, 3)))
+
+
+def primitive_boxes(spheres: list, corners: np.ndarray):
+    """Boxes of triangles and of spheres: (tri_lo, tri_hi, sphere_lo, sphere_hi)."""
+    centers = np.array([s.center for s in spheres], dtype=np.float64).reshape(-1, 3)
+    radii = np.array([s.radius for s in spheres], dtype=np.float64)[:, None]
+    return corners.min(axis=1), corners.max(axis=1), centers - radii, centers + radii
+
+
+def textured_faces(scene: Scene, mesh: Mesh) -> np.ndarray:
+    """The faces of `mesh` that are textured: they have texture coordinates
+    and their material a texture (indices, ascending; none in a scene
+    without textures)."""
+    if mesh.texcoords is None or not scene.textures:
+        return np.zeros(0, np.int64)
+    textured = np.array([m.texture >= 0 for m in scene.materials] + [False])  # [-1]: none
+    return np.flatnonzero(textured[mesh.face_materials()])
+
+
+def scene_texcoords(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The texture coordinates of the triangles (scene_triangles' order)
+    whose material has a texture: an index (T,) into (K, 3, 2) corner
+    coordinates, -1 for the others."""
+    index, coords, count = [], [], 0
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            index.append(np.array([-1]))
+        elif isinstance(obj, Mesh):
+            faces = np.full(len(obj.corners), -1)
+            has = textured_faces(scene, obj)
+            if len(has):
+                faces[has] = count + np.arange(len(has))
+                coords.append(obj.texcoords[has])
+                count += len(has)
+            index.append(faces)
+    return (np.concatenate(index) if index else np.zeros(0, np.int64),
+            np.concatenate(coords) if coords else np.zeros((0, 3, 2)))

@@ -1,0 +1,226 @@
+"""The materials mesh files bring, added to the scene's one material table:
+OBJ's from its MTL libraries (`mtllib`, `usemtl`), glTF's from the file
+itself (mesh_gltf.py maps them to Phong). Each library read once, each
+material (and each texture) added once however many meshes use it, so the
+device sees one table.
+
+A mesh without a scene `material` takes its faces' materials from its
+file; faces before any `usemtl`, and faces whose material cannot be found
+(a missing library, an unknown name: warnings naming the file and line),
+take the default material (the format's defaults: diffuse 0.8 grey). A
+mesh with a scene `material` uses it for every face, and its file's
+libraries are not read. Warnings of one kind are shown CappedWarnings.SHOWN
+times, then counted in one line: a file of 10k unknown names warns in a
+few lines, not 10k.
+"""
+
+from __future__ import annotations
+
+from pathlib import PurePosixPath
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import SceneError
+from ..files import display, quoted
+from ..meshes.mtl import MAX_COLOUR, CappedWarnings, MtlLibrary, parse_mtl
+from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
+
+if TYPE_CHECKING:
+    from ..meshes.load import MeshData
+
+DEFAULT_NAME = "(default)"
+MTL_WARNINGS_SHOWN = 20  # of all the scene's libraries together
+
+
+class FileMaterials:
+    """One scene's materials from mesh files, numbered after its own `first` ones."""
+
+    def __init__(self, reader, first: int, material_type):
+        self.reader = reader  # scene._Reader: read_file (through the ReadPolicy), warnings
+        self.first = first
+        self.material_type = material_type  # scene.Material (scene.py imports this module)
+        self._added: list = []
+        self._index: dict[tuple[str, str], int] = {}    # (library, name) -> material index
+        self._libraries: dict[str, MtlLibrary | None] = {}
+        self._textures: list[Texture] = []
+        self._texture_index: dict[str, int] = {}  # file -> index, -1 when unusable
+        self._texels_held = 0  # of self._textures, kept as they are added
+        self._warnings = CappedWarnings(reader)
+
+    def added(self) -> tuple:
+        return tuple(self._added)
+
+    def textures(self) -> tuple[Texture, ...]:
+        return tuple(self._textures)
+
+    def _add(self, key: tuple[str, str], material) -> int:
+        if key not in self._index:
+            self._added.append(material)
+            self._index[key] = self.first + len(self._added) - 1
+        return self._index[key]
+
+    def default(self) -> int:
+        return self._add(("", DEFAULT_NAME), self.material_type(DEFAULT_NAME))
+
+    def faces(self, file: str, path: str, mesh: MeshData) -> np.ndarray:
+        """(T,) int32 material indices of the mesh's faces."""
+        if mesh.file_materials:
+            return self._brought(file, path, mesh)
+        where = f"{self.reader.source}: {path}.file: {display(file)}"
+        folder = PurePosixPath(file.replace("\\", "/")).parent
+        libraries: dict[str, MtlLibrary] = {}  # each once, however many lines name it
+        for name, line in mesh.obj.mtllibs:
+            library_file = str(folder / name.replace("\\", "/"))
+            if library_file not in self._libraries:
+                self._libraries[library_file] = self._read(library_file, path)
+            library = self._libraries[library_file]
+            if library is None:
+                self._warnings.add(
+                    "mtllib", f"{where}: line {line}: mtllib {quoted(name)}: cannot be read (see "
+                              "above); its materials render as the default",
+                    lambda n, where=where: f"{where}: and {n:,} more mtllib lines that cannot be "
+                                           "read (their materials render as the default)")
+            else:
+                libraries.setdefault(library_file, library)
+        defined: dict[str, tuple[str, object]] = {}  # the first library that defines a name wins
+        for library_file, library in libraries.items():
+            for name, m in library.materials.items():
+                defined.setdefault(name, (library_file, m))
+        lookup = np.empty(len(mesh.obj.material_names) + 1, np.int32)
+        lookup[-1] = self.default()  # faces before any usemtl (index -1)
+        for k, (name, line) in enumerate(zip(mesh.obj.material_names, mesh.obj.material_lines,
+                                             strict=True)):
+            found = defined.get(name)
+            if found is None:
+                self._warnings.add(
+                    "usemtl", f"{where}: line {line}: usemtl {quoted(name)}: no such material "
+                              f"({_listed(libraries)}); its faces render in the default material",
+                    lambda n, where=where: f"{where}: and {n:,} more usemtl names with no such "
+                                           "material (their faces render in the default material)")
+                lookup[k] = lookup[-1]
+                continue
+            library_file, m = found
+            key = (library_file, name)
+            if key not in self._index:
+                # illum 0 draws its colour unlit, and no texture (spec): none read
+                texture = self._texture(library_file, m.map_kd, m.map_kd_line, path) \
+                    if m.map_kd and m.illum != 0 else -1
+                self._add(key, self.material_type(f"{library_file}:{name}", **m.phong(),
+                                                  texture=texture))
+            lookup[k] = self._index[key]
+        return _per_face(lookup, mesh)
+
+    def _brought(self, file: str, path: str, mesh: MeshData) -> np.ndarray:
+        """(T,) int32 material indices of a mesh whose file brings its
+        materials (glTF): each added once per file, its texture too."""
+        lookup = np.empty(len(mesh.file_materials) + 1, np.int32)
+        lookup[-1] = self.default()  # primitives without a material (index -1)
+        for k, m in enumerate(mesh.file_materials):
+            key = (file, m.name)
+            if key not in self._index:
+                texture = -1 if m.texture is None else self._brought_texture(file, m, path)
+                self._add(key, self.material_type(f"{file}:{m.name}",
+                                                  **self._in_range(m, file, path),
+                                                  texture=texture))
+            lookup[k] = self._index[key]
+        return _per_face(lookup, mesh)
+
+    def _in_range(self, material, file: str, path: str) -> dict:
+        """Its Phong keys, the emission clamped to [0, MAX_COLOUR] (glTF's
+        emissiveFactor times its emissiveStrength may be negative or past
+        it) with a warning, as MTL colours are: the spec's colours stay
+        finite and >= 0 in every renderer."""
+        phong = material.phong()
+        emission = tuple(min(max(c, 0.0), MAX_COLOUR) for c in phong["emission"])
+        if emission != tuple(phong["emission"]):
+            self._warnings.add("colour", f"{self.reader.source}: {path}.file: {display(file)}: "
+                                         f"{display(material.name)}: emission outside "
+                                         f"[0, {MAX_COLOUR:g}]: clamped", self._more_colours)
+        return {**phong, "emission": emission}
+
+    def _more_colours(self, n: int) -> str:
+        return f"{self.reader.source}: and {n:,} more materials whose emission was clamped"
+
+    def _brought_texture(self, file: str, material, path: str) -> int:
+        """The index of the texture of a material a mesh file brings (its
+        image's bytes, read by the file's reader under the scene's read
+        policy), or -1 with a warning, as for `map_Kd`."""
+        key = f"{file}#{material.texture_name}"  # an image several materials share: once
+        if key not in self._texture_index:
+            index = -1
+            where = f"{self.reader.source}: {path}.file: {display(file)}: {material.texture_name}"
+            try:
+                index = self._register(decode(material.texture, key, where))
+            except TextureError as exc:
+                self._warnings.add("texture", f"{where}: {exc}; {display(material.name)} renders "
+                                              "untextured", self._more_textures)
+            self._texture_index[key] = index
+        return self._texture_index[key]
+
+    def _register(self, texture: Texture) -> int:
+        """Its index among the scene's textures; TextureError past the scene's texel cap."""
+        if self._texels_held + texture.width * texture.height > MAX_SCENE_TEXELS:
+            raise TextureError(f"the scene's textures would pass {MAX_SCENE_TEXELS:,} texels in "
+                               "all")
+        self._texels_held += texture.width * texture.height
+        self._textures.append(texture)
+        return len(self._textures) - 1
+
+    def _texture(self, library_file: str, file: str, line: int, path: str) -> int:
+        """The index of the texture `file` (relative to the library's folder)
+        names, or -1 (with a warning) when it cannot be read or its header
+        is unusable. Its pixels are decoded when a render needs them."""
+        texture_file = str(PurePosixPath(library_file.replace("\\", "/")).parent /
+                           file.replace("\\", "/"))
+        if texture_file not in self._texture_index:
+            index = -1
+            where = (f"{self.reader.source}: {path}.file: {display(library_file)}: line {line}: "
+                     f"map_Kd {quoted(file)}")
+            try:
+                data = self.reader.read_file(texture_file, f"{path}.file")
+                index = self._register(decode(data, texture_file, where))
+            except SceneError as exc:
+                self._warnings.add("texture", f"{exc}; {display(library_file)}: line {line}: "
+                                              "map_Kd is ignored", self._more_textures)
+            except TextureError as exc:
+                self._warnings.add("texture", f"{where}: {exc}; ignored", self._more_textures)
+            self._texture_index[texture_file] = index
+        return self._texture_index[texture_file]
+
+    def _more_textures(self, n: int) -> str:
+        return (f"{self.reader.source}: and {n:,} more textures that cannot be used (their "
+                "materials render untextured)")
+
+    def _more_mtl(self, n: int) -> str:
+        return f"{self.reader.source}: and {n:,} more warnings from material libraries"
+
+    def _more_libraries(self, n: int) -> str:
+        return f"{self.reader.source}: and {n:,} more material libraries that cannot be read"
+
+    def _read(self, library_file: str, path: str) -> MtlLibrary | None:
+        try:
+            data = self.reader.read_file(library_file, f"{path}.file")
+        except SceneError as exc:
+            self._warnings.add("library", str(exc), self._more_libraries)
+            return None
+        library = parse_mtl(data, display(library_file))
+        for warning in library.warnings:  # many libraries: a few lines in all, too
+            self._warnings.add("mtl", f"{self.reader.source}: {warning}", self._more_mtl,
+                               shown=MTL_WARNINGS_SHOWN)
+        return library
+
+
+def _per_face(lookup: np.ndarray, mesh: MeshData) -> np.ndarray:
+    """(T,) the material index of each face: `lookup` of its file's material
+    index, whose last entry serves the faces without one (-1)."""
+    return lookup[mesh.face_material if mesh.face_material is not None else
+                  np.full(len(mesh.corners), -1)]
+
+
+def _listed(libraries: dict, shown: int = 3) -> str:
+    names = [display(f) for f in list(libraries)[:shown]]
+    if len(libraries) > shown:
+        names.append(f"and {len(libraries) - shown:,} more")
+    return ", ".join(names) or "no mtllib read"
+

@@ -1,0 +1,139 @@
+"""`pycl-render bench`: stage timings and ray throughput, optionally against
+Embree and Mitsuba 3 on the same rays (peers.py)."""
+
+from __future__ import annotations
+
+import time
+
+from ..files import ReadPolicy
+from ..kernel import bvh
+from ..kernel.features import features_for
+from ..opencl.devices import version_line, versions
+from ..opencl.renderer import Renderer
+from ..result import median, mrays_per_s, path_text
+from ..scene.arrays import primitive_boxes, scene_triangles
+from ..scene.reader import Sphere, load_scene
+from . import peers
+
+
+def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
+                compare_embree: bool = False, generic: bool = False,
+                policy: ReadPolicy | None = None, compare_mitsuba: bool = False) -> dict:
+    """Render `path` once to warm up, then `repeat` times; medians of kernel time.
+
+    generic=True builds every feature in (all primitives, lights, smooth
+    normals, BVH) instead of only what the scene uses: the baseline for the
+    gain of specialisation.
+    """
+    start = time.perf_counter()
+    scene = load_scene(path, policy)
+    if changes:
+        scene = scene.with_render(**changes)
+    scene = scene.at_frame(1)
+    load_s = time.perf_counter() - start
+    features = features_for(scene)
+    if generic:
+        features = features.generic()
+    _, program_s = renderer.program(features)
+    # Packed and uploaded once (the BVH built or found in the cache), reused by the renders.
+    packed, _, _ = renderer.upload(scene, features)
+    warm = renderer.render(scene, features)
+    runs = [renderer.render(scene, features) for _ in range(repeat)]
+    primary_s = median(r.stage_s["primary"] for r in runs)
+    shade_s = median(r.stage_s["shade"] for r in runs)
+    total_s = median(r.stage_s["primary"] + r.stage_s["shade"] for r in runs)
+    rays = warm.rays
+    triangles = len(packed.triangle_order)
+    ran = warm.features  # resolved: the kernel path and its lanes
+    result = {
+        "scene": str(path),
+        "device": renderer.label,
+        "versions": versions(renderer.device),
+        "kernels": ran.kernels,
+        "lanes": ran.lanes,
+        "ray_bvh": ran.ray_bvh,
+        "local_size": renderer.local_size,
+        "width": scene.render.width,
+        "height": scene.render.height,
+        "samples": scene.render.samples,
+        "build": "generic" if generic else "specialised",
+        "triangles": triangles,
+        "rays": dict(rays),
+        "build_s": {"load": load_s, "program": program_s,
+                    "accel": packed.bvh.build_s if packed.bvh is not None else 0.0},
+        "stage_s": {"primary": primary_s, "shade": shade_s, "total": total_s},
+        "mrays_per_s": mrays_per_s(rays, primary_s, shade_s, total_s),
+    }
+    if packed.bvh is not None:
+        spheres = [o for o in scene.objects if isinstance(o, Sphere)]
+        boxes = primitive_boxes(spheres, scene_triangles(scene)[0])  # for the comparison build only
+        result["accel"] = {
+            "nodes": len(packed.bvh_nodes),
+            "layout": {"wide": "8-wide", "binary": "binary",
+                       "wide_quantised": "8-wide quantised"}[ran.tree_layout],
+            "depth": packed.bvh.wide_depth,
+            "binary_depth": packed.bvh.depth,
+            "bytes_per_triangle": packed.triangle_bytes() / triangles if triangles else None,
+            "normal_bytes_per_triangle": packed.normal_bytes() / triangles if triangles else None,
+            "sah_cost": packed.bvh.sah_cost,
+            "sah_cost_median_split": bvh.build(*boxes,
+                                               params=bvh.BvhParams(split="median")).sah_cost,
+        }
+    if compare_embree or compare_mitsuba:
+        rays = peers.same_rays(renderer, scene, repeat)
+        if compare_embree:
+            result["embree"] = peers.compare_with_embree(renderer, rays, repeat)
+        if compare_mitsuba:
+            result["mitsuba"] = peers.compare_with_mitsuba(renderer, rays, repeat)
+    return result
+
+
+def format_result(r: dict) -> list[str]:
+    b, s, m = r["build_s"], r["stage_s"], r["mrays_per_s"]
+    lines = [
+        f"{r['scene']}: {r['width']}x{r['height']}, {r['samples']} spp, "
+        f"{r['triangles']} triangles, {r['device']}",
+        f"  versions {version_line(r['versions'])}, local size {r['local_size'] or 'driver'}, "
+        f"kernels {path_text(r['kernels'], r['lanes'], r.get('ray_bvh'))}",
+        f"  build   load {b['load']:.3f} s  program {b['program']:.3f} s  accel {b['accel']:.3f} s",
+        f"  stages  primary {s['primary']:.4f} s  shade {s['shade']:.4f} s  "
+        f"total {s['total']:.4f} s",
+        f"  rays    primary {r['rays']['primary']}  shadow {r['rays']['shadow']}",
+        f"  Mrays/s primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  total {m['total']:.1f}",
+    ]
+    if "accel" in r:
+        a = r["accel"]
+        per_triangle = (f"{a['bytes_per_triangle']:.1f} B/triangle "
+                        f"(+{a['normal_bytes_per_triangle']:.1f} vertex normals), "
+                        if a["bytes_per_triangle"] else "")
+        depth = a["binary_depth"] if a["layout"] == "binary" else a["depth"]
+        lines.append(f"  bvh     {a['nodes']} {a['layout']} nodes, depth {depth}, "
+                     f"{per_triangle}SAH cost {a['sah_cost']:.1f} "
+                     f"(median split: {a['sah_cost_median_split']:.1f})")
+    if "embree" in r:
+        e = r["embree"]
+        lines.append(
+            f"  embree  primary: ours {e['mrays_per_s']:.1f} Mrays/s, "
+            f"Embree {e['embree_mrays_per_s']['1']:.1f} (1 thread) / "
+            f"{e['embree_mrays_per_s']['2']:.1f} (2 threads): ratio {e['ratio']:.2f}x; "
+            f"hits {e['hits']} vs {e['embree_hits']}")
+        if "shadow" in e:
+            sh = e["shadow"]
+            lines.append(
+                f"          shadow: {sh['rays']} rays, ours {sh['mrays_per_s']:.1f} Mrays/s, "
+                f"Embree {sh['embree_mrays_per_s']['1']:.1f} / "
+                f"{sh['embree_mrays_per_s']['2']:.1f}: ratio {sh['ratio']:.2f}x; "
+                f"occluded {sh['occluded']} vs {sh['embree_occluded']}")
+    if "mitsuba" in r:
+        mt, f = r["mitsuba"], r["mitsuba"]["frame"]
+        lines.append(
+            f"  mitsuba primary: ours {mt['mrays_per_s']:.1f} Mrays/s, Mitsuba "
+            f"{mt['version']} {mt['variant']} packet {mt['mitsuba_mrays_per_s']:.1f} "
+            f"({mt['threads']} threads): ratio {mt['primary_ratio']:.2f}x; "
+            f"hits {mt['hits']} vs {mt['mitsuba_hits']}")
+        lines.append(
+            f"          frame ({f['lights']} lights, triangles only): ours {f['render_s']:.4f} s "
+            f"(kernels {f['kernel_s']:.4f} s), Mitsuba direct {f['mitsuba_s']:.4f} s: "
+            f"ratio {f['ratio']:.2f}x")
+    return lines
+

@@ -1,0 +1,130 @@
+"""`pycl-render info`: what a scene holds, per object and in total, before
+anything is rendered: bounds, triangle and vertex counts, materials and
+textures, shading, each mesh's file format, the device memory it will take
+and the features its program compiles."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..files import display
+from ..kernel import memory
+from ..kernel.features import Features, features_for
+from ..kernel.tiles import Tiles
+from ..opencl.renderer import band_pixels
+from ..resources import gib
+from ..scene.framing import object_bounds, scene_bounds
+from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
+
+FEATURE_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
+                 "shadows", "bvh", "textures")
+LANES = 8  # the packet width memory is estimated for (the device decides: 8 or 16)
+
+
+def _vec(v) -> list[float]:
+    return [float(x) for x in v]
+
+
+def object_info(scene: Scene, index: int) -> dict[str, Any]:
+    obj = scene.objects[index]
+    kind = type(obj).__name__.lower()
+    entry: dict[str, Any] = {"index": index, "type": kind}
+    bounds = object_bounds(obj)
+    if bounds is not None:
+        entry["bounds"] = [_vec(bounds[0]), _vec(bounds[1])]
+    if isinstance(obj, (Sphere, Plane, Triangle)):
+        entry["materials"] = {scene.materials[obj.material].name: 1}
+        entry["triangles"] = 1 if isinstance(obj, Triangle) else 0
+        return entry
+    assert isinstance(obj, Mesh)
+    counts = Counter(np.asarray(obj.face_materials()).tolist())
+    entry.update(file=str(obj.file), format=mesh_format(obj.file), triangles=len(obj.corners),
+                 vertices=obj.vertices,
+                 shading="smooth" if obj.shaded_smooth else "flat",
+                 texcoords=obj.texcoords is not None,
+                 materials={scene.materials[k].name: n for k, n in sorted(counts.items())})
+    return entry
+
+
+def mesh_format(file) -> str:
+    """The format of a mesh file, as its extension names it ("obj", "ply",
+    "stl", "gltf", "glb"): the extension picks the reader."""
+    return Path(file).suffix.lower().lstrip(".")
+
+
+def scene_info(scene: Scene) -> dict[str, Any]:
+    features = features_for(scene)
+    tiles = Tiles(scene.render.width, scene.render.height, LANES, features.tile_width)
+    estimate = memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles, LANES))
+    bounds = scene_bounds(scene.objects)
+    objects = [object_info(scene, i) for i in range(len(scene.objects))]
+    return {
+        "scene": scene.source,
+        "objects": objects,
+        "total": {"objects": len(objects),
+                  "triangles": sum(o.get("triangles", 0) for o in objects),
+                  "vertices": sum(o.get("vertices", 0) for o in objects),
+                  "bounds": None if bounds is None else [_vec(bounds[0]), _vec(bounds[1])],
+                  "materials": len(scene.materials), "lights": len(scene.lights)},
+        "device_bytes": estimate.device_bytes, "host_bytes": estimate.host_bytes,
+        "features": _features(features),
+        "samples": scene.render.samples,
+        "camera": {"position": _vec(scene.camera.position),
+                   "look_at": _vec(scene.camera.look_at), "fov": scene.camera.fov},
+    }
+
+
+def _features(f: Features) -> dict[str, Any]:
+    return {"compiled": [name for name in FEATURE_FLAGS if getattr(f, name)],
+            "model": f.model, "precision": f.precision, "triangle_test": f.triangle_test}
+
+
+def _box(bounds) -> str:
+    if bounds is None:
+        return "unbounded"
+    lo, hi = bounds
+    return (f"[{', '.join(f'{x:.4g}' for x in lo)}] .. [{', '.join(f'{x:.4g}' for x in hi)}]"
+            f"  (size {', '.join(f'{b - a:.4g}' for a, b in zip(lo, hi, strict=True))})")
+
+
+MATERIALS_LISTED = 20  # per object: a mesh may name thousands
+
+
+def format_info(info: dict[str, Any]) -> list[str]:
+    """The text `info` prints. Every name that comes from a file (the
+    scene's, a mesh's, MTL material names) is escaped: none may reach the
+    terminal as a control sequence."""
+    lines = [display(info["scene"], 200)]
+    for o in info["objects"]:
+        head = f"  objects[{o['index']}] {o['type']}"
+        if o["type"] == "mesh":
+            head += (f" {display(o['file'], 200)} ({o['format']}): {o['triangles']:,} triangles, "
+                     f"{o['vertices']:,} vertices, "
+                     f"{o['shading']}{', texture coordinates' if o['texcoords'] else ''}")
+        lines.append(head)
+        lines.append(f"    bounds     {_box(o.get('bounds'))}")
+        named = list(o["materials"].items())
+        mats = ", ".join(f"{display(name)} ({n:,} faces)" if o["type"] == "mesh" else
+                         display(name) for name, n in named[:MATERIALS_LISTED])
+        if len(named) > MATERIALS_LISTED:
+            mats += f", and {len(named) - MATERIALS_LISTED:,} more"
+        lines.append(f"    materials  {mats}")
+    t = info["total"]
+    lines.append(f"  total      {t['objects']} objects, {t['triangles']:,} triangles, "
+                 f"{t['vertices']:,} mesh vertices, {t['materials']} materials, "
+                 f"{t['lights']} lights")
+    lines.append(f"  bounds     {_box(t['bounds'])}")
+    c = info["camera"]
+    lines.append(f"  camera     position [{', '.join(f'{x:.4g}' for x in c['position'])}], "
+                 f"look_at [{', '.join(f'{x:.4g}' for x in c['look_at'])}], fov {c['fov']:g}")
+    lines.append(f"  memory     device {gib(info['device_bytes'])}, host "
+                 f"{gib(info['host_bytes'])} (estimated)")
+    f = info["features"]
+    lines.append(f"  program    {' '.join(f['compiled']) or 'no primitives'}; {f['model']}, "
+                 f"{f['precision']}, {f['triangle_test']} triangles, "
+                 f"{info['samples']} spp")
+    return lines
