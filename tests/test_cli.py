@@ -15,7 +15,8 @@ from conftest import DEVICES, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
 from pycl_render.errors import OutputError
-from pycl_render.output.image import encode_8bit, read_pfm
+from pycl_render.output.encode import encode_8bit
+from pycl_render.output.pfm import read_pfm
 
 TIMING_KEYS = {"scene", "renderer", "device", "load_s", "build_s", "render_s", "write_s"}
 DEVICE_TIMING_KEYS = TIMING_KEYS | {"kernel_s", "copy_s"}  # OpenCL renders' profiled share
@@ -188,13 +189,13 @@ def test_a_run_that_cannot_start_creates_nothing(tmp_path, scene_file):
 def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path, scene_file):
     script = f"""
 import os, signal, sys, time
-from pycl_render.output import image
+from pycl_render.output import npy
 from pycl_render.cli import main
-def rows(self, y, linear):
+def rows(self, y, linear, passes_band=None):
     self.f.write(b"partial")
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(30)
-image._Npy.rows = rows
+npy.NpyEncoder.rows = rows
 sys.exit(main(["render", {str(scene_file)!r}, "-o", {str(tmp_path / "x.npy")!r}, "--reference",
                "--width", "4", "--height", "4"]))
 """

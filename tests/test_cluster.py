@@ -89,7 +89,7 @@ def test_a_worker_killed_mid_run_loses_no_frame(tmp_path, monkeypatch):
 WRITER = """
 import os, sys, time
 from pathlib import Path
-from pycl_render.files import create_temporary
+from pycl_render.output.atomic import create_temporary
 fd, tmp = create_temporary(Path(sys.argv[1]))
 past = time.time() - 60
 os.utime(tmp, (past, past))

@@ -17,14 +17,9 @@ from conftest import base_scene
 
 from pycl_render import SceneError, load_scene
 from pycl_render.cli import main
-from pycl_render.files import (
-    ALLOW_PATHS_ENV,
-    MAX_FILE_BYTES_ENV,
-    ReadPolicy,
-    create_temporary,
-    quoted,
-    remove_stale_temporaries,
-)
+from pycl_render.files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
+from pycl_render.output.atomic import create_temporary, remove_stale_temporaries
+from pycl_render.text import quoted
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
 SECRET = "root:x:0:0:SECRET-LINE-THAT-MUST-NOT-LEAK:/root:/bin/bash"
@@ -163,7 +158,7 @@ def test_keys_with_control_characters_give_one_line(tmp_path):
 WRITER = """
 import os, sys, time
 from pathlib import Path
-from pycl_render.files import create_temporary
+from pycl_render.output.atomic import create_temporary
 fd, tmp = create_temporary(Path(sys.argv[1]))
 print(tmp, flush=True)
 if sys.argv[2] == "hold":

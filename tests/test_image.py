@@ -18,15 +18,12 @@ import pytest
 from pycl_render import SceneError, UserError, scene_from_dict
 from pycl_render.cli import main
 from pycl_render.meshes.textures import SRGB_TO_LINEAR
-from pycl_render.output.image import (
-    IDAT_BYTES,
-    ImageWriter,
-    atomic_write,
-    encode_8bit,
-    is_complete_image,
-    read_pfm,
-    write_image,
-)
+from pycl_render.output.atomic import atomic_write
+from pycl_render.output.complete import is_complete_image
+from pycl_render.output.encode import encode_8bit
+from pycl_render.output.pfm import read_pfm
+from pycl_render.output.png import IDAT_BYTES
+from pycl_render.output.writer import ImageWriter, write_image
 
 
 def test_encode_8bit_formula():
@@ -44,7 +41,7 @@ def test_encode_8bit_formula():
 def test_float32_images_are_encoded_as_the_float64_formula(gamma):
     # float32 bands are looked up (_StepTable), not computed: the same bytes
     # where it matters most, on each side of every step, and anywhere else.
-    from pycl_render.output.image import _StepTable
+    from pycl_render.output.encode import _StepTable
 
     table = _StepTable.of(gamma)
     assert (table is None) == (gamma == 0.4)  # two steps in a group: the formula serves
@@ -368,10 +365,10 @@ def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, mon
     # name left a 201 MB .tmp once in 25 tries: now no interrupt can land there.
     import signal
 
-    from pycl_render.output import image
+    from pycl_render.output import atomic
 
     held = []
-    real_open, real_unlink = image.os.open, image.Path.unlink
+    real_open, real_unlink = atomic.os.open, atomic.Path.unlink
 
     def note(call):
         def wrapper(*args, **kwargs):
@@ -379,10 +376,10 @@ def test_interrupts_wait_while_a_temporary_file_is_made_or_removed(tmp_path, mon
             return call(*args, **kwargs)
         return wrapper
 
-    monkeypatch.setattr(image.os, "open", note(real_open))
-    monkeypatch.setattr(image.Path, "unlink", note(real_unlink))
+    monkeypatch.setattr(atomic.os, "open", note(real_open))
+    monkeypatch.setattr(atomic.Path, "unlink", note(real_unlink))
     with pytest.raises(RuntimeError):
-        with image.atomic_file(tmp_path / "a.bin") as f:
+        with atomic.atomic_file(tmp_path / "a.bin") as f:
             f.write(b"partial")
             raise RuntimeError
     assert held == [True, True] and list(tmp_path.iterdir()) == []
@@ -402,7 +399,7 @@ def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
     import signal
     import threading
 
-    from pycl_render.output.image import _interrupts_held
+    from pycl_render.output.atomic import interrupts_held
 
     go = threading.Event()
     receiver = threading.Thread(
@@ -410,22 +407,10 @@ def test_an_interrupt_inside_a_held_block_acts_as_it_ends():
     receiver.start()
     done = []
     with pytest.raises(KeyboardInterrupt):
-        with _interrupts_held():
+        with interrupts_held():
             go.set()
             receiver.join()
             for _ in range(10000):  # many bytecodes, where a handler would run
                 done.append(1)
             done.append("end")
     assert done[-1] == "end" and signal.getsignal(signal.SIGINT) is signal.default_int_handler
-
-
-def test_an_exclusive_write_keeps_the_file_already_there(tmp_path):
-    # --shared-output: a frame rendered twice (its task retried) is written once.
-    from pycl_render.output.image import atomic_file
-
-    path = tmp_path / "frame.png"
-    with atomic_file(path, exclusive=True) as f:
-        f.write(b"first")
-    with atomic_file(path, exclusive=True) as f:
-        f.write(b"second")
-    assert path.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["frame.png"]

@@ -154,7 +154,7 @@ def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, mo
     import errno
 
     from pycl_render.errors import OutputError
-    from pycl_render.output import image
+    from pycl_render.output import atomic
 
     class FullDisk:
         """A file on a disk that fills up after 100 bytes."""
@@ -175,7 +175,7 @@ def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, mo
             self.f.close()
 
     fdopen = os.fdopen
-    monkeypatch.setattr(image.os, "fdopen", lambda fd, mode: FullDisk(fdopen(fd, mode)))
+    monkeypatch.setattr(atomic.os, "fdopen", lambda fd, mode: FullDisk(fdopen(fd, mode)))
     (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "x.npy"), FakeRenderer)
     assert isinstance(result.error, OutputError)
     assert str(result.error) == f"{tmp_path / 'x.npy'}: cannot write: No space left on device"

@@ -13,7 +13,9 @@ import pytest
 from conftest import base_scene
 
 from pycl_render.cli import main
-from pycl_render.output.image import ImageWriter, is_complete_output, pass_path, write_image
+from pycl_render.output.complete import is_complete_output
+from pycl_render.output.sidecars import pass_path
+from pycl_render.output.writer import ImageWriter, write_image
 from pycl_render.scene.passes import ID_PASSES, PASSES, miss_array, pass_dtype, pass_shape
 
 H, W = 5, 7

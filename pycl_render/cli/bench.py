@@ -6,7 +6,7 @@ import argparse
 import json
 
 from ..errors import UserError
-from ..output.image import atomic_write
+from ..output.atomic import atomic_write
 from ..scene.reader import load_scene
 from . import options
 

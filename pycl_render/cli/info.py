@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from ..files import printable
+from ..text import printable
 from . import options
 from .scene_list import each_scene
 

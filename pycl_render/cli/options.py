@@ -9,17 +9,10 @@ import os
 from pathlib import Path
 
 from ..errors import UserError
-from ..files import (
-    ALLOW_PATHS_ENV,
-    MAX_FILE_BYTES_ENV,
-    ReadPolicy,
-    display,
-    name_too_long,
-    printable,
-    quoted,
-)
+from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
 from ..jobs.loop import check_output_file
 from ..kernel.memory import parse_size
+from ..output.atomic import name_too_long
 from ..scene.reader import (
     KERNEL_PATHS,
     MAX_SAMPLES,
@@ -29,6 +22,7 @@ from ..scene.reader import (
     RAY_BVHS,
     TRIANGLE_TESTS,
 )
+from ..text import display, printable, quoted
 
 
 def add_allow_path(parser: argparse.ArgumentParser) -> None:

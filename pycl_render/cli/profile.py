@@ -8,7 +8,7 @@ import json
 import sys
 
 from ..errors import UserError
-from ..output.image import atomic_write
+from ..output.atomic import atomic_write
 from ..scene.reader import load_scene
 from . import options
 

@@ -10,7 +10,6 @@ import sys
 import time
 
 from ..errors import SceneError, UserError
-from ..files import remove_stale_temporaries
 from ..jobs.batch import (
     Progress,
     expand_inputs,
@@ -20,7 +19,8 @@ from ..jobs.batch import (
     write_line,
 )
 from ..jobs.loop import JobResult, plan_batch, run_jobs
-from ..output.image import FORMATS, atomic_write
+from ..output.atomic import atomic_write, remove_stale_temporaries
+from ..output.formats import SUFFIXES
 from ..scene.passes import PASSES, normalise
 from . import options
 
@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
                         "<OUT stem>_0001<ext> ... beside it. Otherwise, or ending in '/', a "
                         "directory (created if missing) receiving <scene stem>.<--format> and "
                         "<stem>_0001.<--format> ...")
-    p.add_argument("--format", choices=[f[1:] for f in FORMATS],
+    p.add_argument("--format", choices=[f[1:] for f in SUFFIXES],
                    help="the image format of a directory -o (default png)")
     p.add_argument("--exr-half", action="store_true",
                    help=".exr outputs in 16-bit half floats (half the size; values up to 65504, "

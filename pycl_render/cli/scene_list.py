@@ -10,9 +10,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..errors import SceneError, UserError
-from ..files import printable, quoted
 from ..jobs.batch import expand_inputs
 from ..scene.reader import Scene, load_scene
+from ..text import printable, quoted
 from . import options
 
 

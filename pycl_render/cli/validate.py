@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..files import display, printable
 from ..scene.reader import check_extent
+from ..text import display, printable
 from . import options
 from .scene_list import each_scene
 

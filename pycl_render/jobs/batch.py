@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import UserError
-from ..files import STOP_SIGNALS, printable, quoted
+from ..output.atomic import STOP_SIGNALS
+from ..text import printable, quoted
 
 SCENE_SUFFIXES = (".toml", ".json")
 

@@ -31,9 +31,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
-from ..files import quoted, remove_stale_temporaries
+from ..output.atomic import remove_stale_temporaries
 from ..output.camera import camera_json
-from ..output.image import pass_file_dtype, write_image
+from ..output.npy import pass_file_dtype
+from ..output.writer import write_image
+from ..text import quoted
 from .loop import Job, JobResult, ResultLog, make_folders, memory_refusals, run_job, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"

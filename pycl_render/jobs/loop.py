@@ -17,19 +17,17 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError, SceneError, UserError
-from ..files import ReadPolicy, display, name_too_long, quoted, remove_stale_temporaries
+from ..files import ReadPolicy
 from ..kernel import memory
+from ..output.atomic import name_too_long, remove_stale_temporaries
 from ..output.camera import camera_json
-from ..output.image import (
-    FORMATS,
-    PASS_FORMATS,
-    ImageWriter,
-    is_complete_output,
-    require_format,
-    sidecar_paths,
-)
+from ..output.complete import is_complete_output
+from ..output.formats import DEFAULT_SUFFIX, HALF_SUFFIXES, PASS_SUFFIXES, SUFFIXES, require_format
+from ..output.sidecars import sidecar_paths
+from ..output.writer import ImageWriter
 from ..resources import available_host_bytes
 from ..scene.reader import Scene, check_extent, load_scene
+from ..text import display, quoted
 from .batch import FrameRanges
 
 
@@ -116,15 +114,16 @@ def output_paths(scenes: list[Scene], output: str | Path,
     as_folder = str(output).endswith(("/", os.sep))  # Path() drops the slash that says so
     output = Path(output)
     suffix = output.suffix.lower()
-    why = name_too_long(output, folder=as_folder or suffix not in FORMATS)
+    why = name_too_long(output, folder=as_folder or suffix not in SUFFIXES)
     if why:
         raise UserError(f"{display(str(output), 80)}: {why}")
-    if output.name.lower() in FORMATS and not as_folder:  # '.png' would become a folder
+    if output.name.lower() in SUFFIXES and not as_folder:  # '.png' would become a folder
         raise UserError(f"{output}: -o needs a name before the extension (e.g. image{output.name})")
-    if suffix in FORMATS and not as_folder:  # an image extension means one file
+    if suffix in SUFFIXES and not as_folder:  # an image extension means one file
         if inputs > 1:
+            kinds = "|".join(x[1:] for x in SUFFIXES)
             raise UserError(f"{output}: an image file takes one scene, not {inputs}: give a "
-                            f"directory, with --format png|npy|pfm|exr for its images")
+                            f"directory, with --format {kinds} for its images")
         if fmt is not None and fmt != suffix:
             raise UserError(f"{output}: --format {fmt[1:]} contradicts the extension {suffix}")
         if output.is_dir():
@@ -136,10 +135,10 @@ def output_paths(scenes: list[Scene], output: str | Path,
         if inputs == 1 and suffix and not output.is_dir() and not output.exists() and \
                 not as_folder:
             raise UserError(f"{output}: unsupported output format {output.suffix!r} "
-                            f"(use {', '.join(FORMATS)}, or a directory)")
+                            f"(use {', '.join(SUFFIXES)}, or a directory)")
         if output.exists() and not output.is_dir():
             raise UserError(_not_a_folder(output, inputs))
-        folder, files = output, [(s.stem, fmt or ".png") for s in scenes]
+        folder, files = output, [(s.stem, fmt or DEFAULT_SUFFIX) for s in scenes]
     check_folder(folder)
     targets = []
     for scene, (stem, ext) in zip(scenes, files, strict=True):
@@ -176,12 +175,12 @@ def _not_a_folder(output: Path, inputs: int) -> str:
                 f"or a directory to write into")
     if not output.is_file():
         return (f"{output}: not a regular file or a directory (a device, pipe or socket): -o "
-                f"names an image file ({', '.join(FORMATS)}) or a directory to write into; to "
+                f"names an image file ({', '.join(SUFFIXES)}) or a directory to write into; to "
                 f"render without keeping the images, use pycl-render bench")
     if inputs > 1:
         return f"{output}: -o must be a directory when rendering several scenes"
     return (f"{output}: an existing file without an image extension: -o names an image file "
-            f"({', '.join(FORMATS)}) or a directory")
+            f"({', '.join(SUFFIXES)}) or a directory")
 
 
 def check_folder(folder: Path) -> None:
@@ -270,13 +269,15 @@ def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | 
     for output_file in suffixes.values():
         require_format(output_file)
     for job in jobs:
-        if job.scene.render.passes and job.output.suffix.lower() not in PASS_FORMATS:
+        if job.scene.render.passes and job.output.suffix.lower() not in PASS_SUFFIXES:
             raise UserError(f"{job.output}: {job.output.suffix} holds one colour image: write "
                             f"the passes {', '.join(job.scene.render.passes)} with "
-                            f"{', '.join(f[1:] for f in PASS_FORMATS)} (-o NAME.exr, or --format)")
+                            f"{', '.join(f[1:] for f in PASS_SUFFIXES)} (-o NAME.exr, or --format)")
     _check_beside(jobs, reserved)
-    if exr_half and set(suffixes) - {".exr"}:
-        raise UserError("--exr-half: applies to .exr outputs only (-o NAME.exr, or --format exr)")
+    if exr_half and set(suffixes) - set(HALF_SUFFIXES):
+        kinds = ", ".join(HALF_SUFFIXES)
+        raise UserError(f"--exr-half: applies to {kinds} outputs only (-o NAME.exr, or --format "
+                        "exr)")
     return Plan(jobs, broken)
 
 
@@ -402,7 +403,7 @@ def _already_there(job: Job) -> bool:
 def make_folders(jobs: Iterable[Job]) -> None:
     """The output folders of `jobs`, created (only once a run can start: a
     run that cannot creates nothing), less the temporary files that killed
-    runs left in them (files.remove_stale_temporaries)."""
+    runs left in them (atomic.remove_stale_temporaries)."""
     for folder in dict.fromkeys(job.output.parent for job in jobs):
         try:
             folder.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..files import quoted
+from ..text import quoted
 from .obj import ObjData, ObjError
 
 

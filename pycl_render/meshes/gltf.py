@@ -44,8 +44,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..files import ReadError, display, quoted
+from ..files import ReadError
 from ..resources import available_host_bytes, gib
+from ..text import display, quoted
 from .arrays import FileMaterial, MeshFile, check_finite, obj_data
 from .obj import ObjError
 

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import display
 from ..geometry import edges_and_normals, is_degenerate, length2, unit_normals
 from ..resources import available_host_bytes, gib
+from ..text import display
 from .formats import FileMaterial, parse_mesh
 from .obj import ObjData, ObjError
 

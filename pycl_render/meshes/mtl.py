@@ -19,7 +19,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ..files import quoted
+from ..text import quoted
 from .obj import decode, logical_lines, parse_number, short
 
 MAX_COLOUR = 1e12  # as scene.MAX_COLOUR

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..files import quoted
+from ..text import quoted
 
 SKIPPED = {"o", "g", "l", "p", "vp"}
 # Free-form geometry (OBJ spec, section B): skipped, and counted for a warning.

@@ -28,7 +28,7 @@ import numpy as np
 import pyopencl as cl
 
 from ..errors import BuildError, DeviceError
-from ..output.image import atomic_write
+from ..output.atomic import atomic_write
 from ..scene.reader import Mesh, Scene, scene_from_dict
 from .devices import signature
 

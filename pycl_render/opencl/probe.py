@@ -113,7 +113,7 @@ def _from_json(entry) -> Health | None:
 
 
 def _write_cache(answers: dict[str, Health]) -> None:
-    from ..output.image import atomic_write
+    from ..output.atomic import atomic_write
 
     cached = _read_cache()
     cached.update({key: dataclasses.asdict(h) for key, h in answers.items()})

@@ -22,9 +22,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SceneError
-from ..files import display, quoted
 from ..meshes.mtl import MAX_COLOUR, CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
+from ..text import display, quoted
 
 if TYPE_CHECKING:
     from ..meshes.load import MeshData

@@ -25,9 +25,10 @@ import numpy as np
 
 from .. import constants
 from ..errors import SceneError
-from ..files import MAX_SCENE_BYTES, ReadError, ReadPolicy, display, quoted, read_regular
+from ..files import MAX_SCENE_BYTES, ReadError, ReadPolicy, read_regular
 from ..geometry import degenerate_triangles
 from ..resources import available_host_bytes, gib
+from ..text import display, quoted
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .file_materials import FileMaterials
 from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds

@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-from ..files import display
 from ..kernel import memory
 from ..kernel.features import Features, features_for
 from ..kernel.tiles import Tiles
@@ -19,6 +18,7 @@ from ..opencl.renderer import band_pixels
 from ..resources import gib
 from ..scene.framing import object_bounds, scene_bounds
 from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
+from ..text import display
 
 FEATURE_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
                  "shadows", "bvh", "textures")

@@ -276,7 +276,7 @@ def format_side_by_side(profiles: list[dict[str, Any]]) -> list[str]:
 
 
 def write_trace(path, events: list[dict[str, Any]]) -> None:
-    from ..output.image import atomic_write
+    from ..output.atomic import atomic_write
 
     text = json.dumps({"traceEvents": events, "displayTimeUnit": "ms"}) + "\n"
     atomic_write(path, lambda f: f.write(text.encode()))

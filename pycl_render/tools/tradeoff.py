@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import SceneError, UserError
 from ..kernel.features import Features, features_for
-from ..output.image import encode_8bit
+from ..output.encode import encode_8bit
 from ..reference.renderer import render_reference
 from ..scene.reader import PRECISIONS, TRIANGLE_TESTS, Scene, check_extent
 

@@ -33,7 +33,7 @@ def write_plot(rows: list[dict], path: Path) -> None:
     """The plot of `rows` (tradeoff.measure's) as a PNG at `path`."""
     import matplotlib.pyplot as plt
 
-    from ..output.image import atomic_write
+    from ..output.atomic import atomic_write
 
     fig = figure(rows)
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=DPI))
