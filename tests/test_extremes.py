@@ -195,9 +195,9 @@ def test_the_smallest_feature_each_precision_resolves(tree_renderer, at, precisi
 def test_the_largest_exponents_keep_the_highlights_centre(tree_renderer):
     # R.V = 1 and Vl.D = 1 exactly: camera and spot light on the axis of a
     # plane, at the centre pixel of an odd image. At their bound
-    # (scene.MAX_EXPONENT) 1^n is 1; past float32's range an exponent was
+    # (limits.MAX_EXPONENT) 1^n is 1; past float32's range an exponent was
     # inf in fp32, inf * log2(1) NaN, and that one pixel spoiled the image.
-    from pycl_render.scene.reader import MAX_EXPONENT
+    from pycl_render.limits import MAX_EXPONENT
 
     scene = scene_from_dict({
         "render": {"width": 65, "height": 65},

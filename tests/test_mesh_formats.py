@@ -4,7 +4,7 @@ external buffers, GLB) reads back to the OBJ reader's triangles; public
 models read as an independent reader (plyfile) or their other format reads
 them; hostile files (counts that lie, cut-short binaries, indices and
 offsets out of range, NaN, bad URIs) and random corruptions end in a
-one-line ObjError or in valid arrays, within each reader's memory bound."""
+one-line MeshError or in valid arrays, within each reader's memory bound."""
 
 from __future__ import annotations
 
@@ -24,16 +24,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pycl_render.files import ReadError
-from pycl_render.meshes import formats as mesh_formats
-from pycl_render.meshes import gltf as mesh_gltf
-from pycl_render.meshes import load as obj
-from pycl_render.meshes import obj as obj_parse
-from pycl_render.meshes import ply as mesh_ply
-from pycl_render.meshes import stl as mesh_stl
+from pycl_render.meshes import formats, gltf, load, obj, ply, stl
+from pycl_render.meshes.arrays import MeshError
 from pycl_render.scene.reader import Transform
 
 DATA = Path(__file__).parent / "data" / "meshes"
-ICO = obj_parse.parse((SCENES / "meshes" / "icosphere.obj").read_bytes(), "icosphere.obj")
+ICO = obj.parse((SCENES / "meshes" / "icosphere.obj").read_bytes(), "icosphere.obj")
 
 
 def corners(parsed) -> np.ndarray:
@@ -145,7 +141,7 @@ def ico_gltf(**options):
 
 @pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
 def test_ply_icosphere_matches_the_obj(fmt):
-    parsed = mesh_ply.parse(ply_bytes(ICO.positions, ICO.faces, fmt), "ico.ply").obj
+    parsed = ply.parse(ply_bytes(ICO.positions, ICO.faces, fmt), "ico.ply")
     np.testing.assert_array_equal(parsed.positions, ICO.positions)
     np.testing.assert_array_equal(parsed.faces, ICO.faces)
     assert (parsed.face_material == -1).all() and not parsed.material_names
@@ -155,17 +151,17 @@ def test_ply_polygons_fan_as_obj_polygons_do():
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 1.5, 0]], float)
     text = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in square.tolist()) + \
         "f 1 2 3 5 4\nf 1 2 3\n"
-    want = obj_parse.parse(text.encode(), "p.obj")
+    want = obj.parse(text.encode(), "p.obj")
     for fmt in ("ascii", "binary_little_endian"):
-        got = mesh_ply.parse(ply_bytes(square, [[0, 1, 2, 4, 3], [0, 1, 2]], fmt), "p.ply").obj
+        got = ply.parse(ply_bytes(square, [[0, 1, 2, 4, 3], [0, 1, 2]], fmt), "p.ply")
         np.testing.assert_array_equal(got.faces, want.faces)
 
 
 def test_ply_normals_are_read_and_float_columns_keep_their_precision():
     normals = ICO.positions / np.linalg.norm(ICO.positions, axis=1, keepdims=True)
     for fmt in ("ascii", "binary_little_endian"):
-        got = mesh_ply.parse(ply_bytes(ICO.positions, ICO.faces, fmt, "float", normals),
-                             "n.ply").obj
+        got = ply.parse(ply_bytes(ICO.positions, ICO.faces, fmt, "float", normals),
+                             "n.ply")
         np.testing.assert_array_equal(got.positions, f32(ICO.positions))  # ASCII too
         np.testing.assert_array_equal(got.normals, f32(normals))
         np.testing.assert_array_equal(got.face_normals, got.faces)
@@ -175,15 +171,15 @@ def test_ply_normals_are_read_and_float_columns_keep_their_precision():
 def test_stl_icosphere_matches_the_obj(binary):
     triangles = corners(ICO)
     data = stl_binary(triangles) if binary else stl_ascii(triangles)
-    parsed = mesh_stl.parse(data, "ico.stl").obj
+    parsed = stl.parse(data, "ico.stl")
     np.testing.assert_array_equal(corners(parsed), f32(triangles) if binary else triangles)
     assert len(parsed.positions) == len(ICO.positions)  # equal corners joined into vertices
 
 
 def test_a_binary_stl_whose_header_begins_with_solid_is_read_as_binary():
     triangles = corners(ICO)
-    parsed = mesh_stl.parse(stl_binary(triangles, b"solid exported by a CAD tool"), "s.stl")
-    np.testing.assert_array_equal(corners(parsed.obj), f32(triangles))
+    parsed = stl.parse(stl_binary(triangles, b"solid exported by a CAD tool"), "s.stl")
+    np.testing.assert_array_equal(corners(parsed), f32(triangles))
 
 
 def test_a_signalling_nan_in_a_binary_stl_is_one_line_and_no_warning():
@@ -191,10 +187,10 @@ def test_a_signalling_nan_in_a_binary_stl_is_one_line_and_no_warning():
     # is widened to float64: still the one line of a non-finite coordinate.
     facet = b"\0" * 12 + struct.pack("<I", 0x7F800001) + b"\0" * 32 + b"\0\0"
     data = b"\0" * 80 + struct.pack("<I", 1) + facet
-    with np.errstate(all="raise"), pytest.raises(obj.ObjError,
-                                                 match=r"^x.stl: triangle 0: a vertex "
-                                                       r"coordinate is not finite$"):
-        mesh_stl.parse(data, "x.stl")
+    with np.errstate(all="raise"), pytest.raises(MeshError,
+                                                 match=r"^x.stl: vertex coordinates: triangle 0 "
+                                                       r"is not finite$"):
+        stl.parse(data, "x.stl")
 
 
 @pytest.mark.parametrize("container", ["embedded", "glb", "external"])
@@ -211,7 +207,7 @@ def test_gltf_icosphere_matches_the_obj(container):
         data = json.dumps(doc).encode()
     else:
         data = embedded(doc, blob) if container == "embedded" else glb(doc, blob)
-    parsed = mesh_gltf.parse(data, "ico.gltf", read_sibling).obj
+    parsed = gltf.parse(data, "ico.gltf", read_sibling)
     np.testing.assert_array_equal(corners(parsed), f32(corners(ICO)))
     assert asked == (["buffers/ico sphere.bin"] if container == "external" else [])
 
@@ -225,7 +221,7 @@ def test_gltf_index_types_and_unindexed_primitives(index_type):
         doc, blob = gltf_parts(f32(corners(ICO).reshape(-1, 3)), None)
     else:
         doc, blob = ico_gltf(index_type=index_type)
-    parsed = mesh_gltf.parse(glb(doc, blob), "i.glb").obj
+    parsed = gltf.parse(glb(doc, blob), "i.glb")
     want = f32(corners(ICO)[:60]) if index_type == "u1" else f32(corners(ICO))
     np.testing.assert_array_equal(corners(parsed), want)
 
@@ -251,7 +247,7 @@ def test_gltf_strided_interleaved_and_normalised_attributes():
                          {"bufferView": 1, "componentType": 5123, "count": ICO.faces.size,
                           "type": "SCALAR"}],
            "buffers": [{"byteLength": len(blob)}]}
-    parsed = mesh_gltf.parse(glb(doc, blob), "s.glb").obj
+    parsed = gltf.parse(glb(doc, blob), "s.glb")
     np.testing.assert_array_equal(parsed.positions, f32(ICO.positions))
     decoded = rows["uv"] / 65535.0
     # glTF's v runs down the image, this renderer's up
@@ -278,7 +274,7 @@ def test_gltf_node_transforms_compose_down_the_tree():
     # The mesh node becomes the child of a root with a matrix (column-major).
     doc["nodes"].append({"matrix": parent.T.ravel().tolist(), "children": [0]})
     doc["scenes"] = [{"nodes": [1]}]
-    parsed = mesh_gltf.parse(glb(doc, blob), "t.glb").obj
+    parsed = gltf.parse(glb(doc, blob), "t.glb")
     world = parent @ _trs_matrix(t, q, s)
     want = f32(ICO.positions) @ world[:3, :3].T + world[:3, 3]
     np.testing.assert_allclose(parsed.positions, want, rtol=0, atol=1e-12)
@@ -289,7 +285,7 @@ def test_gltf_normals_transform_by_the_inverse_transpose_and_mirrors_keep_windin
     mirror = np.diag([-1.0, 2.0, 1.0, 1.0])
     mirror[0, 1] = 0.5  # a shear too: the inverse transpose is not the matrix
     doc, blob = ico_gltf(normals=normals, node={"matrix": mirror.T.ravel().tolist()})
-    parsed = mesh_gltf.parse(glb(doc, blob), "m.glb").obj
+    parsed = gltf.parse(glb(doc, blob), "m.glb")
     want = (np.linalg.inv(mirror[:3, :3]).T @ f32(normals).T).T
     np.testing.assert_allclose(parsed.normals, want, rtol=1e-12)
     # Still perpendicular to the placed surface: (M^-T n) . (M t) = n . t for a tangent t.
@@ -310,13 +306,13 @@ def test_gltf_materials_map_to_phong_and_textures_come_as_bytes():
     doc, blob = ico_gltf(texcoords=np.zeros((len(ICO.positions), 2)), materials=materials)
     doc["textures"] = [{"source": 0}]
     doc["images"] = [{"uri": "data:image/png;base64," + base64.b64encode(png).decode()}]
-    m = mesh_gltf.parse(glb(doc, blob), "mat.glb")
+    m = gltf.parse(glb(doc, blob), "mat.glb")
     material, = m.materials
     assert material.diffuse == (0.8, 0.1, 0.2) and material.emission == (0.1, 0.2, 0.3)
     assert material.shininess == 2 / 0.5 ** 4 - 2 and material.specular == (0.04,) * 3
     assert material.texture == png and material.phong()["ambient"] == material.diffuse
-    assert m.obj.material_names == (material.name,) and (m.obj.face_material == 0).all()
-    assert (m.obj.texcoords[:, 1] == 1).all()  # v flipped
+    assert m.material_names == (material.name,) and (m.face_material == 0).all()
+    assert (m.texcoords[:, 1] == 1).all()  # v flipped
 
 
 def test_an_image_several_materials_share_is_read_once():
@@ -334,7 +330,7 @@ def test_an_image_several_materials_share_is_read_once():
         asked.append(uri)
         return png
 
-    m = mesh_gltf.parse(glb(doc, blob), "shared.glb", read_sibling)
+    m = gltf.parse(glb(doc, blob), "shared.glb", read_sibling)
     assert [material.texture for material in m.materials] == [png, png]
     assert asked == ["crate.png"]
 
@@ -344,19 +340,19 @@ def test_primitives_without_texcoords_beside_some_with_are_said():
     primitives = doc["meshes"][0]["primitives"]
     bare = {**primitives[0], "attributes": {"POSITION": primitives[0]["attributes"]["POSITION"]}}
     primitives.append(bare)
-    m = mesh_gltf.parse(glb(doc, blob), "half.glb")
-    assert len(m.obj.texcoords) == 0
+    m = gltf.parse(glb(doc, blob), "half.glb")
+    assert len(m.texcoords) == 0
     assert any("some primitives have no TEXCOORD_0" in w for w in m.warnings), m.warnings
 
 
 def test_through_obj_build_the_formats_give_the_same_mesh():
-    """What load_mesh makes of each format's ObjData (it passes it to
-    obj._build): the same world triangles and normals."""
-    want = obj._build(ICO, "ico.obj", Transform(), True)
-    files = {"ply": mesh_ply.parse(ply_bytes(ICO.positions, ICO.faces), "i.ply"),
-             "stl": mesh_stl.parse(stl_ascii(corners(ICO)), "i.stl")}
+    """What load_mesh makes of each format's MeshArrays (it passes it to
+    load._build): the same world triangles and normals."""
+    want = load._build(ICO, "ico.obj", Transform(), True)
+    files = {"ply": ply.parse(ply_bytes(ICO.positions, ICO.faces), "i.ply"),
+             "stl": stl.parse(stl_ascii(corners(ICO)), "i.stl")}
     for fmt, parsed in files.items():
-        got = obj._build(parsed.obj, f"i.{fmt}", Transform(), True)
+        got = load._build(parsed, f"i.{fmt}", Transform(), True)
         np.testing.assert_array_equal(got.corners, want.corners)
         np.testing.assert_allclose(got.normals, want.normals, atol=1e-12)
 
@@ -368,7 +364,7 @@ def test_through_obj_build_the_formats_give_the_same_mesh():
 def test_the_stanford_bunny_reads_as_plyfile_reads_it():
     data = (DATA / "bunny_res4.ply").read_bytes()
     reference = plyfile.PlyData.read(io.BytesIO(data))
-    parsed = mesh_ply.parse(data, "bunny_res4.ply").obj
+    parsed = ply.parse(data, "bunny_res4.ply")
     np.testing.assert_array_equal(parsed.faces, np.stack(reference["face"]["vertex_indices"]))
     np.testing.assert_array_equal(parsed.positions, np.stack(
         [reference["vertex"][c] for c in "xyz"], axis=1).astype(np.float64))
@@ -376,43 +372,43 @@ def test_the_stanford_bunny_reads_as_plyfile_reads_it():
         reference.text, reference.byte_order = False, order
         out = io.BytesIO()
         reference.write(out)
-        binary = mesh_ply.parse(out.getvalue(), "bunny.ply").obj
+        binary = ply.parse(out.getvalue(), "bunny.ply")
         np.testing.assert_array_equal(binary.positions, parsed.positions)
         np.testing.assert_array_equal(binary.faces, parsed.faces)
     assert len(parsed.faces) == 946
 
 
 def test_an_stl_part_reads_the_same_in_ascii_and_binary():
-    ascii_part = mesh_stl.parse((DATA / "Moon_ascii.stl").read_bytes(), "Moon.stl")
-    binary_part = mesh_stl.parse((DATA / "Moon_binary.stl").read_bytes(), "Moon.stl")
-    np.testing.assert_array_equal(f32(corners(ascii_part.obj)), corners(binary_part.obj))
-    assert len(binary_part.obj.faces) == 116
-    donut = mesh_stl.parse((DATA / "HalfDonut_binary.stl").read_bytes(), "HalfDonut.stl")
-    assert len(donut.obj.faces) == 288 and "1 bytes past the 288 triangles" in donut.warnings[0]
+    ascii_part = stl.parse((DATA / "Moon_ascii.stl").read_bytes(), "Moon.stl")
+    binary_part = stl.parse((DATA / "Moon_binary.stl").read_bytes(), "Moon.stl")
+    np.testing.assert_array_equal(f32(corners(ascii_part)), corners(binary_part))
+    assert len(binary_part.faces) == 116
+    donut = stl.parse((DATA / "HalfDonut_binary.stl").read_bytes(), "HalfDonut.stl")
+    assert len(donut.faces) == 288 and "1 bytes past the 288 triangles" in donut.warnings[0]
 
 
 def test_the_khronos_box_reads_as_a_unit_cube_with_outward_normals():
-    m = mesh_gltf.parse((DATA / "Box.gltf").read_bytes(), "Box.gltf")
-    c = corners(m.obj)
+    m = gltf.parse((DATA / "Box.gltf").read_bytes(), "Box.gltf")
+    c = corners(m)
     assert len(c) == 12 and set(np.unique(np.abs(c))) == {0.5}
-    n = m.obj.normals[m.obj.face_normals]  # (12, 3, 3): the three corners' normals
+    n = m.normals[m.face_normals]  # (12, 3, 3): the three corners' normals
     centre = c.mean(axis=1)
     assert (np.einsum("tk,tk->t", n[:, 0], centre) > 0).all()  # rotated with the positions
     assert m.materials[0].diffuse == (0.800000011920929, 0.0, 0.0)
 
 
 def test_a_required_extension_is_refused_by_name():
-    with pytest.raises(obj.ObjError, match="requires the extension 'KHR_draco_mesh_compression'"):
-        mesh_gltf.parse((DATA / "BoxDraco.glb").read_bytes(), "BoxDraco.glb")
+    with pytest.raises(MeshError, match="requires the extension 'KHR_draco_mesh_compression'"):
+        gltf.parse((DATA / "BoxDraco.glb").read_bytes(), "BoxDraco.glb")
 
 
 def test_the_dispatcher_picks_the_reader_by_extension():
-    assert mesh_formats.parse_mesh((DATA / "Moon_binary.stl").read_bytes(), "M.STL").obj.faces \
+    assert formats.parse_mesh((DATA / "Moon_binary.stl").read_bytes(), "M.STL").faces \
         .shape == (116, 3)
-    assert mesh_formats.parse_mesh(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "a.obj").materials \
+    assert formats.parse_mesh(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "a.obj").materials \
         == ()
-    with pytest.raises(obj.ObjError, match="not a mesh file"):
-        mesh_formats.parse_mesh(b"", "a.3ds")
+    with pytest.raises(MeshError, match="not a mesh file"):
+        formats.parse_mesh(b"", "a.3ds")
 
 
 # --------------------------------------------------------------------------
@@ -457,8 +453,8 @@ PLY_HEAD = "ply\nformat {fmt} 1.0\nelement vertex {n}\nproperty float x\npropert
     (b"solid x\n", "not a PLY file"),
 ])
 def test_hostile_ply_files_name_their_problem(data, error):
-    with pytest.raises(obj.ObjError, match=error) as caught:
-        mesh_ply.parse(data, "h.ply")
+    with pytest.raises(MeshError, match=error) as caught:
+        ply.parse(data, "h.ply")
     assert str(caught.value).startswith("h.ply: ") and "\n" not in str(caught.value)
 
 
@@ -467,8 +463,8 @@ def test_ply_colours_are_ignored_with_a_warning():
             b"property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
             b"element face 1\nproperty list uchar int vertex_indices\nend_header\n"
             b"0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n")
-    parsed = mesh_ply.parse(data, "c.ply")
-    np.testing.assert_array_equal(parsed.obj.positions, SIMPLE)
+    parsed = ply.parse(data, "c.ply")
+    np.testing.assert_array_equal(parsed.positions, SIMPLE)
     assert "colours (blue, green, red) ignored" in parsed.warnings[0]
 
 
@@ -479,17 +475,17 @@ def test_ply_colours_are_ignored_with_a_warning():
     (b"\0" * 30, "too short for a binary STL"),
     (stl_binary(np.zeros((0, 3, 3))), "no faces"),
     (stl_binary(np.array([[[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]])),
-     "triangle 0: a vertex coordinate is not finite"),
+     "vertex coordinates: triangle 0 is not finite"),
     (stl_ascii(SIMPLE[None]).replace(b"vertex 0.0 1.0", b"vertex nan 1.0"),
      "line 2: expected a facet"),
     (stl_ascii(SIMPLE[None]).replace(b"endsolid part\n", b""), "ends before 'endsolid'"),
     (stl_ascii(SIMPLE[None]) + b"junk\n", "line 9: expected 'solid'"),
     (stl_ascii(SIMPLE[None]).replace(b"1.0 0.0 0.0", b"1e999 0.0 0.0"),
-     "triangle 0: a vertex coordinate is not finite"),
+     "vertex coordinates: triangle 0 is not finite"),
 ])
 def test_hostile_stl_files_name_their_problem(data, error):
-    with pytest.raises(obj.ObjError, match=error) as caught:
-        mesh_stl.parse(data, "h.stl")
+    with pytest.raises(MeshError, match=error) as caught:
+        stl.parse(data, "h.stl")
     assert str(caught.value).startswith("h.stl: ") and "\n" not in str(caught.value)
 
 
@@ -556,15 +552,15 @@ def test_hostile_gltf_files_name_their_problem(case):
     buffers = doc["buffers"]
     external = isinstance(buffers, list) and "uri" in buffers[0]
     data = json.dumps(doc).encode() if external else glb(doc, blob)
-    with pytest.raises(obj.ObjError, match=error) as caught:
-        mesh_gltf.parse(data, "h.glb", lambda uri: blob)
+    with pytest.raises(MeshError, match=error) as caught:
+        gltf.parse(data, "h.glb", lambda uri: blob)
     assert str(caught.value).startswith("h.glb: ") and "\n" not in str(caught.value)
 
 
 def test_a_data_uri_past_the_cap_is_refused(monkeypatch):
-    monkeypatch.setattr(mesh_gltf, "DATA_URI_MAX_BYTES", 16)
-    with pytest.raises(obj.ObjError, match="a data: URI of more than 16 bytes"):
-        mesh_gltf.parse(embedded(*_tri_gltf()), "big.gltf")
+    monkeypatch.setattr(gltf, "DATA_URI_MAX_BYTES", 16)
+    with pytest.raises(MeshError, match="a data: URI of more than 16 bytes"):
+        gltf.parse(embedded(*_tri_gltf()), "big.gltf")
 
 
 @pytest.mark.parametrize("uri", ["../outside/a.bin", "/etc/passwd"])
@@ -577,8 +573,8 @@ def test_relative_and_absolute_paths_go_to_the_read_policy(uri):
         asked.append(path)
         raise ReadError("outside the scene's folder")
 
-    with pytest.raises(obj.ObjError, match="buffer 0: .*outside the scene's folder"):
-        mesh_gltf.parse(json.dumps(doc).encode(), "p.gltf", refuse)
+    with pytest.raises(MeshError, match="buffer 0: .*outside the scene's folder"):
+        gltf.parse(json.dumps(doc).encode(), "p.gltf", refuse)
     assert asked == [uri]
 
 
@@ -586,15 +582,15 @@ def test_other_modes_are_skipped_with_a_warning_when_triangles_remain():
     doc, blob = _tri_gltf()
     primitive = doc["meshes"][0]["primitives"][0]
     doc["meshes"][0]["primitives"].append({**primitive, "mode": 0})
-    m = mesh_gltf.parse(glb(doc, blob), "w.glb")
-    assert len(m.obj.faces) == 1 and "skipped (1 of mode 0)" in m.warnings[0]
+    m = gltf.parse(glb(doc, blob), "w.glb")
+    assert len(m.faces) == 1 and "skipped (1 of mode 0)" in m.warnings[0]
 
 
 def test_an_instanced_mesh_is_placed_once_per_node():
     doc, blob = _tri_gltf()
     doc["nodes"] = [{"children": [1, 2]}, {"mesh": 0},
                     {"mesh": 0, "translation": [5, 0, 0]}]
-    parsed = mesh_gltf.parse(glb(doc, blob), "n.glb").obj
+    parsed = gltf.parse(glb(doc, blob), "n.glb")
     np.testing.assert_array_equal(corners(parsed), [SIMPLE, SIMPLE + [5, 0, 0]])
 
 
@@ -608,8 +604,8 @@ def test_an_instanced_mesh_is_placed_once_per_node():
     (b"[]", "its JSON is not an object"),
 ])
 def test_hostile_gltf_containers_name_their_problem(data, error):
-    with pytest.raises(obj.ObjError, match=error):
-        mesh_gltf.parse(data, "c.gltf")
+    with pytest.raises(MeshError, match=error):
+        gltf.parse(data, "c.gltf")
 
 
 def test_an_unreadable_texture_is_a_warning_and_no_texture():
@@ -617,7 +613,7 @@ def test_an_unreadable_texture_is_a_warning_and_no_texture():
     doc, blob = gltf_parts(SIMPLE, [0, 1, 2], "<u2", materials=materials)
     doc["textures"] = [{"source": 0}]
     doc["images"] = [{"uri": "ftp://x/tex.png"}]
-    m = mesh_gltf.parse(glb(doc, blob), "t.glb")
+    m = gltf.parse(glb(doc, blob), "t.glb")
     assert m.materials[0].texture is None
     assert "only relative file paths" in m.warnings[0] and "renders untextured" in m.warnings[0]
 
@@ -652,22 +648,22 @@ def test_peak_memory_is_within_the_stated_factor(fmt):
     if fmt.startswith("ply"):
         data = ply_bytes(positions, faces, "ascii" if "ascii" in fmt else
                          "binary_little_endian", "float")
-        factor, parse = mesh_ply.PEAK_BYTES_PER_FILE_BYTE, lambda d: mesh_ply.parse(d, "m.ply")
+        factor, parse = ply.PEAK_BYTES_PER_FILE_BYTE, lambda d: ply.parse(d, "m.ply")
     elif fmt.startswith("stl"):
         data = (stl_ascii if "ascii" in fmt else stl_binary)(positions[faces])
-        factor, parse = mesh_stl.PEAK_BYTES_PER_FILE_BYTE, lambda d: mesh_stl.parse(d, "m.stl")
+        factor, parse = stl.PEAK_BYTES_PER_FILE_BYTE, lambda d: stl.parse(d, "m.stl")
     else:
         if fmt == "glb-u1":  # the worst case: a byte an index
             positions, faces = _grid(15)
             faces = faces[:, None].repeat(40, axis=1).reshape(-1, 3) % 256
         data = glb(*gltf_parts(positions, faces, "u1" if fmt == "glb-u1" else "<u4"))
-        factor, parse = mesh_gltf.PEAK_BYTES_PER_FILE_BYTE, \
-            lambda d: mesh_gltf.parse(d, "m.glb")
+        factor, parse = gltf.PEAK_BYTES_PER_FILE_BYTE, \
+            lambda d: gltf.parse(d, "m.glb")
     assert _peak(parse, data) <= factor * len(data)
 
 
 # --------------------------------------------------------------------------
-# Random corruptions of valid files: an ObjError in one line or valid
+# Random corruptions of valid files: an MeshError in one line or valid
 # arrays, never another exception, within the memory bound
 
 
@@ -676,14 +672,14 @@ def _valid_files() -> dict[str, tuple[bytes, object, int]]:
     doc, blob = gltf_parts(f32(ICO.positions), ICO.faces[:12], "<u2",
                            normals=f32(ICO.positions), texcoords=f32(ICO.positions[:, :2]))
     return {
-        "ply-ascii": (ply_bytes(ICO.positions, ICO.faces[:12]), mesh_ply.parse,
-                      mesh_ply.PEAK_BYTES_PER_FILE_BYTE),
+        "ply-ascii": (ply_bytes(ICO.positions, ICO.faces[:12]), ply.parse,
+                      ply.PEAK_BYTES_PER_FILE_BYTE),
         "ply-binary": (ply_bytes(ICO.positions, ICO.faces[:12], "binary_big_endian", "float"),
-                       mesh_ply.parse, mesh_ply.PEAK_BYTES_PER_FILE_BYTE),
-        "stl-ascii": (stl_ascii(small), mesh_stl.parse, mesh_stl.PEAK_BYTES_PER_FILE_BYTE),
-        "stl-binary": (stl_binary(small), mesh_stl.parse, mesh_stl.PEAK_BYTES_PER_FILE_BYTE),
-        "gltf": (embedded(doc, blob), mesh_gltf.parse, mesh_gltf.PEAK_BYTES_PER_FILE_BYTE),
-        "glb": (glb(doc, blob), mesh_gltf.parse, mesh_gltf.PEAK_BYTES_PER_FILE_BYTE),
+                       ply.parse, ply.PEAK_BYTES_PER_FILE_BYTE),
+        "stl-ascii": (stl_ascii(small), stl.parse, stl.PEAK_BYTES_PER_FILE_BYTE),
+        "stl-binary": (stl_binary(small), stl.parse, stl.PEAK_BYTES_PER_FILE_BYTE),
+        "gltf": (embedded(doc, blob), gltf.parse, gltf.PEAK_BYTES_PER_FILE_BYTE),
+        "glb": (glb(doc, blob), gltf.parse, gltf.PEAK_BYTES_PER_FILE_BYTE),
     }
 
 
@@ -723,14 +719,14 @@ def test_corrupted_files_read_or_fail_in_one_line(case):
     try:
         result = parse(data, "fuzz")
         peak = tracemalloc.get_traced_memory()[1]
-    except obj.ObjError as exc:
+    except MeshError as exc:
         message = str(exc)
         assert message.startswith("fuzz: ") and "\n" not in message
         return
     finally:
         tracemalloc.stop()
     assert peak <= factor * len(data) + (1 << 20)
-    o = result.obj
+    o = result
     assert o.faces.ndim == 2 and o.faces.shape[1] == 3 and len(o.faces)
     assert ((o.faces >= 0) & (o.faces < len(o.positions))).all()
     assert np.isfinite(o.positions).all()

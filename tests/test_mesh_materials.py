@@ -16,7 +16,8 @@ from conftest import requires_device
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
 from pycl_render.files import ReadError, ReadPolicy, read_regular
-from pycl_render.meshes.mtl import MAX_COLOUR, MAX_SHININESS, CappedWarnings, parse_mtl
+from pycl_render.limits import MAX_COLOUR
+from pycl_render.meshes.mtl import MAX_SHININESS, CappedWarnings, parse_mtl
 from pycl_render.reference.renderer import render_reference
 
 CUBE = """v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pycl_render.meshes import load as obj
-from pycl_render.meshes import obj as obj_parse
+from pycl_render.meshes import load, obj
+from pycl_render.meshes.arrays import MeshError
 from pycl_render.scene.reader import Transform
 
 QUAD = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nvn 0 0.6 0.8\n"
@@ -52,8 +52,8 @@ FILES = {
 def test_fast_path_matches_exact_parser(tmp_path, name):
     path = tmp_path / f"{name}.obj"
     path.write_bytes(FILES[name].encode())
-    exact = obj_parse.parse_exact(path.read_bytes(), path.name)
-    parsed = obj_parse.parse(path.read_bytes(), path.name)
+    exact = obj.parse_exact(path.read_bytes(), path.name)
+    parsed = obj.parse(path.read_bytes(), path.name)
     _same(parsed, exact)
 
 
@@ -72,14 +72,14 @@ FAST = ["plain", "polygon", "normal", "negative", "interleaved", "ignored", "crl
 
 @pytest.mark.parametrize("name", FAST)
 def test_regular_files_take_the_fast_path(name):
-    assert obj_parse.parse_fast(FILES[name].encode()) is not None
+    assert obj.parse_fast(FILES[name].encode()) is not None
 
 
 def test_materials_smoothing_groups_and_texcoords_per_face():
-    data = obj_parse.parse_exact(FILES["materials"].encode(), "m.obj")
+    data = obj.parse_exact(FILES["materials"].encode(), "m.obj")
     assert data.material_names == ("red", "blue shiny") and data.material_lines == (7, 10)
     assert data.face_material.tolist() == [0, 1, 0] and data.face_smoothing.tolist() == [0, 2, 0]
-    t = obj_parse.parse_exact(FILES["texcoords"].encode(), "t.obj")
+    t = obj.parse_exact(FILES["texcoords"].encode(), "t.obj")
     np.testing.assert_array_equal(t.texcoords, [[0, 0], [1, 0], [0.5, 0]])
     assert t.face_texcoords.tolist() == [[0, 1, 2], [2, 1, 0]]
     assert t.face_normals.tolist() == [[-1, -1, -1], [0, 1, 0]]
@@ -87,7 +87,7 @@ def test_materials_smoothing_groups_and_texcoords_per_face():
 
 @pytest.mark.parametrize("quirk", ["latin-1 comment", "continued line", "cr only", "utf-8 names"])
 def test_files_out_there_read_the_same_as_their_plain_form(quirk):
-    plain = obj_parse.parse_exact((QUAD + "usemtl m\nf 1 2 3\nf 1 3 4\n").encode(), "p.obj")
+    plain = obj.parse_exact((QUAD + "usemtl m\nf 1 2 3\nf 1 3 4\n").encode(), "p.obj")
     text = {
         "latin-1 comment": b"# caf\xe9 cr\xe8me\n" + (QUAD + "usemtl m\nf 1 2 3\n").encode()
                            + b"f 1 3 4 # \xa9 2026\n",
@@ -95,14 +95,14 @@ def test_files_out_there_read_the_same_as_their_plain_form(quirk):
         "cr only": (QUAD + "usemtl m\nf 1 2 3\nf 1 3 4\n").replace("\n", "\r").encode(),
         "utf-8 names": (QUAD + "usemtl m\nf 1 2 3\ng caf\u00e9\nf 1 3 4\n").encode(),
     }[quirk]
-    got = obj_parse.parse(text, "q.obj")
+    got = obj.parse(text, "q.obj")
     for a, b in zip(got.arrays(), plain.arrays(), strict=True):
         np.testing.assert_array_equal(a, b)
     assert got.material_names == ("m",)
 
 
 def test_free_form_statements_are_counted_not_errors():
-    data = obj_parse.parse((QUAD + "cstype bezier\ndeg 3\ncurv 0 1 1 2\nend\nf 1 2 3\n").encode(),
+    data = obj.parse((QUAD + "cstype bezier\ndeg 3\ncurv 0 1 1 2\nend\nf 1 2 3\n").encode(),
                            "c.obj")
     assert data.free_form == {"cstype": 1, "deg": 1, "curv": 1, "end": 1}
 
@@ -138,8 +138,8 @@ def test_free_form_statements_are_counted_not_errors():
 def test_malformed_files_name_the_line(tmp_path, text, error):
     path = tmp_path / "bad.obj"
     path.write_text(text)
-    with pytest.raises(obj.ObjError) as info:
-        obj.load_mesh(path, Transform(), smooth=False)
+    with pytest.raises(MeshError) as info:
+        load.load_mesh(path, Transform(), smooth=False)
     assert error in str(info.value) and "\n" not in str(info.value)
 
 
@@ -149,7 +149,7 @@ def test_smooth_normals_transform_and_partial_vn(tmp_path):
     path = tmp_path / "m.obj"
     path.write_text(QUAD + "f 1//1 2//1 3//1\nf 1 3//2 4\n")
     transform = Transform(scale=(2.0, 1.0, 1.0), rotate=(0.0, 0.0, 90.0), translate=(1.0, 2.0, 3.0))
-    mesh = obj.load_mesh(path, transform, smooth=True)
+    mesh = load.load_mesh(path, transform, smooth=True)
     corners, normals = mesh.corners, mesh.normals
     assert mesh.dropped == 0 and mesh.shading == "computed"
     # Scale x by 2, then rotate 90 degrees about z: (x, y, z) -> (-y, 2x, z), then translate.
@@ -167,7 +167,7 @@ def test_area_weighted_normals_without_vn(tmp_path):
     # toward the larger face.
     path = tmp_path / "tent.obj"
     path.write_text("v 0 0 0\nv 0 0 1\nv 1 1 0\nv -2 2 0\nf 1 2 3\nf 2 1 4\n")
-    normals = obj.load_mesh(path, Transform(), smooth=True).normals
+    normals = load.load_mesh(path, Transform(), smooth=True).normals
     a = np.cross([0, 0, 1], [1, 1, 0])
     b = np.cross([0, 0, -1], [-2, 2, 0])
     want = (a + b) / np.linalg.norm(a + b)
@@ -176,7 +176,7 @@ def test_area_weighted_normals_without_vn(tmp_path):
 
 # OBJ text from a grammar, then randomly corrupted: the fast path either
 # agrees with the exact parser or gives way to it; every file ends in
-# arrays or in an ObjError naming its problem, never in another exception.
+# arrays or in an MeshError naming its problem, never in another exception.
 _number = st.one_of(st.integers(-5, 5).map(str),
                     st.floats(-10, 10, allow_nan=False).map(lambda x: f"{x:.4g}"))
 
@@ -225,11 +225,11 @@ def test_any_obj_text_parses_or_names_its_error(tmp_path, text):
     path = tmp_path / "fuzz.obj"
     path.write_bytes(text.encode("utf-8", "surrogatepass"))
     try:
-        parsed = obj_parse.parse(path.read_bytes(), path.name)
-    except obj.ObjError as exc:
+        parsed = obj.parse(path.read_bytes(), path.name)
+    except MeshError as exc:
         assert "\n" not in str(exc)
         return
-    _same(parsed, obj_parse.parse_exact(path.read_bytes(), path.name))
+    _same(parsed, obj.parse_exact(path.read_bytes(), path.name))
 
 
 CUBE = ("v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
@@ -239,7 +239,7 @@ CUBE = ("v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 
 def _mesh(tmp_path, text, smooth):
     path = tmp_path / "m.obj"
     path.write_text(text)
-    return obj.load_mesh(path, Transform(), smooth=smooth)
+    return load.load_mesh(path, Transform(), smooth=smooth)
 
 
 def _face_normals(corners):
@@ -289,7 +289,7 @@ def test_smoothing_groups_are_honoured(tmp_path):
         "f 1 2 6 5\n", "s 1\nf 1 2 6 5\n").replace("f 3 4 8 7\n", "s 2\nf 3 4 8 7\n").replace(
         "f 5 6 7 8\n", "f 5 6 7 8\ns 1\n")
     mesh = _mesh(tmp_path, text, True)
-    groups = mesh.obj.face_smoothing
+    groups = mesh.file.face_smoothing
     flat = np.repeat(_face_normals(mesh.corners)[:, None], 3, axis=1)
     np.testing.assert_allclose(mesh.normals[groups == 0], flat[groups == 0], atol=1e-12)
     assert not np.allclose(mesh.normals[groups == 1], flat[groups == 1])
@@ -307,17 +307,17 @@ def test_a_vertex_of_huge_valence_does_not_square_the_work(tmp_path):
                    for a in angles)
     faces = "".join(f"f 1 {k + 2} {(k + 1) % n + 2}\n" for k in range(n))
     mesh = _mesh(tmp_path, "v 0 0.5 0\n" + ring + faces, 30.0)
-    assert n > obj.CREASE_MAX_VALENCE and np.isfinite(mesh.normals).all()
+    assert n > load.CREASE_MAX_VALENCE and np.isfinite(mesh.normals).all()
     centre = mesh.normals[:, 0]  # every face's corner at the shared vertex: one normal
     np.testing.assert_allclose(centre, np.repeat(centre[:1], n, axis=0), atol=1e-12)
 
 
 def test_files_that_mix_corner_forms_take_the_exact_parser():
     for name in ("joined-forms", "texcoords"):
-        assert obj_parse.parse_fast(FILES[name].encode()) is None
-    faces = obj_parse.parse(FILES["joined-forms"].encode(), "j.obj").faces
+        assert obj.parse_fast(FILES[name].encode()) is None
+    faces = obj.parse(FILES["joined-forms"].encode(), "j.obj").faces
     assert faces.tolist() == [[0, 1, 2], [3, 4, 5], [1, 2, 3]]
-    assert obj_parse.parse_fast((QUAD + "f 1//1 2//2//2 3 4//2\n").encode()) is None
+    assert obj.parse_fast((QUAD + "f 1//1 2//2//2 3 4//2\n").encode()) is None
 
 
 # Issue 22: files other readers take, and hostile ones, in bounded time and memory.
@@ -331,43 +331,43 @@ CATMARK = (QUAD + "vt 0 0\nvt 1 0\nvt 1 1\nf 1/1/1 2/2/2 3/3/3 4/1/4\nf 1/1/5 3/
 @pytest.mark.parametrize("parser", ["fast", "exact"])
 def test_out_of_range_vt_and_vn_are_dropped_with_one_warning(tmp_path, parser):
     text = CATMARK.replace("vn 0 0 1\nvn 0 0.6 0.8\n", "")  # no vn at all: (1..0)
-    read = obj_parse.parse_fast if parser == "fast" else \
-        (lambda data: obj_parse.parse_exact(data, "c.obj"))
+    read = obj.parse_fast if parser == "fast" else \
+        (lambda data: obj.parse_exact(data, "c.obj"))
     parsed = read(text.encode())
     assert parsed.dropped == {"normal": (7, 8)} and parsed.subdivision_tags == 1
     assert (parsed.face_normals == -1).all() and (parsed.face_texcoords >= 0).all()
     path = tmp_path / "c.obj"
     path.write_text(text)
-    flat = obj.load_mesh(path, Transform())  # smooth unset: no vn on a corner, so flat
+    flat = load.load_mesh(path, Transform())  # smooth unset: no vn on a corner, so flat
     assert flat.shading == "flat" and len(flat.corners) == 3
     assert flat.warnings == ("line 8: 7 normal indices out of range (the first on this line) "
                              "dropped: those face corners have no vt or vn",
                              "1 subdivision tags (t) ignored: the polygons render as they are")
-    smooth = obj.load_mesh(path, Transform(), smooth=True)  # computed where they are missing
+    smooth = load.load_mesh(path, Transform(), smooth=True)  # computed where they are missing
     assert smooth.shading == "computed" and np.isfinite(smooth.normals).all()
 
 
 def test_dropped_indices_read_the_same_on_both_parsers():
     # Some in range, some past the end, some negative past the start, some 0.
     text = QUAD + "vt 0 0\nf 1/1/1 2/5/2 3/-3/9\nf 1/0/0 3/1/-1 4/1/-7\n"
-    fast = obj_parse.parse_fast(text.encode())
+    fast = obj.parse_fast(text.encode())
     assert fast is not None
-    _same(fast, obj_parse.parse_exact(text.encode(), "d.obj"))
+    _same(fast, obj.parse_exact(text.encode(), "d.obj"))
     assert fast.dropped == {"texture": (3, 8), "normal": (3, 8)}
     assert fast.face_texcoords.tolist() == [[0, -1, -1], [-1, 0, 0]]
     assert fast.face_normals.tolist() == [[0, 1, -1], [-1, 1, -1]]
 
 
 def test_numbers_are_what_strtod_reads():
-    data = obj_parse.parse((b"v +.5e+1 1. -0\nv 1 0 0\nv 0 1 0\nvt 1E-1 +2\nf +1/1 2/1 -1/1\n")
+    data = obj.parse((b"v +.5e+1 1. -0\nv 1 0 0\nv 0 1 0\nvt 1E-1 +2\nf +1/1 2/1 -1/1\n")
 , "n.obj")
     np.testing.assert_array_equal(data.positions[0], [5, 1, 0])
     np.testing.assert_array_equal(data.texcoords, [[0.1, 2]])
     for bad in ("1_0", "\u0661", "\uff11", "0x1", "1e", "e1", ".", "1.0.0", " 1"):
-        assert obj_parse.parse_number(bad) is None
+        assert obj.parse_number(bad) is None
     for bad in ("1_0", "\u0661", "1.0", "0x1", ""):
-        assert obj_parse.parse_integer(bad) is None
-    assert np.isnan(obj_parse.parse_number("-nan")) and np.isnan(obj_parse.parse_number("Inf"))
+        assert obj.parse_integer(bad) is None
+    assert np.isnan(obj.parse_number("-nan")) and np.isnan(obj.parse_number("Inf"))
 
 
 def _seconds(function, *args) -> float:
@@ -386,8 +386,8 @@ def test_continued_lines_take_linear_time():
         return (QUAD + "g " + "".join(f"name{k} \\\n" for k in range(n)) + "x\nf 1 2 3\n").encode()
 
     small, large = text(4000), text(16000)
-    assert len(obj_parse.parse(large, "c.obj").faces) == 1
-    ratio = _seconds(obj_parse.parse, large, "c.obj") / _seconds(obj_parse.parse, small, "c.obj")
+    assert len(obj.parse(large, "c.obj").faces) == 1
+    ratio = _seconds(obj.parse, large, "c.obj") / _seconds(obj.parse, small, "c.obj")
     assert ratio < 9, ratio  # linear: ~4; the quadratic join: ~16
 
 
@@ -399,7 +399,7 @@ def test_one_huge_polygon_line_holds_no_python_object_per_corner():
     text = (QUAD + "f " + " ".join(str(1 + k % 4) for k in range(n)) + " \\\n 1 2\n").encode()
     tracemalloc.start()
     try:
-        parsed = obj_parse.parse(text, "p.obj")
+        parsed = obj.parse(text, "p.obj")
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -412,12 +412,12 @@ def test_crease_pairs_are_bounded_in_all_not_only_per_vertex():
     # corners * valence; the plan compares vertices while the pairs stay
     # within CREASE_PAIRS_PER_CORNER per corner, the least crowded first.
     sizes = np.array([6] * 10_000 + [900] * 2_000)
-    compared = obj.crease_plan(sizes)
+    compared = load.crease_plan(sizes)
     pairs = int((sizes[compared].astype(np.int64) ** 2).sum())
-    assert pairs <= obj.CREASE_PAIRS_PER_CORNER * int(sizes.sum())
+    assert pairs <= load.CREASE_PAIRS_PER_CORNER * int(sizes.sum())
     assert compared[:10_000].all() and not compared[10_000:].all()
     assert (sizes[~compared] == 900).all()
-    assert obj.crease_plan(np.array([6] * 1000)).all()  # ordinary meshes: every vertex
+    assert load.crease_plan(np.array([6] * 1000)).all()  # ordinary meshes: every vertex
 
 
 def test_crowded_vertices_get_plain_normals_and_a_warning(tmp_path):
@@ -431,19 +431,19 @@ def test_crowded_vertices_get_plain_normals_and_a_warning(tmp_path):
         "".join(f"f {a} {b} {c}\n" for a, b, c in faces)
     matrix = _mesh(tmp_path, text, 30.0)  # the matrix path (>= 48 corners a vertex)
     assert matrix.warnings == ()
-    valence = obj._MATRIX_VALENCE
+    valence = load._MATRIX_VALENCE
     try:
-        obj._MATRIX_VALENCE = 10 ** 9
+        load._MATRIX_VALENCE = 10 ** 9
         np.testing.assert_allclose(matrix.normals, _mesh(tmp_path, text, 30.0).normals,
                                    atol=1e-12)
     finally:
-        obj._MATRIX_VALENCE = valence
-    budget = obj.CREASE_PAIRS_PER_CORNER
+        load._MATRIX_VALENCE = valence
+    budget = load.CREASE_PAIRS_PER_CORNER
     try:
-        obj.CREASE_PAIRS_PER_CORNER, obj.CREASE_MIN_PAIRS = 4, 0
+        load.CREASE_PAIRS_PER_CORNER, load.CREASE_MIN_PAIRS = 4, 0
         crowded = _mesh(tmp_path, text, 30.0)
     finally:
-        obj.CREASE_PAIRS_PER_CORNER, obj.CREASE_MIN_PAIRS = budget, 1 << 20
+        load.CREASE_PAIRS_PER_CORNER, load.CREASE_MIN_PAIRS = budget, 1 << 20
     assert np.isfinite(crowded.normals).all()
     assert "vertices shared by too many faces for the crease test" in crowded.warnings[0]
 
@@ -457,12 +457,12 @@ def test_the_matrix_crease_path_agrees_with_the_pairwise_one(tmp_path):
     ring = "".join(f"v {np.cos(a):.6f} {np.sin(a):.6f} 0\n" for a in angles)
     text = "v 0 0 1\n" + ring + "".join(f"f 1 {k + 2} {(k + 1) % n + 2}\n" for k in range(n))
     matrix = _mesh(tmp_path, text, 10.0).normals
-    valence = obj._MATRIX_VALENCE
+    valence = load._MATRIX_VALENCE
     try:
-        obj._MATRIX_VALENCE = 10 ** 9
+        load._MATRIX_VALENCE = 10 ** 9
         pairwise = _mesh(tmp_path, text, 10.0).normals
     finally:
-        obj._MATRIX_VALENCE = valence
+        load._MATRIX_VALENCE = valence
     np.testing.assert_allclose(matrix, pairwise, atol=1e-12)
     assert not np.allclose(matrix[:, 0], matrix[:1, 0])  # 10 degrees: the apex stays creased
 
@@ -473,7 +473,7 @@ def test_texture_coordinates_are_reduced_per_face_by_whole_numbers(tmp_path):
     text = QUAD + "vt 1000000.25 -2000000.5\nvt 1000001.75 -1999999.25\nvt 0.5 3\n" \
                   "f 1/1 2/2 3/3\nf 1/1 3/2 4/1\n"
     mesh = _mesh(tmp_path, text, False)
-    original = obj_parse.parse(text.encode(), "t.obj")
+    original = obj.parse(text.encode(), "t.obj")
     given = original.texcoords[original.face_texcoords]
     assert mesh.texcoords.min() >= 0 and (mesh.texcoords.min(axis=1) < 1).all()
     shift = given - mesh.texcoords
@@ -492,10 +492,10 @@ def test_memory_errors_end_in_one_line(tmp_path, monkeypatch):
     def out_of_memory(*args):
         raise MemoryError
 
-    monkeypatch.setattr(obj, "_build", out_of_memory)
-    with pytest.raises(obj.ObjError, match="m.obj: not enough memory to read it$"):
-        obj.load_mesh(path, Transform())
+    monkeypatch.setattr(load, "_build", out_of_memory)
+    with pytest.raises(MeshError, match="m.obj: not enough memory to read it$"):
+        load.load_mesh(path, Transform())
     monkeypatch.undo()
-    monkeypatch.setattr(obj, "available_host_bytes", lambda: 100)
-    with pytest.raises(obj.ObjError, match="its 1 triangles need about .* more than the"):
-        obj.load_mesh(path, Transform())
+    monkeypatch.setattr(load, "available_host_bytes", lambda: 100)
+    with pytest.raises(MeshError, match="its 1 triangles need about .* more than the"):
+        load.load_mesh(path, Transform())

@@ -1,16 +1,28 @@
-"""What every mesh reader returns (MeshFile: the OBJ reader's ObjData, and
-the materials a file brings) and the checks they share. A module of its
-own so that the readers (mesh_ply.py, mesh_stl.py, mesh_gltf.py) and their
-dispatch (mesh_formats.py) import it without importing each other."""
+"""What every mesh reader gives (MeshArrays: indexed positions, normals,
+texture coordinates and per-face materials, as an OBJ file states them),
+its one error type, and the checks the readers share. A module of its own
+so that the readers (obj.py, ply.py, stl.py, gltf.py) and their registry
+(formats.py) import it without importing each other."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..text import quoted
-from .obj import ObjData, ObjError
+
+# Peak memory of a loaded mesh per triangle, beside the parse's (float64
+# corners, edges and normals, shading normals, texture coordinates and
+# the masks between them): checked once the triangles are counted, since
+# a file of short face lines holds more triangles per byte than the
+# per-byte estimates assume.
+PEAK_BYTES_PER_TRIANGLE = 640
+
+
+class MeshError(ValueError):
+    """A mesh file that cannot be read, whatever its format: one line naming
+    the file (and its line, element or accessor where that helps)."""
 
 
 @dataclass(frozen=True)
@@ -31,34 +43,53 @@ class FileMaterial:
                 "shininess": self.shininess, "emission": self.emission}
 
 
-@dataclass(frozen=True)
-class MeshFile:
-    obj: ObjData
-    # Indexed by obj.face_material (which indexes obj.material_names the
-    # same way); empty for OBJ (its MTL libraries are read by the scene),
-    # PLY and STL.
+
+@dataclass
+class MeshArrays:
+    positions: np.ndarray        # (V, 3) float64
+    normals: np.ndarray          # (N, 3) float64
+    texcoords: np.ndarray        # (K, 2) float64, u and v
+    faces: np.ndarray            # (T, 3) int64 position indices, 0-based
+    face_normals: np.ndarray     # (T, 3) int64 normal indices, -1 where a corner has none
+    face_texcoords: np.ndarray   # (T, 3) int64 texcoord indices, -1 where a corner has none
+    face_material: np.ndarray    # (T,) int64 index into material_names, -1 before any usemtl
+    face_smoothing: np.ndarray   # (T,) int64 smoothing group, 0 for `s off`
+    material_names: tuple[str, ...] = ()
+    material_lines: tuple[int, ...] = ()       # the line of each name's first usemtl
+    mtllibs: tuple[tuple[str, int], ...] = ()  # (file name, line)
+    free_form: dict[str, int] = field(default_factory=dict)  # statement -> count
+    # "normal" / "texture" -> (corners whose index was out of range, first line):
+    # those corners read as having none
+    dropped: dict[str, tuple[int, int]] = field(default_factory=dict)
+    subdivision_tags: int = 0                  # `t` statements skipped
+    # The materials the file brings itself (glTF), indexed by face_material
+    # as material_names is; empty where they come from MTL libraries (OBJ,
+    # read by the scene) or the format has none (PLY, STL).
     materials: tuple[FileMaterial, ...] = ()
-    warnings: tuple[str, ...] = ()  # each one line, naming the file
+    warnings: tuple[str, ...] = ()  # the reader's, each one line naming the file
 
-
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
+                self.face_texcoords, self.face_material, self.face_smoothing)
 
 def constant(value: int, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only int64 array of one value, of no memory (zero strides)."""
     return np.broadcast_to(np.int64(value), shape)
 
 
-def obj_data(positions: np.ndarray, faces: np.ndarray, name: str, *,
-             normals: np.ndarray | None = None, texcoords: np.ndarray | None = None,
-             face_material: np.ndarray | None = None,
-             material_names: tuple[str, ...] = ()) -> ObjData:
-    """ObjData of a mesh whose normals and texcoords (when given) are per
+def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
+                normals: np.ndarray | None = None, texcoords: np.ndarray | None = None,
+                face_material: np.ndarray | None = None,
+                material_names: tuple[str, ...] = (),
+                materials: tuple[FileMaterial, ...] = (),
+                warnings: tuple[str, ...] = ()) -> MeshArrays:
+    """MeshArrays of a mesh whose normals and texcoords (when given) are per
     vertex, indexed as the positions are; faces (T, 3) 0-based, which each
     reader checks against the positions (naming its own rows). Arrays that
-    only repeat one value take no memory
-    and are read-only, as is `faces` when it is shared with face_normals
-    or face_texcoords."""
+    only repeat one value take no memory and are read-only, as is `faces`
+    when it is shared with face_normals or face_texcoords."""
     if len(faces) == 0:
-        raise ObjError(f"{name}: no faces")
+        raise MeshError(f"{name}: no faces")
     check_finite(positions, name, "vertex coordinates")
     faces = np.ascontiguousarray(faces, np.int64)
     faces.flags.writeable = False
@@ -68,7 +99,7 @@ def obj_data(positions: np.ndarray, faces: np.ndarray, name: str, *,
         check_finite(normals, name, "normals")
     if texcoords is not None:
         check_finite(texcoords, name, "texture coordinates")
-    return ObjData(
+    return MeshArrays(
         np.ascontiguousarray(positions, np.float64),
         empty3 if normals is None else np.ascontiguousarray(normals, np.float64),
         empty2 if texcoords is None else np.ascontiguousarray(texcoords, np.float64),
@@ -79,15 +110,17 @@ def obj_data(positions: np.ndarray, faces: np.ndarray, name: str, *,
         # 0 everywhere reads as a file without `s` statements: one smoothing
         # group (1 everywhere would mean the same, through a slower path).
         constant(0, (count,)),
-        material_names, (0,) * len(material_names))
+        material_names, (0,) * len(material_names), materials=materials, warnings=warnings)
 
 
-def check_finite(values: np.ndarray, name: str, what: str) -> None:
-    """NaN and infinite numbers are refused, as the OBJ reader refuses them."""
+def check_finite(values: np.ndarray, name: str, what: str, row: str = "number") -> None:
+    """MeshError naming the first `row` (of `values`' first axis) that holds
+    a NaN or an infinity: every reader refuses them, as the OBJ reader
+    refuses a line of them."""
     bad = ~np.isfinite(values)
     if bad.any():
-        row = int(np.flatnonzero(bad.any(axis=tuple(range(1, values.ndim))))[0])
-        raise ObjError(f"{name}: {what}: number {row:,} is not finite")
+        first = int(np.flatnonzero(bad.any(axis=tuple(range(1, values.ndim))))[0])
+        raise MeshError(f"{name}: {what}: {row} {first:,} is not finite")
 
 
 

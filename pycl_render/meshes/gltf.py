@@ -1,5 +1,5 @@
 """glTF 2.0 files (`.gltf` JSON with external or data: URI buffers, and
-binary `.glb`) -> ObjData and the Phong materials they bring. Our own
+binary `.glb`) -> MeshArrays and the Phong materials they bring. Our own
 reader over the standard json module: pygltflib (the usual library) turns
 bad input into TypeError, AttributeError or OverflowError and coerces
 types silently, and reads no accessor data, which is most of the work.
@@ -47,17 +47,23 @@ import numpy as np
 from ..files import ReadError
 from ..resources import available_host_bytes, gib
 from ..text import display, quoted
-from .arrays import FileMaterial, MeshFile, check_finite, obj_data
-from .obj import ObjError
+from .arrays import (
+    PEAK_BYTES_PER_TRIANGLE,
+    FileMaterial,
+    MeshArrays,
+    MeshError,
+    check_finite,
+    mesh_arrays,
+)
 
 # Peak memory of a parse per byte read (the file, its buffers and images),
 # measured in the tests: the worst is uint8 indices, a byte each becoming
 # an int64 in the faces (8) and its share of the per-triangle arrays.
 PEAK_BYTES_PER_FILE_BYTE = 32
-# A loaded triangle's bytes, beside the parse's: obj.PEAK_BYTES_PER_TRIANGLE.
-# A node tree may place one mesh many times; those copies are checked
+# A loaded triangle's bytes, beside the parse's, and the placed copy's: a
+# node tree may place one mesh many times, and those copies are checked
 # against the memory available before any is made.
-LOADED_BYTES_PER_TRIANGLE = 640 + 100
+LOADED_BYTES_PER_TRIANGLE = PEAK_BYTES_PER_TRIANGLE + 100
 DATA_URI_MAX_BYTES = 1 << 28  # decoded; a data: URI is base64 inside the JSON
 MAX_NODE_DEPTH = 1024
 SUPPORTED_REQUIRED = {"KHR_mesh_quantization", "KHR_materials_emissive_strength"}
@@ -81,7 +87,7 @@ class _Reader:
         self.warnings: list[str] = []
 
     def fail(self, message: str):
-        raise ObjError(f"{self.name}: {message}")
+        raise MeshError(f"{self.name}: {message}")
 
     # -- the JSON, checked as it is read -----------------------------------
 
@@ -240,17 +246,17 @@ class _Reader:
         return bytes(self.view(view_index, where))
 
 def parse(data: bytes, name: str, read_sibling: Callable[[str], bytes] | None = None
-          ) -> MeshFile:
+          ) -> MeshArrays:
     """The glTF or GLB file `name` (for messages) of bytes `data`; files it
     names are read through `read_sibling(relative path)`."""
     try:
         with np.errstate(all="ignore"):  # overflow is found as non-finite numbers, and named
             return _parse(data, name, read_sibling)
     except MemoryError:
-        raise ObjError(f"{name}: not enough memory to read it") from None
+        raise MeshError(f"{name}: not enough memory to read it") from None
 
 
-def _parse(data: bytes, name: str, read_sibling) -> MeshFile:
+def _parse(data: bytes, name: str, read_sibling) -> MeshArrays:
     glb_bin = None
     if data.startswith(GLB_MAGIC):
         text, glb_bin = _glb_chunks(data, name)
@@ -266,24 +272,24 @@ def _parse(data: bytes, name: str, read_sibling) -> MeshFile:
 
 def _glb_chunks(data: bytes, name: str) -> tuple[bytes, bytes | None]:
     if len(data) < 20:
-        raise ObjError(f"{name}: a GLB file cut short ({len(data)} bytes)")
+        raise MeshError(f"{name}: a GLB file cut short ({len(data)} bytes)")
     version, length = int.from_bytes(data[4:8], "little"), int.from_bytes(data[8:12], "little")
     if version != 2:
-        raise ObjError(f"{name}: GLB version {version}; this reader reads glTF 2.0")
+        raise MeshError(f"{name}: GLB version {version}; this reader reads glTF 2.0")
     if length > len(data):
-        raise ObjError(f"{name}: GLB cut short: its header says {length:,} bytes, the file "
+        raise MeshError(f"{name}: GLB cut short: its header says {length:,} bytes, the file "
                        f"has {len(data):,}")
     chunks, at = [], 12
     while at + 8 <= length:
         size = int.from_bytes(data[at:at + 4], "little")
         kind = int.from_bytes(data[at + 4:at + 8], "little")
         if at + 8 + size > length:
-            raise ObjError(f"{name}: GLB chunk at byte {at:,} ({size:,} bytes) runs past the "
+            raise MeshError(f"{name}: GLB chunk at byte {at:,} ({size:,} bytes) runs past the "
                            f"file's {length:,}")
         chunks.append((kind, data[at + 8:at + 8 + size]))
         at += 8 + size
     if not chunks or chunks[0][0] != JSON_CHUNK:
-        raise ObjError(f"{name}: GLB without a JSON chunk first")
+        raise MeshError(f"{name}: GLB without a JSON chunk first")
     binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == BIN_CHUNK else None
     return chunks[0][1], binary
 
@@ -298,14 +304,14 @@ def _json(text: bytes, name: str) -> dict:
     try:
         doc = json.loads(text.decode("utf-8"), parse_constant=no_constants)
     except UnicodeDecodeError as exc:
-        raise ObjError(f"{name}: not UTF-8 JSON (byte {exc.start:,})") from None
+        raise MeshError(f"{name}: not UTF-8 JSON (byte {exc.start:,})") from None
     except json.JSONDecodeError as exc:
-        raise ObjError(f"{name}: bad JSON at line {exc.lineno}, column {exc.colno}: "
+        raise MeshError(f"{name}: bad JSON at line {exc.lineno}, column {exc.colno}: "
                        f"{exc.msg}") from None
     except (ValueError, RecursionError) as exc:
-        raise ObjError(f"{name}: bad JSON: {str(exc)[:60] or 'nested too deeply'}") from None
+        raise MeshError(f"{name}: bad JSON: {str(exc)[:60] or 'nested too deeply'}") from None
     if not isinstance(doc, dict):
-        raise ObjError(f"{name}: not a glTF file (its JSON is not an object)")
+        raise MeshError(f"{name}: not a glTF file (its JSON is not an object)")
     return doc
 
 
@@ -491,7 +497,7 @@ def _placed(reader: _Reader, node: int, world, positions, normals, texcoords, fa
     return placed, normals, texcoords, faces, material
 
 
-def _assemble(reader: _Reader, blocks, materials) -> MeshFile:
+def _assemble(reader: _Reader, blocks, materials) -> MeshArrays:
     with_normals = all(b[1] is not None for b in blocks)
     with_texcoords = all(b[2] is not None for b in blocks)
     offsets = np.cumsum([0] + [len(b[0]) for b in blocks])
@@ -507,9 +513,9 @@ def _assemble(reader: _Reader, blocks, materials) -> MeshFile:
         reader.warnings.append(f"{reader.name}: some primitives have no TEXCOORD_0: the mesh's "
                                "texture coordinates are not used (it renders untextured)")
     names = tuple(m.name for m in materials)
-    obj = obj_data(positions, faces, reader.name, normals=normals, texcoords=texcoords,
-                   face_material=face_material, material_names=names)
-    return MeshFile(obj, tuple(materials), tuple(reader.warnings))
+    return mesh_arrays(positions, faces, reader.name, normals=normals, texcoords=texcoords,
+                       face_material=face_material, material_names=names,
+                       materials=tuple(materials), warnings=tuple(reader.warnings))
 
 
 def _material(reader: _Reader, index: int) -> FileMaterial:
@@ -558,7 +564,7 @@ def _base_texture(reader: _Reader, pbr: dict, where: str) -> tuple[bytes | None,
         if image_index not in reader.images:  # item() took it: an index in range
             reader.images[image_index] = _image(reader, image_index, image)
         return reader.images[image_index]
-    except ObjError as exc:
+    except MeshError as exc:
         reader.warnings.append(f"{exc}; {where} renders untextured")
     return None, ""
 

@@ -1,7 +1,7 @@
 """Mesh files -> world-space triangles, with their shading normals, texture
 coordinates and per-face material names. The file's extension picks its
-reader (mesh_formats.py: OBJ through obj_parse.py, PLY, STL, glTF); each
-gives the OBJ reader's ObjData, so everything below applies to them all.
+reader (formats.py: OBJ, PLY, STL, glTF); each gives MeshArrays, so
+everything below applies to them all.
 
 Shading normals (the mesh's `smooth` key, docs/scene-format.md):
 - unset: the file's `vn` where it has them on every corner, else flat;
@@ -32,111 +32,78 @@ import numpy as np
 from ..geometry import edges_and_normals, is_degenerate, length2, unit_normals
 from ..resources import available_host_bytes, gib
 from ..text import display
-from .formats import FileMaterial, parse_mesh
-from .obj import ObjData, ObjError
+from .arrays import PEAK_BYTES_PER_TRIANGLE, MeshArrays, MeshError
+from .formats import parse_mesh
 
-__all__ = ["MeshData", "ObjError", "load_mesh", "peak_bytes_per_file_byte",
-           "PEAK_BYTES_PER_FILE_BYTE"]
-
-# Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
-# token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
-# 1M-triangle file). The loader refuses a file the machine cannot hold.
-PEAK_BYTES_PER_FILE_BYTE = 16
 # Corner pairs compared at once by the crease-angle normals (bounds memory).
 _PAIR_BATCH = 1 << 22
 # A vertex with this many corners or more is compared as one matrix product
 # (a few nanoseconds a pair, against some hundred for the gathers of the
 # batched pairs, which suit the many vertices of ordinary valence).
 _MATRIX_VALENCE = 48
-# Peak memory of a loaded mesh per triangle, beside the parse's (float64
-# corners, edges and normals, shading normals, texture coordinates and
-# the masks between them): checked once the triangles are counted, since
-# a file of short face lines holds more triangles per byte than the
-# estimate above assumes.
-PEAK_BYTES_PER_TRIANGLE = 640
 # A vertex shared by more faces than this (a fan of a million, in a hostile
 # file) is not compared pair by pair, which would take their count squared:
 # its corners take the area-weighted sum of all its faces.
 CREASE_MAX_VALENCE = 1024
 # The crease test's pairs in all: this many per corner (a closed mesh of
 # valence 6 needs 6), so that many vertices each just under the valence
-# cap cannot square the work either (200k faces with ~900 at every vertex
-# took 88 s before). Vertices past it, the most crowded
+# cap cannot square the work either. Vertices past it, the most crowded
 # first, take the plain area-weighted sum too (a warning counts them).
 CREASE_PAIRS_PER_CORNER = 64
 CREASE_MIN_PAIRS = 1 << 20
 
 
 @dataclass
-class MeshData:
+class PlacedMesh:
+    """A mesh file's triangles placed in the world, as a scene's mesh object renders them."""
+
     corners: np.ndarray                # (T, 3, 3) float64, world space
     normals: np.ndarray | None         # (T, 3, 3) unit shading normals, None: flat
     texcoords: np.ndarray | None       # (T, 3, 2) per corner, None: the file has none
-    face_material: np.ndarray | None   # (T,) index into obj.material_names, -1 without
+    face_material: np.ndarray | None   # (T,) index into file.material_names, -1 without
     dropped: int                       # degenerate faces left out
-    obj: ObjData                       # what the file said (names, mtllib lines, ...)
+    file: MeshArrays                   # what the file said (names, mtllib lines, materials)
     shading: str                       # "flat", "file", "computed" or "crease"
     warnings: tuple[str, ...] = ()     # for the scene to show after the file's name
-    # The materials the file brings itself (glTF), indexed as
-    # obj.material_names; empty where they come from MTL libraries (OBJ)
-    # or the format has none (PLY, STL).
-    file_materials: tuple[FileMaterial, ...] = ()
     texcoord_shift: np.ndarray | None = None  # (T, 2): each face's texcoords + it = the file's
 
 
-def peak_bytes_per_file_byte(name: str) -> int:
-    """Peak memory of reading the mesh file `name` per byte of it, by its
-    format's reader (glTF: per byte of the file and each buffer and image
-    it reads). A name no reader takes gets OBJ's (parse_mesh refuses it)."""
-    from . import gltf as mesh_gltf
-    from . import ply as mesh_ply
-    from . import stl as mesh_stl
-
-    lower = name.lower()
-    for extensions, module in (((".ply",), mesh_ply), ((".stl",), mesh_stl),
-                               ((".gltf", ".glb"), mesh_gltf)):
-        if lower.endswith(extensions):
-            return module.PEAK_BYTES_PER_FILE_BYTE
-    return PEAK_BYTES_PER_FILE_BYTE
-
-
 def load_mesh(path: Path, transform, smooth: bool | float | None = None,
-              data: bytes | None = None, read_sibling=None) -> MeshData:
+              data: bytes | None = None, read_sibling=None) -> PlacedMesh:
     """The mesh of the file at `path` (its extension picks the format), or
     of its bytes `data` (already read by the scene's files.ReadPolicy),
     placed by `transform`; `smooth` as the module says. `read_sibling`
-    reads the files a glTF names (mesh_formats.parse_mesh); without it a
+    reads the files a glTF names (formats.parse_mesh); without it a
     glTF's external buffers and images cannot be read."""
     if data is None:
         try:
             data = path.read_bytes()
         except FileNotFoundError:
-            raise ObjError(f"{display(path)}: no such file") from None
+            raise MeshError(f"{display(path)}: no such file") from None
         except OSError as exc:
-            raise ObjError(f"{display(path)}: cannot read: {exc.strerror}") from None
+            raise MeshError(f"{display(path)}: cannot read: {exc.strerror}") from None
     name = display(path.name)
     try:
-        mesh_file = parse_mesh(data, name, read_sibling)
-        parsed = mesh_file.obj
+        parsed = parse_mesh(data, name, read_sibling)
         _check_memory(parsed, name)
         mesh = _build(parsed, name, transform, smooth)
     except MemoryError:  # an address-space limit the OS's figures do not show
-        raise ObjError(f"{name}: not enough memory to read it") from None
+        raise MeshError(f"{name}: not enough memory to read it") from None
     # The readers' warnings name their file; the scene puts its name in front.
-    reader_warnings = tuple(w.removeprefix(f"{name}: ") for w in mesh_file.warnings)
+    reader_warnings = tuple(w.removeprefix(f"{name}: ") for w in parsed.warnings)
     return dataclasses.replace(mesh, warnings=reader_warnings + _file_warnings(parsed) +
-                               mesh.warnings, file_materials=mesh_file.materials)
+                               mesh.warnings)
 
 
-def _check_memory(parsed: ObjData, name: str) -> None:
+def _check_memory(parsed: MeshArrays, name: str) -> None:
     need = len(parsed.faces) * PEAK_BYTES_PER_TRIANGLE
     available = available_host_bytes()
     if available is not None and need > available:
-        raise ObjError(f"{name}: its {len(parsed.faces):,} triangles need about {gib(need)}, "
+        raise MeshError(f"{name}: its {len(parsed.faces):,} triangles need about {gib(need)}, "
                        f"more than the {gib(available)} of memory available")
 
 
-def _file_warnings(parsed: ObjData) -> tuple[str, ...]:
+def _file_warnings(parsed: MeshArrays) -> tuple[str, ...]:
     """What the file had that is not rendered as written, each kind counted in one line."""
     out = []
     if parsed.dropped:
@@ -150,7 +117,7 @@ def _file_warnings(parsed: ObjData) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
+def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
     world_from_object = _matrix(transform)
     positions = parsed.positions
     if not np.array_equal(world_from_object, np.eye(4)):
@@ -167,12 +134,12 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
             a[keep] for a in (faces, face_normals, face_texcoords, face_material, groups,
                               corners, cross, e1, e2))
     if len(faces) == 0:
-        raise ObjError(f"{name}: no usable triangles")
+        raise MeshError(f"{name}: no usable triangles")
     texcoords, shift = _face_texcoords(parsed.texcoords, face_texcoords)
     materials = face_material if parsed.material_names else None
     has_vn = len(parsed.normals) > 0 and bool((face_normals >= 0).all())
     if smooth is False or (smooth is None and not has_vn):
-        return MeshData(corners, None, texcoords, materials, dropped, parsed, "flat",
+        return PlacedMesh(corners, None, texcoords, materials, dropped, parsed, "flat",
                         texcoord_shift=shift)
     # File normals transform by the inverse transpose.
     normal_from_object = np.linalg.inv(world_from_object[:3, :3]).T
@@ -181,7 +148,7 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
         warnings = () if not plain else (
             f"{plain:,} vertices shared by too many faces for the crease test take the plain "
             "area-weighted normal (their edges are smoothed)",)
-        return MeshData(corners, _oriented(normals, cross), texcoords, materials, dropped, parsed,
+        return PlacedMesh(corners, _oriented(normals, cross), texcoords, materials, dropped, parsed,
                         "crease", warnings, texcoord_shift=shift)
     if has_vn:
         # Every corner has a file normal (the usual case): normalise each
@@ -189,14 +156,14 @@ def _build(parsed: ObjData, name: str, transform, smooth) -> MeshData:
         given = parsed.normals @ normal_from_object.T
         length = np.sqrt(length2(given))
         if (length > 0).all():
-            return MeshData(corners, _oriented((given / length[:, None])[face_normals], cross),
+            return PlacedMesh(corners, _oriented((given / length[:, None])[face_normals], cross),
                             texcoords, materials, dropped, parsed, "file", texcoord_shift=shift)
     computed = _vertex_normals(faces, cross, groups)
     if len(parsed.normals):
         given = parsed.normals @ normal_from_object.T
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
-    return MeshData(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
+    return PlacedMesh(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
                     materials, dropped, parsed, "computed", texcoord_shift=shift)
 
 

@@ -19,10 +19,10 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from ..limits import MAX_COLOUR
 from ..text import quoted
 from .obj import decode, logical_lines, parse_number, short
 
-MAX_COLOUR = 1e12  # as scene.MAX_COLOUR
 MAX_SHININESS = 1e6
 SILENT = {"Ni", "Tf", "sharpness"}  # change nothing the model renders
 # Texture options of map_* statements, with how many values follow each.

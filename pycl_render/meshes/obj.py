@@ -1,4 +1,4 @@
-"""Wavefront OBJ text -> ObjData: the statements the renderer uses, as arrays.
+"""Wavefront OBJ text -> MeshArrays: the statements the renderer uses, as arrays.
 
 Read: `v` (the first 3 numbers; a w or a vertex colour after them is
 ignored), `vn`, `vt` (u and v), `f` (corners `v`, `v/vt`, `v//vn`,
@@ -12,7 +12,7 @@ Files as tools write them: `#` comments anywhere (their bytes are never
 decoded), a UTF-8 byte-order mark, CRLF or CR line ends, tabs, and `\\`
 line continuation. The text outside comments is UTF-8, or else Latin-1.
 
-Two parsers give the same ObjData: a vectorised one over the bytes, for
+Two parsers give the same MeshArrays: a vectorised one over the bytes, for
 regular files (the usual case: 1M triangles in about a second), and an
 exact line-by-line one that reads everything else and names the line of
 any error. The fast one gives way to the exact one on anything irregular.
@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..text import quoted
+from .arrays import MeshArrays, MeshError
 
 SKIPPED = {"o", "g", "l", "p", "vp"}
 # Free-form geometry (OBJ spec, section B): skipped, and counted for a warning.
@@ -37,39 +38,16 @@ FREE_FORM = {"cstype", "deg", "bmat", "step", "curv", "curv2", "surf", "parm", "
 # Subdivision-surface tags (`t crease ...`, as OpenSubdiv's and tinyobjloader's
 # files have): skipped, and counted for a warning; the polygons render as they are.
 SUBDIVISION_TAGS = {"t"}
+# Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
+# token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
+# 1M-triangle file).
+PEAK_BYTES_PER_FILE_BYTE = 16
 BOM = b"\xef\xbb\xbf"
 
 
-class ObjError(ValueError):
-    """A missing or malformed OBJ file; the message names the file and line."""
-
-
-@dataclass
-class ObjData:
-    positions: np.ndarray        # (V, 3) float64
-    normals: np.ndarray          # (N, 3) float64
-    texcoords: np.ndarray        # (K, 2) float64, u and v
-    faces: np.ndarray            # (T, 3) int64 position indices, 0-based
-    face_normals: np.ndarray     # (T, 3) int64 normal indices, -1 where a corner has none
-    face_texcoords: np.ndarray   # (T, 3) int64 texcoord indices, -1 where a corner has none
-    face_material: np.ndarray    # (T,) int64 index into material_names, -1 before any usemtl
-    face_smoothing: np.ndarray   # (T,) int64 smoothing group, 0 for `s off`
-    material_names: tuple[str, ...] = ()
-    material_lines: tuple[int, ...] = ()       # the line of each name's first usemtl
-    mtllibs: tuple[tuple[str, int], ...] = ()  # (file name, line)
-    free_form: dict[str, int] = field(default_factory=dict)  # statement -> count
-    # "normal" / "texture" -> (corners whose index was out of range, first line):
-    # those corners read as having none
-    dropped: dict[str, tuple[int, int]] = field(default_factory=dict)
-    subdivision_tags: int = 0                  # `t` statements skipped
-
-    def arrays(self) -> tuple[np.ndarray, ...]:
-        return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
-                self.face_texcoords, self.face_material, self.face_smoothing)
-
-
-def parse(data: bytes, name: str) -> ObjData:
-    """The OBJ file `name` (for messages) of bytes `data`."""
+def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
+    """The OBJ file `name` (for messages) of bytes `data` (its MTL libraries
+    are the scene's to read: `read_sibling` is unused)."""
     try:
         parsed = parse_fast(data)
     except (ValueError, IndexError, OverflowError):
@@ -170,7 +148,7 @@ class _Dropped:
         return {kind: (count, line) for kind, (count, line) in self.counts.items()}
 
 
-def parse_exact(data: bytes, name: str) -> ObjData:
+def parse_exact(data: bytes, name: str) -> MeshArrays:
     """Line by line: slow, but names the line of any error. Its memory is
     the arrays' (no Python object per vertex or corner), and a line is
     read token by token, so that one huge line costs no more than many."""
@@ -208,14 +186,14 @@ def parse_exact(data: bytes, name: str) -> ObjData:
         elif tag in SUBDIVISION_TAGS:
             tags += 1
         elif tag not in SKIPPED:
-            raise ObjError(f"{name}: line {lineno}: unknown statement {short(tag)}")
+            raise MeshError(f"{name}: line {lineno}: unknown statement {short(tag)}")
     if not len(polygon_sizes):
-        raise ObjError(f"{name}: no faces")
+        raise MeshError(f"{name}: no faces")
     sizes = np.frombuffer(polygon_sizes, np.int64)
     corner_ids = fan_triangles(sizes)
     per_triangle = np.repeat(np.arange(len(sizes)), sizes - 2)
     v, vt, vn = (np.frombuffer(corners[k], np.int64)[corner_ids] for k in ("v", "vt", "vn"))
-    return ObjData(np.frombuffer(elements["v"], np.float64).reshape(-1, 3),
+    return MeshArrays(np.frombuffer(elements["v"], np.float64).reshape(-1, 3),
                    np.frombuffer(elements["vn"], np.float64).reshape(-1, 3),
                    np.frombuffer(elements["vt"], np.float64).reshape(-1, 2),
                    v, vn, vt, np.frombuffer(polygon_material, np.int64)[per_triangle],
@@ -232,9 +210,9 @@ def _element(out: array, tag: str, rest: str, name: str, lineno: int) -> None:
     for match in _TOKEN.finditer(rest):
         value = parse_number(match.group())
         if value is None:
-            raise ObjError(f"{name}: line {lineno}: bad number in {tag!r}")
+            raise MeshError(f"{name}: line {lineno}: bad number in {tag!r}")
         if not math.isfinite(value):
-            raise ObjError(f"{name}: line {lineno}: {tag!r} needs finite numbers")
+            raise MeshError(f"{name}: line {lineno}: {tag!r} needs finite numbers")
         count += 1
         if most is not None and count > most:
             break
@@ -242,7 +220,7 @@ def _element(out: array, tag: str, rest: str, name: str, lineno: int) -> None:
             values.append(value)
     if count < least or (most is not None and count > most):
         need = {"v": "at least 3", "vn": "3", "vt": "1 to 3"}[tag]
-        raise ObjError(f"{name}: line {lineno}: {tag!r} needs {need} finite numbers")
+        raise MeshError(f"{name}: line {lineno}: {tag!r} needs {need} finite numbers")
     out.extend(values + [0.0] * (take - len(values)))
 
 
@@ -257,7 +235,7 @@ def _polygon(rest: str, counts: dict[str, int], corners: dict[str, array], dropp
         corners["vn"].append(vn)
         size += 1
     if size < 3:
-        raise ObjError(f"{name}: line {lineno}: a face needs at least 3 vertices")
+        raise MeshError(f"{name}: line {lineno}: a face needs at least 3 vertices")
     return size
 
 
@@ -303,10 +281,10 @@ def _smoothing_group(parts: list[str], name: str, lineno: int) -> int:
         return 1
     group = parse_integer(value)
     if group is None or group < 0:
-        raise ObjError(f"{name}: line {lineno}: bad smoothing group {short(value)}")
+        raise MeshError(f"{name}: line {lineno}: bad smoothing group {short(value)}")
     if group > _MAX_GROUP:
         shown = value if len(value) <= 24 else value[:24] + "..."  # digits: parsed already
-        raise ObjError(f"{name}: line {lineno}: smoothing group {shown} is past the largest "
+        raise MeshError(f"{name}: line {lineno}: smoothing group {shown} is past the largest "
                        "(2^63 - 1)")
     return group
 
@@ -320,7 +298,7 @@ def _corner(token: str, counts: dict[str, int], dropped: _Dropped, name: str,
     a vt or vn index out of range is dropped (counted), as other readers do."""
     fields = token.split("/")
     if len(fields) > 3 or not fields[0]:
-        raise ObjError(f"{name}: line {lineno}: bad face corner {short(token)}")
+        raise MeshError(f"{name}: line {lineno}: bad face corner {short(token)}")
     out = [-1, -1, -1]
     for k, (key, what) in enumerate(_KINDS):
         if k >= len(fields) or not fields[k]:
@@ -330,7 +308,7 @@ def _corner(token: str, counts: dict[str, int], dropped: _Dropped, name: str,
             if key == "v":
                 shown = str(int(fields[k])) if len(fields[k]) <= QUOTE_LIMIT else \
                     fields[k][:QUOTE_LIMIT] + "..."  # digits only: parsed already
-                raise ObjError(f"{name}: line {lineno}: {what} index {shown} out of range "
+                raise MeshError(f"{name}: line {lineno}: {what} index {shown} out of range "
                                f"(1..{counts[key]})")
             dropped.add(what, lineno)
         else:
@@ -343,7 +321,7 @@ def _index(text: str, count: int, what: str, name: str, lineno: int) -> int | No
     `count` defined so far); None when out of range."""
     i = parse_integer(text)
     if i is None:
-        raise ObjError(f"{name}: line {lineno}: bad {what} index {short(text)}")
+        raise MeshError(f"{name}: line {lineno}: bad {what} index {short(text)}")
     resolved = i - 1 if i > 0 else count + i
     return resolved if i != 0 and 0 <= resolved < count else None
 
@@ -354,7 +332,7 @@ def _index(text: str, count: int, what: str, name: str, lineno: int) -> int | No
 _SPACE, _NEWLINE, _SLASH, _HASH, _TAB = 32, 10, 47, 35, 9
 
 
-def parse_fast(data: bytes) -> ObjData | None:
+def parse_fast(data: bytes) -> MeshArrays | None:
     """Vectorised parse of a regular file, over its bytes with no per-line
     Python but for the few lines that are not v, vn, vt or f: each of those
     statements at the start of its line, numbers that parse, faces whose
@@ -406,7 +384,7 @@ def parse_fast(data: bytes) -> ObjData | None:
     f_lines = np.flatnonzero(is_f)
     material = np.repeat(_state_at(rest.material_changes, f_lines, -1), tris_per_line)
     smoothing = np.repeat(_state_at(rest.smoothing_changes, f_lines, 0), tris_per_line)
-    return ObjData(positions, normals, texcoords, v_index, vn_index, vt_index, material,
+    return MeshArrays(positions, normals, texcoords, v_index, vn_index, vt_index, material,
                    smoothing, tuple(rest.names), tuple(rest.name_lines), tuple(rest.mtllibs),
                    rest.free_form, {k: dropped[k] for k in ("texture", "normal") if k in dropped},
                    rest.subdivision_tags)

@@ -1,4 +1,4 @@
-"""PLY files (ASCII, binary little- and big-endian) -> ObjData. Our own
+"""PLY files (ASCII, binary little- and big-endian) -> MeshArrays. Our own
 reader, vectorised: plyfile (the usual library) reads an element from
 bytes in memory row by row in Python (3.5 s for 200k binary faces,
 measured), and sizes its arrays from the header's counts.
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arrays import MeshFile, obj_data, short_name
-from .obj import ObjError, fan_triangles
+from .arrays import MeshArrays, MeshError, mesh_arrays, short_name
+from .obj import fan_triangles
 
 # Peak memory of a parse per byte of the file (measured in the tests): a
 # binary face of 13 bytes (a uchar count and 3 int32 indices) becomes the
@@ -59,7 +59,7 @@ class _Element:
     line: int
 
 
-def parse(data: bytes, name: str) -> MeshFile:
+def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
     """The PLY file `name` (for messages) of bytes `data`."""
     order, elements, body = _header(data, name)
     values: dict[str, dict[str, np.ndarray]] = {}
@@ -80,10 +80,10 @@ def parse(data: bytes, name: str) -> MeshFile:
 def _header(data: bytes, name: str):
     """(byte order or None for ASCII, the elements, where the body starts)."""
     if not data.startswith(b"ply") or data[3:4] not in (b"\n", b"\r"):
-        raise ObjError(f"{name}: not a PLY file (it must begin with 'ply')")
+        raise MeshError(f"{name}: not a PLY file (it must begin with 'ply')")
     end = _END_HEADER.search(data, 0, MAX_HEADER_BYTES)
     if end is None:
-        raise ObjError(f"{name}: no 'end_header' line in the first {MAX_HEADER_BYTES:,} bytes")
+        raise MeshError(f"{name}: no 'end_header' line in the first {MAX_HEADER_BYTES:,} bytes")
     text = data[:end.start()].decode("latin-1").replace("\r\n", "\n").replace("\r", "\n")
     order, elements = None, []
     fmt = None
@@ -94,21 +94,21 @@ def _header(data: bytes, name: str):
         where = f"{name}: header line {lineno}"
         if parts[0] == "format":
             if len(parts) != 3 or parts[1] not in _FORMATS or parts[2] != "1.0":
-                raise ObjError(f"{where}: unknown format {short_name(' '.join(parts[1:]))} "
+                raise MeshError(f"{where}: unknown format {short_name(' '.join(parts[1:]))} "
                                "(ascii, binary_little_endian or binary_big_endian 1.0)")
             fmt, order = parts[1], _FORMATS[parts[1]]
         elif parts[0] == "element":
             if len(parts) != 3 or not parts[2].isdigit():
-                raise ObjError(f"{where}: 'element' needs a name and a count")
+                raise MeshError(f"{where}: 'element' needs a name and a count")
             elements.append(_Element(parts[1], int(parts[2]), [], lineno))
         elif parts[0] == "property":
             if not elements:
-                raise ObjError(f"{where}: 'property' before any 'element'")
+                raise MeshError(f"{where}: 'property' before any 'element'")
             elements[-1].properties.append(_property(parts, where))
         else:
-            raise ObjError(f"{where}: unknown header line {short_name(parts[0])}")
+            raise MeshError(f"{where}: unknown header line {short_name(parts[0])}")
     if fmt is None:
-        raise ObjError(f"{name}: the header has no 'format' line")
+        raise MeshError(f"{name}: the header has no 'format' line")
     return order, elements, end.end()
 
 
@@ -117,9 +117,9 @@ def _property(parts: list[str], where: str) -> _Property:
         return _Property(parts[2], _TYPES[parts[1]], None)
     if len(parts) == 5 and parts[1] == "list" and parts[2] in _TYPES and parts[3] in _TYPES:
         if _TYPES[parts[2]][0] == "f":
-            raise ObjError(f"{where}: a list's count must be an integer type")
+            raise MeshError(f"{where}: a list's count must be an integer type")
         return _Property(parts[4], _TYPES[parts[3]], _TYPES[parts[2]])
-    raise ObjError(f"{where}: bad property line (property TYPE NAME, or property list "
+    raise MeshError(f"{where}: bad property line (property TYPE NAME, or property list "
                    "COUNT_TYPE TYPE NAME)")
 
 
@@ -138,10 +138,10 @@ def _face_list(element: _Element, name: str) -> str | None:
     for p in element.properties:
         if p.name in ("vertex_indices", "vertex_index"):
             if p.count_type is None:
-                raise ObjError(f"{name}: header line {element.line}: face property {p.name} "
+                raise MeshError(f"{name}: header line {element.line}: face property {p.name} "
                                "must be a list")
             if p.type[0] == "f":
-                raise ObjError(f"{name}: header line {element.line}: face indices must be "
+                raise MeshError(f"{name}: header line {element.line}: face indices must be "
                                "integers")
             return p.name
     return None
@@ -160,7 +160,7 @@ def _binary_element(data: bytes, at: int, order: str, element: _Element, keep: s
     fixed = sum(np.dtype(p.count_type or p.type).itemsize for p in props)
     left = len(data) - at
     if rows and (fixed == 0 or rows > left // fixed):
-        raise ObjError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
+        raise MeshError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
                        f"more than the {left:,} bytes after the header can hold")
     offsets = _row_offsets(data, at, order, element, name)  # (rows + 1,) and per property
     raw = np.frombuffer(data, np.uint8)
@@ -233,7 +233,7 @@ def _walk(data: bytes, at: int, order: str, element: _Element, rows: int, name: 
             if count_format is not None:
                 count = struct.unpack_from(count_format, data, at)[0]
                 if count < 0:
-                    raise ObjError(f"{name}: element {short_name(element.name)} row {row:,}: "
+                    raise MeshError(f"{name}: element {short_name(element.name)} row {row:,}: "
                                    f"negative list length {count}")
                 at += count * item
             at += width
@@ -243,7 +243,7 @@ def _walk(data: bytes, at: int, order: str, element: _Element, rows: int, name: 
 
 
 def _cut_short(element: _Element, row: int, name: str):
-    raise ObjError(f"{name}: the file ends inside element {short_name(element.name)} "
+    raise MeshError(f"{name}: the file ends inside element {short_name(element.name)} "
                    f"(row {row:,} of {element.count:,})")
 
 
@@ -265,7 +265,7 @@ def _ascii_numbers(body: bytes, name: str) -> np.ndarray:
         numbers = None
     if numbers is None or len(numbers) != tokens:
         at, bad = next((k, t) for k, t in enumerate(text.split()) if _not_number(t))
-        raise ObjError(f"{name}: number {at:,} of the data is not a number: {short_name(bad)}")
+        raise MeshError(f"{name}: number {at:,} of the data is not a number: {short_name(bad)}")
     return numbers
 
 
@@ -282,7 +282,7 @@ def _ascii_element(tokens: np.ndarray, at: int, element: _Element, keep: set[str
     rows, props = element.count, element.properties
     left = len(tokens) - at
     if rows and (not props or rows > left // len(props)):
-        raise ObjError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
+        raise MeshError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
                        f"more than the {left:,} numbers after the header can hold")
     end, columns = _ascii_layout(tokens, at, element, name)
     out = {}
@@ -328,20 +328,20 @@ def _ascii_walk(tokens: np.ndarray, at: int, element: _Element, rows: int, name:
     for row in range(rows):
         for k, p in enumerate(props):
             if at >= size:
-                raise ObjError(f"{name}: the file ends inside element "
+                raise MeshError(f"{name}: the file ends inside element "
                                f"{short_name(element.name)} (row {row:,} of {element.count:,})")
             columns[k][row] = at
             if p.count_type is not None:
                 at += _list_length(tokens[at], element, row, name)
             at += 1
     if at > size:
-        raise ObjError(f"{name}: the file ends inside element {short_name(element.name)}")
+        raise MeshError(f"{name}: the file ends inside element {short_name(element.name)}")
     return at, columns
 
 
 def _list_length(value: float, element: _Element, row: int, name: str) -> int:
     if not (math.isfinite(value) and value >= 0 and value == int(value)):
-        raise ObjError(f"{name}: element {short_name(element.name)} row {row:,}: bad list "
+        raise MeshError(f"{name}: element {short_name(element.name)} row {row:,}: bad list "
                        f"length {short_name(repr(float(value)))}")
     return int(value)
 
@@ -349,13 +349,13 @@ def _list_length(value: float, element: _Element, row: int, name: str) -> int:
 # --------------------------------------------------------------------------
 
 
-def _mesh(elements: list[_Element], values: dict, name: str) -> MeshFile:
+def _mesh(elements: list[_Element], values: dict, name: str) -> MeshArrays:
     by_name = {e.name: e for e in elements}
     vertex, face = by_name.get("vertex"), by_name.get("face")
     if vertex is None or not {"x", "y", "z"} <= set(values.get("vertex", {})):
-        raise ObjError(f"{name}: no 'vertex' element with x, y and z")
+        raise MeshError(f"{name}: no 'vertex' element with x, y and z")
     if face is None or _face_list(face, name) is None:
-        raise ObjError(f"{name}: no 'face' element with vertex_indices: a point cloud has "
+        raise MeshError(f"{name}: no 'face' element with vertex_indices: a point cloud has "
                        "nothing to render")
     v = values["vertex"]
     positions = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
@@ -369,18 +369,18 @@ def _mesh(elements: list[_Element], values: dict, name: str) -> MeshFile:
     if indices.dtype.kind == "f":  # ASCII: read as float64, must be integers
         bad = ~np.isfinite(indices) | (indices != np.round(indices))
         if bad.any():
-            raise ObjError(f"{name}: face indices must be integers")
+            raise MeshError(f"{name}: face indices must be integers")
         indices = indices.astype(np.int64)
     small = counts < 3
     if small.any():
-        raise ObjError(f"{name}: face {int(np.flatnonzero(small)[0]):,} has "
+        raise MeshError(f"{name}: face {int(np.flatnonzero(small)[0]):,} has "
                        f"{int(counts[small][0])} vertices (a face needs at least 3)")
     indices = indices.astype(np.int64)
     bad = (indices < 0) | (indices >= len(positions))
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         row = int(np.searchsorted(np.cumsum(counts), first, side="right"))
-        raise ObjError(f"{name}: face {row:,}: vertex index {int(indices[first]):,} out of "
+        raise MeshError(f"{name}: face {row:,}: vertex index {int(indices[first]):,} out of "
                        f"range (0..{len(positions) - 1:,})")
     triangles = indices[fan_triangles(counts)]
     warnings = ()
@@ -388,5 +388,5 @@ def _mesh(elements: list[_Element], values: dict, name: str) -> MeshFile:
     if colours:
         warnings = (f"{name}: colours ({', '.join(colours)}) ignored: faces take the "
                     "scene's material",)
-    return MeshFile(obj_data(positions, triangles, name, normals=normals, texcoords=texcoords),
-                    (), warnings)
+    return mesh_arrays(positions, triangles, name, normals=normals, texcoords=texcoords,
+                       warnings=warnings)

@@ -1,4 +1,4 @@
-"""STL files (ASCII and binary) -> ObjData. Our own reader: the format is
+"""STL files (ASCII and binary) -> MeshArrays. Our own reader: the format is
 small, and NumPy reads a binary file in one call.
 
 Binary: an 80-byte header, a little-endian uint32 triangle count, then 50
@@ -26,8 +26,7 @@ import re
 
 import numpy as np
 
-from .arrays import MeshFile, obj_data
-from .obj import ObjError
+from .arrays import MeshArrays, MeshError, check_finite, mesh_arrays
 
 HEADER_BYTES = 80
 TRIANGLE_BYTES = 50
@@ -48,7 +47,7 @@ _END_SOLID = re.compile(rb"\s*endsolid(?:[ \t][^\r\n]*)?(?=[\r\n]|$)", re.IGNORE
 _SPACE = re.compile(rb"\s*")
 
 
-def parse(data: bytes, name: str) -> MeshFile:
+def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
     """The STL file `name` (for messages) of bytes `data`."""
     if len(data) >= HEADER_BYTES + 4:
         count = int.from_bytes(data[HEADER_BYTES:HEADER_BYTES + 4], "little")
@@ -58,23 +57,23 @@ def parse(data: bytes, name: str) -> MeshFile:
     if _SOLID.match(data):
         try:
             return _ascii(data, name)
-        except ObjError:
+        except MeshError:
             if len(data) < HEADER_BYTES + 4 or _looks_like_text(data):
                 raise
             # A binary file whose header begins with "solid", cut short or grown:
             # said as such below.
     if len(data) < HEADER_BYTES + 4:
-        raise ObjError(f"{name}: {len(data)} bytes: too short for a binary STL (84 bytes of "
+        raise MeshError(f"{name}: {len(data)} bytes: too short for a binary STL (84 bytes of "
                        "header and count), and not ASCII STL (no 'solid' at the start)")
     if expected > len(data):
-        raise ObjError(f"{name}: binary STL cut short: its header counts {count:,} triangles "
+        raise MeshError(f"{name}: binary STL cut short: its header counts {count:,} triangles "
                        f"({expected:,} bytes), the file has {len(data):,}")
     extra = len(data) - expected
     return _binary(data, count, name, (f"{name}: {extra:,} bytes past the {count:,} triangles "
                                        "its header counts ignored",))
 
 
-def _binary(data: bytes, count: int, name: str, warnings: tuple[str, ...]) -> MeshFile:
+def _binary(data: bytes, count: int, name: str, warnings: tuple[str, ...]) -> MeshArrays:
     triangles = np.frombuffer(data, _BINARY, count, HEADER_BYTES + 4)
     # A signalling NaN (any bytes may be) raises the invalid flag as it is
     # widened; non-finite corners are refused after, in one line.
@@ -83,7 +82,7 @@ def _binary(data: bytes, count: int, name: str, warnings: tuple[str, ...]) -> Me
     return _mesh(corners, name, warnings)
 
 
-def _ascii(data: bytes, name: str) -> MeshFile:
+def _ascii(data: bytes, name: str) -> MeshArrays:
     """Solid after solid, facet after facet, each matched whole; the first
     text that is not one names its line."""
     numbers: list[tuple[bytes, ...]] = []
@@ -93,7 +92,7 @@ def _ascii(data: bytes, name: str) -> MeshFile:
         if solid is None:
             if _SPACE.match(data, at).end() == size and numbers:
                 break
-            raise ObjError(f"{name}: line {_line(data, at)}: expected 'solid' (ASCII STL)")
+            raise MeshError(f"{name}: line {_line(data, at)}: expected 'solid' (ASCII STL)")
         at = solid.end()
         while (facet := _FACET.match(data, at)) is not None:
             numbers.append(facet.groups())
@@ -104,12 +103,12 @@ def _ascii(data: bytes, name: str) -> MeshFile:
             what = "ends before 'endsolid'" if rest == size else \
                 "expected a facet (facet normal / outer loop / 3 vertex / endloop / endfacet) " \
                 "or 'endsolid'"
-            raise ObjError(f"{name}: line {_line(data, rest)}: {what}")
+            raise MeshError(f"{name}: line {_line(data, rest)}: {what}")
         at = end.end()
         if _SPACE.match(data, at).end() == size:
             break
     if not numbers:
-        raise ObjError(f"{name}: no faces")
+        raise MeshError(f"{name}: no faces")
     corners = np.array(numbers, dtype=np.bytes_).astype(np.float64).reshape(-1, 3)
     return _mesh(corners, name, ())
 
@@ -127,13 +126,10 @@ def _looks_like_text(data: bytes) -> bool:
     return not data[HEADER_BYTES:HEADER_BYTES + 1024].translate(None, _TEXT)
 
 
-def _mesh(corners: np.ndarray, name: str, warnings: tuple[str, ...]) -> MeshFile:
+def _mesh(corners: np.ndarray, name: str, warnings: tuple[str, ...]) -> MeshArrays:
     """Corners (3T, 3) joined where their coordinates are equal."""
     if len(corners) == 0:
-        raise ObjError(f"{name}: no faces")
-    bad = ~np.isfinite(corners).all(axis=1)
-    if bad.any():
-        raise ObjError(f"{name}: triangle {int(np.flatnonzero(bad)[0]) // 3:,}: a vertex "
-                       "coordinate is not finite")
+        raise MeshError(f"{name}: no faces")
+    check_finite(corners.reshape(-1, 9), name, "vertex coordinates", row="triangle")
     positions, inverse = np.unique(corners, axis=0, return_inverse=True)
-    return MeshFile(obj_data(positions, inverse.reshape(-1, 3), name), (), warnings)
+    return mesh_arrays(positions, inverse.reshape(-1, 3), name, warnings=warnings)

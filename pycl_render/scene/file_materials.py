@@ -1,6 +1,6 @@
 """The materials mesh files bring, added to the scene's one material table:
 OBJ's from its MTL libraries (`mtllib`, `usemtl`), glTF's from the file
-itself (mesh_gltf.py maps them to Phong). Each library read once, each
+itself (meshes/gltf.py maps them to Phong). Each library read once, each
 material (and each texture) added once however many meshes use it, so the
 device sees one table.
 
@@ -22,12 +22,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SceneError
-from ..meshes.mtl import MAX_COLOUR, CappedWarnings, MtlLibrary, parse_mtl
+from ..limits import MAX_COLOUR
+from ..meshes.mtl import CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 from ..text import display, quoted
 
 if TYPE_CHECKING:
-    from ..meshes.load import MeshData
+    from ..meshes.load import PlacedMesh
 
 DEFAULT_NAME = "(default)"
 MTL_WARNINGS_SHOWN = 20  # of all the scene's libraries together
@@ -63,14 +64,14 @@ class FileMaterials:
     def default(self) -> int:
         return self._add(("", DEFAULT_NAME), self.material_type(DEFAULT_NAME))
 
-    def faces(self, file: str, path: str, mesh: MeshData) -> np.ndarray:
+    def faces(self, file: str, path: str, mesh: PlacedMesh) -> np.ndarray:
         """(T,) int32 material indices of the mesh's faces."""
-        if mesh.file_materials:
+        if mesh.file.materials:
             return self._brought(file, path, mesh)
         where = f"{self.reader.source}: {path}.file: {display(file)}"
         folder = PurePosixPath(file.replace("\\", "/")).parent
         libraries: dict[str, MtlLibrary] = {}  # each once, however many lines name it
-        for name, line in mesh.obj.mtllibs:
+        for name, line in mesh.file.mtllibs:
             library_file = str(folder / name.replace("\\", "/"))
             if library_file not in self._libraries:
                 self._libraries[library_file] = self._read(library_file, path)
@@ -87,9 +88,9 @@ class FileMaterials:
         for library_file, library in libraries.items():
             for name, m in library.materials.items():
                 defined.setdefault(name, (library_file, m))
-        lookup = np.empty(len(mesh.obj.material_names) + 1, np.int32)
+        lookup = np.empty(len(mesh.file.material_names) + 1, np.int32)
         lookup[-1] = self.default()  # faces before any usemtl (index -1)
-        for k, (name, line) in enumerate(zip(mesh.obj.material_names, mesh.obj.material_lines,
+        for k, (name, line) in enumerate(zip(mesh.file.material_names, mesh.file.material_lines,
                                              strict=True)):
             found = defined.get(name)
             if found is None:
@@ -111,12 +112,12 @@ class FileMaterials:
             lookup[k] = self._index[key]
         return _per_face(lookup, mesh)
 
-    def _brought(self, file: str, path: str, mesh: MeshData) -> np.ndarray:
+    def _brought(self, file: str, path: str, mesh: PlacedMesh) -> np.ndarray:
         """(T,) int32 material indices of a mesh whose file brings its
         materials (glTF): each added once per file, its texture too."""
-        lookup = np.empty(len(mesh.file_materials) + 1, np.int32)
+        lookup = np.empty(len(mesh.file.materials) + 1, np.int32)
         lookup[-1] = self.default()  # primitives without a material (index -1)
-        for k, m in enumerate(mesh.file_materials):
+        for k, m in enumerate(mesh.file.materials):
             key = (file, m.name)
             if key not in self._index:
                 texture = -1 if m.texture is None else self._brought_texture(file, m, path)
@@ -211,7 +212,7 @@ class FileMaterials:
         return library
 
 
-def _per_face(lookup: np.ndarray, mesh: MeshData) -> np.ndarray:
+def _per_face(lookup: np.ndarray, mesh: PlacedMesh) -> np.ndarray:
     """(T,) the material index of each face: `lookup` of its file's material
     index, whose last entry serves the faces without one (-1)."""
     return lookup[mesh.face_material if mesh.face_material is not None else

@@ -27,6 +27,7 @@ from .. import constants
 from ..errors import SceneError
 from ..files import MAX_SCENE_BYTES, ReadError, ReadPolicy, read_regular
 from ..geometry import degenerate_triangles
+from ..limits import MAX_COLOUR, MAX_EXPONENT
 from ..resources import available_host_bytes, gib
 from ..text import display, quoted
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
@@ -42,15 +43,6 @@ MAX_FRAMES = 100000
 MAX_NESTING = 32  # tables and arrays in a scene file nest at most this deep (the format needs 6)
 MAX_VALUES = 1_000_000  # numbers, strings, tables and lists in one scene file (meshes: OBJ)
 MAX_KEY_LENGTH = 256    # characters in one key (the format's longest is under 40)
-# Colours and intensities are at most this: the shading sum of such values
-# (I * kd ~ 1e24, summed over every light and 1024 samples) stays far inside
-# float32's 3.4e38, so no valid scene overflows to inf or NaN.
-MAX_COLOUR = 1e12
-# The Phong exponents (shininess n, spot falloff e) are at most this, as
-# colours are (tests/test_extremes.py renders n = 1e9 against the
-# reference): past float32's 3.4e38 an exponent became inf, and (R.V)^inf
-# at R.V = 1 (a highlight's centre, a spot's axis) NaN.
-MAX_EXPONENT = 1e12
 # The largest coordinate magnitude of a scene (Scene.extent) each precision
 # renders correctly. Measured by scaling the stability tests' scenes (the
 # extent is 5 to 50 times the scale): fp32 matched the reference (PSNR over
@@ -164,7 +156,7 @@ class Mesh:
     face_material: Any = None
     texcoords: Any = None
     vertices: int = 0  # in its file
-    # (T, 2) whole numbers each face's texcoords were moved by (obj.py):
+    # (T, 2) whole numbers each face's texcoords were moved by (meshes/load.py):
     # texcoords + texcoord_shift are the file's, which the uv pass gives.
     texcoord_shift: Any = None
 
@@ -778,7 +770,9 @@ class _Reader:
     def mesh(self, t: dict, path: str, material: int | None) -> Mesh:
         """A mesh object; `material` None when the scene names none (the
         file's materials then apply, and the default where it has none)."""
-        from ..meshes import load as obj  # mesh parsing is only needed by mesh scenes
+        from ..meshes.arrays import MeshError  # mesh parsing is only needed by mesh scenes
+        from ..meshes.formats import peak_bytes_per_file_byte
+        from ..meshes.load import load_mesh
 
         file = self.require(t, "file", path)
         if not isinstance(file, str) or not file:
@@ -787,38 +781,38 @@ class _Reader:
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         data = self.read_file(file, f"{path}.file")
-        peak = obj.peak_bytes_per_file_byte(file)
+        peak = peak_bytes_per_file_byte(file)
         needed, available = len(data) * peak, available_host_bytes()
         if available is not None and needed > available:  # planned before it is spent
             raise self.fail(f"{path}.file", f"{display(file)}: reading it needs about "
                                             f"{gib(needed)}, more than the {gib(available)} of "
                                             "memory available")
         try:
-            mesh = obj.load_mesh(full, transform, smooth, data,
-                                 self.sibling_reader(file, len(data), peak))
-        except obj.ObjError as exc:
+            mesh = load_mesh(full, transform, smooth, data,
+                             self.sibling_reader(file, len(data), peak))
+        except MeshError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
         where = f"{self.source}: {path}.file: {display(file)}"
         if mesh.dropped:
             self.warnings.append(f"{where}: dropped {mesh.dropped} degenerate "
                                  f"face{'s' if mesh.dropped != 1 else ''}")
-        if mesh.obj.free_form:
-            kinds = ", ".join(sorted(mesh.obj.free_form))
-            self.warnings.append(f"{where}: {sum(mesh.obj.free_form.values())} free-form "
+        if mesh.file.free_form:
+            kinds = ", ".join(sorted(mesh.file.free_form))
+            self.warnings.append(f"{where}: {sum(mesh.file.free_form.values())} free-form "
                                  f"geometry statements ({kinds}) ignored: only polygons render")
         self.warnings += [f"{where}: {w}" for w in mesh.warnings]
         face_material = None
         if material is None:
-            if not mesh.obj.material_names:
+            if not mesh.file.material_names:
                 raise self.fail(f"{path}.material", "missing required key (its file brings no "
                                                     f"materials: {_no_materials(file)})")
             face_material = self.file_materials.faces(file, path, mesh)
             material = self.file_materials.default()
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
-                    mesh.texcoords, len(mesh.obj.positions), mesh.texcoord_shift)
+                    mesh.texcoords, len(mesh.file.positions), mesh.texcoord_shift)
 
     def sibling_reader(self, file: str, read: int, peak: int):
-        """The read_sibling of the mesh file `file` (mesh_formats.parse_mesh):
+        """The read_sibling of the mesh file `file` (meshes.formats.parse_mesh):
         the files it names (a glTF's buffers and images), relative to its
         folder, under the scene's read policy, so that `..` and absolute
         paths are checked as the scene's own are. Its parse takes `peak`
@@ -977,12 +971,13 @@ def suggest(key: Any, allowed: tuple[str, ...]) -> str | None:
 
 def _no_materials(file: str) -> str:
     """Why the mesh file `file` brings no materials, by its format."""
-    lower = file.lower()
-    if lower.endswith((".ply", ".stl")):
-        return f"{lower.rsplit('.', 1)[1].upper()} files have none"
-    if lower.endswith((".gltf", ".glb")):
-        return "no primitive names a material"
-    return "no usemtl to take them from"
+    from ..meshes.arrays import MeshError
+    from ..meshes.formats import mesh_format
+
+    try:
+        return mesh_format(file).no_materials
+    except MeshError:  # not read at all: the loader has said why already
+        return "not a mesh file"
 
 
 def _join(path: str, key: str) -> str:

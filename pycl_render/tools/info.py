@@ -6,7 +6,6 @@ and the features its program compiles."""
 from __future__ import annotations
 
 from collections import Counter
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,6 +13,7 @@ import numpy as np
 from ..kernel import memory
 from ..kernel.features import Features, features_for
 from ..kernel.tiles import Tiles
+from ..meshes import formats
 from ..opencl.renderer import band_pixels
 from ..resources import gib
 from ..scene.framing import object_bounds, scene_bounds
@@ -51,9 +51,9 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
 
 
 def mesh_format(file) -> str:
-    """The format of a mesh file, as its extension names it ("obj", "ply",
-    "stl", "gltf", "glb"): the extension picks the reader."""
-    return Path(file).suffix.lower().lstrip(".")
+    """The format of a mesh file, as the registry names it ("obj", "ply",
+    "stl", "gltf", "glb")."""
+    return formats.mesh_format(str(file)).name
 
 
 def scene_info(scene: Scene) -> dict[str, Any]:
