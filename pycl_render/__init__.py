@@ -6,7 +6,8 @@
 """
 
 from .errors import SceneError, UserError
-from .scene.reader import Scene, load_scene, scene_from_dict
+from .scene.load import load_scene, scene_from_dict
+from .scene.model import Scene
 
 __all__ = ["Renderer", "Scene", "SceneError", "UserError", "load_scene", "render_reference",
            "scene_from_dict"]

@@ -20,7 +20,8 @@ from pycl_render.kernel.bvh import BvhParams, build
 from pycl_render.kernel.features import features_for
 from pycl_render.opencl.renderer import Renderer
 from pycl_render.scene.arrays import primitive_boxes, scene_triangles
-from pycl_render.scene.reader import Sphere, load_scene
+from pycl_render.scene.load import load_scene
+from pycl_render.scene.model import Sphere
 
 
 def main() -> None:

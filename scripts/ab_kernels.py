@@ -23,7 +23,7 @@ import numpy as np
 
 from pycl_render.kernel.features import PACKET_LANES, features_for
 from pycl_render.opencl.renderer import Renderer
-from pycl_render.scene.reader import load_scene
+from pycl_render.scene.load import load_scene
 
 
 def parse_defines(text: str) -> tuple[tuple[str, str], ...]:

@@ -50,7 +50,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from pycl_render.kernel.features import Features, features_for  # noqa: E402
-from pycl_render.scene.reader import load_scene  # noqa: E402
+from pycl_render.scene.load import load_scene  # noqa: E402
 
 KERNELS = ("pr_trace_primary", "pr_shade", "pr_trace_rays", "pr_occluded_rays")
 AMD_TARGETS = ("gfx90a", "gfx1030")

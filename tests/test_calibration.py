@@ -104,7 +104,7 @@ def test_a_broken_cache_file_is_measured_anew(cache_home, content):
 
 def test_the_calibration_scene_has_a_smooth_mesh_through_the_bvh():
     from pycl_render.kernel.features import features_for
-    from pycl_render.scene.reader import Mesh
+    from pycl_render.scene.model import Mesh
 
     scene = calibration.calibration_scene()
     meshes = [o for o in scene.objects if isinstance(o, Mesh)]

@@ -10,7 +10,7 @@ from conftest import base_scene
 from pycl_render.jobs.loop import plan_jobs, run_jobs
 from pycl_render.output.camera import camera_json, camera_metadata
 from pycl_render.reference.renderer import ReferenceRenderer, primary_ray
-from pycl_render.scene.reader import scene_from_dict
+from pycl_render.scene.load import scene_from_dict
 
 
 def tilted_scene(width=40, height=30, fov=50.0, **camera):

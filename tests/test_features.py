@@ -49,7 +49,7 @@ def test_shared_constants_come_from_the_host():
 def test_triangle_reach_exceeds_every_distance_in_a_renderable_scene():
     # Points within the extent are at most 2 sqrt(3) extent apart; any-hit
     # triangle tests cut tmax to the reach, which must not cut a real hit.
-    from pycl_render.scene.reader import EXTENT_RANGE
+    from pycl_render.scene.extent import EXTENT_RANGE
 
     for precision, (_, largest) in EXTENT_RANGE.items():
         assert constants.TRIANGLE_REACH[precision] >= 2 * 3 ** 0.5 * largest

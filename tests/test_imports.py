@@ -139,7 +139,7 @@ def test_layers_import_only_from_below():
 
 def test_the_layer_check_can_fail(monkeypatch):
     edges = graph()
-    edges["pycl_render.meshes.load"] = {"pycl_render.scene.reader"}
+    edges["pycl_render.meshes.load"] = {"pycl_render.scene.model"}
     monkeypatch.setattr(sys.modules[__name__], "graph", lambda: edges)
     with pytest.raises(AssertionError, match="meshes.load .meshes. imports pycl_render.scene"):
         test_layers_import_only_from_below()

@@ -165,7 +165,7 @@ def test_camera_fit_errors(change, error):
 
 
 def test_a_fit_past_the_fp32_range_says_fit_did_it():
-    from pycl_render.scene.reader import check_extent
+    from pycl_render.scene.extent import check_extent
 
     data = {"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fit": True, "fov": 1e-12},
             "materials": {"m": {}},
@@ -178,7 +178,7 @@ def test_a_fit_past_the_fp32_range_says_fit_did_it():
 
 
 def test_fit_camera_uses_the_narrower_field_of_view():
-    from pycl_render.scene.reader import Camera
+    from pycl_render.scene.model import Camera
 
     bounds = (np.array([-1.0, -1, -1]), np.array([1.0, 1, 1]))
     wide = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 400, 100)

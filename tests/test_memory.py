@@ -122,7 +122,7 @@ print(status, int(hwm.split()[1]) * 1024)
 
 def test_a_mesh_the_machine_cannot_hold_is_refused_before_it_is_parsed(monkeypatch):
     from pycl_render import SceneError
-    from pycl_render.scene import reader as scene_module
+    from pycl_render.scene import access as scene_module
 
     monkeypatch.setattr(scene_module, "available_host_bytes", lambda: 1000)
     with pytest.raises(SceneError, match=r"objects\[\d\]\.file: .*: reading it needs about "

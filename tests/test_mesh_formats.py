@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from pycl_render.files import ReadError
 from pycl_render.meshes import formats, gltf, load, obj, ply, stl
 from pycl_render.meshes.arrays import MeshError
-from pycl_render.scene.reader import Transform
+from pycl_render.scene.model import Transform
 
 DATA = Path(__file__).parent / "data" / "meshes"
 ICO = obj.parse((SCENES / "meshes" / "icosphere.obj").read_bytes(), "icosphere.obj")

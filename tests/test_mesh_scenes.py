@@ -34,7 +34,7 @@ from pycl_render.cli import main
 from pycl_render.errors import SceneError
 from pycl_render.files import ReadPolicy
 from pycl_render.reference.renderer import render_reference
-from pycl_render.scene import reader as scene_module
+from pycl_render.scene import access as scene_module
 from pycl_render.text import display
 
 ICO_OBJ = (SCENES / "meshes" / "icosphere.obj").read_bytes()

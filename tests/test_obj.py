@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from pycl_render.meshes import load, obj
 from pycl_render.meshes.arrays import MeshError
-from pycl_render.scene.reader import Transform
+from pycl_render.scene.model import Transform
 
 QUAD = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nvn 0 0.6 0.8\n"
 

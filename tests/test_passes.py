@@ -31,8 +31,8 @@ from pycl_render.errors import SceneError
 from pycl_render.kernel.features import features_for
 from pycl_render.reference.renderer import ReferenceRenderer, primary_ray, render_reference_passes
 from pycl_render.scene.arrays import camera_basis
+from pycl_render.scene.load import scene_from_dict
 from pycl_render.scene.passes import MISS_VALUES, PASS_DTYPES, PASSES, normalise, sum_layout
-from pycl_render.scene.reader import scene_from_dict
 
 # spheres + plane + a triangle; a textured OBJ mesh; a smooth mesh
 PASS_SCENES = ["showcase.toml", "mtl_textures.toml", "mesh_smooth.toml"]

@@ -122,7 +122,7 @@ def test_mutated_scenes_that_validate_render_finite_images(renderer, data, fast_
     # precision's range (1e39 intensities, scales of 1e-15) are refused
     # before, in one line. Tiny images, and generic kernels so that every
     # case shares a build per precision and math mode.
-    from pycl_render.scene.reader import check_extent
+    from pycl_render.scene.extent import check_extent
 
     try:
         scene = scene_from_dict(data, source="fuzz.toml", base_dir=SCENES)

@@ -59,7 +59,8 @@ def test_ab_bvh(spheres):
 
 @pytest.mark.parametrize("lights", [1, 4])
 def test_make_mesh_writes_the_benchmark_scenes(tmp_path, lights):
-    from pycl_render.scene.reader import Mesh, load_scene
+    from pycl_render.scene.load import load_scene
+    from pycl_render.scene.model import Mesh
 
     obj, toml = tmp_path / "t.obj", tmp_path / "t.toml"
     run("scripts/make_mesh.py", "torus", "2000", str(obj), "--scene", str(toml),

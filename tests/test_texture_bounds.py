@@ -15,7 +15,8 @@ import pytest
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
 from pycl_render.reference.renderer import render_reference
-from pycl_render.scene.reader import Mesh, check_extent
+from pycl_render.scene.extent import check_extent
+from pycl_render.scene.model import Mesh
 
 SCENE = Path(__file__).parent.parent / "scenes" / "mtl_textures.toml"
 

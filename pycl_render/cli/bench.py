@@ -7,7 +7,7 @@ import json
 
 from ..errors import UserError
 from ..output.atomic import atomic_write
-from ..scene.reader import load_scene
+from ..scene.load import load_with_overrides
 from . import options
 
 
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     json_path = options.output_file(args.json)
     policy = options.read_policy(args)
     for name in args.scenes:  # every scene is checked before any is timed
-        load_scene(name, policy)
+        load_with_overrides(name, changes, policy)
     renderer = Renderer(args.device, local_size=options.local_size(args))
     results = []
     for name in args.scenes:

@@ -13,7 +13,7 @@ from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
 from ..jobs.loop import check_output_file
 from ..kernel.memory import parse_size
 from ..output.atomic import name_too_long
-from ..scene.reader import (
+from ..scene.settings import (
     KERNEL_PATHS,
     MAX_SAMPLES,
     MAX_SIZE,

@@ -9,7 +9,7 @@ import sys
 
 from ..errors import UserError
 from ..output.atomic import atomic_write
-from ..scene.reader import load_scene
+from ..scene.load import load_with_overrides
 from . import options
 
 
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{trace_path}: --json and --trace name the same file")
     policy = options.read_policy(args)
     for name in args.scenes:  # every scene is checked before any is profiled
-        load_scene(name, policy)
+        load_with_overrides(name, changes, policy)
     local = options.local_size(args)
     renderers = [Renderer(spec, local_size=local) for spec in (args.device or [None])]
     tty = sys.stderr.isatty()

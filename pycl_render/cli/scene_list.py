@@ -11,7 +11,8 @@ from pathlib import Path
 
 from ..errors import SceneError, UserError
 from ..jobs.batch import expand_inputs
-from ..scene.reader import Scene, load_scene
+from ..scene.load import load_scene
+from ..scene.model import Scene
 from ..text import printable, quoted
 from . import options
 

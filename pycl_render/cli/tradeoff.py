@@ -10,7 +10,7 @@ import sys
 
 from ..errors import UserError
 from ..output.atomic import atomic_write
-from ..scene.reader import load_scene
+from ..scene.load import load_with_overrides
 from . import options
 
 DEFAULT_REFERENCE_PIXELS = 160 * 120
@@ -138,8 +138,7 @@ def run(args: argparse.Namespace) -> int:
     policy = options.read_policy(args)
     scenes = []
     for name in args.scenes:  # every scene is checked before any is measured
-        scene = load_scene(name, policy)
-        scenes.append(scene.with_render(**changes).at_frame(1) if changes else scene.at_frame(1))
+        scenes.append(load_with_overrides(name, changes, policy).at_frame(1))
     renderer = Renderer(args.device)
     warn = lambda message: print(f"warning: {message}", file=sys.stderr)  # noqa: E731
     progress = (lambda message: print(f"  {message}", file=sys.stderr, flush=True)) \

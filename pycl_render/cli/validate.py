@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..scene.reader import check_extent
+from ..scene.extent import check_extent
 from ..text import display, printable
 from . import options
 from .scene_list import each_scene

@@ -18,9 +18,8 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..output.atomic import STOP_SIGNALS
+from ..scene.load import SCENE_SUFFIXES
 from ..text import printable, quoted
-
-SCENE_SUFFIXES = (".toml", ".json")
 
 
 def expand_inputs(items: Iterable[str]) -> tuple[list[Path], list[tuple[str, str]]]:

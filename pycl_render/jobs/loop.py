@@ -26,7 +26,9 @@ from ..output.formats import DEFAULT_SUFFIX, HALF_SUFFIXES, PASS_SUFFIXES, SUFFI
 from ..output.sidecars import sidecar_paths
 from ..output.writer import ImageWriter
 from ..resources import available_host_bytes
-from ..scene.reader import Scene, check_extent, load_scene
+from ..scene.extent import check_extent
+from ..scene.load import load_with_overrides
+from ..scene.model import Scene
 from ..text import display, quoted
 from .batch import FrameRanges
 
@@ -83,9 +85,7 @@ def load_scenes(paths: Iterable[str | Path], changes: dict | None = None,
     loaded = []
     for path in paths:
         start = time.perf_counter()
-        scene = load_scene(path, policy)
-        if changes:
-            scene = scene.with_render(**changes)
+        scene = load_with_overrides(path, changes, policy)
         check_extent(scene)  # with the precision it will render in
         loaded.append((scene, time.perf_counter() - start))
         for warning in scene.warnings:

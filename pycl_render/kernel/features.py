@@ -15,21 +15,24 @@ from dataclasses import dataclass
 
 from .. import constants
 from ..scene.arrays import textured_faces
+from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import PASSES
 from ..scene.passes import normalise as normalise_passes
-from ..scene.reader import KERNEL_PATHS, RAY_BVHS, Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest
 
 # Spheres and triangles go through a BVH from this many on; below it a
 # linear loop is as fast and needs no build.
 BVH_MIN_PRIMITIVES = 8
 
 PACKET_LANES = (8, 16)
+_CHOICES = {"precision": Precision, "model": Model, "triangle_test": TriangleTest,
+            "kernels": KernelPath, "ray_bvh": RayBvh}
 _NAME = re.compile(r"[A-Za-z_]\w*")
 
 
 @dataclass(frozen=True)
 class Features:
-    precision: str = "fp32"
+    precision: Precision = Precision.FP32
     fast_math: bool = False
     spheres: bool = True
     planes: bool = True
@@ -38,9 +41,9 @@ class Features:
     point: bool = True
     spot: bool = True
     directional: bool = True
-    model: str = "phong"
+    model: Model = Model.PHONG
     shadows: bool = True
-    triangle_test: str = "watertight"
+    triangle_test: TriangleTest = TriangleTest.WATERTIGHT
     bvh: bool = True
     # Traversal counters (profile --counters): every kernel also writes each
     # ray's counts (kernels/common.h); never on in a normal render.
@@ -53,18 +56,18 @@ class Features:
     # each compiles its own code in, PR_PASS_<NAME>; none in a render that
     # asks for none.
     passes: tuple[str, ...] = ()
-    # The kernel path (scene.KERNEL_PATHS): "packets" (PR_LANES rays per
+    # The kernel path (settings.KernelPath): "packets" (PR_LANES rays per
     # work-item, for CPUs) or "rays" (one ray per work-item, for GPUs), the
     # same contract; None: the device's, filled in by Renderer.resolve with
     # the lanes.
-    kernels: str | None = None
-    # The rays path's tree (scene.RAY_BVHS): "binary", 64-byte nodes of two
+    kernels: KernelPath | None = None
+    # The rays path's tree (settings.RayBvh): "binary", 64-byte nodes of two
     # children walked with a trail of bits (kernels/bvh_ray.cl), or "wide8",
     # the packets' 8-wide tree with its boxes quantised to bytes, walked as
     # the packets walk it (kernels/bvh.cl) with a stack; None: the
     # renderer's choice, else binary. The packets' own tree is always
     # 8-wide (for_device clears the field there: one build).
-    ray_bvh: str | None = None
+    ray_bvh: RayBvh | None = None
     # Rays per work-item: 8 or 16 for packets (None: the device's native
     # vector width), 1 for rays; filled in by Renderer.resolve before a build.
     lanes: int | None = None
@@ -76,18 +79,21 @@ class Features:
     extra_defines: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
-        if self.precision not in ("fp32", "fp64"):
-            raise ValueError(f"precision must be 'fp32' or 'fp64', got {self.precision!r}")
+        # Settings arrive typed (scene.settings); a caller's string is
+        # parsed here, once (ValueError for an unknown one).
+        for name, kind in _CHOICES.items():
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                if value not in tuple(kind):
+                    raise ValueError(f"{name} must be one of {', '.join(kind)}, got {value!r}")
+                object.__setattr__(self, name, kind(value))
         if tuple(self.passes) != normalise_passes(self.passes):
             raise ValueError(f"passes must be names of {PASSES} in that order, "
                              f"got {self.passes!r}")
-        if self.kernels is not None and self.kernels not in KERNEL_PATHS:
-            raise ValueError(f"kernels must be one of {KERNEL_PATHS}, got {self.kernels!r}")
-        if self.ray_bvh is not None and self.ray_bvh not in RAY_BVHS:
-            raise ValueError(f"ray_bvh must be one of {RAY_BVHS}, got {self.ray_bvh!r}")
         if self.lanes is not None:
             if self.kernels is None:  # the lanes say the path
-                object.__setattr__(self, "kernels", "rays" if self.lanes == 1 else "packets")
+                object.__setattr__(self, "kernels",
+                                   KernelPath.RAYS if self.lanes == 1 else KernelPath.PACKETS)
             allowed = (1,) if self.kernels == "rays" else PACKET_LANES
             if self.lanes not in allowed:
                 raise ValueError(f"lanes must be one of {allowed} for {self.kernels}, "
@@ -108,14 +114,15 @@ class Features:
         path a work-group's rays (lanes must be resolved)."""
         return constants.RAY_TILE_PIXELS if self.kernels == "rays" else self.lanes
 
-    def for_device(self, kernels: str, lanes: int, ray_bvh: str | None = None) -> Features:
+    def for_device(self, kernels: KernelPath, lanes: int, ray_bvh: RayBvh | None = None
+                   ) -> Features:
         """These features on a kernel path with its lanes: what
         Renderer.resolve fills in (the rays path's 8x8 tiles too, and its
         tree: this one's, else `ray_bvh`, else binary)."""
-        if kernels == "rays":
+        if kernels == KernelPath.RAYS:
             return dataclasses.replace(self, kernels=kernels, lanes=1,
                                        tile_width=constants.RAY_TILE_WIDTH,
-                                       ray_bvh=self.ray_bvh or ray_bvh or "binary")
+                                       ray_bvh=self.ray_bvh or ray_bvh or RayBvh.BINARY)
         return dataclasses.replace(self, kernels=kernels, lanes=lanes, ray_bvh=None)
 
     @property

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from ..meshes import textures
 from ..resources import gib
 from ..scene.arrays import textured_faces
+from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import PASS_DTYPES, has_ids, has_sums, pass_dtype, sum_layout
-from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
 from .layout import real_dtype, struct_dtype
 
 PACK_SCRATCH_PER_TRIANGLE = 320  # BVH build and packing temporaries, beside the packed arrays

@@ -18,7 +18,7 @@ from ..errors import UserError
 from ..geometry import unit_vectors
 from ..meshes.textures import SRGB_TO_LINEAR
 from ..scene.arrays import camera_basis, primitive_boxes, scene_texcoords, scene_triangles
-from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from . import bvh
 from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
 

@@ -29,7 +29,8 @@ import pyopencl as cl
 
 from ..errors import BuildError, DeviceError
 from ..output.atomic import atomic_write
-from ..scene.reader import Mesh, Scene, scene_from_dict
+from ..scene.load import scene_from_dict
+from ..scene.model import Mesh, Scene
 from .devices import signature
 
 # Bumped when the scene or the measurement changes: an older answer is measured anew.

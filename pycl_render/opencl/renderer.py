@@ -26,7 +26,9 @@ from ..kernel.packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedSc
 from ..kernel.tiles import Tiles
 from ..result import Operation, RenderResult, stage_seconds
 from ..scene import passes
-from ..scene.reader import KERNEL_PATHS, RAY_BVHS, Scene, check_extent
+from ..scene.extent import check_extent
+from ..scene.model import Scene
+from ..scene.settings import KernelPath, RayBvh
 from .calibration import (
     DESCRIPTION,
     cache_file,
@@ -162,6 +164,16 @@ def _fastest(devices: list[cl.Device]) -> tuple[cl.Device, dict[str, float]]:
     return fastest_with_seconds(devices, make_timer)
 
 
+def _choice(name: str, kind: type, value):
+    """A Renderer argument parsed into its settings enum (None stays None)."""
+    if value is None or isinstance(value, kind):
+        return value
+    try:
+        return kind(value)
+    except ValueError:
+        raise UserError(f"{name}: must be one of {', '.join(kind)}, got {value!r}") from None
+
+
 class _PassBuffers:
     """The device buffers of a render's passes (kernels/passes.cl), one band
     of pixels: the float passes' per-pixel sums and the centre sample's ids
@@ -224,14 +236,11 @@ class Renderer:
         if not isinstance(device, cl.Device):
             device = default_device(device)
         self.device = device
-        if kernels is not None and kernels not in KERNEL_PATHS:
-            raise UserError(f"kernels: must be one of {', '.join(KERNEL_PATHS)}, got {kernels!r}")
         # The kernel path of scenes that do not set render.kernels (None: the
-        # device's, see resolve).
-        self.kernels = kernels
-        if ray_bvh is not None and ray_bvh not in RAY_BVHS:
-            raise UserError(f"ray_bvh: must be one of {', '.join(RAY_BVHS)}, got {ray_bvh!r}")
-        self.ray_bvh = ray_bvh  # the rays path's tree where a scene sets none (None: binary)
+        # device's, see resolve), and the rays path's tree where a scene sets
+        # none (None: binary).
+        self.kernels = _choice("kernels", KernelPath, kernels)
+        self.ray_bvh = _choice("ray_bvh", RayBvh, ray_bvh)
         limit = device.max_work_group_size
         if local_size is not None and not (isinstance(local_size, int) and
                                            1 <= local_size <= limit):

@@ -19,7 +19,7 @@ import json
 import numpy as np
 
 from ..scene.arrays import camera_basis
-from ..scene.reader import Scene
+from ..scene.model import Scene
 
 
 def world_from_camera(scene: Scene) -> np.ndarray:

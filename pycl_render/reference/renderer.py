@@ -27,8 +27,8 @@ from ..kernel.memory import estimate
 from ..meshes.textures import sample as sample_texture
 from ..result import RenderResult
 from ..scene.arrays import camera_basis, scene_texcoords, scene_triangles
+from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
-from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
 from .grid import TriangleGrid
 
 RAYS_PER_CHUNK = 1 << 16

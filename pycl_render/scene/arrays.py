@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ..geometry import unit_vectors
-from .reader import Mesh, Scene, Triangle
+from .model import Mesh, Scene, Triangle
 
 
 def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -12,7 +12,8 @@ from ..opencl.devices import version_line, versions
 from ..opencl.renderer import Renderer
 from ..result import median, mrays_per_s, path_text
 from ..scene.arrays import primitive_boxes, scene_triangles
-from ..scene.reader import Sphere, load_scene
+from ..scene.load import load_with_overrides
+from ..scene.model import Sphere
 from . import peers
 
 
@@ -26,10 +27,7 @@ def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,
     gain of specialisation.
     """
     start = time.perf_counter()
-    scene = load_scene(path, policy)
-    if changes:
-        scene = scene.with_render(**changes)
-    scene = scene.at_frame(1)
+    scene = load_with_overrides(path, changes, policy).at_frame(1)
     load_s = time.perf_counter() - start
     features = features_for(scene)
     if generic:

@@ -17,7 +17,7 @@ from ..meshes import formats
 from ..opencl.renderer import band_pixels
 from ..resources import gib
 from ..scene.framing import object_bounds, scene_bounds
-from ..scene.reader import Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..text import display
 
 FEATURE_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",

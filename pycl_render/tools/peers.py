@@ -32,7 +32,7 @@ from ..reference import renderer as reference
 from ..reference.renderer import primary_ray
 from ..result import median
 from ..scene.arrays import camera_basis
-from ..scene.reader import Mesh, Scene, Triangle
+from ..scene.model import Mesh, Scene, Triangle
 
 
 def triangles_only(scene: Scene) -> Scene:

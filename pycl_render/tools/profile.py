@@ -23,7 +23,7 @@ from ..opencl.devices import device_spec, version_line, versions
 from ..opencl.program import build_program
 from ..opencl.renderer import LOCAL_SIZE, Renderer
 from ..result import mrays_per_s, path_text
-from ..scene.reader import load_scene
+from ..scene.load import load_with_overrides
 
 _COLD_BUILD = """
 import json, sys, time
@@ -71,10 +71,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         return end
 
     start = time.perf_counter()
-    scene = load_scene(path, policy)
-    if changes:
-        scene = scene.with_render(**changes)
-    scene = scene.at_frame(1)
+    scene = load_with_overrides(path, changes, policy).at_frame(1)
     start = step("load", start)
     features = renderer.resolve(features_for(scene))
     progress("cold build (a fresh process, empty caches)" if cold else "build")

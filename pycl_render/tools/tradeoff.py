@@ -26,7 +26,9 @@ from ..errors import SceneError, UserError
 from ..kernel.features import Features, features_for
 from ..output.encode import encode_8bit
 from ..reference.renderer import render_reference
-from ..scene.reader import PRECISIONS, TRIANGLE_TESTS, Scene, check_extent
+from ..scene.extent import check_extent
+from ..scene.model import Scene
+from ..scene.settings import PRECISIONS, TRIANGLE_TESTS
 
 AA_SAMPLES = 256  # the 16x16-sample reference that shows the aliasing error
 CONFIDENCE = 0.95  # of the time intervals: a mode is faster when its interval lies below

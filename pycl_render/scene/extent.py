@@ -1,0 +1,57 @@
+"""Whether a scene's scale is one its precision renders correctly: the
+largest coordinate magnitude (Scene.extent) against each precision's
+range, checked where the precision is final."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SceneError
+from .model import Mesh, Scene
+from .reads import shown
+
+# The largest coordinate magnitude of a scene each precision renders
+# correctly: fp32 matched the reference (no acne, no leaks) across this
+# range and lost the image past it; fp64 held across its own (docs:
+# performance, "Scales").
+EXTENT_RANGE = {"fp32": (1e-12, 1e12), "fp64": (1e-30, 1e30)}
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def check_extent(scene: Scene, precision: str | None = None) -> None:
+    """SceneError unless the scene's scale is one `precision` (default: the
+    scene's render.precision) renders correctly (EXTENT_RANGE); for fp32, it
+    says when fp64 would. Checked where the precision is final: by the job
+    loop once overrides apply, by `validate`, and by Renderer.render."""
+    precision = precision or scene.render.precision
+    if precision == "fp32":
+        _check_fp32_texcoords(scene)
+    lo, hi = EXTENT_RANGE[precision]
+    extent = scene.extent
+    if lo <= extent <= hi:
+        return
+    advice = "scale the scene"
+    fp64_lo, fp64_hi = EXTENT_RANGE["fp64"]
+    if precision == "fp32" and fp64_lo <= extent <= fp64_hi:
+        advice = "use --precision fp64 (render.precision = \"fp64\"), or scale the scene"
+    cause = ""
+    camera = scene.camera
+    if camera.fitted and max(map(abs, camera.position)) == extent:
+        cause = (f" (camera.fit put the camera there, to frame the scene in a "
+                 f"{shown(camera.fov)} degree fov)")
+        advice = "widen camera.fov, or place the camera without camera.fit"
+    raise SceneError(f"{scene.source}: render.precision: {precision} renders scenes whose largest "
+                     f"coordinate is in [{shown(lo)}, {shown(hi)}], this one's is {extent:.4g}"
+                     f"{cause}; {advice}")
+
+
+def _check_fp32_texcoords(scene: Scene) -> None:
+    """SceneError when a mesh's texture coordinates (as packed: reduced per
+    face) overflow float32: an infinite coordinate has no texel."""
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Mesh) and obj.texcoords is not None and len(obj.texcoords):
+            largest = float(np.max(np.abs(obj.texcoords)))
+            if largest > FLOAT32_MAX:
+                raise SceneError(f"{scene.source}: objects[{i}].file: texture coordinates up to "
+                                 f"{largest:.4g} are beyond fp32's range ({FLOAT32_MAX:.4g}); "
+                                 "use --precision fp64 (render.precision = \"fp64\")")

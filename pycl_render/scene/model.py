@@ -1,0 +1,214 @@
+"""The scene model: immutable objects a scene file becomes (see
+docs/scene-format.md for every key and default), read by the renderers."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import constants
+from .animation import Animation, apply_values
+from .reads import Vec3
+from .settings import RenderSettings
+
+LIGHT_KINDS = tuple(constants.LIGHT_KINDS)  # "point", "spot", "directional"
+OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
+
+
+@dataclass(frozen=True)
+class Camera:
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = 45.0
+    fitted: bool = False  # placed by camera.fit (its range errors say so)
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    diffuse: Vec3 = (0.8, 0.8, 0.8)
+    ambient: Vec3 = (0.8, 0.8, 0.8)
+    specular: Vec3 = (0.0, 0.0, 0.0)
+    shininess: float = 1.0
+    emission: Vec3 = (0.0, 0.0, 0.0)
+    texture: int = -1  # index into Scene.textures (MTL map_Kd), -1 for none
+
+
+@dataclass(frozen=True)
+class Light:
+    kind: str
+    position: Vec3 | None = None
+    direction: Vec3 | None = None
+    intensity: Vec3 = (1.0, 1.0, 1.0)
+    attenuation: Vec3 = (1.0, 0.0, 0.0)
+    cutoff: float | None = None  # degrees, spot only
+    falloff: float = 0.0
+
+
+@dataclass(frozen=True)
+class Sphere:
+    center: Vec3
+    radius: float
+    material: int
+
+
+@dataclass(frozen=True)
+class Plane:
+    point: Vec3
+    normal: Vec3
+    material: int
+
+
+@dataclass(frozen=True)
+class Triangle:
+    vertices: tuple[Vec3, Vec3, Vec3]
+    material: int
+
+
+@dataclass(frozen=True)
+class Transform:
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    rotate: Vec3 = (0.0, 0.0, 0.0)  # degrees about x, then y, then z
+    translate: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    file: Path
+    material: int  # of faces without a material of their own (and all, when the scene says)
+    smooth: bool | float | None = None  # the `smooth` key: unset, flat/smooth, crease angle
+    transform: Transform = Transform()
+    # Filled by the loader: float64 (T, 3, 3) world-space corners, (T, 3, 3)
+    # unit vertex normals when smooth shading applies, each face's material
+    # index when the file brings materials (else None: `material` for all),
+    # and the (T, 3, 2) texture coordinates of its corners, if the file has any.
+    corners: Any = None
+    normals: Any = None
+    face_material: Any = None
+    texcoords: Any = None
+    vertices: int = 0  # in its file
+    # (T, 2) whole numbers each face's texcoords were moved by (meshes/load.py):
+    # texcoords + texcoord_shift are the file's, which the uv pass gives.
+    texcoord_shift: Any = None
+
+    @property
+    def shaded_smooth(self) -> bool:
+        """Whether its faces interpolate vertex normals."""
+        return self.normals is not None
+
+    def face_materials(self) -> np.ndarray:
+        """(T,) the material index of each face."""
+        if self.face_material is not None:
+            return self.face_material
+        return np.full(len(self.corners), self.material, np.int32)
+
+    @cached_property
+    def extent(self) -> float:
+        """The largest coordinate magnitude of its corners (0 for no faces)."""
+        if self.corners is None or not len(self.corners):
+            return 0.0
+        return float(np.abs(self.corners).max())
+
+    @cached_property
+    def fingerprint(self) -> bytes:
+        """Digest of what is rendered: material, shading and the world-space
+        arrays (not the file's name). Hashed once per loaded mesh."""
+        digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
+                                 digest_size=16)
+        for array in (self.corners, self.normals, self.face_material, self.texcoords,
+                      self.texcoord_shift):
+            if array is not None:
+                array = np.ascontiguousarray(array)
+                digest.update(f"{array.dtype}{array.shape}".encode())
+                digest.update(memoryview(array).cast("B"))
+        return digest.digest()
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    source: str  # the file as the user named it, for messages
+    render: RenderSettings
+    camera: Camera
+    ambient: Vec3 = (0.0, 0.0, 0.0)
+    materials: tuple[Material, ...] = ()
+    lights: tuple[Light, ...] = ()
+    objects: tuple[Sphere | Plane | Triangle | Mesh, ...] = ()
+    animation: Animation | None = None
+    warnings: tuple[str, ...] = field(default=(), compare=False)
+    textures: tuple = ()  # textures.Texture, of the materials OBJ files bring
+
+    @property
+    def stem(self) -> str:
+        return Path(self.source).stem
+
+    @property
+    def frame_count(self) -> int:
+        return self.animation.frames if self.animation else 1
+
+    @cached_property
+    def fingerprint(self) -> bytes:
+        """Digest of everything a render reads (not the file name or the
+        warnings): equal for scenes of equal content, in any process, so a
+        renderer can tell a scene it has already uploaded."""
+        digest = hashlib.blake2b(repr((self.render, self.camera, self.ambient, self.materials,
+                                       self.lights, self.animation)).encode(), digest_size=16)
+        digest.update(self.geometry_fingerprint)
+        return digest.digest()
+
+    @cached_property
+    def geometry_fingerprint(self) -> bytes:
+        """Digest of the objects alone: equal for the frames of an animation
+        that moves only the camera and the lights, whose geometry a renderer
+        then packs and uploads once."""
+        digest = hashlib.blake2b(digest_size=16)
+        for obj in self.objects:
+            digest.update(obj.fingerprint if isinstance(obj, Mesh) else repr(obj).encode())
+        for texture in self.textures:  # packed with the geometry: a frame changes neither
+            digest.update(texture.digest)
+        return digest.digest()
+
+    @cached_property
+    def extent(self) -> float:
+        """The largest coordinate magnitude of its points (camera, lights,
+        spheres with their radius, plane points, vertices, and the positions
+        its animation keys set): the scale that decides what the precision
+        can render (EXTENT_RANGE)."""
+        values = [*self.camera.position, *self.camera.look_at]
+        for light in self.lights:
+            values += light.position or ()
+        for obj in self.objects:
+            if isinstance(obj, Sphere):
+                values += [abs(c) + obj.radius for c in obj.center]
+            elif isinstance(obj, Plane):
+                values += obj.point
+            elif isinstance(obj, Triangle):
+                values += [c for v in obj.vertices for c in v]
+            else:
+                values.append(obj.extent)
+        if self.animation is not None:
+            for name, (_, track) in self.animation.tracks.items():
+                if not name.endswith((".direction", ".intensity", ".fov")):
+                    values += [c for value in track for c in value]
+        return max(abs(v) for v in values)
+
+    def with_render(self, **changes: Any) -> Scene:
+        """A copy with some render settings replaced (command-line overrides),
+        checked as the file format checks them (SceneError naming the key)."""
+        return dataclasses.replace(self, render=self.render.replaced(self.source, **changes))
+
+    def at_frame(self, frame: int) -> Scene:
+        """The static scene of animation frame `frame` (1-based). It keeps
+        the animation's extent: an animation is within a precision's range
+        of scales, or not, as a whole (no frame of a batch is refused late)."""
+        if self.animation is None:
+            return self
+        static = apply_values(self, self.animation.values_at(frame))
+        static.__dict__["extent"] = self.extent  # the cached_property's slot
+        return static
