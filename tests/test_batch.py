@@ -266,7 +266,7 @@ def test_a_hundred_frames_of_one_mesh_build_its_bvh_once(tmp_path, monkeypatch):
                         real_build(*a, **k))
     packed = []
     real_pack = packing.pack_scene
-    monkeypatch.setattr("pycl_render.opencl.renderer.pack_scene",
+    monkeypatch.setattr("pycl_render.opencl.session.pack_scene",
                         lambda *a, **k: packed.append(k.get("geometry") is None) or
                         real_pack(*a, **k))
     scene = tmp_path / "turntable.toml"

@@ -282,7 +282,7 @@ def test_a_render_without_passes_has_no_pass_code_and_the_same_colour(path_rende
 
 
 def test_passes_come_with_their_bands_to_the_rows_callback(path_renderer, monkeypatch):
-    from pycl_render.opencl import renderer as render
+    from pycl_render.kernel import bands as render
 
     scene = sphere_scene(samples=4).with_render(width=45, height=29)
     whole = path_renderer.render(scene)

@@ -107,9 +107,9 @@ def test_ray_launches_are_recorded_too(renderer):
 
 
 def test_fp64_on_a_device_without_it_is_a_user_error(renderer, monkeypatch):
-    import pycl_render.opencl.renderer as render_module
+    import pycl_render.opencl.session as session
 
-    monkeypatch.setattr(render_module, "has_fp64", lambda device: False)
+    monkeypatch.setattr(session, "has_fp64", lambda device: False)
     with pytest.raises(UserError, match="has no fp64 support .*use --precision fp32"):
         renderer.render(scene_from_dict(base_scene()).with_render(precision="fp64"))
 
@@ -134,7 +134,7 @@ def test_threads_share_one_renderer(renderer):
 def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
     # Images bigger than a band are rendered, read back and handed on a band
     # at a time; small bands here make several of a small image.
-    from pycl_render.opencl import renderer as render
+    from pycl_render.kernel import bands as render
 
     scene = load_scene(SCENES / "showcase.toml").with_render(width=45, height=29, samples=4)
     whole = renderer.render(scene).image
@@ -154,17 +154,17 @@ def test_bands_are_whole_rows_and_change_nothing(renderer, monkeypatch):
 def test_no_band_launches_more_work_items_than_one_kernel_variant_covers(lanes, local_size, size):
     # PoCL compiles a second variant of a kernel for grids of 65535 work-items
     # or more, which the warm-up launch does not compile: no band may be one.
+    from pycl_render.kernel.bands import MAX_LAUNCH_ITEMS, band_pixels, global_size
     from pycl_render.kernel.tiles import Tiles
-    from pycl_render.opencl.renderer import MAX_LAUNCH_ITEMS, _global_size, band_pixels
 
     tiles = Tiles(*size, lanes)
     band = band_pixels(tiles, lanes, local_size)
     assert band % tiles.row_pixels == 0 or band == tiles.padded_pixels
-    assert _global_size(band, lanes, local_size)[0] <= MAX_LAUNCH_ITEMS < 65535
+    assert global_size(band, lanes, local_size)[0] <= MAX_LAUNCH_ITEMS < 65535
 
 
 def test_bands_stay_under_the_launch_limit_and_change_nothing(renderer, monkeypatch):
-    from pycl_render.opencl import renderer as render
+    from pycl_render.kernel import bands as render
 
     scene = load_scene(SCENES / "showcase.toml").with_render(width=61, height=40)
     whole = renderer.render(scene).image
@@ -195,7 +195,7 @@ def test_bands_are_sized_by_measured_time_and_give_the_same_image(renderer, monk
     # each band holds what BAND_SECONDS of the kernel time per pixel that the
     # band before measured allows. With a tiny budget every band is one row
     # of tiles; the image is the same.
-    from pycl_render.opencl import renderer as render_module
+    from pycl_render.kernel import bands as render_module
 
     scene = scene_from_dict(base_scene(samples=4)).with_render(width=64, height=40)
     whole = renderer.render(scene)
@@ -219,16 +219,15 @@ def test_a_gpu_defaults_to_the_rays_path_and_wide_launches():
 
     import pyopencl as cl
 
+    from pycl_render.kernel.bands import GPU_ITEMS_PER_UNIT, MAX_LAUNCH_ITEMS, launch_items
     from pycl_render.opencl.devices import default_kernels
-    from pycl_render.opencl.renderer import GPU_ITEMS_PER_UNIT, MAX_LAUNCH_ITEMS, launch_items
 
     gpu = SimpleNamespace(type=cl.device_type.GPU, max_compute_units=132)
     cpu = SimpleNamespace(type=cl.device_type.CPU, max_compute_units=2)
     assert default_kernels(gpu) == "rays" and default_kernels(cpu) == "packets"
-    assert launch_items(gpu) == 132 * GPU_ITEMS_PER_UNIT > 1_000_000
-    assert launch_items(cpu) == MAX_LAUNCH_ITEMS
-    assert launch_items(SimpleNamespace(type=cl.device_type.GPU, max_compute_units=1)) == \
-        MAX_LAUNCH_ITEMS  # never fewer than a CPU's
+    assert launch_items(gpu=True, compute_units=132) == 132 * GPU_ITEMS_PER_UNIT > 1_000_000
+    assert launch_items(gpu=False, compute_units=2) == MAX_LAUNCH_ITEMS
+    assert launch_items(gpu=True, compute_units=1) == MAX_LAUNCH_ITEMS  # never fewer than a CPU's
 
 
 def test_the_rays_path_tiles_a_work_group_as_8x8_pixels(renderer):

@@ -20,9 +20,9 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..opencl.choice import describe_devices, health
+    from ..opencl.choice import default_choice, describe_devices, health
     from ..opencl.devices import all_devices, device_spec
-    from ..opencl.renderer import default_choice
+    from ..opencl.renderer import Renderer  # calibration times renders
 
     if args.probe_again:
         health(all_devices(), fresh=True)
@@ -30,8 +30,8 @@ def run(args: argparse.Namespace) -> int:
         print("\n".join(describe_devices()))
         return 0
     try:
-        default, why = default_choice(lambda message: print(message, file=sys.stderr,
-                                                            flush=True))
+        default, why = default_choice(
+            Renderer, lambda message: print(message, file=sys.stderr, flush=True))
     except Exception:
         print("\n".join(describe_devices()), flush=True)  # the list still, then the error
         raise

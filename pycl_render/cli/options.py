@@ -11,6 +11,7 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import ALLOW_PATHS_ENV, MAX_FILE_BYTES_ENV, ReadPolicy
 from ..jobs.loop import check_output_file
+from ..kernel.bands import LOCAL_SIZE
 from ..kernel.memory import parse_size
 from ..output.atomic import name_too_long
 from ..scene.settings import (
@@ -74,9 +75,10 @@ def max_memory(args: argparse.Namespace) -> int | None:
 
 def add_local_size(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--local-size", metavar="N|driver", default="64",
-        help="work-group size of every kernel launch (default 64, measured best on PoCL; see "
-             "the README's 'Work-group size'), or 'driver' for the driver's choice")
+        "--local-size", metavar="N|driver", default=str(LOCAL_SIZE),
+        help=f"work-group size of every kernel launch (default {LOCAL_SIZE}, measured best on "
+             "PoCL; see the performance page's 'Work-group size'), or 'driver' for the "
+             "driver's choice")
 
 
 def local_size(args: argparse.Namespace) -> int | None:

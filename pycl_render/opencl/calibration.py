@@ -12,7 +12,7 @@ This one takes 20-40 ms a render, and the devices take turns, round after
 round, so a load that comes and goes on the machine lands on both.
 
 Rendering is passed in (`make_timer`), so this module needs no renderer:
-render.default_device calls `fastest_with_seconds` when no device is given.
+choice.default_device calls `fastest_with_seconds` when no device is given.
 """
 
 from __future__ import annotations

@@ -10,17 +10,29 @@ here), refused in one line when named, and listed with its reason.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import pyopencl as cl
 
 from ..errors import UserError
+from ..scene.model import Scene
+from .calibration import (
+    DESCRIPTION,
+    cache_file,
+    cached_calibration,
+    calibration_scene,
+    calibration_timer,
+    fastest_with_seconds,
+)
 from .devices import (
     all_devices,
     default_kernels,
     device_label,
+    device_spec,
     has_fp64,
     is_simulator,
     runtime_line,
+    signature,
 )
 from .probe import INSTALL_HINT, Health, health_of
 
@@ -125,3 +137,57 @@ def describe_devices(default: cl.Device | None = None) -> list[str]:
         if not why.usable:
             lines.append(f"      unusable: {why.reason}; fix: {INSTALL_HINT}")
     return lines or ["no OpenCL platforms found"]
+
+
+def default_choice(make_renderer: Callable[[cl.Device], object],
+                   progress: Callable[[str], None] = lambda message: None
+                   ) -> tuple[cl.Device, str]:
+    """The device a render uses when no --device is given, and why (for
+    `pycl-render devices`); calibrates several CPU devices if not yet done,
+    with renderers `make_renderer(device)` makes (Renderer), saying so to
+    `progress` first."""
+    devices = device_candidates(None)
+    if len(devices) == 1:
+        device = devices[0]
+        if os.environ.get("PYOPENCL_CTX"):
+            return device, f"named by PYOPENCL_CTX={os.environ['PYOPENCL_CTX']}"
+        if device.type & cl.device_type.GPU:
+            return device, "the first GPU that can render"
+        alone = len(all_devices()) == 1
+        return device, "the only device" if alone else "the only device that can render"
+    if cached_calibration(devices) is None:
+        progress("finding the fastest CPU device (once per machine: a few seconds)...")
+    device, seconds = _fastest(devices, make_renderer)
+
+    def took(d: cl.Device) -> str:
+        s = seconds.get(signature(d))
+        return "failed" if s is None else f"{1e3 * s:.1f} ms"
+
+    others = ", ".join(f"{took(d)} on {device_spec(d)}" for d in devices if d != device)
+    return device, (f"of {len(devices)} CPU devices, the fastest on the calibration scene "
+                    f"({DESCRIPTION}): {took(device)} a render, "
+                    f"against {others}; measured once, remembered in {cache_file()}")
+
+
+def default_device(spec: str | None, make_renderer: Callable[[cl.Device], object]
+                   ) -> cl.Device:
+    """The device of a `--device` spec or PYOPENCL_CTX, else the first GPU,
+    else of several CPU devices the fastest by calibration (calibration.py),
+    timed on renderers `make_renderer(device)` makes (Renderer: the renderer
+    is the caller's, so choosing needs none of its own)."""
+    devices = device_candidates(spec)
+    return devices[0] if len(devices) == 1 else _fastest(devices, make_renderer)[0]
+
+
+def _fastest(devices: list[cl.Device], make_renderer: Callable[[cl.Device], object]
+             ) -> tuple[cl.Device, dict[str, float]]:
+    """calibration.fastest_with_seconds, the calibration scene built (only
+    when it is measured) once for all devices."""
+    scene: list[Scene] = []
+
+    def make_timer(device: cl.Device) -> Callable[[], float]:
+        if not scene:
+            scene.append(calibration_scene())
+        return calibration_timer(make_renderer(device), scene[0])
+
+    return fastest_with_seconds(devices, make_timer)

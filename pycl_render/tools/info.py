@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from ..kernel import memory
+from ..kernel.bands import band_pixels
 from ..kernel.features import Features, features_for
 from ..kernel.tiles import Tiles
 from ..meshes import formats
-from ..opencl.renderer import band_pixels
 from ..resources import gib
 from ..scene.framing import object_bounds, scene_bounds
 from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle

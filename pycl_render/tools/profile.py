@@ -17,11 +17,12 @@ from collections.abc import Callable
 from typing import Any
 
 from ..files import ReadPolicy
+from ..kernel.bands import LOCAL_SIZE
 from ..kernel.features import Features, features_for
 from ..opencl import counters as traversal
 from ..opencl.devices import device_spec, version_line, versions
 from ..opencl.program import build_program
-from ..opencl.renderer import LOCAL_SIZE, Renderer
+from ..opencl.renderer import Renderer
 from ..result import mrays_per_s, path_text
 from ..scene.load import load_with_overrides
 
