@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import base_scene
 
-from pycl_render.jobs.loop import plan_jobs, run_jobs
+from pycl_render.jobs.loop import plan_batch, run_jobs
 from pycl_render.output.camera import camera_json, camera_metadata
 from pycl_render.reference.renderer import ReferenceRenderer, primary_ray
 from pycl_render.scene.load import scene_from_dict
@@ -98,7 +98,7 @@ def rendered_sphere_points(tmp_path, renderer_factory, precision) -> np.ndarray:
     data["objects"][0].update(center=CENTER.tolist(), radius=RADIUS)
     scene = tmp_path / "ball.json"
     scene.write_text(json.dumps(data))
-    jobs = plan_jobs([scene], tmp_path / "ball.npy")
+    jobs = plan_batch([scene], tmp_path / "ball.npy").jobs
     assert all(r.ok for r in run_jobs(jobs, renderer_factory))
     depth = np.load(tmp_path / "ball.depth.npy")
     assert depth.dtype == np.float32 and 0.2 < np.isfinite(depth).mean() < 0.9

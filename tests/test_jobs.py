@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import json
 import os
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import SCENES, base_scene
 
 from pycl_render import UserError
-from pycl_render.jobs.loop import plan_batch, plan_jobs, run_jobs
+from pycl_render.jobs.loop import plan_batch, run_jobs
 from pycl_render.reference.renderer import ReferenceRenderer
+from pycl_render.result import RenderResult
 from pycl_render.scene.passes import pass_dtype, pass_shape
 
 
@@ -31,7 +31,13 @@ class FakeRenderer:
 
     kind, label = "fake", "fake device"
 
-    def render(self, scene, rows=None):
+    def memory_estimate(self, scene, *, streamed=False):
+        return ReferenceRenderer().memory_estimate(scene, streamed=streamed)
+
+    def device_memory(self):
+        return None
+
+    def render(self, scene, *, rows=None):
         if scene.stem == "bad":
             raise UserError(f"{scene.source}: cannot render")
         image = np.full((scene.render.height, scene.render.width, 3), 0.5)
@@ -40,8 +46,7 @@ class FakeRenderer:
             rows(image[:1], {name: values[:1] for name, values in passes.items()})
             rows(image[1:], {name: values[1:] for name, values in passes.items()})
             image, passes = None, {}
-        return SimpleNamespace(image=image, passes=passes, build_s=0.0, render_s=0.001,
-                               timeline=())
+        return RenderResult(image, render_s=0.001, passes=passes)
 
 
 @pytest.fixture
@@ -55,23 +60,23 @@ def scenes(tmp_path):
 
 
 def test_plan_one_scene_many_scenes_and_frames(tmp_path, scenes):
-    (job,) = plan_jobs(scenes[:1], tmp_path / "out.npy", {"width": 8})
+    (job,) = plan_batch(scenes[:1], tmp_path / "out.npy", {"width": 8}).jobs
     assert job.output == tmp_path / "out.npy" and job.frame == 1 and job.load_s > 0
     assert job.static_scene().render.width == 8
-    jobs = plan_jobs(scenes, tmp_path / "renders")
+    jobs = plan_batch(scenes, tmp_path / "renders").jobs
     assert [j.output.name for j in jobs] == ["a.png", "bad.png", "c.png"]
     assert not (tmp_path / "renders").exists()  # made by run_jobs, once a renderer exists
-    frames = plan_jobs([SCENES / "animated.toml"], tmp_path / "clip.npy")
+    frames = plan_batch([SCENES / "animated.toml"], tmp_path / "clip.npy").jobs
     assert [j.output.name for j in frames] == [f"clip_{f:04d}.npy" for f in range(1, 13)]
     assert frames[0].load_s > 0 and all(j.load_s == 0 for j in frames[1:])
     assert frames[0].scene is frames[-1].scene  # loaded once for all its frames
     with pytest.raises(UserError, match="unsupported output format"):
-        plan_jobs(scenes[:1], tmp_path / "out.jpg")
+        plan_batch(scenes[:1], tmp_path / "out.jpg")
 
 
 def test_run_stops_at_the_first_failure_unless_asked(tmp_path, scenes):
     seen = []
-    jobs = plan_jobs(scenes, tmp_path / "out")
+    jobs = plan_batch(scenes, tmp_path / "out").jobs
     results = run_jobs(jobs, FakeRenderer,
                        progress=lambda done, total, r: seen.append((done, total)))
     assert [r.ok for r in results] == [True, False] and seen == [(1, 3), (2, 3)]
@@ -91,20 +96,20 @@ def test_a_renderer_that_cannot_be_made_fails_the_run(tmp_path, scenes):
         raise UserError("no device")
 
     with pytest.raises(UserError, match="no device"):
-        run_jobs(plan_jobs(scenes[:1], tmp_path / "x.png"), broken)
+        run_jobs(plan_batch(scenes[:1], tmp_path / "x.png").jobs, broken)
     assert run_jobs([], broken) == []
 
 
 def test_reference_jobs(tmp_path, scenes):
-    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "ref.npy", {"width": 8, "height": 6}),
-                         ReferenceRenderer)
+    jobs = plan_batch(scenes[:1], tmp_path / "ref.npy", {"width": 8, "height": 6}).jobs
+    (result,) = run_jobs(jobs, ReferenceRenderer)
     assert result.ok and result.timings["renderer"] == "reference"
     image = np.load(tmp_path / "ref.npy")
     assert image.shape == (6, 8, 3) and image.max() > 0
 
 
 def test_opencl_jobs_keep_their_timeline_as_plain_data(tmp_path, scenes, renderer):
-    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "k.npy", {"width": 8, "height": 6}),
+    (result,) = run_jobs(plan_batch(scenes[:1], tmp_path / "k.npy", {"width": 8, "height": 6}).jobs,
                          lambda: renderer)
     assert result.ok and result.timings["renderer"] == "opencl"
     kernels = [op for op in result.timeline if op.kind == "kernel"]
@@ -121,16 +126,16 @@ def test_no_file_is_planned_twice(tmp_path):
     other.write_text(json.dumps(base_scene()))
     with pytest.raises(UserError, match=r"anim_0001\.png: written twice, by .*anim\.toml frame 1 "
                                         r"and by .*anim_0001\.json"):
-        plan_jobs([anim, other], tmp_path / "out")
+        plan_batch([anim, other], tmp_path / "out")
     assert not (tmp_path / "out").exists()
     (tmp_path / "b").mkdir()
     twin = tmp_path / "b" / "anim_0001.json"
     twin.write_text(other.read_text())
     with pytest.raises(UserError, match=r"anim_0001\.png: written twice"):
-        plan_jobs([other, twin], tmp_path / "out")
+        plan_batch([other, twin], tmp_path / "out")
     image = tmp_path / "same.png"
     with pytest.raises(UserError, match="same.png: written twice, by --timings"):
-        plan_jobs([other], image, reserved={image: "--timings"})
+        plan_batch([other], image, reserved={image: "--timings"})
 
 
 @pytest.mark.parametrize("output, message", [
@@ -146,7 +151,7 @@ def test_no_file_is_planned_twice(tmp_path):
 def test_output_names_that_mean_nothing(tmp_path, scenes, output, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(UserError, match=message):
-        plan_jobs(scenes[:1], output)
+        plan_batch(scenes[:1], output)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "bad.json", "c.json"]
 
 
@@ -176,38 +181,39 @@ def test_write_failures_are_output_errors_and_leave_nothing(tmp_path, scenes, mo
 
     fdopen = os.fdopen
     monkeypatch.setattr(atomic.os, "fdopen", lambda fd, mode: FullDisk(fdopen(fd, mode)))
-    (result,) = run_jobs(plan_jobs(scenes[:1], tmp_path / "x.npy"), FakeRenderer)
+    (result,) = run_jobs(plan_batch(scenes[:1], tmp_path / "x.npy").jobs, FakeRenderer)
     assert isinstance(result.error, OutputError)
     assert str(result.error) == f"{tmp_path / 'x.npy'}: cannot write: No space left on device"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "bad.json", "c.json"]
-    (result,) = run_jobs(plan_jobs(scenes[:1], "/proc/x.png"), FakeRenderer)
+    (result,) = run_jobs(plan_batch(scenes[:1], "/proc/x.png").jobs, FakeRenderer)
     assert isinstance(result.error, OutputError)
     assert "/proc/x.png: cannot write" in str(result.error)
 
 
 def test_a_trailing_slash_means_a_directory(tmp_path, scenes):
-    jobs = plan_jobs(scenes[:1], f"{tmp_path / 'new.png'}/")
+    jobs = plan_batch(scenes[:1], f"{tmp_path / 'new.png'}/").jobs
     assert [job.output for job in jobs] == [tmp_path / "new.png" / "a.png"]
     (tmp_path / "file.png").write_text("")
     with pytest.raises(UserError, match="file.png: an existing file without an image extension"):
-        plan_jobs(scenes[:1], f"{tmp_path / 'file.png'}/")
+        plan_batch(scenes[:1], f"{tmp_path / 'file.png'}/")
 
 
 def test_something_not_a_file_at_an_output_path_is_refused_before_rendering(tmp_path, scenes):
     (tmp_path / "out" / "a.png").mkdir(parents=True)
     with pytest.raises(UserError, match="a.png: exists and is not a regular file"):
-        plan_jobs(scenes[:1], tmp_path / "out")
+        plan_batch(scenes[:1], tmp_path / "out")
 
 
 def test_skip_existing_renders_again_what_is_not_a_whole_image(tmp_path, scenes):
-    jobs = plan_jobs([scenes[0], scenes[2]], tmp_path / "out")
+    jobs = plan_batch([scenes[0], scenes[2]], tmp_path / "out").jobs
     first = run_jobs(jobs, FakeRenderer)
     assert all(r.ok and not r.skipped for r in first)
     (tmp_path / "out" / "c.png").write_bytes(b"\x89PNG\r\n\x1a\n")  # a stub: the header only
     again = run_jobs(jobs, FakeRenderer, skip_existing=True)
     assert [(r.job.output.name, r.skipped) for r in again] == [("a.png", True), ("c.png", False)]
     (tmp_path / "out" / "a.png").write_bytes(b"")
-    resized = plan_jobs([scenes[2]], tmp_path / "out", {"width": 8})  # a whole image, wrong size
+    # a whole image, of the wrong size
+    resized = plan_batch([scenes[2]], tmp_path / "out", {"width": 8}).jobs
     assert [r.skipped for r in run_jobs(resized, FakeRenderer, skip_existing=True)] == [False]
     # a.png empty, c.png 8 pixels wide: both again, and then both are there
     assert [r.skipped for r in run_jobs(jobs, FakeRenderer, skip_existing=True)] == [False, False]
@@ -215,7 +221,7 @@ def test_skip_existing_renders_again_what_is_not_a_whole_image(tmp_path, scenes)
 
 
 def test_bands_are_reported_as_they_are_written(tmp_path, scenes):
-    jobs = plan_jobs([scenes[0], scenes[2]], tmp_path / "out")
+    jobs = plan_batch([scenes[0], scenes[2]], tmp_path / "out").jobs
     seen = []
     run_jobs(jobs, FakeRenderer, bands=lambda job, pixels: seen.append((job.output.name, pixels)))
     # FakeRenderer writes each 32x24 image as a band of 1 row and one of 23
@@ -225,15 +231,15 @@ def test_bands_are_reported_as_they_are_written(tmp_path, scenes):
 
 def test_an_output_through_a_symlink_replaces_the_file_it_names(tmp_path, scenes):
     (tmp_path / "link.png").symlink_to("real.png")
-    (job,) = plan_jobs(scenes[:1], tmp_path / "link.png")
+    (job,) = plan_batch(scenes[:1], tmp_path / "link.png").jobs
     assert job.output == tmp_path / "real.png"
     run_jobs([job], FakeRenderer)
     assert (tmp_path / "link.png").is_symlink() and (tmp_path / "real.png").stat().st_size > 0
 
 
 def test_passes_and_the_camera_are_written_with_each_frame(tmp_path):
-    jobs = plan_jobs([SCENES / "animated.toml"], tmp_path / "clip.npy",
-                     {"width": 6, "height": 4, "passes": ("material", "depth")})[:2]
+    jobs = plan_batch([SCENES / "animated.toml"], tmp_path / "clip.npy",
+                     {"width": 6, "height": 4, "passes": ("material", "depth")}).jobs[:2]
     assert all(r.ok for r in run_jobs(jobs, FakeRenderer))
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         f"clip_{f:04d}{end}" for f in (1, 2)

@@ -36,7 +36,7 @@ from ..output.camera import camera_json
 from ..output.npy import pass_file_dtype
 from ..output.writer import write_image
 from ..text import quoted
-from .loop import Job, JobResult, ResultLog, make_folders, memory_refusals, run_job, timings_entry
+from .loop import Job, JobResult, ResultLog, memory_refusals, run_job, runnable, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"
 CONNECT_TIMEOUT = "10s"  # for --scheduler: Dask retries a refused connection until then
@@ -237,15 +237,16 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
     from distributed import as_completed
 
     log = ResultLog(len(jobs), progress)
-    todo = log.unless_existing(jobs, skip_existing)
-    if todo:
+    submitter = _Submitter(client, device, shared_output)
+
+    def refusals(todo: list[Job]) -> dict[int, str]:
         try:
             client.wait_for_workers(1, timeout=60)
         except TimeoutError:
             raise UserError("the cluster has no worker (none joined in 60 s)") from None
-    submitter = _Submitter(client, device, shared_output)
-    todo = _memory_checked(todo, submitter, max_memory, keep_going, log)
-    make_folders(todo)  # after the refusals, as run_jobs: a refused scene creates nothing
+        return _worker_refusals(todo, submitter, max_memory)
+
+    todo = runnable(jobs, log, refusals, keep_going, skip_existing)  # as run_jobs takes them
     futures = {submitter.frame(job): job for job in todo}
     resubmits: dict[int, int] = {}
     try:
@@ -274,10 +275,10 @@ def run_on_cluster(jobs: list[Job], client, device: str | None = None, *,
     return log.results
 
 
-def _memory_checked(todo: list[Job], submitter: _Submitter, limit: int | None,
-                    keep_going: bool, log: ResultLog) -> list[Job]:
-    """`todo` less the jobs of scenes a worker finds too big (memory_task):
-    those are logged as failed first, or without `keep_going` raised."""
+def _worker_refusals(todo: list[Job], submitter: _Submitter, limit: int | None
+                     ) -> dict[int, str]:
+    """Per scene (by id) of `todo` that a worker finds too big
+    (memory_task, its renderer's memory_refusals): why."""
     scenes = {id(job.scene): job.scene for job in todo}
     checks = {key: submitter.client.submit(memory_task, submitter.scene(scene), submitter.device,
                                            limit, pure=False)
@@ -290,12 +291,7 @@ def _memory_checked(todo: list[Job], submitter: _Submitter, limit: int | None,
             reply = {}
         if "refused" in reply:
             refused[key] = reply["refused"]
-    if refused and not keep_going:
-        raise UserError(next(iter(refused.values())))
-    for job in todo:
-        if id(job.scene) in refused:
-            log.add(JobResult(job, error=UserError(refused[id(job.scene)])))
-    return [job for job in todo if id(job.scene) not in refused]
+    return refused
 
 
 def _collect(job: Job, reply: dict[str, Any]) -> JobResult:

@@ -12,13 +12,14 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..errors import OutputError, SceneError, UserError
 from ..files import ReadPolicy
 from ..kernel import memory
+from ..kernel.memory import DeviceMemory, MemoryEstimate
 from ..output.atomic import name_too_long, remove_stale_temporaries
 from ..output.camera import camera_json
 from ..output.complete import is_complete_output
@@ -26,11 +27,30 @@ from ..output.formats import DEFAULT_SUFFIX, HALF_SUFFIXES, PASS_SUFFIXES, SUFFI
 from ..output.sidecars import sidecar_paths
 from ..output.writer import ImageWriter
 from ..resources import available_host_bytes
+from ..result import RenderResult
 from ..scene.extent import check_extent
 from ..scene.load import load_with_overrides
 from ..scene.model import Scene
 from ..text import display, quoted
 from .batch import FrameRanges
+
+
+class FrameRenderer(Protocol):
+    """What the job loop asks of a renderer: the OpenCL Renderer and the
+    NumPy ReferenceRenderer both are one."""
+
+    kind: str   # "opencl" or "reference", for --timings
+    label: str  # the device, for messages
+
+    def render(self, scene: Scene, *, rows: Callable[[np.ndarray, dict[str, np.ndarray]], None]
+               | None = None) -> RenderResult:
+        """The static scene's image, or with `rows` its bands as they are made."""
+
+    def memory_estimate(self, scene: Scene, *, streamed: bool = False) -> MemoryEstimate:
+        """What rendering `scene` will hold, host and device."""
+
+    def device_memory(self) -> DeviceMemory | None:
+        """The device's memory (None: the host's only)."""
 
 
 @dataclass(frozen=True)
@@ -221,23 +241,15 @@ def check_output_file(path: Path) -> Path:
     return path
 
 
-def plan_jobs(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
-              warn: Callable[[str], None] | None = None,
-              policy: ReadPolicy | None = None,
-              reserved: dict[Path, str] | None = None) -> list[Job]:
-    """Load and check every scene, then plan one job per frame; raises
-    SceneError or UserError before anything renders (`reserved`: other
-    outputs of the run, as for output_paths)."""
-    return plan_batch(paths, output, changes, warn, policy, reserved).jobs
-
-
 def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | None = None,
                warn: Callable[[str], None] | None = None, policy: ReadPolicy | None = None,
                reserved: dict[Path, str] | None = None, *, fmt: str | None = None,
                frames: FrameRanges | None = None, strict: bool = True,
                exr_half: bool = False) -> Plan:
-    """plan_jobs for a batch: `fmt` is the image format of a directory
-    output ('.png', '.npy', '.pfm', '.exr'), `frames` the animation frames
+    """Load and check every scene, then plan one job per frame; raises
+    SceneError or UserError before anything renders (`reserved`: other
+    outputs of the run, as for output_paths). `fmt` is the image format of
+    a directory output (formats.SUFFIXES), `frames` the animation frames
     to render (all by default; a static scene renders regardless),
     `exr_half` writes .exr channels as half floats. When not `strict`, a
     scene that does not load is left out and listed in the plan's
@@ -303,14 +315,15 @@ def _check_beside(jobs: list[Job], reserved: dict[Path, str] | None) -> None:
             planned[key] = f"beside {job.output}"
 
 
-def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
+def timings_entry(job: Job, renderer: FrameRenderer, result: RenderResult, write_s: float
+                  ) -> dict[str, Any]:
     """The --timings JSON object of a rendered job."""
     entry = {"scene": job.scene.source, "renderer": renderer.kind, "device": renderer.label,
              "load_s": job.load_s, "build_s": result.build_s, "render_s": result.render_s,
              "write_s": write_s}
     # Where render_s went on the device (profiling events): kernels, and
     # copies between host and device; the rest is the host's (packing, BVH).
-    timeline = getattr(result, "timeline", ()) or ()
+    timeline = result.timeline
     if timeline:
         entry["kernel_s"] = sum(result.stage_s.values())
         entry["copy_s"] = sum(op.seconds for op in timeline if op.kind != "kernel")
@@ -319,7 +332,8 @@ def timings_entry(job: Job, renderer, result, write_s: float) -> dict[str, Any]:
     return entry
 
 
-def run_job(job: Job, renderer, on_rows: Callable[[int], None] | None = None) -> JobResult:
+def run_job(job: Job, renderer: FrameRenderer,
+            on_rows: Callable[[int], None] | None = None) -> JobResult:
     """Render one job, writing its image, its passes and its camera
     metadata band by band as they are made (see image.ImageWriter: the
     files appear complete, or not at all); `on_rows(pixels)` follows each
@@ -374,12 +388,11 @@ class ResultLog:
         return todo
 
 
-def memory_refusals(jobs: list[Job], renderer, limit: int | None = None) -> dict[int, str]:
+def memory_refusals(jobs: list[Job], renderer: FrameRenderer,
+                    limit: int | None = None) -> dict[int, str]:
     """Per scene (by id) of `jobs` that would need more memory than is
     available, than the renderer's device has, or than `limit` bytes: why,
-    in one line. A renderer without `memory_estimate` is not checked."""
-    if not hasattr(renderer, "memory_estimate"):
-        return {}
+    in one line."""
     device = renderer.device_memory()
     available = available_host_bytes()
     refused, seen = {}, set()
@@ -412,7 +425,28 @@ def make_folders(jobs: Iterable[Job]) -> None:
         remove_stale_temporaries(folder)
 
 
-def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
+def runnable(jobs: list[Job], log: ResultLog,
+             refusals: Callable[[list[Job]], dict[int, str]], keep_going: bool,
+             skip_existing: bool) -> list[Job]:
+    """What of `jobs` renders, in the one order every front end (run_jobs,
+    the cluster's run_on_cluster) takes its steps: the jobs whose outputs
+    are there already skipped (`skip_existing`), then those of the scenes
+    `refusals(jobs)` refuses for memory (scene id -> why) failed, or
+    without `keep_going` the run ended with UserError, then the output
+    folders of the rest made. Each job left out is logged as it goes."""
+    todo = log.unless_existing(jobs, skip_existing)
+    refused = refusals(todo) if todo else {}
+    if refused and not keep_going:
+        raise UserError(next(iter(refused.values())))
+    for job in todo:  # reported before anything renders
+        if id(job.scene) in refused:
+            log.add(JobResult(job, error=UserError(refused[id(job.scene)])))
+    todo = [job for job in todo if id(job.scene) not in refused]
+    make_folders(todo)  # a run that cannot start, or a refused scene, creates nothing
+    return todo
+
+
+def run_jobs(jobs: list[Job], renderer_factory: Callable[[], FrameRenderer],
              progress: Callable[[int, int, JobResult], None] | None = None,
              keep_going: bool = False, max_memory: int | None = None,
              skip_existing: bool = False,
@@ -427,20 +461,15 @@ def run_jobs(jobs: list[Job], renderer_factory: Callable[[], Any],
     UserError, or with `keep_going` those jobs fail first and the rest
     runs. Without `keep_going`, the first failed job ends the run: its
     result is the last one returned. With `skip_existing`, a job whose
-    output file exists is not rendered (its result is `skipped`)."""
+    output file exists is not rendered (its result is `skipped`). The
+    steps before rendering are `runnable`'s."""
     log = ResultLog(len(jobs), progress)
     if not jobs:
         return log.results
     renderer = renderer_factory()
-    refused = memory_refusals(jobs, renderer, max_memory)
-    if refused and not keep_going:
-        raise UserError(next(iter(refused.values())))
-    for job in jobs:  # reported before anything renders
-        if id(job.scene) in refused:
-            log.add(JobResult(job, error=UserError(refused[id(job.scene)])))
-    runnable = [job for job in jobs if id(job.scene) not in refused]
-    make_folders(runnable)
-    for job in log.unless_existing(runnable, skip_existing):
+    todo = runnable(jobs, log, lambda todo: memory_refusals(todo, renderer, max_memory),
+                    keep_going, skip_existing)
+    for job in todo:
         if bands is not None:
             bands(job, 0)
         log.add(run_job(job, renderer,
