@@ -9,8 +9,8 @@ from .errors import SceneError, UserError
 from .scene.load import load_scene, scene_from_dict
 from .scene.model import Scene
 
-__all__ = ["Renderer", "Scene", "SceneError", "UserError", "load_scene", "render_reference",
-           "scene_from_dict"]
+__all__ = ["RenderResult", "Renderer", "Scene", "SceneError", "UserError", "load_scene",
+           "render_reference", "scene_from_dict"]
 __version__ = "0.1.0"
 
 
@@ -20,6 +20,9 @@ def __getattr__(name):
     if name == "Renderer":
         from .opencl.renderer import Renderer
         return Renderer
+    if name == "RenderResult":
+        from .output.result import RenderResult
+        return RenderResult
     if name == "render_reference":
         from .reference.renderer import render_reference
         return render_reference

@@ -89,7 +89,7 @@ def test_no_import_cycles():
 def test_leaf_modules_import_nothing_of_the_package():
     edges = graph()
     for leaf in ("pycl_render.errors", "pycl_render.constants", "pycl_render.geometry",
-                 "pycl_render.result", "pycl_render.resources", "pycl_render.limits",
+                 "pycl_render.operations", "pycl_render.resources", "pycl_render.limits",
                  "pycl_render.text", "pycl_render.scene.animation",
                  "pycl_render.kernel.layout"):
         assert edges[leaf] == set(), (leaf, edges[leaf])

@@ -12,8 +12,8 @@ from conftest import SCENES, base_scene
 
 from pycl_render import UserError
 from pycl_render.jobs.loop import plan_batch, run_jobs
+from pycl_render.output.result import RenderResult
 from pycl_render.reference.renderer import ReferenceRenderer
-from pycl_render.result import RenderResult
 from pycl_render.scene.passes import pass_dtype, pass_shape
 
 

@@ -15,7 +15,7 @@ from pycl_render import UserError, load_scene, scene_from_dict
 from pycl_render.kernel.features import features_for
 from pycl_render.kernel.layout import struct_dtype
 from pycl_render.opencl.renderer import Renderer
-from pycl_render.result import stage_seconds
+from pycl_render.operations import stage_seconds
 
 
 def mesh_scene():

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import signal
 import sys
@@ -18,19 +19,38 @@ from .options import error_text
 VERBOSE_ENV = "PYCL_RENDER_VERBOSE"
 COMMANDS = {"render": render, "validate": validate, "devices": devices, "bench": bench,
             "tradeoff": tradeoff, "profile": profile, "info": info}
+# The guide page of each command, in docs/ (the site's source); every
+# option of every command is on docs/reference/cli.md.
+GUIDE = {"render": "guide/rendering.md", "validate": "guide/rendering.md",
+         "info": "guide/rendering.md", "devices": "guide/devices.md",
+         "bench": "guide/profiling.md", "tradeoff": "guide/tradeoff.md",
+         "profile": "guide/profiling.md"}
+
+
+def version() -> str:
+    """The installed distribution's version (pycl_render.__version__ when built)."""
+    try:
+        return importlib.metadata.version("pycl-render")
+    except importlib.metadata.PackageNotFoundError:  # run from a checkout, not installed
+        return "unknown (not installed)"
 
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="pycl-render",
-                                  description="Render Phong-shaded scenes with OpenCL.")
+                                  description="Render Phong-shaded scenes with OpenCL.",
+                                  epilog="Documentation: docs/index.md in the source tree "
+                                         "(a Sphinx site: python -m sphinx docs SITE).")
+    top.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     sub = top.add_subparsers(dest="command", required=True)
     for module in COMMANDS.values():
         module.add_parser(sub)
-    for command in sub.choices.values():
+    for name, command in sub.choices.items():
         command.add_argument(
             "--verbose", action="store_true",
             help=f"after an error's line, the rest: a compiler's log and the options of the "
                  f"build ({VERBOSE_ENV}=1 does the same)")
+        command.epilog = (f"Guide: docs/{GUIDE[name]}; every option: docs/reference/cli.md "
+                          "(the documentation site's sources).")
     return top
 
 

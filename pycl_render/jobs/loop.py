@@ -24,10 +24,10 @@ from ..output.atomic import name_too_long, remove_stale_temporaries
 from ..output.camera import camera_json
 from ..output.complete import is_complete_output
 from ..output.formats import DEFAULT_SUFFIX, HALF_SUFFIXES, PASS_SUFFIXES, SUFFIXES, require_format
+from ..output.result import RenderResult
 from ..output.sidecars import sidecar_paths
 from ..output.writer import ImageWriter
 from ..resources import available_host_bytes
-from ..result import RenderResult
 from ..scene.extent import check_extent
 from ..scene.load import load_with_overrides
 from ..scene.model import Scene

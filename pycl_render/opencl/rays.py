@@ -13,7 +13,7 @@ import pyopencl as cl
 from ..kernel.bands import global_size
 from ..kernel.features import Features, features_for
 from ..kernel.layout import real_dtype, struct_dtype
-from ..result import stage_seconds
+from ..operations import stage_seconds
 from ..scene.model import Scene
 from .session import DeviceSession
 from .timeline import Recorder

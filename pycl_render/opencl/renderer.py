@@ -16,7 +16,7 @@ from ..errors import UserError
 from ..kernel.bands import LOCAL_SIZE
 from ..kernel.bvh import BvhParams
 from ..kernel.features import Features, features_for
-from ..result import Operation, RenderResult
+from ..output.result import RenderResult
 from ..scene.extent import check_extent
 from ..scene.model import Scene
 from .choice import default_device
@@ -24,7 +24,7 @@ from .frame import Frame, Rows
 from .rays import RayQueries
 from .timeline import Recorder
 
-__all__ = ["Renderer", "RenderResult", "Operation"]
+__all__ = ["Renderer"]
 
 
 class Renderer(RayQueries):
@@ -111,4 +111,4 @@ class Renderer(RayQueries):
                 "shadow": frame.shadow_rays}
         return RenderResult(frame.image, build_s, packed.accel_s if fresh else 0.0, render_s,
                             timeline, rays, features,
-                            frame.tally.counts() if frame.tally else None, frame.passes)
+                            frame.tally.counts() if frame.tally else None, frame.passes, scene)

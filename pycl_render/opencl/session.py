@@ -19,7 +19,7 @@ from ..kernel.bvh import BvhParams
 from ..kernel.features import Features, features_for
 from ..kernel.packing import GEOMETRY_BUFFERS, KERNEL_ARRAYS, BvhCache, PackedScene, pack_scene
 from ..kernel.tiles import Tiles
-from ..result import Operation
+from ..operations import Operation
 from ..scene import passes
 from ..scene.model import Scene
 from ..scene.settings import KernelPath, RayBvh

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pyopencl as cl
 
-from ..result import Operation
+from ..operations import Operation
 
 
 class Recorder:

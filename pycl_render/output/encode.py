@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 
-SRGB = "srgb"  # render.gamma's default: the sRGB curve, not a power law
+from ..scene.settings import SRGB
 
 
 def encode_8bit(image: np.ndarray, gamma: float | str = SRGB) -> np.ndarray:

@@ -25,7 +25,7 @@ from .. import constants
 from ..geometry import unit_normals, unit_vectors
 from ..kernel.memory import estimate
 from ..meshes.textures import sample as sample_texture
-from ..result import RenderResult
+from ..output.result import RenderResult
 from ..scene.arrays import camera_basis, scene_texcoords, scene_triangles
 from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
@@ -689,10 +689,11 @@ class ReferenceRenderer:
         start = time.perf_counter()
         if rows is None:
             image, passes = render_reference_passes(scene)
-            return RenderResult(image, render_s=time.perf_counter() - start, passes=passes)
+            return RenderResult(image, render_s=time.perf_counter() - start, passes=passes,
+                                scene=scene)
         output_s = 0.0
         for band, passes_band in reference_bands(scene):
             handed = time.perf_counter()
             rows(band, passes_band)
             output_s += time.perf_counter() - handed
-        return RenderResult(None, render_s=time.perf_counter() - start - output_s)
+        return RenderResult(None, render_s=time.perf_counter() - start - output_s, scene=scene)

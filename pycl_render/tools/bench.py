@@ -10,11 +10,11 @@ from ..kernel import bvh
 from ..kernel.features import features_for
 from ..opencl.devices import version_line, versions
 from ..opencl.renderer import Renderer
-from ..result import median, mrays_per_s, path_text
 from ..scene.arrays import primitive_boxes, scene_triangles
 from ..scene.load import load_with_overrides
 from ..scene.model import Sphere
 from . import peers
+from .stats import median, mrays_per_s, path_text
 
 
 def bench_scene(renderer: Renderer, path: str, repeat: int, changes: dict,

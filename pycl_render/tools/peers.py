@@ -30,9 +30,9 @@ from ..kernel.tiles import Tiles
 from ..opencl.renderer import Renderer
 from ..reference import renderer as reference
 from ..reference.renderer import primary_ray
-from ..result import median
 from ..scene.arrays import camera_basis
 from ..scene.model import Mesh, Scene, Triangle
+from .stats import median
 
 
 def triangles_only(scene: Scene) -> Scene:

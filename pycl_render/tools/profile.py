@@ -23,8 +23,8 @@ from ..opencl import counters as traversal
 from ..opencl.devices import device_spec, version_line, versions
 from ..opencl.program import build_program
 from ..opencl.renderer import Renderer
-from ..result import mrays_per_s, path_text
 from ..scene.load import load_with_overrides
+from .stats import mrays_per_s, path_text
 
 _COLD_BUILD = """
 import json, sys, time
