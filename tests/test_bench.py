@@ -163,8 +163,8 @@ def test_bench_reports_the_build_time_even_for_a_cached_tree(tmp_path):
     renderer = Renderer()
     first = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
     again = bench_scene(renderer, str(SCENES / "mesh_smooth.toml"), 1, {"width": 16, "height": 12})
-    assert first["build_s"]["accel"] > 0
-    assert again["build_s"]["accel"] == first["build_s"]["accel"]
+    assert first.build_s.accel > 0
+    assert again.build_s.accel == first.build_s.accel
 
 
 @requires_device

@@ -25,22 +25,22 @@ def scene_file(tmp_path):
 @requires_device
 def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     r = profile_scene(renderer, str(scene_file), repeat=3, cold=False)
-    assert KEYS <= set(r) and r["build_s"]["cold"] is None and r["counters"] is None
-    assert {"pyopencl", "opencl", "driver"} <= set(r["versions"])
-    assert [k["name"] for k in r["kernels"]] == ["pr_trace_primary", "pr_shade"]
-    for k in r["kernels"]:
-        assert k["launches"] == 4 and k["local_size"] == [64]  # one pass per sample
-        assert 0 < k["min_s"] <= k["median_s"] <= k["max_s"]
-    assert [t["direction"] for t in r["transfers"]] == ["host to device", "device to host"]
-    image = next(t for t in r["transfers"] if t["direction"] == "device to host")
-    assert image["bytes"] >= 64 * 48 * 16  # real4 per pixel
+    assert KEYS <= set(r.to_json()) and r.build_s.cold is None and r.counters is None
+    assert {"pyopencl", "opencl", "driver"} <= set(r.versions)
+    assert [k.name for k in r.kernels] == ["pr_trace_primary", "pr_shade"]
+    for k in r.kernels:
+        assert k.launches == 4 and k.local_size == [64]  # one pass per sample
+        assert 0 < k.min_s <= k.median_s <= k.max_s
+    assert [t.direction for t in r.transfers] == ["host to device", "device to host"]
+    image = next(t for t in r.transfers if t.direction == "device to host")
+    assert image.bytes >= 64 * 48 * 16  # real4 per pixel
     # Kernels, copies and the host's rest make up the wall time.
-    assert r["device_s"] + r["host_s"] == pytest.approx(r["wall_s"])
-    assert 0 < r["device_s"] <= r["wall_s"] * 1.1
-    assert r["mrays_per_s"]["primary"] > 0 and r["rays"]["primary"] == 64 * 48 * 4
-    trace = r["_trace"]
+    assert r.device_s + r.host_s == pytest.approx(r.wall_s)
+    assert 0 < r.device_s <= r.wall_s * 1.1
+    assert r.mrays_per_s.primary > 0 and r.rays["primary"] == 64 * 48 * 4
+    trace = r.trace
     launches = [e for e in trace if e.get("cat") == "kernel"]
-    assert len(launches) == sum(k["launches"] for k in r["kernels"])
+    assert len(launches) == sum(k.launches for k in r.kernels)
     assert {e["name"] for e in trace if e.get("pid") == 1 and e["ph"] == "X"} == {
         "load", "build", "pack", "bvh", "upload", "first render",
         "render 1", "render 2", "render 3"}
@@ -62,7 +62,7 @@ def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     assert "pr_shade" in printed and "cold (empty caches)" in printed and "Mrays/s" in printed
     assert "per ray: mean / p99" in printed and "triangles" in printed
     (r,) = json.loads(out.read_text())
-    assert KEYS <= set(r) and "_trace" not in r
+    assert KEYS <= set(r) and "_trace" not in r and "trace" not in r
     counts = r["counters"]
     assert counts["primary"]["rays"] == r["rays"]["primary"]
     assert counts["shadow"]["rays"] == r["rays"]["shadow"]

@@ -24,6 +24,7 @@ from pycl_render.tools.tradeoff import (
     CONFIDENCE,
     MIN_REPEAT,
     Mode,
+    TradeoffRow,
     error_key,
     errors,
     median_interval,
@@ -72,13 +73,23 @@ def test_error_measures():
     assert e["frac_pixels_changed"] == 0.25
 
 
+def row(**fields) -> TradeoffRow:
+    """A row as measure makes it, of the fields given (the others plain)."""
+    plain = {"scene": "s", "mode": "fp32", "precision": "fp32", "fast_math": False,
+             "triangle_test": "watertight", "samples": 1, "generic": False, "width": 64,
+             "height": 36, "reference_width": 64, "reference_height": 36, "time_s": 1.0,
+             "time_low_s": 1.0, "time_high_s": 1.0, "time_confidence": 0.96, "raw_time_s": 1.0,
+             "times_s": [1.0], "round_loads": [1.0], "max_abs_err": 0.0, "mean_abs_err": 0.0,
+             "psnr_db": None, "frac_pixels_changed": 0.0}
+    return TradeoffRow(**{**plain, **fields})
+
+
 def rows_of(*specs):
     """Rows as measure makes them: (mode, samples, median, interval, PSNR, error);
     the mode's name says its build."""
-    return [{"scene": "s", "mode": m, "samples": n, "time_s": t, "time_low_s": lo,
-             "time_high_s": hi, "psnr_db": p, "aa_psnr_db": None, "max_abs_err": err,
-             "mean_abs_err": err, "fast_math": "fast" in m, "generic": "generic" in m,
-             "triangle_test": "moller" if "moller" in m else "watertight"}
+    return [row(mode=m, samples=n, time_s=t, time_low_s=lo, time_high_s=hi, psnr_db=p,
+                max_abs_err=err, mean_abs_err=err, fast_math="fast" in m,
+                generic="generic" in m, triangle_test="moller" if "moller" in m else "watertight")
             for m, n, t, (lo, hi), p, err in specs]
 
 
@@ -88,12 +99,12 @@ def test_recommendation_and_front():
                    ("fp64", 1, 3.0, (2.9, 3.1), None, 0.0),
                    ("fp64+moller", 1, 4.0, (3.9, 4.1), 300.0, 1e-15))
     choice = recommend(rows, 60)
-    assert choice["row"]["mode"] == "fp32" and choice["most_accurate"]["mode"] == "fp64"
-    assert [r["mode"] for r in choice["tied"]] == ["fp32"]  # apart from every other
-    assert choice["speedup"] == 2.0
-    assert (choice["speedup_low"], choice["speedup_high"]) == (2.9 / 1.6, 3.1 / 1.4)
-    assert recommend(rows, 1e9)["row"]["mode"] == "fp64"  # identical to the reference: infinite
-    assert [r["mode"] for r in pareto(rows)] == ["fp32+fast", "fp32", "fp64"]
+    assert choice.row.mode == "fp32" and choice.most_accurate.mode == "fp64"
+    assert [r.mode for r in choice.tied] == ["fp32"]  # apart from every other
+    assert choice.speedup == 2.0
+    assert (choice.speedup_low, choice.speedup_high) == (2.9 / 1.6, 3.1 / 1.4)
+    assert recommend(rows, 1e9).row.mode == "fp64"  # identical to the reference: infinite
+    assert [r.mode for r in pareto(rows)] == ["fp32+fast", "fp32", "fp64"]
     assert error_key(rows) == "mean_abs_err"
     assert error_key(rows + rows_of(("fp32", 4, 5.0, (5, 5), 70.0, 1e-5))) == "aa_mean_abs_err"
 
@@ -104,26 +115,26 @@ def test_a_tie_within_noise_picks_the_more_accurate_then_the_simpler_build():
                    ("fp32", 1, 1.1, (1.0, 1.3), 70.0, 1e-5),
                    ("fp64", 1, 2.0, (1.9, 2.1), None, 0.0))
     choice = recommend(rows, 40)
-    assert choice["fastest"]["mode"] == "fp32+fast" and choice["row"]["mode"] == "fp32"
-    assert {r["mode"] for r in choice["tied"]} == {"fp32+fast", "fp32"}
-    assert choice["speedup_low"] > 1  # fp64 is slower beyond the noise
+    assert choice.fastest.mode == "fp32+fast" and choice.row.mode == "fp32"
+    assert {r.mode for r in choice.tied} == {"fp32+fast", "fp32"}
+    assert choice.speedup_low > 1  # fp64 is slower beyond the noise
     # One error (float noise apart) and one time: the simplest build.
     alike = rows_of(("fp32+fast+moller", 1, 1.0, (0.9, 1.2), 70.0, 1e-5),
                     ("fp32+moller", 1, 1.05, (0.9, 1.2), 70.01, 1e-5),
                     ("fp32", 1, 1.1, (1.0, 1.2), 70.02, 1e-5),
                     ("fp32+generic", 1, 1.0, (0.95, 1.2), 70.02, 1e-5))
-    assert recommend(alike, 40)["row"]["mode"] == "fp32"
+    assert recommend(alike, 40).row.mode == "fp32"
     # More accurate by more than float rounding (3 dB): the more accurate.
     sharper = rows_of(("fp32+fast", 1, 1.0, (0.9, 1.2), 73.5, 1e-5),
                       ("fp32", 1, 1.1, (1.0, 1.2), 70.0, 1e-5))
-    assert recommend(sharper, 40)["row"]["mode"] == "fp32+fast"
+    assert recommend(sharper, 40).row.mode == "fp32+fast"
     # Overlapping the fastest is what ties: apart from it, a row is slower;
     # but by less than min_gain apart (default 10 %) is no gain, a tie.
     apart = rows_of(("fp32+fast", 1, 1.0, (0.9, 1.09), 50.0, 1e-3),
                     ("fp32", 1, 1.2, (1.1, 1.3), 70.0, 1e-5))
-    assert recommend(apart, 40, min_gain=0)["row"]["mode"] == "fp32+fast"
-    assert recommend(apart, 40)["row"]["mode"] == "fp32"
-    assert recommend(apart, 40, min_gain=0.009)["row"]["mode"] == "fp32+fast"  # 1.09 * 1.009
+    assert recommend(apart, 40, min_gain=0).row.mode == "fp32+fast"
+    assert recommend(apart, 40).row.mode == "fp32"
+    assert recommend(apart, 40, min_gain=0.009).row.mode == "fp32+fast"  # 1.09 * 1.009
 
 
 def test_median_interval_is_the_order_statistics_that_hold_the_median():
@@ -232,7 +243,7 @@ def test_few_repeats_and_noisy_times_are_warned_of(tmp_path, monkeypatch, capsys
     assert "--repeat 3: too few renders for a 95 % interval of the median (at least 6)" in err
     rows = rows_of(("fp32", 1, 1.0, (0.95, 1.05), 70.0, 1e-5),
                    ("fp64", 1, 2.0, (1.5, 2.5), 70.0, 1e-5))
-    assert [r["mode"] for r in noisy(rows)] == ["fp64"]
+    assert [r.mode for r in noisy(rows)] == ["fp64"]
 
 
 def test_plot_labels_stay_apart_and_inside():
@@ -240,11 +251,9 @@ def test_plot_labels_stay_apart_and_inside():
 
     # The showcase's shape: the modes at one sample count alias alike (one
     # error) at nearly one time, the slowest at the right edge.
-    rows = [{"scene": "a/showcase.toml", "mode": m.name, "samples": n, "width": 64,
-             "height": 36, "reference_width": 64, "reference_height": 36,
-             "time_s": t, "time_low_s": t * 0.9, "time_high_s": t * 1.1, "time_confidence": 0.96,
-             "times_s": [t] * 12, "mean_abs_err": 1e-8, "aa_mean_abs_err": 3e-3 / n ** 0.5 *
-             (1 + 1e-4 * i)}
+    rows = [row(scene="a/showcase.toml", mode=m.name, samples=n, time_s=t, time_low_s=t * 0.9,
+                time_high_s=t * 1.1, times_s=[t] * 12, mean_abs_err=1e-8,
+                aa_mean_abs_err=3e-3 / n ** 0.5 * (1 + 1e-4 * i))
             for n in (1, 4) for i, m in enumerate(ALL_MODES)
             for t in [0.01 * n * (1 + 0.05 * i)]]
     fig = tradeoff_plot.figure(rows)

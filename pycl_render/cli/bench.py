@@ -57,6 +57,6 @@ def run(args: argparse.Namespace) -> int:
         print("\n".join(format_result(result)), flush=True)
         results.append(result)
     if json_path:
-        text = json.dumps(results, indent=2) + "\n"
+        text = json.dumps([r.to_json() for r in results], indent=2) + "\n"
         atomic_write(json_path, lambda f: f.write(text.encode()))
     return 0

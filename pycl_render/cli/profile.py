@@ -73,15 +73,14 @@ def run(args: argparse.Namespace) -> int:
                                    progress=progress)
             if tty:
                 print("\r\033[K", end="", file=sys.stderr, flush=True)
-            events = result.pop("_trace")
-            trace = trace if trace is not None else events  # the first scene's first device
+            trace = trace if trace is not None else result.trace  # the first scene's first device
             print("\n".join(format_profile(result)), flush=True)
             results.append(result)
             of_scene.append(result)
         if len(of_scene) > 1:
             print("\n".join(format_side_by_side(of_scene)), flush=True)
     if json_path:
-        text = json.dumps(results, indent=2) + "\n"
+        text = json.dumps([r.to_json() for r in results], indent=2) + "\n"
         atomic_write(json_path, lambda f: f.write(text.encode()))
     if trace_path:
         write_trace(trace_path, trace)

@@ -11,6 +11,7 @@ import sys
 from ..errors import UserError
 from ..output.atomic import atomic_write
 from ..scene.load import load_with_overrides
+from ..tools.tradeoff import Recommendation, TradeoffRow
 from . import options
 
 DEFAULT_REFERENCE_PIXELS = 160 * 120
@@ -90,25 +91,25 @@ def _db(value: float | None) -> str:
     return "inf" if value is None else f"{value:.1f}"
 
 
-def format_table(rows: list[dict]) -> list[str]:
-    several = len({r["samples"] for r in rows}) > 1
+def format_table(rows: list[TradeoffRow]) -> list[str]:
+    several = len({r.samples for r in rows}) > 1
     head = f"{'mode':<26} {'spp':>4} {'time ms':>9} {'interval ms':>15} {'max err':>9} " \
            f"{'mean err':>9} {'PSNR dB':>8} {'changed':>8}" + \
            (f" {'AA PSNR':>8}" if several else "")
     lines = []
-    for scene in dict.fromkeys(r["scene"] for r in rows):
-        mine = [r for r in rows if r["scene"] == scene]
+    for scene in dict.fromkeys(r.scene for r in rows):
+        mine = [r for r in rows if r.scene == scene]
         r0 = mine[0]
-        lines += [f"{scene}: {r0['width']}x{r0['height']}, errors at "
-                  f"{r0['reference_width']}x{r0['reference_height']}; time: the median of "
-                  f"{len(r0['times_s'])} renders, each over its round's load, interval: "
-                  f"{r0['time_confidence'] * 100:.0f} % confidence", head]
+        lines += [f"{scene}: {r0.width}x{r0.height}, errors at "
+                  f"{r0.reference_width}x{r0.reference_height}; time: the median of "
+                  f"{len(r0.times_s)} renders, each over its round's load, interval: "
+                  f"{r0.time_confidence * 100:.0f} % confidence", head]
         for r in mine:
-            interval = f"{r['time_low_s'] * 1e3:.2f}-{r['time_high_s'] * 1e3:.2f}"
-            lines.append(f"{r['mode']:<26} {r['samples']:>4} {r['time_s'] * 1e3:>9.2f} "
-                         f"{interval:>15} {r['max_abs_err']:>9.2e} {r['mean_abs_err']:>9.2e} "
-                         f"{_db(r['psnr_db']):>8} {r['frac_pixels_changed'] * 100:>7.2f}%" +
-                         (f" {_db(r['aa_psnr_db']):>8}" if several else ""))
+            interval = f"{r.time_low_s * 1e3:.2f}-{r.time_high_s * 1e3:.2f}"
+            lines.append(f"{r.mode:<26} {r.samples:>4} {r.time_s * 1e3:>9.2f} "
+                         f"{interval:>15} {r.max_abs_err:>9.2e} {r.mean_abs_err:>9.2e} "
+                         f"{_db(r.psnr_db):>8} {r.frac_pixels_changed * 100:>7.2f}%" +
+                         (f" {_db(r.aa_psnr_db):>8}" if several else ""))
     return lines
 
 
@@ -147,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
         warn(f"--repeat {args.repeat}: too few renders for a 95 % interval of the median "
              f"(at least {MIN_REPEAT}); the intervals are the ranges of the times, at lower "
              "confidence (the table says which)")
-    rows = []
+    rows, marks = [], {}
     for scene in scenes:
         mine = measure(renderer, scene, modes, samples or [scene.render.samples], args.repeat,
                        args.reference_pixels, args.generic, warn, progress)
@@ -156,10 +157,11 @@ def run(args: argparse.Namespace) -> int:
         _warn_noise(scene.source, mine, args.repeat, warn)
         if args.target_psnr is not None:
             print("\n".join(_recommendation(scene.source, mine, args.target_psnr,
-                                             args.min_gain / 100)), flush=True)
+                                             args.min_gain / 100, marks)), flush=True)
         print(flush=True)
     if json_path:
-        text = json.dumps(rows, indent=2) + "\n"
+        text = json.dumps([{**r.to_json(), **marks.get(id(r), {})} for r in rows],
+                          indent=2) + "\n"
         atomic_write(json_path, lambda f: f.write(text.encode()))
     if plot_path and not rows:
         warn(f"{plot_path}: not written: no mode could be measured")
@@ -170,65 +172,66 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _warn_noise(scene: str, rows: list[dict], repeat: int, warn) -> None:
+def _warn_noise(scene: str, rows: list[TradeoffRow], repeat: int, warn) -> None:
     """One warning when some interval is wide: on a busy machine every
     comparison turns into a tie."""
     from ..tools.tradeoff import NOISY, noisy
 
-    loads = rows[0]["round_loads"] if rows else []
+    loads = rows[0].round_loads if rows else []
     if loads and max(loads) > (1 + NOISY) * min(loads):
         warn(f"{scene}: a busy machine: some rounds of renders ran "
              f"{max(loads) / min(loads):.1f}x slower than others (every time is divided by "
              "its round's load)")
     wide = noisy(rows)
     if wide:
-        worst = max(wide, key=lambda r: (r["time_high_s"] - r["time_low_s"]) / r["time_s"])
-        spread = (worst["time_high_s"] - worst["time_low_s"]) / worst["time_s"]
+        worst = max(wide, key=lambda r: (r.time_high_s - r.time_low_s) / r.time_s)
+        spread = (worst.time_high_s - worst.time_low_s) / worst.time_s
         warn(f"{scene}: noisy times: {len(wide)} of {len(rows)} intervals are wider than "
-             f"{NOISY:.0%} of their median (the widest, {worst['mode']} {worst['samples']} spp: "
-             f"{worst['time_low_s'] * 1e3:.2f}-{worst['time_high_s'] * 1e3:.2f} ms, "
+             f"{NOISY:.0%} of their median (the widest, {worst.mode} {worst.samples} spp: "
+             f"{worst.time_low_s * 1e3:.2f}-{worst.time_high_s * 1e3:.2f} ms, "
              f"{spread:.0%}); is the machine busy? A quiet machine or more renders "
              f"(--repeat {2 * repeat}) narrow them")
 
 
-def _recommendation(scene: str, rows: list[dict], target: float, min_gain: float) -> list[str]:
-    """The recommendation's lines (tradeoff.recommend), marking its row in
-    `rows` for the JSON."""
+def _recommendation(scene: str, rows: list[TradeoffRow], target: float, min_gain: float,
+                    marks: dict[int, dict]) -> list[str]:
+    """The recommendation's lines (tradeoff.recommend), with what the JSON
+    adds to each row of `rows` in `marks` (by id)."""
     from ..tools.tradeoff import recommend
 
     for row in rows:
-        row["recommended"] = False
+        marks[id(row)] = {"recommended": False}
     choice = recommend(rows, target, min_gain)
     if choice:
-        row = choice["row"]
-        row.update(recommended=True, speedup_vs_most_accurate=choice["speedup"],
-                   speedup_interval=[choice["speedup_low"], choice["speedup_high"]],
-                   tied_with=[_label(r) for r in choice["tied"] if r is not row])
+        row = choice.row
+        marks[id(row)] = {"recommended": True, "speedup_vs_most_accurate": choice.speedup,
+                          "speedup_interval": [choice.speedup_low, choice.speedup_high],
+                          "tied_with": [_label(r) for r in choice.tied if r is not row]}
     return _advice(scene, choice, target, min_gain)
 
 
-def _label(row: dict) -> str:
-    return f"{row['mode']} {row['samples']} spp"
+def _label(row: TradeoffRow) -> str:
+    return f"{row.mode} {row.samples} spp"
 
 
-def _ms(row: dict) -> str:
+def _ms(row: TradeoffRow) -> str:
     """'31.20 ms (30.95-31.62)': the median and its interval."""
-    return (f"{row['time_s'] * 1e3:.2f} ms ({row['time_low_s'] * 1e3:.2f}-"
-            f"{row['time_high_s'] * 1e3:.2f})")
+    return (f"{row.time_s * 1e3:.2f} ms ({row.time_low_s * 1e3:.2f}-"
+            f"{row.time_high_s * 1e3:.2f})")
 
 
-def _advice(scene: str, choice: dict | None, target: float, min_gain: float) -> list[str]:
+def _advice(scene: str, choice: Recommendation | None, target: float, min_gain: float) -> list[str]:
     """The recommendation lines of tradeoff.recommend's `choice`."""
     if not choice:
         return [f"{scene}: no mode reaches {target:g} dB"]
-    r, best, key, tied = choice["row"], choice["most_accurate"], choice["key"], choice["tied"]
+    r, best, key, tied = choice.row, choice.most_accurate, choice.key, choice.tied
     what = "PSNR against 16x16 samples" if key == "aa_psnr_db" else "PSNR"
     within = "within noise" + (f" and {min_gain * 100:g} %" if min_gain > 0 else "")
     lines = [f"{scene}: recommended for {target:g} dB ({what}): {_label(r)}, {_ms(r)}, "
-             f"{_db(r[key])} dB"]
+             f"{_db(getattr(r, key))} dB"]
     if len(tied) > 1:
         others = ", ".join(_label(t) + (f" (the fastest, {_ms(t)})"
-                                        if t is choice["fastest"] else "")
+                                        if t is choice.fastest else "")
                            for t in tied if t is not r)
         lines.append(f"  a tie ({within}) with {others}; of the {len(tied)}, the most "
                      "accurate (then the simplest build) is recommended")
@@ -236,10 +239,10 @@ def _advice(scene: str, choice: dict | None, target: float, min_gain: float) -> 
         lines.append(f"  faster than every other mode reaching it, beyond {within}")
     if r is best:
         lines.append("  it is the most accurate mode too")
-    elif not choice["apart"]:
+    elif not choice.apart:
         lines.append(f"  {within} of the most accurate, {_label(best)}, {_ms(best)}")
     else:
-        lines.append(f"  {choice['speedup']:.2f}x ({choice['speedup_low']:.2f}-"
-                     f"{choice['speedup_high']:.2f}x) faster than the most accurate, "
+        lines.append(f"  {choice.speedup:.2f}x ({choice.speedup_low:.2f}-"
+                     f"{choice.speedup_high:.2f}x) faster than the most accurate, "
                      f"{_label(best)}, {_ms(best)}")
     return lines

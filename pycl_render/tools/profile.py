@@ -14,6 +14,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..files import ReadPolicy
@@ -24,7 +25,7 @@ from ..opencl.devices import device_spec, version_line, versions
 from ..opencl.program import build_program
 from ..opencl.renderer import Renderer
 from ..scene.load import load_with_overrides
-from .stats import mrays_per_s, path_text
+from .stats import Throughput, mrays_per_s, path_text, plain
 
 _COLD_BUILD = """
 import json, sys, time
@@ -37,6 +38,77 @@ start = time.perf_counter()
 renderer.program(Features(**fields))  # the build and the render kernels' compile
 print(time.perf_counter() - start)
 """
+
+
+@dataclass(frozen=True)
+class ProfileBuilds:
+    """Seconds of the builds around the timed renders."""
+
+    cold: float | None  # the build and its kernels' compile in a fresh process, empty caches
+    warm: float         # the same with the disk caches warm
+    accel: float        # the BVH build
+    first_launch: float  # what the first render took beyond the median
+
+
+@dataclass(frozen=True)
+class KernelRow:
+    """One kernel over the timed renders: its event time summed over a render."""
+
+    name: str
+    global_size: list[int]
+    local_size: list[int]  # [] under the driver's choice
+    launches: int          # per render: a band and a sample pass a launch
+    median_s: float
+    min_s: float
+    max_s: float
+
+
+@dataclass(frozen=True)
+class TransferRow:
+    """One direction of copies in a render."""
+
+    direction: str  # "host to device" or "device to host"
+    bytes: int
+    copies: int
+    median_s: float
+    min_s: float
+    max_s: float
+    gb_per_s: float
+
+
+@dataclass(frozen=True)
+class ProfileResult:
+    """One scene's `profile` on one device; `to_json()` is its object in --json."""
+
+    scene: str
+    device: str
+    versions: dict[str, str]
+    path: str               # the kernel path: "packets" or "rays"
+    lanes: int
+    ray_bvh: str | None
+    width: int
+    height: int
+    samples: int
+    triangles: int
+    build_s: ProfileBuilds
+    kernels: list[KernelRow]
+    transfers: list[TransferRow]
+    wall_s: float           # one render, build excluded (median)
+    device_s: float         # the kernels and copies of it
+    host_s: float           # the rest: Python, launches, waiting
+    covered: float          # device_s / wall_s
+    rays: dict[str, int]    # "primary", "shadow"
+    mrays_per_s: Throughput
+    # --counters: per ray kind, "rays" and per count (counters.FIELDS) its
+    # mean, p99 and max per ray; None without.
+    counters: dict[str, Any] | None
+    # The Trace Event Format events of the middle render (write_trace): not in --json.
+    trace: list[dict[str, Any]] = field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        out = plain(self)
+        del out["trace"]
+        return out
 
 
 def cold_build_seconds(device: str, features: Features,
@@ -61,9 +133,8 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | None = None,
                   policy: ReadPolicy | None = None, cold: bool = True, counters: bool = False,
-                  progress: Callable[[str], None] = lambda message: None) -> dict[str, Any]:
-    """Profile frame 1 of the scene at `path` on `renderer`'s device: see
-    the README's "Profiling" for the keys of the result."""
+                  progress: Callable[[str], None] = lambda message: None) -> ProfileResult:
+    """Profile frame 1 of the scene at `path` on `renderer`'s device."""
     host: list[tuple[str, float, float]] = []  # (step, start, end) on perf_counter
 
     def step(name: str, start: float) -> float:
@@ -114,7 +185,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
     wall_s = float(statistics.median(walls))
     kernels = _kernel_rows([r.timeline for _, r in runs])
     transfers = _transfer_rows([r.timeline for _, r in runs])
-    device_s = sum(k["median_s"] for k in kernels) + sum(t["median_s"] for t in transfers)
+    device_s = sum(k.median_s for k in kernels) + sum(t.median_s for t in transfers)
     rays = runs[0][1].rays
     stage = {name: float(statistics.median(r.stage_s.get(name, 0.0) for _, r in runs))
              for name in ("primary", "shade")}
@@ -124,25 +195,22 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         progress("counting render (a counting build)")
         counted = renderer.render(scene, dataclasses.replace(features, counters=True))
         counts = traversal.summary(counted.counters)
-    return {
-        "scene": str(path), "device": renderer.label, "versions": versions(renderer.device),
-        "path": features.kernels, "lanes": features.lanes, "ray_bvh": features.ray_bvh,
-        "width": scene.render.width, "height": scene.render.height,
-        "samples": scene.render.samples, "triangles": len(packed.triangle_order),
-        "build_s": {"cold": cold_s, "warm": warm_s, "accel": accel_s,
-                    "first_launch": max(first_s - wall_s, 0.0)},
-        "kernels": kernels, "transfers": transfers,
-        "wall_s": wall_s, "device_s": device_s, "host_s": max(wall_s - device_s, 0.0),
-        "covered": device_s / wall_s if wall_s > 0 else 0.0,
-        "rays": rays,
-        "mrays_per_s": mrays_per_s(rays, stage["primary"], stage["shade"],
-                                   stage["primary"] + stage["shade"]),
-        "counters": counts,
-        "_trace": trace_events(host, upload_ops, trace_begin, trace_result.timeline),
-    }
+    return ProfileResult(
+        scene=str(path), device=renderer.label, versions=versions(renderer.device),
+        path=features.kernels, lanes=features.lanes, ray_bvh=features.ray_bvh,
+        width=scene.render.width, height=scene.render.height, samples=scene.render.samples,
+        triangles=len(packed.triangle_order),
+        build_s=ProfileBuilds(cold_s, warm_s, accel_s, max(first_s - wall_s, 0.0)),
+        kernels=kernels, transfers=transfers,
+        wall_s=wall_s, device_s=device_s, host_s=max(wall_s - device_s, 0.0),
+        covered=device_s / wall_s if wall_s > 0 else 0.0, rays=rays,
+        mrays_per_s=mrays_per_s(rays, stage["primary"], stage["shade"],
+                                stage["primary"] + stage["shade"]),
+        counters=counts,
+        trace=trace_events(host, upload_ops, trace_begin, trace_result.timeline))
 
 
-def _kernel_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
+def _kernel_rows(timelines: list[tuple]) -> list[KernelRow]:
     """Per kernel, over the renders: launches per render and the median, min
     and max of its event time summed over one render."""
     names = list(dict.fromkeys(op.name for op in timelines[0] if op.kind == "kernel"))
@@ -151,13 +219,12 @@ def _kernel_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
         ops = [op for op in timelines[0] if op.kind == "kernel" and op.name == name]
         per_render = [sum(op.seconds for op in t if op.kind == "kernel" and op.name == name)
                       for t in timelines]
-        rows.append({"name": name, "global_size": list(ops[0].global_size),
-                     "local_size": list(ops[0].local_size), "launches": len(ops),
-                     **_stats(per_render)})
+        rows.append(KernelRow(name, list(ops[0].global_size), list(ops[0].local_size),
+                              len(ops), **_stats(per_render)))
     return rows
 
 
-def _transfer_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
+def _transfer_rows(timelines: list[tuple]) -> list[TransferRow]:
     """Per direction, over the renders: bytes per render and the median time."""
     rows = []
     for kind in ("upload", "download"):
@@ -167,9 +234,9 @@ def _transfer_rows(timelines: list[tuple]) -> list[dict[str, Any]]:
         per_render = [sum(op.seconds for op in t if op.kind == kind) for t in timelines]
         nbytes = sum(op.nbytes for op in ops)
         median = float(statistics.median(per_render))
-        rows.append({"direction": "host to device" if kind == "upload" else "device to host",
-                     "bytes": nbytes, "copies": len(ops), **_stats(per_render),
-                     "gb_per_s": nbytes / median / 1e9 if median > 0 else 0.0})
+        rows.append(TransferRow("host to device" if kind == "upload" else "device to host",
+                                nbytes, len(ops), **_stats(per_render),
+                                gb_per_s=nbytes / median / 1e9 if median > 0 else 0.0))
     return rows
 
 
@@ -209,67 +276,66 @@ def trace_events(host: list[tuple[str, float, float]], upload_ops: tuple, render
     return events
 
 
-def format_profile(r: dict[str, Any]) -> list[str]:
+def format_profile(r: ProfileResult) -> list[str]:
     """The table `profile` prints for one scene and device."""
-    v = r["versions"]
-    lines = [f"{r['scene']} on {r['device']} ({r['width']}x{r['height']}, {r['samples']} spp, "
-             f"{r['triangles']} triangles)",
-             f"  versions  {version_line(v)}; kernels "
-             f"{path_text(r['path'], r['lanes'], r.get('ray_bvh'))}"]
-    b = r["build_s"]
-    cold = f"{b['cold']:.3f} s cold (empty caches), " if b["cold"] is not None else ""
-    lines.append(f"  build     program {cold}{b['warm']:.3f} s warm; first launches "
-                 f"+{b['first_launch']:.3f} s; BVH {b['accel']:.3f} s")
+    lines = [f"{r.scene} on {r.device} ({r.width}x{r.height}, {r.samples} spp, "
+             f"{r.triangles} triangles)",
+             f"  versions  {version_line(r.versions)}; kernels "
+             f"{path_text(r.path, r.lanes, r.ray_bvh)}"]
+    b = r.build_s
+    cold = f"{b.cold:.3f} s cold (empty caches), " if b.cold is not None else ""
+    lines.append(f"  build     program {cold}{b.warm:.3f} s warm; first launches "
+                 f"+{b.first_launch:.3f} s; BVH {b.accel:.3f} s")
     lines.append(f"  {'kernel':<18} {'global':>9} {'local':>5} {'launches':>8} "
                  f"{'median ms':>10} {'min ms':>8} {'max ms':>8}")
-    for k in r["kernels"]:
-        local = k["local_size"][0] if k["local_size"] else "drv"
-        lines.append(f"  {k['name']:<18} {k['global_size'][0]:>9} {local:>5} "
-                     f"{k['launches']:>8} {k['median_s'] * 1e3:>10.3f} {k['min_s'] * 1e3:>8.3f} "
-                     f"{k['max_s'] * 1e3:>8.3f}")
-    for t in r["transfers"]:
-        lines.append(f"  {t['direction']:<18} {t['bytes']:>9} B in {t['copies']} copies "
-                     f"{t['median_s'] * 1e3:>8.3f} ms  {t['gb_per_s']:.2f} GB/s")
-    m = r["mrays_per_s"]
-    lines.append(f"  wall      {r['wall_s'] * 1e3:.3f} ms per render (build excluded): device "
-                 f"{r['device_s'] * 1e3:.3f} ms ({r['covered']:.0%}), host "
-                 f"{r['host_s'] * 1e3:.3f} ms")
-    lines.append(f"  Mrays/s   primary {m['primary']:.1f}  shadow {m['shadow']:.1f}  "
-                 f"total {m['total']:.1f}")
-    if r.get("counters"):
+    for k in r.kernels:
+        local = k.local_size[0] if k.local_size else "drv"
+        lines.append(f"  {k.name:<18} {k.global_size[0]:>9} {local:>5} "
+                     f"{k.launches:>8} {k.median_s * 1e3:>10.3f} {k.min_s * 1e3:>8.3f} "
+                     f"{k.max_s * 1e3:>8.3f}")
+    for t in r.transfers:
+        lines.append(f"  {t.direction:<18} {t.bytes:>9} B in {t.copies} copies "
+                     f"{t.median_s * 1e3:>8.3f} ms  {t.gb_per_s:.2f} GB/s")
+    m = r.mrays_per_s
+    lines.append(f"  wall      {r.wall_s * 1e3:.3f} ms per render (build excluded): device "
+                 f"{r.device_s * 1e3:.3f} ms ({r.covered:.0%}), host "
+                 f"{r.host_s * 1e3:.3f} ms")
+    lines.append(f"  Mrays/s   primary {m.primary:.1f}  shadow {m.shadow:.1f}  "
+                 f"total {m.total:.1f}")
+    if r.counters:
         lines.append(f"  {'per ray: mean / p99':<22}" +
                      "".join(f"{name:>16}" for name in traversal.FIELDS))
-        for kind, entry in r["counters"].items():
+        for kind, entry in r.counters.items():
             cells = "".join(f"{entry[n]['mean']:>9.2f} / {entry[n]['p99']:<4}"
                             for n in traversal.FIELDS)
             lines.append(f"  {kind:<8} {entry['rays']:>9} rays  {cells}")
     return lines
 
 
-def format_side_by_side(profiles: list[dict[str, Any]]) -> list[str]:
+def format_side_by_side(profiles: list[ProfileResult]) -> list[str]:
     """One scene's profiles on several devices as columns, one row per
     kernel and per figure."""
-    names = [f"PoCL {p['versions']['pocl']}" if "pocl" in p["versions"] else
-             p["device"].split(" / ")[-1][:28] for p in profiles]
+    names = [f"PoCL {p.versions['pocl']}" if "pocl" in p.versions else
+             p.device.split(" / ")[-1][:28] for p in profiles]
     width = max(14, *(len(n) for n in names))
-    lines = [f"{profiles[0]['scene']}: side by side",
+    lines = [f"{profiles[0].scene}: side by side",
              "  " + f"{'':<22}" + "".join(f"{n:>{width + 2}}" for n in names)]
 
     def row(label: str, values: list[str]) -> None:
         lines.append("  " + f"{label:<22}" + "".join(f"{v:>{width + 2}}" for v in values))
 
-    kernels = list(dict.fromkeys(k["name"] for p in profiles for k in p["kernels"]))
+    kernels = list(dict.fromkeys(k.name for p in profiles for k in p.kernels))
     for name in kernels:
-        row(f"{name} ms", [next((f"{k['median_s'] * 1e3:.3f}" for k in p["kernels"]
-                                 if k["name"] == name), "-") for p in profiles])
-    row("wall ms", [f"{p['wall_s'] * 1e3:.3f}" for p in profiles])
-    row("host ms", [f"{p['host_s'] * 1e3:.3f}" for p in profiles])
-    row("build cold / warm s", [f"{p['build_s']['cold']:.2f} / {p['build_s']['warm']:.3f}"
-                                 if p["build_s"]["cold"] is not None else
-                                 f"{p['build_s']['warm']:.3f}" for p in profiles])
-    row("Mrays/s total", [f"{p['mrays_per_s']['total']:.1f}" for p in profiles])
-    fastest = min(profiles, key=lambda p: p["wall_s"])
-    row("wall / fastest", [f"{p['wall_s'] / fastest['wall_s']:.2f}x" for p in profiles])
+        row(f"{name} ms", [next((f"{k.median_s * 1e3:.3f}" for k in p.kernels
+                                 if k.name == name), "-") for p in profiles])
+    row("wall ms", [f"{p.wall_s * 1e3:.3f}" for p in profiles])
+    row("host ms", [f"{p.host_s * 1e3:.3f}" for p in profiles])
+    row("build cold / warm s", [f"{p.build_s.cold:.2f} / {p.build_s.warm:.3f}"
+                                 if p.build_s.cold is not None else
+                                 f"{p.build_s.warm:.3f}" for p in profiles])
+    row("Mrays/s total", [f"{p.mrays_per_s.total:.1f}" for p in profiles])
+    fastest = min(profiles, key=lambda p: p.wall_s)
+    row("wall / fastest", [f"{p.wall_s / fastest.wall_s:.2f}x" for p in profiles])
     return lines
 
 

@@ -14,6 +14,7 @@ are measured at a reduced resolution (`reference_size`); times are not.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import statistics
@@ -184,10 +185,59 @@ def round_loads(times: Sequence[Sequence[float]]) -> list[float]:
             for r in range(rounds)]
 
 
+@dataclass(frozen=True)
+class TradeoffRow:
+    """One mode at one sample count on one scene, as `tradeoff` measured it;
+    its fields are the row's keys in --json."""
+
+    scene: str
+    mode: str              # "fp32+fast+moller", "+generic" for the all-in build
+    precision: str
+    fast_math: bool
+    triangle_test: str
+    samples: int
+    generic: bool          # every feature compiled in (--generic)
+    width: int             # the size it was timed at: the scene's
+    height: int
+    reference_width: int   # the size its errors were measured at (reference_size)
+    reference_height: int
+    time_s: float          # the median kernel time, each render over its round's load
+    time_low_s: float      # the interval of that median (median_interval)
+    time_high_s: float
+    time_confidence: float  # the interval's coverage
+    raw_time_s: float      # the median of the raw times
+    times_s: list[float]   # every raw time, in round order
+    round_loads: list[float]  # each round's load (round_loads)
+    max_abs_err: float     # against the reference at the same sample count (errors)
+    mean_abs_err: float
+    psnr_db: float | None  # None: identical to the reference
+    frac_pixels_changed: float
+    aa_psnr_db: float | None = None       # against a 16x16-sample reference (several counts)
+    aa_mean_abs_err: float | None = None
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """recommend()'s answer for one scene."""
+
+    row: TradeoffRow            # the row to use
+    fastest: TradeoffRow        # the fastest row reaching the target
+    tied: list[TradeoffRow]     # the rows tied with the fastest, `row` among them
+    most_accurate: TradeoffRow
+    speedup: float              # most_accurate's time over row's
+    speedup_low: float          # from the two intervals
+    speedup_high: float
+    apart: bool                 # row faster than most_accurate beyond noise and min_gain
+    key: str                    # the PSNR that counted: "psnr_db" or "aa_psnr_db"
+
+
 def measure(renderer, scene: Scene, modes: Iterable[Mode], samples: Iterable[int], repeat: int,
             max_reference_pixels: int, generic: bool = False,
             warn: Callable[[str], None] = lambda message: None,
-            progress: Callable[[str], None] = lambda message: None) -> list[dict]:
+            progress: Callable[[str], None] = lambda message: None) -> list[TradeoffRow]:
     """One row per (mode, sample count) of the static `scene`: the kernel
     times of `repeat` renders at full size (images streamed away, not
     kept), the modes timed in alternation (round_robin), each time divided
@@ -222,17 +272,17 @@ def measure(renderer, scene: Scene, modes: Iterable[Mode], samples: Iterable[int
         corrected = [t / load for t, load in zip(times, loads, strict=True)]
         low, high, coverage = median_interval(corrected)
         mode, n = job.mode, job.scene.render.samples
-        rows.append({
-            "scene": scene.source, "mode": job.name, "precision": mode.precision,
-            "fast_math": mode.fast_math, "triangle_test": mode.triangle_test, "samples": n,
-            "generic": job.generic, "width": width, "height": height,
-            "reference_width": ref_w, "reference_height": ref_h,
-            "time_s": statistics.median(corrected), "time_low_s": low, "time_high_s": high,
-            "time_confidence": coverage, "raw_time_s": statistics.median(times),
-            "times_s": times, "round_loads": loads,
+        rows.append(TradeoffRow(
+            scene=scene.source, mode=job.name, precision=mode.precision,
+            fast_math=mode.fast_math, triangle_test=mode.triangle_test, samples=n,
+            generic=job.generic, width=width, height=height,
+            reference_width=ref_w, reference_height=ref_h,
+            time_s=statistics.median(corrected), time_low_s=low, time_high_s=high,
+            time_confidence=coverage, raw_time_s=statistics.median(times),
+            times_s=times, round_loads=loads,
             **errors(image, references[n], scene.render.gamma),
-            "aa_psnr_db": _psnr(image, aa) if aa is not None else None,
-            "aa_mean_abs_err": float(np.mean(np.abs(image - aa))) if aa is not None else None})
+            aa_psnr_db=_psnr(image, aa) if aa is not None else None,
+            aa_mean_abs_err=float(np.mean(np.abs(image - aa))) if aa is not None else None))
     return rows
 
 
@@ -262,50 +312,46 @@ def _jobs(renderer, scene: Scene, modes: Iterable[Mode], samples: list[int], gen
     return jobs
 
 
-def _accuracy(row: dict, key: str) -> float:
-    value = row[key]
+def _accuracy(row: TradeoffRow, key: str) -> float:
+    value = getattr(row, key)
     return math.inf if value is None else value
 
 
-def overlap(a: dict, b: dict, min_gain: float = 0.0) -> bool:
+def overlap(a: TradeoffRow, b: TradeoffRow, min_gain: float = 0.0) -> bool:
     """Whether two rows' time intervals overlap, each widened upward by
     `min_gain` (a share): neither is faster than the other beyond the
     noise by more than `min_gain`."""
-    return (a["time_low_s"] <= b["time_high_s"] * (1 + min_gain) and
-            b["time_low_s"] <= a["time_high_s"] * (1 + min_gain))
+    return (a.time_low_s <= b.time_high_s * (1 + min_gain) and
+            b.time_low_s <= a.time_high_s * (1 + min_gain))
 
 
-def recommend(rows: list[dict], target_psnr: float, min_gain: float = MIN_GAIN) -> dict | None:
+def recommend(rows: list[TradeoffRow], target_psnr: float, min_gain: float = MIN_GAIN
+              ) -> Recommendation | None:
     """The row to use on one scene: of the rows whose PSNR reaches
     `target_psnr` (with several sample counts, the PSNR against the
     16x16-sample reference, the error a viewer sees), the fastest, or,
     when others tie with it (overlap(), with `min_gain`: faster by less
     than that beyond the noise is no gain), the most accurate of them,
-    then the simplest build (_most_accurate_then_simplest). Returns
-    {"row", "fastest", "tied" (the rows tied with the fastest, the row
-    among them), "most_accurate", "speedup" over it, "speedup_low",
-    "speedup_high" (from the two intervals), "apart" (whether the row is
-    faster than the most accurate beyond the noise and `min_gain`), "key"};
-    None when no row reaches the target."""
-    key = "aa_psnr_db" if len({r["samples"] for r in rows}) > 1 else "psnr_db"
+    then the simplest build (_most_accurate_then_simplest); None when no
+    row reaches the target."""
+    key = "aa_psnr_db" if len({r.samples for r in rows}) > 1 else "psnr_db"
     good = [r for r in rows if _accuracy(r, key) >= target_psnr]
     if not good:
         return None
-    fastest = min(good, key=lambda r: r["time_s"])
+    fastest = min(good, key=lambda r: r.time_s)
     tied = [r for r in good if overlap(r, fastest, min_gain)]
     choice = _most_accurate_then_simplest(tied, key)
     # The most accurate: the best PSNR a viewer sees (to 0.1 dB: modes at one
     # sample count alias alike), then the least numerical error.
     best = max(rows, key=lambda r: (round(_accuracy(r, key), 1), _accuracy(r, "psnr_db"),
-                                    -r["time_s"]))
-    return {"row": choice, "fastest": fastest, "tied": tied, "most_accurate": best,
-            "speedup": _ratio(best["time_s"], choice["time_s"]),
-            "speedup_low": _ratio(best["time_low_s"], choice["time_high_s"]),
-            "speedup_high": _ratio(best["time_high_s"], choice["time_low_s"]),
-            "apart": not overlap(choice, best, min_gain), "key": key}
+                                    -r.time_s))
+    return Recommendation(choice, fastest, tied, best, _ratio(best.time_s, choice.time_s),
+                          _ratio(best.time_low_s, choice.time_high_s),
+                          _ratio(best.time_high_s, choice.time_low_s),
+                          not overlap(choice, best, min_gain), key)
 
 
-def _most_accurate_then_simplest(tied: list[dict], key: str) -> dict:
+def _most_accurate_then_simplest(tied: list[TradeoffRow], key: str) -> TradeoffRow:
     """Of rows tied in time: those of the best PSNR a viewer sees (to 0.1
     dB), then of the best numerical PSNR (within SAME_PSNR_DB: float
     rounding), then the simplest build (no fast math, watertight,
@@ -315,33 +361,34 @@ def _most_accurate_then_simplest(tied: list[dict], key: str) -> dict:
         tied = [r for r in tied if round(_accuracy(r, key), 1) == seen]
     exact = max(_accuracy(r, "psnr_db") for r in tied)
     tied = [r for r in tied if _accuracy(r, "psnr_db") >= exact - SAME_PSNR_DB]
-    return max(tied, key=lambda r: (not r["fast_math"], r["triangle_test"] == "watertight",
-                                    not r["generic"], -r["time_s"]))
+    return max(tied, key=lambda r: (not r.fast_math, r.triangle_test == "watertight",
+                                    not r.generic, -r.time_s))
 
 
 def _ratio(slower: float, faster: float) -> float:
     return slower / faster if faster > 0 else math.inf
 
 
-def noisy(rows: list[dict], limit: float = NOISY) -> list[dict]:
+def noisy(rows: list[TradeoffRow], limit: float = NOISY) -> list[TradeoffRow]:
     """The rows whose time interval is wider than `limit` of their median."""
-    return [r for r in rows if r["time_s"] > 0 and
-            (r["time_high_s"] - r["time_low_s"]) / r["time_s"] > limit]
+    return [r for r in rows if r.time_s > 0 and
+            (r.time_high_s - r.time_low_s) / r.time_s > limit]
 
 
-def error_key(rows: list[dict]) -> str:
+def error_key(rows: list[TradeoffRow]) -> str:
     """The error a viewer sees: against the 16x16-sample reference when
     several sample counts are measured, else against the same count's."""
-    return "aa_mean_abs_err" if len({r["samples"] for r in rows}) > 1 else "mean_abs_err"
+    return "aa_mean_abs_err" if len({r.samples for r in rows}) > 1 else "mean_abs_err"
 
 
-def pareto(rows: list[dict], key: str = "mean_abs_err", tolerance: float = 0.01) -> list[dict]:
+def pareto(rows: list[TradeoffRow], key: str = "mean_abs_err", tolerance: float = 0.01
+           ) -> list[TradeoffRow]:
     """The rows no other row beats in both time and `key`'s error, fastest
     first; an error within `tolerance` (relative) of a faster row's is no
     better (modes that alias alike differ only by float noise)."""
     front, best_error = [], math.inf
-    for row in sorted(rows, key=lambda r: (r["time_s"], r[key])):
-        if row[key] < best_error * (1 - tolerance):
+    for row in sorted(rows, key=lambda r: (r.time_s, getattr(r, key))):
+        if getattr(row, key) < best_error * (1 - tolerance):
             front.append(row)
-            best_error = row[key]
+            best_error = getattr(row, key)
     return front
