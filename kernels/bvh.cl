@@ -1,7 +1,7 @@
 /* Traversal of the 8-wide BVH for ray packets (compiled in when
  * PR_HAS_BVH; also the rays path's walk of its quantised 8-wide tree, one
  * ray a packet, PR_RAY_WIDE): spheres and triangles sit in the tree
- * (pycl_render/bvh.py builds it and documents the layout); planes are
+ * (pycl_render/kernel/bvh.py builds it and documents the layout); planes are
  * unbounded and stay in trace.cl's linear loop.
  *
  * A node holds the boxes of up to eight children. Each child is tested
@@ -9,9 +9,9 @@
  * serves PR_LANES rays; the packet takes a child when any lane meets it,
  * nearest first by the least entry distance of its lanes. A leaf is up to
  * eight consecutive triangles (or spheres), each tested against the whole
- * packet. Measured on 1M-triangle meshes, this beat tracing one ray at a
- * time through the same tree (all eight boxes in one real8 test, two rays
- * in flight) by 1.45-1.7x on PoCL.
+ * packet. This measured faster on PoCL than tracing one ray at a time
+ * through the same tree (all eight boxes in one real8 test, two rays in
+ * flight; docs/performance.md, "What was measured on the way").
  *
  * Slab tests follow Ize, "Robust BVH Ray Traversal" (JCGT 2013): the far
  * distance is enlarged by 1 + 2 gamma(3) so rounding never loses a hit.
@@ -27,8 +27,8 @@
 
 #if PR_HAS_BVH
 
-/* PR_BVH_STACK entries of traversal stack: bvh.py never builds a tree that
- * could need more. */
+/* PR_BVH_STACK entries of traversal stack: pycl_render/kernel/bvh.py never
+ * builds a tree that could need more. */
 #if PR_FP64
 #define PR_BOX_GROW 1.0000000000000007  /* 1 + 2 gamma(3), double */
 #else
@@ -234,7 +234,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
             const maskN m = pr_child_hit(n, k, rays, &br, hit->t, &near);
             if (!pr_any(m))
                 continue;
-            if (c < 0) {  /* leaves at once (measured 1.1x over ordering them too) */
+            if (c < 0) {  /* leaves at once (measured faster than ordering them too) */
                 PR_COUNT_WANT(m & want);
                 pr_leaf_nearest(scene, rays, tr, c, hit PR_COUNTERS_ARG);
                 continue;
@@ -285,8 +285,9 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
             realN near;
             PR_COUNT(boxes, want & pr_not(blocked));
             /* blocked == 0 rather than ~blocked: a comparison, so the mask
-             * and its test stay in mask registers (shading 0.92x and 0.955x
-             * of its time on 1M-triangle meshes, the same lanes). */
+             * and its test stay in mask registers (measured faster, the same
+             * lanes: docs/performance.md, "Kernel ideas measured against the
+             * frame"). */
             const maskN m = pr_child_hit(n, k, rays, &br, tmax, &near) & (blocked == (maskN)0);
             if (!pr_any(m))
                 continue;

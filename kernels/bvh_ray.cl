@@ -8,10 +8,11 @@
  * realN.
  *
  * What is left for later is kept in one bit per level of the path (see
- * pr_ray_walk), PR_RAY_LEVELS levels at most: bvh.py builds no tree of more
- * than 64 levels, and packing.py refuses to send a tree deeper than that
- * (a one-line error: never a silent wrong answer); the bound checked here
- * only keeps a tree that got past that from shifting past its bits. */
+ * pr_ray_walk), PR_RAY_LEVELS levels at most: pycl_render/kernel/bvh.py
+ * builds no tree of more than 64 levels, and pycl_render/kernel/packing.py
+ * refuses to send a tree deeper than that (a one-line error: never a silent
+ * wrong answer); the bound checked here only keeps a tree that got past
+ * that from shifting past its bits. */
 #ifndef PR_BVH_RAY_CL
 #define PR_BVH_RAY_CL
 
@@ -47,12 +48,12 @@ PR_INLINE pr_node2 pr_node2_visit(const pr_scene* scene, int node, const pr_rays
  * in Afra and Szirmay-Kalos 2014); each inner node's spare fields hold
  * its parent and its sibling (bvh.binary_nodes). A ray thus needs three
  * registers where a stack needs PR_RAY_LEVELS entries, which a GPU's
- * compiler puts in scratch memory (README "GPU resources": 260 bytes a
- * work-item on gfx90a), at the cost of one 16-byte fetch of links per
- * level walked back up past the first (on PoCL 3.1, a CPU: 1.08-1.14x the
- * stack's time). It visits the nodes a stack would, in the same order, so
- * images and counts are the stack's. PR_RAY_STACKED = 1 builds the stack
- * instead, kept so that a GPU can time one against the other
+ * compiler puts in scratch memory (docs/design/kernel-paths.md, "GPU
+ * resources"), at the cost of one 16-byte fetch of links per level walked
+ * back up past the first (slower on a CPU: docs/performance.md, "The trail
+ * against the stack build"). It visits the nodes a stack would, in the same
+ * order, so images and counts are the stack's. PR_RAY_STACKED = 1 builds
+ * the stack instead, kept so that a GPU can time one against the other
  * (scripts/gpu_check.sh); no build option of the host sets it. */
 #ifndef PR_RAY_STACKED
 #define PR_RAY_STACKED 0
@@ -87,8 +88,9 @@ PR_INLINE pr_ray_walk pr_ray_walk_start(void)
  * the ray entered (leaves already tested): both, the first (child 0 if
  * `first0`), the other left for later; one, it; none, the last one left
  * for later; 0 when none is (the root is no node's child). Past
- * PR_RAY_LEVELS levels nothing more is left for later (packing.py sends
- * no tree that deep: this only bounds the walk's state). */
+ * PR_RAY_LEVELS levels nothing more is left for later
+ * (pycl_render/kernel/packing.py sends no tree that deep: this only bounds
+ * the walk's state). */
 PR_INLINE int pr_node2_next(const pr_scene* scene, const pr_node2* n, bool hit0, bool hit1,
                             bool first0, pr_ray_walk* w)
 {
@@ -125,8 +127,9 @@ PR_INLINE int pr_node2_next(const pr_scene* scene, const pr_node2* n, bool hit0,
 
 /* The nearest hit of the ray over the tree, merged into *hit: the nearer
  * child first. The two children's leaf tests are written out, here and in
- * pr_bvh_any: as a loop over arrays of two they cost gfx90a 2-4 VGPRs more
- * (pr_trace_rays 94 -> 98, one wave per SIMD fewer; gpu_resources.py). */
+ * pr_bvh_any: as a loop over arrays of two they cost gfx90a VGPRs and waves
+ * per SIMD (docs/performance.md, "GPU resources, checked without a GPU";
+ * scripts/gpu_resources.py). */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit PR_COUNTERS_PARAM)
 {

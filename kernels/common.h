@@ -1,16 +1,17 @@
 /* Structs shared with the host and the precision switch.
  *
- * Every struct here is mirrored field for field by pycl_render/layout.py;
- * tests/test_layout.py runs probe.cl on the device to prove sizes and offsets
- * agree. Vectors in structs are always 4-wide (real4): a 3-vector would be
- * padded to 4 anyway, and stating it keeps host and device in step.
+ * Every struct here is mirrored field for field by
+ * pycl_render/kernel/layout.py; tests/kernel/test_layout.py runs probe.cl on the
+ * device to prove sizes and offsets agree. Vectors in structs are always
+ * 4-wide (real4): a 3-vector would be padded to 4 anyway, and stating it
+ * keeps host and device in step.
  */
 #ifndef PR_COMMON_H
 #define PR_COMMON_H
 
-/* Every flag and shared constant is set by pycl_render/features.py (the
- * constants' one definition is pycl_render/constants.py); the sources never
- * define them. A missing one is a host bug. */
+/* Every flag and shared constant is set by pycl_render/kernel/features.py
+ * (the constants' one definition is pycl_render/constants.py); the sources
+ * never define them. A missing one is a host bug. */
 #if !defined(PR_FP64) || !defined(PR_HAS_SPHERES) || !defined(PR_HAS_PLANES) || \
     !defined(PR_HAS_TRIANGLES) || !defined(PR_HAS_SMOOTH) || !defined(PR_HAS_POINT) || \
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
@@ -42,7 +43,7 @@
  * samples, PR_PASS_FLOATS reals a pixel (each pass that is on at its offset,
  * then the count of samples that hit), each offset a plane of the band; the
  * ids are two planes of ints (the primitive, the material).
- * pycl_render/passes.py mirrors the offsets. */
+ * pycl_render/scene/passes.py mirrors the offsets. */
 #define PR_PASS_SUMS (PR_PASS_DEPTH || PR_PASS_Z || PR_PASS_NORMAL || PR_PASS_ALBEDO || PR_PASS_UV)
 #define PR_PASS_IDS (PR_PASS_OBJECT || PR_PASS_MATERIAL)
 #define PR_PASS_AT_DEPTH 0
@@ -82,17 +83,20 @@ typedef float4 real4;
 #endif
 
 /* PoCL's inliner gives up on the larger helpers ("too costly to inline") and
- * then passes private structs through memory: inlining measured 2-3x faster. */
+ * then passes private structs through memory: inlining measured faster
+ * (docs/performance.md, "Constants and their figures"). */
 #define PR_INLINE inline __attribute__((always_inline))
 
 /* Vector math used on hot paths. PoCL compiles OpenCL builtins (dot, fmin,
  * fabs, sqrt, normalize, ...) as out-of-line library calls; these inline
- * forms measured 1.4x faster there and are the same arithmetic anywhere.
+ * forms measured faster there (docs/performance.md, "Constants and their
+ * figures") and are the same arithmetic anywhere.
  * No NaN ever reaches them, so the NaN rules of fmin/fmax do not matter. */
-/* PR_NO_LLVM_BUILTINS (set by the host for Oclgrind, device.build_options):
- * OpenCL's sqrt() and the halving mask reductions below, for a device whose
- * compiler cannot run the LLVM intrinsics clang's builtins become
- * (llvm.sqrt, llvm.vector.reduce.or: "Undefined external function"). */
+/* PR_NO_LLVM_BUILTINS (set by the host for Oclgrind,
+ * pycl_render/opencl/devices.py build_options): OpenCL's sqrt() and the
+ * halving mask reductions below, for a device whose compiler cannot run the
+ * LLVM intrinsics clang's builtins become (llvm.sqrt,
+ * llvm.vector.reduce.or: "Undefined external function"). */
 #if defined(PR_NO_LLVM_BUILTINS) || !defined(__clang__)
 #define pr_sqrt(x) sqrt(x)
 #else
@@ -160,8 +164,9 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 #endif
 #define PR_RAYS (PR_LANES == 1)
 /* Primary rays and their shading run over the image in tiles of
- * PR_TILE_PIXELS pixels, PR_TILE_W wide (pycl_render/tiles.py): a packet's
- * lanes are one tile; in the rays path, a tile is one work-group's rays. */
+ * PR_TILE_PIXELS pixels, PR_TILE_W wide (pycl_render/kernel/tiles.py): a
+ * packet's lanes are one tile; in the rays path, a tile is one work-group's
+ * rays. */
 #if !defined(PR_TILE_PIXELS) || PR_TILE_PIXELS % PR_TILE_W != 0 || \
     PR_TILE_PIXELS % PR_LANES != 0
 #error "PR_TILE_PIXELS must be a multiple of PR_TILE_W and of PR_LANES"
@@ -194,8 +199,8 @@ typedef PR_VEC(PR_MASK_T, 2) mask2_t;
 #endif
 
 /* Lengths are squared only where the square stays a number: at scale
- * 1e-12 a triangle's cross product squared (1e-48) left float's range and
- * normalising it gave NaN; at 1e20 a distance squared overflows. Where a
+ * 1e-12 a triangle's cross product squared (1e-48) leaves float's range and
+ * normalising it gives NaN; at 1e20 a distance squared overflows. Where a
  * square falls outside [PR_SQUARE_MIN, PR_SQUARE_MAX] the vector is first
  * scaled by a power of two (from its exponent bits: exact, so the result is
  * what the unscaled arithmetic would give without under- or overflow);
@@ -272,10 +277,10 @@ PR_INLINE real3 pr_unit_normal(real3 e1, real3 e2)
 
 /* Whether any / every lane of a mask is set. Clang's vector reductions
  * become one mask test (kortestw on AVX-512) where halving the vector three
- * times took four dependent instructions before each branch: primary rays
- * 0.89-0.95x of their time on 1M-triangle meshes, on both PoCL builds.
+ * times takes four dependent instructions before each branch (measured:
+ * docs/performance.md, "Kernel ideas measured against the frame").
  * Elsewhere the halving, inline (any() and all() are library calls on
- * PoCL, 1.4x slower). */
+ * PoCL, and slower). */
 #if defined(__has_builtin) && !defined(PR_NO_LLVM_BUILTINS)
 #if __has_builtin(__builtin_reduce_or) && __has_builtin(__builtin_reduce_and)
 #define PR_REDUCE_BUILTINS_ 1  /* not a build flag: set here, never by the host */
@@ -446,7 +451,7 @@ typedef struct {
 
 /* One node of the 8-wide BVH (fp32 in every precision; boxes rounded
  * outward): the boxes of up to eight children, by component, and what each
- * child is (bvh.py documents the codes). */
+ * child is (pycl_render/kernel/bvh.py documents the codes). */
 typedef struct {
     float8 lo_x, hi_x, lo_y, hi_y, lo_z, hi_z;
     int8 child;

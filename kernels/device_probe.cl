@@ -1,4 +1,4 @@
-/* Whether a device can render (pycl_render/device_probe.py): built with a
+/* Whether a device can render (pycl_render/opencl/probe.py): built with a
  * small feature set through the same header, build options and compiler
  * as the render kernels, and launched on one packet whose answers are
  * known in closed form. A compiler that cannot build for the CPU (the

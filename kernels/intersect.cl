@@ -202,8 +202,9 @@ PR_INLINE realN pr_scaled_distance(const pr_edges* e, const pr_tri_rays* tr)
 
 /* Both sides. *u and *v receive the barycentric weights of v1 and v2. The
  * watertight form returns as soon as the edge functions put every lane
- * outside (the nearest-hit loops' form: without that branch, primary rays
- * took 1.01-1.03x as long). */
+ * outside (the nearest-hit loops' form: primary rays measured faster with
+ * that branch, docs/performance.md, "Kernel ideas measured against the
+ * frame"). */
 PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr,
                                       realN tmax, realN* u, realN* v)
 {
@@ -240,13 +241,14 @@ PR_INLINE realN pr_intersect_triangle(real3 v0, real3 v1, real3 v2, const pr_tri
 /* The any-hit question alone: whether each lane's ray meets the triangle
  * within (0, tmax). The watertight form has no early branch, so that
  * consecutive triangles' tests overlap in the CPU instead of waiting on a
- * mispredicted branch each (shading 0.92x and 0.97x of its time on
- * 1M-triangle meshes), and no division: t = T / det is in (0, tmax) where T
- * and det have one sign and |T| < tmax |det| (shading 0.93-0.96x; the
- * answer differs from the divided one's only for t within an ulp or two of
- * tmax). Every triangle lies within PR_TRIANGLE_REACH of the origin, so a
- * farther tmax (a directional light's PR_FAR, which would overflow the
- * product) is cut to it: the product then stays of the order of T itself. */
+ * mispredicted branch each, and no division: t = T / det is in (0, tmax)
+ * where T and det have one sign and |T| < tmax |det| (both measured faster
+ * in shading: docs/performance.md, "Kernel ideas measured against the
+ * frame"; the answer differs from the divided one's only for t within an
+ * ulp or two of tmax). Every triangle lies within PR_TRIANGLE_REACH of the
+ * origin, so a farther tmax (a directional light's PR_FAR, which would
+ * overflow the product) is cut to it: the product then stays of the order
+ * of T itself. */
 PR_INLINE maskN pr_triangle_blocks(real3 v0, real3 v1, real3 v2, const pr_tri_rays* tr, realN tmax)
 {
 #if PR_TRIANGLE_MOLLER

@@ -1,8 +1,8 @@
 /* Reports sizeof and field offsets of the shared structs as the device
- * compiles them; tests/test_layout.py compares with pycl_render/layout.py.
- * The host passes the list of entries as PR_PROBE_FIELDS, generated from
- * layout.STRUCTS (layout.probe_fields), so the fields are written once in
- * Python and once in common.h. */
+ * compiles them; tests/kernel/test_layout.py compares with
+ * pycl_render/kernel/layout.py. The host passes the list of entries as
+ * PR_PROBE_FIELDS, generated from layout.STRUCTS (layout.probe_fields), so
+ * the fields are written once in Python and once in common.h. */
 #include "common.h"
 
 #ifndef PR_PROBE_FIELDS

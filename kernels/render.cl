@@ -56,12 +56,10 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 /* The packet kernels are vector code already (one work-item, PR_LANES
  * rays). Intel's CPU compiler would vectorise them across work-items on
  * top of that (every packet op then a gather or a scatter) unless told
- * their vector type: without the hint, primary rays took 11.3-11.5x as
- * long on Intel's runtime (1M-triangle torus and terrain, Zen 3, 8 lanes;
- * on a Zen 5 with 16 lanes a whole frame 6x, and a build 15 s instead of
- * 1-2 s), shading the same. PoCL takes it as a hint: without it 0.94-0.99x
- * the time, quartiles across 1.0 (scripts/ab_kernels.py, 9 pairs). In the
- * rays path realN is a scalar, and the hint says so. */
+ * their vector type: without the hint, Intel's runtime renders and builds
+ * many times slower (docs/performance.md, "Intel's runtime against PoCL and
+ * Mitsuba 3"). PoCL takes it as a hint: without it, no difference beyond
+ * the noise. In the rays path realN is a scalar, and the hint says so. */
 #define PR_PACKET_KERNEL __kernel __attribute__((vec_type_hint(realN)))
 
 #define PR_MAKE_SCENE \
@@ -69,12 +67,12 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
                   bvh_items, texcoords, textures, texels, srgb)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
- * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/tiles.py maps
- * pixels the same way): a packet is one tile (a tile's rays stay closer
- * together through the BVH than a row's, measured 1.3x on a 1M-triangle
- * mesh); in the rays path a tile is 64 work-items, one work-group. Sample
- * index i of a pass is position i % PR_TILE_PIXELS of tile
- * i / PR_TILE_PIXELS, tiles row by row over the image padded to whole
+ * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/kernel/tiles.py
+ * maps pixels the same way): a packet is one tile (a tile's rays stay closer
+ * together through the BVH than a row's: docs/performance.md, "Constants and
+ * their figures"); in the rays path a tile is 64 work-items, one
+ * work-group. Sample index i of a pass is position i % PR_TILE_PIXELS of
+ * tile i / PR_TILE_PIXELS, tiles row by row over the image padded to whole
  * tiles; the host crops the padding. */
 #define PR_TILE_H (PR_TILE_PIXELS / PR_TILE_W)
 
@@ -168,10 +166,10 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
     /* Gather each lane's surface and material; lanes that hit nothing take
      * the background (no ambient, no emission) and a harmless dummy surface.
      * In two loops: the per-lane work in a rolled loop into private memory
-     * (unrolled, PoCL's first-launch compile of pr_shade took 3.2 s instead
-     * of 1.0 s on the showcase), then an unrolled one that assembles the
-     * packet's vectors in registers (a vector load after scalar stores
-     * would stall on store forwarding). */
+     * (unrolled, PoCL's first-launch compile of pr_shade is far slower:
+     * docs/performance.md, "Constants and their figures"), then an unrolled
+     * one that assembles the packet's vectors in registers (a vector load
+     * after scalar stores would stall on store forwarding). */
     pr_lane_input in[PR_LANES];
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
     const int at = (first_pixel + first) % PR_TILE_PIXELS;

@@ -41,8 +41,9 @@ PR_INLINE real3 pr_texel(const pr_scene* scene, pr_texture t, int x, int y)
     return (real3)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z]);
 }
 
-/* Bilinear, wrapping, in linear light (textures.py: the reference's same
- * arithmetic): v runs up the image, texel centres at half-integers.
+/* Bilinear, wrapping, in linear light (pycl_render/meshes/textures.py: the
+ * reference's same arithmetic): v runs up the image, texel centres at
+ * half-integers.
  * Whatever the coordinates (an infinite or NaN one included), the texels
  * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
  * NaN to 0), and the indices checked again after the conversion to int,
@@ -74,7 +75,7 @@ PR_INLINE real3 pr_sample_texture(const pr_scene* scene, int index, real2 uv)
  * off the flat face onto the curved surface its vertex normals describe.
  * For each corner, the point is projected onto the corner's tangent plane
  * when it lies below it; the projections are blended with the barycentric
- * weights. Shadow rays starting there no longer catch the neighbouring
+ * weights. Shadow rays starting there do not catch the neighbouring
  * faces that a faceted low-poly surface puts in the way just past the
  * shading normal's terminator. Normals na, nb, nc are on the viewer's side. */
 PR_INLINE real3 pr_smooth_point(real3 p, __global const pr_triangle* tri, real3 na, real3 nb,
@@ -175,10 +176,11 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 /* base^n per lane for base in (0, 1] (callers mask base > 0), any n >= 0:
  * finite, in [0, 1], and exactly 1 for n = 0 or base = 1. When every lane
  * has an integer n (the usual shininess and falloff), by repeated squaring:
- * about log2(n) ulps, and 3x faster than PoCL's pow(). Otherwise as
- * exp2(n log2 b), whose exponent is <= 0: no overflow. Squares and products
- * below 2^-64 are flushed to 0 (the answer is below that too) before they
- * become denormals, which stall CPUs. */
+ * about log2(n) ulps, and faster than PoCL's pow() (docs/performance.md,
+ * "Constants and their figures"). Otherwise as exp2(n log2 b), whose
+ * exponent is <= 0: no overflow. Squares and products below 2^-64 are
+ * flushed to 0 (the answer is below that too) before they become
+ * denormals, which stall CPUs. */
 PR_INLINE realN pr_power(realN base, realN n)
 {
     realN b = pr_vmin(base, (realN)1);

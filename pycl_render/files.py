@@ -1,6 +1,6 @@
 """What a scene can make the renderer read.
 
-A scene names other files (meshes today, textures later). Scenes may come
+A scene names other files (meshes, and the files they name). Scenes may come
 from people who do not run the renderer (a render farm, a web service), so a
 scene may read only:
 - files that resolve, after symlinks, inside its own folder tree (the scene

@@ -1,9 +1,10 @@
 """Triangle arithmetic shared by scene validation, mesh loading and the
 reference, and the one rule for degenerate triangles.
 
-The policy (README, "Degenerate triangles"): a triangle is degenerate when it
-has no area in float64; a single `triangle` object like that is a scene
-error, and such faces of a mesh are dropped, with a warning that counts them.
+The policy (docs/scene-format.md, "Bad input"): a triangle is degenerate
+when it has no area in float64; a single `triangle` object like that is a
+scene error, and such faces of a mesh are dropped, with a warning that
+counts them.
 Nearly degenerate triangles (slivers, needles) are kept and rendered: they
 cover next to nothing, every precision renders them finite, and a mesh whose
 seams they close leaks less with them than without. Both decisions use

@@ -9,7 +9,7 @@ the renderer builds it (Features.build_options, OpenCL C 1.2) plus -Werror.
 By default through clang's OpenCL front end with -fsyntax-only (the front
 end PoCL runs; warnings are all a front end's; 698 s on 2 cores
 with clang 15), or, with --pocl, as full builds on that PoCL device (about
-0.5 s each, one at a time: use --sample). tests/test_variants.py builds a
+0.5 s each, one at a time: use --sample). tests/opencl/test_variants.py builds a
 strength-3 covering array of the same choices on PoCL in CI. Exit status 1
 when a variant fails, with its flags and the compiler's first lines.
 """

@@ -52,8 +52,10 @@ print(next((f"{p}:{d}" for p, d, dev in all_devices()
 echo "gpu_check: GPU $gpu"
 # The kernel tests on the GPU alone (3 minutes at most).
 PYCL_RENDER_TEST_DEVICES=$gpu timeout 180 python3 -m pytest -q -x -p no:cacheprovider \
-    tests/test_kernels_vs_reference.py tests/test_closed_form.py tests/test_bvh.py \
-    tests/test_render.py tests/test_layout.py tests/test_textures.py 2>&1 | tee "$out/pytest.txt"
+    tests/kernels_vs_reference/test_kernels_vs_reference.py \
+    tests/kernels_vs_reference/test_closed_form.py tests/kernel/test_bvh.py \
+    tests/opencl/test_render.py tests/kernel/test_layout.py tests/meshes/test_textures.py \
+    2>&1 | tee "$out/pytest.txt"
 for shape in torus terrain; do
     quads=$([ $shape = terrain ] && echo --quads || true)
     python3 scripts/make_mesh.py $shape "${GPU_CHECK_TRIANGLES:-1000000}" "/tmp/$shape.obj" $quads --seed 7 \

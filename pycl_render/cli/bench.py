@@ -1,4 +1,4 @@
-"""`pycl-render bench`: stage timings and ray throughput (bench.py)."""
+"""`pycl-render bench`: stage timings and ray throughput (tools/bench.py)."""
 
 from __future__ import annotations
 

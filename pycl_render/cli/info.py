@@ -1,5 +1,5 @@
 """`pycl-render info`: a scene's objects, bounds, counts, materials, memory
-and compiled features, without rendering (info.py)."""
+and compiled features, without rendering (tools/info.py)."""
 
 from __future__ import annotations
 

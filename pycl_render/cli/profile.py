@@ -1,5 +1,5 @@
 """`pycl-render profile`: per-launch kernel times, transfers, builds and the
-host's share, per scene and device (profile.py)."""
+host's share, per scene and device (tools/profile.py)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ def add_parser(sub) -> None:
     p.add_argument("--repeat", type=int, default=10, metavar="N",
                    help="timed renders per scene and device, after one warm-up (default 10)")
     p.add_argument("--json", metavar="PATH",
-                   help="write a JSON list, one object per scene and device (see the README)")
+                   help="write a JSON list, one object per scene and device (its keys: "
+                        "docs/guide/profiling.md)")
     p.add_argument("--trace", metavar="PATH.json",
                    help="write one render's timeline in the Trace Event Format (Perfetto, "
                         "chrome://tracing): a host track and a device track")

@@ -1,5 +1,5 @@
-"""`pycl-render render`: scenes to images, through the job loop (jobs.py),
-on this machine or on a Dask cluster (cluster.py)."""
+"""`pycl-render render`: scenes to images, through the job loop
+(jobs/loop.py), on this machine or on a Dask cluster (jobs/cluster.py)."""
 
 from __future__ import annotations
 
@@ -76,7 +76,8 @@ def add_parser(sub) -> None:
     options.add_max_memory(p)
     p.add_argument("--timings", metavar="PATH",
                    help="write a JSON list, one object per output (per frame of an animation): "
-                        "scene, renderer, device, load_s, build_s, render_s, write_s[, frame]")
+                        "scene, renderer, device, load_s, build_s, render_s, write_s, and "
+                        "kernel_s and copy_s (OpenCL), frame (an animation's), worker (Dask)")
     cluster = p.add_argument_group(
         "on a Dask cluster (pip install 'pycl-render[distributed]'): one task per frame, each "
         "worker rendering on one OpenCL device (--device, on the worker's machine)")

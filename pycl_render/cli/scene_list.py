@@ -1,6 +1,6 @@
 """The scenes that `info` and `validate` report on: files, folders and glob
-patterns as `render` takes them (batch.expand_inputs), each loaded on its
-own, so that one broken scene is reported and the rest still are."""
+patterns as `render` takes them (jobs.batch.expand_inputs), each loaded on
+its own, so that one broken scene is reported and the rest still are."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """`pycl-render tradeoff`: every numerical mode and sample count of a scene,
-timed and held against the reference (tradeoff.py), as a table, JSON, a
-plot and a recommendation."""
+timed and held against the reference (tools/tradeoff.py), as a table,
+JSON, a plot and a recommendation."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from . import options
 DEFAULT_REFERENCE_PIXELS = 160 * 120
 # 20 renders: the 6th smallest to the 6th largest time holds the median with
 # 96 % confidence, so five stray renders on either side (another process
-# woke up) move no interval; 12 were too few on a shared 2-core machine.
+# woke up) move no interval.
 DEFAULT_REPEAT = 20
 MIN_GAIN_PERCENT = 10
 

@@ -57,12 +57,12 @@ def _renderer(device: str | None):
 def render_task(scene, frame: int, device: str | None, output: str | None,
                 exr_half: bool = False) -> dict[str, Any]:
     """Runs on a worker: frame `frame` of `scene`, rendered; with `output`
-    (a shared directory's file) written there by jobs.run_job with its
-    passes and camera metadata, else the image returned with its passes
-    (as their files hold them: float32 and int32, image.pass_file_dtype,
-    which halves an fp64 render's transfer). The job's own error is
-    returned too, as the frame's failure: raised, it would end the
-    client's wait for the other frames."""
+    (a shared directory's file) written there by jobs.loop.run_job with
+    its passes and camera metadata, else the image returned with its
+    passes (as their files hold them: float32 and int32,
+    output.npy.pass_file_dtype, which halves an fp64 render's transfer).
+    The job's own error is returned too, as the frame's failure: raised, it
+    would end the client's wait for the other frames."""
     from distributed import get_worker
 
     worker = get_worker().address
@@ -89,7 +89,8 @@ def render_task(scene, frame: int, device: str | None, output: str | None,
 
 def memory_task(scene, device: str | None, limit: int | None) -> dict[str, Any]:
     """Runs on a worker, before any frame: why `scene` would not fit in
-    memory there or in `limit` bytes (jobs.memory_refusals), if it would not."""
+    memory there or in `limit` bytes (jobs.loop.memory_refusals), if it
+    would not."""
     try:
         refused = memory_refusals([Job(scene, 1, Path("-"))], _renderer(device), limit)
     except Exception:  # the renderer cannot be made: each frame says so

@@ -70,7 +70,7 @@ class JobResult:
     job: Job
     timings: dict[str, Any] | None = None  # the --timings entry (see timings_entry)
     error: Exception | None = None         # why the job failed; then timings is None
-    timeline: tuple = ()                   # the render's device operations (result.Operation)
+    timeline: tuple = ()                   # the render's device operations (operations.Operation)
     skipped: bool = False                  # its output was already there (skip_existing)
 
     @property
@@ -294,8 +294,9 @@ def plan_batch(paths: Iterable[str | Path], output: str | Path, changes: dict | 
 
 
 def beside(job: Job) -> list[Path]:
-    """The files written with the image of `job` (image.sidecar_paths):
-    its passes' files and its camera metadata."""
+    """The files written with the image of `job`
+    (output.sidecars.sidecar_paths): its passes' files and its camera
+    metadata."""
     return sidecar_paths(job.output, job.scene.render.passes, camera=True)
 
 
@@ -335,8 +336,8 @@ def timings_entry(job: Job, renderer: FrameRenderer, result: RenderResult, write
 def run_job(job: Job, renderer: FrameRenderer,
             on_rows: Callable[[int], None] | None = None) -> JobResult:
     """Render one job, writing its image, its passes and its camera
-    metadata band by band as they are made (see image.ImageWriter: the
-    files appear complete, or not at all); `on_rows(pixels)` follows each
+    metadata band by band as they are made (see output.writer.ImageWriter:
+    the files appear complete, or not at all); `on_rows(pixels)` follows each
     band written; any error
     becomes the result's."""
     try:

@@ -9,8 +9,8 @@ from __future__ import annotations
 from .tiles import Tiles
 
 # One work-group size for every launch (PoCL compiles a kernel per local
-# size): measured best against the driver's choice and 8 to 128 (docs:
-# performance, "Work-group size"). Renderer(local_size=...) and
+# size): measured best against the driver's choice and 8 to 128
+# (docs/performance.md, "Work-group size"). Renderer(local_size=...) and
 # --local-size override it.
 LOCAL_SIZE = 64
 MAX_BAND_PIXELS = 1 << 20     # bounds device and host memory: a band's hits and sums

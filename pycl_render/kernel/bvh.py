@@ -58,7 +58,8 @@ MIN_EXPONENT = -126    # the least normal float32 power of two: q * 2^e stays ex
 
 @dataclass(frozen=True)
 class BvhParams:
-    """The knobs of the build (defaults: the measured choices, see README).
+    """The knobs of the build (defaults: the measured choices, see
+    docs/performance.md).
 
     Part of the BVH cache key: a tree is reused only for the same geometry
     built with the same parameters.
@@ -315,7 +316,7 @@ def _decode(origin: np.ndarray, q: np.ndarray, exponent: np.ndarray) -> np.ndarr
 
 def decoded_boxes(quantised: np.ndarray) -> np.ndarray:
     """pr_node8q -> the pr_node8 of the boxes the kernel decodes from it
-    (what a walk of the tree must test: tests/test_counters.py)."""
+    (what a walk of the tree must test: tests/opencl/test_counters.py)."""
     out = np.zeros(len(quantised), struct_dtype("pr_node8", "fp32"))
     out["child"] = quantised["child"]
     for axis, name in enumerate("xyz"):
@@ -621,8 +622,8 @@ def _pool() -> concurrent.futures.ThreadPoolExecutor:
 
 def _in_parallel(function, shared, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """function(shared, starts, ends) over halves of the nodes in two threads
-    (NumPy releases the GIL inside its loops: the 1M-triangle build takes
-    0.77 s instead of 0.88 s on two cores)."""
+    (NumPy releases the GIL inside its loops: measured faster on two cores,
+    docs/performance.md, "Constants and their figures")."""
     if len(starts) < PARALLEL_MIN or (os.cpu_count() or 1) < 2:
         return function(shared, starts, ends)
     half = len(starts) // 2

@@ -50,7 +50,8 @@ class Features:
     counters: bool = False
     # Diffuse textures (MTL map_Kd) on some triangle that has texture
     # coordinates. A material's property, like the model: generic() keeps it
-    # as the scene needs (texture code makes a build 1.3x slower to compile).
+    # as the scene needs (texture code makes a build slower to compile:
+    # docs/performance.md, "Constants and their figures").
     textures: bool = False
     # The per-pixel passes the render delivers (passes.PASSES, in that order):
     # each compiles its own code in, PR_PASS_<NAME>; none in a render that
@@ -232,9 +233,9 @@ def features_for(scene: Scene) -> Features:
 
 # Every build the host can produce, as one boolean per choice: each field
 # of Features, with lanes as 8 or 16 and the passes as none or all seven
-# (each pass's code stands alone under its own flag: tests/test_passes.py
+# (each pass's code stands alone under its own flag: tests/kernels_vs_reference/test_passes.py
 # builds each one alone). The kernels' build tests cover them
-# (tests/test_variants.py, scripts/check_variants.py).
+# (tests/opencl/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
                  "lanes16", "counters", "textures", "rays", "ray_wide", "passes")

@@ -4,7 +4,7 @@ The field lists below are the single Python statement of the C structs; the
 offsets follow C's rules (each field aligned to its own size, the struct padded
 to its largest alignment), where a 4-vector of `real` aligns to 4 * sizeof(real)
 in OpenCL C. kernels/probe.cl, given the field list `probe_fields` makes from
-these, reports the device's sizes and offsets; tests/test_layout.py compares.
+these, reports the device's sizes and offsets; tests/kernel/test_layout.py compares.
 """
 
 from __future__ import annotations

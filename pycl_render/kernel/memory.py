@@ -4,8 +4,7 @@ machine has and what the user allows (`--max-memory`).
 The estimate is built from the scene's counts and the kernels' struct sizes;
 the two figures that depend on the BVH builder and NumPy's temporaries were
 measured (tracked peak RSS, /proc/self/status VmHWM, on a 1M-triangle smooth
-torus): packing peaked at 380 bytes per triangle in fp32 and 524 in fp64 above
-the loaded scene, of which the packed arrays are 104 and 200.
+torus; docs/performance.md, "Memory of a render").
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from ..scene.passes import PASS_DTYPES, has_ids, has_sums, pass_dtype, sum_layou
 from .layout import real_dtype, struct_dtype
 
 PACK_SCRATCH_PER_TRIANGLE = 320  # BVH build and packing temporaries, beside the packed arrays
-BVH_BYTES_PER_TRIANGLE = 16      # measured 8.4 (8-wide nodes, leaves of up to 8)
+BVH_BYTES_PER_TRIANGLE = 16      # above the measured size (docs/performance.md)
 BAND_HOST_BYTES_PER_PIXEL = 128  # read-back, tile reordering, the writer's float and 8-bit copies
 PROCESS_BYTES = 256 << 20        # Python, NumPy, pyopencl and the OpenCL driver, loaded
 _SIZE = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(i?b?)\s*", re.IGNORECASE | re.ASCII)
@@ -99,7 +98,7 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
         host.update(textures=texels,
                     **{"texture decoding": textures.decode_scratch_bytes(scene.textures)})
     if reference:
-        band = 1 << 16  # reference.RAYS_PER_CHUNK rays, ~40 float64 arrays of 3 each
+        band = 1 << 16  # reference.renderer.RAYS_PER_CHUNK rays, ~40 float64 arrays of 3 each
         host.update(reference=band * 40 * 24 + triangles * 200, image=image)
         return MemoryEstimate(host)
     tri_bytes = triangles * struct_dtype("pr_triangle", precision).itemsize

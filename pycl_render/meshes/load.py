@@ -38,8 +38,9 @@ from .formats import parse_mesh
 # Corner pairs compared at once by the crease-angle normals (bounds memory).
 _PAIR_BATCH = 1 << 22
 # A vertex with this many corners or more is compared as one matrix product
-# (a few nanoseconds a pair, against some hundred for the gathers of the
-# batched pairs, which suit the many vertices of ordinary valence).
+# (far cheaper a pair than the gathers of the batched pairs, which suit the
+# many vertices of ordinary valence; docs/performance.md, "Constants and
+# their figures").
 _MATRIX_VALENCE = 48
 # A vertex shared by more faces than this (a fan of a million, in a hostile
 # file) is not compared pair by pair, which would take their count squared:

@@ -13,7 +13,7 @@ decoded), a UTF-8 byte-order mark, CRLF or CR line ends, tabs, and `\\`
 line continuation. The text outside comments is UTF-8, or else Latin-1.
 
 Two parsers give the same MeshArrays: a vectorised one over the bytes, for
-regular files (the usual case: 1M triangles in about a second), and an
+regular files (the usual case; docs/performance.md, "Mesh readers"), and an
 exact line-by-line one that reads everything else and names the line of
 any error. The fast one gives way to the exact one on anything irregular.
 """
@@ -39,8 +39,8 @@ FREE_FORM = {"cstype", "deg", "bmat", "step", "curv", "curv2", "surf", "parm", "
 # files have): skipped, and counted for a warning; the polygons render as they are.
 SUBDIVISION_TAGS = {"t"}
 # Peak memory of reading an OBJ file, per byte of it: the text, NumPy's
-# token arrays and the float64 corners (measured: 566 MiB for a 37.5 MB,
-# 1M-triangle file).
+# token arrays and the float64 corners (measured: docs/performance.md,
+# "Constants and their figures").
 PEAK_BYTES_PER_FILE_BYTE = 16
 BOM = b"\xef\xbb\xbf"
 
@@ -70,8 +70,8 @@ def logical_lines(text: str):
     """(line number, line without its comment) of each statement: CRLF and
     CR end lines, a `\\` at the end of a line joins the next to it (the
     number is the first line's). One line at a time, and a run of joined
-    lines is joined once (joining piece by piece took the run's length
-    squared)."""
+    lines is joined once (joining piece by piece would take the run's
+    length squared)."""
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
     start, lineno, size = 0, 0, len(text)

@@ -1,7 +1,7 @@
 """PLY files (ASCII, binary little- and big-endian) -> MeshArrays. Our own
 reader, vectorised: plyfile (the usual library) reads an element from
-bytes in memory row by row in Python (3.5 s for 200k binary faces,
-measured), and sizes its arrays from the header's counts.
+bytes in memory row by row in Python (measured: docs/performance.md,
+"Mesh readers"), and sizes its arrays from the header's counts.
 
 Read: the `vertex` element's x, y, z, its nx, ny, nz when it has all three,
 its texture coordinates (u, v; s, t; or texture_u, texture_v) when it has

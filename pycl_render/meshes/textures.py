@@ -12,11 +12,11 @@ Files are read under the scene's ReadPolicy and decoded by Pillow (PNG,
 JPEG and what else it reads; imageio's own reader for them). Loading a
 scene reads only each file's header: its size is checked there, so that a
 small file cannot claim a huge image, and counted in the memory estimate
-(memory.py); the pixels are decoded when a render first needs them, after
-that estimate has been checked. Pixel data that is truncated or corrupt is
-then an error naming the file (a decoder would fill it in grey). 16-bit
-samples are rounded to 8 bits (Pillow alone would truncate 16-bit colour);
-CMYK images are converted to RGB.
+(kernel/memory.py); the pixels are decoded when a render first needs them,
+after that estimate has been checked. Pixel data that is truncated or
+corrupt is then an error naming the file (a decoder would fill it in grey).
+16-bit samples are rounded to 8 bits (Pillow alone would truncate 16-bit
+colour); CMYK images are converted to RGB.
 """
 
 from __future__ import annotations

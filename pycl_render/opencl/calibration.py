@@ -4,12 +4,10 @@ and remembered in ~/.cache/pycl-render/fastest-device.json.
 
 The scene has what renders spend their time on: a mesh traced through the
 BVH with smooth shading, spheres and a plane, and shadow rays from two
-lights. The first calibration (spheres and a plane, 7 ms a render) picked
-the device that was 1.15x slower on million-triangle meshes: a render that
-short measured noise (the ratio of the two devices' times went from 0.57
-to 1.81 between rounds of one run).
-This one takes 20-40 ms a render, and the devices take turns, round after
-round, so a load that comes and goes on the machine lands on both.
+lights, so that a render lasts long enough to measure the devices, not
+noise (a scene of spheres and a plane alone is too short:
+docs/performance.md, "Device calibration"). The devices take turns, round
+after round, so a load that comes and goes on the machine lands on both.
 
 Rendering is passed in (`make_timer`), so this module needs no renderer:
 choice.default_device calls `fastest_with_seconds` when no device is given.

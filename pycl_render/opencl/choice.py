@@ -1,7 +1,7 @@
 """The devices that can render: what `--device`, PYOPENCL_CTX and the
 default choice pick from, and the devices list with why a device cannot.
 
-Every device is probed before it is used (device_probe.py): a device that
+Every device is probed before it is used (probe.py): a device that
 cannot render is left out of the default choice (and so of calibration,
 bench, profile, tradeoff, batches and Dask workers, which all choose through
 here), refused in one line when named, and listed with its reason.

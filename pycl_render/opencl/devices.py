@@ -1,6 +1,6 @@
 """The OpenCL devices present and what they are: every platform's devices
 (pip-installed runtimes registered first), their names, versions and
-native widths. Which of them can render is usable.py's."""
+native widths. Which of them can render is choice.py's."""
 
 from __future__ import annotations
 
@@ -95,8 +95,8 @@ def device_spec(device: cl.Device) -> str:
 
 def packet_lanes(device: cl.Device, precision: str) -> int:
     """Rays per packet: 16 where the device's native vectors hold 16 of the
-    precision's numbers (AVX-512 in fp32), else 8. Measured on the showcase
-    and a 1M-triangle mesh: 16 lanes 1.07-1.25x faster on AVX-512."""
+    precision's numbers (AVX-512 in fp32), else 8: 16 lanes measured faster
+    on AVX-512 (docs/performance.md, "Constants and their figures")."""
     width = (device.native_vector_width_double if precision == "fp64"
              else device.native_vector_width_float)
     return 16 if width >= 16 else 8
@@ -122,6 +122,6 @@ def build_options(device: cl.Device) -> list[str]:
 def default_kernels(device: cl.Device) -> str:
     """The kernel path a device renders with unless told otherwise: one ray
     per work-item on a GPU (packets would use it badly: pr_shade at 8 lanes
-    needs 512 VGPRs and spills on gfx90a, README "GPU resources"), packets
+    spills on gfx90a, docs/design/kernel-paths.md, "GPU resources"), packets
     elsewhere."""
     return "rays" if device.type & cl.device_type.GPU else "packets"

@@ -2,7 +2,7 @@
 loop that launches every sample pass of a band, reads it back and hands
 its rows on (into the whole image, or to a `rows` callback as they come).
 Bands are whole rows of tiles, sized by the time the band before took
-(bands.py)."""
+(kernel/bands.py)."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ a machine probes each device once, and again after an upgrade of either.
 PYCL_RENDER_FAIL_PROBE (a comma-separated list of `P:D` specs or
 substrings of the device's signature) makes those devices fail their probe
 on purpose, with a compile error, so that the path of an unusable device
-is tested where every device works (tests/test_device_probe.py).
+is tested where every device works (tests/opencl/test_device_probe.py).
 """
 
 from __future__ import annotations

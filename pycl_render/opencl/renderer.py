@@ -72,10 +72,10 @@ class Renderer(RayQueries):
         `rows`, when given, receives the image as it is made: successive
         (n, width, 3) bands of rows, top to bottom, each with the same rows
         of the passes the features ask for ({name: (n, width[, C])}, {}
-        without passes; passes.py), as rows(band, passes_band) (an
-        image.ImageWriter's write_rows), and the result's image and passes
-        are None and {}; the time it takes is left out of render_s. Without
-        it the whole image and passes are the result's.
+        without passes; scene/passes.py), as rows(band, passes_band) (an
+        output.writer.ImageWriter's write_rows), and the result's image and
+        passes are None and {}; the time it takes is left out of render_s.
+        Without it the whole image and passes are the result's.
         """
         if not isinstance(scene, Scene):
             raise UserError(f"Renderer.render: needs a Scene (load_scene, scene_from_dict), "

@@ -10,7 +10,7 @@ Debian's) and Khronos' loader read *in addition* to their vendors folder
 the user registered is hidden, and the wheel's PoCL stays.
 
 The loader reads the variable when the process first asks for platforms,
-so `register()` runs before that (device.all_devices calls it); child
+so `register()` runs before that (devices.all_devices calls it); child
 processes (the device probe, Dask workers) inherit it.
 """
 

@@ -128,8 +128,9 @@ class DeviceSession:
         """The built program for `features`, its render kernels compiled, and
         the seconds that took (0 when cached). A new build launches both
         render kernels once over no pixels before it is cached, so that a
-        driver that compiles a kernel at its first launch (PoCL: 0.3 s and
-        1.0 s for the showcase) does it here, and the seconds count it."""
+        driver that compiles a kernel at its first launch (PoCL does:
+        docs/performance.md, "Constants and their figures") does it here,
+        and the seconds count it."""
         self._check_precision(features)
         features = self.resolve(features)
         return self.programs.get("render.cl", self.build_options(features),

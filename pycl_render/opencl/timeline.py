@@ -1,6 +1,6 @@
 """The one door of every device operation: kernel launches and copies go
 through a Recorder, which notes each one's name, sizes or bytes and OpenCL
-event, and turns them into the render's timeline (result.Operation)."""
+event, and turns them into the render's timeline (operations.Operation)."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ written beside each output as
 `<stem>.camera.json` (and into an EXR's header) so that depth can be
 lifted back to world points.
 
-Derived from scene_arrays.camera_basis, the basis the kernels and the
+Derived from scene.arrays.camera_basis, the basis the kernels and the
 reference trace their primary rays with: pixel (x, y) (its centre at
 x + 0.5, y + 0.5) looks along forward + (2u - 1) right + (1 - 2v) up with
 u = x / width and v = y / height, which is K's pinhole with the camera's

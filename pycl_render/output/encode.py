@@ -40,14 +40,15 @@ _ONE_BITS = 0x3F800000  # 1.0f's bit pattern: float32 in [0, 1] sort as their pa
 
 class _StepTable:
     """encode_8bit of float32 values without a power per value (the sRGB
-    curve in float64 cost 1.6 s a 16384x256 band, ten times the rest of
-    the PNG): the stored byte only steps up, 255 times between 0 and 1, and
-    the float32 values group by the top 16 bits of their pattern (sign,
-    exponent, 7 bits of mantissa) into groups at most one step holds. So a
-    value's byte is its group's first byte, plus one from the step's
-    pattern on: two look-ups and a comparison, the same bytes as the
-    formula (the steps are found on it, to the bit). A gamma whose curve
-    takes two steps within a group (below about 0.5) has no table."""
+    curve in float64 costs far more than the rest of the PNG:
+    docs/performance.md, "Constants and their figures"): the stored byte
+    only steps up, 255 times between 0 and 1, and the float32 values group
+    by the top 16 bits of their pattern (sign, exponent, 7 bits of
+    mantissa) into groups at most one step holds. So a value's byte is its
+    group's first byte, plus one from the step's pattern on: two look-ups
+    and a comparison, the same bytes as the formula (the steps are found on
+    it, to the bit). A gamma whose curve takes two steps within a group
+    (below about 0.5) has no table."""
 
     def __init__(self, first: np.ndarray, step: np.ndarray):
         self.first, self.step = first, step  # per group: uint8, uint32 pattern (none: 2^32-1)

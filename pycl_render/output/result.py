@@ -36,11 +36,13 @@ class RenderResult:
     rays: dict[str, int] = field(default_factory=dict)       # primary and shadow rays traced
     features: Any = None           # the features.Features it was built with, lanes resolved
     # Counting builds only (Features.counters): per ray kind ("primary",
-    # "shadow"), each ray's (nodes, boxes, triangles, spheres), see counters.py.
+    # "shadow"), each ray's (nodes, boxes, triangles, spheres), see
+    # opencl/counters.py.
     counters: dict[str, np.ndarray] | None = None
-    # The per-pixel passes the render asked for (passes.py): {name: (H, W) or
-    # (H, W, C)}, floats in the render's precision, ids int32; {} without
-    # passes, and when the rows went to a `rows` callback (with their bands).
+    # The per-pixel passes the render asked for (scene/passes.py): {name:
+    # (H, W) or (H, W, C)}, floats in the render's precision, ids int32; {}
+    # without passes, and when the rows went to a `rows` callback (with their
+    # bands).
     passes: dict[str, np.ndarray] = field(default_factory=dict)
     # The static scene rendered (its camera and gamma are the outputs'); None
     # for a result made by hand.

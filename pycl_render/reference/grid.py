@@ -1,6 +1,7 @@
 """A uniform grid over the reference's triangles, so that it can check
 meshes of real size: its own acceleration structure, sharing no code with
-the kernels' BVH (bvh.py, kernels/bvh.cl), so that it still checks them.
+the kernels' BVH (kernel/bvh.py, kernels/bvh.cl), so that it still checks
+them.
 
 Method (Amanatides and Woo, "A Fast Voxel Traversal Algorithm for Ray
 Tracing", Eurographics 1987), vectorised over rays: every ray walks the

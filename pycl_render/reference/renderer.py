@@ -32,7 +32,7 @@ from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .grid import TriangleGrid
 
 RAYS_PER_CHUNK = 1 << 16
-# From this many triangles on, they are found through a grid (reference_grid.py)
+# From this many triangles on, they are found through a grid (grid.py)
 # rather than tested against every ray: the same hits, exactly.
 GRID_MIN_TRIANGLES = 16
 FAR = constants.FAR["fp64"]

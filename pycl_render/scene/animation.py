@@ -1,8 +1,9 @@
 """Animated scenes: the key paths a scene may animate, and the static scene of a frame.
 
 A key path names one value of the scene (`camera.position`,
-`lights[2].intensity`, `objects[0].center`); scene.py validates each keyed
-value against the scene, this module interpolates them and applies them.
+`lights[2].intensity`, `objects[0].center`); sections.py validates each
+keyed value against the scene, this module interpolates them and applies
+them.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ class KeyPath:
 
 def parse_path(name: str) -> KeyPath | None:
     """The KeyPath of `name`, or None if it is not of an animatable form
-    (whether the item has that field is scene.py's check)."""
+    (whether the item has that field is sections.py's check)."""
     m = _PATH.fullmatch(name)
     if not m:
         return None

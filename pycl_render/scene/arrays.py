@@ -1,5 +1,6 @@
 """A static scene's camera and geometry as float64 arrays: the common ground
-of the device packing (packing.py), the BVH boxes and the NumPy reference."""
+of the device packing (kernel/packing.py), the BVH boxes and the NumPy
+reference."""
 
 from __future__ import annotations
 

@@ -12,8 +12,8 @@ from .reads import shown
 
 # The largest coordinate magnitude of a scene each precision renders
 # correctly: fp32 matched the reference (no acne, no leaks) across this
-# range and lost the image past it; fp64 held across its own (docs:
-# performance, "Scales").
+# range and lost the image past it; fp64 held across its own
+# (docs/performance.md, "Scales").
 EXTENT_RANGE = {"fp32": (1e-12, 1e12), "fp64": (1e-30, 1e30)}
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 

@@ -38,9 +38,9 @@ class FileMaterials:
     """One scene's materials from mesh files, numbered after its own `first` ones."""
 
     def __init__(self, reader, first: int, material_type):
-        self.reader = reader  # scene._Reader: read_file (through the ReadPolicy), warnings
+        self.reader = reader  # sections.SceneReader: read_file (through the ReadPolicy), warnings
         self.first = first
-        self.material_type = material_type  # scene.Material (scene.py imports this module)
+        self.material_type = material_type  # model.Material (sections.py imports this module)
         self._added: list = []
         self._index: dict[tuple[str, str], int] = {}    # (library, name) -> material index
         self._libraries: dict[str, MtlLibrary | None] = {}

@@ -5,8 +5,8 @@ A fitted camera keeps its viewing direction (look_at - position), `up` and
 planes (which have none), and position backs away along the viewing
 direction until the eight corners of the bounds project inside the frame,
 less `fit_margin` of each half-width and half-height (docs/scene-format.md,
-"Camera"). Fitting the corners, not the bounds' bounding sphere, lets a
-model fill the frame: the sphere left a typical model at 55-65% of it.
+"Camera and pixels"). Fitting the corners, not the bounds' bounding sphere,
+lets a model fill the frame.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ MAX_FIT_MARGIN = 0.45  # beyond it the frame left to the model is a sliver
 
 
 def object_bounds(obj) -> tuple[np.ndarray, np.ndarray] | None:
-    """(lo, hi) of a scene object (scene.py's types, told apart by their
-    fields: this module is imported by scene.py), None for a plane."""
+    """(lo, hi) of a scene object (model.py's types, told apart by their
+    fields: sections.py imports this module), None for a plane."""
     if hasattr(obj, "corners"):  # a mesh
         flat = obj.corners.reshape(-1, 3)
         return flat.min(axis=0), flat.max(axis=0)

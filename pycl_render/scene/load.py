@@ -145,8 +145,8 @@ _TOML_KEY_RUN = re.compile(r'[A-Za-z0-9_\-". \t]+')
 
 def _check_toml_keys(text: str, source: str) -> None:
     """SceneError for a dotted key of more than MAX_NESTING parts, before
-    tomllib sees it: it takes time and memory quadratic in the parts (100,000
-    took over 60 s and 6 GB)."""
+    tomllib sees it: it takes time and memory quadratic in the parts
+    (docs/performance.md, "Constants and their figures")."""
     bare = _TOML_STRINGS.sub('""', text)
     for run in _TOML_KEY_RUN.finditer(bare):
         if run.group().count(".") >= MAX_NESTING:

@@ -1,4 +1,4 @@
-"""Per-pixel passes a render can deliver beside the colour (issue 23).
+"""Per-pixel passes a render can deliver beside the colour.
 
 The names, their order (scene files and outputs list them in this order) and what each array
 holds. Float passes come in the render's precision (float32 or float64); ids are int32.

@@ -14,12 +14,11 @@ import json
 import os
 import struct
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import plyfile
 import pytest
-from conftest import SCENES
+from conftest import REPO, SCENES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +27,7 @@ from pycl_render.meshes import formats, gltf, load, obj, ply, stl
 from pycl_render.meshes.arrays import MeshError
 from pycl_render.scene.model import Transform
 
-DATA = Path(__file__).parent / "data" / "meshes"
+DATA = REPO / "tests" / "data" / "meshes"
 ICO = obj.parse((SCENES / "meshes" / "icosphere.obj").read_bytes(), "icosphere.obj")
 
 
@@ -708,7 +707,7 @@ def corrupted_file(draw):
 
 
 # 400 cases in CI (about a second); a long run by hand:
-# PYCL_RENDER_FUZZ_EXAMPLES=20000 python -m pytest tests/test_mesh_formats.py -k corrupted
+# PYCL_RENDER_FUZZ_EXAMPLES=20000 python -m pytest tests/meshes/test_mesh_formats.py -k corrupted
 @settings(max_examples=int(os.environ.get("PYCL_RENDER_FUZZ_EXAMPLES", "400")), deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(case=corrupted_file())

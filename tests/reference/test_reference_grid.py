@@ -1,4 +1,4 @@
-"""The reference's grid (issue 12, item 6): exactly the brute force's hits
+"""The reference's grid: exactly the brute force's hits
 and images, on hard rays (inside cells, parallel to axes, grazing faces,
 through shared edges) and on the shipped mesh scenes."""
 
@@ -8,9 +8,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from bvh_cases import bvh_scene as make_bvh_scene
+from bvh_cases import hard_rays
 from conftest import SCENES
-from test_bvh import hard_rays
-from test_bvh import scene as bvh_scene  # noqa: F401 - the fixture, reused
 
 from pycl_render import load_scene
 from pycl_render.reference import renderer as reference
@@ -18,12 +18,17 @@ from pycl_render.reference.grid import TriangleGrid
 from pycl_render.reference.renderer import any_hit, geometry_of, nearest_hit, render_reference
 
 
+@pytest.fixture(scope="module")
+def bvh_scene(tmp_path_factory):
+    return make_bvh_scene(tmp_path_factory.mktemp("bvh"))
+
+
 def brute(geo):
     return dataclasses.replace(geo, grid=None)
 
 
 @pytest.mark.parametrize("test", ["watertight", "moller"])
-def test_grid_hits_are_the_brute_forces(bvh_scene, test):  # noqa: F811
+def test_grid_hits_are_the_brute_forces(bvh_scene, test):
     geo = geometry_of(bvh_scene.with_render(triangle_test=test))
     assert geo.grid is not None and len(geo.corners) > 1000
     origins, directions = hard_rays(np.random.default_rng(2), 2000)

@@ -148,7 +148,7 @@ def test_generic_build_renders_the_same_image(renderer):
 def test_every_scenes_own_build_renders_its_generic_image(first_renderer, name):
     """Each shipped scene's specialised build, on both kernel paths: the
     image of its generic build, bit for bit (what lets
-    tests/test_kernels_vs_reference.py test the generic builds alone, in
+    tests/kernels_vs_reference/test_kernels_vs_reference.py test the generic builds alone, in
     every precision; the flags that specialise are the same in fp64)."""
     scene = load_scene(SCENES / name).with_render(width=40, height=30)
     scene = scene.at_frame(3) if scene.animation else scene

@@ -1,4 +1,4 @@
-"""Batches on one machine (issue 10): inputs as files, folders and globs;
+"""Batches on one machine: inputs as files, folders and globs;
 broken scenes reported while the rest render; a summary and exit 1; --strict;
 --skip-existing; --frames; a line per output; output paths that say what
 they mean; Ctrl-C that stops at once and leaves nothing partial; programs,

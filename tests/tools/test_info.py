@@ -1,4 +1,4 @@
-"""Framing and inspection (issue 12, item 3): `pycl-render info` and
+"""Framing and inspection: `pycl-render info` and
 `camera.fit`."""
 
 from __future__ import annotations

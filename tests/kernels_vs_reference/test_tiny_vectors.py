@@ -1,4 +1,4 @@
-"""Direction vectors of any finite size (issue 22, item 7): 1e-300
+"""Direction vectors of any finite size: 1e-300
 components pass the non-zero checks, so they must render as their
 direction, scaled before they are normalised (their squared lengths
 underflow), in the reference and the kernels alike."""

@@ -1,4 +1,4 @@
-"""Diffuse textures (issue 12, item 2): MTL map_Kd with the file's vt,
+"""Diffuse textures: MTL map_Kd with the file's vt,
 decoded with imageio from sRGB to linear, sampled bilinear and wrapping
 the same way by the kernels and the reference, compiled only into
 programs whose scenes have textures; unusable files are warnings."""

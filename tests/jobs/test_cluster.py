@@ -1,4 +1,4 @@
-"""Batches on a Dask cluster (issue 10): a LocalCluster of 2 worker
+"""Batches on a Dask cluster: a LocalCluster of 2 worker
 processes renders an animation, one worker is killed mid-run, and every
 frame still arrives exactly once, bit for bit the local render's."""
 

@@ -1,5 +1,5 @@
 """A kernel never reads outside the texel buffer, whatever the texture
-coordinates (issue 22, item 7: `vt 1e+39 1` overflowed fp32 and indexed
+coordinates (`vt 1e+39 1` overflowed fp32 and indexed
 the texels with NaN, a SIGSEGV). The loader reduces coordinates per face
 and fp32 refuses what it cannot hold; this tests the kernels' own guard,
 with coordinates no loader would pass on."""
@@ -7,10 +7,10 @@ with coordinates no loader would pass on."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SCENES
 
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
@@ -18,7 +18,7 @@ from pycl_render.reference.renderer import render_reference
 from pycl_render.scene.extent import check_extent
 from pycl_render.scene.model import Mesh
 
-SCENE = Path(__file__).parent.parent / "scenes" / "mtl_textures.toml"
+SCENE = SCENES / "mtl_textures.toml"
 
 
 def with_texcoords(value: float):

@@ -1,4 +1,4 @@
-"""Smooth shading without artefacts (issue 12, item 4), measured as the
+"""Smooth shading without artefacts, measured as the
 issue measures it: an 80-face icosphere, smooth, 400x400, lit from the
 side.
 
@@ -9,7 +9,7 @@ side.
   beyond the terminator along the dark side's silhouette (60 in the middle
   140 rows before).
 
-`python -m pytest tests/test_terminator.py -s` prints the figures."""
+`python -m pytest tests/kernels_vs_reference/test_terminator.py -s` prints the figures."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The kernels are OpenCL C 1.2 only (issue 11, item 4, in part): no vendor
+"""The kernels are OpenCL C 1.2 only: no vendor
 extension but cl_khr_fp64, no OpenCL 2.x feature, no work-group memory or
 barriers (none measured to help), and fp64 code only where a build asks
 for it (PR_FP64), so that an fp32 build runs on devices without fp64."""

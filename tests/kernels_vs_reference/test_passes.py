@@ -1,7 +1,7 @@
-"""Per-pixel passes (issue 23, item 1): the kernels' against the NumPy
+"""Per-pixel passes: the kernels' against the NumPy
 reference's, each computed on its own side, and both against closed forms.
 
-Tolerances, and why (those of the colour, tests/test_kernels_vs_reference.py):
+Tolerances, and why (those of the colour, tests/kernels_vs_reference/test_kernels_vs_reference.py):
 - ids (object, material) are equal at every pixel in fp64 on these scenes,
   none of whose pixel centres sees an edge two faces share at the same t
   (there either face may be named: docs/scene-format.md, "Passes"). In fp32, at most

@@ -1,4 +1,4 @@
-"""Camera metadata (issue 23 item 3): the pose and intrinsics written beside
+"""Camera metadata: the pose and intrinsics written beside
 each output lift depth back onto the scene's geometry."""
 
 import json

@@ -1,4 +1,4 @@
-"""Traversal counters (issue 11, item 2): the counting build's per-ray counts
+"""Traversal counters: the counting build's per-ray counts
 equal those of a NumPy walk of the same tree that follows the kernels'
 traversal step for step (kernels/bvh.cl for packets, bvh_ray.cl for rays:
 both paths, tree_renderer; the rays' trail and stack builds alike), on a

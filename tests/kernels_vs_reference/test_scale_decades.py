@@ -1,6 +1,6 @@
 """Scene scale from 1e-4 to 1e6, one decade at a time, in all 8 modes
 (precision x fast math x triangle test), against closed forms rather than
-the reference (issue 9, item 3):
+the reference:
 
 - No shadow acne: a sphere resting on a plane, beside a two-triangle slab,
   lit from above. Every pixel a margin away from a silhouette or a shadow

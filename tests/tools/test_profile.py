@@ -1,4 +1,4 @@
-"""`pycl-render profile` (issue 11, item 1): per-kernel event times,
+"""`pycl-render profile`: per-kernel event times,
 transfers, builds cold and warm, the host's share, the JSON and the trace."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ Every device and both kernel paths (path_renderer). The scenes render with
 their generic build (every primitive and light kind compiled in, the
 scene's model and shadows), so that the scenes share a few builds per
 mode: that a scene's own, specialised build renders the generic build's
-image bit for bit is tests/test_features.py's.
+image bit for bit is tests/kernel/test_features.py's.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from pycl_render.reference.renderer import render_reference
 FEATURE_SCENES = ["showcase.toml", "point_attenuation.toml", "blinn.toml", "spot.toml",
                   "directional.toml", "triangles.toml", "emission_ambient.toml",
                   "supersample.toml", "animated.toml", "mesh_smooth.toml", "json_scene.json"]
-# mtl_textures.toml: tests/test_textures.py (its texture builds, on one device).
+# mtl_textures.toml: tests/meshes/test_textures.py (its texture builds, on one device).
 
 
 def small(name: str, **changes):

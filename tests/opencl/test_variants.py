@@ -1,4 +1,4 @@
-"""Every program variant stays buildable (issue 11, item 4): the kernels are
+"""Every program variant stays buildable: the kernels are
 built with warnings as errors (-Werror) on a PoCL device for a covering
 array of strength 3 over the 19 build choices (features.VARIANT_FLAGS):
 every combination of values of any three choices appears in some build.

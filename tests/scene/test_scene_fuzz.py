@@ -2,7 +2,7 @@
 scenes (values replaced by hostile ones, keys removed or added) and every
 case must end in a Scene or in a one-line SceneError, nothing else.
 CI runs 400 cases (about a second); a long run by hand:
-PYCL_RENDER_FUZZ_EXAMPLES=20000 python -m pytest tests/test_scene_fuzz.py"""
+PYCL_RENDER_FUZZ_EXAMPLES=20000 python -m pytest tests/scene/test_scene_fuzz.py"""
 
 from __future__ import annotations
 

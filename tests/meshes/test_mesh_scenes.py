@@ -1,4 +1,4 @@
-"""Meshes in PLY, STL and glTF in scenes (issue 23, item 4): the `type =
+"""Meshes in PLY, STL and glTF in scenes: the `type =
 "mesh"` object takes each (the extension picks the reader), under the
 scene's read policy, size limits and memory check; the icosphere written in
 each format renders the OBJ's image; public models of each format render
@@ -183,7 +183,7 @@ def test_public_models_render_on_the_kernels_as_the_reference(tree_renderer, tmp
     covered = np.mean(np.any(ref > 0, axis=-1))  # the background is black
     assert np.isfinite(ref).all() and covered > 0.1, covered
     image = tree_renderer.render(scene).image.astype(np.float64)
-    # tests/test_kernels_vs_reference.py's fp32 bounds
+    # tests/kernels_vs_reference/test_kernels_vs_reference.py's fp32 bounds
     assert np.isfinite(image).all() and (image >= 0).all()
     assert psnr(image, ref) >= 60.0
     assert fraction_off(image, ref) <= 0.001

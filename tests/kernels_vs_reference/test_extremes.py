@@ -1,4 +1,4 @@
-"""The extreme cases of issue 9, in all 8 modes (precision x fast math x
+"""The extreme cases, in all 8 modes (precision x fast math x
 triangle test), each held against the float64 reference: shininess from 0
 to 1e9, grazing light, a light on the surface, the narrowest and widest
 spots, attenuation without its constant term, rays parallel to a plane, a

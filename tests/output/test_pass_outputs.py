@@ -1,4 +1,4 @@
-"""Where passes go (issue 23 item 2): layers of an EXR, `<stem>.<pass>.npy`
+"""Where passes go: layers of an EXR, `<stem>.<pass>.npy`
 beside a PNG or .npy image, streamed by bands, written all or nothing; the
 camera metadata beside every image and in an EXR's header."""
 

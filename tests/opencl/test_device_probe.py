@@ -195,7 +195,8 @@ def test_the_suite_runs_and_skips_a_broken_device_with_its_reason(tmp_path):
     spec = broken_one()
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "0",
-         "tests/test_closed_form.py", "tests/test_cli.py::test_devices_lists_every_device"],
+         "tests/kernels_vs_reference/test_closed_form.py",
+         "tests/cli/test_cli.py::test_devices_lists_every_device"],
         capture_output=True, text=True, timeout=600, cwd=SCENES.parent,
         env={**os.environ, device_probe.FAIL_ENV: spec})
     assert proc.returncode == 0, proc.stdout[-3000:]

@@ -1,4 +1,4 @@
-"""Materials from OBJ files (issue 12, item 1): mtllib and usemtl give
+"""Materials from OBJ files: mtllib and usemtl give
 per-face Phong materials (Ka Kd Ks Ke Ns), one material table for all
 meshes, warnings naming the file and line for what cannot be used, and the
 scene's `material` overriding every face."""
