@@ -10,7 +10,7 @@ options added (Features.extra_defines, for code an experiment switches in
 the kernels) and, with --b-lanes / --b-tile-width, packets of that many rays
 or tiles of that width. Renders alternate A, B / B, A so both see the same
 machine load; the ratio B/A is the median of the per-pair ratios (with its
-quartiles), which is what the README's "A/B" figures are. Options that no
+quartiles), which is what docs/performance.md's A/B figures are. Options that no
 source reads give two equal builds: a check of the noise.
 """
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU check (README "GPU resources"): the suite's kernel tests on the
+# The GPU check (docs/design/kernel-paths.md, "On a GPU"): the suite's kernel tests on the
 # GPU alone, then `bench` of both kernel paths (the rays path on both its
 # trees, binary and quantised 8-wide) at local sizes 64 and 128 on the
 # 1M-triangle torus and terrain (make_mesh.py --lights 4), and the rays

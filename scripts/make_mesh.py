@@ -4,7 +4,7 @@ terrain of about N triangles (the shapes of the peers' benchmark meshes).
     python scripts/make_mesh.py torus 1000000 out.obj [--normals] [--quads] [--scene out.toml]
                                 [--lights 1|4] [--size WxH] [--turntable FRAMES]
 
---scene also writes the benchmark scene the README's figures use: the mesh
+--scene also writes the benchmark scene docs/performance.md's figures use: the mesh
 (smooth) at 1280x720 under one point light, seen from above at an angle.
 """
 
@@ -73,7 +73,7 @@ def write(path: str, positions, vertex_normals, rows: int, cols: int, wrap: bool
 CAMERAS = {"torus": "[0, 2.2, 3.2]", "terrain": "[0, 1.4, 1.9]"}
 
 
-# The lit frame of the comparisons with Mitsuba 3 (README, "Whole frames"):
+# The lit frame of the comparisons with Mitsuba 3 (docs/performance.md):
 # four point lights around the mesh, and a diffuse material, which both
 # renderers shade alike.
 FOUR_LIGHTS = """[materials.m]

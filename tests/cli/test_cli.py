@@ -127,7 +127,7 @@ def test_device_by_index_name_and_env(tmp_path, scene_file, monkeypatch):
 
 @requires_device
 def test_installed_package_renders_from_another_directory(tmp_path):
-    # The README installs the project before testing (non-editable in CI):
+    # The quick start installs the project before testing (non-editable in CI):
     # run from a folder outside the checkout, with the checkout off the
     # path, so the kernels must come from the installed package.
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}

@@ -90,9 +90,10 @@ CASES["mesh 1e6 from the origin"] = far_mesh()
 def slivers() -> list[dict]:
     """Triangles of area 1e-30 relative to their size: caps (corners within
     1e-30 of a line) and needles (one edge 1e-30 long), across the view, in
-    the light's way and lying on the floor; kept, not refused (README,
-    "Degenerate triangles"). They cover next to no pixel, so the image is
-    the scene's without them, finite, in every mode."""
+    the light's way and lying on the floor; kept, not refused
+    (docs/scene-format.md, "The implementation's choices"). They cover next
+    to no pixel, so the image is the scene's without them, finite, in every
+    mode."""
     # 1e-30 offsets sit on zero coordinates, where float64 keeps them.
     caps = [[[0, 0.2, -1], [0, 1.8, 2], [1e-30, 1.0, 0.5]],
             [[-2, 0.5, 0], [2, 0.5, 0], [0, 0.5, 1e-30]],

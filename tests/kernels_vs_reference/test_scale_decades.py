@@ -143,7 +143,7 @@ def test_no_shadow_acne_at_any_decade(tree_renderer, s, precision, fast_math, tr
     assert uncertain.mean() < 0.05  # the margins leave most of the image checked
     error = np.abs(image - expected).max(axis=-1)[~uncertain]
     print(f"scale {s:g} {precision} fast_math={fast_math} {triangle_test}: largest error "
-          f"{error.max():.2e}")  # -s shows them (the README quotes the largest per mode)
+          f"{error.max():.2e}")  # -s shows them (docs/performance.md quotes the largest per mode)
     assert error.max() <= TOLERANCE[precision, fast_math], error.max()
 
 

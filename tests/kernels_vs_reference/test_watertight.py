@@ -4,7 +4,7 @@ torus), in every precision and math mode and both triangle tests. A ray
 aimed at a point of a closed surface must hit something no farther than
 that point; one that goes on, or misses, slipped through a crack.
 `watertight` must let none through; moller's count is printed (run with
--s) and reported in the README."""
+-s) and reported on docs/performance.md."""
 
 from __future__ import annotations
 
@@ -134,8 +134,8 @@ def t_junctions(levels: int) -> tuple[np.ndarray, np.ndarray, list]:
 
 @requires_device
 def test_slivers_closing_t_junctions_are_kept(tree_renderer, tmp_path):
-    # Why nearly degenerate faces are kept, not dropped (README, "Degenerate
-    # triangles"): rays at the seams of a T-junction mesh slip through less
+    # Why nearly degenerate faces are kept, not dropped (docs/scene-format.md,
+    # "The implementation's choices"): rays at the seams of a T-junction mesh slip through less
     # often with its slivers than without. Neither is watertight, in any
     # mode: the seam's two sides no longer share an edge exactly.
     kept, dropped, seams = t_junctions(2)

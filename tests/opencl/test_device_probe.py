@@ -189,7 +189,7 @@ def test_calibration_leaves_out_a_device_that_fails_its_first_render(monkeypatch
 
 @requires_device
 def test_the_suite_runs_and_skips_a_broken_device_with_its_reason(tmp_path):
-    """The README's test command on a machine with a device that cannot
+    """The quick start's test command on a machine with a device that cannot
     render (the wheel's PoCL on a Zen 5): what needs a device runs on the
     usable ones and skips the broken one, saying why in the summary."""
     spec = broken_one()
