@@ -3,8 +3,6 @@ nothing beside it)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 
@@ -27,27 +25,6 @@ class PfmEncoder:
 
     def close(self) -> None:
         pass
-
-
-def read_pfm(path: str | Path) -> np.ndarray:
-    """Read a colour PFM file as `write_image` writes it (for tests and
-    tools); ValueError names what is wrong with any other."""
-    data = Path(path).read_bytes()
-    parts = data.split(b"\n", 3)
-    if len(parts) < 4 or parts[0] != b"PF":
-        raise ValueError(f"{path}: not a colour PFM file (no 'PF' header)")
-    try:
-        width, height = (int(x) for x in parts[1].split())
-        scale = float(parts[2])
-    except ValueError:
-        raise ValueError(f"{path}: bad PFM header (width, height, scale)") from None
-    if width < 1 or height < 1 or scale == 0:
-        raise ValueError(f"{path}: bad PFM header: {width}x{height}, scale {scale}")
-    if len(parts[3]) < width * height * 12:
-        raise ValueError(f"{path}: PFM pixel data too short for {width}x{height}")
-    dtype = "<f4" if scale < 0 else ">f4"
-    pixels = np.frombuffer(parts[3], dtype=dtype, count=width * height * 3)
-    return pixels.reshape(height, width, 3)[::-1].astype(np.float32)
 
 
 def complete_pfm(f, size: int, width: int, height: int) -> bool:

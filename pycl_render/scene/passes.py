@@ -46,12 +46,6 @@ def pass_shape(name, height, width):
     return (height, width) if channels == 1 else (height, width, channels)
 
 
-def miss_array(name, height, width, float_dtype):
-    """An array of pass `name` filled with its miss value."""
-    return np.full(pass_shape(name, height, width), MISS_VALUES[name],
-                   dtype=pass_dtype(name, float_dtype))
-
-
 def normalise(names):
     """`names` in PASSES order; raises ValueError naming an unknown or repeated name."""
     names = tuple(names)

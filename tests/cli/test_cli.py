@@ -11,12 +11,11 @@ import sys
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import DEVICES, SCENES, base_scene, requires_device
+from conftest import DEVICES, SCENES, base_scene, read_pfm, requires_device
 
 from pycl_render.cli import main
 from pycl_render.errors import OutputError
 from pycl_render.output.encode import encode_8bit
-from pycl_render.output.pfm import read_pfm
 
 TIMING_KEYS = {"scene", "renderer", "device", "load_s", "build_s", "render_s", "write_s"}
 DEVICE_TIMING_KEYS = TIMING_KEYS | {"kernel_s", "copy_s"}  # OpenCL renders' profiled share

@@ -14,6 +14,7 @@ import imageio.v3 as iio
 import numpy as np
 import OpenEXR
 import pytest
+from conftest import read_pfm
 
 from pycl_render import SceneError, UserError, scene_from_dict
 from pycl_render.cli import main
@@ -21,7 +22,6 @@ from pycl_render.meshes.textures import SRGB_TO_LINEAR
 from pycl_render.output.atomic import atomic_write
 from pycl_render.output.complete import is_complete_image
 from pycl_render.output.encode import encode_8bit
-from pycl_render.output.pfm import read_pfm
 from pycl_render.output.png import IDAT_BYTES
 from pycl_render.output.writer import ImageWriter, write_image
 

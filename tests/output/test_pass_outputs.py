@@ -16,7 +16,7 @@ from pycl_render.cli import main
 from pycl_render.output.complete import is_complete_output
 from pycl_render.output.sidecars import pass_path
 from pycl_render.output.writer import ImageWriter, write_image
-from pycl_render.scene.passes import ID_PASSES, PASSES, miss_array, pass_dtype, pass_shape
+from pycl_render.scene.passes import ID_PASSES, MISS_VALUES, PASSES, pass_dtype, pass_shape
 
 H, W = 5, 7
 CAMERA = json.dumps({"width": W, "height": H, "K": [[1, 0, 3.5], [0, 1, 2.5], [0, 0, 1]]})
@@ -29,7 +29,7 @@ def numbered_passes(names=PASSES, dtype=np.float64) -> dict[str, np.ndarray]:
     for name in names:
         shape = pass_shape(name, H, W)
         values = np.arange(np.prod(shape)).reshape(shape).astype(pass_dtype(name, dtype))
-        values[0] = miss_array(name, 1, W, dtype)[0]
+        values[0] = MISS_VALUES[name]  # the first row: what a miss gives
         passes[name] = values / 16 if name not in ID_PASSES else values
     return passes
 
