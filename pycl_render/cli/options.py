@@ -98,8 +98,8 @@ def add_device(parser: argparse.ArgumentParser) -> None:
         "--device", metavar="SPEC",
         help="OpenCL device: P:D indices as 'pycl-render devices' lists them, P (device 0 of "
              "platform P), or a case-insensitive substring of 'platform / device'. Default: "
-             "PYOPENCL_CTX, else the first GPU, else of several CPU devices the one that renders "
-             "a calibration scene fastest (measured once, remembered in "
+             "PYOPENCL_CTX, else the first GPU that can render, else of several CPU devices the "
+             "one that renders a calibration scene fastest (measured once, remembered in "
              "~/.cache/pycl-render/fastest-device.json)")
 
 

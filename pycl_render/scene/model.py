@@ -23,6 +23,10 @@ OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
 
 @dataclass(frozen=True)
 class Camera:
+    """A scene's `[camera]` table (docs/scene-format.md, "Camera and
+    pixels"); `camera.fit` is applied when the scene loads, and `fitted`
+    says it was."""
+
     position: Vec3
     look_at: Vec3
     up: Vec3 = (0.0, 1.0, 0.0)

@@ -58,6 +58,11 @@ MAX_SAMPLES = 1024
 
 @dataclass(frozen=True)
 class RenderSettings:
+    """A scene's `[render]` table, every key validated (read_render): its
+    fields are the table's keys, with their defaults (docs/scene-format.md
+    says what each means). `Scene.with_render` replaces some, checked as
+    the file's are."""
+
     width: int = 640
     height: int = 480
     samples: int = 1
@@ -80,11 +85,11 @@ class RenderSettings:
         """A copy with some settings replaced (command-line overrides),
         checked as the file format checks them (SceneError naming the key
         of `source`)."""
-        current = {f.name: getattr(self, f.name) for f in dataclasses.fields(RenderSettings)}
+        current = {name: getattr(self, name) for name in KEYS}
         return read_render(KeyReads(source), {**current, **changes})
 
 
-KEYS = tuple(f.name for f in dataclasses.fields(RenderSettings))
+KEYS = tuple(f.name for f in dataclasses.fields(RenderSettings))  # the [render] table's keys
 
 
 def read_render(reads: KeyReads, value: Any) -> RenderSettings:
