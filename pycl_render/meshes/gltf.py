@@ -1,5 +1,5 @@
-"""glTF 2.0 files (`.gltf` JSON with external or data: URI buffers, and
-binary `.glb`) -> MeshArrays and the Phong materials they bring. Our own
+"""glTF 2.0 files (the JSON form, with external or data: URI buffers, and
+the binary GLB container) -> MeshArrays and the Phong materials they bring. Our own
 reader over the standard json module: pygltflib (the usual library) turns
 bad input into TypeError, AttributeError or OverflowError and coerces
 types silently, and reads no accessor data, which is most of the work.
