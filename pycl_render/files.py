@@ -21,7 +21,7 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from .text import quoted
+from .text import is_count, quoted
 
 ALLOW_PATHS_ENV = "PYCL_RENDER_ALLOW_PATHS"
 MAX_FILE_BYTES_ENV = "PYCL_RENDER_MAX_FILE_BYTES"
@@ -106,7 +106,7 @@ class ReadPolicy:
         max_bytes = DEFAULT_MAX_FILE_BYTES
         text = environ.get(MAX_FILE_BYTES_ENV)
         if text:
-            if not text.strip().isdigit():
+            if not is_count(text.strip()):
                 raise ValueError(f"{MAX_FILE_BYTES_ENV}: must be a number of bytes, "
                                  f"got {quoted(text)}")
             max_bytes = int(text)

@@ -5,6 +5,13 @@ escaped and, in messages, short."""
 from __future__ import annotations
 
 
+def is_count(text: str) -> bool:
+    """Whether `text` is a whole number written in ASCII digits: what
+    int() reads. str.isdigit() alone also takes '²' and other Unicode
+    digits, on which int() fails."""
+    return text.isascii() and text.isdigit()
+
+
 def quoted(text: str, limit: int = 40) -> str:
     """`text` as a short, escaped token for a message: at most `limit`
     characters inside the quotes (escaped first, then cut), so no control

@@ -63,7 +63,6 @@ def test_every_environment_variable_the_code_reads_is_documented():
 
 @pytest.mark.slow
 def test_the_site_builds_strictly_with_every_option_and_field(tmp_path):
-    pytest.importorskip("sphinx", reason="the docs extra (pip install '.[docs]') builds the site")
     proc = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-W", "--keep-going", "-n",
                            "-b", "html", str(DOCS), str(tmp_path)], capture_output=True,
                           text=True)

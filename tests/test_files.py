@@ -108,9 +108,10 @@ def test_files_have_a_size_limit(tree, monkeypatch):
     monkeypatch.setenv(MAX_FILE_BYTES_ENV, "10")
     with pytest.raises(SceneError, match=rf"more than the limit of 10 \({MAX_FILE_BYTES_ENV}\)"):
         load_scene(path)
-    monkeypatch.setenv(MAX_FILE_BYTES_ENV, "lots")
-    with pytest.raises(SceneError, match=f"{MAX_FILE_BYTES_ENV}: must be a number of bytes"):
-        load_scene(path)
+    for text in ("lots", "2\u00b2"):  # a Unicode digit is no number int() reads
+        monkeypatch.setenv(MAX_FILE_BYTES_ENV, text)
+        with pytest.raises(SceneError, match=f"{MAX_FILE_BYTES_ENV}: must be a number of bytes"):
+            load_scene(path)
 
 
 def test_errors_show_no_more_than_a_short_token_of_a_file(tree):

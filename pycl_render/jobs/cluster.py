@@ -35,7 +35,7 @@ from ..output.atomic import remove_stale_temporaries
 from ..output.camera import camera_json
 from ..output.npy import pass_file_dtype
 from ..output.writer import write_image
-from ..text import quoted
+from ..text import is_count, quoted
 from .loop import Job, JobResult, ResultLog, memory_refusals, run_job, runnable, timings_entry
 
 INSTALL_HINT = "--scheduler and --workers need Dask: pip install 'pycl-render[distributed]'"
@@ -126,7 +126,7 @@ def check_address(address: str) -> str:
                         f"brackets, [::1]:8786), {example}")
     if not host or any(c.isspace() for c in host) or "/" in host:
         raise UserError(f"--scheduler {quoted(address)}: no host name, {example}")
-    if not port.isdigit() or not 1 <= int(port) <= 65535:
+    if not is_count(port) or not 1 <= int(port) <= 65535:
         raise UserError(f"--scheduler {quoted(address)}: the port must be a number in "
                         f"[1, 65535], {example}")
     return f"{scheme}://{location}"

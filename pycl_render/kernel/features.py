@@ -18,7 +18,7 @@ from ..scene.arrays import textured_faces
 from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import PASSES
 from ..scene.passes import normalise as normalise_passes
-from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest
+from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest, parsed
 
 # Spheres and triangles go through a BVH from this many on; below it a
 # linear loop is as fast and needs no build.
@@ -83,11 +83,7 @@ class Features:
         # Settings arrive typed (scene.settings); a caller's string is
         # parsed here, once (ValueError for an unknown one).
         for name, kind in _CHOICES.items():
-            value = getattr(self, name)
-            if value is not None and not isinstance(value, kind):
-                if value not in tuple(kind):
-                    raise ValueError(f"{name} must be one of {', '.join(kind)}, got {value!r}")
-                object.__setattr__(self, name, kind(value))
+            object.__setattr__(self, name, parsed(kind, getattr(self, name), name))
         if tuple(self.passes) != normalise_passes(self.passes):
             raise ValueError(f"passes must be names of {PASSES} in that order, "
                              f"got {self.passes!r}")

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..text import is_count
 from .arrays import MeshArrays, MeshError, mesh_arrays, short_name
 from .obj import fan_triangles
 
@@ -98,7 +99,7 @@ def _header(data: bytes, name: str):
                                "(ascii, binary_little_endian or binary_big_endian 1.0)")
             fmt, order = parts[1], _FORMATS[parts[1]]
         elif parts[0] == "element":
-            if len(parts) != 3 or not parts[2].isdigit():
+            if len(parts) != 3 or not is_count(parts[2]):
                 raise MeshError(f"{where}: 'element' needs a name and a count")
             elements.append(_Element(parts[1], int(parts[2]), [], lineno))
         elif parts[0] == "property":

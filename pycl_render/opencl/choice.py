@@ -16,6 +16,7 @@ import pyopencl as cl
 
 from ..errors import UserError
 from ..scene.model import Scene
+from ..text import is_count
 from .calibration import (
     DESCRIPTION,
     cache_file,
@@ -94,7 +95,7 @@ def device_candidates(spec: str | None = None) -> list[cl.Device]:
 
 def _named(devices: list[Entry], spec: str, origin: str) -> Entry:
     parts = spec.split(":")
-    if all(part.isdigit() for part in parts) and len(parts) in (1, 2):
+    if all(is_count(part) for part in parts) and len(parts) in (1, 2):
         p = int(parts[0])
         d = int(parts[1]) if len(parts) == 2 and parts[1] else 0
         for entry in devices:

@@ -22,7 +22,7 @@ from ..kernel.tiles import Tiles
 from ..operations import Operation
 from ..scene import passes
 from ..scene.model import Scene
-from ..scene.settings import KernelPath, RayBvh
+from ..scene.settings import KernelPath, RayBvh, parsed
 from .devices import build_options as device_build_options
 from .devices import default_kernels, device_label, has_fp64, packet_lanes
 from .program import ProgramCache
@@ -30,13 +30,12 @@ from .timeline import Recorder
 
 
 def _choice(name: str, kind: type, value):
-    """An argument parsed into its settings enum (None stays None)."""
-    if value is None or isinstance(value, kind):
-        return value
+    """A Renderer argument read into its settings enum (settings.parsed),
+    its mistake the caller's."""
     try:
-        return kind(value)
-    except ValueError:
-        raise UserError(f"{name}: must be one of {', '.join(kind)}, got {value!r}") from None
+        return parsed(kind, value, name)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 class DeviceSession:

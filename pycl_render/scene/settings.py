@@ -46,6 +46,17 @@ class RayBvh(StrEnum):
     WIDE8 = "wide8"    # the packets' 8-wide tree, its boxes quantised to bytes
 
 
+def parsed(kind: type[StrEnum], value: Any, name: str) -> Any:
+    """`value` as the `kind` it names (a member, or None, stays as it is):
+    how a setting given in Python as a string is read once; ValueError
+    naming `name` and the choices for any other."""
+    if value is None or isinstance(value, kind):
+        return value
+    if value not in tuple(kind):
+        raise ValueError(f"{name}: must be one of {', '.join(kind)}, got {value!r}")
+    return kind(value)
+
+
 MODELS = tuple(Model)
 PRECISIONS = tuple(Precision)
 TRIANGLE_TESTS = tuple(TriangleTest)

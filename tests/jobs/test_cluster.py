@@ -217,7 +217,8 @@ def test_max_memory_applies_on_the_workers_too(tmp_path, capsys):
     ("inproc://x", "exists only inside the process that made it"),
     ("http://example.org:80", "unknown scheme 'http'"), ("tcp://[::1", "not HOST:PORT"),
     ("tcp://host:0", "the port must be a number in \\[1, 65535\\]"),
-    ("tcp://host:99999", "the port must be"), ("tcp://a b:1", "no host name")])
+    ("tcp://host:99999", "the port must be"), ("tcp://host:8\u00b2", "the port must be"),
+    ("tcp://a b:1", "no host name")])
 def test_scheduler_addresses_dask_cannot_dial_are_one_line(address, message):
     with pytest.raises(UserError, match=message):
         cluster.check_address(address)

@@ -239,6 +239,8 @@ def test_cli_unknown_device(tmp_path, capsys):
     assert main(["render", str(scene), "-o", str(tmp_path / "o.png"),
                  "--device", "no-such-gpu"]) == 2
     assert "--device: no OpenCL device matches 'no-such-gpu'" in capsys.readouterr().err
+    assert main(["render", str(scene), "-o", str(tmp_path / "o.png"), "--device", "1:\u00b2"]) == 2
+    assert "--device: no OpenCL device matches" in capsys.readouterr().err  # not a traceback
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.json"]
 
 
