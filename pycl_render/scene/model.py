@@ -12,13 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import constants
 from .animation import Animation, apply_values
 from .reads import Vec3
 from .settings import RenderSettings
-
-LIGHT_KINDS = tuple(constants.LIGHT_KINDS)  # "point", "spot", "directional"
-OBJECT_KINDS = ("sphere", "plane", "triangle", "mesh")
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,19 @@ class KeyReads:
                                                         else ""))
         return value
 
+    def typed_tables(self, value: Any, section: str, keys: dict[str, tuple[str, ...]]):
+        """(key path, type, table) of each entry of the array of tables
+        `section` (`lights`, `objects`), whose `type` is one of `keys`' and
+        whose keys are those its type allows."""
+        if not isinstance(value, list):
+            raise self.fail(section, f"must be an array of tables, got {type_name(value)}")
+        for i, body in enumerate(value):
+            path = f"{section}[{i}]"
+            if not isinstance(body, dict):
+                raise self.fail(path, f"must be a table, got {type_name(body)}")
+            kind = self.choice(self.require(body, "type", path), f"{path}.type", tuple(keys))
+            yield path, kind, self.table(body, path, keys[kind])
+
     def require(self, table: dict, key: str, path: str) -> Any:
         if key not in table:
             raise self.fail(join(path, key), "missing required key")

@@ -21,8 +21,6 @@ from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .file_materials import FileMaterials
 from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds
 from .model import (
-    LIGHT_KINDS,
-    OBJECT_KINDS,
     Camera,
     Light,
     Material,
@@ -126,8 +124,6 @@ class SceneReader(KeyReads):
         return tuple(out), names
 
     def lights(self, value: Any) -> tuple[Light, ...]:
-        if not isinstance(value, list):
-            raise self.fail("lights", f"must be an array of tables, got {type_name(value)}")
         keys = {
             "point": ("type", "position", "intensity", "attenuation"),
             "spot": ("type", "position", "direction", "intensity", "attenuation", "cutoff",
@@ -135,12 +131,7 @@ class SceneReader(KeyReads):
             "directional": ("type", "direction", "intensity"),
         }
         out = []
-        for i, body in enumerate(value):
-            path = f"lights[{i}]"
-            if not isinstance(body, dict):
-                raise self.fail(path, f"must be a table, got {type_name(body)}")
-            kind = self.choice(self.require(body, "type", path), f"{path}.type", LIGHT_KINDS)
-            t = self.table(body, path, keys[kind])
+        for path, kind, t in self.typed_tables(value, "lights", keys):
             light = Light(kind=kind,
                           intensity=self.color(t.get("intensity", [1, 1, 1]), f"{path}.intensity"))
             if kind in ("point", "spot"):
@@ -164,8 +155,6 @@ class SceneReader(KeyReads):
         return tuple(out)
 
     def objects(self, value: Any, materials: dict[str, int]) -> tuple:
-        if not isinstance(value, list):
-            raise self.fail("objects", f"must be an array of tables, got {type_name(value)}")
         keys = {
             "sphere": ("type", "center", "radius", "material"),
             "plane": ("type", "point", "normal", "material"),
@@ -173,12 +162,7 @@ class SceneReader(KeyReads):
             "mesh": ("type", "file", "smooth", "transform", "material"),
         }
         out = []
-        for i, body in enumerate(value):
-            path = f"objects[{i}]"
-            if not isinstance(body, dict):
-                raise self.fail(path, f"must be a table, got {type_name(body)}")
-            kind = self.choice(self.require(body, "type", path), f"{path}.type", OBJECT_KINDS)
-            t = self.table(body, path, keys[kind])
+        for path, kind, t in self.typed_tables(value, "objects", keys):
             if kind == "mesh" and "material" not in t:  # its file may bring materials
                 out.append(self.mesh(t, path, None))
                 continue
