@@ -187,7 +187,7 @@ class DeviceSession:
                 recorder: Recorder) -> tuple[PackedScene, list[cl.Buffer], bool]:
         # The last scene's buffers are kept: rendering a scene of the same
         # content again (the same object, or a copy sent to a worker) neither
-        # packs nor sends 48 MB per million triangles again. Fingerprints
+        # packs nor sends its geometry again. Fingerprints
         # (a hash of every mesh array) are taken only for another object.
         params = (bvh_params or BvhParams()) if features.bvh else None
         uv_pass = "uv" in features.passes  # every mesh face's coordinates packed

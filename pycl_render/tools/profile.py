@@ -106,9 +106,7 @@ class ProfileResult:
     trace: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
-        out = plain(self)
-        del out["trace"]
-        return out
+        return plain(self, omit=("trace",))
 
 
 def cold_build_seconds(device: str, features: Features,

@@ -20,11 +20,15 @@ class Throughput:
     total: float
 
 
-def plain(result, omit_none: tuple[str, ...] = ()) -> dict[str, Any]:
+def plain(result, omit_none: tuple[str, ...] = (), omit: tuple[str, ...] = ()
+          ) -> dict[str, Any]:
     """A result dataclass as the JSON object the commands write: nested
     dataclasses as objects, the fields named in `omit_none` left out where
-    None (sections a run did not measure)."""
-    out = dataclasses.asdict(result)
+    None (sections a run did not measure), those in `omit` left out (and
+    not copied)."""
+    out = dataclasses.asdict(dataclasses.replace(result, **dict.fromkeys(omit)))
+    for name in omit:
+        del out[name]
     for name in omit_none:
         if out.get(name) is None:
             out.pop(name, None)

@@ -14,7 +14,6 @@ are measured at a reduced resolution (`reference_size`); times are not.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 import statistics
@@ -30,6 +29,7 @@ from ..reference.renderer import render_reference
 from ..scene.extent import check_extent
 from ..scene.model import Scene
 from ..scene.settings import PRECISIONS, TRIANGLE_TESTS
+from .stats import plain
 
 AA_SAMPLES = 256  # the 16x16-sample reference that shows the aliasing error
 CONFIDENCE = 0.95  # of the time intervals: a mode is faster when its interval lies below
@@ -216,7 +216,7 @@ class TradeoffRow:
     aa_mean_abs_err: float | None = None
 
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        return plain(self)
 
 
 @dataclass(frozen=True)

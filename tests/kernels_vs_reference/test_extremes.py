@@ -196,8 +196,8 @@ def test_the_smallest_feature_each_precision_resolves(tree_renderer, at, precisi
 def test_the_largest_exponents_keep_the_highlights_centre(tree_renderer):
     # R.V = 1 and Vl.D = 1 exactly: camera and spot light on the axis of a
     # plane, at the centre pixel of an odd image. At their bound
-    # (limits.MAX_EXPONENT) 1^n is 1; past float32's range an exponent was
-    # inf in fp32, inf * log2(1) NaN, and that one pixel spoiled the image.
+    # (limits.MAX_EXPONENT) 1^n is 1; past float32's range an exponent would
+    # be inf in fp32, inf * log2(1) NaN, and that one pixel would spoil the image.
     from pycl_render.limits import MAX_EXPONENT
 
     scene = scene_from_dict({

@@ -447,7 +447,7 @@ PLY_HEAD = "ply\nformat {fmt} 1.0\nelement vertex {n}\nproperty float x\npropert
     (b"ply\nformat ascii 1.0\nelement vertex 3\n", "no 'end_header' line"),
     (b"ply\nformat ascii 2.0\nend_header\n", "header line 2: unknown format"),
     (b"ply\nformat ascii 1.0\nelement vertex x\nend_header\n", "'element' needs a name"),
-    # A Unicode digit passes str.isdigit() but not int() (found by the fuzz test).
+    # A Unicode digit passes str.isdigit() but not int().
     (b"ply\nformat ascii 1.0\nelement vertex 4\xb2\nend_header\n", "'element' needs a name"),
     (b"ply\nformat ascii 1.0\nelement face 1\nproperty list float int vertex_indices\n"
      b"end_header\n", "a list's count must be an integer type"),
