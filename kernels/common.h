@@ -17,7 +17,9 @@
     !defined(PR_HAS_SPOT) || !defined(PR_HAS_DIRECTIONAL) || !defined(PR_MODEL_BLINN) || \
     !defined(PR_SHADOWS) || !defined(PR_TRIANGLE_MOLLER) || \
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES) || \
-    !defined(PR_RAY_WIDE)
+    !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
+    !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
+    !defined(PR_VERTEX_COLOURS)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -37,8 +39,12 @@
 #error "a PR_PASS_ flag is missing from the build options"
 #endif
 
-/* Texture coordinates at a hit are needed for textures and for the uv pass. */
-#define PR_HAS_UV (PR_HAS_TEXTURES || PR_PASS_UV)
+/* A material parameter from a texture: the diffuse colour (PR_HAS_TEXTURES)
+ * or another (PR_MAP_*). Texture coordinates at a hit are needed for them
+ * and for the uv pass. */
+#define PR_HAS_MAPS (PR_HAS_TEXTURES || PR_MAP_AMBIENT || PR_MAP_SPECULAR || PR_MAP_SHININESS || \
+                     PR_MAP_EMISSION)
+#define PR_HAS_UV (PR_HAS_MAPS || PR_PASS_UV)
 /* Passes (kernels/passes.cl): the float ones are summed over a pixel's
  * samples, PR_PASS_FLOATS reals a pixel (each pass that is on at its offset,
  * then the count of samples that hit), each offset a plane of the band; the
@@ -406,8 +412,22 @@ typedef struct {
     real4 ambient;             /* ka (xyz) */
     real4 specular;            /* ks (xyz) */
     real4 emission_shininess;  /* xyz = Ke, w = shininess n */
-    int texture;               /* index into the textures (MTL map_Kd), -1 for none */
+    real roughness;            /* glTF: the factor a shininess map's value multiplies, the
+                                  product mapped to n; < 0 (MTL): the value multiplies n */
+    /* Each parameter's map, an index into the texture maps, -1 for none. */
+    int diffuse_map, ambient_map, specular_map, shininess_map, emission_map;
 } pr_material;
+
+/* One texture applied to one material parameter (pycl_render/scene/model.py,
+ * TextureMap): the texture, the affine map of the hit's coordinates into it
+ * (u' = u_row.x u + u_row.y v + u_row.z; v' likewise), and for a scalar map
+ * the channel: 0..3 r, g, b, a; 4 the luminance. */
+typedef struct {
+    real4 u_row;
+    real4 v_row;
+    int texture;
+    int channel;
+} pr_texmap;
 
 typedef struct {
     real4 center_radius;       /* xyz = centre, w = radius */
@@ -494,6 +514,10 @@ typedef pr_node8 pr_bvh_node;
 typedef struct {
     real4 n0, n1, n2;          /* unit vertex normals of one smooth triangle */
 } pr_vertex_normals;
+
+typedef struct {
+    real4 c0, c1, c2;          /* linear RGBA vertex colours of one triangle's corners */
+} pr_vertex_colours;
 
 typedef struct {
     real4 position;            /* xyz, point and spot */

@@ -13,12 +13,14 @@ typedef struct {
     __global const pr_plane* planes;
     __global const pr_triangle* triangles;   /* in the BVH's leaf order when there is one */
     __global const pr_vertex_normals* vertex_normals;
+    __global const pr_vertex_colours* vertex_colours;  /* per triangle (PR_VERTEX_COLOURS) */
     __global const pr_material* materials;
     __global const pr_light* lights;
     __global const pr_bvh_node* bvh_nodes;  /* see bvh.cl and bvh_ray.cl */
     __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
-    __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_TEXTURES) */
+    __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_MAPS) */
     __global const pr_texture* textures;
+    __global const pr_texmap* texmaps;   /* the materials' maps of the textures */
     __global const uchar4* texels;
     __global const real* srgb;           /* 256 entries: an 8-bit sRGB value, linear */
     int n_spheres, n_planes, n_triangles, n_lights;

@@ -17,10 +17,12 @@
     __global const pr_frame *restrict frame, __global const pr_sphere *restrict spheres, \
     __global const pr_plane *restrict planes, __global const pr_triangle *restrict triangles, \
     __global const pr_vertex_normals *restrict vertex_normals,                      \
+    __global const pr_vertex_colours *restrict vertex_colours,                      \
     __global const pr_material *restrict materials, __global const pr_light *restrict lights, \
     __global const pr_bvh_node *restrict bvh_nodes, __global const int *restrict bvh_items, \
     __global const pr_texcoords *restrict texcoords, __global const pr_texture *restrict textures, \
-    __global const uchar4 *restrict texels, __global const real *restrict srgb
+    __global const pr_texmap *restrict texmaps, __global const uchar4 *restrict texels,      \
+    __global const real *restrict srgb
 
 PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 {
@@ -29,12 +31,14 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.planes = planes;
     s.triangles = triangles;
     s.vertex_normals = vertex_normals;
+    s.vertex_colours = vertex_colours;
     s.materials = materials;
     s.lights = lights;
     s.bvh_nodes = bvh_nodes;
     s.bvh_items = bvh_items;
     s.texcoords = texcoords;
     s.textures = textures;
+    s.texmaps = texmaps;
     s.texels = texels;
     s.srgb = srgb;
     s.n_spheres = frame->n_spheres;
@@ -63,8 +67,9 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 #define PR_PACKET_KERNEL __kernel __attribute__((vec_type_hint(realN)))
 
 #define PR_MAKE_SCENE \
-    pr_make_scene(frame, spheres, planes, triangles, vertex_normals, materials, lights, bvh_nodes, \
-                  bvh_items, texcoords, textures, texels, srgb)
+    pr_make_scene(frame, spheres, planes, triangles, vertex_normals, vertex_colours, materials, \
+                  lights, bvh_nodes,                                                 \
+                  bvh_items, texcoords, textures, texmaps, texels, srgb)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
  * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/kernel/tiles.py
@@ -196,16 +201,9 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
             const int2 pixel = pr_tile_pixel(frame, corner, at + lane);
             const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
             const pr_surface s = pr_surface_at(&scene, ray, hit);
-            __global const pr_material* m = scene.materials + s.material;
-            real3 kd = m->diffuse.xyz, ka = m->ambient.xyz;
-#if PR_HAS_TEXTURES
-            if (s.textured && m->texture >= 0) {  /* the texture colours kd and ka */
-                const real3 texel = pr_sample_texture(&scene, m->texture, s.uv);
-                kd *= texel;
-                ka *= texel;
-            }
-#endif
-            o->color = m->emission_shininess.xyz + frame->ambient.xyz * ka;
+            const pr_material_values m = pr_material_at(&scene, scene.materials + s.material, &s);
+            const real3 kd = m.kd;
+            o->color = m.ke + frame->ambient.xyz * m.ka;
             o->p = s.p;
             o->ps = s.ps;
             o->n = s.n;
@@ -213,9 +211,9 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
             o->v = -ray.d;
             o->scale = s.scale;
             o->radius = s.radius;
-            o->shininess = m->emission_shininess.w;
+            o->shininess = m.n;
             o->kd = kd;
-            o->ks = m->specular.xyz;
+            o->ks = m.ks;
             o->prim = hit.prim;
             o->active = -1;
 #if PR_PASS_SUMS || PR_PASS_IDS

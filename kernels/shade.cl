@@ -31,26 +31,36 @@ typedef struct {
 #if PR_PASS_UV
     real2 uv_shift;   /* what makes uv the file's (the packing moved each face's) */
 #endif
+#if PR_VERTEX_COLOURS
+    real3 colour;     /* the vertex colours blended at the hit (white off meshes) */
+#endif
 } pr_surface;
 
-#if PR_HAS_TEXTURES
-/* A texel of texture t, decoded to linear light by the host's sRGB table. */
-PR_INLINE real3 pr_texel(const pr_scene* scene, pr_texture t, int x, int y)
+#if PR_HAS_MAPS
+/* A texel of texture t: a colour map's decoded from sRGB through the host's
+ * table, a data map's (and alpha) byte / 255. */
+PR_INLINE real4 pr_texel(const pr_scene* scene, pr_texture t, int x, int y, int colour)
 {
     const uchar4 c = scene->texels[t.offset + y * t.width + x];
-    return (real3)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z]);
+    const real4 data = (real4)((real)c.x, (real)c.y, (real)c.z, (real)c.w) / (real)255;
+    return colour ? (real4)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z], data.w) : data;
 }
 
-/* Bilinear, wrapping, in linear light (pycl_render/meshes/textures.py: the
- * reference's same arithmetic): v runs up the image, texel centres at
- * half-integers.
+/* Texture map `index` at texture coordinates uv: bilinear, wrapping, in
+ * linear light for colours (pycl_render/meshes/textures.py: the reference's
+ * same arithmetic): v runs up the image, texel centres at half-integers.
  * Whatever the coordinates (an infinite or NaN one included), the texels
  * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
  * NaN to 0), and the indices checked again after the conversion to int,
  * which fast math's finite-only assumption could otherwise leave wild. */
-PR_INLINE real3 pr_sample_texture(const pr_scene* scene, int index, real2 uv)
+PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv, int colour)
 {
-    const pr_texture t = scene->textures[index];
+    __global const pr_texmap* map = scene->texmaps + index;
+    const pr_texture t = scene->textures[map->texture];
+#if PR_TEXTURE_TRANSFORM
+    uv = (real2)(map->u_row.x * uv.x + map->u_row.y * uv.y + map->u_row.z,
+                 map->v_row.x * uv.x + map->v_row.y * uv.y + map->v_row.z);
+#endif
     real u = uv.x - floor(uv.x), v = uv.y - floor(uv.y);
     u = u > (real)0 ? (u < (real)1 ? u : (real)1) : (real)0;
     v = v > (real)0 ? (v < (real)1 ? v : (real)1) : (real)0;
@@ -63,11 +73,31 @@ PR_INLINE real3 pr_sample_texture(const pr_scene* scene, int index, real2 uv)
     x0 = x0 >= 0 && x0 < t.width ? x0 : 0;
     y0 = y0 >= 0 && y0 < t.height ? y0 : 0;
     const int x1 = x0 + 1 == t.width ? 0 : x0 + 1, y1 = y0 + 1 == t.height ? 0 : y0 + 1;
-    const real3 a = pr_texel(scene, t, x0, y0), b = pr_texel(scene, t, x1, y0);
-    const real3 c = pr_texel(scene, t, x0, y1), d = pr_texel(scene, t, x1, y1);
-    const real3 top = a + fx * (b - a), bottom = c + fx * (d - c);
+    const real4 a = pr_texel(scene, t, x0, y0, colour), b = pr_texel(scene, t, x1, y0, colour);
+    const real4 c = pr_texel(scene, t, x0, y1, colour), d = pr_texel(scene, t, x1, y1, colour);
+    const real4 top = a + fx * (b - a), bottom = c + fx * (d - c);
     return top + fy * (bottom - top);
 }
+
+PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv)
+{
+    return pr_sample_map(scene, index, uv, 1).xyz;
+}
+
+#if PR_MAP_SHININESS
+/* A scalar map's value: its channel, or the luminance (Rec. 709 weights). */
+PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv)
+{
+    const real4 c = pr_sample_map(scene, index, uv, 0);
+    switch (scene->texmaps[index].channel) {
+    case 0: return c.x;
+    case 1: return c.y;
+    case 2: return c.z;
+    case 3: return c.w;
+    default: return (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z;
+    }
+}
+#endif
 #endif
 
 /* Hanika, "Hacking the Shadow Terminator" (Ray Tracing Gems II, ch. 4), as
@@ -99,6 +129,9 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #endif
 #if PR_PASS_UV
     s.uv_shift = (real2)((real)0, (real)0);
+#endif
+#if PR_VERTEX_COLOURS
+    s.colour = (real3)((real)1);
 #endif
     /* Re-deriving P from the primitive makes its error relative to the
      * primitive's coordinates, not to the eye distance, which the ulp-sized
@@ -151,6 +184,12 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #endif
         s.ps = s.p;
         s.material = pr_triangle_material(tri);
+#if PR_VERTEX_COLOURS
+        {
+            __global const pr_vertex_colours* vc = scene->vertex_colours + prim;
+            s.colour = w * vc->c0.xyz + hit.u * vc->c1.xyz + hit.v * vc->c2.xyz;
+        }
+#endif
 #if PR_HAS_UV
         const int coords = pr_triangle_texcoords(tri);
         if (coords >= 0) {
@@ -171,6 +210,66 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     if (pr_dot(s.ng, ray.d) > (real)0)
         s.n = -s.n;
     return s;
+}
+
+/* The material's parameters at a surface point, each from its map where it
+ * has one (spec, "Textures"): kd, ka, ks and Ke multiplied by their maps'
+ * colours (ka by the diffuse map's where it has none of its own), n by a
+ * scalar map's value (MTL) or through a glTF roughness. */
+typedef struct {
+    real3 kd, ka, ks, ke;
+    real n;
+} pr_material_values;
+
+PR_INLINE pr_material_values pr_material_at(const pr_scene* scene, __global const pr_material* m,
+                                            const pr_surface* s)
+{
+    pr_material_values v;
+    v.kd = m->diffuse.xyz;
+    v.ka = m->ambient.xyz;
+    v.ks = m->specular.xyz;
+    v.ke = m->emission_shininess.xyz;
+    v.n = m->emission_shininess.w;
+#if PR_VERTEX_COLOURS
+    v.kd *= s->colour;  /* glTF: COLOR_0 multiplies the base colour (and ka follows kd) */
+    v.ka *= s->colour;
+#endif
+#if PR_HAS_MAPS
+    if (s->textured) {
+#if PR_HAS_TEXTURES
+        if (m->diffuse_map >= 0) {
+            const real3 t = pr_map_colour(scene, m->diffuse_map, s->uv);
+            v.kd *= t;
+            v.ka *= t;
+        }
+#endif
+#if PR_MAP_AMBIENT
+        if (m->ambient_map >= 0)
+            v.ka = m->ambient.xyz * pr_map_colour(scene, m->ambient_map, s->uv);
+#endif
+#if PR_MAP_SPECULAR
+        if (m->specular_map >= 0)
+            v.ks *= pr_map_colour(scene, m->specular_map, s->uv);
+#endif
+#if PR_MAP_SHININESS
+        if (m->shininess_map >= 0) {
+            const real value = pr_map_scalar(scene, m->shininess_map, s->uv);
+            if (m->roughness < (real)0) {
+                v.n *= value;
+            } else {  /* Walter et al.'s n = 2 / alpha^2 - 2, alpha = r^2, as the factor's */
+                const real r = pr_min(pr_max(m->roughness * value, (real)0), (real)1);
+                const real r2 = r * r;
+                v.n = pr_max((real)1, (real)2 / pr_max(r2 * r2, (real)1e-4) - (real)2);
+            }
+        }
+#endif
+#if PR_MAP_EMISSION
+        if (m->emission_map >= 0)
+            v.ke *= pr_map_colour(scene, m->emission_map, s->uv);
+#endif
+    }
+#endif
+    return v;
 }
 
 /* base^n per lane for base in (0, 1] (callers mask base > 0), any n >= 0:

@@ -2,9 +2,10 @@
 
     python scripts/check_variants.py [--clang PATH] [--pocl SPEC] [--sample N] [--jobs N]
 
-The 142,080 reachable choices of features.VARIANT_FLAGS (71,040 of the
-packets path, 35,520 of the rays path on each of its two trees; the
-passes, all or none, doubled them), each compiled as
+The 879,360 reachable choices of features.VARIANT_FLAGS (439,680 of the
+packets path, 219,840 of the rays path on each of its two trees; the
+passes and the maps beyond the diffuse one, each all or none, and the
+texture transform and vertex colours multiplied them), each compiled as
 the renderer builds it (Features.build_options, OpenCL C 1.2) plus -Werror.
 By default through clang's OpenCL front end with -fsyntax-only (the front
 end PoCL runs; warnings are all a front end's; 698 s on 2 cores

@@ -14,8 +14,8 @@ import re
 from dataclasses import dataclass
 
 from .. import constants
-from ..scene.arrays import textured_faces
-from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.arrays import used_maps
+from ..scene.model import MAP_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import PASSES
 from ..scene.passes import normalise as normalise_passes
 from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest, parsed
@@ -25,6 +25,7 @@ from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest,
 BVH_MIN_PRIMITIVES = 8
 
 PACKET_LANES = (8, 16)
+OTHER_MAPS = MAP_SLOTS[1:]  # beyond the diffuse one (Features.textures)
 _CHOICES = {"precision": Precision, "model": Model, "triangle_test": TriangleTest,
             "kernels": KernelPath, "ray_bvh": RayBvh}
 _NAME = re.compile(r"[A-Za-z_]\w*")
@@ -53,6 +54,14 @@ class Features:
     # as the scene needs (texture code makes a build slower to compile:
     # docs/performance.md, "Constants and their figures").
     textures: bool = False
+    # The other material parameters a texture gives on some textured face
+    # (model.MAP_SLOTS after "diffuse", in that order), each compiled in
+    # only when used, PR_MAP_<SLOT>; and whether a map moves the texture
+    # coordinates (KHR_texture_transform, MTL -o and -s).
+    maps: tuple[str, ...] = ()
+    texture_transform: bool = False
+    # Vertex colours on some mesh (glTF COLOR_0, PLY colours): they multiply kd.
+    vertex_colours: bool = False
     # The per-pixel passes the render delivers (passes.PASSES, in that order):
     # each compiles its own code in, PR_PASS_<NAME>; none in a render that
     # asks for none.
@@ -84,6 +93,9 @@ class Features:
         # parsed here, once (ValueError for an unknown one).
         for name, kind in _CHOICES.items():
             object.__setattr__(self, name, parsed(kind, getattr(self, name), name))
+        if tuple(self.maps) != tuple(slot for slot in OTHER_MAPS if slot in self.maps):
+            raise ValueError(f"maps must be names of {OTHER_MAPS} in that order, "
+                             f"got {self.maps!r}")
         if tuple(self.passes) != normalise_passes(self.passes):
             raise ValueError(f"passes must be names of {PASSES} in that order, "
                              f"got {self.passes!r}")
@@ -152,6 +164,9 @@ class Features:
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
             "PR_RAY_WIDE": self.tree_layout == "wide_quantised",
+            **{f"PR_MAP_{slot.upper()}": slot in self.maps for slot in OTHER_MAPS},
+            "PR_TEXTURE_TRANSFORM": self.texture_transform,
+            "PR_VERTEX_COLOURS": self.vertex_colours,
             **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
@@ -206,6 +221,7 @@ def features_for(scene: Scene) -> Features:
     bounded = sum(isinstance(o, (Sphere, Triangle)) for o in scene.objects) + \
         sum(len(m.corners) for m in meshes)
     r = scene.render
+    slots, moved = used_maps(scene)
     return Features(
         precision=r.precision,
         fast_math=r.fast_math,
@@ -222,27 +238,36 @@ def features_for(scene: Scene) -> Features:
         kernels=r.kernels,
         ray_bvh=r.ray_bvh,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
-        textures=any(len(textured_faces(scene, m)) for m in meshes),
+        textures="diffuse" in slots,
+        maps=tuple(slot for slot in OTHER_MAPS if slot in slots),
+        texture_transform=moved,
+        vertex_colours=any(m.colours is not None for m in meshes),
         passes=r.passes,
     )
 
 
 # Every build the host can produce, as one boolean per choice: each field
-# of Features, with lanes as 8 or 16 and the passes as none or all seven
-# (each pass's code stands alone under its own flag: tests/kernels_vs_reference/test_passes.py
-# builds each one alone). The kernels' build tests cover them
+# of Features, with lanes as 8 or 16, the passes as none or all seven and
+# the maps beyond the diffuse one as none or all four (each pass's and
+# each map's code stands alone under its own flag:
+# tests/kernels_vs_reference/test_passes.py and test_maps.py build each
+# one alone). The kernels' build tests cover them
 # (tests/opencl/test_variants.py, scripts/check_variants.py).
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
-                 "lanes16", "counters", "textures", "rays", "ray_wide", "passes")
+                 "lanes16", "counters", "textures", "rays", "ray_wide", "passes", "maps",
+                 "texture_transform", "vertex_colours")
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
     """Whether features_for (plus profile's counting build) can produce this
-    choice: smooth normals and textures need triangles, a BVH spheres or triangles,
-    shadows a light, and a scene has some primitive; the rays path has one
-    lane, and only it has a choice of tree."""
-    return ((row["triangles"] or not (row["smooth"] or row["textures"])) and
+    choice: smooth normals, maps and vertex colours need triangles, a texture transform a
+    map, a BVH spheres or triangles, shadows a light, and a scene has some
+    primitive; the rays path has one lane, and only it has a choice of
+    tree."""
+    return ((row["triangles"] or not (row["smooth"] or row["textures"] or row["maps"] or
+                                      row["vertex_colours"])) and
+            (row["textures"] or row["maps"] or not row["texture_transform"]) and
             not (row["rays"] and row["lanes16"]) and
             (row["rays"] or not row["ray_wide"]) and
             (row["spheres"] or row["triangles"] or not row["bvh"]) and
@@ -265,6 +290,9 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     directional=c["directional"], model="blinn" if c["blinn"] else "phong",
                     shadows=c["shadows"], triangle_test="moller" if c["moller"] else "watertight",
                     bvh=c["bvh"], counters=c["counters"], textures=c["textures"],
+                    maps=OTHER_MAPS if c["maps"] else (),
+                    texture_transform=c["texture_transform"],
+                    vertex_colours=c["vertex_colours"],
                     ray_bvh="wide8" if c["ray_wide"] else "binary",
                     passes=PASSES if c["passes"] else ()
                     ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

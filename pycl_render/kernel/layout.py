@@ -16,7 +16,12 @@ import numpy as np
 # every precision).
 STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
-                    ("emission_shininess", "real4"), ("texture", "int")],
+                    ("emission_shininess", "real4"), ("roughness", "real"),
+                    ("diffuse_map", "int"), ("ambient_map", "int"), ("specular_map", "int"),
+                    ("shininess_map", "int"), ("emission_map", "int")],
+    # u' = u_row . (u, v, 1), v' = v_row . (u, v, 1); channel: 0..3 r, g, b, a, 4 luminance
+    "pr_texmap": [("u_row", "real4"), ("v_row", "real4"), ("texture", "int"),
+                  ("channel", "int")],
     "pr_sphere": [("center_radius", "real4"), ("material", "int")],
     "pr_plane": [("point", "real4"), ("normal", "real4"), ("material", "int")],
     # w of v0: material index, w of v1: vertex-normal index (-1 flat), w of v2:
@@ -32,6 +37,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                  [(f"{end}_{axis}", "uchar8") for axis in "xyz" for end in ("lo", "hi")] +
                  [("child", "int8")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
+    "pr_vertex_colours": [("c0", "real4"), ("c1", "real4"), ("c2", "real4")],  # RGBA
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),

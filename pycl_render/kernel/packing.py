@@ -17,8 +17,14 @@ from ..constants import LIGHT_KINDS
 from ..errors import UserError
 from ..geometry import unit_vectors
 from ..meshes.textures import SRGB_TO_LINEAR
-from ..scene.arrays import camera_basis, primitive_boxes, scene_texcoords, scene_triangles
-from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.arrays import (
+    camera_basis,
+    primitive_boxes,
+    scene_colours,
+    scene_texcoords,
+    scene_triangles,
+)
+from ..scene.model import CHANNELS, MAP_SLOTS, Mesh, Plane, Scene, Sphere, TextureMap, Triangle
 from . import bvh
 from .layout import STRUCTS, int_bits, real_dtype, struct_dtype, w_ints
 
@@ -41,6 +47,8 @@ class PackedScene:
     bvh: bvh.BVH | None = None
     texcoords: np.ndarray = None  # pr_texcoords of the textured triangles
     textures: np.ndarray = None   # pr_texture per texture
+    texmaps: np.ndarray = None    # pr_texmap per map of a material (materials index them)
+    vertex_colours: np.ndarray = None  # pr_vertex_colours per triangle (as `triangles`)
     texels: np.ndarray = None     # (N, 4) uint8: every texture's sRGB texels
     srgb: np.ndarray = None       # 256 reals: 8-bit sRGB -> linear (textures.SRGB_TO_LINEAR)
     layout: str = "wide"          # the tree bvh_nodes holds (bvh.LAYOUTS)
@@ -132,11 +140,14 @@ def _vec4(values, w: float = 0.0) -> list[float]:
 
 
 # The kernels' scene parameters, in order (PR_SCENE_PARAMS in kernels/render.cl).
-KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "materials",
-                 "lights", "bvh_nodes", "bvh_items", "texcoords", "textures", "texels", "srgb")
+KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
+                 "materials",
+                 "lights", "bvh_nodes", "bvh_items", "texcoords", "textures", "texmaps", "texels",
+                 "srgb")
 # The kernel arrays that only the objects decide.
 # Textures count as geometry: Scene.geometry_fingerprint covers them.
-GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "bvh_nodes", "bvh_items",
+GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
+                    "bvh_nodes", "bvh_items",
                     "texcoords", "textures", "texels", "srgb")
 
 
@@ -156,12 +167,9 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     silent wrong answer; see kernels/bvh_ray.cl)."""
     dt = {name: struct_dtype(name, precision) for name in STRUCTS}
 
-    materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
-    for i, m in enumerate(scene.materials):
-        materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
-                        _vec4(m.emission, m.shininess), m.texture)
+    materials, texmaps = _materials(scene, dt)
     if geometry is not None:
-        return dataclasses.replace(geometry, materials=materials, accel_s=0.0,
+        return dataclasses.replace(geometry, materials=materials, texmaps=texmaps, accel_s=0.0,
                                    **_lights_and_frame(scene, dt, geometry))
 
     spheres = [o for o in scene.objects if isinstance(o, Sphere)]
@@ -210,11 +218,38 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     for k, field in enumerate(("n0", "n1", "n2")):
         normals_arr[field][: len(smooth_normals), :3] = smooth_normals[:, k]
 
+    colours = scene_colours(scene)
+    colours_arr = np.ones(max(len(order), 1) if colours is not None else 1,
+                          dt["pr_vertex_colours"])
+    if colours is not None and len(order):
+        for k, field in enumerate(("c0", "c1", "c2")):
+            colours_arr[field][: len(order)] = colours[order, k]
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
                          **_texture_arrays(scene, texcoords, shifts, dt, precision),
-                         layout=layout)
+                         texmaps=texmaps, vertex_colours=colours_arr, layout=layout)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
+
+
+def _materials(scene: Scene, dt: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The pr_material table, and the pr_texmap table its maps index."""
+    materials = np.zeros(max(len(scene.materials), 1), dt["pr_material"])
+    maps: list[TextureMap] = []
+    for i, m in enumerate(scene.materials):
+        index = dict.fromkeys(MAP_SLOTS, -1)
+        for slot, texture_map in m.maps:
+            index[slot] = len(maps)
+            maps.append(texture_map)
+        materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
+                        _vec4(m.emission, m.shininess),
+                        -1.0 if m.roughness is None else m.roughness,
+                        *(index[slot] for slot in MAP_SLOTS))
+    texmaps = np.zeros(max(len(maps), 1), dt["pr_texmap"])
+    for i, texture_map in enumerate(maps):
+        a, b, c, d, e, f = texture_map.transform
+        texmaps[i] = ([a, b, c, 0.0], [d, e, f, 0.0], texture_map.texture,
+                      CHANNELS[texture_map.channel])
+    return materials, texmaps
 
 
 def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | None, dt: dict,

@@ -25,6 +25,33 @@ class MeshError(ValueError):
     the file (and its line, element or accessor where that helps)."""
 
 
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB curve's inverse (IEC 61966-2-1) of values in [0, 1]."""
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def without_map(slot: str) -> str:
+    """How a material renders without its `slot` map, for warnings: an
+    emission map masks the emission (none glows), the others multiply
+    their factor (which then applies alone)."""
+    return {"diffuse": "renders untextured",
+            "emission": "renders without emission"}.get(slot, f"renders without its {slot} map")
+
+
+@dataclass(frozen=True)
+class FileTexture:
+    """A texture a mesh file's material names (glTF): its image file as
+    read, and how the material applies it."""
+
+    image: bytes                # the image file's bytes (decoded by the scene)
+    name: str                   # for messages: its uri, or "image N"
+    key: str                    # "image N": one decoding however many materials use it
+    # model.TextureMap's affine map of texture coordinates, in this
+    # renderer's convention (v up), and a scalar map's channel
+    transform: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    channel: str = "l"
+
+
 @dataclass(frozen=True)
 class FileMaterial:
     """A material a mesh file brings, in the spec's Phong terms."""
@@ -34,14 +61,19 @@ class FileMaterial:
     specular: tuple[float, float, float] = (0.0, 0.0, 0.0)
     shininess: float = 1.0
     emission: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    texture: bytes | None = None  # the diffuse texture's image file, as read
-    texture_name: str = ""        # for messages: its uri, or "image N"
+    maps: tuple[tuple[str, FileTexture], ...] = ()  # (slot of model.MAP_SLOTS, texture)
+    roughness: float | None = None  # the factor a shininess map's value multiplies
+
+    @property
+    def texture(self) -> bytes | None:
+        """The diffuse texture's image file, as read."""
+        diffuse = dict(self.maps).get("diffuse")
+        return None if diffuse is None else diffuse.image
 
     def phong(self) -> dict:
         """The material keys, as mtl.MtlMaterial.phong gives them (ambient = diffuse)."""
         return {"diffuse": self.diffuse, "ambient": self.diffuse, "specular": self.specular,
                 "shininess": self.shininess, "emission": self.emission}
-
 
 
 @dataclass
@@ -67,6 +99,11 @@ class MeshArrays:
     # read by the scene) or the format has none (PLY, STL).
     materials: tuple[FileMaterial, ...] = ()
     warnings: tuple[str, ...] = ()  # the reader's, each one line naming the file
+    # Vertex colours (glTF COLOR_0, PLY red, green, blue[, alpha]): (C, 4)
+    # linear RGBA in [0, 1], and (T, 3) their indices per corner, -1 where
+    # a corner has none (it is white); None where the file has none.
+    colours: np.ndarray | None = None
+    face_colours: np.ndarray | None = None
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
@@ -82,12 +119,20 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
                 face_material: np.ndarray | None = None,
                 material_names: tuple[str, ...] = (),
                 materials: tuple[FileMaterial, ...] = (),
-                warnings: tuple[str, ...] = ()) -> MeshArrays:
+                warnings: tuple[str, ...] = (),
+                normal_faces: np.ndarray | None = None,
+                texcoord_faces: np.ndarray | None = None,
+                colours: np.ndarray | None = None,
+                colour_faces: np.ndarray | None = None) -> MeshArrays:
     """MeshArrays of a mesh whose normals and texcoords (when given) are per
     vertex, indexed as the positions are; faces (T, 3) 0-based, which each
-    reader checks against the positions (naming its own rows). Arrays that
-    only repeat one value take no memory and are read-only, as is `faces`
-    when it is shared with face_normals or face_texcoords."""
+    reader checks against the positions (naming its own rows).
+    `normal_faces` / `texcoord_faces`: (T,) bool, the faces that have them
+    (the others' corners have none), where not every face does (a glTF
+    primitive without NORMAL beside one with it); `colours` (per vertex,
+    RGBA) and `colour_faces` likewise. Arrays that only repeat
+    one value take no memory and are read-only, as is `faces` when it is
+    shared with face_normals or face_texcoords."""
     if len(faces) == 0:
         raise MeshError(f"{name}: no faces")
     check_finite(positions, name, "vertex coordinates")
@@ -99,18 +144,32 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
         check_finite(normals, name, "normals")
     if texcoords is not None:
         check_finite(texcoords, name, "texture coordinates")
+    if colours is not None:
+        check_finite(colours, name, "vertex colours")
     return MeshArrays(
         np.ascontiguousarray(positions, np.float64),
         empty3 if normals is None else np.ascontiguousarray(normals, np.float64),
         empty2 if texcoords is None else np.ascontiguousarray(texcoords, np.float64),
         faces,
-        constant(-1, (count, 3)) if normals is None else faces,
-        constant(-1, (count, 3)) if texcoords is None else faces,
+        _corner_indices(faces, normals is not None, normal_faces),
+        _corner_indices(faces, texcoords is not None, texcoord_faces),
         constant(-1, (count,)) if face_material is None else face_material,
         # 0 everywhere reads as a file without `s` statements: one smoothing
         # group (1 everywhere would mean the same, through a slower path).
         constant(0, (count,)),
-        material_names, (0,) * len(material_names), materials=materials, warnings=warnings)
+        material_names, (0,) * len(material_names), materials=materials, warnings=warnings,
+        colours=None if colours is None else np.ascontiguousarray(colours, np.float64),
+        face_colours=None if colours is None else _corner_indices(faces, True, colour_faces))
+
+
+def _corner_indices(faces: np.ndarray, given: bool, mask: np.ndarray | None) -> np.ndarray:
+    """The per-corner indices of a per-vertex attribute: `faces` where the
+    face has it, -1 elsewhere."""
+    if not given:
+        return constant(-1, faces.shape)
+    if mask is None or mask.all():
+        return faces
+    return np.where(mask[:, None], faces, -1)
 
 
 def check_finite(values: np.ndarray, name: str, what: str, row: str = "number") -> None:

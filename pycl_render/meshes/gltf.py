@@ -9,26 +9,34 @@ node's transform (`matrix`, or translation, rotation and scale) applied
 down the tree and baked into the positions (normals by the inverse
 transpose; a mirroring transform keeps the faces' winding); each mesh
 primitive of mode 4 (triangles), indexed or not, its POSITION, NORMAL and
-TEXCOORD_0, from accessors of any component type, strided or not,
-normalised integers as the specification scales them. Other primitive
-modes, morph targets and skins are skipped with a warning; sparse
-accessors and required extensions other than KHR_mesh_quantization and
-KHR_materials_emissive_strength are refused. glTF's texture v runs down
-the image; this renderer's runs up (docs/scene-format.md, "Textures"): v
-is read as 1 - v.
+TEXCOORD_0 (kept per primitive: one without them loses them alone), from
+accessors of any component type, strided or not, normalised integers as
+the specification scales them. Other primitive modes, morph targets and
+skins are skipped with a warning; sparse accessors and required
+extensions other than KHR_mesh_quantization,
+KHR_materials_emissive_strength and KHR_texture_transform are refused.
+glTF's texture v runs down the image; this renderer's runs up
+(docs/scene-format.md, "Textures"): v is read as 1 - v, and a texture
+transform is turned into that convention.
 
-Materials (pbrMetallicRoughness, mapped to the Phong model):
-- diffuse kd = baseColorFactor's RGB (alpha ignored), its texture the
-  baseColorTexture's image (read, not decoded: the scene decodes it);
-- emission Ke = emissiveFactor (times KHR_materials_emissive_strength);
-- shininess n = 2 / max(r^4, 1e-4) - 2, at least 1, r = roughnessFactor:
+Materials (pbrMetallicRoughness, mapped to the Phong model; each texture
+read, not decoded: the scene decodes it):
+- diffuse kd = baseColorFactor's RGB (alpha ignored), its map the
+  baseColorTexture;
+- emission Ke = emissiveFactor (times KHR_materials_emissive_strength),
+  its map the emissiveTexture: a material whose emissiveTexture cannot be
+  used glows nowhere (the texture says where it glows);
+- shininess n = 2 / max(r^4, 1e-4) - 2, at least 1, r = roughnessFactor
+  (times the metallicRoughnessTexture's G channel, its map):
   glTF's alpha is r^2 (specification, appendix B), and a Blinn-Phong
   exponent n matches a microfacet distribution of width alpha when
   n = 2 / alpha^2 - 2 (Walter et al., "Microfacet Models for Refraction
   through Rough Surfaces", EGSR 2007, section 5.2);
 - specular ks = 0.04 grey, the reflectance the specification gives a
-  dielectric (F0 = 0.04); metallicFactor is ignored (a metal's colour is
-  in its reflections, which a Phong model without an environment lacks).
+  dielectric (F0 = 0.04), or KHR_materials_specular's dielectric F0 with
+  its specularColorTexture as its map; metallicFactor is ignored (a
+  metal's colour is in its reflections, which a Phong model without an
+  environment lacks).
 Primitives without a material take the scene's default (index -1).
 """
 
@@ -50,10 +58,12 @@ from ..text import display, quoted
 from .arrays import (
     PEAK_BYTES_PER_TRIANGLE,
     FileMaterial,
+    FileTexture,
     MeshArrays,
     MeshError,
     check_finite,
     mesh_arrays,
+    without_map,
 )
 
 # Peak memory of a parse per byte read (the file, its buffers and images),
@@ -66,8 +76,14 @@ PEAK_BYTES_PER_FILE_BYTE = 32
 LOADED_BYTES_PER_TRIANGLE = PEAK_BYTES_PER_TRIANGLE + 100
 DATA_URI_MAX_BYTES = 1 << 28  # decoded; a data: URI is base64 inside the JSON
 MAX_NODE_DEPTH = 1024
-SUPPORTED_REQUIRED = {"KHR_mesh_quantization", "KHR_materials_emissive_strength"}
+SUPPORTED_REQUIRED = {"KHR_mesh_quantization", "KHR_materials_emissive_strength",
+                      "KHR_texture_transform"}
+MAX_TRANSFORM = 1e12  # of a texture transform's offset and scale
 SPECULAR = (0.04, 0.04, 0.04)
+# Primitives with COLOR_0 and no material take the specification's default
+# material (base colour 1, roughness 1), which the colours then tint.
+WHITE = "vertex colours"
+WHITE_MATERIAL = FileMaterial("default (vertex colours)", (1.0, 1.0, 1.0), SPECULAR, 1.0)
 GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = b"glTF", 0x4E4F534A, 0x004E4942
 
 _COMPONENTS = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -188,7 +204,7 @@ class _Reader:
         if kind not in kinds:
             self.fail(f"{where}: type {_shown(kind)}, expected {' or '.join(kinds)}")
         component = info.get("componentType")
-        if component not in _COMPONENTS:
+        if not _is_int(component) or component not in _COMPONENTS:
             self.fail(f"{where}: componentType {_shown(component)} is not one glTF allows")
         if "sparse" in info:
             self.fail(f"{where}: sparse accessors are not supported")
@@ -321,7 +337,7 @@ def _check_asset(reader: _Reader) -> None:
     if not isinstance(version, str) or not version.startswith("2."):
         reader.fail(f"asset.version {_shown(version)}: this reader reads glTF 2.0")
     required = reader.array("extensionsRequired")
-    missing = [e for e in required if e not in SUPPORTED_REQUIRED]
+    missing = [e for e in required if not isinstance(e, str) or e not in SUPPORTED_REQUIRED]
     if missing:
         reader.fail(f"requires the extension {quoted(str(missing[0]), 40)}, which this "
                     "reader does not support")
@@ -350,6 +366,9 @@ def _instances(reader: _Reader) -> list[tuple[int, np.ndarray, int]]:
         seen.add(node_index)
         world = parent @ _local_matrix(reader, node, f"node {node_index}")
         if "mesh" in node:
+            if not _is_int(node["mesh"]):
+                reader.fail(f"node {node_index}: 'mesh' must be an index, not "
+                            f"{_shown(node['mesh'])}")
             if "skin" in node:
                 reader.warnings.append(f"{reader.name}: node {node_index}: its skin is "
                                        "ignored (the mesh renders in its bind pose)")
@@ -396,20 +415,23 @@ def _primitives(reader: _Reader, instances):
         total += sum(len(p[3]) for p in cache[mesh_index])
     _check_memory(reader, total)
     if skipped:
-        modes = ", ".join(f"{count} of mode {mode}" for mode, count in sorted(skipped.items()))
-        reader.warnings.append(f"{reader.name}: primitives that are not triangles skipped "
-                               f"({modes})")
+        kinds = ", ".join(f"{count} {kind}" for kind, count in sorted(skipped.items()))
+        reader.warnings.append(f"{reader.name}: primitives skipped: only triangles with "
+                               f"POSITION render ({kinds})")
     blocks = []
     for mesh_index, world, node in instances:
-        for positions, normals, texcoords, faces, material in cache[mesh_index]:
+        for positions, normals, texcoords, faces, material, colours in cache[mesh_index]:
+            if material is None and colours is not None:  # glTF's default material: white
+                material = WHITE
             local = -1 if material is None else material_ids.setdefault(material,
                                                                         len(material_ids))
-            blocks.append(_placed(reader, node, world, positions, normals, texcoords, faces,
-                                  local))
+            blocks.append((*_placed(reader, node, world, positions, normals, texcoords, faces,
+                                    local), colours))
     if not blocks:
-        reader.fail("no triangles to render" + (" (only primitives of other modes)"
+        reader.fail("no triangles to render" + (f" (only primitives {', '.join(skipped)})"
                                                 if skipped else ""))
-    materials = [_material(reader, index) for index in material_ids]
+    materials = [WHITE_MATERIAL if index == WHITE else _material(reader, index)
+                 for index in material_ids]
     return blocks, materials
 
 
@@ -438,7 +460,8 @@ def _mesh_primitives(reader: _Reader, mesh_index, where: str, skipped: dict) -> 
         if not isinstance(attributes, dict):
             reader.fail(f"{pwhere}: 'attributes' must be an object")
         if mode != 4 or "POSITION" not in attributes:
-            skipped[mode] = skipped.get(mode, 0) + 1
+            kind = f"of mode {mode}" if mode != 4 else "without POSITION"
+            skipped[kind] = skipped.get(kind, 0) + 1
             continue
         if primitive.get("targets"):
             reader.warnings.append(f"{reader.name}: {pwhere}: morph targets ignored")
@@ -453,7 +476,9 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
         if "NORMAL" in attributes else None
     texcoords = reader.accessor(attributes["TEXCOORD_0"], f"{where} TEXCOORD_0", ("VEC2",)) \
         if "TEXCOORD_0" in attributes else None
-    for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords)):
+    colours = _colours(reader, attributes["COLOR_0"], f"{where} COLOR_0") \
+        if "COLOR_0" in attributes else None
+    for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords), ("COLOR_0", colours)):
         if values is not None:
             check_finite(values, reader.name, f"{where} {what}")
             if len(values) != len(positions):
@@ -477,7 +502,20 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
     material = primitive.get("material")
     if material is not None:
         reader.item("materials", material, where)
-    return positions, normals, texcoords, indices.reshape(-1, 3), material
+    return positions, normals, texcoords, indices.reshape(-1, 3), material, colours
+
+
+def _colours(reader: _Reader, index, where: str) -> np.ndarray:
+    """COLOR_0 as (V, 4) linear RGBA (the specification's colours are
+    linear; alpha 1 for VEC3), each clamped to [0, 1]."""
+    info = reader.item("accessors", index, where)
+    if info.get("componentType") in (5121, 5123) and info.get("normalized") is not True:
+        reader.fail(f"{where}: integer colours must be normalized")
+    values = reader.accessor(index, where, ("VEC3", "VEC4"))
+    check_finite(values, reader.name, where)
+    if values.shape[1] == 3:
+        values = np.concatenate([values, np.ones((len(values), 1))], axis=1)
+    return np.clip(values, 0.0, 1.0)
 
 
 def _placed(reader: _Reader, node: int, world, positions, normals, texcoords, faces,
@@ -498,75 +536,137 @@ def _placed(reader: _Reader, node: int, world, positions, normals, texcoords, fa
 
 
 def _assemble(reader: _Reader, blocks, materials) -> MeshArrays:
-    with_normals = all(b[1] is not None for b in blocks)
-    with_texcoords = all(b[2] is not None for b in blocks)
+    """One mesh of every placed primitive. Normals and texture coordinates
+    are kept per primitive: one without NORMAL or TEXCOORD_0 loses them
+    alone (its faces' corners have none), the others keep theirs."""
     offsets = np.cumsum([0] + [len(b[0]) for b in blocks])
     faces = np.concatenate([b[3] + offsets[k] for k, b in enumerate(blocks)])
     face_material = np.concatenate([np.full(len(b[3]), b[4], np.int64) for b in blocks])
     positions = np.concatenate([b[0] for b in blocks])
-    normals = np.concatenate([b[1] for b in blocks]) if with_normals else None
-    texcoords = np.concatenate([b[2] for b in blocks]) if with_texcoords else None
-    if not with_normals and any(b[1] is not None for b in blocks):
-        reader.warnings.append(f"{reader.name}: some primitives have no NORMAL: the mesh's "
-                               "file normals are not used (computed or flat ones instead)")
-    if not with_texcoords and any(b[2] is not None for b in blocks):
-        reader.warnings.append(f"{reader.name}: some primitives have no TEXCOORD_0: the mesh's "
-                               "texture coordinates are not used (it renders untextured)")
+    normals, normal_faces = _per_vertex(blocks, 1, 3)
+    texcoords, texcoord_faces = _per_vertex(blocks, 2, 2)
+    colours, colour_faces = _per_vertex(blocks, 5, 4)
     names = tuple(m.name for m in materials)
     return mesh_arrays(positions, faces, reader.name, normals=normals, texcoords=texcoords,
                        face_material=face_material, material_names=names,
-                       materials=tuple(materials), warnings=tuple(reader.warnings))
+                       materials=tuple(materials), warnings=tuple(reader.warnings),
+                       normal_faces=normal_faces, texcoord_faces=texcoord_faces,
+                       colours=colours, colour_faces=colour_faces)
+
+
+def _per_vertex(blocks, slot: int, width: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The blocks' attribute `slot` per vertex (zeros for a block without
+    it, which no corner then names), and (T,) whether each face has it;
+    (None, None) when no block has it."""
+    if all(b[slot] is None for b in blocks):
+        return None, None
+    values = np.concatenate([b[slot] if b[slot] is not None else np.zeros((len(b[0]), width))
+                             for b in blocks])
+    faces = np.concatenate([np.full(len(b[3]), b[slot] is not None) for b in blocks])
+    return values, faces
 
 
 def _material(reader: _Reader, index: int) -> FileMaterial:
     info = reader.item("materials", index, "primitive")
     where = f"material {index}"
-    pbr = info.get("pbrMetallicRoughness", {})
-    if not isinstance(pbr, dict):
-        reader.fail(f"{where}: 'pbrMetallicRoughness' must be an object")
+    pbr = _object(reader, info, "pbrMetallicRoughness", where)
     base = reader.numbers(pbr, "baseColorFactor", 4, where, [1, 1, 1, 1])
-    roughness = pbr.get("roughnessFactor", 1.0)
-    if not (_is_number(roughness) and math.isfinite(roughness)):
-        reader.fail(f"{where}: 'roughnessFactor' must be a number")
+    roughness = _factor(reader, pbr, "roughnessFactor", where, 1.0)
     emissive = reader.numbers(info, "emissiveFactor", 3, where, [0, 0, 0])
-    extensions = info.get("extensions", {})
-    strength = extensions.get("KHR_materials_emissive_strength", {}) \
-        if isinstance(extensions, dict) else {}
-    factor = strength.get("emissiveStrength", 1.0) if isinstance(strength, dict) else 1.0
-    if not (_is_number(factor) and math.isfinite(factor) and factor >= 0):
-        reader.fail(f"{where}: emissiveStrength must be a number of at least 0")
+    extensions = _object(reader, info, "extensions", where)
+    strength = _object(reader, extensions, "KHR_materials_emissive_strength", where)
+    factor = _factor(reader, strength, "emissiveStrength", where, 1.0, upper=None)
     roughness = min(max(roughness, 0.0), 1.0)
     shininess = max(1.0, 2.0 / max(roughness ** 4, 1e-4) - 2.0)
-    texture, texture_name = _base_texture(reader, pbr, where)
+    specular = _object(reader, extensions, "KHR_materials_specular", where)
+    colour = reader.numbers(specular, "specularColorFactor", 3, where, [1, 1, 1])
+    weight = _factor(reader, specular, "specularFactor", where, 1.0)
+    # The extension's dielectric F0, min(0.04 specularColor, 1) specular, is
+    # the Phong model's ks.
+    ks = tuple(min(SPECULAR[k] * max(colour[k], 0.0), 1.0) * weight for k in range(3))
+    emission = tuple(c * factor for c in emissive)
+    maps = []
+    for slot, holder, key, channel in (("diffuse", pbr, "baseColorTexture", "l"),
+                                       ("shininess", pbr, "metallicRoughnessTexture", "g"),
+                                       ("emission", info, "emissiveTexture", "l"),
+                                       ("specular", specular, "specularColorTexture", "l")):
+        if key not in holder:
+            continue
+        try:
+            maps.append((slot, _texture_info(reader, holder[key], f"{where}: {key}", channel)))
+        except MeshError as exc:
+            if slot == "emission":  # the texture masks the factor: none of it glows
+                emission = (0.0, 0.0, 0.0)
+            reader.warnings.append(f"{exc}; {where} {without_map(slot)}")
+    if "specularTexture" in specular:
+        reader.warnings.append(f"{reader.name}: {where}: KHR_materials_specular's "
+                               "specularTexture is not read (specularFactor applies alone)")
     name = info.get("name") if isinstance(info.get("name"), str) else ""
-    return FileMaterial(f"{name or 'material'} ({index})", tuple(min(max(c, 0.0), 1.0)
-                                                               for c in base[:3]),
-                        SPECULAR, shininess, tuple(c * factor for c in emissive), texture,
-                        texture_name)
+    return FileMaterial(f"{name or 'material'} ({index})",
+                        tuple(min(max(c, 0.0), 1.0) for c in base[:3]), ks, shininess, emission,
+                        tuple(maps), roughness)
 
 
-def _base_texture(reader: _Reader, pbr: dict, where: str) -> tuple[bytes | None, str]:
-    """The baseColorTexture's image file and its name for messages; (None,
-    "") with a warning when it cannot be read (it renders untextured)."""
-    info = pbr.get("baseColorTexture")
-    if info is None:
-        return None, ""
-    try:
-        if not isinstance(info, dict):
-            reader.fail(f"{where}: 'baseColorTexture' must be an object")
-        if info.get("texCoord", 0) != 0:
-            reader.fail(f"{where}: its texture uses TEXCOORD_{_shown(info.get('texCoord'))}; "
-                        "only TEXCOORD_0 is read")
-        texture = reader.item("textures", info.get("index"), where)
-        image_index = texture.get("source")
-        image = reader.item("images", image_index, f"texture {info.get('index')}")
-        _check_sampler(reader, texture)
-        if image_index not in reader.images:  # item() took it: an index in range
-            reader.images[image_index] = _image(reader, image_index, image)
-        return reader.images[image_index]
-    except MeshError as exc:
-        reader.warnings.append(f"{exc}; {where} renders untextured")
-    return None, ""
+def _object(reader: _Reader, holder: dict, key: str, where: str) -> dict:
+    value = holder.get(key, {})
+    if not isinstance(value, dict):
+        reader.fail(f"{where}: '{key}' must be an object")
+    return value
+
+
+def _factor(reader: _Reader, holder: dict, key: str, where: str, default: float,
+            upper: float | None = 1e12) -> float:
+    value = holder.get(key, default)
+    if not (_is_number(value) and math.isfinite(value) and value >= 0 and
+            (upper is None or value <= upper)):
+        reader.fail(f"{where}: '{key}' must be a finite number of at least 0")
+    return float(value)
+
+
+def _texture_info(reader: _Reader, info, where: str, channel: str) -> FileTexture:
+    """The texture a textureInfo names (its image's bytes, read once per
+    image, and its KHR_texture_transform in this renderer's convention);
+    MeshError saying why it cannot be used."""
+    if not isinstance(info, dict):
+        reader.fail(f"{where}: must be an object")
+    transform, texcoord = _texture_transform(reader, info, where)
+    if texcoord != 0:
+        reader.fail(f"{where}: uses TEXCOORD_{_shown(texcoord)}; only TEXCOORD_0 is read")
+    texture = reader.item("textures", info.get("index"), where)
+    image_index = texture.get("source")
+    image = reader.item("images", image_index, f"texture {info.get('index')}")
+    _check_sampler(reader, texture)
+    if image_index not in reader.images:  # item() took it: an index in range
+        reader.images[image_index] = _image(reader, image_index, image)
+    data, name = reader.images[image_index]
+    return FileTexture(data, name, f"image {image_index}", transform, channel)
+
+
+def _texture_transform(reader: _Reader, info: dict, where: str):
+    """KHR_texture_transform's offset, rotation and scale as model.TextureMap's
+    six numbers, and the texCoord it sets (else the textureInfo's).
+
+    glTF's matrix T R S, R = [[cos, sin], [-sin, cos]], maps (u, v) with v
+    down the image; with v' = 1 - v (this renderer's), the same lookup is
+    u' = a u - b v + (b + c), v' = -d u + e v + (1 - e - f)."""
+    texcoord = info.get("texCoord", 0)
+    extensions = info.get("extensions", {})
+    extension = extensions.get("KHR_texture_transform") if isinstance(extensions, dict) else None
+    if extension is None:
+        return (1.0, 0.0, 0.0, 0.0, 1.0, 0.0), texcoord
+    where = f"{where}: KHR_texture_transform"
+    if not isinstance(extension, dict):
+        reader.fail(f"{where}: must be an object")
+    ox, oy = reader.numbers(extension, "offset", 2, where, [0, 0])
+    sx, sy = reader.numbers(extension, "scale", 2, where, [1, 1])
+    (rotation,) = reader.numbers({"rotation": [extension.get("rotation", 0)]}, "rotation", 1,
+                                 where, [0])
+    if not all(abs(x) <= MAX_TRANSFORM for x in (ox, oy, sx, sy, rotation)):
+        reader.fail(f"{where}: offset, rotation and scale must be at most {MAX_TRANSFORM:g} "
+                    "in size")
+    cos, sin = math.cos(rotation), math.sin(rotation)
+    a, b, c, d, e, f = cos * sx, sin * sy, ox, -sin * sx, cos * sy, oy
+    return (a, -b, b + c, -d, e, 1.0 - e - f), extension.get("texCoord", texcoord)
 
 
 def _image(reader: _Reader, index: int, image: dict) -> tuple[bytes, str]:

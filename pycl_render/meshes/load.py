@@ -4,7 +4,8 @@ reader (formats.py: OBJ, PLY, STL, glTF); each gives MeshArrays, so
 everything below applies to them all.
 
 Shading normals (the mesh's `smooth` key, docs/scene-format.md):
-- unset: the file's `vn` where it has them on every corner, else flat;
+- unset: per face, the file's `vn` where the face has one on every corner,
+  else flat;
 - false: flat;
 - true: the file's `vn`, or area-weighted vertex normals where a corner has
   none;
@@ -29,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import edges_and_normals, is_degenerate, length2, unit_normals
+from ..geometry import edges_and_normals, is_degenerate, length2, unit_normals, unit_vectors
 from ..resources import available_host_bytes, gib
 from ..text import display
 from .arrays import PEAK_BYTES_PER_TRIANGLE, MeshArrays, MeshError
@@ -67,6 +68,10 @@ class PlacedMesh:
     shading: str                       # "flat", "file", "computed" or "crease"
     warnings: tuple[str, ...] = ()     # for the scene to show after the file's name
     texcoord_shift: np.ndarray | None = None  # (T, 2): each face's texcoords + it = the file's
+    colours: np.ndarray | None = None  # (T, 3, 4) linear RGBA per corner (white without)
+    # (T,) bool: faces shaded flat although the mesh has normals (`smooth`
+    # unset, and some of their corners without a file normal); None: none
+    flat: np.ndarray | None = None
 
 
 def load_mesh(path: Path, transform, smooth: bool | float | None = None,
@@ -76,6 +81,13 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
     placed by `transform`; `smooth` as the module says. `read_sibling`
     reads the files a glTF names (formats.parse_mesh); without it a
     glTF's external buffers and images cannot be read."""
+    return place_mesh(read_mesh(path, data, read_sibling), display(path.name), transform, smooth)
+
+
+def read_mesh(path: Path, data: bytes | None = None, read_sibling=None) -> MeshArrays:
+    """The parsed file (as load_mesh reads it), its triangles checked
+    against the memory their loading takes. A scene parses each file once
+    however many objects place it (scene/mesh_files.py)."""
     if data is None:
         try:
             data = path.read_bytes()
@@ -87,13 +99,40 @@ def load_mesh(path: Path, transform, smooth: bool | float | None = None,
     try:
         parsed = parse_mesh(data, name, read_sibling)
         _check_memory(parsed, name)
-        mesh = _build(parsed, name, transform, smooth)
     except MemoryError:  # an address-space limit the OS's figures do not show
         raise MeshError(f"{name}: not enough memory to read it") from None
-    # The readers' warnings name their file; the scene puts its name in front.
-    reader_warnings = tuple(w.removeprefix(f"{name}: ") for w in parsed.warnings)
-    return dataclasses.replace(mesh, warnings=reader_warnings + _file_warnings(parsed) +
-                               mesh.warnings)
+    return parsed
+
+
+def file_warnings(parsed: MeshArrays, name: str) -> tuple[str, ...]:
+    """What the file's reader said, and what it had that is not rendered as
+    written, each without the file's name (the scene puts it in front)."""
+    return tuple(w.removeprefix(f"{name}: ") for w in parsed.warnings) + _file_warnings(parsed)
+
+
+def place_mesh(parsed: MeshArrays, name: str, transform, smooth: bool | float | None = None
+               ) -> PlacedMesh:
+    """The parsed file `name` placed by `transform`, shaded as `smooth`
+    says; its warnings are the file's (file_warnings) and the placing's."""
+    try:
+        mesh = _build(parsed, name, transform, smooth)
+    except MemoryError:
+        raise MeshError(f"{name}: not enough memory to read it") from None
+    return dataclasses.replace(mesh, warnings=file_warnings(parsed, name) + mesh.warnings)
+
+
+def placed_bytes(parsed: MeshArrays, smooth) -> int:
+    """What one placement of `parsed` holds once loaded (world corners, and
+    the shading normals, texture coordinates, colours and per-face tables
+    it has), for the scene's memory check before any is placed."""
+    per_face = 72 + 16  # corners, material and flags
+    if smooth is not False and (len(parsed.normals) or smooth is not None):
+        per_face += 72
+    if len(parsed.texcoords):
+        per_face += 48 + 16
+    if parsed.colours is not None:
+        per_face += 96
+    return per_face * len(parsed.faces)
 
 
 def _check_memory(parsed: MeshArrays, name: str) -> None:
@@ -138,8 +177,23 @@ def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
         raise MeshError(f"{name}: no usable triangles")
     texcoords, shift = _face_texcoords(parsed.texcoords, face_texcoords)
     materials = face_material if parsed.material_names else None
-    has_vn = len(parsed.normals) > 0 and bool((face_normals >= 0).all())
-    if smooth is False or (smooth is None and not has_vn):
+    mesh = _shaded(parsed, smooth, world_from_object, faces, face_normals, groups, corners,
+                   cross, e1, e2, texcoords, shift, materials, dropped)
+    if parsed.colours is not None:
+        face_colours = parsed.face_colours[keep] if dropped else parsed.face_colours
+        mesh.colours = np.where((face_colours >= 0)[..., None],
+                                parsed.colours[np.maximum(face_colours, 0)], 1.0)
+    return mesh
+
+
+def _shaded(parsed: MeshArrays, smooth, world_from_object, faces, face_normals, groups,
+            corners, cross, e1, e2, texcoords, shift, materials, dropped) -> PlacedMesh:
+    """The placed mesh with the shading normals `smooth` asks for (see the
+    module's docstring)."""
+    full_vn = ((face_normals >= 0).all(axis=1) if len(parsed.normals) else
+               np.zeros(len(faces), bool))  # faces with a file normal at every corner
+    has_vn = bool(full_vn.all())
+    if smooth is False or (smooth is None and not full_vn.any()):
         return PlacedMesh(corners, None, texcoords, materials, dropped, parsed, "flat",
                         texcoord_shift=shift)
     # File normals transform by the inverse transpose.
@@ -154,18 +208,35 @@ def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
     if has_vn:
         # Every corner has a file normal (the usual case): normalise each
         # file normal once, then gather; no computed normals are needed.
-        given = parsed.normals @ normal_from_object.T
+        given = _file_normals(parsed.normals, normal_from_object)
         length = np.sqrt(length2(given))
         if (length > 0).all():
             return PlacedMesh(corners, _oriented((given / length[:, None])[face_normals], cross),
                             texcoords, materials, dropped, parsed, "file", texcoord_shift=shift)
+    if smooth is None:
+        # Per face, as the file gives them: a face with a normal at every
+        # corner uses them, the others (a glTF primitive without NORMAL, an
+        # OBJ group without vn) are flat.
+        given = _file_normals(parsed.normals, normal_from_object)[np.maximum(face_normals, 0)]
+        given[~full_vn] = 0.0
+        return PlacedMesh(corners, _oriented(_unit_or_face(given, e1, e2, cross), cross),
+                          texcoords, materials, dropped, parsed, "file", texcoord_shift=shift,
+                          flat=~full_vn)
     computed = _vertex_normals(faces, cross, groups)
     if len(parsed.normals):
-        given = parsed.normals @ normal_from_object.T
+        given = _file_normals(parsed.normals, normal_from_object)
         has = face_normals >= 0
         computed[has] = given[face_normals[has]]
     return PlacedMesh(corners, _oriented(_unit_or_face(computed, e1, e2, cross), cross), texcoords,
                     materials, dropped, parsed, "computed", texcoord_shift=shift)
+
+
+def _file_normals(normals: np.ndarray, normal_from_object: np.ndarray) -> np.ndarray:
+    """The file's normals in world space, unit (zero ones stay zero): each
+    scaled exactly to unit size before and after the transform, so that a
+    normal of 1e-200 or 1e300 (finite, whose squared length leaves the
+    double range) keeps its direction."""
+    return unit_vectors(unit_vectors(normals) @ normal_from_object.T)
 
 
 def _face_texcoords(texcoords: np.ndarray, face_texcoords: np.ndarray

@@ -5,7 +5,9 @@ shininess n (docs/scene-format.md, "Materials from OBJ files"). `illum` 0
 is an unlit colour (Kd as emission), 1 diffuse only (no specular), 2 and up
 Phong; the reflection and refraction of illum 3 to 10 are not rendered.
 Transparency (`d` < 1, `Tr` > 0) is not rendered either: faces stay
-opaque. `map_Kd` names a diffuse texture; other maps are ignored. Each of
+opaque. `map_Kd`, `map_Ka`, `map_Ks`, `map_Ns` and `map_Ke` name the
+textures of kd, ka, ks, n and Ke (with their `-o` and `-s` options, and
+`-imfchan` for the scalar `map_Ns`); other maps are ignored. Each of
 those cases is a warning, once per file and kind. A library never fails a
 scene: a statement it cannot use is a warning naming its line (the first
 few of each kind; the rest are counted in one line). Numbers are read as
@@ -28,6 +30,12 @@ SILENT = {"Ni", "Tf", "sharpness"}  # change nothing the model renders
 # Texture options of map_* statements, with how many values follow each.
 MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-clamp": 1,
                "-imfchan": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1}
+# The maps read, and the material parameter (model.MAP_SLOTS) each gives.
+MAP_STATEMENTS = {"map_Kd": "diffuse", "map_Ka": "ambient", "map_Ks": "specular",
+                  "map_Ns": "shininess", "map_Ke": "emission"}
+# -imfchan's letters: r, g, b; m (matte) is the alpha channel; l luminance.
+IMFCHAN = {"r": "r", "g": "g", "b": "b", "m": "a", "l": "l"}
+MAX_TRANSFORM = 1e12  # of -o and -s values: beyond, a texture lookup's arithmetic overflows
 
 
 class CappedWarnings:
@@ -55,6 +63,19 @@ class CappedWarnings:
             warnings.append(more(count - shown))
 
 
+@dataclass(frozen=True)
+class MtlMap:
+    """One map statement: its file (relative to the library's folder), line,
+    the -s and -o options as the affine map u' = su u + ou, v' = sv v + ov
+    (model.TextureMap's six numbers), and the channel a scalar map reads."""
+
+    file: str
+    line: int
+    transform: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    channel: str = "l"
+    statement: str = "map_Kd"
+
+
 @dataclass
 class MtlMaterial:
     name: str
@@ -65,8 +86,7 @@ class MtlMaterial:
     ke: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ns: float = 1.0
     illum: int = 2
-    map_kd: str | None = None  # texture file, relative to the library's folder
-    map_kd_line: int = 0
+    maps: dict[str, MtlMap] = field(default_factory=dict)  # slot -> its map
 
     def unlit_emission(self) -> tuple[float, float, float]:
         """illum 0's emission, Ke + Kd, clamped to the colour limit."""
@@ -163,18 +183,32 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
             if value is not None and value != opaque:
                 warn(lineno, f"{tag} {args[-1][:16]}: transparency is not rendered (faces are "
                              "opaque)", "transparency", once="transparency")
-        elif tag == "map_Kd":
-            texture, options = _map_file(args)
+        elif tag in MAP_STATEMENTS:
+            texture, options, ignored = _map_file(args)
             if texture is None:
-                warn(lineno, "map_Kd needs a file name: ignored", "map")
+                warn(lineno, f"{tag} needs a file name: ignored", "map")
                 continue
-            if options:
-                warn(lineno, f"map_Kd options {' '.join(options)} are ignored", "map",
+            if ignored:
+                warn(lineno, f"{tag} options {' '.join(ignored)} are ignored", "map",
                      once="options")
-            current.map_kd, current.map_kd_line = texture, lineno
+            slot = MAP_STATEMENTS[tag]
+            channel = options.get("-imfchan", "l")
+            if channel not in IMFCHAN:
+                warn(lineno, f"{tag} -imfchan {short(channel)}: not a channel this renderer "
+                             "reads (r, g, b, m, l): its luminance is used", "map",
+                     once="imfchan")
+                channel = "l"
+            scale, offset = options.get("-s", (1.0, 1.0)), options.get("-o", (0.0, 0.0))
+            if not all(abs(x) <= MAX_TRANSFORM for x in (*scale, *offset)):
+                warn(lineno, f"{tag}: -s or -o past {MAX_TRANSFORM:g}: the map is ignored",
+                     "map")
+                continue
+            current.maps[slot] = MtlMap(texture, lineno,
+                                        (scale[0], 0.0, offset[0], 0.0, scale[1], offset[1]),
+                                        IMFCHAN[channel], tag)
         elif tag.startswith("map_") or tag in ("bump", "disp", "decal", "refl", "norm"):
-            warn(lineno, f"{_plain(tag)}: only map_Kd textures are rendered; ignored", "map",
-                 once=tag)
+            warn(lineno, f"{_plain(tag)}: not a map this renderer reads "
+                         f"({', '.join(MAP_STATEMENTS)}); ignored", "map", once=tag)
         elif tag not in SILENT:
             warn(lineno, f"unknown statement {short(tag)}: ignored", "unknown",
                  once=f"unknown {tag}")
@@ -210,20 +244,31 @@ def _colour(args: list[str]) -> tuple[float, float, float] | None:
     return (values[0],) * 3 if len(values) == 1 else (values[0], values[1], values[2])
 
 
-def _map_file(args: list[str]) -> tuple[str | None, list[str]]:
-    """The file of a map statement, after its options, and those options."""
-    options, i = [], 0
+def _map_file(args: list[str]) -> tuple[str | None, dict, list[str]]:
+    """The file of a map statement, after its options; the options read
+    (-o and -s as (u, v), their w ignored; -imfchan's letter), and those
+    ignored."""
+    options, ignored, i = {}, [], 0
     while i < len(args) and args[i] in MAP_OPTIONS:
         option = args[i]
-        options.append(option)
         i += 1
         if option == "-imfchan":  # a channel letter
+            if i < len(args):
+                options[option] = args[i]
             i += 1
             continue
+        values = []
         for _ in range(MAP_OPTIONS[option]):  # -o, -s and -t take 1 to 3 numbers
             if i < len(args) and (args[i] in ("on", "off") or _number([args[i]]) is not None):
+                values.append(args[i])
                 i += 1
             else:
                 break
+        if option in ("-o", "-s") and values and all(_number([v]) is not None for v in values):
+            default = 0.0 if option == "-o" else 1.0
+            numbers = [_number([v]) for v in values[:2]] + [default] * (2 - len(values[:2]))
+            options[option] = tuple(numbers)
+        else:
+            ignored.append(option)
     rest = " ".join(args[i:])
-    return (rest or None), options
+    return (rest or None), options, ignored

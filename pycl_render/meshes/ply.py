@@ -6,9 +6,11 @@ bytes in memory row by row in Python (measured: docs/performance.md,
 Read: the `vertex` element's x, y, z, its nx, ny, nz when it has all three,
 its texture coordinates (u, v; s, t; or texture_u, texture_v) when it has
 both; the `face` element's `vertex_indices` (or `vertex_index`) list, of
-any size (fan-triangulated, as OBJ polygons). Vertex and face colours and
-any other property or element are skipped (a warning names the colours:
-the renderer's materials are per face, from the scene). The header's
+any size (fan-triangulated, as OBJ polygons); the vertex colours (red,
+green, blue and alpha, or diffuse_red, ...), sRGB colours as 8-bit
+files hold them (integers scaled by their type's range, floats as they
+are; alpha linear). Face colours and any other property or element are
+skipped (a warning names the face colours). The header's
 counts are checked against the bytes the file holds before anything is
 allocated, so a header that claims 10^12 vertices is refused at once.
 """
@@ -24,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..text import is_count
-from .arrays import MeshArrays, MeshError, mesh_arrays, short_name
+from .arrays import MeshArrays, MeshError, mesh_arrays, short_name, srgb_to_linear
 from .obj import fan_triangles
 
 # Peak memory of a parse per byte of the file (measured in the tests): a
@@ -42,6 +44,8 @@ _STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I"}
 _FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _TEXCOORDS = (("u", "v"), ("s", "t"), ("texture_u", "texture_v"))
 _COLOURS = {"red", "green", "blue", "diffuse_red", "diffuse_green", "diffuse_blue"}
+_VERTEX_COLOURS = (("red", "green", "blue", "alpha"),
+                   ("diffuse_red", "diffuse_green", "diffuse_blue", "diffuse_alpha"))
 _END_HEADER = re.compile(rb"end_header[ \t]*(\r\n|\n|\r)")
 
 
@@ -129,6 +133,10 @@ def _vertex_properties(element: _Element) -> set[str]:
     keep = {"x", "y", "z"} & names
     if {"nx", "ny", "nz"} <= names:
         keep |= {"nx", "ny", "nz"}
+    for names_rgba in _VERTEX_COLOURS:
+        if set(names_rgba[:3]) <= names:
+            keep |= set(names_rgba) & names
+            break
     for u, v in _TEXCOORDS:
         if {u, v} <= names:
             return keep | {u, v}
@@ -158,9 +166,11 @@ def _binary_element(data: bytes, at: int, order: str, element: _Element, keep: s
     the element ends. Each row's layout is found first (one Python step a
     row only where list lengths vary), then each property gathered at once."""
     rows, props = element.count, element.properties
+    if not props:  # rows of nothing: the grammar allows them, and they take no bytes
+        return {}, at
     fixed = sum(np.dtype(p.count_type or p.type).itemsize for p in props)
     left = len(data) - at
-    if rows and (fixed == 0 or rows > left // fixed):
+    if rows and rows > left // fixed:
         raise MeshError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
                        f"more than the {left:,} bytes after the header can hold")
     offsets = _row_offsets(data, at, order, element, name)  # (rows + 1,) and per property
@@ -254,7 +264,8 @@ def _cut_short(element: _Element, row: int, name: str):
 
 def _ascii_numbers(body: bytes, name: str) -> np.ndarray:
     """Every number of the body, in order, as float64."""
-    text = body.translate(None, b"\r").replace(b"\t", b" ")
+    # Any line end (CR alone too) and tab separates numbers: none may fuse.
+    text = body.replace(b"\r", b" ").replace(b"\t", b" ")
     tokens = len(text.split())
     if tokens == 0:  # NumPy reads a lone newline as -1
         return np.zeros(0)
@@ -281,8 +292,10 @@ def _not_number(token: bytes) -> bool:
 def _ascii_element(tokens: np.ndarray, at: int, element: _Element, keep: set[str], name: str):
     """The kept properties of `element` from number `at`, and where it ends."""
     rows, props = element.count, element.properties
+    if not props:  # rows of nothing take no numbers
+        return {}, at
     left = len(tokens) - at
-    if rows and (not props or rows > left // len(props)):
+    if rows and rows > left // len(props):
         raise MeshError(f"{name}: element {short_name(element.name)} claims {rows:,} rows, "
                        f"more than the {left:,} numbers after the header can hold")
     end, columns = _ascii_layout(tokens, at, element, name)
@@ -371,23 +384,50 @@ def _mesh(elements: list[_Element], values: dict, name: str) -> MeshArrays:
         bad = ~np.isfinite(indices) | (indices != np.round(indices))
         if bad.any():
             raise MeshError(f"{name}: face indices must be integers")
-        indices = indices.astype(np.int64)
     small = counts < 3
     if small.any():
         raise MeshError(f"{name}: face {int(np.flatnonzero(small)[0]):,} has "
                        f"{int(counts[small][0])} vertices (a face needs at least 3)")
-    indices = indices.astype(np.int64)
+    # In range before the cast: an ASCII index of 1e20 would wrap in int64.
     bad = (indices < 0) | (indices >= len(positions))
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         row = int(np.searchsorted(np.cumsum(counts), first, side="right"))
-        raise MeshError(f"{name}: face {row:,}: vertex index {int(indices[first]):,} out of "
+        value = indices[first]
+        shown = f"{int(value):,}" if abs(value) < 2 ** 63 else f"{float(value):g}"
+        raise MeshError(f"{name}: face {row:,}: vertex index {shown} out of "
                        f"range (0..{len(positions) - 1:,})")
+    indices = indices.astype(np.int64)
     triangles = indices[fan_triangles(counts)]
     warnings = ()
-    colours = sorted(_COLOURS & {p.name for e in (vertex, face) for p in e.properties})
+    colours = sorted(_COLOURS & {p.name for p in face.properties})
     if colours:
-        warnings = (f"{name}: colours ({', '.join(colours)}) ignored: faces take the "
-                    "scene's material",)
+        warnings = (f"{name}: face colours ({', '.join(colours)}) ignored: faces take the "
+                    "vertex colours and the material",)
     return mesh_arrays(positions, triangles, name, normals=normals, texcoords=texcoords,
-                       warnings=warnings)
+                       warnings=warnings, colours=_colours(vertex, v))
+
+
+def _colours(vertex: _Element, v: dict) -> np.ndarray | None:
+    """(V, 4) linear RGBA of the vertex colours, or None without them:
+    integers scaled by their type's range, the colour decoded from sRGB
+    (what 8-bit colour in a file means), alpha linear; each clamped to [0, 1]."""
+    types = {p.name: p.type for p in vertex.properties}
+    for names in _VERTEX_COLOURS:
+        if all(n in v for n in names[:3]):
+            break
+    else:
+        return None
+    channels = []
+    for n in names:
+        if n not in v:
+            channels.append(np.ones(len(v[names[0]])))
+            continue
+        value = np.asarray(v[n], np.float64)
+        code = types[n]
+        if code[0] in "iu":
+            value = value / float(np.iinfo(np.dtype(code)).max)
+        channels.append(np.clip(value, 0.0, 1.0))
+    rgba = np.stack(channels, axis=1)
+    rgba[:, :3] = srgb_to_linear(rgba[:, :3])
+    return rgba

@@ -44,7 +44,9 @@ _FACET = re.compile(rb"\s*facet\s+normal" + rb"\s+\S+" * 3 + rb"\s+outer\s+loop"
                     re.IGNORECASE)
 _SOLID = re.compile(rb"\s*solid(?:[ \t][^\r\n]*)?(?=[\r\n]|$)", re.IGNORECASE)
 _END_SOLID = re.compile(rb"\s*endsolid(?:[ \t][^\r\n]*)?(?=[\r\n]|$)", re.IGNORECASE)
-_SPACE = re.compile(rb"\s*")
+# Blanks, and the NUL bytes some exporters pad an ASCII file's end with
+_SPACE = re.compile(rb"[\s\x00]*")
+UTF8_BOM = b"\xef\xbb\xbf"
 
 
 def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
@@ -54,9 +56,10 @@ def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
         expected = HEADER_BYTES + 4 + TRIANGLE_BYTES * count
         if expected == len(data):
             return _binary(data, count, name, ())
-    if _SOLID.match(data):
+    text = data[len(UTF8_BOM):] if data.startswith(UTF8_BOM) else data  # an editor's mark
+    if _SOLID.match(text):
         try:
-            return _ascii(data, name)
+            return _ascii(text, name)
         except MeshError:
             if len(data) < HEADER_BYTES + 4 or _looks_like_text(data):
                 raise

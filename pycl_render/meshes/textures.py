@@ -1,12 +1,13 @@
-"""Diffuse textures (MTL `map_Kd`): image files -> 8-bit sRGB texels, and
-the sampling the kernels (kernels/shade.cl pr_sample_texture) and the
+"""Textures (MTL maps, glTF textures): image files -> 8-bit texels, and
+the sampling the kernels (kernels/shade.cl pr_sample_map) and the
 reference share.
 
 Sampling (docs/scene-format.md, "Textures"): texture coordinates wrap
 (u - floor(u)); v runs up the image (OBJ's convention), texel centres at
-half-integers; bilinear between the four nearest texels, in linear light:
-each texel is decoded from sRGB through one 256-entry table (SRGB_TO_LINEAR)
-before the blend, the same table in every renderer.
+half-integers; bilinear between the four nearest texels. Colour maps in
+linear light: each texel is decoded from sRGB through one 256-entry
+table (SRGB_TO_LINEAR) before the blend, the same table in every
+renderer; data maps (and alpha) read byte / 255.
 
 Files are read under the scene's ReadPolicy and decoded by Pillow (PNG,
 JPEG and what else it reads; imageio's own reader for them). Loading a
@@ -30,6 +31,7 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import SceneError
+from .arrays import srgb_to_linear
 
 MAX_SIDE = 16384
 MAX_TEXELS = 1 << 26  # per texture: 256 MiB of RGBA bytes at most
@@ -41,11 +43,7 @@ DECODE_BYTES_PER_TEXEL = {8: 12, 16: 40}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-SRGB_TO_LINEAR = _srgb_to_linear(np.arange(256) / 255.0)  # float64, the kernels' table too
+SRGB_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0)  # float64, the kernels' table too
 
 
 class TextureError(ValueError):
@@ -164,6 +162,8 @@ def _pixels(image, png_16: bool) -> np.ndarray:
         if mode.startswith("I;16") or (mode == "I" and png_16):  # older Pillows: "I"
             pixels = pixels.astype(np.uint16)  # big- or little-endian: native
         return pixels
+    if "A" in mode or "transparency" in image.info:  # a palette's transparency: its alpha
+        return np.asarray(image.convert("RGBA"))
     return np.asarray(image.convert("RGB"))  # palette, 1-bit, CMYK, YCbCr, LAB, ...
 
 
@@ -284,25 +284,38 @@ def _jpeg_frame_marker(data: bytes) -> int:
 def to_rgba8(pixels: np.ndarray) -> np.ndarray:
     """Any decoded image (grey, grey+alpha, RGB, RGBA; integers of any
     width, scaled by their type's range and rounded, or floats in [0, 1])
-    -> (H, W, 4) uint8."""
+    -> (H, W, 4) uint8; alpha 255 where the image has none."""
     if pixels.ndim == 2:
         pixels = pixels[..., None]
     if pixels.ndim != 3 or pixels.shape[2] not in (1, 2, 3, 4):
         raise TextureError(f"unusable image shape {pixels.shape}")
-    colour = pixels[..., :3] if pixels.shape[2] >= 3 else pixels[..., :1]
-    if colour.dtype == np.uint16:  # exact integer rounding, 4 bytes a sample
-        colour = ((colour.astype(np.uint32) * 255 + 32767) // 65535).astype(np.uint8)
-    elif colour.dtype != np.uint8:
-        top = float(np.iinfo(colour.dtype).max) if colour.dtype.kind in "iu" else 1.0
-        colour = np.clip(np.rint(colour.astype(np.float64) / top * 255), 0, 255).astype(np.uint8)
-    out = np.full(colour.shape[:2] + (4,), 255, np.uint8)
-    out[..., :3] = colour
+    channels = pixels.shape[2]
+    out = np.full(pixels.shape[:2] + (4,), 255, np.uint8)
+    out[..., :3] = _to_bytes(pixels[..., :3] if channels >= 3 else pixels[..., :1])
+    if channels in (2, 4):
+        out[..., 3] = _to_bytes(pixels[..., -1])
     return out
 
 
+def _to_bytes(samples: np.ndarray) -> np.ndarray:
+    if samples.dtype == np.uint16:  # exact integer rounding, 4 bytes a sample
+        return ((samples.astype(np.uint32) * 255 + 32767) // 65535).astype(np.uint8)
+    if samples.dtype != np.uint8:
+        top = float(np.iinfo(samples.dtype).max) if samples.dtype.kind in "iu" else 1.0
+        return np.clip(np.rint(samples.astype(np.float64) / top * 255), 0, 255).astype(np.uint8)
+    return samples
+
+
 def sample(texture: Texture, uv: np.ndarray) -> np.ndarray:
-    """(N, 3) float64 linear colours at (N, 2) texture coordinates: the
-    kernels' pr_sample_texture in float64."""
+    """(N, 3) float64 linear colours at (N, 2) texture coordinates."""
+    return sample_map(texture, uv, colour=True)[:, :3]
+
+
+def sample_map(texture: Texture, uv: np.ndarray, colour: bool) -> np.ndarray:
+    """(N, 4) float64 texels at (N, 2) texture coordinates: the kernels'
+    pr_sample_map in float64 (its texture transform applied by the
+    caller). Colour maps are decoded from sRGB, data maps (and alpha) read
+    byte / 255."""
     w, h = texture.width, texture.height
     with np.errstate(invalid="ignore"):  # inf - inf: pinned to 0 below, as the kernels do
         u = uv[:, 0] - np.floor(uv[:, 0])
@@ -318,13 +331,17 @@ def sample(texture: Texture, uv: np.ndarray) -> np.ndarray:
     y0 = np.where(y0 < 0, y0 + h, y0)
     x1 = np.where(x0 + 1 == w, 0, x0 + 1)
     y1 = np.where(y0 + 1 == h, 0, y0 + 1)
-    lut = SRGB_TO_LINEAR
 
     def texel(yy, xx):
-        return lut[texture.texels[yy, xx, :3]]
+        raw = texture.texels[yy, xx]
+        out = raw / 255.0
+        if colour:
+            out[:, :3] = SRGB_TO_LINEAR[raw[:, :3]]
+        return out
 
-    top = texel(y0, x0) + fx * (texel(y0, x1) - texel(y0, x0))
-    bottom = texel(y1, x0) + fx * (texel(y1, x1) - texel(y1, x0))
+    a, b, c, d = texel(y0, x0), texel(y0, x1), texel(y1, x0), texel(y1, x1)
+    top = a + fx * (b - a)
+    bottom = c + fx * (d - c)
     return top + fy * (bottom - top)
 
 
@@ -338,4 +355,4 @@ def decode_scratch_bytes(textures) -> int:
     return max((t.decode_bytes for t in textures), default=0)
 
 
-__all__ = ["SRGB_TO_LINEAR", "Texture", "TextureError", "decode", "sample"]
+__all__ = ["SRGB_TO_LINEAR", "Texture", "TextureError", "decode", "sample", "sample_map"]

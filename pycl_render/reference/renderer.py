@@ -24,10 +24,10 @@ import numpy as np
 from .. import constants
 from ..geometry import unit_normals, unit_vectors
 from ..kernel.memory import estimate
-from ..meshes.textures import sample as sample_texture
+from ..meshes.textures import sample_map
 from ..output.result import RenderResult
-from ..scene.arrays import camera_basis, scene_texcoords, scene_triangles
-from ..scene.model import Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.arrays import camera_basis, scene_colours, scene_texcoords, scene_triangles
+from ..scene.model import CHANNELS, COLOUR_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .grid import TriangleGrid
 
@@ -59,6 +59,7 @@ class Geometry:
     grid: TriangleGrid | None = None  # over the triangles, when there are many
     tex_index: np.ndarray | None = None  # (T,) into texcoords, -1 untextured
     texcoords: np.ndarray | None = None  # (K, 3, 2) corner texture coordinates
+    colours: np.ndarray | None = None    # (T, 3, 4) corner vertex colours, None: none
 
     @property
     def n_spheres(self) -> int:
@@ -90,7 +91,7 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
         smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
         moller=scene.render.triangle_test == "moller",
         grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
-        tex_index=tex_index, texcoords=texcoords)
+        tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -371,24 +372,61 @@ def smooth_point(p, corners, normals, w, u, v):
             - (u * below[1])[:, None] * normals[:, 1] - (v * below[2])[:, None] * normals[:, 2])
 
 
-def texture_colours(scene: Scene, geo: Geometry, prim, u, v, mat) -> np.ndarray:
-    """(N, 3) the texture colour at each hit (1 where untextured): shade.cl's
-    pr_sample_texture at w uv0 + u uv1 + v uv2."""
-    out = np.ones((len(prim), 3))
+def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, np.ndarray]:
+    """kd, ka, ks, ke (N, 3) and n (N,) at each hit, each from its map where
+    the hit's material has one and the face texture coordinates: shade.cl's
+    pr_material_at, each map sampled at its transform of w uv0 + u uv1 +
+    v uv2."""
+    mats = scene.materials
+    out = {"kd": np.array([m.diffuse for m in mats])[mat],
+           "ka": np.array([m.ambient for m in mats])[mat],
+           "ks": np.array([m.specular for m in mats])[mat],
+           "ke": np.array([m.emission for m in mats])[mat],
+           "n": np.array([m.shininess for m in mats], np.float64)[mat]}
+    first = geo.n_spheres + geo.n_planes
+    if geo.colours is not None:  # COLOR_0 multiplies the base colour, and ka follows kd
+        tri = np.flatnonzero(prim >= first)
+        c = geo.colours[prim[tri] - first, :, :3]
+        w = (1 - u[tri] - v[tri])[:, None]
+        colour = w * c[:, 0] + u[tri, None] * c[:, 1] + v[tri, None] * c[:, 2]
+        out["kd"][tri] *= colour
+        out["ka"][tri] *= colour
     if geo.texcoords is None or not len(geo.texcoords):
         return out
-    first = geo.n_spheres + geo.n_planes
     tri = np.flatnonzero(prim >= first)
     coords = geo.tex_index[prim[tri] - first]
-    texture = np.array([m.texture for m in scene.materials])[mat[tri]]
-    keep = (coords >= 0) & (texture >= 0)
-    tri, coords, texture = tri[keep], coords[keep], texture[keep]
+    tri, coords = tri[coords >= 0], coords[coords >= 0]
     c = geo.texcoords[coords]
     w = (1 - u[tri] - v[tri])[:, None]
     uv = w * c[:, 0] + u[tri, None] * c[:, 1] + v[tri, None] * c[:, 2]
-    for k in np.unique(texture):
-        rows = texture == k
-        out[tri[rows]] = sample_texture(scene.textures[k], uv[rows])
+    for k in np.unique(mat[tri]):
+        material, rows = mats[k], mat[tri] == k
+        hits, at = tri[rows], uv[rows]
+        for slot, texture_map in material.maps:
+            a, b, cc, d, e, f = texture_map.transform
+            mapped = np.stack([a * at[:, 0] + b * at[:, 1] + cc, d * at[:, 0] + e * at[:, 1] + f],
+                              axis=1)
+            texel = sample_map(scene.textures[texture_map.texture], mapped,
+                               colour=slot in COLOUR_SLOTS)
+            if slot == "diffuse":
+                out["kd"][hits] *= texel[:, :3]
+                if material.map("ambient") is None:
+                    out["ka"][hits] *= texel[:, :3]
+            elif slot == "ambient":
+                out["ka"][hits] = np.asarray(material.ambient) * texel[:, :3]
+            elif slot == "specular":
+                out["ks"][hits] *= texel[:, :3]
+            elif slot == "emission":
+                out["ke"][hits] *= texel[:, :3]
+            else:  # shininess
+                channel = CHANNELS[texture_map.channel]
+                value = texel[:, channel] if channel < 4 else \
+                    0.2126 * texel[:, 0] + 0.7152 * texel[:, 1] + 0.0722 * texel[:, 2]
+                if material.roughness is None:
+                    out["n"][hits] = material.shininess * value
+                else:
+                    r = np.clip(material.roughness * value, 0.0, 1.0)
+                    out["n"][hits] = np.maximum(1.0, 2.0 / np.maximum(r ** 4, 1e-4) - 2.0)
     return out
 
 
@@ -488,14 +526,8 @@ def specular(model, n, to_light_dir, v, ndotl, shininess):
 def shade_hit(scene: Scene, geo: Geometry, o, d, t, prim, u, v):
     p, ps, n, ng, scale, mat = surface_at(geo, o, d, t, prim, u, v)
     radius = hit_radii(geo, prim)
-    mats = scene.materials
-    kd = np.array([m.diffuse for m in mats])[mat]
-    ka = np.array([m.ambient for m in mats])[mat]
-    ks = np.array([m.specular for m in mats])[mat]
-    ke = np.array([m.emission for m in mats])[mat]
-    shininess = np.array([m.shininess for m in mats])[mat]
-    texel = texture_colours(scene, geo, prim, u, v, mat)  # the texture colours kd and ka
-    kd, ka = kd * texel, ka * texel
+    values = material_values(scene, geo, prim, u, v, mat)
+    kd, ka, ks, ke, shininess = (values[k] for k in ("kd", "ka", "ks", "ke", "n"))
     view = -d
     color = ke + np.asarray(scene.ambient) * ka
     for light in scene.lights:
@@ -561,9 +593,8 @@ def pass_values(scene: Scene, geo: Geometry, objects: np.ndarray, o, d, t, prim,
     and the material index."""
     _, forward, _, _ = camera_basis(scene)
     _, _, n, _, _, mat = surface_at(geo, o, d, t, prim, u, v)
-    kd = np.array([m.diffuse for m in scene.materials])[mat]
     return {"depth": t, "z": t * (d @ forward), "normal": n,
-            "albedo": kd * texture_colours(scene, geo, prim, u, v, mat),
+            "albedo": material_values(scene, geo, prim, u, v, mat)["kd"],
             "object": objects[prim], "material": mat,
             "uv": hit_texcoords(scene, objects, prim, u, v)}
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from ..geometry import unit_vectors
-from .model import Mesh, Scene, Triangle
+from .model import IDENTITY_UV, Mesh, Scene, Triangle
 
 
 def camera_basis(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -43,7 +43,10 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
             materials.append(obj.face_materials())
             if obj.normals is not None:
                 smooth.append(obj.normals)
-                smooth_index.append(np.arange(n_smooth, n_smooth + count))
+                index = np.arange(n_smooth, n_smooth + count)
+                if obj.flat_faces is not None:
+                    index[obj.flat_faces] = -1
+                smooth_index.append(index)
                 n_smooth += count
             else:
                 smooth_index.append(np.full(count, -1))
@@ -52,6 +55,21 @@ def scene_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
                 np.zeros((0, 3, 3)))
     return (np.concatenate(corners), np.concatenate(materials).astype(np.int32),
             np.concatenate(smooth_index), np.concatenate(smooth) if smooth else np.zeros((0, 3, 3)))
+
+
+def scene_colours(scene: Scene) -> np.ndarray | None:
+    """(T, 3, 4) the vertex colours of all triangles (scene_triangles'
+    order; white where a triangle has none), or None when no mesh has any."""
+    if not any(isinstance(o, Mesh) and o.colours is not None for o in scene.objects):
+        return None
+    parts = []
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            parts.append(np.ones((1, 3, 4)))
+        elif isinstance(obj, Mesh):
+            parts.append(np.ones((len(obj.corners), 3, 4)) if obj.colours is None else
+                         np.asarray(obj.colours, np.float64))
+    return np.concatenate(parts)
 
 
 def primitive_boxes(spheres: list, corners: np.ndarray):
@@ -63,12 +81,29 @@ def primitive_boxes(spheres: list, corners: np.ndarray):
 
 def textured_faces(scene: Scene, mesh: Mesh) -> np.ndarray:
     """The faces of `mesh` that are textured: they have texture coordinates
-    and their material a texture (indices, ascending; none in a scene
+    and their material a texture map (indices, ascending; none in a scene
     without textures)."""
     if mesh.texcoords is None or not scene.textures:
         return np.zeros(0, np.int64)
-    textured = np.array([m.texture >= 0 for m in scene.materials] + [False])  # [-1]: none
+    textured = np.array([bool(m.maps) for m in scene.materials] + [False])  # [-1]: none
     return np.flatnonzero(textured[mesh.face_materials()])
+
+
+def used_maps(scene: Scene) -> tuple[set[str], bool]:
+    """The material parameters (model.MAP_SLOTS) a texture gives on some
+    textured face, and whether one of those maps moves the coordinates (a
+    transform other than the identity): what the kernels compile."""
+    slots, moved = set(), False
+    faces_by_material = set()
+    for obj in scene.objects:
+        if isinstance(obj, Mesh):
+            faces = textured_faces(scene, obj)
+            faces_by_material.update(np.unique(obj.face_materials()[faces]).tolist())
+    for index in faces_by_material:
+        for slot, texture_map in scene.materials[index].maps:
+            slots.add(slot)
+            moved |= texture_map.transform != IDENTITY_UV
+    return slots, moved
 
 
 def scene_texcoords(scene: Scene) -> tuple[np.ndarray, np.ndarray]:

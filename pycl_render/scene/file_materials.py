@@ -23,14 +23,17 @@ import numpy as np
 
 from ..errors import SceneError
 from ..limits import MAX_COLOUR
+from ..meshes.arrays import without_map
 from ..meshes.mtl import CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 from ..text import display, quoted
+from .model import MAP_SLOTS, TextureMap
 
 if TYPE_CHECKING:
     from ..meshes.load import PlacedMesh
 
 DEFAULT_NAME = "(default)"
+WHITE_NAME = "(vertex colours)"
 MTL_WARNINGS_SHOWN = 20  # of all the scene's libraries together
 
 
@@ -55,6 +58,16 @@ class FileMaterials:
     def textures(self) -> tuple[Texture, ...]:
         return tuple(self._textures)
 
+    def unmoved_faces(self, face_material: np.ndarray) -> np.ndarray:
+        """(T,) bool: the faces whose material maps texture coordinates by a
+        matrix that is not whole numbers (a rotation, a scale of 0.5), where
+        moving the coordinates by whole numbers (meshes/load.py) would move
+        the lookup: they keep the file's coordinates."""
+        table = np.zeros(self.first + len(self._added) + 1, bool)  # [-1]: none
+        for k, material in enumerate(self._added):
+            table[self.first + k] = any(not m.moves_whole for _, m in material.maps)
+        return table[face_material]
+
     def _add(self, key: tuple[str, str], material) -> int:
         if key not in self._index:
             self._added.append(material)
@@ -63,6 +76,11 @@ class FileMaterials:
 
     def default(self) -> int:
         return self._add(("", DEFAULT_NAME), self.material_type(DEFAULT_NAME))
+
+    def white(self) -> int:
+        """The material of a mesh whose file brings vertex colours and no
+        materials: white, so that the colours are its colours."""
+        return self._add(("", WHITE_NAME), self.material_type(WHITE_NAME, (1.0,) * 3, (1.0,) * 3))
 
     def faces(self, file: str, path: str, mesh: PlacedMesh) -> np.ndarray:
         """(T,) int32 material indices of the mesh's faces."""
@@ -89,7 +107,7 @@ class FileMaterials:
             for name, m in library.materials.items():
                 defined.setdefault(name, (library_file, m))
         lookup = np.empty(len(mesh.file.material_names) + 1, np.int32)
-        lookup[-1] = self.default()  # faces before any usemtl (index -1)
+        lookup[-1] = -1  # faces before any usemtl: the default, if any face has none
         for k, (name, line) in enumerate(zip(mesh.file.material_names, mesh.file.material_lines,
                                              strict=True)):
             found = defined.get(name)
@@ -99,33 +117,56 @@ class FileMaterials:
                               f"({_listed(libraries)}); its faces render in the default material",
                     lambda n, where=where: f"{where}: and {n:,} more usemtl names with no such "
                                            "material (their faces render in the default material)")
-                lookup[k] = lookup[-1]
+                lookup[k] = -1  # the default material
                 continue
             library_file, m = found
             key = (library_file, name)
             if key not in self._index:
-                # illum 0 draws its colour unlit, and no texture (spec): none read
-                texture = self._texture(library_file, m.map_kd, m.map_kd_line, path) \
-                    if m.map_kd and m.illum != 0 else -1
-                self._add(key, self.material_type(f"{library_file}:{name}", **m.phong(),
-                                                  texture=texture))
+                phong, maps = self._mtl_maps(library_file, m, path)
+                self._add(key, self.material_type(f"{library_file}:{name}", **phong, maps=maps))
             lookup[k] = self._index[key]
-        return _per_face(lookup, mesh)
+        return self._per_face(lookup, mesh)
+
+    def _mtl_maps(self, library_file: str, m, path: str) -> tuple[dict, tuple]:
+        """The Phong keys and texture maps of an MTL material; a map whose
+        texture cannot be used is left out (a warning), and an emission map
+        so left out takes the emission with it: the map says where the
+        surface glows, and Ke alone would light all of it."""
+        phong = m.phong()
+        if m.illum == 0:  # illum 0 draws its colour unlit, and no map (spec)
+            return phong, ()
+        maps = []
+        for slot, ref in m.maps.items():
+            index = self._texture(library_file, ref, path)
+            if index >= 0:
+                maps.append((slot, TextureMap(index, ref.transform, ref.channel)))
+            elif slot == "emission":
+                phong["emission"] = (0.0, 0.0, 0.0)
+        return phong, _in_slot_order(maps)
 
     def _brought(self, file: str, path: str, mesh: PlacedMesh) -> np.ndarray:
         """(T,) int32 material indices of a mesh whose file brings its
-        materials (glTF): each added once per file, its texture too."""
+        materials (glTF): each added once per file, its textures too."""
         lookup = np.empty(len(mesh.file.materials) + 1, np.int32)
-        lookup[-1] = self.default()  # primitives without a material (index -1)
+        lookup[-1] = -1  # primitives without a material: the default, if there are any
         for k, m in enumerate(mesh.file.materials):
             key = (file, m.name)
             if key not in self._index:
-                texture = -1 if m.texture is None else self._brought_texture(file, m, path)
-                self._add(key, self.material_type(f"{file}:{m.name}",
-                                                  **self._in_range(m, file, path),
-                                                  texture=texture))
+                phong = self._in_range(m, file, path)
+                maps = []
+                for slot, texture in m.maps:
+                    index = self._brought_texture(file, texture, f"{display(m.name)} "
+                                                  f"{without_map(slot)}", path)
+                    if index >= 0:
+                        maps.append((slot, TextureMap(index, texture.transform,
+                                                      texture.channel)))
+                    elif slot == "emission":  # as for MTL: the map masks the factor
+                        phong["emission"] = (0.0, 0.0, 0.0)
+                self._add(key, self.material_type(f"{file}:{m.name}", **phong,
+                                                  maps=_in_slot_order(maps),
+                                                  roughness=m.roughness))
             lookup[k] = self._index[key]
-        return _per_face(lookup, mesh)
+        return self._per_face(lookup, mesh)
 
     def _in_range(self, material, file: str, path: str) -> dict:
         """Its Phong keys, the emission clamped to [0, MAX_COLOUR] (glTF's
@@ -143,19 +184,19 @@ class FileMaterials:
     def _more_colours(self, n: int) -> str:
         return f"{self.reader.source}: and {n:,} more materials whose emission was clamped"
 
-    def _brought_texture(self, file: str, material, path: str) -> int:
-        """The index of the texture of a material a mesh file brings (its
-        image's bytes, read by the file's reader under the scene's read
-        policy), or -1 with a warning, as for `map_Kd`."""
-        key = f"{file}#{material.texture_name}"  # an image several materials share: once
+    def _brought_texture(self, file: str, texture, consequence: str, path: str) -> int:
+        """The index of a texture a mesh file's material names (its image's
+        bytes, read by the file's reader under the scene's read policy), or
+        -1 with a warning, as for an MTL map."""
+        key = f"{file}#{texture.key}"  # an image several materials share: once
         if key not in self._texture_index:
             index = -1
-            where = f"{self.reader.source}: {path}.file: {display(file)}: {material.texture_name}"
+            where = f"{self.reader.source}: {path}.file: {display(file)}: {texture.name}"
             try:
-                index = self._register(decode(material.texture, key, where))
+                index = self._register(decode(texture.image, key, where))
             except TextureError as exc:
-                self._warnings.add("texture", f"{where}: {exc}; {display(material.name)} renders "
-                                              "untextured", self._more_textures)
+                self._warnings.add("texture", f"{where}: {exc}; {consequence}",
+                                   self._more_textures)
             self._texture_index[key] = index
         return self._texture_index[key]
 
@@ -168,22 +209,24 @@ class FileMaterials:
         self._textures.append(texture)
         return len(self._textures) - 1
 
-    def _texture(self, library_file: str, file: str, line: int, path: str) -> int:
-        """The index of the texture `file` (relative to the library's folder)
-        names, or -1 (with a warning) when it cannot be read or its header
-        is unusable. Its pixels are decoded when a render needs them."""
+    def _texture(self, library_file: str, ref, path: str) -> int:
+        """The index of the texture an MTL map names (its file relative to
+        the library's folder), or -1 (with a warning) when it cannot be read
+        or its header is unusable. Its pixels are decoded when a render
+        needs them."""
         texture_file = str(PurePosixPath(library_file.replace("\\", "/")).parent /
-                           file.replace("\\", "/"))
+                           ref.file.replace("\\", "/"))
         if texture_file not in self._texture_index:
             index = -1
-            where = (f"{self.reader.source}: {path}.file: {display(library_file)}: line {line}: "
-                     f"map_Kd {quoted(file)}")
+            where = (f"{self.reader.source}: {path}.file: {display(library_file)}: line "
+                     f"{ref.line}: {ref.statement} {quoted(ref.file)}")
             try:
                 data = self.reader.read_file(texture_file, f"{path}.file")
                 index = self._register(decode(data, texture_file, where))
             except SceneError as exc:
-                self._warnings.add("texture", f"{exc}; {display(library_file)}: line {line}: "
-                                              "map_Kd is ignored", self._more_textures)
+                self._warnings.add("texture", f"{exc}; {display(library_file)}: line "
+                                              f"{ref.line}: {ref.statement} is ignored",
+                                   self._more_textures)
             except TextureError as exc:
                 self._warnings.add("texture", f"{where}: {exc}; ignored", self._more_textures)
             self._texture_index[texture_file] = index
@@ -212,11 +255,22 @@ class FileMaterials:
         return library
 
 
-def _per_face(lookup: np.ndarray, mesh: PlacedMesh) -> np.ndarray:
-    """(T,) the material index of each face: `lookup` of its file's material
-    index, whose last entry serves the faces without one (-1)."""
-    return lookup[mesh.face_material if mesh.face_material is not None else
-                  np.full(len(mesh.corners), -1)]
+    def _per_face(self, lookup: np.ndarray, mesh: PlacedMesh) -> np.ndarray:
+        """(T,) the material index of each face: `lookup` of its file's
+        material index, whose last entry serves the faces without one (-1);
+        -1 in `lookup` is the default material, added to the table only
+        when some face takes it (so the `material` pass's ids are the
+        table's, with no entry no face uses)."""
+        faces = lookup[mesh.face_material if mesh.face_material is not None else
+                       np.full(len(mesh.corners), -1)]
+        bare = faces < 0
+        if bare.any():
+            faces[bare] = self.default()
+        return faces
+
+
+def _in_slot_order(maps: list) -> tuple:
+    return tuple(sorted(maps, key=lambda item: MAP_SLOTS.index(item[0])))
 
 
 def _listed(libraries: dict, shown: int = 3) -> str:

@@ -30,6 +30,34 @@ class Camera:
     fitted: bool = False  # placed by camera.fit (its range errors say so)
 
 
+# The material parameters a texture may give (docs/scene-format.md,
+# "Textures"), in the order the kernels' pr_material holds their maps.
+MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission")
+COLOUR_SLOTS = ("diffuse", "ambient", "specular", "emission")  # sRGB; shininess is data
+# A scalar map's channel: 0..3 of the texel (r, g, b, a), or its luminance.
+CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "l": 4}
+IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TextureMap:
+    """One texture applied to one material parameter: which texture, the
+    affine map of the hit's texture coordinates into it (u' = a u + b v +
+    c, v' = d u + e v + f, in this renderer's convention, v up), and for a
+    scalar map the channel it reads."""
+
+    texture: int                       # index into Scene.textures
+    transform: tuple[float, ...] = IDENTITY_UV  # (a, b, c, d, e, f)
+    channel: str = "l"                 # scalar maps (shininess): a key of CHANNELS
+
+    @property
+    def moves_whole(self) -> bool:
+        """Whether moving coordinates by whole numbers moves its lookup by
+        whole numbers too (an integer matrix: the texture wraps alike)."""
+        a, b, _, d, e, _ = self.transform
+        return all(float(x).is_integer() for x in (a, b, d, e))
+
+
 @dataclass(frozen=True)
 class Material:
     name: str
@@ -38,7 +66,20 @@ class Material:
     specular: Vec3 = (0.0, 0.0, 0.0)
     shininess: float = 1.0
     emission: Vec3 = (0.0, 0.0, 0.0)
-    texture: int = -1  # index into Scene.textures (MTL map_Kd), -1 for none
+    # (slot, map) for each parameter a texture gives, slots of MAP_SLOTS
+    maps: tuple[tuple[str, TextureMap], ...] = ()
+    # glTF: the roughnessFactor, which a shininess map's value multiplies
+    # before the Walter mapping to n; None (MTL): the map multiplies n itself
+    roughness: float | None = None
+
+    def map(self, slot: str) -> TextureMap | None:
+        return dict(self.maps).get(slot)
+
+    @property
+    def texture(self) -> int:
+        """The diffuse texture's index into Scene.textures, -1 for none."""
+        diffuse = self.map("diffuse")
+        return -1 if diffuse is None else diffuse.texture
 
 
 @dataclass(frozen=True)
@@ -97,6 +138,11 @@ class Mesh:
     # (T, 2) whole numbers each face's texcoords were moved by (meshes/load.py):
     # texcoords + texcoord_shift are the file's, which the uv pass gives.
     texcoord_shift: Any = None
+    # (T,) bool: faces shaded flat in a mesh with normals (PlacedMesh.flat)
+    flat_faces: Any = None
+    # (T, 3, 4) linear RGBA vertex colours per corner (white where the file
+    # gives none), None without: they multiply kd (and ka)
+    colours: Any = None
 
     @property
     def shaded_smooth(self) -> bool:
@@ -123,7 +169,7 @@ class Mesh:
         digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
                                  digest_size=16)
         for array in (self.corners, self.normals, self.face_material, self.texcoords,
-                      self.texcoord_shift):
+                      self.texcoord_shift, self.flat_faces, self.colours):
             if array is not None:
                 array = np.ascontiguousarray(array)
                 digest.update(f"{array.dtype}{array.shape}".encode())

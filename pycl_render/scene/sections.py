@@ -20,6 +20,7 @@ from .access import SceneFiles
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .file_materials import FileMaterials
 from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds
+from .mesh_files import MeshFiles
 from .model import (
     Camera,
     Light,
@@ -44,6 +45,7 @@ class SceneReader(KeyReads):
         super().__init__(source)
         self.base_dir = base_dir
         self.files = SceneFiles(self, base_dir, policy)
+        self.mesh_files = MeshFiles(self)
 
     def read_file(self, file: str, path: str) -> bytes:
         """The bytes of the file a scene names at key `path` (SceneFiles.read)."""
@@ -162,7 +164,9 @@ class SceneReader(KeyReads):
             "mesh": ("type", "file", "smooth", "transform", "material"),
         }
         out = []
-        for path, kind, t in self.typed_tables(value, "objects", keys):
+        tables = list(self.typed_tables(value, "objects", keys))
+        self.mesh_files.plan([(path, t) for path, kind, t in tables if kind == "mesh"])
+        for path, kind, t in tables:
             if kind == "mesh" and "material" not in t:  # its file may bring materials
                 out.append(self.mesh(t, path, None))
                 continue
@@ -208,8 +212,7 @@ class SceneReader(KeyReads):
         """A mesh object; `material` None when the scene names none (the
         file's materials then apply, and the default where it has none)."""
         from ..meshes.arrays import MeshError  # mesh parsing is only needed by mesh scenes
-        from ..meshes.formats import peak_bytes_per_file_byte
-        from ..meshes.load import load_mesh
+        from ..meshes.load import place_mesh
 
         file = self.require(t, "file", path)
         if not isinstance(file, str) or not file:
@@ -217,31 +220,40 @@ class SceneReader(KeyReads):
         smooth = self.smooth(t.get("smooth"), f"{path}.smooth")
         transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
-        peak = peak_bytes_per_file_byte(file)
-        data = self.files.read_mesh(file, f"{path}.file", peak)
+        parsed = self.mesh_files.parsed(file, path)  # read once, however many objects name it
         try:
-            mesh = load_mesh(full, transform, smooth, data,
-                             self.files.sibling_reader(file, len(data), peak))
+            mesh = place_mesh(parsed, display(full.name), transform, smooth)
         except MeshError as exc:
             raise self.fail(f"{path}.file", str(exc)) from None
         where = f"{self.source}: {path}.file: {display(file)}"
+        warn = self.mesh_files.warn
         if mesh.dropped:
-            self.warnings.append(f"{where}: dropped {mesh.dropped} degenerate "
-                                 f"face{'s' if mesh.dropped != 1 else ''}")
+            warn(file, where, f"dropped {mesh.dropped} degenerate "
+                              f"face{'s' if mesh.dropped != 1 else ''}")
         if mesh.file.free_form:
             kinds = ", ".join(sorted(mesh.file.free_form))
-            self.warnings.append(f"{where}: {sum(mesh.file.free_form.values())} free-form "
-                                 f"geometry statements ({kinds}) ignored: only polygons render")
-        self.warnings += [f"{where}: {w}" for w in mesh.warnings]
+            warn(file, where, f"{sum(mesh.file.free_form.values())} free-form geometry "
+                              f"statements ({kinds}) ignored: only polygons render")
+        for warning in mesh.warnings:
+            warn(file, where, warning)
         face_material = None
-        if material is None:
-            if not mesh.file.material_names:
+        if material is None and not mesh.file.material_names:
+            if mesh.colours is None:
                 raise self.fail(f"{path}.material", "missing required key (its file brings no "
                                                     f"materials: {_no_materials(file)})")
+            material = self.file_materials.white()  # its vertex colours colour it
+        elif material is None:
             face_material = self.file_materials.faces(file, path, mesh)
-            material = self.file_materials.default()
+            material = int(face_material[0])  # unused: every face has its own
+        texcoords, shift = mesh.texcoords, mesh.texcoord_shift
+        if texcoords is not None and face_material is not None:
+            unmoved = self.file_materials.unmoved_faces(face_material)
+            if unmoved.any():  # back to the file's: whole numbers, so exactly
+                texcoords, shift = texcoords.copy(), shift.copy()
+                texcoords[unmoved] += shift[unmoved, None]
+                shift[unmoved] = 0.0
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
-                    mesh.texcoords, len(mesh.file.positions), mesh.texcoord_shift)
+                    texcoords, len(mesh.file.positions), shift, mesh.flat, mesh.colours)
 
     def fitted(self, camera: Camera, objects: tuple, render: RenderSettings) -> Camera:
         bounds = scene_bounds(objects)
@@ -250,7 +262,7 @@ class SceneReader(KeyReads):
         # fit keeps the view direction and up: check them as check_frame would,
         # before they are used.
         self.check_camera(camera, "camera.fit: ")
-        fitted = fit_camera(camera, bounds, render.width, render.height, self.fit_margin)
+        fitted = fit_camera(camera, objects, render.width, render.height, self.fit_margin)
         if not all(map(math.isfinite, fitted.position)):
             raise self.fail("camera.fit", "placed the camera beyond the double range "
                                           "(the scene's bounds are too large to frame)")

@@ -38,6 +38,7 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
         entry["bounds"] = [_vec(bounds[0]), _vec(bounds[1])]
     if isinstance(obj, (Sphere, Plane, Triangle)):
         entry["materials"] = {scene.materials[obj.material].name: 1}
+        entry["material_ids"] = {obj.material: 1}
         entry["triangles"] = 1 if isinstance(obj, Triangle) else 0
         return entry
     assert isinstance(obj, Mesh)
@@ -46,7 +47,8 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
                  vertices=obj.vertices,
                  shading="smooth" if obj.shaded_smooth else "flat",
                  texcoords=obj.texcoords is not None,
-                 materials={scene.materials[k].name: n for k, n in sorted(counts.items())})
+                 materials={scene.materials[k].name: n for k, n in sorted(counts.items())},
+                 material_ids=dict(sorted(counts.items())))
     return entry
 
 
@@ -70,6 +72,7 @@ def scene_info(scene: Scene) -> dict[str, Any]:
                   "vertices": sum(o.get("vertices", 0) for o in objects),
                   "bounds": None if bounds is None else [_vec(bounds[0]), _vec(bounds[1])],
                   "materials": len(scene.materials), "lights": len(scene.lights)},
+        "materials": [m.name for m in scene.materials],  # the table: the material pass's ids
         "device_bytes": estimate.device_bytes, "host_bytes": estimate.host_bytes,
         "features": _features(features),
         "samples": scene.render.samples,
@@ -107,9 +110,10 @@ def format_info(info: dict[str, Any]) -> list[str]:
                      f"{o['shading']}{', texture coordinates' if o['texcoords'] else ''}")
         lines.append(head)
         lines.append(f"    bounds     {_box(o.get('bounds'))}")
-        named = list(o["materials"].items())
-        mats = ", ".join(f"{display(name)} ({n:,} faces)" if o["type"] == "mesh" else
-                         display(name) for name, n in named[:MATERIALS_LISTED])
+        # By their index in the material table: the `material` pass's ids
+        named = [(k, info["materials"][int(k)], n) for k, n in o["material_ids"].items()]
+        mats = ", ".join(f"[{k}] {display(name)} ({n:,} faces)" if o["type"] == "mesh" else
+                         f"[{k}] {display(name)}" for k, name, n in named[:MATERIALS_LISTED])
         if len(named) > MATERIALS_LISTED:
             mats += f", and {len(named) - MATERIALS_LISTED:,} more"
         lines.append(f"    materials  {mats}")

@@ -14,6 +14,7 @@ import json
 import os
 import struct
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import plyfile
@@ -164,6 +165,17 @@ def test_ply_normals_are_read_and_float_columns_keep_their_precision():
         np.testing.assert_array_equal(got.positions, f32(ICO.positions))  # ASCII too
         np.testing.assert_array_equal(got.normals, f32(normals))
         np.testing.assert_array_equal(got.face_normals, got.faces)
+
+
+@pytest.mark.parametrize("size", [1e-200, 1e300])
+def test_ply_normals_of_extreme_size_keep_their_direction(size):
+    # Finite doubles whose squared length leaves the range: scaled exactly
+    # first, they shade as unit normals would (they were dropped to flat).
+    unit = ICO.positions / np.linalg.norm(ICO.positions, axis=1, keepdims=True)
+    data = ply_bytes(ICO.positions, ICO.faces, "binary_little_endian", "double", unit * size)
+    mesh = load.load_mesh(Path("n.ply"), Transform(), None, data)
+    assert mesh.shading == "file"
+    np.testing.assert_allclose(mesh.normals, unit[ICO.faces], atol=1e-12)
 
 
 @pytest.mark.parametrize("binary", [False, True])
@@ -334,14 +346,34 @@ def test_an_image_several_materials_share_is_read_once():
     assert asked == ["crate.png"]
 
 
-def test_primitives_without_texcoords_beside_some_with_are_said():
-    doc, blob = ico_gltf(texcoords=np.zeros((len(ICO.positions), 2)))
+def _half_bare(**attributes):
+    """The icosphere twice: one primitive with `attributes`, one with POSITION alone."""
+    doc, blob = ico_gltf(**attributes)
     primitives = doc["meshes"][0]["primitives"]
     bare = {**primitives[0], "attributes": {"POSITION": primitives[0]["attributes"]["POSITION"]}}
     primitives.append(bare)
+    return doc, blob
+
+
+def test_a_primitive_without_texcoords_or_normals_loses_them_alone():
+    uv = np.random.default_rng(1).random((len(ICO.positions), 2))
+    doc, blob = _half_bare(texcoords=uv, normals=f32(ICO.positions))
     m = gltf.parse(glb(doc, blob), "half.glb")
-    assert len(m.texcoords) == 0
-    assert any("some primitives have no TEXCOORD_0" in w for w in m.warnings), m.warnings
+    first, second = np.arange(len(ICO.faces)), len(ICO.faces) + np.arange(len(ICO.faces))
+    assert (m.face_texcoords[first] >= 0).all() and (m.face_texcoords[second] == -1).all()
+    assert (m.face_normals[first] >= 0).all() and (m.face_normals[second] == -1).all()
+    np.testing.assert_allclose(m.texcoords[m.face_texcoords[first]][..., 1],
+                               1.0 - f32(uv)[ICO.faces][..., 1])
+    assert not any("TEXCOORD" in w or "NORMAL" in w for w in m.warnings), m.warnings
+    # Placed: the first primitive's faces textured and smooth, the second's flat.
+    placed = load.load_mesh(Path("half.glb"), Transform(), None, glb(doc, blob))
+    assert placed.texcoords is not None and placed.flat is not None
+    assert not placed.flat[first].any() and placed.flat[second].all()
+    np.testing.assert_allclose(np.abs(placed.texcoords[second]), 0.0)
+    smooth = placed.normals[first]
+    np.testing.assert_allclose(smooth, f32(ICO.positions)[ICO.faces] /
+                               np.linalg.norm(f32(ICO.positions)[ICO.faces], axis=2,
+                                              keepdims=True), atol=1e-6)
 
 
 def test_through_obj_build_the_formats_give_the_same_mesh():
@@ -375,6 +407,16 @@ def test_the_stanford_bunny_reads_as_plyfile_reads_it():
         np.testing.assert_array_equal(binary.positions, parsed.positions)
         np.testing.assert_array_equal(binary.faces, parsed.faces)
     assert len(parsed.faces) == 946
+
+
+@pytest.mark.parametrize("wrap", [lambda d: b"\xef\xbb\xbf" + d, lambda d: d + b"\0" * 300,
+                                  lambda d: b"\xef\xbb\xbf" + d + b"\n\0\0"])
+def test_ascii_stl_with_a_byte_order_mark_or_nul_padding_is_ascii(wrap):
+    # As trimesh reads them; they were taken for binary STL "cut short".
+    plain = stl.parse(stl_ascii(corners(ICO)), "p.stl")
+    got = stl.parse(wrap(stl_ascii(corners(ICO))), "w.stl")
+    np.testing.assert_array_equal(corners(got), corners(plain))
+    assert got.warnings == ()
 
 
 def test_an_stl_part_reads_the_same_in_ascii_and_binary():
@@ -459,14 +501,42 @@ def test_hostile_ply_files_name_their_problem(data, error):
     assert str(caught.value).startswith("h.ply: ") and "\n" not in str(caught.value)
 
 
-def test_ply_colours_are_ignored_with_a_warning():
+PLY_TRIANGLE = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian"])
+def test_a_ply_element_of_rows_without_properties_takes_no_bytes(fmt):
+    extra = "element empty 1000000000\n"  # the grammar allows it
+    data = ply_bytes(ICO.positions, ICO.faces, fmt, header_extra=extra)
+    np.testing.assert_array_equal(ply.parse(data, "e.ply").faces, ICO.faces)
+
+
+def test_ascii_ply_with_cr_line_ends_keeps_its_numbers_apart():
+    # CR alone ends a line: the numbers of adjacent lines must not fuse
+    # ('0.0' and '0.875' read as '0.00.875', '2\r3' as 23).
+    data = PLY_TRIANGLE.replace("\n", "\r").replace("1 0 0", "1 0 0.875")
+    parsed = ply.parse(data.encode(), "cr.ply")
+    np.testing.assert_array_equal(parsed.positions, [[0, 0, 0], [1, 0, 0.875], [0, 1, 0]])
+
+
+def test_an_ascii_ply_index_past_int64_is_named_as_written():
+    data = PLY_TRIANGLE.replace("3 0 1 2", "3 0 1 1e20").encode()
+    with pytest.raises(MeshError, match=r"face 0: vertex index 1e\+20 out of range \(0..2\)"):
+        ply.parse(data, "big.ply")
+
+
+def test_ply_vertex_colours_are_read_and_face_colours_ignored_with_a_warning():
     data = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
             b"property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
-            b"element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-            b"0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n")
+            b"element face 1\nproperty list uchar int vertex_indices\nproperty uchar red\n"
+            b"end_header\n0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2 7\n")
     parsed = ply.parse(data, "c.ply")
     np.testing.assert_array_equal(parsed.positions, SIMPLE)
-    assert "colours (blue, green, red) ignored" in parsed.warnings[0]
+    np.testing.assert_array_equal(parsed.colours, [[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 1]])
+    assert parsed.warnings == ("c.ply: face colours (red) ignored: faces take the vertex "
+                               "colours and the material",)
 
 
 @pytest.mark.parametrize("data, error", [
@@ -521,7 +591,7 @@ GLTF_CASES = {
     "bool as index": (_edit(["meshes", 0, "primitives", 0, "indices"], True),
                       "accessors index true out of range"),
     "lines only": (_edit(["meshes", 0, "primitives", 0, "mode"], 1),
-                   "no triangles to render \\(only primitives of other modes\\)"),
+                   "no triangles to render \\(only primitives of mode 1\\)"),
     "node cycle": (_edit(["nodes", 0, "children"], [0]), "node 0 is reached twice"),
     "no scenes": (_edit(["scenes"], []), "no scenes to render"),
     "bad scene": (_edit(["scene"], 3), "scenes index 3 out of range"),
@@ -540,6 +610,14 @@ GLTF_CASES = {
     "short buffer": (_edit(["buffers", 0, "byteLength"], 10 ** 9),
                      "buffer 0: byteLength 1,000,000,000, but it holds"),
     "buffers not a list": (_edit(["buffers"], 5), "'buffers' must be an array"),
+    # JSON values of the wrong type where a hashable one is used (a third
+    # round of hostile files found each as a traceback):
+    "mesh a list": (_edit(["nodes", 0, "mesh"], [0]), "node 0: 'mesh' must be an index"),
+    "mesh an object": (_edit(["nodes", 0, "mesh"], {"a": 0}), "node 0: 'mesh' must be an"),
+    "required not strings": (_edit(["extensionsRequired"], [["KHR_draco"]]),
+                             "requires the extension"),
+    "component a list": (_edit(["accessors", 0, "componentType"], [5126]),
+                         r"componentType \[5126\] is not one glTF allows"),
 }
 
 
@@ -583,8 +661,11 @@ def test_other_modes_are_skipped_with_a_warning_when_triangles_remain():
     doc, blob = _tri_gltf()
     primitive = doc["meshes"][0]["primitives"][0]
     doc["meshes"][0]["primitives"].append({**primitive, "mode": 0})
+    doc["meshes"][0]["primitives"].append({**primitive, "attributes": {}})  # mode 4, no POSITION
     m = gltf.parse(glb(doc, blob), "w.glb")
-    assert len(m.faces) == 1 and "skipped (1 of mode 0)" in m.warnings[0]
+    assert len(m.faces) == 1
+    assert m.warnings == ("w.glb: primitives skipped: only triangles with POSITION render "
+                          "(1 of mode 0, 1 without POSITION)",)
 
 
 def test_an_instanced_mesh_is_placed_once_per_node():
@@ -616,7 +697,8 @@ def test_an_unreadable_texture_is_a_warning_and_no_texture():
     doc["images"] = [{"uri": "ftp://x/tex.png"}]
     m = gltf.parse(glb(doc, blob), "t.glb")
     assert m.materials[0].texture is None
-    assert "only relative file paths" in m.warnings[0] and "renders untextured" in m.warnings[0]
+    assert len(m.warnings) == 1 and "only relative file paths" in m.warnings[0]
+    assert m.warnings[0].endswith("material 0 renders untextured")
 
 
 # --------------------------------------------------------------------------

@@ -83,7 +83,9 @@ def test_several_meshes_share_one_material_table(tmp_path):
     objects = [{"type": "mesh", "file": "cubes.obj"},
                {"type": "mesh", "file": "cubes.obj", "transform": {"translate": [0, 3, 0]}}]
     scene = load_scene(scene_file(tmp_path, objects, materials={"grey": {}}))
-    assert [m.name for m in scene.materials] == ["grey", "(default)", "cubes.mtl:red_shiny",
+    # No "(default)" entry: every face has its usemtl (the material pass's
+    # ids are the table's indices, with no entry that no face uses)
+    assert [m.name for m in scene.materials] == ["grey", "cubes.mtl:red_shiny",
                                                  "cubes.mtl:blue_matte"]
     assert np.array_equal(scene.objects[0].face_materials(), scene.objects[1].face_materials())
 
@@ -145,8 +147,8 @@ foo 1
     assert a.phong()["emission"] == (1, 0, 0) and a.phong()["diffuse"] == (0, 0, 0)  # unlit
     assert b.ns == 0 and b.illum == 5
     text = "\n".join(library.warnings)
-    for expected in ("line 4: d 0.5: transparency is not rendered", "line 5: map_Ks: only map_Kd",
-                     "line 6: map_bump", "line 7: Kd needs 1 or 3 numbers",
+    for expected in ("line 4: d 0.5: transparency is not rendered", "line 6: map_bump: not a map",
+                     "line 7: Kd needs 1 or 3 numbers",
                      "line 9: illum 7: reflection and refraction", "line 14: unknown statement"):
         assert expected in text
     assert "Tr" not in text and "illum 5" not in text and "Ni" not in text  # once per kind

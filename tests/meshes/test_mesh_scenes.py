@@ -335,7 +335,7 @@ def test_two_meshes_of_one_gltf_share_its_materials_and_texture(tmp_path):
     (tmp_path / "quad.json").write_text(json.dumps(data))
     scene = load_scene(path)
     assert len(scene.textures) == 1
-    assert [m.name for m in scene.materials] == ["(default)", "quad.glb:tiles (0)"]
+    assert [m.name for m in scene.materials] == ["quad.glb:tiles (0)"]  # no unused default
     assert (scene.objects[0].face_materials() == scene.objects[1].face_materials()).all()
 
 

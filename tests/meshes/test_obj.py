@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 import tracemalloc
+import types
 
 import numpy as np
 import pytest
@@ -499,3 +500,22 @@ def test_memory_errors_end_in_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(load, "available_host_bytes", lambda: 100)
     with pytest.raises(MeshError, match="its 1 triangles need about .* more than the"):
         load.load_mesh(path, Transform())
+
+
+def test_smooth_unset_keeps_the_vn_of_the_faces_that_have_them(tmp_path):
+    # Two groups: one whose corners all name vn, one without any (as a
+    # file exported from two objects, one of them flat, reads).
+    path = tmp_path / "groups.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0.6 0 0.8\n"
+                    "g curved\nf 1//1 2//1 3//1\ng flat\nf 1 3 4\n")
+    mesh = load.load_mesh(path, Transform())
+    assert mesh.shading == "file" and mesh.flat.tolist() == [False, True]
+    np.testing.assert_allclose(mesh.normals[0], [[0.6, 0, 0.8]] * 3)
+    np.testing.assert_allclose(mesh.normals[1], [[0, 0, 1]] * 3)  # its face's, unused
+    # The renderers see the flat face as flat: no vertex-normal index.
+    from pycl_render.scene.arrays import scene_triangles
+    from pycl_render.scene.model import Mesh
+    scene_mesh = Mesh(path, 0, None, Transform(), mesh.corners, mesh.normals,
+                      flat_faces=mesh.flat)
+    scene = types.SimpleNamespace(objects=(scene_mesh,))
+    assert scene_triangles(scene)[2].tolist() == [0, -1]

@@ -224,7 +224,8 @@ def test_every_16_bit_layout_is_rounded_to_8_bits(channels, interlaced):
     want = np.rint(deep.astype(np.float64) * 255 / 65535).astype(np.uint8)
     colour = want[..., :3] if channels >= 3 else np.repeat(want[..., :1], 3, axis=2)
     np.testing.assert_array_equal(texels[..., :3], colour)
-    assert (texels[..., 3] == 255).all()  # alpha is ignored
+    alpha = want[..., -1] if channels in (2, 4) else 255  # kept, rounded alike (alpha maps)
+    np.testing.assert_array_equal(texels[..., 3], np.broadcast_to(alpha, texels.shape[:2]))
     eight = decode(_png(deep.astype(np.uint8), interlaced), "eight.png").texels
     np.testing.assert_array_equal(eight[..., 0], deep[..., 0].astype(np.uint8))
 

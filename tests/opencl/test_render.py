@@ -52,9 +52,9 @@ def test_timeline_lists_every_launch_and_copy(renderer):
     result = renderer.render(scene)
     ops = result.timeline
     kinds = [op.kind for op in ops]
-    # 13 scene buffers up (packing.kernel_arrays), counters zeroed, 4 passes of two
+    # 15 scene buffers up (packing.kernel_arrays), counters zeroed, 4 passes of two
     # kernels, image and counts down.
-    assert kinds == ["upload"] * 14 + ["kernel"] * 8 + ["download"] * 2
+    assert kinds == ["upload"] * 16 + ["kernel"] * 8 + ["download"] * 2
     assert [op.name for op in ops if op.kind == "kernel"] == ["pr_trace_primary", "pr_shade"] * 4
     lanes = result.features.lanes
     padded = -(-20 // 4) * 4 * -(-10 // (lanes // 4)) * (lanes // 4)
@@ -89,7 +89,7 @@ def test_frames_of_the_same_objects_upload_only_what_changed(renderer):
     moved = scene_from_dict(data, base_dir=SCENES)
     result = renderer.render(moved)
     assert [op.name for op in result.timeline if op.kind == "upload"] == [
-        "frame", "materials", "lights", "shadow-ray counters"]
+        "frame", "materials", "lights", "texmaps", "shadow-ray counters"]  # maps go with them
     assert result.accel_s == 0.0
     fresh = Renderer(renderer.device).render(moved)
     np.testing.assert_array_equal(result.image, fresh.image)

@@ -1,10 +1,10 @@
 """Every program variant stays buildable: the kernels are
 built with warnings as errors (-Werror) on a PoCL device for a covering
-array of strength 3 over the 19 build choices (features.VARIANT_FLAGS):
+array of strength 3 over the 22 build choices (features.VARIANT_FLAGS):
 every combination of values of any three choices appears in some build.
 A flag interaction that breaks a build takes code under one #if that uses
 a name only another declares, or a variable set under one and read under
-two others: three choices at a time catch both. All 142,080 reachable
+two others: three choices at a time catch both. All 879,360 reachable
 variants are compiled by scripts/check_variants.py (clang's OpenCL front
 end, the one PoCL runs, with -Werror: 698 s on 2 cores with clang 15 for
 the 35,520 of the packets path before the passes doubled them), too long
@@ -61,7 +61,7 @@ ROWS = covering_array()
 
 
 def test_the_array_covers_every_triple_of_choices():
-    assert len(UNIVERSE) == 142080 and len(ROWS) <= 40
+    assert len(UNIVERSE) == 879360 and len(ROWS) <= 40
     covered = np.zeros_like(reachable_triples())
     covered[np.arange(len(COLUMNS))[None], _codes(ROWS)] = True
     assert (covered == reachable_triples()).all()  # all 8 of free choices; fewer where tied

@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
+import types
 
 import numpy as np
 import pytest
@@ -15,7 +18,7 @@ from pycl_render.errors import SceneError
 from pycl_render.reference.renderer import render_reference
 from pycl_render.scene.arrays import camera_basis
 from pycl_render.scene.framing import fit_camera, scene_bounds
-from pycl_render.tools.info import scene_info
+from pycl_render.tools.info import format_info, scene_info
 
 
 def figure_obj(path, z_up: bool) -> None:
@@ -48,6 +51,9 @@ def test_info_gives_bounds_counts_materials_memory_and_features(tmp_path):
     info = scene_info(load_scene(mesh_scene(tmp_path, z_up=False)))
     mesh, sphere, plane = info["objects"]
     assert mesh["triangles"] == 12 and mesh["vertices"] == 8 and mesh["materials"] == {"m": 12}
+    # The material table by index, as the material pass numbers it
+    assert info["materials"] == ["m"] and mesh["material_ids"] == {0: 12}
+    assert "    materials  [0] m (12 faces)" in format_info(info)
     np.testing.assert_allclose(mesh["bounds"], [[-0.2, 0, -0.2], [0.2, 2, 0.2]])
     np.testing.assert_allclose(sphere["bounds"], [[1.5, 0, -0.5], [2.5, 1, 0.5]])
     assert "bounds" not in plane and "hint" not in mesh
@@ -103,32 +109,38 @@ def test_camera_fit_keeps_the_direction_and_frames_the_bounds(tmp_path):
     np.testing.assert_allclose(cam.look_at, (lo + hi) / 2)
     direction = np.subtract(cam.look_at, cam.position)
     np.testing.assert_allclose(direction / np.linalg.norm(direction), -np.array([1, 0.5, 1]) / 1.5)
-    # Every corner of the bounds projects inside the image.
+    # Every vertex and the sphere's silhouette project inside the image, and
+    # tightly: the outermost touches the margin (not the bounding sphere's
+    # loose fit, which left a model at 55-65% of the frame).
+    assert frame_fill(scene) == pytest.approx(0.95, rel=1e-9)
+
+
+def frame_fill(scene) -> float:
+    """How far out the scene's geometry reaches in its frame: 1 at the
+    frame's edge, for mesh vertices and spheres' silhouettes (whose tangent
+    planes through the eye along each axis are at atan2(|X|, Z) + asin(r / d))."""
     eye, forward, right, up = camera_basis(scene)
-    extremes = []
-    for i in range(8):
-        corner = np.where([(i >> k) & 1 for k in range(3)], hi, lo)
-        v = corner - eye
-        depth = v @ forward
-        x, y = (v @ right) / (right @ right) / depth, (v @ up) / (up @ up) / depth
-        assert depth > 0 and abs(x) <= 0.95 + 1e-12 and abs(y) <= 0.95 + 1e-12
-        extremes.append(max(abs(x), abs(y)))
-    # And tightly: the outermost corner touches the margin (not the bounding
-    # sphere's loose fit, which left a model at 55-65% of the frame).
-    assert max(extremes) == pytest.approx(0.95)
+    half = (np.linalg.norm(right), np.linalg.norm(up))
+    basis = np.stack([right / half[0], up / half[1], forward], axis=1)
+    fill = 0.0
+    for obj in scene.objects:
+        if hasattr(obj, "corners"):
+            x, y, z = ((obj.corners.reshape(-1, 3) - eye) @ basis).T
+            assert (z > 0).all()
+            fill = max(fill, float(np.max(np.maximum(abs(x) / z / half[0], abs(y) / z / half[1]))))
+        elif hasattr(obj, "radius"):
+            x, y, z = (np.asarray(obj.center) - eye) @ basis
+            for side, h in ((x, half[0]), (y, half[1])):
+                angle = math.atan2(abs(side), z) + math.asin(obj.radius / math.hypot(side, z))
+                fill = max(fill, math.tan(angle) / h)
+    return fill
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.2])
 def test_camera_fit_margin(tmp_path, margin):
     scene = load_scene(mesh_scene(tmp_path, z_up=False, position=[3, 2, 5], look_at=[0, 1, 0],
                                   fit=True, fit_margin=margin))
-    eye, forward, right, up = camera_basis(scene)
-    lo, hi = scene_bounds(scene.objects)
-    corners = np.array([np.where([(i >> k) & 1 for k in range(3)], hi, lo) for i in range(8)])
-    v = corners - eye
-    depth = v @ forward
-    x, y = (v @ right) / (right @ right) / depth, (v @ up) / (up @ up) / depth
-    assert np.max(np.maximum(abs(x), abs(y))) == pytest.approx(1 - margin)
+    assert frame_fill(scene) == pytest.approx(1 - margin, rel=1e-9)
 
 
 def test_a_fitted_view_shows_all_of_a_far_object():
@@ -180,13 +192,55 @@ def test_a_fit_past_the_fp32_range_says_fit_did_it():
 def test_fit_camera_uses_the_narrower_field_of_view():
     from pycl_render.scene.model import Camera
 
-    bounds = (np.array([-1.0, -1, -1]), np.array([1.0, 1, 1]))
-    wide = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 400, 100)
-    tall = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), bounds, 100, 400)
+    cube = [types.SimpleNamespace(corners=np.array(list(itertools.product([-1.0, 1.0],
+                                                                         repeat=3))))]
+    wide = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), cube, 400, 100)
+    tall = fit_camera(Camera((0, 0, 10), (0, 0, 0), fov=60), cube, 100, 400)
     # 60 degrees vertical is the narrower view when wide; when tall, the horizontal one is.
     # The box's near face (z = 1) fills the height, less the 5% margin.
     assert wide.position[2] == pytest.approx(1 + 1 / (np.tan(np.radians(30)) * 0.95))
     assert tall.position[2] > wide.position[2]
+
+
+@pytest.mark.parametrize("margin", [0.05, 0.2])
+def test_camera_fit_frames_a_sphere_by_its_silhouette(margin):
+    # The silhouette touches the margin: the sphere fills 1 - margin of the
+    # frame's height (its bounds' corners left it at 72 % with 5 %).
+    data = {"render": {"width": 81, "height": 121},
+            "camera": {"position": [0, 0, 7], "look_at": [0.3, 0.2, 0], "fit": True,
+                       "fit_margin": margin, "fov": 50},
+            "materials": {"m": {"emission": [1, 1, 1], "diffuse": [0, 0, 0]}},
+            "objects": [{"type": "sphere", "center": [1, 2, 3], "radius": 1.5,
+                         "material": "m"}]}
+    scene = scene_from_dict(data, source="fit.json")
+    eye = np.asarray(scene.camera.position)
+    centre = np.array([1.0, 2.0, 3.0])
+    # The half-angle the sphere subtends, against the frame's, less the margin
+    # (on the narrower axis, the width here).
+    seen = math.asin(1.5 / np.linalg.norm(centre - eye))
+    half_w = math.atan(math.tan(math.radians(25)) * 81 / 121 * (1 - margin))
+    assert seen == pytest.approx(half_w, rel=1e-9)
+    image = render_reference(scene)
+    columns = np.flatnonzero(image.sum(axis=(0, 2)) > 0)
+    assert (columns[-1] - columns[0] + 1) / 81 == pytest.approx(1 - margin, abs=2 / 81)
+
+
+def test_camera_fit_frames_the_vertices_not_the_bounds(tmp_path):
+    # An octahedron: its bounds' corners lie far outside it.
+    (tmp_path / "octa.obj").write_text(
+        "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n"
+        "f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n")
+    data = {"render": {"width": 64, "height": 48},
+            "camera": {"position": [2, 1.5, 3], "look_at": [0, 0, 0], "fit": True},
+            "materials": {"m": {}}, "objects": [{"type": "mesh", "file": "octa.obj",
+                                                  "material": "m"}]}
+    (tmp_path / "s.json").write_text(json.dumps(data))
+    scene = load_scene(tmp_path / "s.json")
+    eye, forward, right, up = camera_basis(scene)
+    v = scene.objects[0].corners.reshape(-1, 3) - eye
+    depth = v @ forward
+    x, y = (v @ right) / (right @ right) / depth, (v @ up) / (up @ up) / depth
+    assert np.max(np.maximum(abs(x), abs(y))) == pytest.approx(0.95, rel=1e-12)
 
 
 def test_render_lines_escape_names_from_folders(tmp_path, capsys):

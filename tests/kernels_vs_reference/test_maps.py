@@ -1,0 +1,313 @@
+"""Material parameters from textures (docs/scene-format.md, "Textures"):
+MTL map_Kd, map_Ka, map_Ks, map_Ns and map_Ke with their -o, -s and
+-imfchan options; glTF's baseColorTexture, emissiveTexture, the
+metallic-roughness texture's roughness, KHR_materials_specular and
+KHR_texture_transform. Each against closed forms, and the kernels against
+the reference.
+
+Tolerances, as the colour's (test_kernels_vs_reference.py): fp64 within
+1e-9 everywhere; fp32 PSNR >= 60 dB with at most 0.1 % of pixels off by
+1/255. The closed forms use textures of one colour, where bilinear
+filtering returns that colour exactly, so that the mapped value is known
+in closed form: the reference within 1e-12, the kernels within 1e-6
+(fp32's rounding of a product of a few factors).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from conftest import fraction_off, psnr, requires_device
+
+from pycl_render import load_scene
+from pycl_render.kernel.features import OTHER_MAPS, features_for
+from pycl_render.meshes import gltf
+from pycl_render.meshes.textures import SRGB_TO_LINEAR
+from pycl_render.reference.renderer import render_reference
+
+CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
+                    [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
+QUAD_OBJ = ("mtllib quad.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+            "vt 0 0\nvt 2 0\nvt 2 2\nvt 0 2\nusemtl m\nf 1/1 2/2 3/3 4/4\n")
+
+
+def uniform(folder, name: str, rgb) -> str:
+    iio.imwrite(folder / name, np.broadcast_to(np.array(rgb, np.uint8), (2, 2, 3)).copy())
+    return name
+
+
+def quad_scene(folder, mtl: str, *, lights=True, ambient=0.0, precision="fp32", size=(40, 30)):
+    """A textured quad facing the camera, its material `mtl` (MTL lines)."""
+    (folder / "quad.mtl").write_text("newmtl m\n" + mtl + "\n")
+    (folder / "quad.obj").write_text(QUAD_OBJ)
+    data = {"render": {"width": size[0], "height": size[1], "precision": precision},
+            "camera": {"position": [0.2, -0.3, 2.4], "look_at": [0, 0, 0]},
+            "ambient": {"intensity": [ambient] * 3},
+            "lights": [{"type": "point", "position": [0.7, 0.9, 2.5]}] if lights else [],
+            "objects": [{"type": "mesh", "file": "quad.obj"}]}
+    (folder / "scene.json").write_text(json.dumps(data))
+    return load_scene(folder / "scene.json")
+
+
+def numbers(values) -> str:
+    """Floats for an MTL line, exactly (repr of Python floats)."""
+    return " ".join(repr(float(v)) for v in values)
+
+
+def quad_pixels(image):
+    """The pixels the quad covers (the background is black, the quad lit)."""
+    return image[image.sum(axis=-1) > 0]
+
+
+# --------------------------------------------------------------------------
+# Closed forms, in the reference (and in the kernels on the first device)
+
+
+def test_an_emission_map_multiplies_ke_by_its_decoded_colour(tmp_path):
+    uniform(tmp_path, "glow.png", (255, 128, 10))
+    scene = quad_scene(tmp_path, "Kd 0 0 0\nKe 2 1 0.5\nmap_Ke glow.png", lights=False)
+    want = np.array([2, 1, 0.5]) * SRGB_TO_LINEAR[[255, 128, 10]]
+    pixels = quad_pixels(render_reference(scene))
+    assert len(pixels) > 300
+    np.testing.assert_allclose(pixels, np.broadcast_to(want, pixels.shape), rtol=1e-12)
+    assert features_for(scene).maps == ("emission",) and not features_for(scene).textures
+
+
+def test_an_unreadable_emission_map_glows_nowhere_and_says_so(tmp_path):
+    scene = quad_scene(tmp_path, "Kd 0.5 0.5 0.5\nKe 1 1 1\nmap_Ke missing.png", lights=False,
+                       ambient=1.0)
+    (warning,) = scene.warnings
+    assert "missing.png: no such file" in warning and "map_Ke is ignored" in warning
+    material = next(m for m in scene.materials if m.name.endswith(":m"))
+    assert material.emission == (0.0, 0.0, 0.0) and material.maps == ()
+    pixels = quad_pixels(render_reference(scene))  # ambient alone: ka = kd = 0.5
+    np.testing.assert_allclose(pixels, 0.5, rtol=1e-12)
+
+
+def test_the_specular_and_ambient_maps_multiply_their_own_factors(tmp_path):
+    uniform(tmp_path, "spec.png", (128, 255, 64))
+    uniform(tmp_path, "amb.png", (64, 64, 255))
+    uniform(tmp_path, "base.png", (200, 100, 50))
+    mapped = quad_scene(tmp_path, "Kd 0.5 0.5 0.5\nKa 1 1 1\nKs 0.8 0.8 0.8\nNs 20\n"
+                        "map_Kd base.png\nmap_Ks spec.png\nmap_Ka amb.png", ambient=0.2)
+    lin = SRGB_TO_LINEAR
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    kd = 0.5 * lin[[200, 100, 50]]
+    ks = 0.8 * lin[[128, 255, 64]]
+    ka = lin[[64, 64, 255]]  # the ambient map replaces the diffuse map's share of ka
+    plain = quad_scene(folder, f"Kd {numbers(kd)}\nKa {numbers(ka)}\nKs {numbers(ks)}\nNs 20",
+                       ambient=0.2)
+    assert plain.warnings == ()
+    np.testing.assert_allclose(render_reference(mapped), render_reference(plain), rtol=1e-12,
+                               atol=1e-15)
+    assert features_for(mapped).maps == ("ambient", "specular")
+
+
+def test_a_shininess_map_scales_ns_by_its_channel(tmp_path):
+    uniform(tmp_path, "ns.png", (51, 255, 0))  # r = 0.2, g = 1
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    base = "Kd 0.3 0.3 0.3\nKs 0.9 0.9 0.9\nNs 100\n"
+    for option, n in (("-imfchan r ", 20.0), ("-imfchan g ", 100.0),
+                      ("", 100 * (0.2126 * 0.2 + 0.7152))):  # luminance by default
+        mapped = quad_scene(tmp_path, base + f"map_Ns {option}ns.png")
+        plain = quad_scene(folder, base.replace("Ns 100", f"Ns {numbers([n])}"))
+        np.testing.assert_allclose(render_reference(mapped), render_reference(plain),
+                                   rtol=1e-12, atol=1e-15)
+
+
+def test_mtl_offset_and_scale_move_the_lookup(tmp_path):
+    # -s 0.5 -o 0.25: u' = 0.5 u + 0.25; the quad's u in [0, 2] reads [0.25, 1.25].
+    iio.imwrite(tmp_path / "checker.png", CHECKER)
+    scene = quad_scene(tmp_path, "Kd 1 1 1\nmap_Kd -s 0.5 0.5 -o 0.25 0 checker.png")
+    material = next(m for m in scene.materials if m.name.endswith(":m"))
+    assert material.map("diffuse").transform == (0.5, 0.0, 0.25, 0.0, 0.5, 0.0)
+    assert features_for(scene).texture_transform
+    # A scale of 0.5 is not whole: the face keeps the file's coordinates.
+    assert scene.objects[0].texcoords.max() == 2.0
+    unscaled = quad_scene(tmp_path, "Kd 1 1 1\nmap_Kd -s 2 2 checker.png")
+    assert unscaled.objects[0].texcoords.max() == 2.0  # whole: moved (its min is already 0)
+
+
+def test_gltf_texture_transform_is_the_specification_s_matrix():
+    # KHR_texture_transform's own formula, in glTF's convention (v down),
+    # against the six numbers in this renderer's (v up).
+    offset, rotation, scale = (0.3, -0.7), 0.6, (2.0, 0.5)
+    info = {"index": 0, "extensions": {"KHR_texture_transform": {
+        "offset": list(offset), "rotation": rotation, "scale": list(scale)}}}
+    reader = gltf._Reader({}, "t.gltf", None, None, 0)
+    (a, b, c, d, e, f), texcoord = gltf._texture_transform(reader, info, "material 0")
+    assert texcoord == 0
+    uv = np.random.default_rng(3).random((50, 2))
+    cos, sin = math.cos(rotation), math.sin(rotation)
+    m = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1]]) @ \
+        np.array([[cos, sin, 0], [-sin, cos, 0], [0, 0, 1]]) @ np.diag([scale[0], scale[1], 1])
+    gltf_uv = np.c_[uv[:, 0], 1 - uv[:, 1], np.ones(len(uv))] @ m.T  # the file's v
+    ours = np.c_[a * uv[:, 0] + b * uv[:, 1] + c, d * uv[:, 0] + e * uv[:, 1] + f]
+    np.testing.assert_allclose(ours, np.c_[gltf_uv[:, 0], 1 - gltf_uv[:, 1]], atol=1e-12)
+
+
+def _gltf_quad(folder, material: dict, images: dict[str, bytes]) -> str:
+    """A quad glTF with one material; `images` its image files by name."""
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")
+    indices = np.array([0, 1, 2, 0, 2, 3], "<u2")
+    blob = positions.tobytes() + uv.tobytes() + indices.tobytes()
+    (folder / "quad.bin").write_bytes(blob)
+    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+             {"buffer": 0, "byteOffset": 80, "byteLength": 12}]
+    accessors = [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                 {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                 {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]
+    for name, data in images.items():
+        (folder / name).write_bytes(data)
+    doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
+                                       "indices": 2, "material": 0}]}],
+           "materials": [material], "accessors": accessors, "bufferViews": views,
+           "buffers": [{"byteLength": len(blob), "uri": "quad.bin"}],
+           "images": [{"uri": name} for name in images],
+           "textures": [{"source": k} for k in range(len(images))]}
+    (folder / "quad.gltf").write_text(json.dumps(doc))
+    return "quad.gltf"
+
+
+def _gltf_scene(folder, material: dict, images: dict, lights=True, precision="fp32"):
+    _gltf_quad(folder, material, images)
+    data = {"render": {"width": 40, "height": 30, "precision": precision},
+            "camera": {"position": [0.2, -0.3, 2.4], "look_at": [0, 0, 0]},
+            "ambient": {"intensity": [0.1, 0.1, 0.1]},
+            "lights": [{"type": "point", "position": [0.7, 0.9, 2.5]}] if lights else [],
+            "objects": [{"type": "mesh", "file": "quad.gltf"}]}
+    (folder / "scene.json").write_text(json.dumps(data))
+    return load_scene(folder / "scene.json")
+
+
+def png(rgb) -> bytes:
+    return iio.imwrite("<bytes>", np.broadcast_to(np.array(rgb, np.uint8), (2, 2, 3)).copy(),
+                       extension=".png")
+
+
+def test_gltf_emission_texture_masks_the_factor(tmp_path):
+    # The factor is [1, 1, 1] and the texture black but for one channel:
+    # only what the texture says glows (DamagedHelmet rendered white before).
+    material = {"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0},
+                "pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
+                "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 3}}}
+    scene = _gltf_scene(tmp_path, material, {"glow.png": png((0, 0, 255))}, lights=False)
+    pixels = quad_pixels(render_reference(scene))
+    assert len(pixels) > 300
+    np.testing.assert_allclose(pixels, np.broadcast_to([0, 0, 3.0], pixels.shape), rtol=1e-12)
+
+
+def test_gltf_unreadable_emission_texture_is_no_emission(tmp_path):
+    material = {"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0}}
+    scene = _gltf_scene(tmp_path, material, {"glow.png": b"not an image"}, lights=False)
+    assert any("renders without emission" in w for w in scene.warnings), scene.warnings
+    assert all(m.emission == (0, 0, 0) for m in scene.materials)
+
+
+def test_gltf_roughness_comes_from_the_green_channel_through_walter(tmp_path):
+    material = {"pbrMetallicRoughness": {"roughnessFactor": 0.8,
+                                         "metallicRoughnessTexture": {"index": 0}}}
+    mapped = _gltf_scene(tmp_path, material, {"mr.png": png((255, 64, 255))})
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    plain = _gltf_scene(folder, {"pbrMetallicRoughness": {"roughnessFactor": 0.8 * 64 / 255}},
+                        {})
+    np.testing.assert_allclose(render_reference(mapped), render_reference(plain), rtol=1e-12,
+                               atol=1e-15)
+    assert features_for(mapped).maps == ("shininess",)
+
+
+def test_gltf_specular_extension_scales_ks(tmp_path):
+    material = {"extensions": {"KHR_materials_specular": {
+        "specularFactor": 0.5, "specularColorFactor": [2, 1, 30],
+        "specularColorTexture": {"index": 0}}}}
+    scene = _gltf_scene(tmp_path, material, {"s.png": png((255, 128, 255))})
+    m = next(m for m in scene.materials if m.maps)
+    np.testing.assert_allclose(m.specular, [0.04, 0.02, 0.5])  # min(0.04 c, 1) * 0.5
+    assert [slot for slot, _ in m.maps] == ["specular"]
+
+
+# --------------------------------------------------------------------------
+# The kernels against the reference: each map alone, then all of them with
+# transforms, on every device and path
+
+
+def all_maps_scene(folder, precision: str):
+    iio.imwrite(folder / "checker.png", CHECKER)
+    iio.imwrite(folder / "grey.png", CHECKER[..., 1])
+    return quad_scene(folder, "Kd 0.9 0.9 0.9\nKa 0.5 0.5 0.5\nKs 0.7 0.7 0.7\nNs 60\nKe 0.3 0.2 "
+                      "0.1\nmap_Kd -o 0.25 0.5 checker.png\nmap_Ka checker.png\n"
+                      "map_Ks -s 1.5 0.75 checker.png\nmap_Ns -imfchan g grey.png\n"
+                      "map_Ke -s 0.5 2 -o 0.1 0 checker.png", ambient=0.3, precision=precision,
+                      size=(64, 48))
+
+
+def check(image, ref, precision):
+    assert np.isfinite(image).all() and (image >= 0).all()
+    if precision == "fp64":
+        assert np.abs(image - ref).max() < 1e-9
+    else:
+        assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
+
+
+@requires_device
+@pytest.mark.parametrize("slot", ["diffuse", *OTHER_MAPS])
+def test_each_map_alone_matches_the_reference(first_renderer, tmp_path, slot):
+    iio.imwrite(tmp_path / "checker.png", CHECKER)
+    statement = {"diffuse": "map_Kd", "ambient": "map_Ka", "specular": "map_Ks",
+                 "shininess": "map_Ns", "emission": "map_Ke"}[slot]
+    scene = quad_scene(tmp_path, "Kd 0.8 0.6 0.4\nKa 0.4 0.4 0.4\nKs 0.6 0.6 0.6\nNs 40\n"
+                       f"Ke 0.2 0.3 0.4\n{statement} checker.png", ambient=0.3, size=(48, 36))
+    features = features_for(scene)
+    assert (features.textures, features.maps) == ((True, ()) if slot == "diffuse" else
+                                                  (False, (slot,)))
+    image = first_renderer.render(scene).image.astype(np.float64)
+    ref = render_reference(scene)
+    check(image, ref, "fp32")
+    assert len(np.unique(quad_pixels(ref).round(4), axis=0)) > 20  # the map shows
+
+
+@requires_device
+def test_every_map_with_transforms_matches_on_every_device_and_path(path_renderer, tmp_path):
+    scene = all_maps_scene(tmp_path, "fp32")
+    f = features_for(scene)
+    assert f.textures and f.maps == OTHER_MAPS and f.texture_transform
+    check(path_renderer.render(scene).image.astype(np.float64), render_reference(scene), "fp32")
+
+
+@requires_device
+def test_every_map_with_transforms_matches_in_fp64(first_renderer, tmp_path):
+    from pycl_render.opencl.devices import has_fp64
+
+    if not has_fp64(first_renderer.device):
+        pytest.skip("the device has no fp64")
+    scene = all_maps_scene(tmp_path, "fp64")
+    check(first_renderer.render(scene).image, render_reference(scene), "fp64")
+
+
+@requires_device
+def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
+    transform = {"KHR_texture_transform": {"offset": [0.2, 0.1], "rotation": 0.7,
+                                           "scale": [1.5, 0.8]}}
+    material = {"emissiveFactor": [0.5, 0.5, 0.5],
+                "emissiveTexture": {"index": 0, "extensions": transform},
+                "pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
+                                         "metallicRoughnessTexture": {"index": 0},
+                                         "roughnessFactor": 0.6},
+                "extensions": {"KHR_materials_specular": {"specularColorTexture": {"index": 0}}}}
+    checker = iio.imwrite("<bytes>", CHECKER, extension=".png")
+    scene = _gltf_scene(tmp_path, material, {"checker.png": checker})
+    assert features_for(scene).maps == ("specular", "shininess", "emission")
+    features = dataclasses.replace(features_for(scene), maps=OTHER_MAPS)  # a shared build
+    image = first_renderer.render(scene, features).image.astype(np.float64)
+    check(image, render_reference(scene), "fp32")
