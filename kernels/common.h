@@ -19,7 +19,7 @@
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES) || \
     !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
-    !defined(PR_VERTEX_COLOURS)
+    !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -45,6 +45,8 @@
 #define PR_HAS_MAPS (PR_HAS_TEXTURES || PR_MAP_AMBIENT || PR_MAP_SPECULAR || PR_MAP_SHININESS || \
                      PR_MAP_EMISSION)
 #define PR_HAS_UV (PR_HAS_MAPS || PR_PASS_UV)
+/* Texture sampling: for the material maps, and for the alpha of cutouts. */
+#define PR_HAS_SAMPLER (PR_HAS_MAPS || PR_ALPHA)
 /* Passes (kernels/passes.cl): the float ones are summed over a pixel's
  * samples, PR_PASS_FLOATS reals a pixel (each pass that is on at its offset,
  * then the count of samples that hit), each offset a plane of the band; the
@@ -415,7 +417,9 @@ typedef struct {
     real roughness;            /* glTF: the factor a shininess map's value multiplies, the
                                   product mapped to n; < 0 (MTL): the value multiplies n */
     /* Each parameter's map, an index into the texture maps, -1 for none. */
-    int diffuse_map, ambient_map, specular_map, shininess_map, emission_map;
+    int diffuse_map, ambient_map, specular_map, shininess_map, emission_map, alpha_map;
+    real alpha;                /* the alpha factor of a cutout */
+    real alpha_cutoff;         /* hits whose alpha is below it are none; 0: opaque */
 } pr_material;
 
 /* One texture applied to one material parameter (pycl_render/scene/model.py,
@@ -539,6 +543,8 @@ typedef struct {
     int n_spheres, n_planes, n_triangles, n_lights;
     int samples_k;             /* k: k x k samples per pixel (a value, not a build flag:
                                   one program serves every sample count) */
+    int n_coloured;            /* triangles with vertex colours (all, or 0 where the scene
+                                  has none: a PR_VERTEX_COLOURS build renders it white) */
 } pr_frame;
 
 /* One primary-ray hit, written by pr_trace_primary, read by pr_shade. */

@@ -24,7 +24,10 @@ typedef struct {
     __global const uchar4* texels;
     __global const real* srgb;           /* 256 entries: an 8-bit sRGB value, linear */
     int n_spheres, n_planes, n_triangles, n_lights;
+    int n_coloured;                      /* vertex_colours' triangles: all, or none */
 } pr_scene;
+
+#include "texture.cl"
 
 /* A 3-vector per lane, stored by component (SoA). */
 typedef struct {
@@ -278,7 +281,11 @@ PR_INLINE void pr_triangles_nearest(const pr_scene* scene, const pr_tri_rays* tr
         realN u, v;
         const realN t = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, hit->t, &u,
                                               &v);
+#if PR_ALPHA
+        const maskN closer = pr_alpha_kept(scene, tri, i, t > (realN)0, u, v);
+#else
         const maskN closer = t > (realN)0;
+#endif
         hit->t = pr_select(hit->t, t, closer);
         hit->u = pr_select(hit->u, u, closer);
         hit->v = pr_select(hit->v, v, closer);
@@ -296,6 +303,17 @@ PR_INLINE maskN pr_triangles_any(const pr_scene* scene, const pr_tri_rays* tr, i
     for (int i = first; i < end; ++i) {
         PR_COUNT(triangles, counters->want & pr_not(blocked));
         __global const pr_triangle* tri = scene->triangles + i;
+#if PR_ALPHA
+        /* A cutout's texels let light through: its test needs the hit's (u, v). */
+        if (scene->materials[pr_triangle_material(tri)].alpha_cutoff > (real)0) {
+            realN u, v;
+            const maskN hit = pr_intersect_triangle(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr,
+                                                    tmax, &u, &v) > (realN)0;
+            blocked |= pr_alpha_kept(scene, tri, i, hit & (skip != (maskN)(first_triangle + i)),
+                                     u, v);
+            continue;
+        }
+#endif
         blocked |= pr_triangle_blocks(tri->v0.xyz, tri->v1.xyz, tri->v2.xyz, tr, tmax) &
                    (skip != (maskN)(first_triangle + i));
     }

@@ -45,6 +45,7 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.n_planes = frame->n_planes;
     s.n_triangles = frame->n_triangles;
     s.n_lights = frame->n_lights;
+    s.n_coloured = frame->n_coloured;
     return s;
 }
 
@@ -153,8 +154,8 @@ PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int cou
 
 /* One lane's shading inputs, as pr_shade gathers them. */
 typedef struct {
-    real3 p, ps, n, ng, v, kd, ks, color;
-    real scale, radius, shininess;
+    real3 p, ps, n, ng, v, kd, ks, color, scale;
+    real radius, shininess;
     int prim, active;
 } pr_lane_input;
 
@@ -193,7 +194,8 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
             o->p = o->ps = (real3)((real)0);
             o->n = o->ng = o->v = (real3)((real)0, (real)0, (real)1);
             o->kd = o->ks = (real3)((real)0);
-            o->scale = o->shininess = (real)1;
+            o->scale = (real3)((real)1);
+            o->shininess = (real)1;
             o->radius = (real)0;
             o->prim = -1;
             o->active = 0;
@@ -232,7 +234,8 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
             pr_store_pass_ids(&pass, pass_ids, count, in_band);
 #endif
     }
-    pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, scale, radius, shininess;
+    pr_lanes px, py, pz, qx, qy, qz, nx, ny, nz, gx, gy, gz, vx, vy, vz, sx, sy, sz, radius,
+        shininess;
     pr_lanes kdr, kdg, kdb, ksr, ksg, ksb, cr, cg, cb;
     pr_mask_lanes prim, active;
 #pragma unroll
@@ -243,7 +246,7 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
         nx.s[lane] = o.n.x; ny.s[lane] = o.n.y; nz.s[lane] = o.n.z;
         gx.s[lane] = o.ng.x; gy.s[lane] = o.ng.y; gz.s[lane] = o.ng.z;
         vx.s[lane] = o.v.x; vy.s[lane] = o.v.y; vz.s[lane] = o.v.z;
-        scale.s[lane] = o.scale;
+        sx.s[lane] = o.scale.x; sy.s[lane] = o.scale.y; sz.s[lane] = o.scale.z;
         radius.s[lane] = o.radius;
         shininess.s[lane] = o.shininess;
         kdr.s[lane] = o.kd.x; kdg.s[lane] = o.kd.y; kdb.s[lane] = o.kd.z;
@@ -256,7 +259,7 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
     pr_vec color = {cr.v, cg.v, cb.v};
     const pr_shading s = {{px.v, py.v, pz.v}, {qx.v, qy.v, qz.v}, {nx.v, ny.v, nz.v},
                           {gx.v, gy.v, gz.v},
-                          {vx.v, vy.v, vz.v}, scale.v, radius.v, {kdr.v, kdg.v, kdb.v},
+                          {vx.v, vy.v, vz.v}, {sx.v, sy.v, sz.v}, radius.v, {kdr.v, kdg.v, kdb.v},
                           {ksr.v, ksg.v, ksb.v}, shininess.v, prim.v, active.v};
     int traced = 0;
     if (pr_any(s.active))

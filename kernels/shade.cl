@@ -21,7 +21,8 @@ typedef struct {
     real3 ps;         /* where its shadow rays start, before the offset (see pr_smooth_point) */
     real3 n;          /* unit shading normal, on the side the viewer sees */
     real3 ng;         /* unit geometric normal (either side: outward on spheres) */
-    real scale;       /* largest coordinate of the primitive and p: bounds p's error */
+    real3 scale;      /* per axis, the largest coordinate of the primitive (and p):
+                         bounds p's error on that axis */
     real radius;      /* the hit sphere's radius; 0 on flat primitives */
     int material;
 #if PR_HAS_UV
@@ -35,70 +36,6 @@ typedef struct {
     real3 colour;     /* the vertex colours blended at the hit (white off meshes) */
 #endif
 } pr_surface;
-
-#if PR_HAS_MAPS
-/* A texel of texture t: a colour map's decoded from sRGB through the host's
- * table, a data map's (and alpha) byte / 255. */
-PR_INLINE real4 pr_texel(const pr_scene* scene, pr_texture t, int x, int y, int colour)
-{
-    const uchar4 c = scene->texels[t.offset + y * t.width + x];
-    const real4 data = (real4)((real)c.x, (real)c.y, (real)c.z, (real)c.w) / (real)255;
-    return colour ? (real4)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z], data.w) : data;
-}
-
-/* Texture map `index` at texture coordinates uv: bilinear, wrapping, in
- * linear light for colours (pycl_render/meshes/textures.py: the reference's
- * same arithmetic): v runs up the image, texel centres at half-integers.
- * Whatever the coordinates (an infinite or NaN one included), the texels
- * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
- * NaN to 0), and the indices checked again after the conversion to int,
- * which fast math's finite-only assumption could otherwise leave wild. */
-PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv, int colour)
-{
-    __global const pr_texmap* map = scene->texmaps + index;
-    const pr_texture t = scene->textures[map->texture];
-#if PR_TEXTURE_TRANSFORM
-    uv = (real2)(map->u_row.x * uv.x + map->u_row.y * uv.y + map->u_row.z,
-                 map->v_row.x * uv.x + map->v_row.y * uv.y + map->v_row.z);
-#endif
-    real u = uv.x - floor(uv.x), v = uv.y - floor(uv.y);
-    u = u > (real)0 ? (u < (real)1 ? u : (real)1) : (real)0;
-    v = v > (real)0 ? (v < (real)1 ? v : (real)1) : (real)0;
-    const real x = u * (real)t.width - (real)0.5, y = ((real)1 - v) * (real)t.height - (real)0.5;
-    const real fx0 = floor(x), fy0 = floor(y);
-    const real fx = x - fx0, fy = y - fy0;
-    int x0 = (int)fx0, y0 = (int)fy0;
-    x0 = x0 < 0 ? x0 + t.width : x0;
-    y0 = y0 < 0 ? y0 + t.height : y0;
-    x0 = x0 >= 0 && x0 < t.width ? x0 : 0;
-    y0 = y0 >= 0 && y0 < t.height ? y0 : 0;
-    const int x1 = x0 + 1 == t.width ? 0 : x0 + 1, y1 = y0 + 1 == t.height ? 0 : y0 + 1;
-    const real4 a = pr_texel(scene, t, x0, y0, colour), b = pr_texel(scene, t, x1, y0, colour);
-    const real4 c = pr_texel(scene, t, x0, y1, colour), d = pr_texel(scene, t, x1, y1, colour);
-    const real4 top = a + fx * (b - a), bottom = c + fx * (d - c);
-    return top + fy * (bottom - top);
-}
-
-PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv)
-{
-    return pr_sample_map(scene, index, uv, 1).xyz;
-}
-
-#if PR_MAP_SHININESS
-/* A scalar map's value: its channel, or the luminance (Rec. 709 weights). */
-PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv)
-{
-    const real4 c = pr_sample_map(scene, index, uv, 0);
-    switch (scene->texmaps[index].channel) {
-    case 0: return c.x;
-    case 1: return c.y;
-    case 2: return c.z;
-    case 3: return c.w;
-    default: return (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z;
-    }
-}
-#endif
-#endif
 
 /* Hanika, "Hacking the Shadow Terminator" (Ray Tracing Gems II, ch. 4), as
  * Blender Cycles offsets its shadow rays: a point of a smooth triangle moved
@@ -143,7 +80,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.n = s.ng;
         s.p = cr.xyz + cr.w * s.ng;
         s.ps = s.p;
-        s.scale = pr_max3(pr_abs3(cr.xyz)) + cr.w;
+        s.scale = (real3)(pr_max3(pr_abs3(cr.xyz)) + cr.w);
         s.radius = cr.w;
         s.material = scene->spheres[prim].material;
     }
@@ -156,7 +93,8 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.n = s.ng;
         s.p = p - pr_dot(p - pl.point.xyz, s.ng) * s.ng;
         s.ps = s.p;
-        s.scale = pr_max(pr_max3(pr_abs3(s.p)), pr_max3(pr_abs3(pl.point.xyz)));
+        /* the projection mixes the axes: every axis takes the largest */
+        s.scale = (real3)(pr_max(pr_max3(pr_abs3(s.p)), pr_max3(pr_abs3(pl.point.xyz))));
         s.material = pl.material;
     }
 #endif
@@ -165,9 +103,26 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
     if (prim >= 0) {
         __global const pr_triangle* tri = scene->triangles + prim;
         const real w = (real)1 - hit.u - hit.v;
-        s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
-        s.scale = pr_max(pr_max3(pr_abs3(tri->v0.xyz)),
-                         pr_max(pr_max3(pr_abs3(tri->v1.xyz)), pr_max3(pr_abs3(tri->v2.xyz))));
+        /* p = w v0 + u v1 + v v2 rounds on each axis by that axis's
+         * magnitudes alone; o + t d by the eye's and the distance's. The
+         * point with the smaller bound is taken: the corners' for a
+         * primitive small beside its distance (whose error the offset must
+         * not grow with), the ray's on a ground whose corners lie 1e6 away
+         * (there w v0 + ... is 0.06 units off in fp32, past a small
+         * occluder's shadow, and its largest coordinate made a 15-unit
+         * offset; a level ground's axis along the normal is exact). */
+        const real3 a0 = pr_abs3(tri->v0.xyz), a1 = pr_abs3(tri->v1.xyz), a2 = pr_abs3(tri->v2.xyz);
+        const real3 corners = (real3)(pr_max(a0.x, pr_max(a1.x, a2.x)),
+                                      pr_max(a0.y, pr_max(a1.y, a2.y)),
+                                      pr_max(a0.z, pr_max(a1.z, a2.z)));
+        const real3 along = pr_abs3(ray.o) + pr_abs3(hit.t * ray.d);
+        if (pr_max3(along) < pr_max3(corners)) {
+            s.p = p;
+            s.scale = along;
+        } else {
+            s.p = w * tri->v0.xyz + hit.u * tri->v1.xyz + hit.v * tri->v2.xyz;
+            s.scale = corners;
+        }
         s.ng = pr_unit_normal(tri->v1.xyz - tri->v0.xyz, tri->v2.xyz - tri->v0.xyz);
         s.n = s.ng;
 #if PR_HAS_SMOOTH
@@ -185,7 +140,7 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.ps = s.p;
         s.material = pr_triangle_material(tri);
 #if PR_VERTEX_COLOURS
-        {
+        if (prim < scene->n_coloured) {
             __global const pr_vertex_colours* vc = scene->vertex_colours + prim;
             s.colour = w * vc->c0.xyz + hit.u * vc->c1.xyz + hit.v * vc->c2.xyz;
         }
@@ -301,9 +256,10 @@ PR_INLINE realN pr_power(realN base, realN n)
 
 /* Waechter & Binder, Ray Tracing Gems ch. 6: move p off the surface by a
  * fixed number of ulps along n, and, near the origin where ulps vanish, by
- * a fixed fraction of `scale`, the magnitude that bounds p's rounding error
- * (the hit primitive's own coordinates: p is re-derived from them). Both
- * parts scale with the scene, so no acne or leaks at 1e-4 or 1e6. */
+ * a fixed fraction of `scale`, per axis the magnitude that bounds p's
+ * rounding error on that axis (the hit primitive's own coordinates: p is
+ * re-derived from them, as pbrt-v4 bounds its error per axis). Both parts
+ * scale with the scene, so no acne or leaks at 1e-4 or 1e6. */
 PR_INLINE realN pr_offset_coordinate(realN p, realN n, realN near_origin, realN near_offset)
 {
     const maskN ulps = convert_maskN((realN)PR_OFFSET_ULPS * n);  /* truncates toward zero */
@@ -311,13 +267,12 @@ PR_INLINE realN pr_offset_coordinate(realN p, realN n, realN near_origin, realN 
     return pr_select(p_i, p + near_offset * n, pr_vabs(p) < near_origin);
 }
 
-PR_INLINE pr_vec pr_offset_origin(pr_vec p, pr_vec n, realN scale)
+PR_INLINE pr_vec pr_offset_origin(pr_vec p, pr_vec n, pr_vec scale)
 {
-    const realN near_origin = scale * (real)PR_NEAR_ORIGIN_ZONE;
-    const realN near_offset = (real)PR_OFFSET_NEAR_ORIGIN * scale;
-    pr_vec r = {pr_offset_coordinate(p.x, n.x, near_origin, near_offset),
-                pr_offset_coordinate(p.y, n.y, near_origin, near_offset),
-                pr_offset_coordinate(p.z, n.z, near_origin, near_offset)};
+    const real zone = (real)PR_NEAR_ORIGIN_ZONE, near = (real)PR_OFFSET_NEAR_ORIGIN;
+    pr_vec r = {pr_offset_coordinate(p.x, n.x, scale.x * zone, near * scale.x),
+                pr_offset_coordinate(p.y, n.y, scale.y * zone, near * scale.y),
+                pr_offset_coordinate(p.z, n.z, scale.z * zone, near * scale.z)};
     return r;
 }
 
@@ -349,7 +304,7 @@ PR_INLINE realN pr_specular(pr_vec n, pr_vec l, pr_vec v, realN ndotl, realN shi
 /* A packet's shading inputs, each lane gathered from its own hit. */
 typedef struct {
     pr_vec p, ps, n, ng, v;   /* point, shadow-ray start, shading and geometric normals, eye */
-    realN scale;              /* see pr_offset_origin */
+    pr_vec scale;             /* per axis: see pr_offset_origin */
     realN radius;             /* of the hit sphere, 0 on flat primitives */
     pr_vec kd, ks;
     realN shininess;

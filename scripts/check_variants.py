@@ -2,10 +2,10 @@
 
     python scripts/check_variants.py [--clang PATH] [--pocl SPEC] [--sample N] [--jobs N]
 
-The 879,360 reachable choices of features.VARIANT_FLAGS (439,680 of the
-packets path, 219,840 of the rays path on each of its two trees; the
+The 1,739,520 reachable choices of features.VARIANT_FLAGS (869,760 of the
+packets path, 434,880 of the rays path on each of its two trees; the
 passes and the maps beyond the diffuse one, each all or none, and the
-texture transform and vertex colours multiplied them), each compiled as
+texture transform, vertex colours and alpha cutouts multiplied them), each compiled as
 the renderer builds it (Features.build_options, OpenCL C 1.2) plus -Werror.
 By default through clang's OpenCL front end with -fsyntax-only (the front
 end PoCL runs; warnings are all a front end's; 698 s on 2 cores
@@ -53,9 +53,10 @@ def main() -> int:
     parser.add_argument("--sample", type=int, metavar="N", help="a random N of the variants")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
-    rows = variant_rows()
+    rows = variant_rows()  # (N, flags): every reachable choice
     if args.sample:
-        rows = random.Random(1).sample(rows, min(args.sample, len(rows)))
+        rows = rows[random.Random(1).sample(range(len(rows)), min(args.sample, len(rows)))]
+    rows = [tuple(bool(v) for v in row) for row in rows]
     start = time.perf_counter()
     failures = []
     if args.pocl:

@@ -123,6 +123,19 @@ def generic_features(precision: str, fast_math: bool, triangle_test: str = "wate
     return Features(precision=precision, fast_math=fast_math, triangle_test=triangle_test)
 
 
+def surfaces_build(scene):
+    """The scene's generic build with every surface feature compiled in
+    (every map, the texture transform, vertex colours, alpha cutouts): the
+    surface tests' scenes render the same through it as through their own
+    builds (tests/kernel/test_features.py), and share one build a mode."""
+    import dataclasses
+
+    from pycl_render.kernel.features import OTHER_MAPS, features_for
+
+    return dataclasses.replace(features_for(scene).generic(), textures=True, maps=OTHER_MAPS,
+                               texture_transform=True, vertex_colours=True, alpha=True)
+
+
 def base_scene(**render) -> dict:
     """A minimal valid scene dict to modify in tests (Mitsuba-style dict scenes)."""
     return {

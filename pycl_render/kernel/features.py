@@ -9,9 +9,10 @@ host (constants.py); kernels/common.h refuses to compile if one is missing.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import re
 from dataclasses import dataclass
+
+import numpy as np
 
 from .. import constants
 from ..scene.arrays import used_maps
@@ -25,7 +26,9 @@ from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest,
 BVH_MIN_PRIMITIVES = 8
 
 PACKET_LANES = (8, 16)
-OTHER_MAPS = MAP_SLOTS[1:]  # beyond the diffuse one (Features.textures)
+# The shading maps beyond the diffuse one (Features.textures); the alpha
+# map is the cutout's (Features.alpha).
+OTHER_MAPS = tuple(slot for slot in MAP_SLOTS if slot not in ("diffuse", "alpha"))
 _CHOICES = {"precision": Precision, "model": Model, "triangle_test": TriangleTest,
             "kernels": KernelPath, "ray_bvh": RayBvh}
 _NAME = re.compile(r"[A-Za-z_]\w*")
@@ -62,6 +65,9 @@ class Features:
     texture_transform: bool = False
     # Vertex colours on some mesh (glTF COLOR_0, PLY colours): they multiply kd.
     vertex_colours: bool = False
+    # Alpha cutouts (MTL map_d, glTF alphaMode MASK) on some triangle: the
+    # triangle tests of every traversal consult the alpha, PR_ALPHA.
+    alpha: bool = False
     # The per-pixel passes the render delivers (passes.PASSES, in that order):
     # each compiles its own code in, PR_PASS_<NAME>; none in a render that
     # asks for none.
@@ -167,6 +173,7 @@ class Features:
             **{f"PR_MAP_{slot.upper()}": slot in self.maps for slot in OTHER_MAPS},
             "PR_TEXTURE_TRANSFORM": self.texture_transform,
             "PR_VERTEX_COLOURS": self.vertex_colours,
+            "PR_ALPHA": self.alpha,
             **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
@@ -209,6 +216,17 @@ class Features:
         return dataclasses.replace(self, **dict.fromkeys(kinds, True))
 
 
+def _triangle_materials(scene: Scene) -> set[int]:
+    """The material indices some triangle of the scene uses."""
+    used: set[int] = set()
+    for obj in scene.objects:
+        if isinstance(obj, Triangle):
+            used.add(obj.material)
+        elif isinstance(obj, Mesh):
+            used.update(np.unique(obj.face_materials()).tolist())
+    return used
+
+
 def features_for(scene: Scene) -> Features:
     """The features of `scene` as it will be rendered (overrides already applied).
 
@@ -242,6 +260,7 @@ def features_for(scene: Scene) -> Features:
         maps=tuple(slot for slot in OTHER_MAPS if slot in slots),
         texture_transform=moved,
         vertex_colours=any(m.colours is not None for m in meshes),
+        alpha=any(scene.materials[k].alpha_cutoff > 0 for k in _triangle_materials(scene)),
         passes=r.passes,
     )
 
@@ -256,34 +275,68 @@ def features_for(scene: Scene) -> Features:
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
                  "lanes16", "counters", "textures", "rays", "ray_wide", "passes", "maps",
-                 "texture_transform", "vertex_colours")
+                 "texture_transform", "vertex_colours", "alpha")
+
+
+def reachable(c) -> object:
+    """Whether features_for (plus profile's counting build) can produce a
+    choice `c` (flag -> bool, or flag -> NumPy bool array: elementwise):
+    smooth normals, maps, vertex colours and cutouts need triangles, a
+    texture transform a map, a BVH spheres or triangles, shadows a light,
+    and a scene has some primitive; the rays path has one lane, and only it
+    has a choice of tree."""
+    return ((c["triangles"] | ~(c["smooth"] | c["textures"] | c["maps"] | c["vertex_colours"] |
+                                c["alpha"])) &
+            (c["textures"] | c["maps"] | ~c["texture_transform"]) &
+            ~(c["rays"] & c["lanes16"]) &
+            (c["rays"] | ~c["ray_wide"]) &
+            (c["spheres"] | c["triangles"] | ~c["bvh"]) &
+            (c["point"] | c["spot"] | c["directional"] | ~c["shadows"]) &
+            (c["spheres"] | c["planes"] | c["triangles"]))
+
+
+# The flags `reachable` constrains; the others (precision, fast math, model,
+# triangle test, counters, passes) combine freely with every choice of them.
+CONSTRAINED_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
+                     "shadows", "bvh", "lanes16", "textures", "rays", "ray_wide", "maps",
+                     "texture_transform", "vertex_colours", "alpha")
+FREE_FLAGS = tuple(f for f in VARIANT_FLAGS if f not in CONSTRAINED_FLAGS)
 
 
 def variant_reachable(row: dict[str, bool]) -> bool:
-    """Whether features_for (plus profile's counting build) can produce this
-    choice: smooth normals, maps and vertex colours need triangles, a texture transform a
-    map, a BVH spheres or triangles, shadows a light, and a scene has some
-    primitive; the rays path has one lane, and only it has a choice of
-    tree."""
-    return ((row["triangles"] or not (row["smooth"] or row["textures"] or row["maps"] or
-                                      row["vertex_colours"])) and
-            (row["textures"] or row["maps"] or not row["texture_transform"]) and
-            not (row["rays"] and row["lanes16"]) and
-            (row["rays"] or not row["ray_wide"]) and
-            (row["spheres"] or row["triangles"] or not row["bvh"]) and
-            (row["point"] or row["spot"] or row["directional"] or not row["shadows"]) and
-            (row["spheres"] or row["planes"] or row["triangles"]))
+    """`reachable` of one choice."""
+    return bool(reachable({k: np.bool_(v) for k, v in row.items()}))
 
 
-def variant_rows() -> list[tuple[bool, ...]]:
-    """Every reachable choice, as a tuple in VARIANT_FLAGS order."""
-    return [r for r in itertools.product((False, True), repeat=len(VARIANT_FLAGS))
-            if variant_reachable(dict(zip(VARIANT_FLAGS, r, strict=True)))]
+def constrained_rows() -> np.ndarray:
+    """(R, len(CONSTRAINED_FLAGS)) uint8: every reachable choice of the
+    constrained flags (each with every choice of FREE_FLAGS is a reachable
+    build: R * 2^len(FREE_FLAGS) in all)."""
+    k = len(CONSTRAINED_FLAGS)
+    bits = (np.arange(1 << k, dtype=np.uint32)[:, None] >> np.arange(k, dtype=np.uint32)) & 1
+    columns = {name: bits[:, i].astype(bool) for i, name in enumerate(CONSTRAINED_FLAGS)}
+    return bits[reachable(columns)].astype(np.uint8)
+
+
+def variant_rows() -> np.ndarray:
+    """(N, len(VARIANT_FLAGS)) uint8: every reachable choice, each row in
+    VARIANT_FLAGS order (the constrained rows times every free choice)."""
+    constrained = constrained_rows()
+    f = len(FREE_FLAGS)
+    free = ((np.arange(1 << f, dtype=np.uint32)[:, None] >> np.arange(f, dtype=np.uint32)) &
+            1).astype(np.uint8)
+    rows = np.zeros((len(constrained), len(free), len(VARIANT_FLAGS)), np.uint8)
+    for i, name in enumerate(CONSTRAINED_FLAGS):
+        rows[:, :, VARIANT_FLAGS.index(name)] = constrained[:, i, None]
+    for i, name in enumerate(FREE_FLAGS):
+        rows[:, :, VARIANT_FLAGS.index(name)] = free[None, :, i]
+    return rows.reshape(-1, len(VARIANT_FLAGS))
 
 
 def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
     """The Features of one choice (lanes resolved: 8 or 16)."""
-    c = row if isinstance(row, dict) else dict(zip(VARIANT_FLAGS, row, strict=True))
+    c = {name: bool(value) for name, value in (row.items() if isinstance(row, dict) else
+                                               zip(VARIANT_FLAGS, row, strict=True))}
     return Features(precision="fp64" if c["fp64"] else "fp32", fast_math=c["fast_math"],
                     spheres=c["spheres"], planes=c["planes"], triangles=c["triangles"],
                     smooth=c["smooth"], point=c["point"], spot=c["spot"],
@@ -292,7 +345,7 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     bvh=c["bvh"], counters=c["counters"], textures=c["textures"],
                     maps=OTHER_MAPS if c["maps"] else (),
                     texture_transform=c["texture_transform"],
-                    vertex_colours=c["vertex_colours"],
+                    vertex_colours=c["vertex_colours"], alpha=c["alpha"],
                     ray_bvh="wide8" if c["ray_wide"] else "binary",
                     passes=PASSES if c["passes"] else ()
                     ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

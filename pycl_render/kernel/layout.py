@@ -18,7 +18,8 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_material": [("diffuse", "real4"), ("ambient", "real4"), ("specular", "real4"),
                     ("emission_shininess", "real4"), ("roughness", "real"),
                     ("diffuse_map", "int"), ("ambient_map", "int"), ("specular_map", "int"),
-                    ("shininess_map", "int"), ("emission_map", "int")],
+                    ("shininess_map", "int"), ("emission_map", "int"), ("alpha_map", "int"),
+                    ("alpha", "real"), ("alpha_cutoff", "real")],
     # u' = u_row . (u, v, 1), v' = v_row . (u, v, 1); channel: 0..3 r, g, b, a, 4 luminance
     "pr_texmap": [("u_row", "real4"), ("v_row", "real4"), ("texture", "int"),
                   ("channel", "int")],
@@ -43,7 +44,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),
                  ("background", "real4"), ("ambient", "real4"), ("width", "int"), ("height", "int"),
                  ("n_spheres", "int"), ("n_planes", "int"), ("n_triangles", "int"),
-                 ("n_lights", "int"), ("samples_k", "int")],
+                 ("n_lights", "int"), ("samples_k", "int"), ("n_coloured", "int")],
     "pr_hit": [("t", "real"), ("u", "real"), ("v", "real"), ("prim", "int")],
 }
 

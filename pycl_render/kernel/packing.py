@@ -243,7 +243,7 @@ def _materials(scene: Scene, dt: dict) -> tuple[np.ndarray, np.ndarray]:
         materials[i] = (_vec4(m.diffuse), _vec4(m.ambient), _vec4(m.specular),
                         _vec4(m.emission, m.shininess),
                         -1.0 if m.roughness is None else m.roughness,
-                        *(index[slot] for slot in MAP_SLOTS))
+                        *(index[slot] for slot in MAP_SLOTS), m.alpha, m.alpha_cutoff)
     texmaps = np.zeros(max(len(maps), 1), dt["pr_texmap"])
     for i, texture_map in enumerate(maps):
         a, b, c, d, e, f = texture_map.transform
@@ -286,11 +286,13 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
     n_spheres = sum(isinstance(o, Sphere) for o in scene.objects)
     n_planes = sum(isinstance(o, Plane) for o in scene.objects)
     eye, forward, right, up = camera_basis(scene)
+    coloured = any(isinstance(o, Mesh) and o.colours is not None for o in scene.objects)
     frame = np.zeros(1, dt["pr_frame"])
     frame[0] = (_vec4(eye), _vec4(forward), _vec4(right), _vec4(up),
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width,
                 scene.render.height, n_spheres, n_planes, len(geometry.triangle_order),
-                len(scene.lights), scene.render.samples_per_axis)
+                len(scene.lights), scene.render.samples_per_axis,
+                len(geometry.triangle_order) if coloured else 0)
     return {"lights": light_arr, "frame": frame}
 
 

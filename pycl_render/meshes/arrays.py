@@ -63,6 +63,8 @@ class FileMaterial:
     emission: tuple[float, float, float] = (0.0, 0.0, 0.0)
     maps: tuple[tuple[str, FileTexture], ...] = ()  # (slot of model.MAP_SLOTS, texture)
     roughness: float | None = None  # the factor a shininess map's value multiplies
+    alpha: float = 1.0              # glTF MASK: baseColorFactor's alpha
+    alpha_cutoff: float = 0.0       # glTF MASK's alphaCutoff; 0: opaque
 
     @property
     def texture(self) -> bytes | None:

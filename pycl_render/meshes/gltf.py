@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import dataclasses
 import json
 import math
 import re
@@ -100,6 +101,7 @@ class _Reader:
         self.bytes_read = size
         self.buffers: dict[int, bytes] = {}
         self.images: dict[int, tuple[bytes, str]] = {}  # read once, however many use one
+        self.blend_warned = False
         self.warnings: list[str] = []
 
     def fail(self, message: str):
@@ -598,13 +600,37 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
             if slot == "emission":  # the texture masks the factor: none of it glows
                 emission = (0.0, 0.0, 0.0)
             reader.warnings.append(f"{exc}; {where} {without_map(slot)}")
+    alpha, cutoff = _alpha_mode(reader, info, where, base[3])
+    if cutoff > 0:  # the base colour texture's alpha cuts the surface out too
+        base_map = dict(maps).get("diffuse")
+        if base_map is not None:
+            maps.append(("alpha", dataclasses.replace(base_map, channel="a")))
     if "specularTexture" in specular:
         reader.warnings.append(f"{reader.name}: {where}: KHR_materials_specular's "
                                "specularTexture is not read (specularFactor applies alone)")
     name = info.get("name") if isinstance(info.get("name"), str) else ""
     return FileMaterial(f"{name or 'material'} ({index})",
                         tuple(min(max(c, 0.0), 1.0) for c in base[:3]), ks, shininess, emission,
-                        tuple(maps), roughness)
+                        tuple(maps), roughness, alpha, cutoff)
+
+
+def _alpha_mode(reader: _Reader, info: dict, where: str, base_alpha: float) -> tuple[float, float]:
+    """The material's alpha factor and cutoff (0: opaque). MASK cuts out
+    below alphaCutoff (default 0.5); BLEND, whose transparency this
+    renderer does not draw, is rendered as MASK at 0.5 (one warning a file)."""
+    mode = info.get("alphaMode", "OPAQUE")
+    if mode not in ("OPAQUE", "MASK", "BLEND"):
+        reader.fail(f"{where}: alphaMode {_shown(mode)}: must be OPAQUE, MASK or BLEND")
+    if mode == "OPAQUE":
+        return 1.0, 0.0
+    if mode == "BLEND":
+        if not reader.blend_warned:
+            reader.warnings.append(f"{reader.name}: {where}: alphaMode BLEND is rendered as "
+                                   "MASK at alphaCutoff 0.5 (blending is not drawn)")
+            reader.blend_warned = True
+        return min(max(base_alpha, 0.0), 1.0), 0.5
+    cutoff = _factor(reader, info, "alphaCutoff", where, 0.5)
+    return min(max(base_alpha, 0.0), 1.0), cutoff
 
 
 def _object(reader: _Reader, holder: dict, key: str, where: str) -> dict:

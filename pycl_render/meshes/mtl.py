@@ -4,10 +4,12 @@ MTL is the Phong model: Ka, Kd, Ks and Ke are ka, kd, ks and Ke, and Ns the
 shininess n (docs/scene-format.md, "Materials from OBJ files"). `illum` 0
 is an unlit colour (Kd as emission), 1 diffuse only (no specular), 2 and up
 Phong; the reflection and refraction of illum 3 to 10 are not rendered.
-Transparency (`d` < 1, `Tr` > 0) is not rendered either: faces stay
-opaque. `map_Kd`, `map_Ka`, `map_Ks`, `map_Ns` and `map_Ke` name the
-textures of kd, ka, ks, n and Ke (with their `-o` and `-s` options, and
-`-imfchan` for the scalar `map_Ns`); other maps are ignored. Each of
+Transparency is not rendered either, only cutouts: `map_d` (times `d`)
+below 0.5 cuts the surface out; `d` < 1 without it is a warning (the faces
+stay opaque). `map_Kd`, `map_Ka`, `map_Ks`, `map_Ns`, `map_Ke` and
+`map_d` name the textures of kd, ka, ks, n, Ke and the alpha (with their
+`-o` and `-s` options, and `-imfchan` for the scalar `map_Ns` and
+`map_d`); other maps are ignored. Each of
 those cases is a warning, once per file and kind. A library never fails a
 scene: a statement it cannot use is a warning naming its line (the first
 few of each kind; the rest are counted in one line). Numbers are read as
@@ -32,7 +34,8 @@ MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-cl
                "-imfchan": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1}
 # The maps read, and the material parameter (model.MAP_SLOTS) each gives.
 MAP_STATEMENTS = {"map_Kd": "diffuse", "map_Ka": "ambient", "map_Ks": "specular",
-                  "map_Ns": "shininess", "map_Ke": "emission"}
+                  "map_Ns": "shininess", "map_Ke": "emission", "map_d": "alpha"}
+ALPHA_CUTOFF = 0.5  # MTL has none: glTF's default, the middle of the range
 # -imfchan's letters: r, g, b; m (matte) is the alpha channel; l luminance.
 IMFCHAN = {"r": "r", "g": "g", "b": "b", "m": "a", "l": "l"}
 MAX_TRANSFORM = 1e12  # of -o and -s values: beyond, a texture lookup's arithmetic overflows
@@ -87,6 +90,8 @@ class MtlMaterial:
     ns: float = 1.0
     illum: int = 2
     maps: dict[str, MtlMap] = field(default_factory=dict)  # slot -> its map
+    dissolve: float = 1.0  # d (1 - Tr): with map_d, the factor its value multiplies
+    dissolve_line: int = 0
 
     def unlit_emission(self) -> tuple[float, float, float]:
         """illum 0's emission, Ke + Kd, clamped to the colour limit."""
@@ -179,10 +184,11 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
             _check_unlit(current, lineno, warn)
         elif tag in ("d", "Tr"):
             value = _number(args[-1:])
-            opaque = 1.0 if tag == "d" else 0.0
-            if value is not None and value != opaque:
-                warn(lineno, f"{tag} {args[-1][:16]}: transparency is not rendered (faces are "
-                             "opaque)", "transparency", once="transparency")
+            if value is None or not 0 <= value <= 1:
+                warn(lineno, f"{tag} needs a number in [0, 1]: ignored", "transparency")
+                continue
+            current.dissolve = value if tag == "d" else 1.0 - value
+            current.dissolve_line = lineno
         elif tag in MAP_STATEMENTS:
             texture, options, ignored = _map_file(args)
             if texture is None:
@@ -192,8 +198,10 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
                 warn(lineno, f"{tag} options {' '.join(ignored)} are ignored", "map",
                      once="options")
             slot = MAP_STATEMENTS[tag]
-            channel = options.get("-imfchan", "l")
-            if channel not in IMFCHAN:
+            # map_d reads the image's alpha where it has one (as exporters
+            # write it: the diffuse image's alpha), else its luminance
+            channel = options.get("-imfchan", "auto" if slot == "alpha" else "l")
+            if channel not in IMFCHAN and channel != "auto":
                 warn(lineno, f"{tag} -imfchan {short(channel)}: not a channel this renderer "
                              "reads (r, g, b, m, l): its luminance is used", "map",
                      once="imfchan")
@@ -205,13 +213,18 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
                 continue
             current.maps[slot] = MtlMap(texture, lineno,
                                         (scale[0], 0.0, offset[0], 0.0, scale[1], offset[1]),
-                                        IMFCHAN[channel], tag)
+                                        IMFCHAN.get(channel, channel), tag)
         elif tag.startswith("map_") or tag in ("bump", "disp", "decal", "refl", "norm"):
             warn(lineno, f"{_plain(tag)}: not a map this renderer reads "
                          f"({', '.join(MAP_STATEMENTS)}); ignored", "map", once=tag)
         elif tag not in SILENT:
             warn(lineno, f"unknown statement {short(tag)}: ignored", "unknown",
                  once=f"unknown {tag}")
+    for material in library.materials.values():
+        if material.dissolve < 1 and "alpha" not in material.maps:
+            warn(material.dissolve_line, f"d {material.dissolve:g} without map_d: "
+                 "transparency is not rendered, only cutouts (the faces are opaque)",
+                 "transparency", once="transparency")
     return library
 
 

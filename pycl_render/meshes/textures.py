@@ -59,6 +59,7 @@ class Texture:
     size: tuple[int, int] = (0, 0)  # (width, height): the header's, for a file
     sample_bits: int = 8   # of the file's samples (16 for 16-bit PNGs)
     where: str = ""        # the scene key that names the file, for a decoding error
+    has_alpha: bool = False  # the file's image has an alpha channel (or a palette's)
 
     @cached_property
     def texels(self) -> np.ndarray:
@@ -119,6 +120,7 @@ def decode(data: bytes, name: str, where: str = "") -> Texture:
                 raise TextureError(f"{width}x{height} texels: more than the limit "
                                    f"({MAX_SIDE} a side, {MAX_TEXELS:,} in all)")
             bits = 16 if _png_bit_depth(data) == 16 or image.mode.startswith("I;16") else 8
+            alpha = "A" in image.mode or "transparency" in image.info
     except TextureError:
         raise
     except Image.DecompressionBombError:  # Pillow's own guard, past ours
@@ -126,7 +128,7 @@ def decode(data: bytes, name: str, where: str = "") -> Texture:
                            "all)") from None
     except Exception as exc:  # noqa: BLE001 - any decoder complaint: not an image we read
         raise TextureError(f"not an image Pillow reads ({type(exc).__name__})") from None
-    return Texture(name, bytes(data), (width, height), bits, where)
+    return Texture(name, bytes(data), (width, height), bits, where, alpha)
 
 
 def decode_texels(data: bytes) -> np.ndarray:

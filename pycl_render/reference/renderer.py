@@ -60,6 +60,7 @@ class Geometry:
     tex_index: np.ndarray | None = None  # (T,) into texcoords, -1 untextured
     texcoords: np.ndarray | None = None  # (K, 3, 2) corner texture coordinates
     colours: np.ndarray | None = None    # (T, 3, 4) corner vertex colours, None: none
+    alpha: AlphaTest | None = None       # the cutouts' test, None: no triangle has one
 
     @property
     def n_spheres(self) -> int:
@@ -68,6 +69,66 @@ class Geometry:
     @property
     def n_planes(self) -> int:
         return len(self.points)
+
+
+@dataclass
+class AlphaTest:
+    """Which triangle hits are cut out (texture.cl's pr_cut_out, in float64):
+    the material's alpha factor, times its alpha map's value at the hit's
+    texture coordinates and the vertex colours' alpha, below its cutoff."""
+
+    scene: Scene
+    material: np.ndarray   # (T,) each triangle's
+    cutoff: np.ndarray     # (T,) 0 where it cuts nothing
+    tex_index: np.ndarray  # (T,) into texcoords, -1 without
+    texcoords: np.ndarray
+    colours: np.ndarray | None
+
+    @classmethod
+    def of(cls, scene: Scene, material, tex_index, texcoords) -> AlphaTest | None:
+        cutoff = np.array([m.alpha_cutoff for m in scene.materials] + [0.0])[material]
+        if not (cutoff > 0).any():
+            return None
+        return cls(scene, np.asarray(material), cutoff, tex_index, texcoords,
+                   scene_colours(scene))
+
+    def cut(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(N,) whether the hits on triangles `tri` at (u, v) are cut out."""
+        out = np.zeros(len(tri), bool)
+        rows = np.flatnonzero(self.cutoff[tri] > 0)
+        if not len(rows):
+            return out
+        t, uu, vv = tri[rows], u[rows], v[rows]
+        w = 1 - uu - vv
+        mats = self.scene.materials
+        alpha = np.array([m.alpha for m in mats])[self.material[t]]
+        if self.colours is not None:
+            c = self.colours[t, :, 3]
+            alpha = alpha * (w * c[:, 0] + uu * c[:, 1] + vv * c[:, 2])
+        coords = self.tex_index[t]
+        for k in np.unique(self.material[t]):
+            alpha_map = mats[k].map("alpha")
+            sel = np.flatnonzero((self.material[t] == k) & (coords >= 0))
+            if alpha_map is None or not len(sel):
+                continue
+            c = self.texcoords[coords[sel]]
+            uv = (w[sel, None] * c[:, 0] + uu[sel, None] * c[:, 1] + vv[sel, None] * c[:, 2])
+            alpha[sel] *= map_value(self.scene, alpha_map, uv, colour=False)
+        out[rows] = alpha < self.cutoff[t]
+        return out
+
+
+def map_value(scene: Scene, texture_map, uv: np.ndarray, colour: bool) -> np.ndarray:
+    """A map at texture coordinates uv (N, 2), through its transform: (N, 4)
+    texels for a colour map, (N,) its channel's value for a scalar one."""
+    a, b, c, d, e, f = texture_map.transform
+    mapped = np.stack([a * uv[:, 0] + b * uv[:, 1] + c, d * uv[:, 0] + e * uv[:, 1] + f], axis=1)
+    texel = sample_map(scene.textures[texture_map.texture], mapped, colour=colour)
+    if colour:
+        return texel
+    channel = CHANNELS[texture_map.channel]
+    return texel[:, channel] if channel < 4 else \
+        0.2126 * texel[:, 0] + 0.7152 * texel[:, 1] + 0.0722 * texel[:, 2]
 
 
 def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
@@ -91,7 +152,8 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
         smooth_index=smooth_index, vertex_normals=vertex_normals, material=material,
         moller=scene.render.triangle_test == "moller",
         grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
-        tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene))
+        tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene),
+        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -231,6 +293,7 @@ def nearest_hit(geo: Geometry, o, d):
         first = geo.n_spheres + geo.n_planes
         for start, stop in _triangle_blocks(geo, n):
             t, u, v = intersect_triangle(geo.corners[start:stop], o, d, t_best, shear, geo.moller)
+            _cut_pairs(geo, t, u, v, start, stop)
             t = np.where(t > 0, t, np.inf)
             j = np.argmin(t, axis=1)
             rows = np.arange(n)
@@ -256,13 +319,26 @@ def any_hit(geo: Geometry, o, d, tmax, skip):
         shear = triangle_setup(d)
         first = geo.n_spheres + geo.n_planes
         for start, stop in _triangle_blocks(geo, len(d)):
-            t, _, _ = intersect_triangle(geo.corners[start:stop], o, d, tmax, shear, geo.moller)
+            t, u, v = intersect_triangle(geo.corners[start:stop], o, d, tmax, shear, geo.moller)
+            _cut_pairs(geo, t, u, v, start, stop)
             ids = first + np.arange(start, stop)
             blocked |= ((t > 0) & (ids[None, :] != skip[:, None])).any(axis=1)
     return blocked
 
 
 _NONE = np.zeros(0, np.int64)
+
+
+def _cut_pairs(geo: Geometry, t, u, v, start: int, stop: int) -> None:
+    """(rays, triangles start..stop) hits: the cut-out ones set to -1 (no hit)."""
+    if geo.alpha is None:
+        return
+    cols = np.flatnonzero(geo.alpha.cutoff[start:stop] > 0)
+    if not len(cols):
+        return
+    rows, k = np.nonzero(t[:, cols] > 0)
+    cut = geo.alpha.cut(start + cols[k], u[rows, cols[k]], v[rows, cols[k]])
+    t[rows[cut], cols[k[cut]]] = -1.0
 
 
 def _pair_hits(geo: Geometry, o, d, shear, rays, triangles, tmax):
@@ -280,6 +356,8 @@ def _nearest_in_grid(geo: Geometry, o, d, t_best, prim, u_best, v_best) -> None:
     def visit(rays, triangles, cell_exit):
         # Equal t passes the test, so that the lower index can win the tie.
         t, u, v = _pair_hits(geo, o, d, shear, rays, triangles, np.nextafter(t_best[rays], np.inf))
+        if geo.alpha is not None:
+            t[(t > 0) & geo.alpha.cut(triangles, u, v)] = -1.0
         hit = np.flatnonzero(t > 0)
         if not len(hit):
             return _NONE
@@ -302,7 +380,9 @@ def _any_in_grid(geo: Geometry, o, d, tmax, skip, blocked) -> None:
     tmax = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(d),))
 
     def visit(rays, triangles, cell_exit):
-        t, _, _ = _pair_hits(geo, o, d, shear, rays, triangles, tmax[rays])
+        t, u, v = _pair_hits(geo, o, d, shear, rays, triangles, tmax[rays])
+        if geo.alpha is not None:
+            t[(t > 0) & geo.alpha.cut(triangles, u, v)] = -1.0
         now = np.unique(rays[(t > 0) & (first + triangles != skip[rays])])
         blocked[now] = True
         return now
@@ -318,23 +398,23 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
     """Hit point snapped onto its primitive, where its shadow rays start
     (before the offset: shade.cl's pr_smooth_point on smooth triangles),
     shading normal on the side the viewer sees, geometric normal, local
-    scale (bounds the point's error), material index."""
+    scale (N, 3: per axis, bounds the point's error on it), material index."""
     p = o + t[:, None] * d
     n = np.zeros_like(p)
     ng = np.zeros_like(p)
-    scale = np.zeros(len(p))
+    scale = np.zeros_like(p)
     sph = prim < geo.n_spheres
     if sph.any():
         c, r = geo.centers[prim[sph]], geo.radii[prim[sph]]
         ng[sph] = _normalize(p[sph] - c)
         p[sph] = c + r[:, None] * ng[sph]
-        scale[sph] = np.abs(c).max(axis=1) + r
+        scale[sph] = (np.abs(c).max(axis=1) + r)[:, None]
     pl = (prim >= geo.n_spheres) & (prim < geo.n_spheres + geo.n_planes)
     if pl.any():
         k = prim[pl] - geo.n_spheres
         ng[pl] = geo.normals[k]
         p[pl] = p[pl] - _dot(p[pl] - geo.points[k], ng[pl])[:, None] * ng[pl]
-        scale[pl] = np.maximum(np.abs(p[pl]), np.abs(geo.points[k])).max(axis=1)
+        scale[pl] = np.maximum(np.abs(p[pl]), np.abs(geo.points[k])).max(axis=1)[:, None]
     tri = prim >= geo.n_spheres + geo.n_planes
     n[:] = ng
     ps = p
@@ -342,9 +422,15 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
         k = prim[tri] - geo.n_spheres - geo.n_planes
         w = (1 - u[tri] - v[tri])[:, None]
         cs = geo.corners[k]
-        p[tri] = w * cs[:, 0] + u[tri, None] * cs[:, 1] + v[tri, None] * cs[:, 2]
+        # shade.cl's choice: the corners' blend, or the ray's point where its
+        # bound is the smaller (a ground whose corners lie far away)
+        corners = np.abs(cs).max(axis=1)  # per axis: p rounds on each by its own
+        along = np.abs(o[tri]) + np.abs(t[tri, None] * d[tri])
+        by_ray = along.max(axis=1) < corners.max(axis=1)
+        blend = w * cs[:, 0] + u[tri, None] * cs[:, 1] + v[tri, None] * cs[:, 2]
+        p[tri] = np.where(by_ray[:, None], p[tri], blend)
         ps = p.copy()
-        scale[tri] = np.abs(cs).max(axis=(1, 2))
+        scale[tri] = np.where(by_ray[:, None], along, corners)
         ng[tri] = geo.tri_normals[k]
         n[tri] = ng[tri]
         smooth = geo.smooth_index[k]
@@ -403,11 +489,9 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
         material, rows = mats[k], mat[tri] == k
         hits, at = tri[rows], uv[rows]
         for slot, texture_map in material.maps:
-            a, b, cc, d, e, f = texture_map.transform
-            mapped = np.stack([a * at[:, 0] + b * at[:, 1] + cc, d * at[:, 0] + e * at[:, 1] + f],
-                              axis=1)
-            texel = sample_map(scene.textures[texture_map.texture], mapped,
-                               colour=slot in COLOUR_SLOTS)
+            if slot == "alpha":  # the triangle tests' (AlphaTest), not the shading's
+                continue
+            texel = map_value(scene, texture_map, at, colour=slot in COLOUR_SLOTS)
             if slot == "diffuse":
                 out["kd"][hits] *= texel[:, :3]
                 if material.map("ambient") is None:
@@ -418,10 +502,8 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
                 out["ks"][hits] *= texel[:, :3]
             elif slot == "emission":
                 out["ke"][hits] *= texel[:, :3]
-            else:  # shininess
-                channel = CHANNELS[texture_map.channel]
-                value = texel[:, channel] if channel < 4 else \
-                    0.2126 * texel[:, 0] + 0.7152 * texel[:, 1] + 0.0722 * texel[:, 2]
+            else:  # shininess: texel is its channel's value
+                value = texel
                 if material.roughness is None:
                     out["n"][hits] = material.shininess * value
                 else:
@@ -445,8 +527,8 @@ def offset_origin(p, n, scale):
     bits = p.view(np.int32 if single else np.int64)
     p_i = (bits + np.where(p < 0, -of_i, of_i)).view(p.dtype)
     near = constants.OFFSET_NEAR_ORIGIN["fp32"] if single else OFFSET_NEAR_ORIGIN
-    p_f = p + (near * scale[:, None] * n).astype(p.dtype)
-    return np.where(np.abs(p) < scale[:, None] * NEAR_ORIGIN_ZONE, p_f, p_i)
+    p_f = p + (near * scale * n).astype(p.dtype)
+    return np.where(np.abs(p) < scale * NEAR_ORIGIN_ZONE, p_f, p_i)
 
 
 def light_direction(light, p):

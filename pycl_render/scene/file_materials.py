@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import SceneError
 from ..limits import MAX_COLOUR
 from ..meshes.arrays import without_map
-from ..meshes.mtl import CappedWarnings, MtlLibrary, parse_mtl
+from ..meshes.mtl import ALPHA_CUTOFF, CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 from ..text import display, quoted
 from .model import MAP_SLOTS, TextureMap
@@ -139,9 +139,14 @@ class FileMaterials:
         for slot, ref in m.maps.items():
             index = self._texture(library_file, ref, path)
             if index >= 0:
-                maps.append((slot, TextureMap(index, ref.transform, ref.channel)))
+                channel = ref.channel
+                if channel == "auto":  # map_d: the image's alpha, else its luminance
+                    channel = "a" if self._textures[index].has_alpha else "l"
+                maps.append((slot, TextureMap(index, ref.transform, channel)))
             elif slot == "emission":
                 phong["emission"] = (0.0, 0.0, 0.0)
+        if any(slot == "alpha" for slot, _ in maps):  # a cutout: d times the map's value
+            phong.update(alpha=m.dissolve, alpha_cutoff=ALPHA_CUTOFF)
         return phong, _in_slot_order(maps)
 
     def _brought(self, file: str, path: str, mesh: PlacedMesh) -> np.ndarray:
@@ -162,9 +167,13 @@ class FileMaterials:
                                                       texture.channel)))
                     elif slot == "emission":  # as for MTL: the map masks the factor
                         phong["emission"] = (0.0, 0.0, 0.0)
+                cutout = {}
+                if m.alpha_cutoff > 0 and (m.alpha < 1 or "alpha" in dict(maps) or
+                                           mesh.file.colours is not None):
+                    cutout = {"alpha": m.alpha, "alpha_cutoff": m.alpha_cutoff}
                 self._add(key, self.material_type(f"{file}:{m.name}", **phong,
                                                   maps=_in_slot_order(maps),
-                                                  roughness=m.roughness))
+                                                  roughness=m.roughness, **cutout))
             lookup[k] = self._index[key]
         return self._per_face(lookup, mesh)
 

@@ -32,8 +32,8 @@ class Camera:
 
 # The material parameters a texture may give (docs/scene-format.md,
 # "Textures"), in the order the kernels' pr_material holds their maps.
-MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission")
-COLOUR_SLOTS = ("diffuse", "ambient", "specular", "emission")  # sRGB; shininess is data
+MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission", "alpha")
+COLOUR_SLOTS = ("diffuse", "ambient", "specular", "emission")  # sRGB; the others are data
 # A scalar map's channel: 0..3 of the texel (r, g, b, a), or its luminance.
 CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "l": 4}
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
@@ -71,6 +71,11 @@ class Material:
     # glTF: the roughnessFactor, which a shininess map's value multiplies
     # before the Walter mapping to n; None (MTL): the map multiplies n itself
     roughness: float | None = None
+    # Alpha cutouts: a hit whose alpha (this factor, times the alpha map's
+    # value and the vertex colours' alpha) is below the cutoff is no hit;
+    # a cutoff of 0 is opaque (nothing is tested)
+    alpha: float = 1.0
+    alpha_cutoff: float = 0.0
 
     def map(self, slot: str) -> TextureMap | None:
         return dict(self.maps).get(slot)

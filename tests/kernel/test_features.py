@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import SCENES, base_scene
+from conftest import SCENES, base_scene, surfaces_build
 
 from pycl_render import constants, load_scene, scene_from_dict
 from pycl_render.errors import BuildError
@@ -155,6 +155,18 @@ def test_every_scenes_own_build_renders_its_generic_image(first_renderer, name):
     own = features_for(scene)
     np.testing.assert_array_equal(first_renderer.render(scene, own).image,
                                   first_renderer.render(scene, own.generic()).image)
+
+
+@pytest.mark.parametrize("name", ["showcase.toml", "mtl_textures.toml", "mesh_smooth.toml"])
+def test_the_surface_features_change_no_image_without_them(first_renderer, name):
+    """Every map, the texture transform, vertex colours and cutouts compiled
+    into a build whose scene has none of them (or only a diffuse texture):
+    the same image bit for bit (what lets the surface tests share
+    conftest.surfaces_build; a colours build once read past a scene's
+    one-entry colour buffer)."""
+    scene = load_scene(SCENES / name).with_render(width=40, height=30)
+    np.testing.assert_array_equal(first_renderer.render(scene, features_for(scene).generic()).image,
+                                  first_renderer.render(scene, surfaces_build(scene)).image)
 
 
 def test_every_sample_count_renders_with_one_program(renderer):

@@ -15,14 +15,13 @@ in closed form: the reference within 1e-12, the kernels within 1e-6
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import fraction_off, psnr, requires_device
+from conftest import fraction_off, psnr, requires_device, surfaces_build
 
 from pycl_render import load_scene
 from pycl_render.kernel.features import OTHER_MAPS, features_for
@@ -262,7 +261,7 @@ def check(image, ref, precision):
 
 @requires_device
 @pytest.mark.parametrize("slot", ["diffuse", *OTHER_MAPS])
-def test_each_map_alone_matches_the_reference(first_renderer, tmp_path, slot):
+def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
     iio.imwrite(tmp_path / "checker.png", CHECKER)
     statement = {"diffuse": "map_Kd", "ambient": "map_Ka", "specular": "map_Ks",
                  "shininess": "map_Ns", "emission": "map_Ke"}[slot]
@@ -271,7 +270,7 @@ def test_each_map_alone_matches_the_reference(first_renderer, tmp_path, slot):
     features = features_for(scene)
     assert (features.textures, features.maps) == ((True, ()) if slot == "diffuse" else
                                                   (False, (slot,)))
-    image = first_renderer.render(scene).image.astype(np.float64)
+    image = pocl_renderer.render(scene).image.astype(np.float64)  # its own build: that map alone
     ref = render_reference(scene)
     check(image, ref, "fp32")
     assert len(np.unique(quad_pixels(ref).round(4), axis=0)) > 20  # the map shows
@@ -282,7 +281,8 @@ def test_every_map_with_transforms_matches_on_every_device_and_path(path_rendere
     scene = all_maps_scene(tmp_path, "fp32")
     f = features_for(scene)
     assert f.textures and f.maps == OTHER_MAPS and f.texture_transform
-    check(path_renderer.render(scene).image.astype(np.float64), render_reference(scene), "fp32")
+    image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
+    check(image, render_reference(scene), "fp32")
 
 
 @requires_device
@@ -292,7 +292,8 @@ def test_every_map_with_transforms_matches_in_fp64(first_renderer, tmp_path):
     if not has_fp64(first_renderer.device):
         pytest.skip("the device has no fp64")
     scene = all_maps_scene(tmp_path, "fp64")
-    check(first_renderer.render(scene).image, render_reference(scene), "fp64")
+    check(first_renderer.render(scene, surfaces_build(scene)).image, render_reference(scene),
+          "fp64")
 
 
 @requires_device
@@ -308,6 +309,5 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
     checker = iio.imwrite("<bytes>", CHECKER, extension=".png")
     scene = _gltf_scene(tmp_path, material, {"checker.png": checker})
     assert features_for(scene).maps == ("specular", "shininess", "emission")
-    features = dataclasses.replace(features_for(scene), maps=OTHER_MAPS)  # a shared build
-    image = first_renderer.render(scene, features).image.astype(np.float64)
+    image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
     check(image, render_reference(scene), "fp32")

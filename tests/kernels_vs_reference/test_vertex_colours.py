@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import SCENES, fraction_off, psnr, requires_device
+from conftest import SCENES, fraction_off, psnr, requires_device, surfaces_build
 
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
@@ -170,7 +170,7 @@ def coloured_icosphere(folder, precision: str):
 @requires_device
 def test_colours_match_the_reference_on_every_device_and_path(path_renderer, tmp_path):
     scene = coloured_icosphere(tmp_path, "fp32")
-    image = path_renderer.render(scene).image.astype(np.float64)
+    image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
     ref = render_reference(scene)
     assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
     assert len(np.unique(ref.reshape(-1, 3).round(3), axis=0)) > 100
@@ -182,9 +182,11 @@ def test_colours_match_in_fp64_and_the_centroid_in_fp32(first_renderer, tmp_path
 
     if has_fp64(first_renderer.device):
         scene = coloured_icosphere(tmp_path, "fp64")
-        assert np.abs(first_renderer.render(scene).image - render_reference(scene)).max() < 1e-9
+        image = first_renderer.render(scene, surfaces_build(scene)).image
+        assert np.abs(image - render_reference(scene)).max() < 1e-9
     folder = tmp_path / "tri"
     folder.mkdir()
     scene = triangle_scene(folder, coloured_ply([(255, 0, 0), (0, 255, 0), (0, 0, 255)]))
-    np.testing.assert_allclose(first_renderer.render(scene).image[20, 20], [1 / 3] * 3,
+    np.testing.assert_allclose(first_renderer.render(scene, surfaces_build(scene)).image[20, 20],
+                               [1 / 3] * 3,
                                atol=1e-5)

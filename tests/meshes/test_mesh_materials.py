@@ -147,7 +147,8 @@ foo 1
     assert a.phong()["emission"] == (1, 0, 0) and a.phong()["diffuse"] == (0, 0, 0)  # unlit
     assert b.ns == 0 and b.illum == 5
     text = "\n".join(library.warnings)
-    for expected in ("line 4: d 0.5: transparency is not rendered", "line 6: map_bump: not a map",
+    for expected in ("line 4: d 0.5 without map_d: transparency is not rendered",
+                     "line 6: map_bump: not a map",
                      "line 7: Kd needs 1 or 3 numbers",
                      "line 9: illum 7: reflection and refraction", "line 14: unknown statement"):
         assert expected in text

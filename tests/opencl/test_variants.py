@@ -1,10 +1,10 @@
 """Every program variant stays buildable: the kernels are
 built with warnings as errors (-Werror) on a PoCL device for a covering
-array of strength 3 over the 22 build choices (features.VARIANT_FLAGS):
+array of strength 3 over the 23 build choices (features.VARIANT_FLAGS):
 every combination of values of any three choices appears in some build.
 A flag interaction that breaks a build takes code under one #if that uses
 a name only another declares, or a variable set under one and read under
-two others: three choices at a time catch both. All 879,360 reachable
+two others: three choices at a time catch both. All 1,739,520 reachable
 variants are compiled by scripts/check_variants.py (clang's OpenCL front
 end, the one PoCL runs, with -Werror: 698 s on 2 cores with clang 15 for
 the 35,520 of the packets path before the passes doubled them), too long
@@ -18,11 +18,23 @@ import numpy as np
 import pytest
 from conftest import requires_device
 
-from pycl_render.kernel.features import VARIANT_FLAGS, variant_features, variant_rows
+from pycl_render.kernel.features import (
+    CONSTRAINED_FLAGS,
+    FREE_FLAGS,
+    VARIANT_FLAGS,
+    constrained_rows,
+    variant_features,
+    variant_rows,
+)
 from pycl_render.opencl.program import build_program
 
 STRENGTH = 3
-UNIVERSE = np.array(variant_rows(), dtype=np.uint8)
+# The 1.7 million reachable rows are the constrained flags' reachable rows
+# times every choice of the free ones: the triples are found from the
+# former alone (the whole universe's codes took 9 GiB and minutes).
+CONSTRAINED = constrained_rows()
+CONSTRAINED_AT = np.array([VARIANT_FLAGS.index(f) for f in CONSTRAINED_FLAGS])
+FREE_AT = np.array([VARIANT_FLAGS.index(f) for f in FREE_FLAGS])
 COLUMNS = np.array(list(itertools.combinations(range(len(VARIANT_FLAGS)), STRENGTH)))
 
 
@@ -34,22 +46,39 @@ def _codes(rows: np.ndarray) -> np.ndarray:
     return codes
 
 
+def _rows(constrained: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Full rows (VARIANT_FLAGS order) of constrained and free parts."""
+    rows = np.zeros((len(constrained), len(VARIANT_FLAGS)), np.uint8)
+    rows[:, CONSTRAINED_AT] = constrained
+    rows[:, FREE_AT] = free
+    return rows
+
+
 def reachable_triples() -> np.ndarray:
-    """(column triples, 8): which value triples some reachable variant has."""
+    """(column triples, 8): which value triples some reachable variant has:
+    the constrained rows' codes with the free flags at 0, then each free
+    flag's bit set too (any value of a free flag goes with any row)."""
+    index = np.arange(len(COLUMNS))
     seen = np.zeros((len(COLUMNS), 2 ** STRENGTH), bool)
-    seen[np.arange(len(COLUMNS))[None], _codes(UNIVERSE)] = True
+    seen[index[None], _codes(_rows(CONSTRAINED, 0))] = True
+    for k in range(STRENGTH):
+        weight = 1 << (STRENGTH - 1 - k)
+        free = np.isin(COLUMNS[:, k], FREE_AT)
+        low = [code for code in range(2 ** STRENGTH) if not code & weight]
+        seen[np.ix_(free, [c | weight for c in low])] |= seen[np.ix_(free, low)]
     return seen
 
 
 def covering_array(seed: int = 7, candidates: int = 2000) -> np.ndarray:
-    """Rows of UNIVERSE until every reachable value triple is covered
-    (greedy over random candidates, deterministic)."""
+    """Reachable rows until every reachable value triple is covered (greedy
+    over random candidates, deterministic)."""
     rng = np.random.default_rng(seed)
     needed = reachable_triples()
     index = np.arange(len(COLUMNS))
     rows = []
     while needed.any():
-        pool = UNIVERSE[rng.choice(len(UNIVERSE), candidates, replace=False)]
+        pool = _rows(CONSTRAINED[rng.choice(len(CONSTRAINED), candidates)],
+                     rng.integers(0, 2, (candidates, len(FREE_AT)), dtype=np.uint8))
         score = needed[index, _codes(pool)].sum(axis=1)
         best = pool[int(np.argmax(score))]
         rows.append(best)
@@ -61,10 +90,22 @@ ROWS = covering_array()
 
 
 def test_the_array_covers_every_triple_of_choices():
-    assert len(UNIVERSE) == 879360 and len(ROWS) <= 40
+    assert len(CONSTRAINED) * 2 ** len(FREE_AT) == len(variant_rows()) == 1739520
+    assert len(ROWS) <= 40
     covered = np.zeros_like(reachable_triples())
     covered[np.arange(len(COLUMNS))[None], _codes(ROWS)] = True
     assert (covered == reachable_triples()).all()  # all 8 of free choices; fewer where tied
+
+
+def test_the_triples_are_the_whole_universe_s():
+    # The factored count against the universe's codes, on a random sample
+    # of columns (the universe's all at once is what took 9 GiB).
+    universe = variant_rows()
+    triples = reachable_triples()
+    for i in np.random.default_rng(3).choice(len(COLUMNS), 40, replace=False):
+        a, b, c = COLUMNS[i]
+        codes = universe[:, a] * 4 + universe[:, b] * 2 + universe[:, c]
+        assert (np.bincount(codes, minlength=8) > 0).tolist() == triples[i].tolist()
 
 
 @requires_device
