@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import SceneError
 from ..limits import MAX_COLOUR
 from ..meshes.arrays import without_map
-from ..meshes.mtl import ALPHA_CUTOFF, CappedWarnings, MtlLibrary, parse_mtl
+from ..meshes.mtl import ALPHA_CUTOFF, MAP_STATEMENTS, CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 from ..text import display, quoted
 from .model import MAP_SLOTS, TextureMap
@@ -229,15 +229,17 @@ class FileMaterials:
             index = -1
             where = (f"{self.reader.source}: {path}.file: {display(library_file)}: line "
                      f"{ref.line}: {ref.statement} {quoted(ref.file)}")
+            consequence = without_map(MAP_STATEMENTS[ref.statement])
+            except_note = f"{ref.statement} is ignored (its material {consequence})"
             try:
                 data = self.reader.read_file(texture_file, f"{path}.file")
                 index = self._register(decode(data, texture_file, where))
             except SceneError as exc:
                 self._warnings.add("texture", f"{exc}; {display(library_file)}: line "
-                                              f"{ref.line}: {ref.statement} is ignored",
-                                   self._more_textures)
+                                              f"{ref.line}: {except_note}", self._more_textures)
             except TextureError as exc:
-                self._warnings.add("texture", f"{where}: {exc}; ignored", self._more_textures)
+                self._warnings.add("texture", f"{where}: {exc}; {except_note}",
+                                   self._more_textures)
             self._texture_index[texture_file] = index
         return self._texture_index[texture_file]
 

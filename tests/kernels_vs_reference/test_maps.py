@@ -81,7 +81,8 @@ def test_an_unreadable_emission_map_glows_nowhere_and_says_so(tmp_path):
     scene = quad_scene(tmp_path, "Kd 0.5 0.5 0.5\nKe 1 1 1\nmap_Ke missing.png", lights=False,
                        ambient=1.0)
     (warning,) = scene.warnings
-    assert "missing.png: no such file" in warning and "map_Ke is ignored" in warning
+    assert "missing.png: no such file" in warning
+    assert warning.endswith("map_Ke is ignored (its material renders without emission)")
     material = next(m for m in scene.materials if m.name.endswith(":m"))
     assert material.emission == (0.0, 0.0, 0.0) and material.maps == ()
     pixels = quad_pixels(render_reference(scene))  # ambient alone: ka = kd = 0.5
