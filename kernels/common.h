@@ -19,7 +19,7 @@
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES) || \
     !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
-    !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA)
+    !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -431,6 +431,7 @@ typedef struct {
     real4 v_row;
     int texture;
     int channel;
+    int uv_set;                /* the coordinates it reads: 0, or 1 (glTF TEXCOORD_1) */
 } pr_texmap;
 
 typedef struct {
@@ -545,6 +546,7 @@ typedef struct {
                                   one program serves every sample count) */
     int n_coloured;            /* triangles with vertex colours (all, or 0 where the scene
                                   has none: a PR_VERTEX_COLOURS build renders it white) */
+    int n_texcoords1;          /* entries of texcoords1 (as texcoords', or 0 without) */
 } pr_frame;
 
 /* One primary-ray hit, written by pr_trace_primary, read by pr_shade. */

@@ -19,12 +19,14 @@ typedef struct {
     __global const pr_bvh_node* bvh_nodes;  /* see bvh.cl and bvh_ray.cl */
     __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
     __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_MAPS) */
+    __global const pr_texcoords* texcoords1; /* their second set (PR_TEXCOORD_1) */
     __global const pr_texture* textures;
     __global const pr_texmap* texmaps;   /* the materials' maps of the textures */
     __global const uchar4* texels;
     __global const real* srgb;           /* 256 entries: an 8-bit sRGB value, linear */
     int n_spheres, n_planes, n_triangles, n_lights;
     int n_coloured;                      /* vertex_colours' triangles: all, or none */
+    int n_texcoords1;                    /* texcoords1's entries: texcoords', or none */
 } pr_scene;
 
 #include "texture.cl"

@@ -32,6 +32,9 @@ typedef struct {
 #if PR_PASS_UV
     real2 uv_shift;   /* what makes uv the file's (the packing moved each face's) */
 #endif
+#if PR_TEXCOORD_1
+    real2 uv1;        /* the second set's coordinates at the hit (glTF TEXCOORD_1) */
+#endif
 #if PR_VERTEX_COLOURS
     real3 colour;     /* the vertex colours blended at the hit (white off meshes) */
 #endif
@@ -66,6 +69,9 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #endif
 #if PR_PASS_UV
     s.uv_shift = (real2)((real)0, (real)0);
+#endif
+#if PR_TEXCOORD_1
+    s.uv1 = (real2)((real)0, (real)0);
 #endif
 #if PR_VERTEX_COLOURS
     s.colour = (real3)((real)1);
@@ -151,6 +157,12 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
             __global const pr_texcoords* tc = scene->texcoords + coords;
             s.textured = 1;
             s.uv = w * tc->uv01.xy + hit.u * tc->uv01.zw + hit.v * tc->uv2.xy;
+#if PR_TEXCOORD_1
+            if (coords < scene->n_texcoords1) {
+                __global const pr_texcoords* tc1 = scene->texcoords1 + coords;
+                s.uv1 = w * tc1->uv01.xy + hit.u * tc1->uv01.zw + hit.v * tc1->uv2.xy;
+            }
+#endif
 #if PR_PASS_UV
             s.uv_shift = tc->uv2.zw;
 #endif
@@ -166,6 +178,13 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.n = -s.n;
     return s;
 }
+
+/* The two sets of texture coordinates at a surface, for pr_sample_map. */
+#if PR_TEXCOORD_1
+#define PR_UV_ARGS(s) (s)->uv, (s)->uv1
+#else
+#define PR_UV_ARGS(s) (s)->uv, (s)->uv
+#endif
 
 /* The material's parameters at a surface point, each from its map where it
  * has one (spec, "Textures"): kd, ka, ks and Ke multiplied by their maps'
@@ -193,22 +212,22 @@ PR_INLINE pr_material_values pr_material_at(const pr_scene* scene, __global cons
     if (s->textured) {
 #if PR_HAS_TEXTURES
         if (m->diffuse_map >= 0) {
-            const real3 t = pr_map_colour(scene, m->diffuse_map, s->uv);
+            const real3 t = pr_map_colour(scene, m->diffuse_map, PR_UV_ARGS(s));
             v.kd *= t;
             v.ka *= t;
         }
 #endif
 #if PR_MAP_AMBIENT
         if (m->ambient_map >= 0)
-            v.ka = m->ambient.xyz * pr_map_colour(scene, m->ambient_map, s->uv);
+            v.ka = m->ambient.xyz * pr_map_colour(scene, m->ambient_map, PR_UV_ARGS(s));
 #endif
 #if PR_MAP_SPECULAR
         if (m->specular_map >= 0)
-            v.ks *= pr_map_colour(scene, m->specular_map, s->uv);
+            v.ks *= pr_map_colour(scene, m->specular_map, PR_UV_ARGS(s));
 #endif
 #if PR_MAP_SHININESS
         if (m->shininess_map >= 0) {
-            const real value = pr_map_scalar(scene, m->shininess_map, s->uv);
+            const real value = pr_map_scalar(scene, m->shininess_map, PR_UV_ARGS(s));
             if (m->roughness < (real)0) {
                 v.n *= value;
             } else {  /* Walter et al.'s n = 2 / alpha^2 - 2, alpha = r^2, as the factor's */
@@ -220,7 +239,7 @@ PR_INLINE pr_material_values pr_material_at(const pr_scene* scene, __global cons
 #endif
 #if PR_MAP_EMISSION
         if (m->emission_map >= 0)
-            v.ke *= pr_map_colour(scene, m->emission_map, s->uv);
+            v.ke *= pr_map_colour(scene, m->emission_map, PR_UV_ARGS(s));
 #endif
     }
 #endif

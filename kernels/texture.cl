@@ -22,9 +22,16 @@ PR_INLINE real4 pr_texel(const pr_scene* scene, pr_texture t, int x, int y, int 
  * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
  * NaN to 0), and the indices checked again after the conversion to int,
  * which fast math's finite-only assumption could otherwise leave wild. */
-PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv, int colour)
+PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv0, real2 uv1,
+                              int colour)
 {
     __global const pr_texmap* map = scene->texmaps + index;
+#if PR_TEXCOORD_1
+    real2 uv = map->uv_set ? uv1 : uv0;
+#else
+    real2 uv = uv0;
+    (void)uv1;
+#endif
     const pr_texture t = scene->textures[map->texture];
 #if PR_TEXTURE_TRANSFORM
     uv = (real2)(map->u_row.x * uv.x + map->u_row.y * uv.y + map->u_row.z,
@@ -48,16 +55,16 @@ PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv, int co
     return top + fy * (bottom - top);
 }
 
-PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv)
+PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv0, real2 uv1)
 {
-    return pr_sample_map(scene, index, uv, 1).xyz;
+    return pr_sample_map(scene, index, uv0, uv1, 1).xyz;
 }
 
 #if PR_MAP_SHININESS || PR_ALPHA
 /* A scalar map's value: its channel, or the luminance (Rec. 709 weights). */
-PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv)
+PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv0, real2 uv1)
 {
-    const real4 c = pr_sample_map(scene, index, uv, 0);
+    const real4 c = pr_sample_map(scene, index, uv0, uv1, 0);
     switch (scene->texmaps[index].channel) {
     case 0: return c.x;
     case 1: return c.y;
@@ -90,8 +97,17 @@ PR_INLINE bool pr_cut_out(const pr_scene* scene, __global const pr_triangle* tri
     const int coords = pr_triangle_texcoords(tri);
     if (m->alpha_map >= 0 && coords >= 0) {
         __global const pr_texcoords* tc = scene->texcoords + coords;
-        alpha *= pr_map_scalar(scene, m->alpha_map,
-                               w * tc->uv01.xy + u * tc->uv01.zw + v * tc->uv2.xy);
+        const real2 uv0 = w * tc->uv01.xy + u * tc->uv01.zw + v * tc->uv2.xy;
+#if PR_TEXCOORD_1
+        real2 uv1 = (real2)((real)0, (real)0);
+        if (coords < scene->n_texcoords1) {
+            __global const pr_texcoords* tc1 = scene->texcoords1 + coords;
+            uv1 = w * tc1->uv01.xy + u * tc1->uv01.zw + v * tc1->uv2.xy;
+        }
+#else
+        const real2 uv1 = uv0;
+#endif
+        alpha *= pr_map_scalar(scene, m->alpha_map, uv0, uv1);
     }
     return alpha < m->alpha_cutoff;
 }

@@ -2,10 +2,11 @@
 
     python scripts/check_variants.py [--clang PATH] [--pocl SPEC] [--sample N] [--jobs N]
 
-The 1,739,520 reachable choices of features.VARIANT_FLAGS (869,760 of the
-packets path, 434,880 of the rays path on each of its two trees; the
+The 3,336,960 reachable choices of features.VARIANT_FLAGS (1,668,480 of the
+packets path, 834,240 of the rays path on each of its two trees; the
 passes and the maps beyond the diffuse one, each all or none, and the
-texture transform, vertex colours and alpha cutouts multiplied them), each compiled as
+texture transform, vertex colours, alpha cutouts and the second texture
+coordinates multiplied them), each compiled as
 the renderer builds it (Features.build_options, OpenCL C 1.2) plus -Werror.
 By default through clang's OpenCL front end with -fsyntax-only (the front
 end PoCL runs; warnings are all a front end's; 698 s on 2 cores

@@ -125,7 +125,8 @@ def generic_features(precision: str, fast_math: bool, triangle_test: str = "wate
 
 def surfaces_build(scene):
     """The scene's generic build with every surface feature compiled in
-    (every map, the texture transform, vertex colours, alpha cutouts): the
+    (every map, the texture transform, vertex colours, alpha cutouts, the
+    second texture coordinates): the
     surface tests' scenes render the same through it as through their own
     builds (tests/kernel/test_features.py), and share one build a mode."""
     import dataclasses
@@ -133,7 +134,8 @@ def surfaces_build(scene):
     from pycl_render.kernel.features import OTHER_MAPS, features_for
 
     return dataclasses.replace(features_for(scene).generic(), textures=True, maps=OTHER_MAPS,
-                               texture_transform=True, vertex_colours=True, alpha=True)
+                               texture_transform=True, vertex_colours=True, alpha=True,
+                               texcoords1=True)
 
 
 def base_scene(**render) -> dict:

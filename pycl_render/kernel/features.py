@@ -65,6 +65,9 @@ class Features:
     texture_transform: bool = False
     # Vertex colours on some mesh (glTF COLOR_0, PLY colours): they multiply kd.
     vertex_colours: bool = False
+    # A map on some textured face reads the second texture coordinates
+    # (glTF TEXCOORD_1): PR_TEXCOORD_1.
+    texcoords1: bool = False
     # Alpha cutouts (MTL map_d, glTF alphaMode MASK) on some triangle: the
     # triangle tests of every traversal consult the alpha, PR_ALPHA.
     alpha: bool = False
@@ -174,6 +177,7 @@ class Features:
             "PR_TEXTURE_TRANSFORM": self.texture_transform,
             "PR_VERTEX_COLOURS": self.vertex_colours,
             "PR_ALPHA": self.alpha,
+            "PR_TEXCOORD_1": self.texcoords1,
             **{f"PR_PASS_{name.upper()}": name in self.passes for name in PASSES},
         }
         defines = {name: str(int(value)) for name, value in flags.items()}
@@ -259,6 +263,7 @@ def features_for(scene: Scene) -> Features:
         textures="diffuse" in slots,
         maps=tuple(slot for slot in OTHER_MAPS if slot in slots),
         texture_transform=moved,
+        texcoords1="uv_set_1" in slots,
         vertex_colours=any(m.colours is not None for m in meshes),
         alpha=any(scene.materials[k].alpha_cutoff > 0 for k in _triangle_materials(scene)),
         passes=r.passes,
@@ -275,12 +280,13 @@ def features_for(scene: Scene) -> Features:
 VARIANT_FLAGS = ("fp64", "fast_math", "spheres", "planes", "triangles", "smooth", "point",
                  "spot", "directional", "blinn", "shadows", "moller", "bvh",
                  "lanes16", "counters", "textures", "rays", "ray_wide", "passes", "maps",
-                 "texture_transform", "vertex_colours", "alpha")
+                 "texture_transform", "vertex_colours", "alpha", "texcoords1")
 
 
 def reachable(c) -> object:
     """Whether features_for (plus profile's counting build) can produce a
-    choice `c` (flag -> bool, or flag -> NumPy bool array: elementwise):
+    choice `c` (flag -> NumPy bool, scalar or array: elementwise; Python's
+    `~True` is -2, so plain bools go through variant_reachable):
     smooth normals, maps, vertex colours and cutouts need triangles, a
     texture transform a map, a BVH spheres or triangles, shadows a light,
     and a scene has some primitive; the rays path has one lane, and only it
@@ -288,6 +294,7 @@ def reachable(c) -> object:
     return ((c["triangles"] | ~(c["smooth"] | c["textures"] | c["maps"] | c["vertex_colours"] |
                                 c["alpha"])) &
             (c["textures"] | c["maps"] | ~c["texture_transform"]) &
+            (c["textures"] | c["maps"] | c["alpha"] | ~c["texcoords1"]) &
             ~(c["rays"] & c["lanes16"]) &
             (c["rays"] | ~c["ray_wide"]) &
             (c["spheres"] | c["triangles"] | ~c["bvh"]) &
@@ -299,7 +306,7 @@ def reachable(c) -> object:
 # triangle test, counters, passes) combine freely with every choice of them.
 CONSTRAINED_FLAGS = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional",
                      "shadows", "bvh", "lanes16", "textures", "rays", "ray_wide", "maps",
-                     "texture_transform", "vertex_colours", "alpha")
+                     "texture_transform", "vertex_colours", "alpha", "texcoords1")
 FREE_FLAGS = tuple(f for f in VARIANT_FLAGS if f not in CONSTRAINED_FLAGS)
 
 
@@ -346,6 +353,7 @@ def variant_features(row: tuple[bool, ...] | dict[str, bool]) -> Features:
                     maps=OTHER_MAPS if c["maps"] else (),
                     texture_transform=c["texture_transform"],
                     vertex_colours=c["vertex_colours"], alpha=c["alpha"],
+                    texcoords1=c["texcoords1"],
                     ray_bvh="wide8" if c["ray_wide"] else "binary",
                     passes=PASSES if c["passes"] else ()
                     ).for_device("rays" if c["rays"] else "packets", 16 if c["lanes16"] else 8)

@@ -22,7 +22,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                     ("alpha", "real"), ("alpha_cutoff", "real")],
     # u' = u_row . (u, v, 1), v' = v_row . (u, v, 1); channel: 0..3 r, g, b, a, 4 luminance
     "pr_texmap": [("u_row", "real4"), ("v_row", "real4"), ("texture", "int"),
-                  ("channel", "int")],
+                  ("channel", "int"), ("uv_set", "int")],
     "pr_sphere": [("center_radius", "real4"), ("material", "int")],
     "pr_plane": [("point", "real4"), ("normal", "real4"), ("material", "int")],
     # w of v0: material index, w of v1: vertex-normal index (-1 flat), w of v2:
@@ -44,7 +44,8 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),
                  ("background", "real4"), ("ambient", "real4"), ("width", "int"), ("height", "int"),
                  ("n_spheres", "int"), ("n_planes", "int"), ("n_triangles", "int"),
-                 ("n_lights", "int"), ("samples_k", "int"), ("n_coloured", "int")],
+                 ("n_lights", "int"), ("samples_k", "int"), ("n_coloured", "int"),
+                 ("n_texcoords1", "int")],
     "pr_hit": [("t", "real"), ("u", "real"), ("v", "real"), ("prim", "int")],
 }
 

@@ -23,6 +23,7 @@ from ..scene.arrays import (
     scene_colours,
     scene_texcoords,
     scene_triangles,
+    second_texcoords,
 )
 from ..scene.model import CHANNELS, MAP_SLOTS, Mesh, Plane, Scene, Sphere, TextureMap, Triangle
 from . import bvh
@@ -46,6 +47,7 @@ class PackedScene:
     accel_s: float = 0.0   # BVH build time spent in this packing (0 for a reused tree)
     bvh: bvh.BVH | None = None
     texcoords: np.ndarray = None  # pr_texcoords of the textured triangles
+    texcoords1: np.ndarray = None  # their second set (TEXCOORD_1; uv2.zw unused), or one entry
     textures: np.ndarray = None   # pr_texture per texture
     texmaps: np.ndarray = None    # pr_texmap per map of a material (materials index them)
     vertex_colours: np.ndarray = None  # pr_vertex_colours per triangle (as `triangles`)
@@ -141,14 +143,13 @@ def _vec4(values, w: float = 0.0) -> list[float]:
 
 # The kernels' scene parameters, in order (PR_SCENE_PARAMS in kernels/render.cl).
 KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
-                 "materials",
-                 "lights", "bvh_nodes", "bvh_items", "texcoords", "textures", "texmaps", "texels",
-                 "srgb")
+                 "materials", "lights", "bvh_nodes", "bvh_items", "texcoords", "texcoords1",
+                 "textures", "texmaps", "texels", "srgb")
 # The kernel arrays that only the objects decide.
 # Textures count as geometry: Scene.geometry_fingerprint covers them.
 GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
-                    "bvh_nodes", "bvh_items",
-                    "texcoords", "textures", "texels", "srgb")
+                    "bvh_nodes", "bvh_items", "texcoords", "texcoords1", "textures", "texels",
+                    "srgb")
 
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
@@ -177,6 +178,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     corners, tri_material, smooth_index, smooth_normals = scene_triangles(scene)
     tex_index, texcoords, shifts = (uv_texcoords(scene) if uv_pass else
                                     (*scene_texcoords(scene), None))
+    texcoords1 = second_texcoords(scene, every_face=uv_pass)
 
     sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
     for i, s in enumerate(spheres):
@@ -226,7 +228,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
             colours_arr[field][: len(order)] = colours[order, k]
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
-                         **_texture_arrays(scene, texcoords, shifts, dt, precision),
+                         **_texture_arrays(scene, texcoords, shifts, texcoords1, dt, precision),
                          texmaps=texmaps, vertex_colours=colours_arr, layout=layout)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
 
@@ -248,12 +250,12 @@ def _materials(scene: Scene, dt: dict) -> tuple[np.ndarray, np.ndarray]:
     for i, texture_map in enumerate(maps):
         a, b, c, d, e, f = texture_map.transform
         texmaps[i] = ([a, b, c, 0.0], [d, e, f, 0.0], texture_map.texture,
-                      CHANNELS[texture_map.channel])
+                      CHANNELS[texture_map.channel], texture_map.uv_set)
     return materials, texmaps
 
 
-def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | None, dt: dict,
-                    precision: str) -> dict:
+def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | None,
+                    texcoords1: np.ndarray | None, dt: dict, precision: str) -> dict:
     """The textured triangles' coordinates and every texture's texels;
     with the uv pass, each face's shift (Mesh.texcoord_shift) in uv2.zw."""
     coords = np.zeros(max(len(texcoords), 1), dt["pr_texcoords"])
@@ -262,6 +264,10 @@ def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | No
         coords["uv2"][: len(texcoords), :2] = texcoords[:, 2]
         if shifts is not None:
             coords["uv2"][: len(texcoords), 2:] = shifts
+    second = np.zeros(max(len(texcoords1) if texcoords1 is not None else 0, 1), dt["pr_texcoords"])
+    if texcoords1 is not None and len(texcoords1):
+        second["uv01"][: len(texcoords1)] = texcoords1[:, :2].reshape(-1, 4)
+        second["uv2"][: len(texcoords1), :2] = texcoords1[:, 2]
     table = np.zeros(max(len(scene.textures), 1), dt["pr_texture"])
     offset = 0
     for i, t in enumerate(scene.textures):
@@ -269,7 +275,7 @@ def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | No
         offset += t.width * t.height
     texels = (np.concatenate([t.texels.reshape(-1, 4) for t in scene.textures])
               if scene.textures else np.zeros((1, 4), np.uint8))
-    return {"texcoords": coords, "textures": table, "texels": texels,
+    return {"texcoords": coords, "texcoords1": second, "textures": table, "texels": texels,
             "srgb": SRGB_TO_LINEAR.astype(real_dtype(precision))}
 
 
@@ -292,7 +298,9 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
                 _vec4(scene.render.background), _vec4(scene.ambient), scene.render.width,
                 scene.render.height, n_spheres, n_planes, len(geometry.triangle_order),
                 len(scene.lights), scene.render.samples_per_axis,
-                len(geometry.triangle_order) if coloured else 0)
+                len(geometry.triangle_order) if coloured else 0,
+                len(geometry.texcoords) if any(isinstance(o, Mesh) and o.texcoords1 is not None
+                                              for o in scene.objects) else 0)
     return {"lights": light_arr, "frame": frame}
 
 

@@ -50,6 +50,7 @@ class FileTexture:
     # renderer's convention (v up), and a scalar map's channel
     transform: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     channel: str = "l"
+    uv_set: int = 0             # its texCoord: TEXCOORD_0 or TEXCOORD_1
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,10 @@ class MeshArrays:
     # a corner has none (it is white); None where the file has none.
     colours: np.ndarray | None = None
     face_colours: np.ndarray | None = None
+    # A second set of texture coordinates (glTF TEXCOORD_1), as the first:
+    # (K1, 2), and (T, 3) indices per corner; None where the file has none.
+    texcoords1: np.ndarray | None = None
+    face_texcoords1: np.ndarray | None = None
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
@@ -125,7 +130,9 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
                 normal_faces: np.ndarray | None = None,
                 texcoord_faces: np.ndarray | None = None,
                 colours: np.ndarray | None = None,
-                colour_faces: np.ndarray | None = None) -> MeshArrays:
+                colour_faces: np.ndarray | None = None,
+                texcoords1: np.ndarray | None = None,
+                texcoord1_faces: np.ndarray | None = None) -> MeshArrays:
     """MeshArrays of a mesh whose normals and texcoords (when given) are per
     vertex, indexed as the positions are; faces (T, 3) 0-based, which each
     reader checks against the positions (naming its own rows).
@@ -148,6 +155,8 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
         check_finite(texcoords, name, "texture coordinates")
     if colours is not None:
         check_finite(colours, name, "vertex colours")
+    if texcoords1 is not None:
+        check_finite(texcoords1, name, "second texture coordinates")
     return MeshArrays(
         np.ascontiguousarray(positions, np.float64),
         empty3 if normals is None else np.ascontiguousarray(normals, np.float64),
@@ -161,7 +170,10 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
         constant(0, (count,)),
         material_names, (0,) * len(material_names), materials=materials, warnings=warnings,
         colours=None if colours is None else np.ascontiguousarray(colours, np.float64),
-        face_colours=None if colours is None else _corner_indices(faces, True, colour_faces))
+        face_colours=None if colours is None else _corner_indices(faces, True, colour_faces),
+        texcoords1=None if texcoords1 is None else np.ascontiguousarray(texcoords1, np.float64),
+        face_texcoords1=None if texcoords1 is None else
+        _corner_indices(faces, True, texcoord1_faces))
 
 
 def _corner_indices(faces: np.ndarray, given: bool, mask: np.ndarray | None) -> np.ndarray:

@@ -422,13 +422,14 @@ def _primitives(reader: _Reader, instances):
                                f"POSITION render ({kinds})")
     blocks = []
     for mesh_index, world, node in instances:
-        for positions, normals, texcoords, faces, material, colours in cache[mesh_index]:
+        for positions, normals, texcoords, faces, material, colours, texcoords1 in \
+                cache[mesh_index]:
             if material is None and colours is not None:  # glTF's default material: white
                 material = WHITE
             local = -1 if material is None else material_ids.setdefault(material,
                                                                         len(material_ids))
             blocks.append((*_placed(reader, node, world, positions, normals, texcoords, faces,
-                                    local), colours))
+                                    local), colours, texcoords1))
     if not blocks:
         reader.fail("no triangles to render" + (f" (only primitives {', '.join(skipped)})"
                                                 if skipped else ""))
@@ -476,11 +477,13 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
     check_finite(positions, reader.name, f"{where} POSITION")
     normals = reader.accessor(attributes["NORMAL"], f"{where} NORMAL", ("VEC3",)) \
         if "NORMAL" in attributes else None
-    texcoords = reader.accessor(attributes["TEXCOORD_0"], f"{where} TEXCOORD_0", ("VEC2",)) \
-        if "TEXCOORD_0" in attributes else None
+    texcoords, texcoords1 = (
+        reader.accessor(attributes[key], f"{where} {key}", ("VEC2",)) if key in attributes
+        else None for key in ("TEXCOORD_0", "TEXCOORD_1"))
     colours = _colours(reader, attributes["COLOR_0"], f"{where} COLOR_0") \
         if "COLOR_0" in attributes else None
-    for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords), ("COLOR_0", colours)):
+    for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords),
+                         ("TEXCOORD_1", texcoords1), ("COLOR_0", colours)):
         if values is not None:
             check_finite(values, reader.name, f"{where} {what}")
             if len(values) != len(positions):
@@ -499,12 +502,12 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
         at = int(np.flatnonzero(bad)[0])
         reader.fail(f"{where}: index {at:,} is {int(indices[at]):,}, out of range "
                     f"(0..{len(positions) - 1:,})")
-    if texcoords is not None:
-        texcoords = np.stack([texcoords[:, 0], 1.0 - texcoords[:, 1]], axis=1)
+    texcoords, texcoords1 = (None if uv is None else np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
+                             for uv in (texcoords, texcoords1))
     material = primitive.get("material")
     if material is not None:
         reader.item("materials", material, where)
-    return positions, normals, texcoords, indices.reshape(-1, 3), material, colours
+    return positions, normals, texcoords, indices.reshape(-1, 3), material, colours, texcoords1
 
 
 def _colours(reader: _Reader, index, where: str) -> np.ndarray:
@@ -548,12 +551,14 @@ def _assemble(reader: _Reader, blocks, materials) -> MeshArrays:
     normals, normal_faces = _per_vertex(blocks, 1, 3)
     texcoords, texcoord_faces = _per_vertex(blocks, 2, 2)
     colours, colour_faces = _per_vertex(blocks, 5, 4)
+    texcoords1, texcoord1_faces = _per_vertex(blocks, 6, 2)
     names = tuple(m.name for m in materials)
     return mesh_arrays(positions, faces, reader.name, normals=normals, texcoords=texcoords,
                        face_material=face_material, material_names=names,
                        materials=tuple(materials), warnings=tuple(reader.warnings),
                        normal_faces=normal_faces, texcoord_faces=texcoord_faces,
-                       colours=colours, colour_faces=colour_faces)
+                       colours=colours, colour_faces=colour_faces, texcoords1=texcoords1,
+                       texcoord1_faces=texcoord1_faces)
 
 
 def _per_vertex(blocks, slot: int, width: int) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -656,8 +661,9 @@ def _texture_info(reader: _Reader, info, where: str, channel: str) -> FileTextur
     if not isinstance(info, dict):
         reader.fail(f"{where}: must be an object")
     transform, texcoord = _texture_transform(reader, info, where)
-    if texcoord != 0:
-        reader.fail(f"{where}: uses TEXCOORD_{_shown(texcoord)}; only TEXCOORD_0 is read")
+    if texcoord not in (0, 1) or isinstance(texcoord, bool):
+        reader.fail(f"{where}: uses TEXCOORD_{_shown(texcoord)}; TEXCOORD_0 and TEXCOORD_1 are "
+                    "read")
     texture = reader.item("textures", info.get("index"), where)
     image_index = texture.get("source")
     image = reader.item("images", image_index, f"texture {info.get('index')}")
@@ -665,7 +671,7 @@ def _texture_info(reader: _Reader, info, where: str, channel: str) -> FileTextur
     if image_index not in reader.images:  # item() took it: an index in range
         reader.images[image_index] = _image(reader, image_index, image)
     data, name = reader.images[image_index]
-    return FileTexture(data, name, f"image {image_index}", transform, channel)
+    return FileTexture(data, name, f"image {image_index}", transform, channel, texcoord)
 
 
 def _texture_transform(reader: _Reader, info: dict, where: str):

@@ -69,6 +69,7 @@ class PlacedMesh:
     warnings: tuple[str, ...] = ()     # for the scene to show after the file's name
     texcoord_shift: np.ndarray | None = None  # (T, 2): each face's texcoords + it = the file's
     colours: np.ndarray | None = None  # (T, 3, 4) linear RGBA per corner (white without)
+    texcoords1: np.ndarray | None = None  # (T, 3, 2) the second set (glTF TEXCOORD_1), unmoved
     # (T,) bool: faces shaded flat although the mesh has normals (`smooth`
     # unset, and some of their corners without a file normal); None: none
     flat: np.ndarray | None = None
@@ -183,6 +184,13 @@ def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
         face_colours = parsed.face_colours[keep] if dropped else parsed.face_colours
         mesh.colours = np.where((face_colours >= 0)[..., None],
                                 parsed.colours[np.maximum(face_colours, 0)], 1.0)
+    if parsed.texcoords1 is not None:  # not moved by whole numbers: few maps use them
+        faces1 = parsed.face_texcoords1[keep] if dropped else parsed.face_texcoords1
+        mesh.texcoords1 = np.where((faces1 >= 0)[..., None],
+                                   parsed.texcoords1[np.maximum(faces1, 0)], 0.0)
+        if mesh.texcoords is None:  # the first set stands for "has coordinates": zeros
+            mesh.texcoords = np.zeros_like(mesh.texcoords1)
+            mesh.texcoord_shift = np.zeros((len(mesh.texcoords1), 2))
     return mesh
 
 

@@ -182,13 +182,15 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
                 warn(lineno, f"illum {current.illum}: reflection and refraction are not "
                              "rendered (lit as illum 2)", "illum", once="illum")
             _check_unlit(current, lineno, warn)
-        elif tag in ("d", "Tr"):
+        elif tag == "d":
             value = _number(args[-1:])
             if value is None or not 0 <= value <= 1:
-                warn(lineno, f"{tag} needs a number in [0, 1]: ignored", "transparency")
+                warn(lineno, "d needs a number in [0, 1]: ignored", "transparency")
                 continue
-            current.dissolve = value if tag == "d" else 1.0 - value
-            current.dissolve_line = lineno
+            current.dissolve, current.dissolve_line = value, lineno
+        elif tag == "Tr":  # 1 - d to the specification, d itself to some exporters
+            warn(lineno, "Tr is ignored (exporters disagree on its meaning; d is read)",
+                 "transparency", once="Tr")
         elif tag in MAP_STATEMENTS:
             texture, options, ignored = _map_file(args)
             if texture is None:

@@ -73,13 +73,32 @@ def parse(data: bytes, name: str, read_sibling=None) -> MeshArrays:
     if order is None:
         tokens = _ascii_numbers(data[body:], name)
         at = 0
-    for element in elements:
+    for k, element in enumerate(elements):
         keep = wanted.get(element.name, lambda e: set())(element)
-        if order is None:
-            values[element.name], at = _ascii_element(tokens, at, element, keep, name)
-        else:
-            values[element.name], at = _binary_element(data, at, order, element, keep, name)
-    return _mesh(elements, values, name)
+        try:
+            if order is None:
+                values[element.name], at = _ascii_element(tokens, at, element, keep, name)
+            else:
+                values[element.name], at = _binary_element(data, at, order, element, keep, name)
+        except MeshError as exc:
+            if k == 0 or "claims" not in str(exc) and "ends inside" not in str(exc):
+                raise
+            raise MeshError(f"{exc}; {_counts(elements[:k + 1])} claim more than the file "
+                            "holds") from None
+    try:
+        return _mesh(elements, values, name)
+    except MeshError as exc:
+        if " vertices (a face needs at least 3)" not in str(exc) or order is None:
+            raise
+        raise MeshError(f"{exc}, or {_counts(elements)} claim more than the file holds (the "
+                        "vertices took the faces' bytes)") from None
+
+
+def _counts(elements: list[_Element]) -> str:
+    """The header's counts, for a message: an earlier element's count may be
+    the one that is too large, its rows taking the bytes the next needed."""
+    return "the header's counts (" + ", ".join(f"{short_name(e.name)} {e.count:,}"
+                                               for e in elements) + ")"
 
 
 def _header(data: bytes, name: str):

@@ -26,7 +26,13 @@ from ..geometry import unit_normals, unit_vectors
 from ..kernel.memory import estimate
 from ..meshes.textures import sample_map
 from ..output.result import RenderResult
-from ..scene.arrays import camera_basis, scene_colours, scene_texcoords, scene_triangles
+from ..scene.arrays import (
+    camera_basis,
+    scene_colours,
+    scene_texcoords,
+    scene_triangles,
+    second_texcoords,
+)
 from ..scene.model import CHANNELS, COLOUR_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .grid import TriangleGrid
@@ -60,6 +66,7 @@ class Geometry:
     tex_index: np.ndarray | None = None  # (T,) into texcoords, -1 untextured
     texcoords: np.ndarray | None = None  # (K, 3, 2) corner texture coordinates
     colours: np.ndarray | None = None    # (T, 3, 4) corner vertex colours, None: none
+    texcoords1: np.ndarray | None = None  # (K, 3, 2) the second set, as texcoords; None: none
     alpha: AlphaTest | None = None       # the cutouts' test, None: no triangle has one
 
     @property
@@ -83,14 +90,15 @@ class AlphaTest:
     tex_index: np.ndarray  # (T,) into texcoords, -1 without
     texcoords: np.ndarray
     colours: np.ndarray | None
+    texcoords1: np.ndarray | None
 
     @classmethod
-    def of(cls, scene: Scene, material, tex_index, texcoords) -> AlphaTest | None:
+    def of(cls, scene: Scene, material, tex_index, texcoords, texcoords1) -> AlphaTest | None:
         cutoff = np.array([m.alpha_cutoff for m in scene.materials] + [0.0])[material]
         if not (cutoff > 0).any():
             return None
         return cls(scene, np.asarray(material), cutoff, tex_index, texcoords,
-                   scene_colours(scene))
+                   scene_colours(scene), texcoords1)
 
     def cut(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(N,) whether the hits on triangles `tri` at (u, v) are cut out."""
@@ -111,8 +119,12 @@ class AlphaTest:
             sel = np.flatnonzero((self.material[t] == k) & (coords >= 0))
             if alpha_map is None or not len(sel):
                 continue
-            c = self.texcoords[coords[sel]]
+            corners = self.texcoords if not alpha_map.uv_set or self.texcoords1 is None else \
+                self.texcoords1
+            c = corners[coords[sel]]
             uv = (w[sel, None] * c[:, 0] + uu[sel, None] * c[:, 1] + vv[sel, None] * c[:, 2])
+            if alpha_map.uv_set and self.texcoords1 is None:
+                uv = np.zeros_like(uv)
             alpha[sel] *= map_value(self.scene, alpha_map, uv, colour=False)
         out[rows] = alpha < self.cutoff[t]
         return out
@@ -153,7 +165,8 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
         moller=scene.render.triangle_test == "moller",
         grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
         tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene),
-        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords))
+        texcoords1=second_texcoords(scene),
+        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords, second_texcoords(scene)))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -482,15 +495,18 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
     tri = np.flatnonzero(prim >= first)
     coords = geo.tex_index[prim[tri] - first]
     tri, coords = tri[coords >= 0], coords[coords >= 0]
-    c = geo.texcoords[coords]
     w = (1 - u[tri] - v[tri])[:, None]
-    uv = w * c[:, 0] + u[tri, None] * c[:, 1] + v[tri, None] * c[:, 2]
+    sets = []
+    for corners in (geo.texcoords, geo.texcoords1):  # TEXCOORD_0, TEXCOORD_1 (zeros without)
+        c = corners[coords] if corners is not None else np.zeros((len(coords), 3, 2))
+        sets.append(w * c[:, 0] + u[tri, None] * c[:, 1] + v[tri, None] * c[:, 2])
     for k in np.unique(mat[tri]):
         material, rows = mats[k], mat[tri] == k
-        hits, at = tri[rows], uv[rows]
+        hits = tri[rows]
         for slot, texture_map in material.maps:
             if slot == "alpha":  # the triangle tests' (AlphaTest), not the shading's
                 continue
+            at = sets[texture_map.uv_set][rows]
             texel = map_value(scene, texture_map, at, colour=slot in COLOUR_SLOTS)
             if slot == "diffuse":
                 out["kd"][hits] *= texel[:, :3]

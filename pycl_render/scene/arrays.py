@@ -89,6 +89,23 @@ def textured_faces(scene: Scene, mesh: Mesh) -> np.ndarray:
     return np.flatnonzero(textured[mesh.face_materials()])
 
 
+def second_texcoords(scene: Scene, every_face: bool = False) -> np.ndarray | None:
+    """(K, 3, 2) the second texture coordinates (glTF TEXCOORD_1) of the
+    faces scene_texcoords packs (every mesh face with coordinates when
+    `every_face`, as packing.uv_texcoords packs them), in the same order;
+    zeros where a mesh has none; None when no mesh has any."""
+    if not any(isinstance(o, Mesh) and o.texcoords1 is not None for o in scene.objects):
+        return None
+    parts = []
+    for obj in scene.objects:
+        if not isinstance(obj, Mesh) or obj.texcoords is None or not len(obj.texcoords):
+            continue
+        faces = np.arange(len(obj.corners)) if every_face else textured_faces(scene, obj)
+        parts.append(np.zeros((len(faces), 3, 2)) if obj.texcoords1 is None else
+                     np.asarray(obj.texcoords1, np.float64)[faces])
+    return np.concatenate(parts) if parts else np.zeros((0, 3, 2))
+
+
 def used_maps(scene: Scene) -> tuple[set[str], bool]:
     """The material parameters (model.MAP_SLOTS) a texture gives on some
     textured face, and whether one of those maps moves the coordinates (a
@@ -103,6 +120,8 @@ def used_maps(scene: Scene) -> tuple[set[str], bool]:
         for slot, texture_map in scene.materials[index].maps:
             slots.add(slot)
             moved |= texture_map.transform != IDENTITY_UV
+            if texture_map.uv_set:
+                slots.add("uv_set_1")  # not a slot: that a map reads TEXCOORD_1
     return slots, moved
 
 

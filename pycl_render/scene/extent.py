@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SceneError
-from .model import Mesh, Scene
+from .model import Mesh, Plane, Scene, Sphere, Triangle
 from .reads import shown
 
 # The largest coordinate magnitude of a scene each precision renders
@@ -34,7 +34,7 @@ def check_extent(scene: Scene, precision: str | None = None) -> None:
     fp64_lo, fp64_hi = EXTENT_RANGE["fp64"]
     if precision == "fp32" and fp64_lo <= extent <= fp64_hi:
         advice = "use --precision fp64 (render.precision = \"fp64\"), or scale the scene"
-    cause = ""
+    cause = f" (at {where})" if (where := _holder(scene, extent)) else ""
     camera = scene.camera
     if camera.fitted and max(map(abs, camera.position)) == extent:
         cause = (f" (camera.fit put the camera there, to frame the scene in a "
@@ -43,6 +43,31 @@ def check_extent(scene: Scene, precision: str | None = None) -> None:
     raise SceneError(f"{scene.source}: render.precision: {precision} renders scenes whose largest "
                      f"coordinate is in [{shown(lo)}, {shown(hi)}], this one's is {extent:.4g}"
                      f"{cause}; {advice}")
+
+
+def _holder(scene: Scene, extent: float) -> str:
+    """The key whose coordinate is the scene's extent (Scene.extent's
+    parts, in its order), for the message: a mesh's with its file."""
+    camera = scene.camera
+    if max(map(abs, (*camera.position, *camera.look_at))) == extent:
+        return "camera"
+    for i, light in enumerate(scene.lights):
+        if light.position and max(map(abs, light.position)) == extent:
+            return f"lights[{i}].position"
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Mesh):
+            if obj.extent == extent:
+                return f"objects[{i}], {obj.file.name}"
+        elif isinstance(obj, Sphere):
+            if max(abs(c) + obj.radius for c in obj.center) == extent:
+                return f"objects[{i}]"
+        elif isinstance(obj, Plane):
+            if max(map(abs, obj.point)) == extent:
+                return f"objects[{i}].point"
+        elif isinstance(obj, Triangle):
+            if max(abs(c) for v in obj.vertices for c in v) == extent:
+                return f"objects[{i}].vertices"
+    return "an animation key" if scene.animation is not None else ""
 
 
 def _check_fp32_texcoords(scene: Scene) -> None:

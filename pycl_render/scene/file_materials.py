@@ -164,11 +164,11 @@ class FileMaterials:
                                                   f"{without_map(slot)}", path)
                     if index >= 0:
                         maps.append((slot, TextureMap(index, texture.transform,
-                                                      texture.channel)))
+                                                      texture.channel, texture.uv_set)))
                     elif slot == "emission":  # as for MTL: the map masks the factor
                         phong["emission"] = (0.0, 0.0, 0.0)
-                cutout = {}
-                if m.alpha_cutoff > 0 and (m.alpha < 1 or "alpha" in dict(maps) or
+                cutout = {}  # a constant alpha at or over its cutoff cuts nothing: no test
+                if m.alpha_cutoff > 0 and (m.alpha < m.alpha_cutoff or "alpha" in dict(maps) or
                                            mesh.file.colours is not None):
                     cutout = {"alpha": m.alpha, "alpha_cutoff": m.alpha_cutoff}
                 self._add(key, self.material_type(f"{file}:{m.name}", **phong,

@@ -29,7 +29,7 @@ class MeshFiles:
         self.reader = reader  # sections.SceneReader: its files, base_dir, fail and warnings
         self._parsed: dict[str, MeshArrays] = {}
         self._uses: dict[str, int] = {}     # objects that name each file
-        self._warned: dict[tuple[str, str], int] = {}  # (file, warning) -> its line
+        self._warned: set[tuple[str, str]] = set()  # (file, warning) already shown
 
     @staticmethod
     def key(file: str) -> str:
@@ -79,16 +79,15 @@ class MeshFiles:
         return self._parsed[key]
 
     def warn(self, file: str, where: str, warning: str) -> None:
-        """`where: warning` once per file: again from another object, the
-        line says how many objects use the file."""
-        warnings = self.reader.warnings
+        """`where: warning`, once per file, saying how many objects use the
+        file (plan counted them)."""
         key = (self.key(file), warning)
-        uses = self._uses.get(self.key(file), 1)
         if key in self._warned:
             return
-        self._warned[key] = len(warnings)
+        self._warned.add(key)
+        uses = self._uses.get(self.key(file), 1)
         suffix = f" (in each of the {uses:,} objects that use it)" if uses > 1 else ""
-        warnings.append(f"{where}: {warning}{suffix}")
+        self.reader.warnings.append(f"{where}: {warning}{suffix}")
 
 
 def _array_bytes(parsed: MeshArrays) -> int:

@@ -49,6 +49,7 @@ class TextureMap:
     texture: int                       # index into Scene.textures
     transform: tuple[float, ...] = IDENTITY_UV  # (a, b, c, d, e, f)
     channel: str = "l"                 # scalar maps (shininess): a key of CHANNELS
+    uv_set: int = 0                    # the texture coordinates it reads: 0, or 1 (TEXCOORD_1)
 
     @property
     def moves_whole(self) -> bool:
@@ -148,6 +149,8 @@ class Mesh:
     # (T, 3, 4) linear RGBA vertex colours per corner (white where the file
     # gives none), None without: they multiply kd (and ka)
     colours: Any = None
+    # (T, 3, 2) the second texture coordinates (glTF TEXCOORD_1), None without
+    texcoords1: Any = None
 
     @property
     def shaded_smooth(self) -> bool:
@@ -174,7 +177,7 @@ class Mesh:
         digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
                                  digest_size=16)
         for array in (self.corners, self.normals, self.face_material, self.texcoords,
-                      self.texcoord_shift, self.flat_faces, self.colours):
+                      self.texcoord_shift, self.flat_faces, self.colours, self.texcoords1):
             if array is not None:
                 array = np.ascontiguousarray(array)
                 digest.update(f"{array.dtype}{array.shape}".encode())

@@ -253,7 +253,8 @@ class SceneReader(KeyReads):
                 texcoords[unmoved] += shift[unmoved, None]
                 shift[unmoved] = 0.0
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
-                    texcoords, len(mesh.file.positions), shift, mesh.flat, mesh.colours)
+                    texcoords, len(mesh.file.positions), shift, mesh.flat, mesh.colours,
+                    mesh.texcoords1)
 
     def fitted(self, camera: Camera, objects: tuple, render: RenderSettings) -> Camera:
         bounds = scene_bounds(objects)

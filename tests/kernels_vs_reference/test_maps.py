@@ -312,3 +312,55 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
     assert features_for(scene).maps == ("specular", "shininess", "emission")
     image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
     check(image, render_reference(scene), "fp32")
+
+
+def _two_sets_quad(folder, info: dict, second_shift) -> None:
+    """The quad glTF with TEXCOORD_1 = TEXCOORD_0 + second_shift (the
+    file's convention), its base colour texture the checker by `info`."""
+    _gltf_quad(folder, {"pbrMetallicRoughness": {"baseColorTexture": info}},
+               {"checker.png": iio.imwrite("<bytes>", CHECKER, extension=".png")})
+    doc = json.loads((folder / "quad.gltf").read_text())
+    blob = (folder / "quad.bin").read_bytes()
+    uv = np.frombuffer(blob[48:80], "<f4").reshape(4, 2) + np.asarray(second_shift, "<f4")
+    blob += uv.astype("<f4").tobytes()
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": 92, "byteLength": 32})
+    doc["accessors"].append({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC2"})
+    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = 3
+    doc["buffers"][0]["byteLength"] = len(blob)
+    (folder / "quad.bin").write_bytes(blob)
+    (folder / "quad.gltf").write_text(json.dumps(doc))
+
+
+def _two_sets_scene(folder, info, shift=(0.3, 0.15)):
+    _two_sets_quad(folder, info, shift)
+    data = {"render": {"width": 40, "height": 30},
+            "camera": {"position": [0.2, -0.3, 2.4], "look_at": [0, 0, 0]},
+            "ambient": {"intensity": [0.1, 0.1, 0.1]},
+            "lights": [{"type": "point", "position": [0.7, 0.9, 2.5]}],
+            "objects": [{"type": "mesh", "file": "quad.gltf"}]}
+    (folder / "scene.json").write_text(json.dumps(data))
+    return load_scene(folder / "scene.json")
+
+
+def test_a_texture_on_texcoord_1_reads_the_second_set(tmp_path):
+    # TEXCOORD_1 is TEXCOORD_0 moved by (0.3, 0.15): a texture on it looks as
+    # one on TEXCOORD_0 whose KHR_texture_transform offsets it so.
+    second = _two_sets_scene(tmp_path, {"index": 0, "texCoord": 1})
+    assert features_for(second).texcoords1
+    (tmp_path / "moved").mkdir()
+    moved = _two_sets_scene(tmp_path / "moved", {"index": 0, "extensions": {
+        "KHR_texture_transform": {"offset": [0.3, 0.15]}}})
+    assert not features_for(moved).texcoords1
+    # (the file's float32 coordinates round the moved set by ~1e-8: 1e-7 of colour)
+    np.testing.assert_allclose(render_reference(second), render_reference(moved), atol=1e-6)
+    assert not np.allclose(render_reference(second), render_reference(
+        _two_sets_scene(tmp_path / "moved", {"index": 0})), atol=1e-3)  # and not the first set
+
+
+@requires_device
+def test_texcoord_1_matches_the_reference(first_renderer, tmp_path):
+    scene = _two_sets_scene(tmp_path, {"index": 0, "texCoord": 1})
+    image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
+    check(image, render_reference(scene), "fp32")
+    own = first_renderer.render(scene).image.astype(np.float64)  # its own build: TEXCOORD_1 alone
+    check(own, render_reference(scene), "fp32")

@@ -521,6 +521,22 @@ def test_ascii_ply_with_cr_line_ends_keeps_its_numbers_apart():
     np.testing.assert_array_equal(parsed.positions, [[0, 0, 0], [1, 0, 0.875], [0, 1, 0]])
 
 
+def test_a_vertex_count_too_large_is_said_with_the_faces_cut_short():
+    # 4 vertices claimed, 3 written: the vertices take the face's bytes, and
+    # the face reads as one of 0 corners; the message gives every count, not
+    # the face's alone.
+    data = ply_bytes(SIMPLE, [[0, 1, 2]], "binary_little_endian", "float")
+    data = data.replace(b"element vertex 3", b"element vertex 4")
+    with pytest.raises(MeshError, match=r"the header's counts \('vertex' 4, 'face' 1\) claim "
+                                        r"more than the file holds"):
+        ply.parse(data, "v.ply")
+    data = data.replace(b"element vertex 4", b"element vertex 3") + b"\x03"  # a face cut short
+    data = data.replace(b"element face 1", b"element face 2")
+    with pytest.raises(MeshError, match=r"ends inside element 'face' \(row 1 of 2\); the "
+                                        r"header's counts \('vertex' 3, 'face' 2\) claim"):
+        ply.parse(data, "f.ply")
+
+
 def test_an_ascii_ply_index_past_int64_is_named_as_written():
     data = PLY_TRIANGLE.replace("3 0 1 2", "3 0 1 1e20").encode()
     with pytest.raises(MeshError, match=r"face 0: vertex index 1e\+20 out of range \(0..2\)"):

@@ -152,7 +152,8 @@ foo 1
                      "line 7: Kd needs 1 or 3 numbers",
                      "line 9: illum 7: reflection and refraction", "line 14: unknown statement"):
         assert expected in text
-    assert "Tr" not in text and "illum 5" not in text and "Ni" not in text  # once per kind
+    assert "line 10: Tr is ignored (exporters disagree on its meaning; d is read)" in text
+    assert "illum 5" not in text and "Ni" not in text  # once per kind
 
 
 @requires_device

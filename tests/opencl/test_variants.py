@@ -1,10 +1,10 @@
 """Every program variant stays buildable: the kernels are
 built with warnings as errors (-Werror) on a PoCL device for a covering
-array of strength 3 over the 23 build choices (features.VARIANT_FLAGS):
+array of strength 3 over the 24 build choices (features.VARIANT_FLAGS):
 every combination of values of any three choices appears in some build.
 A flag interaction that breaks a build takes code under one #if that uses
 a name only another declares, or a variable set under one and read under
-two others: three choices at a time catch both. All 1,739,520 reachable
+two others: three choices at a time catch both. All 3,336,960 reachable
 variants are compiled by scripts/check_variants.py (clang's OpenCL front
 end, the one PoCL runs, with -Werror: 698 s on 2 cores with clang 15 for
 the 35,520 of the packets path before the passes doubled them), too long
@@ -29,7 +29,7 @@ from pycl_render.kernel.features import (
 from pycl_render.opencl.program import build_program
 
 STRENGTH = 3
-# The 1.7 million reachable rows are the constrained flags' reachable rows
+# The 3.3 million reachable rows are the constrained flags' reachable rows
 # times every choice of the free ones: the triples are found from the
 # former alone (the whole universe's codes took 9 GiB and minutes).
 CONSTRAINED = constrained_rows()
@@ -90,7 +90,7 @@ ROWS = covering_array()
 
 
 def test_the_array_covers_every_triple_of_choices():
-    assert len(CONSTRAINED) * 2 ** len(FREE_AT) == len(variant_rows()) == 1739520
+    assert len(CONSTRAINED) * 2 ** len(FREE_AT) == len(variant_rows()) == 3336960
     assert len(ROWS) <= 40
     covered = np.zeros_like(reachable_triples())
     covered[np.arange(len(COLUMNS))[None], _codes(ROWS)] = True

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import subprocess
 import sys
 
@@ -347,3 +348,20 @@ def test_the_renderer_checks_its_arguments():
         Renderer(123)
     with pytest.raises(UserError, match="needs a Scene"):
         Renderer().render({})
+
+
+@pytest.mark.parametrize("change, where", [
+    (lambda d: d["objects"].append({"type": "mesh", "file": "far.obj", "material": "m"}),
+     "objects[1], far.obj"),
+    (lambda d: d["lights"][0].update(position=[0, 0, 5e13]), "lights[0].position"),
+    (lambda d: d["objects"][0].update(center=[0, 3e13, 0]), "objects[0]"),
+])
+def test_a_scale_past_fp32_names_what_holds_it(tmp_path, change, where):
+    from pycl_render.scene.extent import check_extent
+
+    (tmp_path / "far.obj").write_text("v 0 0 0\nv 2e13 0 0\nv 0 1 0\nf 1 2 3\n")
+    data = base_scene()
+    change(data)
+    (tmp_path / "s.json").write_text(json.dumps(data))
+    with pytest.raises(SceneError, match=rf"this one's is \S+ \(at {re.escape(where)}\);"):
+        check_extent(load_scene(tmp_path / "s.json"))
