@@ -364,3 +364,20 @@ def test_texcoord_1_matches_the_reference(first_renderer, tmp_path):
     check(image, render_reference(scene), "fp32")
     own = first_renderer.render(scene).image.astype(np.float64)  # its own build: TEXCOORD_1 alone
     check(own, render_reference(scene), "fp32")
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e30])
+def test_a_texture_transform_of_scale_0_or_1e30_renders_finite_or_says_why(tmp_path, scale):
+    info = {"index": 0, "extensions": {"KHR_texture_transform": {"scale": [scale, scale]}}}
+    material = {"pbrMetallicRoughness": {"baseColorTexture": info}}
+    scene = _gltf_scene(tmp_path, material, {"checker.png": iio.imwrite(
+        "<bytes>", CHECKER, extension=".png")})
+    image = render_reference(scene)
+    assert np.isfinite(image).all()
+    if scale == 0:  # every point reads the texture at (0, 0): one colour, lit alike
+        assert not scene.warnings and scene.materials[-1].maps
+    else:  # past the bound: the texture is unusable, said in one line, untextured
+        (warning,) = scene.warnings
+        assert "KHR_texture_transform: offset, rotation and scale must be at most 1e+12" in \
+            warning and warning.endswith("renders untextured")
+        assert not any(m.maps for m in scene.materials)
