@@ -578,7 +578,9 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
     where = f"material {index}"
     pbr = _object(reader, info, "pbrMetallicRoughness", where)
     base = reader.numbers(pbr, "baseColorFactor", 4, where, [1, 1, 1, 1])
-    roughness = _factor(reader, pbr, "roughnessFactor", where, 1.0)
+    roughness = pbr.get("roughnessFactor", 1.0)  # any finite number, clamped to [0, 1] below
+    if not (_is_number(roughness) and math.isfinite(roughness)):
+        reader.fail(f"{where}: 'roughnessFactor' must be a number")
     emissive = reader.numbers(info, "emissiveFactor", 3, where, [0, 0, 0])
     extensions = _object(reader, info, "extensions", where)
     strength = _object(reader, extensions, "KHR_materials_emissive_strength", where)

@@ -829,3 +829,12 @@ def test_corrupted_files_read_or_fail_in_one_line(case):
     assert o.faces.ndim == 2 and o.faces.shape[1] == 3 and len(o.faces)
     assert ((o.faces >= 0) & (o.faces < len(o.positions))).all()
     assert np.isfinite(o.positions).all()
+
+
+def test_a_roughness_out_of_range_is_clamped_not_refused():
+    materials = [{"pbrMetallicRoughness": {"roughnessFactor": -0.5}},
+                 {"pbrMetallicRoughness": {"roughnessFactor": 7}}]
+    doc, blob = gltf_parts(SIMPLE, [0, 1, 2], "<u2", materials=materials)
+    doc["meshes"][0]["primitives"].append({**doc["meshes"][0]["primitives"][0], "material": 1})
+    m = gltf.parse(glb(doc, blob), "r.glb")
+    assert [x.shininess for x in m.materials] == [2 / 1e-4 - 2, 1.0]  # r 0 and r 1
