@@ -113,10 +113,9 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
          * magnitudes alone; o + t d by the eye's and the distance's. The
          * point with the smaller bound is taken: the corners' for a
          * primitive small beside its distance (whose error the offset must
-         * not grow with), the ray's on a ground whose corners lie 1e6 away
-         * (there w v0 + ... is 0.06 units off in fp32, past a small
-         * occluder's shadow, and its largest coordinate made a 15-unit
-         * offset; a level ground's axis along the normal is exact). */
+         * not grow with), the ray's on a ground whose corners lie far away
+         * (where the blend misses a small occluder's shadow; the spec's
+         * "Shadow-ray origins" gives the figures). */
         const real3 a0 = pr_abs3(tri->v0.xyz), a1 = pr_abs3(tri->v1.xyz), a2 = pr_abs3(tri->v2.xyz);
         const real3 corners = (real3)(pr_max(a0.x, pr_max(a1.x, a2.x)),
                                       pr_max(a0.y, pr_max(a1.y, a2.y)),

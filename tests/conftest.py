@@ -138,6 +138,22 @@ def surfaces_build(scene):
                                texcoords1=True)
 
 
+def gltf_quad_buffers():
+    """A unit quad's glTF buffer (positions, texture coordinates with the
+    file's v down, uint16 indices) and its bufferViews and accessors 0..2."""
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")
+    indices = np.array([0, 1, 2, 0, 2, 3], "<u2")
+    blob = positions.tobytes() + uv.tobytes() + indices.tobytes()
+    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+             {"buffer": 0, "byteOffset": 80, "byteLength": 12}]
+    accessors = [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                 {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                 {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]
+    return blob, views, accessors
+
+
 def base_scene(**render) -> dict:
     """A minimal valid scene dict to modify in tests (Mitsuba-style dict scenes)."""
     return {

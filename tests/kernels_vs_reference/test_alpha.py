@@ -15,7 +15,7 @@ import json
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import fraction_off, psnr, requires_device, surfaces_build
+from conftest import fraction_off, gltf_quad_buffers, psnr, requires_device, surfaces_build
 
 from pycl_render import load_scene
 from pycl_render.kernel.features import features_for
@@ -151,16 +151,7 @@ def test_cutouts_match_in_fp64_and_through_the_bvh(tree_renderer, tmp_path):
 
 def _mask_gltf(folder, material: dict, colours=None):
     """A quad glTF (uv as the OBJ quad's) with `material`, half.png its base texture."""
-    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
-    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")  # glTF's v runs down
-    indices = np.array([0, 1, 2, 0, 2, 3], "<u2")
-    blob = positions.tobytes() + uv.tobytes() + indices.tobytes()
-    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
-             {"buffer": 0, "byteOffset": 80, "byteLength": 12}]
-    accessors = [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
-                 {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
-                 {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]
+    blob, views, accessors = gltf_quad_buffers()
     attributes = {"POSITION": 0, "TEXCOORD_0": 1}
     if colours is not None:
         views.append({"buffer": 0, "byteOffset": 92, "byteLength": 64})

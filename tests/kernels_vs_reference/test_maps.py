@@ -21,7 +21,7 @@ import math
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import fraction_off, psnr, requires_device, surfaces_build
+from conftest import fraction_off, gltf_quad_buffers, psnr, requires_device, surfaces_build
 
 from pycl_render import load_scene
 from pycl_render.kernel.features import OTHER_MAPS, features_for
@@ -155,17 +155,8 @@ def test_gltf_texture_transform_is_the_specification_s_matrix():
 
 def _gltf_quad(folder, material: dict, images: dict[str, bytes]) -> str:
     """A quad glTF with one material; `images` its image files by name."""
-    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
-    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")
-    indices = np.array([0, 1, 2, 0, 2, 3], "<u2")
-    blob = positions.tobytes() + uv.tobytes() + indices.tobytes()
+    blob, views, accessors = gltf_quad_buffers()
     (folder / "quad.bin").write_bytes(blob)
-    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
-             {"buffer": 0, "byteOffset": 80, "byteLength": 12}]
-    accessors = [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
-                 {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
-                 {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]
     for name, data in images.items():
         (folder / name).write_bytes(data)
     doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
@@ -197,7 +188,7 @@ def png(rgb) -> bytes:
 
 def test_gltf_emission_texture_masks_the_factor(tmp_path):
     # The factor is [1, 1, 1] and the texture black but for one channel:
-    # only what the texture says glows (DamagedHelmet rendered white before).
+    # only what the texture says glows.
     material = {"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0},
                 "pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
                 "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 3}}}

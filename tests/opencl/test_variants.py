@@ -31,7 +31,7 @@ from pycl_render.opencl.program import build_program
 STRENGTH = 3
 # The 3.3 million reachable rows are the constrained flags' reachable rows
 # times every choice of the free ones: the triples are found from the
-# former alone (the whole universe's codes took 9 GiB and minutes).
+# former alone: the whole universe's codes at once do not fit a worker.
 CONSTRAINED = constrained_rows()
 CONSTRAINED_AT = np.array([VARIANT_FLAGS.index(f) for f in CONSTRAINED_FLAGS])
 FREE_AT = np.array([VARIANT_FLAGS.index(f) for f in FREE_FLAGS])
@@ -99,7 +99,7 @@ def test_the_array_covers_every_triple_of_choices():
 
 def test_the_triples_are_the_whole_universe_s():
     # The factored count against the universe's codes, on a random sample
-    # of columns (the universe's all at once is what took 9 GiB).
+    # of columns (the universe's all at once is too large for a test).
     universe = variant_rows()
     triples = reachable_triples()
     for i in np.random.default_rng(3).choice(len(COLUMNS), 40, replace=False):
