@@ -19,7 +19,8 @@
     !defined(PR_HAS_BVH) || !defined(PR_COUNTERS) || !defined(PR_HAS_TEXTURES) || \
     !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
-    !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1)
+    !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1) || \
+    !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -40,10 +41,11 @@
 #endif
 
 /* A material parameter from a texture: the diffuse colour (PR_HAS_TEXTURES)
- * or another (PR_MAP_*). Texture coordinates at a hit are needed for them
- * and for the uv pass. */
+ * or another (PR_MAP_*), the shading normal among them (PR_MAP_NORMAL,
+ * PR_MAP_BUMP). Texture coordinates at a hit are needed for them and for
+ * the uv pass. */
 #define PR_HAS_MAPS (PR_HAS_TEXTURES || PR_MAP_AMBIENT || PR_MAP_SPECULAR || PR_MAP_SHININESS || \
-                     PR_MAP_EMISSION)
+                     PR_MAP_EMISSION || PR_MAP_NORMAL || PR_MAP_BUMP)
 #define PR_HAS_UV (PR_HAS_MAPS || PR_PASS_UV)
 /* Texture sampling: for the material maps, and for the alpha of cutouts. */
 #define PR_HAS_SAMPLER (PR_HAS_MAPS || PR_ALPHA)
@@ -418,6 +420,7 @@ typedef struct {
                                   product mapped to n; < 0 (MTL): the value multiplies n */
     /* Each parameter's map, an index into the texture maps, -1 for none. */
     int diffuse_map, ambient_map, specular_map, shininess_map, emission_map, alpha_map;
+    int normal_map, bump_map;  /* the shading normal's (spec, "Normal and bump maps") */
     real alpha;                /* the alpha factor of a cutout */
     real alpha_cutoff;         /* hits whose alpha is below it are none; 0: opaque */
 } pr_material;
@@ -427,7 +430,7 @@ typedef struct {
  * (u' = u_row.x u + u_row.y v + u_row.z; v' likewise), and for a scalar map
  * the channel: 0..3 r, g, b, a; 4 the luminance. */
 typedef struct {
-    real4 u_row;
+    real4 u_row;               /* w: a normal map's xy factor, a bump map's height factor */
     real4 v_row;
     int texture;
     int channel;
@@ -525,6 +528,10 @@ typedef struct {
 } pr_vertex_colours;
 
 typedef struct {
+    real4 t0, t1, t2;          /* per corner: unit tangent (xyz), the bitangent's sign (w) */
+} pr_tangents;
+
+typedef struct {
     real4 position;            /* xyz, point and spot */
     real4 direction;           /* xyz = unit direction the light travels */
     real4 intensity;           /* xyz = Isource (RGB) */
@@ -547,6 +554,7 @@ typedef struct {
     int n_coloured;            /* triangles with vertex colours (all, or 0 where the scene
                                   has none: a PR_VERTEX_COLOURS build renders it white) */
     int n_texcoords1;          /* entries of texcoords1 (as texcoords', or 0 without) */
+    int n_tangents;            /* entries of tangents (as texcoords', or 0 without) */
 } pr_frame;
 
 /* One primary-ray hit, written by pr_trace_primary, read by pr_shade. */

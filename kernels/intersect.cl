@@ -20,6 +20,7 @@ typedef struct {
     __global const int* bvh_items;       /* sphere ids in the BVH's leaf order */
     __global const pr_texcoords* texcoords;  /* of textured triangles (PR_HAS_MAPS) */
     __global const pr_texcoords* texcoords1; /* their second set (PR_TEXCOORD_1) */
+    __global const pr_tangents* tangents;    /* their tangent frames (PR_MAP_NORMAL) */
     __global const pr_texture* textures;
     __global const pr_texmap* texmaps;   /* the materials' maps of the textures */
     __global const uchar4* texels;
@@ -27,6 +28,7 @@ typedef struct {
     int n_spheres, n_planes, n_triangles, n_lights;
     int n_coloured;                      /* vertex_colours' triangles: all, or none */
     int n_texcoords1;                    /* texcoords1's entries: texcoords', or none */
+    int n_tangents;                      /* tangents' entries: texcoords', or none */
 } pr_scene;
 
 #include "texture.cl"

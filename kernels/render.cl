@@ -22,6 +22,7 @@
     __global const pr_bvh_node *restrict bvh_nodes, __global const int *restrict bvh_items, \
     __global const pr_texcoords *restrict texcoords,                                \
     __global const pr_texcoords *restrict texcoords1,                               \
+    __global const pr_tangents *restrict tangents,                                  \
     __global const pr_texture *restrict textures,                                   \
     __global const pr_texmap *restrict texmaps, __global const uchar4 *restrict texels,      \
     __global const real *restrict srgb
@@ -40,6 +41,7 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.bvh_items = bvh_items;
     s.texcoords = texcoords;
     s.texcoords1 = texcoords1;
+    s.tangents = tangents;
     s.textures = textures;
     s.texmaps = texmaps;
     s.texels = texels;
@@ -50,6 +52,7 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
     s.n_lights = frame->n_lights;
     s.n_coloured = frame->n_coloured;
     s.n_texcoords1 = frame->n_texcoords1;
+    s.n_tangents = frame->n_tangents;
     return s;
 }
 
@@ -74,7 +77,7 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 #define PR_MAKE_SCENE \
     pr_make_scene(frame, spheres, planes, triangles, vertex_normals, vertex_colours, materials, \
                   lights, bvh_nodes,                                                 \
-                  bvh_items, texcoords, texcoords1, textures, texmaps, texels, srgb)
+                  bvh_items, texcoords, texcoords1, tangents, textures, texmaps, texels, srgb)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
  * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/kernel/tiles.py

@@ -57,6 +57,68 @@ PR_INLINE real3 pr_smooth_point(real3 p, __global const pr_triangle* tri, real3 
     return p - (w * da) * na - (u * db) * nb - (v * dc) * nc;
 }
 
+/* The two sets of texture coordinates at a surface, for pr_sample_map. */
+#if PR_TEXCOORD_1
+#define PR_UV_ARGS(s) (s)->uv, (s)->uv1
+#else
+#define PR_UV_ARGS(s) (s)->uv, (s)->uv
+#endif
+
+#if PR_MAP_NORMAL
+/* The shading normal n through a tangent-space normal map (spec, "Normal
+ * and bump maps"): MikkTSpace's per-pixel transform, with the blended,
+ * unnormalised tangent T and normal n0 and B = sign (n0 x T), which the
+ * bakers invert. Without a usable frame or result, n as it was. */
+PR_INLINE real3 pr_normal_mapped(const pr_scene* scene, int map, __global const pr_tangents* tf,
+                                 real3 n0, real3 n, const pr_surface* s, real w, real u, real v)
+{
+    const real3 t = w * tf->t0.xyz + u * tf->t1.xyz + v * tf->t2.xyz;
+    if (!(pr_dot(t, t) > (real)PR_MIN_LENGTH2))
+        return n;
+    const real sign = w * tf->t0.w + u * tf->t1.w + v * tf->t2.w < (real)0 ? (real)-1 : (real)1;
+    const real4 texel = pr_sample_map(scene, map, PR_UV_ARGS(s), 0);
+    const real scale = scene->texmaps[map].u_row.w;
+    const real3 b = sign * pr_cross(n0, t);
+    const real3 mapped = (((real)2 * texel.x - (real)1) * scale) * t +
+                         (((real)2 * texel.y - (real)1) * scale) * b +
+                         ((real)2 * texel.z - (real)1) * n0;
+    return pr_dot(mapped, mapped) > (real)PR_MIN_LENGTH2 ? pr_normalize(mapped) : n;
+}
+#endif
+
+#if PR_MAP_BUMP
+/* The shading normal n through a bump map of height h = scale x its value
+ * (spec, "Normal and bump maps"; Mitsuba 3's bumpmap): the surface's
+ * derivatives dP/du, dP/dv moved along n by dh/du, dh/dv, their cross
+ * product on n's side. Each derivative is taken times the face's
+ * texture-space determinant (a positive factor of the cross product) so
+ * that no division can overflow; a face whose texture coordinates have no
+ * area keeps n. */
+PR_INLINE real3 pr_bump_mapped(const pr_scene* scene, int map, __global const pr_triangle* tri,
+                               int coords, real3 n, const pr_surface* s)
+{
+    __global const pr_texcoords* tc = scene->texcoords + coords;
+#if PR_TEXCOORD_1
+    if (scene->texmaps[map].uv_set)
+        tc = coords < scene->n_texcoords1 ? scene->texcoords1 + coords : tc;
+#endif
+    const real2 d1 = tc->uv01.zw - tc->uv01.xy, d2 = tc->uv2.xy - tc->uv01.xy;
+    const real det = d1.x * d2.y - d2.x * d1.y;
+    if (!(det != (real)0))
+        return n;
+    const real3 e1 = tri->v1.xyz - tri->v0.xyz, e2 = tri->v2.xyz - tri->v0.xyz;
+    const real3 dpdu = d2.y * e1 - d1.y * e2, dpdv = d1.x * e2 - d2.x * e1;  /* times det */
+    const real2 grad = pr_map_gradient(scene, map, PR_UV_ARGS(s)) *
+                       (scene->texmaps[map].u_row.w * det);
+    const real3 du = dpdu + (grad.x - pr_dot(n, dpdu)) * n;
+    const real3 dv = dpdv + (grad.y - pr_dot(n, dpdv)) * n;
+    const real3 bumped = pr_unit_normal(du, dv);
+    if (!(pr_dot(bumped, bumped) > (real)0.5))
+        return n;
+    return pr_dot(bumped, n) < (real)0 ? -bumped : bumped;
+}
+#endif
+
 PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit)
 {
     pr_surface s;
@@ -130,13 +192,20 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         }
         s.ng = pr_unit_normal(tri->v1.xyz - tri->v0.xyz, tri->v2.xyz - tri->v0.xyz);
         s.n = s.ng;
+#if PR_MAP_NORMAL
+        real3 n0 = s.ng;  /* the normal map's frame's normal: the blend, not normalised */
+#endif
 #if PR_HAS_SMOOTH
         const int smooth = pr_triangle_smooth(tri);
         if (smooth >= 0) {
             __global const pr_vertex_normals* vn = scene->vertex_normals + smooth;
             const real3 n = w * vn->n0.xyz + hit.u * vn->n1.xyz + hit.v * vn->n2.xyz;
-            if (pr_dot(n, n) > (real)PR_MIN_LENGTH2)
+            if (pr_dot(n, n) > (real)PR_MIN_LENGTH2) {
                 s.n = pr_normalize(n);
+#if PR_MAP_NORMAL
+                n0 = n;
+#endif
+            }
             const real side = pr_dot(s.ng, ray.d) > (real)0 ? (real)-1 : (real)1;
             s.ps = pr_smooth_point(s.p, tri, side * vn->n0.xyz, side * vn->n1.xyz,
                                    side * vn->n2.xyz, w, hit.u, hit.v);
@@ -165,6 +234,18 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
 #if PR_PASS_UV
             s.uv_shift = tc->uv2.zw;
 #endif
+#if PR_MAP_NORMAL || PR_MAP_BUMP
+            __global const pr_material* m = scene->materials + s.material;
+#endif
+#if PR_MAP_NORMAL
+            if (m->normal_map >= 0 && coords < scene->n_tangents)
+                s.n = pr_normal_mapped(scene, m->normal_map, scene->tangents + coords, n0, s.n,
+                                       &s, w, hit.u, hit.v);
+#endif
+#if PR_MAP_BUMP
+            if (m->bump_map >= 0)
+                s.n = pr_bump_mapped(scene, m->bump_map, tri, coords, s.n, &s);
+#endif
         }
 #endif
     }
@@ -177,13 +258,6 @@ PR_INLINE pr_surface pr_surface_at(const pr_scene* scene, pr_ray ray, pr_hit hit
         s.n = -s.n;
     return s;
 }
-
-/* The two sets of texture coordinates at a surface, for pr_sample_map. */
-#if PR_TEXCOORD_1
-#define PR_UV_ARGS(s) (s)->uv, (s)->uv1
-#else
-#define PR_UV_ARGS(s) (s)->uv, (s)->uv
-#endif
 
 /* The material's parameters at a surface point, each from its map where it
  * has one (spec, "Textures"): kd, ka, ks and Ke multiplied by their maps'

@@ -1,7 +1,7 @@
 /* Texture maps (docs/scene-format.md, "Textures"): sampling for the
- * shading's material maps (shade.cl) and the triangle tests' alpha
- * cutouts (intersect.cl), which include this file once the scene's
- * buffers (pr_scene) are declared. */
+ * shading's material maps and a bump map's slope (shade.cl) and the
+ * triangle tests' alpha cutouts (intersect.cl), which include this file
+ * once the scene's buffers (pr_scene) are declared. */
 #ifndef PR_TEXTURE_CL
 #define PR_TEXTURE_CL
 
@@ -15,15 +15,22 @@ PR_INLINE real4 pr_texel(const pr_scene* scene, pr_texture t, int x, int y, int 
     return colour ? (real4)(scene->srgb[c.x], scene->srgb[c.y], scene->srgb[c.z], data.w) : data;
 }
 
-/* Texture map `index` at texture coordinates uv: bilinear, wrapping, in
- * linear light for colours (pycl_render/meshes/textures.py: the reference's
- * same arithmetic): v runs up the image, texel centres at half-integers.
- * Whatever the coordinates (an infinite or NaN one included), the texels
- * read lie inside the texture: the wrapped u, v are pinned to [0, 1] (a
- * NaN to 0), and the indices checked again after the conversion to int,
- * which fast math's finite-only assumption could otherwise leave wild. */
-PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv0, real2 uv1,
-                              int colour)
+/* The four texels around texture map `index`'s lookup at texture
+ * coordinates uv, and the lookup's fractions between them: bilinear,
+ * wrapping, in linear light for colours (pycl_render/meshes/textures.py:
+ * the reference's same arithmetic): v runs up the image, texel centres at
+ * half-integers. Whatever the coordinates (an infinite or NaN one
+ * included), the texels read lie inside the texture: the wrapped u, v are
+ * pinned to [0, 1] (a NaN to 0), and the indices checked again after the
+ * conversion to int, which fast math's finite-only assumption could
+ * otherwise leave wild. */
+typedef struct {
+    real4 a, b, c, d;   /* (x0, y0), (x1, y0), (x0, y1), (x1, y1) */
+    real fx, fy;        /* the lookup's place between them */
+} pr_bilinear;
+
+PR_INLINE pr_bilinear pr_texels_at(const pr_scene* scene, int index, real2 uv0, real2 uv1,
+                                   int colour)
 {
     __global const pr_texmap* map = scene->texmaps + index;
 #if PR_TEXCOORD_1
@@ -42,17 +49,29 @@ PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv0, real2
     v = v > (real)0 ? (v < (real)1 ? v : (real)1) : (real)0;
     const real x = u * (real)t.width - (real)0.5, y = ((real)1 - v) * (real)t.height - (real)0.5;
     const real fx0 = floor(x), fy0 = floor(y);
-    const real fx = x - fx0, fy = y - fy0;
+    pr_bilinear q;
+    q.fx = x - fx0;
+    q.fy = y - fy0;
     int x0 = (int)fx0, y0 = (int)fy0;
     x0 = x0 < 0 ? x0 + t.width : x0;
     y0 = y0 < 0 ? y0 + t.height : y0;
     x0 = x0 >= 0 && x0 < t.width ? x0 : 0;
     y0 = y0 >= 0 && y0 < t.height ? y0 : 0;
     const int x1 = x0 + 1 == t.width ? 0 : x0 + 1, y1 = y0 + 1 == t.height ? 0 : y0 + 1;
-    const real4 a = pr_texel(scene, t, x0, y0, colour), b = pr_texel(scene, t, x1, y0, colour);
-    const real4 c = pr_texel(scene, t, x0, y1, colour), d = pr_texel(scene, t, x1, y1, colour);
-    const real4 top = a + fx * (b - a), bottom = c + fx * (d - c);
-    return top + fy * (bottom - top);
+    q.a = pr_texel(scene, t, x0, y0, colour);
+    q.b = pr_texel(scene, t, x1, y0, colour);
+    q.c = pr_texel(scene, t, x0, y1, colour);
+    q.d = pr_texel(scene, t, x1, y1, colour);
+    return q;
+}
+
+/* Texture map `index` at texture coordinates uv (pr_texels_at's blend). */
+PR_INLINE real4 pr_sample_map(const pr_scene* scene, int index, real2 uv0, real2 uv1,
+                              int colour)
+{
+    const pr_bilinear q = pr_texels_at(scene, index, uv0, uv1, colour);
+    const real4 top = q.a + q.fx * (q.b - q.a), bottom = q.c + q.fx * (q.d - q.c);
+    return top + q.fy * (bottom - top);
 }
 
 PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv0, real2 uv1)
@@ -60,12 +79,11 @@ PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv0, real2
     return pr_sample_map(scene, index, uv0, uv1, 1).xyz;
 }
 
-#if PR_MAP_SHININESS || PR_ALPHA
-/* A scalar map's value: its channel, or the luminance (Rec. 709 weights). */
-PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv0, real2 uv1)
+#if PR_MAP_SHININESS || PR_ALPHA || PR_MAP_BUMP
+/* A scalar map's channel of a texel: r, g, b, a, or the luminance (Rec. 709 weights). */
+PR_INLINE real pr_channel(real4 c, int channel)
 {
-    const real4 c = pr_sample_map(scene, index, uv0, uv1, 0);
-    switch (scene->texmaps[index].channel) {
+    switch (channel) {
     case 0: return c.x;
     case 1: return c.y;
     case 2: return c.z;
@@ -73,8 +91,35 @@ PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv0, real2 
     default: return (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z;
     }
 }
+
+/* A scalar map's value. */
+PR_INLINE real pr_map_scalar(const pr_scene* scene, int index, real2 uv0, real2 uv1)
+{
+    return pr_channel(pr_sample_map(scene, index, uv0, uv1, 0), scene->texmaps[index].channel);
+}
 #endif
+
+#if PR_MAP_BUMP
+/* A scalar map's derivatives along the face's u and v: the bilinear
+ * blend's, exact within the texel cell of the lookup (x = s W - 0.5 and
+ * y = (1 - t) H - 0.5 give W and -H), through the map's transform. */
+PR_INLINE real2 pr_map_gradient(const pr_scene* scene, int index, real2 uv0, real2 uv1)
+{
+    __global const pr_texmap* map = scene->texmaps + index;
+    const pr_bilinear q = pr_texels_at(scene, index, uv0, uv1, 0);
+    const pr_texture t = scene->textures[map->texture];
+    const real4 along_x = (q.b - q.a) + q.fy * ((q.d - q.c) - (q.b - q.a));
+    const real4 top = q.a + q.fx * (q.b - q.a), bottom = q.c + q.fx * (q.d - q.c);
+    const real gu = (real)t.width * pr_channel(along_x, map->channel);
+    const real gv = -(real)t.height * pr_channel(bottom - top, map->channel);
+#if PR_TEXTURE_TRANSFORM
+    return (real2)(gu * map->u_row.x + gv * map->v_row.x, gu * map->u_row.y + gv * map->v_row.y);
+#else
+    return (real2)(gu, gv);
 #endif
+}
+#endif
+#endif /* PR_HAS_SAMPLER */
 
 
 #if PR_ALPHA

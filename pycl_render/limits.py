@@ -11,3 +11,9 @@ MAX_COLOUR = 1e12
 # colours are: past float32's 3.4e38 an exponent would be inf, and (R.V)^inf
 # at R.V = 1 (a highlight's centre, a spot's axis) NaN.
 MAX_EXPONENT = 1e12
+
+# A normal map's strength (its x and y factor: glTF normalTexture.scale, MTL
+# -bm) and a bump map's height factor are at most this in size: the mapped
+# normal's squared length, and a bump's derivatives times a texture's
+# 16384 texels, stay far inside float32's range.
+MAX_MAP_SCALE = 1e6

@@ -154,6 +154,51 @@ def gltf_quad_buffers():
     return blob, views, accessors
 
 
+# A 3x2 texture of distinct colours: every map of a test shows through it.
+CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
+                    [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
+
+
+def write_gltf_quad(folder, material: dict, images: dict[str, bytes],
+                    attributes: dict | None = None, node: dict | None = None) -> str:
+    """The unit quad (gltf_quad_buffers) as `folder`/quad.gltf with one
+    material and `images` (file name -> bytes) beside it; `attributes`:
+    more per-vertex attributes, name -> (count, k) float values (4 but to
+    test a wrong count), as VEC{k} accessors; `node`: more keys of its
+    node (a transform)."""
+    import json
+
+    blob, views, accessors = gltf_quad_buffers()
+    named = {"POSITION": 0, "TEXCOORD_0": 1}
+    for name, values in (attributes or {}).items():
+        data = np.asarray(values, "<f4")
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": data.nbytes})
+        accessors.append({"bufferView": len(views) - 1, "componentType": 5126,
+                          "count": len(data), "type": f"VEC{data.shape[1]}"})
+        named[name] = len(accessors) - 1
+        blob += data.tobytes()
+    (folder / "quad.bin").write_bytes(blob)
+    for name, data in images.items():
+        (folder / name).write_bytes(data)
+    doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0, **(node or {})}],
+           "meshes": [{"primitives": [{"attributes": named, "indices": 2, "material": 0}]}],
+           "materials": [material], "accessors": accessors, "bufferViews": views,
+           "buffers": [{"byteLength": len(blob), "uri": "quad.bin"}],
+           "images": [{"uri": name} for name in images],
+           "textures": [{"source": k} for k in range(len(images))]}
+    (folder / "quad.gltf").write_text(json.dumps(doc))
+    return "quad.gltf"
+
+
+def uniform_png(rgb) -> bytes:
+    """A 2x2 PNG of one RGB colour."""
+    import imageio.v3 as iio
+
+    return iio.imwrite("<bytes>", np.broadcast_to(np.array(rgb, np.uint8), (2, 2, 3)).copy(),
+                       extension=".png")
+
+
 def base_scene(**render) -> dict:
     """A minimal valid scene dict to modify in tests (Mitsuba-style dict scenes)."""
     return {

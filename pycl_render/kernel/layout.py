@@ -19,8 +19,10 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                     ("emission_shininess", "real4"), ("roughness", "real"),
                     ("diffuse_map", "int"), ("ambient_map", "int"), ("specular_map", "int"),
                     ("shininess_map", "int"), ("emission_map", "int"), ("alpha_map", "int"),
+                    ("normal_map", "int"), ("bump_map", "int"),
                     ("alpha", "real"), ("alpha_cutoff", "real")],
-    # u' = u_row . (u, v, 1), v' = v_row . (u, v, 1); channel: 0..3 r, g, b, a, 4 luminance
+    # u' = u_row.xyz . (u, v, 1), v' = v_row.xyz . (u, v, 1); u_row.w: a normal or
+    # bump map's scale; channel: 0..3 r, g, b, a, 4 luminance
     "pr_texmap": [("u_row", "real4"), ("v_row", "real4"), ("texture", "int"),
                   ("channel", "int"), ("uv_set", "int")],
     "pr_sphere": [("center_radius", "real4"), ("material", "int")],
@@ -39,13 +41,15 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                  [("child", "int8")],
     "pr_vertex_normals": [("n0", "real4"), ("n1", "real4"), ("n2", "real4")],
     "pr_vertex_colours": [("c0", "real4"), ("c1", "real4"), ("c2", "real4")],  # RGBA
+    # per corner: unit tangent (xyz), bitangent sign (w); as texcoords' entries
+    "pr_tangents": [("t0", "real4"), ("t1", "real4"), ("t2", "real4")],
     "pr_light": [("position", "real4"), ("direction", "real4"), ("intensity", "real4"),
                  ("attenuation", "real4"), ("spot", "real4"), ("kind", "int")],
     "pr_frame": [("eye", "real4"), ("forward", "real4"), ("right", "real4"), ("up", "real4"),
                  ("background", "real4"), ("ambient", "real4"), ("width", "int"), ("height", "int"),
                  ("n_spheres", "int"), ("n_planes", "int"), ("n_triangles", "int"),
                  ("n_lights", "int"), ("samples_k", "int"), ("n_coloured", "int"),
-                 ("n_texcoords1", "int")],
+                 ("n_texcoords1", "int"), ("n_tangents", "int")],
     "pr_hit": [("t", "real"), ("u", "real"), ("v", "real"), ("prim", "int")],
 }
 

@@ -69,8 +69,8 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     singles = sum(isinstance(o, Triangle) for o in scene.objects)
     triangles = singles + sum(len(m.corners) for m in meshes)
     smooth = sum(len(m.corners) for m in meshes if m.shaded_smooth)
-    loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords, m.colours)
-                 if a is not None)
+    loaded = sum(a.nbytes for m in meshes for a in (m.corners, m.normals, m.texcoords, m.colours,
+                                                      m.texcoords1, m.tangents) if a is not None)
     texels = textures.memory_bytes(scene.textures)  # from the files' headers: decoded later
     # coordinates are uploaded only for faces whose material has a texture,
     # and with the uv pass for every face that has them
@@ -110,6 +110,10 @@ def estimate(scene: Scene, precision: str, *, band_pixels: int, streamed: bool =
     bvh = (triangles + len(scene.objects)) * BVH_BYTES_PER_TRIANGLE
     hits = band_pixels * struct_dtype("pr_hit", precision).itemsize
     texture_bytes = texels + textured * struct_dtype("pr_texcoords", precision).itemsize
+    if any(m.texcoords1 is not None for m in meshes):  # a second set beside each of them
+        texture_bytes += textured * struct_dtype("pr_texcoords", precision).itemsize
+    if any(m.tangents is not None for m in meshes):  # and a tangent frame
+        texture_bytes += textured * struct_dtype("pr_tangents", precision).itemsize
     if any(m.colours is not None for m in meshes):  # a colour for every triangle then
         texture_bytes += triangles * struct_dtype("pr_vertex_colours", precision).itemsize
     device = {"scene": tri_bytes + normal_bytes + others + bvh + texture_bytes,

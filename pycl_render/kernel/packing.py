@@ -21,6 +21,7 @@ from ..scene.arrays import (
     camera_basis,
     primitive_boxes,
     scene_colours,
+    scene_tangents,
     scene_texcoords,
     scene_triangles,
     second_texcoords,
@@ -48,6 +49,7 @@ class PackedScene:
     bvh: bvh.BVH | None = None
     texcoords: np.ndarray = None  # pr_texcoords of the textured triangles
     texcoords1: np.ndarray = None  # their second set (TEXCOORD_1; uv2.zw unused), or one entry
+    tangents: np.ndarray = None   # their pr_tangents (normal maps), or one entry
     textures: np.ndarray = None   # pr_texture per texture
     texmaps: np.ndarray = None    # pr_texmap per map of a material (materials index them)
     vertex_colours: np.ndarray = None  # pr_vertex_colours per triangle (as `triangles`)
@@ -144,12 +146,12 @@ def _vec4(values, w: float = 0.0) -> list[float]:
 # The kernels' scene parameters, in order (PR_SCENE_PARAMS in kernels/render.cl).
 KERNEL_ARRAYS = ("frame", "spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
                  "materials", "lights", "bvh_nodes", "bvh_items", "texcoords", "texcoords1",
-                 "textures", "texmaps", "texels", "srgb")
+                 "tangents", "textures", "texmaps", "texels", "srgb")
 # The kernel arrays that only the objects decide.
 # Textures count as geometry: Scene.geometry_fingerprint covers them.
 GEOMETRY_BUFFERS = ("spheres", "planes", "triangles", "vertex_normals", "vertex_colours",
-                    "bvh_nodes", "bvh_items", "texcoords", "texcoords1", "textures", "texels",
-                    "srgb")
+                    "bvh_nodes", "bvh_items", "texcoords", "texcoords1", "tangents", "textures",
+                    "texels", "srgb")
 
 
 def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = None,
@@ -179,6 +181,7 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
     tex_index, texcoords, shifts = (uv_texcoords(scene) if uv_pass else
                                     (*scene_texcoords(scene), None))
     texcoords1 = second_texcoords(scene, every_face=uv_pass)
+    tangents = scene_tangents(scene, every_face=uv_pass)
 
     sphere_arr = np.zeros(max(len(spheres), 1), dt["pr_sphere"])
     for i, s in enumerate(spheres):
@@ -228,7 +231,8 @@ def pack_scene(scene: Scene, precision: str, bvh_params: bvh.BvhParams | None = 
             colours_arr[field][: len(order)] = colours[order, k]
     packed = PackedScene(None, materials, sphere_arr, plane_arr, tri_arr, order, normals_arr,
                          None, nodes, items, accel_s, tree,
-                         **_texture_arrays(scene, texcoords, shifts, texcoords1, dt, precision),
+                         **_texture_arrays(scene, texcoords, shifts, texcoords1, tangents, dt,
+                                            precision),
                          texmaps=texmaps, vertex_colours=colours_arr, layout=layout)
     return dataclasses.replace(packed, **_lights_and_frame(scene, dt, packed))
 
@@ -249,15 +253,17 @@ def _materials(scene: Scene, dt: dict) -> tuple[np.ndarray, np.ndarray]:
     texmaps = np.zeros(max(len(maps), 1), dt["pr_texmap"])
     for i, texture_map in enumerate(maps):
         a, b, c, d, e, f = texture_map.transform
-        texmaps[i] = ([a, b, c, 0.0], [d, e, f, 0.0], texture_map.texture,
+        texmaps[i] = ([a, b, c, texture_map.scale], [d, e, f, 0.0], texture_map.texture,
                       CHANNELS[texture_map.channel], texture_map.uv_set)
     return materials, texmaps
 
 
 def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | None,
-                    texcoords1: np.ndarray | None, dt: dict, precision: str) -> dict:
-    """The textured triangles' coordinates and every texture's texels;
-    with the uv pass, each face's shift (Mesh.texcoord_shift) in uv2.zw."""
+                    texcoords1: np.ndarray | None, tangents: np.ndarray | None, dt: dict,
+                    precision: str) -> dict:
+    """The textured triangles' coordinates (and their tangent frames) and
+    every texture's texels; with the uv pass, each face's shift
+    (Mesh.texcoord_shift) in uv2.zw."""
     coords = np.zeros(max(len(texcoords), 1), dt["pr_texcoords"])
     if len(texcoords):
         coords["uv01"][: len(texcoords)] = texcoords[:, :2].reshape(-1, 4)
@@ -268,6 +274,10 @@ def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | No
     if texcoords1 is not None and len(texcoords1):
         second["uv01"][: len(texcoords1)] = texcoords1[:, :2].reshape(-1, 4)
         second["uv2"][: len(texcoords1), :2] = texcoords1[:, 2]
+    frames = np.zeros(max(len(tangents) if tangents is not None else 0, 1), dt["pr_tangents"])
+    if tangents is not None and len(tangents):
+        for k, name in enumerate(("t0", "t1", "t2")):
+            frames[name][: len(tangents)] = tangents[:, k]
     table = np.zeros(max(len(scene.textures), 1), dt["pr_texture"])
     offset = 0
     for i, t in enumerate(scene.textures):
@@ -275,7 +285,8 @@ def _texture_arrays(scene: Scene, texcoords: np.ndarray, shifts: np.ndarray | No
         offset += t.width * t.height
     texels = (np.concatenate([t.texels.reshape(-1, 4) for t in scene.textures])
               if scene.textures else np.zeros((1, 4), np.uint8))
-    return {"texcoords": coords, "texcoords1": second, "textures": table, "texels": texels,
+    return {"texcoords": coords, "texcoords1": second, "tangents": frames, "textures": table,
+            "texels": texels,
             "srgb": SRGB_TO_LINEAR.astype(real_dtype(precision))}
 
 
@@ -300,6 +311,8 @@ def _lights_and_frame(scene: Scene, dt: dict, geometry: PackedScene) -> dict[str
                 len(scene.lights), scene.render.samples_per_axis,
                 len(geometry.triangle_order) if coloured else 0,
                 len(geometry.texcoords) if any(isinstance(o, Mesh) and o.texcoords1 is not None
+                                              for o in scene.objects) else 0,
+                len(geometry.texcoords) if any(isinstance(o, Mesh) and o.tangents is not None
                                               for o in scene.objects) else 0)
     return {"lights": light_arr, "frame": frame}
 

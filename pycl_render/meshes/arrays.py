@@ -51,6 +51,7 @@ class FileTexture:
     transform: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     channel: str = "l"
     uv_set: int = 0             # its texCoord: TEXCOORD_0 or TEXCOORD_1
+    scale: float = 1.0          # a normalTexture's scale
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,11 @@ class MeshArrays:
     # (K1, 2), and (T, 3) indices per corner; None where the file has none.
     texcoords1: np.ndarray | None = None
     face_texcoords1: np.ndarray | None = None
+    # Tangents (glTF TANGENT): (G, 4) unit xyz and the bitangent's sign w,
+    # and (T, 3) indices per corner, -1 where a corner has none; None
+    # where the file has none.
+    tangents: np.ndarray | None = None
+    face_tangents: np.ndarray | None = None
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return (self.positions, self.normals, self.texcoords, self.faces, self.face_normals,
@@ -132,14 +138,16 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
                 colours: np.ndarray | None = None,
                 colour_faces: np.ndarray | None = None,
                 texcoords1: np.ndarray | None = None,
-                texcoord1_faces: np.ndarray | None = None) -> MeshArrays:
+                texcoord1_faces: np.ndarray | None = None,
+                tangents: np.ndarray | None = None,
+                tangent_faces: np.ndarray | None = None) -> MeshArrays:
     """MeshArrays of a mesh whose normals and texcoords (when given) are per
     vertex, indexed as the positions are; faces (T, 3) 0-based, which each
     reader checks against the positions (naming its own rows).
     `normal_faces` / `texcoord_faces`: (T,) bool, the faces that have them
     (the others' corners have none), where not every face does (a glTF
     primitive without NORMAL beside one with it); `colours` (per vertex,
-    RGBA) and `colour_faces` likewise. Arrays that only repeat
+    RGBA) and `colour_faces`, `texcoords1` and `tangents` likewise. Arrays that only repeat
     one value take no memory and are read-only, as is `faces` when it is
     shared with face_normals or face_texcoords."""
     if len(faces) == 0:
@@ -157,6 +165,8 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
         check_finite(colours, name, "vertex colours")
     if texcoords1 is not None:
         check_finite(texcoords1, name, "second texture coordinates")
+    if tangents is not None:
+        check_finite(tangents, name, "tangents")
     return MeshArrays(
         np.ascontiguousarray(positions, np.float64),
         empty3 if normals is None else np.ascontiguousarray(normals, np.float64),
@@ -173,7 +183,9 @@ def mesh_arrays(positions: np.ndarray, faces: np.ndarray, name: str, *,
         face_colours=None if colours is None else _corner_indices(faces, True, colour_faces),
         texcoords1=None if texcoords1 is None else np.ascontiguousarray(texcoords1, np.float64),
         face_texcoords1=None if texcoords1 is None else
-        _corner_indices(faces, True, texcoord1_faces))
+        _corner_indices(faces, True, texcoord1_faces),
+        tangents=None if tangents is None else np.ascontiguousarray(tangents, np.float64),
+        face_tangents=None if tangents is None else _corner_indices(faces, True, tangent_faces))
 
 
 def _corner_indices(faces: np.ndarray, given: bool, mask: np.ndarray | None) -> np.ndarray:

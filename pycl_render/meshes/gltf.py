@@ -8,8 +8,9 @@ Read: the default scene (`scene`, else scene 0) and its node trees, each
 node's transform (`matrix`, or translation, rotation and scale) applied
 down the tree and baked into the positions (normals by the inverse
 transpose; a mirroring transform keeps the faces' winding); each mesh
-primitive of mode 4 (triangles), indexed or not, its POSITION, NORMAL and
-TEXCOORD_0 (kept per primitive: one without them loses them alone), from
+primitive of mode 4 (triangles), indexed or not, its POSITION, NORMAL,
+TEXCOORD_0, TEXCOORD_1, COLOR_0 and TANGENT (kept per primitive: one
+without them loses them alone), from
 accessors of any component type, strided or not, normalised integers as
 the specification scales them. Other primitive modes, morph targets and
 skins are skipped with a warning; sparse accessors and required
@@ -36,7 +37,9 @@ read, not decoded: the scene decodes it):
   dielectric (F0 = 0.04), or KHR_materials_specular's dielectric F0 with
   its specularColorTexture as its map; metallicFactor is ignored (a
   metal's colour is in its reflections, which a Phong model without an
-  environment lacks).
+  environment lacks);
+- the shading normal through the normalTexture (with its scale), in the
+  frame of TANGENT, else of tangents the scene computes (tangents.py).
 Primitives without a material take the scene's default (index -1).
 """
 
@@ -54,6 +57,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..files import ReadError
+from ..limits import MAX_MAP_SCALE
 from ..resources import available_host_bytes, gib
 from ..text import display, quoted
 from .arrays import (
@@ -66,6 +70,7 @@ from .arrays import (
     mesh_arrays,
     without_map,
 )
+from .tangents import world_tangents
 
 # Peak memory of a parse per byte read (the file, its buffers and images),
 # measured in the tests: the worst is uint8 indices, a byte each becoming
@@ -422,14 +427,16 @@ def _primitives(reader: _Reader, instances):
                                f"POSITION render ({kinds})")
     blocks = []
     for mesh_index, world, node in instances:
-        for positions, normals, texcoords, faces, material, colours, texcoords1 in \
+        for positions, normals, texcoords, faces, material, colours, texcoords1, tangents in \
                 cache[mesh_index]:
             if material is None and colours is not None:  # glTF's default material: white
                 material = WHITE
             local = -1 if material is None else material_ids.setdefault(material,
                                                                         len(material_ids))
-            blocks.append((*_placed(reader, node, world, positions, normals, texcoords, faces,
-                                    local), colours, texcoords1))
+            placed = _placed(reader, node, world, positions, normals, texcoords, faces, local)
+            blocks.append((*placed, colours, texcoords1,
+                           None if tangents is None or placed[1] is None else
+                           world_tangents(tangents, world[:3, :3])))
     if not blocks:
         reader.fail("no triangles to render" + (f" (only primitives {', '.join(skipped)})"
                                                 if skipped else ""))
@@ -482,8 +489,11 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
         else None for key in ("TEXCOORD_0", "TEXCOORD_1"))
     colours = _colours(reader, attributes["COLOR_0"], f"{where} COLOR_0") \
         if "COLOR_0" in attributes else None
+    tangents = reader.accessor(attributes["TANGENT"], f"{where} TANGENT", ("VEC4",)) \
+        if "TANGENT" in attributes and normals is not None else None  # the spec: with NORMAL
     for what, values in (("NORMAL", normals), ("TEXCOORD_0", texcoords),
-                         ("TEXCOORD_1", texcoords1), ("COLOR_0", colours)):
+                         ("TEXCOORD_1", texcoords1), ("COLOR_0", colours),
+                         ("TANGENT", tangents)):
         if values is not None:
             check_finite(values, reader.name, f"{where} {what}")
             if len(values) != len(positions):
@@ -507,7 +517,8 @@ def _primitive(reader: _Reader, primitive: dict, attributes: dict, where: str):
     material = primitive.get("material")
     if material is not None:
         reader.item("materials", material, where)
-    return positions, normals, texcoords, indices.reshape(-1, 3), material, colours, texcoords1
+    return (positions, normals, texcoords, indices.reshape(-1, 3), material, colours, texcoords1,
+            tangents)
 
 
 def _colours(reader: _Reader, index, where: str) -> np.ndarray:
@@ -552,13 +563,15 @@ def _assemble(reader: _Reader, blocks, materials) -> MeshArrays:
     texcoords, texcoord_faces = _per_vertex(blocks, 2, 2)
     colours, colour_faces = _per_vertex(blocks, 5, 4)
     texcoords1, texcoord1_faces = _per_vertex(blocks, 6, 2)
+    tangents, tangent_faces = _per_vertex(blocks, 7, 4)
     names = tuple(m.name for m in materials)
     return mesh_arrays(positions, faces, reader.name, normals=normals, texcoords=texcoords,
                        face_material=face_material, material_names=names,
                        materials=tuple(materials), warnings=tuple(reader.warnings),
                        normal_faces=normal_faces, texcoord_faces=texcoord_faces,
                        colours=colours, colour_faces=colour_faces, texcoords1=texcoords1,
-                       texcoord1_faces=texcoord1_faces)
+                       texcoord1_faces=texcoord1_faces, tangents=tangents,
+                       tangent_faces=tangent_faces)
 
 
 def _per_vertex(blocks, slot: int, width: int) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -598,11 +611,13 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
     for slot, holder, key, channel in (("diffuse", pbr, "baseColorTexture", "l"),
                                        ("shininess", pbr, "metallicRoughnessTexture", "g"),
                                        ("emission", info, "emissiveTexture", "l"),
-                                       ("specular", specular, "specularColorTexture", "l")):
+                                       ("specular", specular, "specularColorTexture", "l"),
+                                       ("normal", info, "normalTexture", "l")):
         if key not in holder:
             continue
         try:
-            maps.append((slot, _texture_info(reader, holder[key], f"{where}: {key}", channel)))
+            maps.append((slot, _texture_info(reader, holder[key], f"{where}: {key}", channel,
+                                             scaled=slot == "normal")))
         except MeshError as exc:
             if slot == "emission":  # the texture masks the factor: none of it glows
                 emission = (0.0, 0.0, 0.0)
@@ -656,10 +671,12 @@ def _factor(reader: _Reader, holder: dict, key: str, where: str, default: float,
     return float(value)
 
 
-def _texture_info(reader: _Reader, info, where: str, channel: str) -> FileTexture:
+def _texture_info(reader: _Reader, info, where: str, channel: str, scaled: bool = False
+                  ) -> FileTexture:
     """The texture a textureInfo names (its image's bytes, read once per
-    image, and its KHR_texture_transform in this renderer's convention);
-    MeshError saying why it cannot be used."""
+    image, its KHR_texture_transform in this renderer's convention, and
+    where `scaled` (a normalTexture) its scale); MeshError saying why it
+    cannot be used."""
     if not isinstance(info, dict):
         reader.fail(f"{where}: must be an object")
     transform, texcoord = _texture_transform(reader, info, where)
@@ -673,7 +690,11 @@ def _texture_info(reader: _Reader, info, where: str, channel: str) -> FileTextur
     if image_index not in reader.images:  # item() took it: an index in range
         reader.images[image_index] = _image(reader, image_index, image)
     data, name = reader.images[image_index]
-    return FileTexture(data, name, f"image {image_index}", transform, channel, texcoord)
+    scale = info.get("scale", 1.0) if scaled else 1.0  # normalTexture's x and y factor
+    if not (_is_number(scale) and abs(scale) <= MAX_MAP_SCALE):
+        reader.fail(f"{where}: 'scale' must be a number of at most {MAX_MAP_SCALE:g} in size")
+    return FileTexture(data, name, f"image {image_index}", transform, channel, texcoord,
+                       float(scale))
 
 
 def _texture_transform(reader: _Reader, info: dict, where: str):

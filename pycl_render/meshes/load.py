@@ -35,6 +35,7 @@ from ..resources import available_host_bytes, gib
 from ..text import display
 from .arrays import PEAK_BYTES_PER_TRIANGLE, MeshArrays, MeshError
 from .formats import parse_mesh
+from .tangents import world_tangents
 
 # Corner pairs compared at once by the crease-angle normals (bounds memory).
 _PAIR_BATCH = 1 << 22
@@ -73,6 +74,9 @@ class PlacedMesh:
     # (T,) bool: faces shaded flat although the mesh has normals (`smooth`
     # unset, and some of their corners without a file normal); None: none
     flat: np.ndarray | None = None
+    # (T, 3, 4) the file's tangents (glTF TANGENT) in world space, zeros
+    # where a corner has none; None: the file has none
+    tangents: np.ndarray | None = None
 
 
 def load_mesh(path: Path, transform, smooth: bool | float | None = None,
@@ -180,17 +184,32 @@ def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
     materials = face_material if parsed.material_names else None
     mesh = _shaded(parsed, smooth, world_from_object, faces, face_normals, groups, corners,
                    cross, e1, e2, texcoords, shift, materials, dropped)
+    def per_corner(values, indices, missing: float) -> np.ndarray:
+        """(T, 3, k) a per-vertex attribute at the kept faces' corners,
+        `missing` where a corner has none."""
+        indices = indices[keep] if dropped else indices
+        return np.where((indices >= 0)[..., None], values[np.maximum(indices, 0)], missing)
+
     if parsed.colours is not None:
-        face_colours = parsed.face_colours[keep] if dropped else parsed.face_colours
-        mesh.colours = np.where((face_colours >= 0)[..., None],
-                                parsed.colours[np.maximum(face_colours, 0)], 1.0)
+        mesh.colours = per_corner(parsed.colours, parsed.face_colours, 1.0)
     if parsed.texcoords1 is not None:  # not moved by whole numbers: few maps use them
-        faces1 = parsed.face_texcoords1[keep] if dropped else parsed.face_texcoords1
-        mesh.texcoords1 = np.where((faces1 >= 0)[..., None],
-                                   parsed.texcoords1[np.maximum(faces1, 0)], 0.0)
+        mesh.texcoords1 = per_corner(parsed.texcoords1, parsed.face_texcoords1, 0.0)
         if mesh.texcoords is None:  # the first set stands for "has coordinates": zeros
             mesh.texcoords = np.zeros_like(mesh.texcoords1)
             mesh.texcoord_shift = np.zeros((len(mesh.texcoords1), 2))
+    if parsed.tangents is not None:
+        tangents = per_corner(world_tangents(parsed.tangents, world_from_object[:3, :3]),
+                              parsed.face_tangents, 0.0)
+        if mesh.normals is not None and len(parsed.normals):
+            # A face whose normals were turned to agree with its winding
+            # (_oriented: a mirroring transform, or the file's own winding)
+            # turns N x T: its sign turns back, so B stays the file's.
+            given = per_corner(_file_normals(parsed.normals,
+                                             np.linalg.inv(world_from_object[:3, :3]).T),
+                               parsed.face_normals, 0.0)
+            turned = np.einsum("tk,tk->t", given.sum(axis=1), mesh.normals.sum(axis=1)) < 0
+            tangents[turned, :, 3] *= -1
+        mesh.tangents = tangents
     return mesh
 
 

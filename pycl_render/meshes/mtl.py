@@ -7,9 +7,11 @@ Phong; the reflection and refraction of illum 3 to 10 are not rendered.
 Transparency is not rendered either, only cutouts: `map_d` (times `d`)
 below 0.5 cuts the surface out; `d` < 1 without it is a warning (the faces
 stay opaque). `map_Kd`, `map_Ka`, `map_Ks`, `map_Ns`, `map_Ke` and
-`map_d` name the textures of kd, ka, ks, n, Ke and the alpha (with their
-`-o` and `-s` options, and `-imfchan` for the scalar `map_Ns` and
-`map_d`); other maps are ignored. Each of
+`map_d` name the textures of kd, ka, ks, n, Ke and the alpha, `norm` a
+tangent-space normal map and `bump` (or `map_bump`) a height map (with
+their `-o` and `-s` options, `-imfchan` for the scalar `map_Ns`, `map_d`
+and bump maps, and `-bm` for the normal and bump maps' strength); other
+maps are ignored. Each of
 those cases is a warning, once per file and kind. A library never fails a
 scene: a statement it cannot use is a warning naming its line (the first
 few of each kind; the rest are counted in one line). Numbers are read as
@@ -23,7 +25,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ..limits import MAX_COLOUR
+from ..limits import MAX_COLOUR, MAX_MAP_SCALE
 from ..text import quoted
 from .obj import decode, logical_lines, parse_number, short
 
@@ -34,7 +36,11 @@ MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-cl
                "-imfchan": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1}
 # The maps read, and the material parameter (model.MAP_SLOTS) each gives.
 MAP_STATEMENTS = {"map_Kd": "diffuse", "map_Ka": "ambient", "map_Ks": "specular",
-                  "map_Ns": "shininess", "map_Ke": "emission", "map_d": "alpha"}
+                  "map_Ns": "shininess", "map_Ke": "emission", "map_d": "alpha",
+                  "norm": "normal", "bump": "bump", "map_bump": "bump"}
+# The maps whose -bm is their strength (a normal map's x and y factor, a
+# bump map's height; past limits.MAX_MAP_SCALE the map is ignored).
+SCALED_MAPS = ("normal", "bump")
 ALPHA_CUTOFF = 0.5  # MTL has none: glTF's default, the middle of the range
 # -imfchan's letters: r, g, b; m (matte) is the alpha channel; l luminance.
 IMFCHAN = {"r": "r", "g": "g", "b": "b", "m": "a", "l": "l"}
@@ -77,6 +83,7 @@ class MtlMap:
     transform: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     channel: str = "l"
     statement: str = "map_Kd"
+    scale: float = 1.0  # -bm of a normal or bump map
 
 
 @dataclass
@@ -192,14 +199,14 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
             warn(lineno, "Tr is ignored (exporters disagree on its meaning; d is read)",
                  "transparency", once="Tr")
         elif tag in MAP_STATEMENTS:
-            texture, options, ignored = _map_file(args)
+            slot = MAP_STATEMENTS[tag]
+            texture, options, ignored = _map_file(args, scaled=slot in SCALED_MAPS)
             if texture is None:
                 warn(lineno, f"{tag} needs a file name: ignored", "map")
                 continue
             if ignored:
                 warn(lineno, f"{tag} options {' '.join(ignored)} are ignored", "map",
                      once="options")
-            slot = MAP_STATEMENTS[tag]
             # map_d reads the image's alpha where it has one (as exporters
             # write it: the diffuse image's alpha), else its luminance
             channel = options.get("-imfchan", "auto" if slot == "alpha" else "l")
@@ -213,10 +220,15 @@ def parse_mtl(data: bytes, name: str) -> MtlLibrary:
                 warn(lineno, f"{tag}: -s or -o past {MAX_TRANSFORM:g}: the map is ignored",
                      "map")
                 continue
+            strength = options.get("-bm", 1.0)
+            if not abs(strength) <= MAX_MAP_SCALE:
+                warn(lineno, f"{tag}: -bm past {MAX_MAP_SCALE:g} in size: the map is ignored",
+                     "map")
+                continue
             current.maps[slot] = MtlMap(texture, lineno,
                                         (scale[0], 0.0, offset[0], 0.0, scale[1], offset[1]),
-                                        IMFCHAN.get(channel, channel), tag)
-        elif tag.startswith("map_") or tag in ("bump", "disp", "decal", "refl", "norm"):
+                                        IMFCHAN.get(channel, channel), tag, strength)
+        elif tag.startswith("map_") or tag in ("disp", "decal", "refl"):
             warn(lineno, f"{_plain(tag)}: not a map this renderer reads "
                          f"({', '.join(MAP_STATEMENTS)}); ignored", "map", once=tag)
         elif tag not in SILENT:
@@ -259,10 +271,10 @@ def _colour(args: list[str]) -> tuple[float, float, float] | None:
     return (values[0],) * 3 if len(values) == 1 else (values[0], values[1], values[2])
 
 
-def _map_file(args: list[str]) -> tuple[str | None, dict, list[str]]:
+def _map_file(args: list[str], scaled: bool = False) -> tuple[str | None, dict, list[str]]:
     """The file of a map statement, after its options; the options read
-    (-o and -s as (u, v), their w ignored; -imfchan's letter), and those
-    ignored."""
+    (-o and -s as (u, v), their w ignored; -imfchan's letter; -bm's number
+    where the map is `scaled`), and those ignored."""
     options, ignored, i = {}, [], 0
     while i < len(args) and args[i] in MAP_OPTIONS:
         option = args[i]
@@ -279,7 +291,9 @@ def _map_file(args: list[str]) -> tuple[str | None, dict, list[str]]:
                 i += 1
             else:
                 break
-        if option in ("-o", "-s") and values and all(_number([v]) is not None for v in values):
+        if option == "-bm" and scaled and len(values) == 1 and _number(values) is not None:
+            options[option] = _number(values)
+        elif option in ("-o", "-s") and values and all(_number([v]) is not None for v in values):
             default = 0.0 if option == "-o" else 1.0
             numbers = [_number([v]) for v in values[:2]] + [default] * (2 - len(values[:2]))
             options[option] = tuple(numbers)

@@ -318,6 +318,26 @@ def sample_map(texture: Texture, uv: np.ndarray, colour: bool) -> np.ndarray:
     pr_sample_map in float64 (its texture transform applied by the
     caller). Colour maps are decoded from sRGB, data maps (and alpha) read
     byte / 255."""
+    a, b, c, d, fx, fy = _texels_at(texture, uv, colour)
+    top = a + fx * (b - a)
+    bottom = c + fx * (d - c)
+    return top + fy * (bottom - top)
+
+
+def sample_gradient(texture: Texture, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) and (N, 4): a data map's derivatives along u and v at (N, 2)
+    texture coordinates, the bilinear blend's within the lookup's texel
+    cell (the kernels' pr_map_gradient before the transform's chain rule)."""
+    a, b, c, d, fx, fy = _texels_at(texture, uv, colour=False)
+    along_x = (b - a) + fy * ((d - c) - (b - a))
+    top, bottom = a + fx * (b - a), c + fx * (d - c)
+    return texture.width * along_x, -texture.height * (bottom - top)
+
+
+def _texels_at(texture: Texture, uv: np.ndarray, colour: bool):
+    """The four texels around each lookup ((x0, y0), (x1, y0), (x0, y1),
+    (x1, y1), each (N, 4)) and the lookups' fractions between them ((N, 1)
+    each): the kernels' pr_texels_at in float64."""
     w, h = texture.width, texture.height
     with np.errstate(invalid="ignore"):  # inf - inf: pinned to 0 below, as the kernels do
         u = uv[:, 0] - np.floor(uv[:, 0])
@@ -341,10 +361,7 @@ def sample_map(texture: Texture, uv: np.ndarray, colour: bool) -> np.ndarray:
             out[:, :3] = SRGB_TO_LINEAR[raw[:, :3]]
         return out
 
-    a, b, c, d = texel(y0, x0), texel(y0, x1), texel(y1, x0), texel(y1, x1)
-    top = a + fx * (b - a)
-    bottom = c + fx * (d - c)
-    return top + fy * (bottom - top)
+    return texel(y0, x0), texel(y0, x1), texel(y1, x0), texel(y1, x1), fx, fy
 
 
 def memory_bytes(textures) -> int:
@@ -357,4 +374,5 @@ def decode_scratch_bytes(textures) -> int:
     return max((t.decode_bytes for t in textures), default=0)
 
 
-__all__ = ["SRGB_TO_LINEAR", "Texture", "TextureError", "decode", "sample", "sample_map"]
+__all__ = ["SRGB_TO_LINEAR", "Texture", "TextureError", "decode", "sample", "sample_gradient",
+           "sample_map"]

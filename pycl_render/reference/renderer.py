@@ -7,6 +7,7 @@ instead of one work-item per ray:
     kernels/intersect.cl  intersect_sphere, intersect_plane, intersect_triangle,
                           nearest_hit, any_hit
     kernels/shade.cl      surface_at, offset_origin, specular, shade_hit
+                          (its normal and bump maps, and texture.cl: maps.py)
     kernels/passes.cl     pass_values, PassSums
 
 Used to test the kernels, and by `pycl-render render --reference`.
@@ -24,7 +25,6 @@ import numpy as np
 from .. import constants
 from ..geometry import unit_normals, unit_vectors
 from ..kernel.memory import estimate
-from ..meshes.textures import sample_map
 from ..output.result import RenderResult
 from ..scene.arrays import (
     camera_basis,
@@ -33,9 +33,10 @@ from ..scene.arrays import (
     scene_triangles,
     second_texcoords,
 )
-from ..scene.model import CHANNELS, COLOUR_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
+from ..scene.model import COLOUR_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .grid import TriangleGrid
+from .maps import ShadingMaps, map_value
 
 RAYS_PER_CHUNK = 1 << 16
 # From this many triangles on, they are found through a grid (grid.py)
@@ -68,6 +69,7 @@ class Geometry:
     colours: np.ndarray | None = None    # (T, 3, 4) corner vertex colours, None: none
     texcoords1: np.ndarray | None = None  # (K, 3, 2) the second set, as texcoords; None: none
     alpha: AlphaTest | None = None       # the cutouts' test, None: no triangle has one
+    shading_maps: ShadingMaps | None = None  # normal and bump maps, None: no material has one
 
     @property
     def n_spheres(self) -> int:
@@ -130,19 +132,6 @@ class AlphaTest:
         return out
 
 
-def map_value(scene: Scene, texture_map, uv: np.ndarray, colour: bool) -> np.ndarray:
-    """A map at texture coordinates uv (N, 2), through its transform: (N, 4)
-    texels for a colour map, (N,) its channel's value for a scalar one."""
-    a, b, c, d, e, f = texture_map.transform
-    mapped = np.stack([a * uv[:, 0] + b * uv[:, 1] + c, d * uv[:, 0] + e * uv[:, 1] + f], axis=1)
-    texel = sample_map(scene.textures[texture_map.texture], mapped, colour=colour)
-    if colour:
-        return texel
-    channel = CHANNELS[texture_map.channel]
-    return texel[:, channel] if channel < 4 else \
-        0.2126 * texel[:, 0] + 0.7152 * texel[:, 1] + 0.0722 * texel[:, 2]
-
-
 def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
     """The scene's Geometry; grid=False leaves out the triangle grid (for
     shading given hits, which needs no ray search)."""
@@ -166,7 +155,9 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
         grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
         tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene),
         texcoords1=second_texcoords(scene),
-        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords, second_texcoords(scene)))
+        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords, second_texcoords(scene)),
+        shading_maps=ShadingMaps.of(scene, tri_material, tex_index, texcoords,
+                                    second_texcoords(scene)))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -448,6 +439,7 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
         n[tri] = ng[tri]
         smooth = geo.smooth_index[k]
         has = smooth >= 0
+        n0 = ng[tri]  # the normal maps' frame's normal: the blend, not normalised
         if has.any():
             vn = geo.vertex_normals[smooth[has]]
             rows = np.flatnonzero(tri)[has]
@@ -455,8 +447,11 @@ def surface_at(geo: Geometry, o, d, t, prim, u, v):
             length2 = _dot(interp, interp)
             good = length2 > constants.MIN_LENGTH2
             n[rows[good]] = interp[good] / np.sqrt(length2[good])[:, None]
+            n0[np.flatnonzero(has)[good]] = interp[good]
             side = np.where(_dot(ng[rows], d[rows]) > 0, -1.0, 1.0)[:, None, None]
             ps[rows] = smooth_point(p[rows], cs[has], side * vn, w[has], u[rows], v[rows])
+        if geo.shading_maps is not None:
+            n[tri] = geo.shading_maps.apply(n[tri], n0, k, cs, w[:, 0], u[tri], v[tri])
     # The geometric normal alone decides the side the viewer sees (spec, "Hits").
     n = np.where((_dot(ng, d) > 0)[:, None], -n, n)
     return p, ps, n, ng, scale, geo.material[prim]
@@ -504,7 +499,7 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
         material, rows = mats[k], mat[tri] == k
         hits = tri[rows]
         for slot, texture_map in material.maps:
-            if slot == "alpha":  # the triangle tests' (AlphaTest), not the shading's
+            if slot in ("alpha", "normal", "bump"):  # AlphaTest's, and surface_at's
                 continue
             at = sets[texture_map.uv_set][rows]
             texel = map_value(scene, texture_map, at, colour=slot in COLOUR_SLOTS)
@@ -518,7 +513,7 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
                 out["ks"][hits] *= texel[:, :3]
             elif slot == "emission":
                 out["ke"][hits] *= texel[:, :3]
-            else:  # shininess: texel is its channel's value
+            elif slot == "shininess":  # texel is its channel's value
                 value = texel
                 if material.roughness is None:
                     out["n"][hits] = material.shininess * value

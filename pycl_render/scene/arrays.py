@@ -94,16 +94,32 @@ def second_texcoords(scene: Scene, every_face: bool = False) -> np.ndarray | Non
     faces scene_texcoords packs (every mesh face with coordinates when
     `every_face`, as packing.uv_texcoords packs them), in the same order;
     zeros where a mesh has none; None when no mesh has any."""
-    if not any(isinstance(o, Mesh) and o.texcoords1 is not None for o in scene.objects):
+    return _per_packed_face(scene, "texcoords1", 2, every_face)
+
+
+def scene_tangents(scene: Scene, every_face: bool = False) -> np.ndarray | None:
+    """(K, 3, 4) the tangent frames (Mesh.tangents) of the faces
+    scene_texcoords packs, as second_texcoords; None when no mesh has any
+    (no textured face has a normal map)."""
+    return _per_packed_face(scene, "tangents", 4, every_face)
+
+
+def _per_packed_face(scene: Scene, attribute: str, width: int, every_face: bool
+                     ) -> np.ndarray | None:
+    """(K, 3, width) a per-corner Mesh attribute of the faces whose texture
+    coordinates are packed (see second_texcoords), zeros where a mesh has
+    none; None when no mesh has it."""
+    if not any(isinstance(o, Mesh) and getattr(o, attribute) is not None for o in scene.objects):
         return None
     parts = []
     for obj in scene.objects:
         if not isinstance(obj, Mesh) or obj.texcoords is None or not len(obj.texcoords):
             continue
         faces = np.arange(len(obj.corners)) if every_face else textured_faces(scene, obj)
-        parts.append(np.zeros((len(faces), 3, 2)) if obj.texcoords1 is None else
-                     np.asarray(obj.texcoords1, np.float64)[faces])
-    return np.concatenate(parts) if parts else np.zeros((0, 3, 2))
+        values = getattr(obj, attribute)
+        parts.append(np.zeros((len(faces), 3, width)) if values is None else
+                     np.asarray(values, np.float64)[faces])
+    return np.concatenate(parts) if parts else np.zeros((0, 3, width))
 
 
 def used_maps(scene: Scene) -> tuple[set[str], bool]:

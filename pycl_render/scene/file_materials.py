@@ -27,7 +27,7 @@ from ..meshes.arrays import without_map
 from ..meshes.mtl import ALPHA_CUTOFF, MAP_STATEMENTS, CappedWarnings, MtlLibrary, parse_mtl
 from ..meshes.textures import MAX_SCENE_TEXELS, Texture, TextureError, decode
 from ..text import display, quoted
-from .model import MAP_SLOTS, TextureMap
+from .model import IDENTITY_UV, MAP_SLOTS, TextureMap
 
 if TYPE_CHECKING:
     from ..meshes.load import PlacedMesh
@@ -67,6 +67,22 @@ class FileMaterials:
         for k, material in enumerate(self._added):
             table[self.first + k] = any(not m.moves_whole for _, m in material.maps)
         return table[face_material]
+
+    def shading_maps(self, face_material: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T,) the texture coordinates (0, 1) each face's normal map reads,
+        -1 for a face without one; (T, 6) that map's transform (the
+        identity without); and (T,) bool whether the face has a bump map."""
+        sets = np.full(self.first + len(self._added) + 1, -1)  # [-1]: none
+        transforms = np.tile(np.array(IDENTITY_UV), (len(sets), 1))
+        bumps = np.zeros(len(sets), bool)
+        for k, material in enumerate(self._added):
+            normal = material.map("normal")
+            if normal is not None:
+                sets[self.first + k] = normal.uv_set
+                transforms[self.first + k] = normal.transform
+            bumps[self.first + k] = material.map("bump") is not None
+        return sets[face_material], transforms[face_material], bumps[face_material]
 
     def _add(self, key: tuple[str, str], material) -> int:
         if key not in self._index:
@@ -142,7 +158,7 @@ class FileMaterials:
                 channel = ref.channel
                 if channel == "auto":  # map_d: the image's alpha, else its luminance
                     channel = "a" if self._textures[index].has_alpha else "l"
-                maps.append((slot, TextureMap(index, ref.transform, channel)))
+                maps.append((slot, TextureMap(index, ref.transform, channel, scale=ref.scale)))
             elif slot == "emission":
                 phong["emission"] = (0.0, 0.0, 0.0)
         if any(slot == "alpha" for slot, _ in maps):  # a cutout: d times the map's value
@@ -164,7 +180,8 @@ class FileMaterials:
                                                   f"{without_map(slot)}", path)
                     if index >= 0:
                         maps.append((slot, TextureMap(index, texture.transform,
-                                                      texture.channel, texture.uv_set)))
+                                                      texture.channel, texture.uv_set,
+                                                      texture.scale)))
                     elif slot == "emission":  # as for MTL: the map masks the factor
                         phong["emission"] = (0.0, 0.0, 0.0)
                 cutout = {}  # a constant alpha at or over its cutoff cuts nothing: no test

@@ -32,7 +32,8 @@ class Camera:
 
 # The material parameters a texture may give (docs/scene-format.md,
 # "Textures"), in the order the kernels' pr_material holds their maps.
-MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission", "alpha")
+MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission", "alpha", "normal",
+             "bump")
 COLOUR_SLOTS = ("diffuse", "ambient", "specular", "emission")  # sRGB; the others are data
 # A scalar map's channel: 0..3 of the texel (r, g, b, a), or its luminance.
 CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "l": 4}
@@ -43,13 +44,15 @@ IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 class TextureMap:
     """One texture applied to one material parameter: which texture, the
     affine map of the hit's texture coordinates into it (u' = a u + b v +
-    c, v' = d u + e v + f, in this renderer's convention, v up), and for a
-    scalar map the channel it reads."""
+    c, v' = d u + e v + f, in this renderer's convention, v up), for a
+    scalar map the channel it reads, and for a normal or bump map its
+    strength (glTF normalTexture.scale, MTL -bm)."""
 
     texture: int                       # index into Scene.textures
     transform: tuple[float, ...] = IDENTITY_UV  # (a, b, c, d, e, f)
     channel: str = "l"                 # scalar maps (shininess): a key of CHANNELS
     uv_set: int = 0                    # the texture coordinates it reads: 0, or 1 (TEXCOORD_1)
+    scale: float = 1.0                 # normal maps: x and y's factor; bump maps: the height's
 
     @property
     def moves_whole(self) -> bool:
@@ -151,6 +154,10 @@ class Mesh:
     colours: Any = None
     # (T, 3, 2) the second texture coordinates (glTF TEXCOORD_1), None without
     texcoords1: Any = None
+    # (T, 3, 4) unit tangents per corner (xyz) and the bitangent's sign (w,
+    # +-1) where a face's material has a normal map (the file's TANGENT, else
+    # computed: meshes/tangents.py); zeros elsewhere; None when no face has one
+    tangents: Any = None
 
     @property
     def shaded_smooth(self) -> bool:
@@ -177,7 +184,8 @@ class Mesh:
         digest = hashlib.blake2b(repr((self.material, self.smooth, self.transform)).encode(),
                                  digest_size=16)
         for array in (self.corners, self.normals, self.face_material, self.texcoords,
-                      self.texcoord_shift, self.flat_faces, self.colours, self.texcoords1):
+                      self.texcoord_shift, self.flat_faces, self.colours, self.texcoords1,
+                      self.tangents):
             if array is not None:
                 array = np.ascontiguousarray(array)
                 digest.update(f"{array.dtype}{array.shape}".encode())

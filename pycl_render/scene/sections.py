@@ -252,9 +252,34 @@ class SceneReader(KeyReads):
                 texcoords, shift = texcoords.copy(), shift.copy()
                 texcoords[unmoved] += shift[unmoved, None]
                 shift[unmoved] = 0.0
+        tangents = None
+        if texcoords is not None and face_material is not None:
+            tangents = self.tangents(mesh, texcoords, shift, face_material, file, where)
         return Mesh(full, material, smooth, transform, mesh.corners, mesh.normals, face_material,
                     texcoords, len(mesh.file.positions), shift, mesh.flat, mesh.colours,
-                    mesh.texcoords1)
+                    mesh.texcoords1, tangents)
+
+    def tangents(self, mesh, texcoords, shift, face_material, file: str, where: str):
+        """The mesh's tangent frames (Mesh.tangents) where its faces' materials
+        have normal maps: the file's, else computed (meshes/tangents.py);
+        None when no face has one. Faces that get no frame, or whose bump
+        map's texture coordinates have no area, are counted in a warning
+        (their interpolated normal is used)."""
+        from ..meshes.tangents import face_frames
+
+        sets, transforms, bumps = self.file_materials.shading_maps(face_material)
+        if not (sets >= 0).any() and not bumps.any():
+            return None
+        uv = texcoords + shift[:, None] if shift is not None else texcoords
+        if mesh.texcoords1 is not None:
+            uv = np.where((sets == 1)[:, None, None], mesh.texcoords1, uv)
+        tangents, unmapped = face_frames(mesh.corners, mesh.normals, uv, mesh.tangents,
+                                         sets >= 0, bumps, transforms)
+        if unmapped:
+            self.mesh_files.warn(file, where, f"{unmapped:,} faces with normal or bump maps "
+                                              "whose texture coordinates give no tangent frame "
+                                              "(no area): they use their interpolated normal")
+        return tangents
 
     def fitted(self, camera: Camera, objects: tuple, render: RenderSettings) -> Camera:
         bounds = scene_bounds(objects)

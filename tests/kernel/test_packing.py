@@ -26,7 +26,7 @@ def test_pack_scene_with_and_without_a_tree(mesh):
     names = [name for name, _ in tree.kernel_arrays()]
     assert names == ["frame", "spheres", "planes", "triangles", "vertex_normals",
                      "vertex_colours", "materials", "lights", "bvh_nodes", "bvh_items",
-                     "texcoords", "texcoords1", "textures", "texmaps", "texels", "srgb"]
+                     "texcoords", "texcoords1", "tangents", "textures", "texmaps", "texels", "srgb"]
     first = int(tree.frame["n_spheres"][0] + tree.frame["n_planes"][0])
     kernel_ids = np.array([-1, first, first + n - 1])
     assert tree.scene_prims(kernel_ids).tolist() == \

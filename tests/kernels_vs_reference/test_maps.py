@@ -1,6 +1,7 @@
 """Material parameters from textures (docs/scene-format.md, "Textures"):
 MTL map_Kd, map_Ka, map_Ks, map_Ns and map_Ke with their -o, -s and
--imfchan options; glTF's baseColorTexture, emissiveTexture, the
+-imfchan options (and the normal and bump maps among every map:
+test_normal_maps.py has their own); glTF's baseColorTexture, emissiveTexture, the
 metallic-roughness texture's roughness, KHR_materials_specular and
 KHR_texture_transform. Each against closed forms, and the kernels against
 the reference.
@@ -21,7 +22,15 @@ import math
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import fraction_off, gltf_quad_buffers, psnr, requires_device, surfaces_build
+from conftest import (
+    CHECKER,
+    fraction_off,
+    psnr,
+    requires_device,
+    surfaces_build,
+    uniform_png,
+    write_gltf_quad,
+)
 
 from pycl_render import load_scene
 from pycl_render.kernel.features import OTHER_MAPS, features_for
@@ -29,8 +38,6 @@ from pycl_render.meshes import gltf
 from pycl_render.meshes.textures import SRGB_TO_LINEAR
 from pycl_render.reference.renderer import render_reference
 
-CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
-                    [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
 QUAD_OBJ = ("mtllib quad.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
             "vt 0 0\nvt 2 0\nvt 2 2\nvt 0 2\nusemtl m\nf 1/1 2/2 3/3 4/4\n")
 
@@ -153,25 +160,8 @@ def test_gltf_texture_transform_is_the_specification_s_matrix():
     np.testing.assert_allclose(ours, np.c_[gltf_uv[:, 0], 1 - gltf_uv[:, 1]], atol=1e-12)
 
 
-def _gltf_quad(folder, material: dict, images: dict[str, bytes]) -> str:
-    """A quad glTF with one material; `images` its image files by name."""
-    blob, views, accessors = gltf_quad_buffers()
-    (folder / "quad.bin").write_bytes(blob)
-    for name, data in images.items():
-        (folder / name).write_bytes(data)
-    doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
-                                       "indices": 2, "material": 0}]}],
-           "materials": [material], "accessors": accessors, "bufferViews": views,
-           "buffers": [{"byteLength": len(blob), "uri": "quad.bin"}],
-           "images": [{"uri": name} for name in images],
-           "textures": [{"source": k} for k in range(len(images))]}
-    (folder / "quad.gltf").write_text(json.dumps(doc))
-    return "quad.gltf"
-
-
 def _gltf_scene(folder, material: dict, images: dict, lights=True, precision="fp32"):
-    _gltf_quad(folder, material, images)
+    write_gltf_quad(folder, material, images)
     data = {"render": {"width": 40, "height": 30, "precision": precision},
             "camera": {"position": [0.2, -0.3, 2.4], "look_at": [0, 0, 0]},
             "ambient": {"intensity": [0.1, 0.1, 0.1]},
@@ -181,18 +171,13 @@ def _gltf_scene(folder, material: dict, images: dict, lights=True, precision="fp
     return load_scene(folder / "scene.json")
 
 
-def png(rgb) -> bytes:
-    return iio.imwrite("<bytes>", np.broadcast_to(np.array(rgb, np.uint8), (2, 2, 3)).copy(),
-                       extension=".png")
-
-
 def test_gltf_emission_texture_masks_the_factor(tmp_path):
     # The factor is [1, 1, 1] and the texture black but for one channel:
     # only what the texture says glows.
     material = {"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0},
                 "pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
                 "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 3}}}
-    scene = _gltf_scene(tmp_path, material, {"glow.png": png((0, 0, 255))}, lights=False)
+    scene = _gltf_scene(tmp_path, material, {"glow.png": uniform_png((0, 0, 255))}, lights=False)
     pixels = quad_pixels(render_reference(scene))
     assert len(pixels) > 300
     np.testing.assert_allclose(pixels, np.broadcast_to([0, 0, 3.0], pixels.shape), rtol=1e-12)
@@ -208,7 +193,7 @@ def test_gltf_unreadable_emission_texture_is_no_emission(tmp_path):
 def test_gltf_roughness_comes_from_the_green_channel_through_walter(tmp_path):
     material = {"pbrMetallicRoughness": {"roughnessFactor": 0.8,
                                          "metallicRoughnessTexture": {"index": 0}}}
-    mapped = _gltf_scene(tmp_path, material, {"mr.png": png((255, 64, 255))})
+    mapped = _gltf_scene(tmp_path, material, {"mr.png": uniform_png((255, 64, 255))})
     folder = tmp_path / "plain"
     folder.mkdir()
     plain = _gltf_scene(folder, {"pbrMetallicRoughness": {"roughnessFactor": 0.8 * 64 / 255}},
@@ -222,7 +207,7 @@ def test_gltf_specular_extension_scales_ks(tmp_path):
     material = {"extensions": {"KHR_materials_specular": {
         "specularFactor": 0.5, "specularColorFactor": [2, 1, 30],
         "specularColorTexture": {"index": 0}}}}
-    scene = _gltf_scene(tmp_path, material, {"s.png": png((255, 128, 255))})
+    scene = _gltf_scene(tmp_path, material, {"s.png": uniform_png((255, 128, 255))})
     m = next(m for m in scene.materials if m.maps)
     np.testing.assert_allclose(m.specular, [0.04, 0.02, 0.5])  # min(0.04 c, 1) * 0.5
     assert [slot for slot, _ in m.maps] == ["specular"]
@@ -239,7 +224,8 @@ def all_maps_scene(folder, precision: str):
     return quad_scene(folder, "Kd 0.9 0.9 0.9\nKa 0.5 0.5 0.5\nKs 0.7 0.7 0.7\nNs 60\nKe 0.3 0.2 "
                       "0.1\nmap_Kd -o 0.25 0.5 checker.png\nmap_Ka checker.png\n"
                       "map_Ks -s 1.5 0.75 checker.png\nmap_Ns -imfchan g grey.png\n"
-                      "map_Ke -s 0.5 2 -o 0.1 0 checker.png", ambient=0.3, precision=precision,
+                      "map_Ke -s 0.5 2 -o 0.1 0 checker.png\nnorm -bm 0.5 -o 0.3 0 checker.png\n"
+                      "bump -bm 0.005 -s 0.5 1.5 grey.png", ambient=0.3, precision=precision,
                       size=(64, 48))
 
 
@@ -256,7 +242,8 @@ def check(image, ref, precision):
 def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
     iio.imwrite(tmp_path / "checker.png", CHECKER)
     statement = {"diffuse": "map_Kd", "ambient": "map_Ka", "specular": "map_Ks",
-                 "shininess": "map_Ns", "emission": "map_Ke"}[slot]
+                 "shininess": "map_Ns", "emission": "map_Ke", "normal": "norm",
+                 "bump": "bump -bm 0.01"}[slot]
     scene = quad_scene(tmp_path, "Kd 0.8 0.6 0.4\nKa 0.4 0.4 0.4\nKs 0.6 0.6 0.6\nNs 40\n"
                        f"Ke 0.2 0.3 0.4\n{statement} checker.png", ambient=0.3, size=(48, 36))
     features = features_for(scene)
@@ -308,18 +295,10 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
 def _two_sets_quad(folder, info: dict, second_shift) -> None:
     """The quad glTF with TEXCOORD_1 = TEXCOORD_0 + second_shift (the
     file's convention), its base colour texture the checker by `info`."""
-    _gltf_quad(folder, {"pbrMetallicRoughness": {"baseColorTexture": info}},
-               {"checker.png": iio.imwrite("<bytes>", CHECKER, extension=".png")})
-    doc = json.loads((folder / "quad.gltf").read_text())
-    blob = (folder / "quad.bin").read_bytes()
-    uv = np.frombuffer(blob[48:80], "<f4").reshape(4, 2) + np.asarray(second_shift, "<f4")
-    blob += uv.astype("<f4").tobytes()
-    doc["bufferViews"].append({"buffer": 0, "byteOffset": 92, "byteLength": 32})
-    doc["accessors"].append({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC2"})
-    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = 3
-    doc["buffers"][0]["byteLength"] = len(blob)
-    (folder / "quad.bin").write_bytes(blob)
-    (folder / "quad.gltf").write_text(json.dumps(doc))
+    first = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], "<f4")  # gltf_quad_buffers' TEXCOORD_0
+    write_gltf_quad(folder, {"pbrMetallicRoughness": {"baseColorTexture": info}},
+                    {"checker.png": iio.imwrite("<bytes>", CHECKER, extension=".png")},
+                    {"TEXCOORD_1": first + np.asarray(second_shift, "<f4")})
 
 
 def _two_sets_scene(folder, info, shift=(0.3, 0.15)):

@@ -133,7 +133,7 @@ Kd 1 0 0
 illum 0
 d 0.5
 map_Ks spec.png
-map_bump -bm 2 n.png
+disp -mm 0 1 n.png
 Kd spectral x.rfl
 newmtl b
 illum 7
@@ -148,7 +148,7 @@ foo 1
     assert b.ns == 0 and b.illum == 5
     text = "\n".join(library.warnings)
     for expected in ("line 4: d 0.5 without map_d: transparency is not rendered",
-                     "line 6: map_bump: not a map",
+                     "line 6: disp: not a map",
                      "line 7: Kd needs 1 or 3 numbers",
                      "line 9: illum 7: reflection and refraction", "line 14: unknown statement"):
         assert expected in text

@@ -15,7 +15,7 @@ import zlib
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import SCENES, fraction_off, requires_device
+from conftest import CHECKER, SCENES, fraction_off, requires_device
 
 from pycl_render import load_scene
 from pycl_render.errors import SceneError
@@ -30,9 +30,6 @@ from pycl_render.meshes.textures import (
     to_rgba8,
 )
 from pycl_render.reference.renderer import render_reference
-
-CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
-                    [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)
 
 
 def test_srgb_decoding_is_the_standard_curve():

@@ -52,9 +52,9 @@ def test_timeline_lists_every_launch_and_copy(renderer):
     result = renderer.render(scene)
     ops = result.timeline
     kinds = [op.kind for op in ops]
-    # 16 scene buffers up (packing.kernel_arrays), counters zeroed, 4 passes of two
+    # 17 scene buffers up (packing.kernel_arrays), counters zeroed, 4 passes of two
     # kernels, image and counts down.
-    assert kinds == ["upload"] * 17 + ["kernel"] * 8 + ["download"] * 2
+    assert kinds == ["upload"] * 18 + ["kernel"] * 8 + ["download"] * 2
     assert [op.name for op in ops if op.kind == "kernel"] == ["pr_trace_primary", "pr_shade"] * 4
     lanes = result.features.lanes
     padded = -(-20 // 4) * 4 * -(-10 // (lanes // 4)) * (lanes // 4)

@@ -81,3 +81,21 @@ def test_ab_passes(spheres):
     lines = out.splitlines()
     assert [line.split()[0] for line in lines[1:]] == ["none", "depth", "z", "normal", "albedo",
                                                        "object", "material", "uv", "all"]
+
+
+@pytest.mark.slow
+@requires_device
+def test_the_surface_scenes_and_their_paired_rounds(tmp_path):
+    from pycl_render import load_scene
+    from pycl_render.kernel.features import features_for
+
+    run("scripts/make_surface_scenes.py", str(tmp_path), "--columns", "8", "--rows", "6",
+        "--size", "32x24")
+    maps = {name: features_for(load_scene(tmp_path / name / "scene.json")).maps
+            for name in ("plain", "normal", "bump", "both")}
+    assert maps == {"plain": (), "normal": ("normal",), "bump": ("bump",),
+                    "both": ("normal", "bump")}
+    out = run("scripts/ab_scenes.py", str(tmp_path / "plain" / "scene.json"),
+              str(tmp_path / "both" / "scene.json"), "--rounds", "2")
+    lines = out.splitlines()
+    assert len(lines) == 3 and "shade" in lines[2] and "(  +0.0)" in lines[1]
