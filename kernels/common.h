@@ -20,7 +20,7 @@
     !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
     !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1) || \
-    !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP)
+    !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP) || !defined(PR_MAP_SPECULAR_WEIGHT)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -45,7 +45,7 @@
  * PR_MAP_BUMP). Texture coordinates at a hit are needed for them and for
  * the uv pass. */
 #define PR_HAS_MAPS (PR_HAS_TEXTURES || PR_MAP_AMBIENT || PR_MAP_SPECULAR || PR_MAP_SHININESS || \
-                     PR_MAP_EMISSION || PR_MAP_NORMAL || PR_MAP_BUMP)
+                     PR_MAP_EMISSION || PR_MAP_NORMAL || PR_MAP_BUMP || PR_MAP_SPECULAR_WEIGHT)
 #define PR_HAS_UV (PR_HAS_MAPS || PR_PASS_UV)
 /* Texture sampling: for the material maps, and for the alpha of cutouts. */
 #define PR_HAS_SAMPLER (PR_HAS_MAPS || PR_ALPHA)
@@ -421,6 +421,7 @@ typedef struct {
     /* Each parameter's map, an index into the texture maps, -1 for none. */
     int diffuse_map, ambient_map, specular_map, shininess_map, emission_map, alpha_map;
     int normal_map, bump_map;  /* the shading normal's (spec, "Normal and bump maps") */
+    int specular_weight_map;   /* a scalar map multiplying ks (glTF specularTexture's A) */
     real alpha;                /* the alpha factor of a cutout */
     real alpha_cutoff;         /* hits whose alpha is below it are none; 0: opaque */
 } pr_material;

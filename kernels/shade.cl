@@ -298,6 +298,10 @@ PR_INLINE pr_material_values pr_material_at(const pr_scene* scene, __global cons
         if (m->specular_map >= 0)
             v.ks *= pr_map_colour(scene, m->specular_map, PR_UV_ARGS(s));
 #endif
+#if PR_MAP_SPECULAR_WEIGHT
+        if (m->specular_weight_map >= 0)
+            v.ks *= pr_map_scalar(scene, m->specular_weight_map, PR_UV_ARGS(s));
+#endif
 #if PR_MAP_SHININESS
         if (m->shininess_map >= 0) {
             const real value = pr_map_scalar(scene, m->shininess_map, PR_UV_ARGS(s));

@@ -79,7 +79,7 @@ PR_INLINE real3 pr_map_colour(const pr_scene* scene, int index, real2 uv0, real2
     return pr_sample_map(scene, index, uv0, uv1, 1).xyz;
 }
 
-#if PR_MAP_SHININESS || PR_ALPHA || PR_MAP_BUMP
+#if PR_MAP_SHININESS || PR_ALPHA || PR_MAP_BUMP || PR_MAP_SPECULAR_WEIGHT
 /* A scalar map's channel of a texel: r, g, b, a, or the luminance (Rec. 709 weights). */
 PR_INLINE real pr_channel(real4 c, int channel)
 {

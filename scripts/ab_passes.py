@@ -2,7 +2,7 @@
 rendered in turn with the same frame without passes, round after round, the
 differences paired by round (so a shared machine's drifting load cancels).
 
-    python scripts/ab_passes.py SCENE [--rounds 15] [--device SPEC]
+    python scripts/ab_passes.py SCENE [--rounds 15] [--device SPEC] [--passes depth,uv]
 
 One renderer per configuration: a renderer keeps one scene's buffers, so
 no render re-uploads the mesh. Prints, per configuration, the median kernel
@@ -30,10 +30,13 @@ def main() -> int:
     parser.add_argument("scene")
     parser.add_argument("--rounds", type=int, default=15)
     parser.add_argument("--device", default=None)
+    parser.add_argument("--passes", default=",".join(PASSES),
+                        help="the passes timed alone, comma-separated (default: every one)")
     args = parser.parse_args()
+    alone = [name for name in PASSES if name in args.passes.split(",")]
     scene = load_scene(args.scene).at_frame(1)
     plain = Renderer(args.device)
-    configs = {"none": ((), plain), **{name: ((name,), Renderer(plain.device)) for name in PASSES},
+    configs = {"none": ((), plain), **{name: ((name,), Renderer(plain.device)) for name in alone},
                "all": (PASSES, Renderer(plain.device))}
     scenes = {key: scene.with_render(passes=list(names)) for key, (names, _) in configs.items()}
     for key, (_, renderer) in configs.items():  # builds and uploads before any timing

@@ -19,7 +19,7 @@ STRUCTS: dict[str, list[tuple[str, str]]] = {
                     ("emission_shininess", "real4"), ("roughness", "real"),
                     ("diffuse_map", "int"), ("ambient_map", "int"), ("specular_map", "int"),
                     ("shininess_map", "int"), ("emission_map", "int"), ("alpha_map", "int"),
-                    ("normal_map", "int"), ("bump_map", "int"),
+                    ("normal_map", "int"), ("bump_map", "int"), ("specular_weight_map", "int"),
                     ("alpha", "real"), ("alpha_cutoff", "real")],
     # u' = u_row.xyz . (u, v, 1), v' = v_row.xyz . (u, v, 1); u_row.w: a normal or
     # bump map's scale; channel: 0..3 r, g, b, a, 4 luminance

@@ -612,6 +612,7 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
                                        ("shininess", pbr, "metallicRoughnessTexture", "g"),
                                        ("emission", info, "emissiveTexture", "l"),
                                        ("specular", specular, "specularColorTexture", "l"),
+                                       ("specular_weight", specular, "specularTexture", "a"),
                                        ("normal", info, "normalTexture", "l")):
         if key not in holder:
             continue
@@ -627,9 +628,6 @@ def _material(reader: _Reader, index: int) -> FileMaterial:
         base_map = dict(maps).get("diffuse")
         if base_map is not None:
             maps.append(("alpha", dataclasses.replace(base_map, channel="a")))
-    if "specularTexture" in specular:
-        reader.warnings.append(f"{reader.name}: {where}: KHR_materials_specular's "
-                               "specularTexture is not read (specularFactor applies alone)")
     name = info.get("name") if isinstance(info.get("name"), str) else ""
     return FileMaterial(f"{name or 'material'} ({index})",
                         tuple(min(max(c, 0.0), 1.0) for c in base[:3]), ks, shininess, emission,

@@ -511,6 +511,8 @@ def material_values(scene: Scene, geo: Geometry, prim, u, v, mat) -> dict[str, n
                 out["ka"][hits] = np.asarray(material.ambient) * texel[:, :3]
             elif slot == "specular":
                 out["ks"][hits] *= texel[:, :3]
+            elif slot == "specular_weight":  # texel is its channel's value
+                out["ks"][hits] *= texel[:, None]
             elif slot == "emission":
                 out["ke"][hits] *= texel[:, :3]
             elif slot == "shininess":  # texel is its channel's value

@@ -33,7 +33,7 @@ class Camera:
 # The material parameters a texture may give (docs/scene-format.md,
 # "Textures"), in the order the kernels' pr_material holds their maps.
 MAP_SLOTS = ("diffuse", "ambient", "specular", "shininess", "emission", "alpha", "normal",
-             "bump")
+             "bump", "specular_weight")
 COLOUR_SLOTS = ("diffuse", "ambient", "specular", "emission")  # sRGB; the others are data
 # A scalar map's channel: 0..3 of the texel (r, g, b, a), or its luminance.
 CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "l": 4}

@@ -47,6 +47,10 @@ def uniform(folder, name: str, rgb) -> str:
     return name
 
 
+# The maps an MTL library can give (glTF's specularTexture is the other).
+MTL_MAPS = tuple(slot for slot in OTHER_MAPS if slot != "specular_weight")
+
+
 def quad_scene(folder, mtl: str, *, lights=True, ambient=0.0, precision="fp32", size=(40, 30)):
     """A textured quad facing the camera, its material `mtl` (MTL lines)."""
     (folder / "quad.mtl").write_text("newmtl m\n" + mtl + "\n")
@@ -203,6 +207,35 @@ def test_gltf_roughness_comes_from_the_green_channel_through_walter(tmp_path):
     assert features_for(mapped).maps == ("shininess",)
 
 
+def test_gltf_specular_texture_s_alpha_weighs_ks(tmp_path):
+    rgba = np.broadcast_to(np.array([255, 255, 255, 128], np.uint8), (2, 2, 4)).copy()
+    material = {"extensions": {"KHR_materials_specular": {
+        "specularFactor": 0.5, "specularTexture": {"index": 0}}}}
+    mapped = _gltf_scene(tmp_path, material, {"w.png": iio.imwrite("<bytes>", rgba,
+                                                                   extension=".png")})
+    assert not mapped.warnings and features_for(mapped).maps == ("specular_weight",)
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    plain = _gltf_scene(folder, {"extensions": {"KHR_materials_specular": {
+        "specularFactor": 0.5 * 128 / 255}}}, {})
+    np.testing.assert_allclose(render_reference(mapped), render_reference(plain), rtol=1e-12,
+                               atol=1e-15)
+
+
+@requires_device
+def test_the_specular_weight_map_alone_matches_the_reference(pocl_renderer, tmp_path):
+    weights = np.concatenate([CHECKER, CHECKER[..., 1:2]], axis=-1)
+    material = {"extensions": {"KHR_materials_specular": {"specularTexture": {"index": 0}}},
+                "pbrMetallicRoughness": {"roughnessFactor": 0.3}}
+    scene = _gltf_scene(tmp_path, material, {"w.png": iio.imwrite("<bytes>", weights,
+                                                                  extension=".png")})
+    assert features_for(scene).maps == ("specular_weight",)
+    image = pocl_renderer.render(scene).image.astype(np.float64)  # its own build: that map alone
+    ref = render_reference(scene)
+    check(image, ref, "fp32")
+    assert len(np.unique(quad_pixels(ref).round(4), axis=0)) > 20  # the map shows
+
+
 def test_gltf_specular_extension_scales_ks(tmp_path):
     material = {"extensions": {"KHR_materials_specular": {
         "specularFactor": 0.5, "specularColorFactor": [2, 1, 30],
@@ -238,7 +271,7 @@ def check(image, ref, precision):
 
 
 @requires_device
-@pytest.mark.parametrize("slot", ["diffuse", *OTHER_MAPS])
+@pytest.mark.parametrize("slot", ["diffuse", *MTL_MAPS])
 def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
     iio.imwrite(tmp_path / "checker.png", CHECKER)
     statement = {"diffuse": "map_Kd", "ambient": "map_Ka", "specular": "map_Ks",
@@ -259,7 +292,7 @@ def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
 def test_every_map_with_transforms_matches_on_every_device_and_path(path_renderer, tmp_path):
     scene = all_maps_scene(tmp_path, "fp32")
     f = features_for(scene)
-    assert f.textures and f.maps == OTHER_MAPS and f.texture_transform
+    assert f.textures and f.maps == MTL_MAPS and f.texture_transform
     image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
     check(image, render_reference(scene), "fp32")
 
@@ -284,10 +317,13 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
                 "pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
                                          "metallicRoughnessTexture": {"index": 0},
                                          "roughnessFactor": 0.6},
-                "extensions": {"KHR_materials_specular": {"specularColorTexture": {"index": 0}}}}
+                "extensions": {"KHR_materials_specular": {"specularColorTexture": {"index": 0},
+                                                          "specularTexture": {"index": 1}}}}
     checker = iio.imwrite("<bytes>", CHECKER, extension=".png")
-    scene = _gltf_scene(tmp_path, material, {"checker.png": checker})
-    assert features_for(scene).maps == ("specular", "shininess", "emission")
+    weights = np.concatenate([CHECKER, CHECKER[..., :1]], axis=-1)  # its alpha varies too
+    scene = _gltf_scene(tmp_path, material, {"checker.png": checker, "weights.png": iio.imwrite(
+        "<bytes>", weights, extension=".png")})
+    assert features_for(scene).maps == ("specular", "shininess", "emission", "specular_weight")
     image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
     check(image, render_reference(scene), "fp32")
 

@@ -34,7 +34,11 @@ from pycl_render import load_scene
 from pycl_render.errors import SceneError
 from pycl_render.kernel.features import features_for
 from pycl_render.meshes.tangents import mesh_tangents
-from pycl_render.reference.renderer import primary_ray, render_reference_passes
+from pycl_render.reference.renderer import (
+    primary_ray,
+    render_reference,
+    render_reference_passes,
+)
 
 # A quad facing +z whose texture coordinates run along x and y, inside
 # [0.25, 0.75] (no lookup wraps): dP/du = dP/dv = 4 units per unit of uv.
@@ -375,27 +379,24 @@ def normal_texture(size: int) -> np.ndarray:
     return np.round((np.concatenate([xy, z], axis=-1) + 1) / 2 * 255).astype(np.uint8)
 
 
-def sphere_scene(folder, precision="fp32"):
-    """A smooth UV sphere with a checker normal map and a bump map: computed
-    tangents on a curved surface, both maps on one material."""
+def sphere_scene(folder, precision="fp32", passes=()):
+    """A smooth UV sphere with a normal map and a bump map: computed
+    tangents on a curved surface, both maps on one material. Without
+    passes, its surfaces_build is the other surface tests' (one build a
+    device and path)."""
     iio.imwrite(folder / "normals.png", normal_texture(8))
     iio.imwrite(folder / "grey.png", CHECKER[..., 0])
     mesh = sphere_obj(folder, "Kd 0.8 0.7 0.6\nKs 0.5 0.5 0.5\nNs 30\n"
                               "norm -bm 0.6 normals.png\nbump -bm 0.002 -s 2 1 grey.png")
-    return write_scene(folder, mesh, precision=precision, size=(64, 48),
-                       passes=("normal",))
+    return write_scene(folder, mesh, precision=precision, size=(64, 48), passes=passes)
 
 
 @requires_device
 def test_normal_and_bump_maps_match_on_every_device_and_path(path_renderer, tmp_path):
     scene = sphere_scene(tmp_path)
     assert features_for(scene).maps == ("normal", "bump")
-    ref, passes = render_reference_passes(scene)
-    out = path_renderer.render(scene, surfaces_build(scene))
-    check(out.image.astype(np.float64), ref, "fp32")
-    hit = np.abs(passes["normal"]).sum(axis=-1) > 0
-    close = np.abs(out.passes["normal"] - passes["normal"]).max(axis=-1)[hit] < 1e-3
-    assert close.mean() > 0.99
+    image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
+    check(image, render_reference(scene), "fp32")
 
 
 @requires_device
@@ -405,10 +406,18 @@ def test_normal_and_bump_maps_match_in_fp64(first_renderer, tmp_path):
     if not has_fp64(first_renderer.device):
         pytest.skip("the device has no fp64")
     scene = sphere_scene(tmp_path, "fp64")
-    ref, passes = render_reference_passes(scene)
-    out = first_renderer.render(scene, surfaces_build(scene))
-    check(out.image, ref, "fp64")
-    assert np.abs(out.passes["normal"] - passes["normal"]).max() < 1e-9
+    check(first_renderer.render(scene, surfaces_build(scene)).image, render_reference(scene),
+          "fp64")
+
+
+@requires_device
+def test_the_kernels_normal_pass_is_the_mapped_normal(pocl_renderer, tmp_path):
+    scene = sphere_scene(tmp_path, passes=("normal",))
+    _, passes = render_reference_passes(scene)
+    out = pocl_renderer.render(scene)  # its own build
+    hit = np.abs(passes["normal"]).sum(axis=-1) > 0
+    off = np.abs(out.passes["normal"] - passes["normal"]).max(axis=-1)[hit]
+    assert (off < 1e-3).mean() > 0.99 and np.isfinite(out.passes["normal"]).all()
 
 
 @requires_device

@@ -77,10 +77,10 @@ def test_make_mesh_writes_the_benchmark_scenes(tmp_path, lights):
 @pytest.mark.slow
 @requires_device
 def test_ab_passes(spheres):
-    out = run("scripts/ab_passes.py", str(spheres), "--rounds", "2")
+    # Two passes alone (each is a build): the others go through the same loop.
+    out = run("scripts/ab_passes.py", str(spheres), "--rounds", "2", "--passes", "uv,depth")
     lines = out.splitlines()
-    assert [line.split()[0] for line in lines[1:]] == ["none", "depth", "z", "normal", "albedo",
-                                                       "object", "material", "uv", "all"]
+    assert [line.split()[0] for line in lines[1:]] == ["none", "depth", "uv", "all"]
 
 
 @pytest.mark.slow
