@@ -52,18 +52,12 @@ def normal_texture(size: int, seed: int = 29) -> np.ndarray:
     return np.round((np.concatenate([xy, z], axis=-1) + 1) / 2 * 255).astype(np.uint8)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out")
-    parser.add_argument("--columns", type=int, default=96)
-    parser.add_argument("--rows", type=int, default=48)
-    parser.add_argument("--size", default="640x480")
-    args = parser.parse_args()
-    width, height = (int(x) for x in args.size.split("x"))
-    mesh = uv_sphere(args.columns, args.rows)
+def write_scenes(out: Path, columns: int = 96, rows: int = 48, size=(640, 480)) -> None:
+    """The four scene folders under `out` (see the module's docstring)."""
+    mesh = uv_sphere(columns, rows)
     normals = normal_texture(256)
     for name, maps in MAPS.items():
-        folder = Path(args.out) / name
+        folder = out / name
         folder.mkdir(parents=True, exist_ok=True)
         iio.imwrite(folder / "base.png", normals)
         iio.imwrite(folder / "normals.png", normals)
@@ -71,7 +65,7 @@ def main() -> int:
         (folder / "sphere.obj").write_text(mesh)
         (folder / "sphere.mtl").write_text("newmtl m\nKd 0.8 0.7 0.6\nKs 0.5 0.5 0.5\nNs 30\n"
                                            "map_Kd base.png\n" + maps)
-        scene = {"render": {"width": width, "height": height},
+        scene = {"render": {"width": size[0], "height": size[1]},
                  "camera": {"position": [0.1, -0.2, 2.8], "look_at": [0, 0, 0]},
                  "ambient": {"intensity": [0.1, 0.1, 0.1]},
                  "materials": {"floor": {"diffuse": [0.5, 0.5, 0.5]}},
@@ -81,6 +75,17 @@ def main() -> int:
                              {"type": "plane", "point": [0, -1, 0], "normal": [0, 1, 0],
                               "material": "floor"}]}
         (folder / "scene.json").write_text(json.dumps(scene, indent=1))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out")
+    parser.add_argument("--columns", type=int, default=96)
+    parser.add_argument("--rows", type=int, default=48)
+    parser.add_argument("--size", default="640x480")
+    args = parser.parse_args()
+    width, height = (int(x) for x in args.size.split("x"))
+    write_scenes(Path(args.out), args.columns, args.rows, (width, height))
     return 0
 
 
