@@ -154,6 +154,25 @@ def gltf_quad_buffers():
     return blob, views, accessors
 
 
+def check_surface_image(image, ref, precision: str) -> None:
+    """The surface tests' tolerance of a kernel image against the
+    reference's: fp64 within 1e-9; fp32 PSNR >= 60 dB with at most 0.1% of
+    pixels off by 1/255 (a lookup on a texel edge may fall to either side)."""
+    assert np.isfinite(image).all() and (image >= 0).all()
+    if precision == "fp64":
+        assert np.abs(image - ref).max() < 1e-9
+    else:
+        assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
+
+
+def skip_without_fp64(renderer) -> None:
+    """Skip (saying so) on a device without fp64, which renders fp32 only."""
+    from pycl_render.opencl.devices import has_fp64
+
+    if not has_fp64(renderer.device):
+        pytest.skip("the device has no fp64")
+
+
 # A 3x2 texture of distinct colours: every map of a test shows through it.
 CHECKER = np.array([[[200, 30, 30], [30, 200, 30], [30, 30, 200]],
                     [[250, 250, 250], [10, 10, 10], [128, 64, 32]]], np.uint8)

@@ -49,6 +49,21 @@ def _channel(texel: np.ndarray, channel: str) -> np.ndarray:
         0.2126 * texel[:, 0] + 0.7152 * texel[:, 1] + 0.0722 * texel[:, 2]
 
 
+def corner_uv(texture_map, texcoords: np.ndarray, texcoords1: np.ndarray | None,
+              coords: np.ndarray) -> np.ndarray:
+    """(N, 3, 2) the corners' coordinates of the set `texture_map` reads, of
+    the packed faces `coords` (zeros for TEXCOORD_1 where no mesh has it)."""
+    if not texture_map.uv_set:
+        return texcoords[coords]
+    return texcoords1[coords] if texcoords1 is not None else np.zeros((len(coords), 3, 2))
+
+
+def blended_uv(texture_map, texcoords, texcoords1, coords, w, u, v) -> np.ndarray:
+    """(N, 2) the map's texture coordinates at weights w, u, v (N,)."""
+    c = corner_uv(texture_map, texcoords, texcoords1, coords)
+    return w[:, None] * c[:, 0] + u[:, None] * c[:, 1] + v[:, None] * c[:, 2]
+
+
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...k,...k->...", a, b)
 
@@ -95,22 +110,12 @@ class ShadingMaps:
                                             w[rows], u[rows], v[rows])
         return n
 
-    def _corner_uv(self, texture_map, coords):
-        if texture_map.uv_set and self.texcoords1 is not None:
-            return self.texcoords1[coords]
-        if texture_map.uv_set:
-            return np.zeros((len(coords), 3, 2))
-        return self.texcoords[coords]
-
-    def _uv(self, texture_map, coords, w, u, v) -> np.ndarray:
-        c = self._corner_uv(texture_map, coords)
-        return w[:, None] * c[:, 0] + u[:, None] * c[:, 1] + v[:, None] * c[:, 2]
-
     def _normal_mapped(self, texture_map, coords, n, n0, w, u, v) -> np.ndarray:
         tf = self.tangents[coords]
         t = w[:, None] * tf[:, 0, :3] + u[:, None] * tf[:, 1, :3] + v[:, None] * tf[:, 2, :3]
         sign = np.where(w * tf[:, 0, 3] + u * tf[:, 1, 3] + v * tf[:, 2, 3] < 0, -1.0, 1.0)
-        texel = map_texels(self.scene, texture_map, self._uv(texture_map, coords, w, u, v))
+        uv = blended_uv(texture_map, self.texcoords, self.texcoords1, coords, w, u, v)
+        texel = map_texels(self.scene, texture_map, uv)
         s = texture_map.scale
         b = sign[:, None] * np.cross(n0, t)
         mapped = (((2 * texel[:, 0] - 1) * s)[:, None] * t +
@@ -120,14 +125,14 @@ class ShadingMaps:
         return np.where(ok[:, None], mapped / np.sqrt(np.where(ok, length2, 1.0))[:, None], n)
 
     def _bump_mapped(self, texture_map, coords, n, corners, w, u, v) -> np.ndarray:
-        c = self._corner_uv(texture_map, coords)
+        c = corner_uv(texture_map, self.texcoords, self.texcoords1, coords)
         d1, d2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
         det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
         e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
         dpdu = d2[:, 1, None] * e1 - d1[:, 1, None] * e2  # times det, as the kernels
         dpdv = d1[:, 0, None] * e2 - d2[:, 0, None] * e1
-        grad = map_gradient(self.scene, texture_map, self._uv(texture_map, coords, w, u, v)) * \
-            (texture_map.scale * det)[:, None]
+        uv = blended_uv(texture_map, self.texcoords, self.texcoords1, coords, w, u, v)
+        grad = map_gradient(self.scene, texture_map, uv) * (texture_map.scale * det)[:, None]
         du = dpdu + (grad[:, 0] - _dot(n, dpdu))[:, None] * n
         dv = dpdv + (grad[:, 1] - _dot(n, dpdv))[:, None] * n
         bumped = unit_vectors(np.cross(du, dv))

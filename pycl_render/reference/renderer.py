@@ -36,7 +36,7 @@ from ..scene.arrays import (
 from ..scene.model import COLOUR_SLOTS, Mesh, Plane, Scene, Sphere, Triangle
 from ..scene.passes import FLOAT_PASSES, ID_PASSES, MISS_VALUES, PASS_DTYPES
 from .grid import TriangleGrid
-from .maps import ShadingMaps, map_value
+from .maps import ShadingMaps, blended_uv, map_value
 
 RAYS_PER_CHUNK = 1 << 16
 # From this many triangles on, they are found through a grid (grid.py)
@@ -121,12 +121,8 @@ class AlphaTest:
             sel = np.flatnonzero((self.material[t] == k) & (coords >= 0))
             if alpha_map is None or not len(sel):
                 continue
-            corners = self.texcoords if not alpha_map.uv_set or self.texcoords1 is None else \
-                self.texcoords1
-            c = corners[coords[sel]]
-            uv = (w[sel, None] * c[:, 0] + uu[sel, None] * c[:, 1] + vv[sel, None] * c[:, 2])
-            if alpha_map.uv_set and self.texcoords1 is None:
-                uv = np.zeros_like(uv)
+            uv = blended_uv(alpha_map, self.texcoords, self.texcoords1, coords[sel], w[sel],
+                            uu[sel], vv[sel])
             alpha[sel] *= map_value(self.scene, alpha_map, uv, colour=False)
         out[rows] = alpha < self.cutoff[t]
         return out
@@ -139,6 +135,7 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
     planes = [o for o in scene.objects if isinstance(o, Plane)]
     corners, tri_material, smooth_index, vertex_normals = scene_triangles(scene)
     tex_index, texcoords = scene_texcoords(scene)
+    texcoords1 = second_texcoords(scene)
     tri_normals = unit_normals(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     plane_normals = np.array([p.normal for p in planes], dtype=np.float64).reshape(-1, 3)
     if len(planes):
@@ -154,10 +151,9 @@ def geometry_of(scene: Scene, grid: bool = True) -> Geometry:
         moller=scene.render.triangle_test == "moller",
         grid=TriangleGrid(corners) if grid and len(corners) >= GRID_MIN_TRIANGLES else None,
         tex_index=tex_index, texcoords=texcoords, colours=scene_colours(scene),
-        texcoords1=second_texcoords(scene),
-        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords, second_texcoords(scene)),
-        shading_maps=ShadingMaps.of(scene, tri_material, tex_index, texcoords,
-                                    second_texcoords(scene)))
+        texcoords1=texcoords1,
+        alpha=AlphaTest.of(scene, tri_material, tex_index, texcoords, texcoords1),
+        shading_maps=ShadingMaps.of(scene, tri_material, tex_index, texcoords, texcoords1))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

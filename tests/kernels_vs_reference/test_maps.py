@@ -24,9 +24,9 @@ import numpy as np
 import pytest
 from conftest import (
     CHECKER,
-    fraction_off,
-    psnr,
+    check_surface_image,
     requires_device,
+    skip_without_fp64,
     surfaces_build,
     uniform_png,
     write_gltf_quad,
@@ -232,7 +232,7 @@ def test_the_specular_weight_map_alone_matches_the_reference(pocl_renderer, tmp_
     assert features_for(scene).maps == ("specular_weight",)
     image = pocl_renderer.render(scene).image.astype(np.float64)  # its own build: that map alone
     ref = render_reference(scene)
-    check(image, ref, "fp32")
+    check_surface_image(image, ref, "fp32")
     assert len(np.unique(quad_pixels(ref).round(4), axis=0)) > 20  # the map shows
 
 
@@ -262,14 +262,6 @@ def all_maps_scene(folder, precision: str):
                       size=(64, 48))
 
 
-def check(image, ref, precision):
-    assert np.isfinite(image).all() and (image >= 0).all()
-    if precision == "fp64":
-        assert np.abs(image - ref).max() < 1e-9
-    else:
-        assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
-
-
 @requires_device
 @pytest.mark.parametrize("slot", ["diffuse", *MTL_MAPS])
 def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
@@ -284,7 +276,7 @@ def test_each_map_alone_matches_the_reference(pocl_renderer, tmp_path, slot):
                                                   (False, (slot,)))
     image = pocl_renderer.render(scene).image.astype(np.float64)  # its own build: that map alone
     ref = render_reference(scene)
-    check(image, ref, "fp32")
+    check_surface_image(image, ref, "fp32")
     assert len(np.unique(quad_pixels(ref).round(4), axis=0)) > 20  # the map shows
 
 
@@ -294,18 +286,15 @@ def test_every_map_with_transforms_matches_on_every_device_and_path(path_rendere
     f = features_for(scene)
     assert f.textures and f.maps == MTL_MAPS and f.texture_transform
     image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check(image, render_reference(scene), "fp32")
+    check_surface_image(image, render_reference(scene), "fp32")
 
 
 @requires_device
 def test_every_map_with_transforms_matches_in_fp64(first_renderer, tmp_path):
-    from pycl_render.opencl.devices import has_fp64
-
-    if not has_fp64(first_renderer.device):
-        pytest.skip("the device has no fp64")
+    skip_without_fp64(first_renderer)
     scene = all_maps_scene(tmp_path, "fp64")
-    check(first_renderer.render(scene, surfaces_build(scene)).image, render_reference(scene),
-          "fp64")
+    image = first_renderer.render(scene, surfaces_build(scene)).image
+    check_surface_image(image, render_reference(scene), "fp64")
 
 
 @requires_device
@@ -325,7 +314,7 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
         "<bytes>", weights, extension=".png")})
     assert features_for(scene).maps == ("specular", "shininess", "emission", "specular_weight")
     image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check(image, render_reference(scene), "fp32")
+    check_surface_image(image, render_reference(scene), "fp32")
 
 
 def _two_sets_quad(folder, info: dict, second_shift) -> None:
@@ -367,9 +356,9 @@ def test_a_texture_on_texcoord_1_reads_the_second_set(tmp_path):
 def test_texcoord_1_matches_the_reference(first_renderer, tmp_path):
     scene = _two_sets_scene(tmp_path, {"index": 0, "texCoord": 1})
     image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check(image, render_reference(scene), "fp32")
+    check_surface_image(image, render_reference(scene), "fp32")
     own = first_renderer.render(scene).image.astype(np.float64)  # its own build: TEXCOORD_1 alone
-    check(own, render_reference(scene), "fp32")
+    check_surface_image(own, render_reference(scene), "fp32")
 
 
 @pytest.mark.parametrize("scale", [0.0, 1e30])

@@ -5,8 +5,8 @@ against closed forms, and the kernels against the reference.
 
 Closed forms use maps of one colour (a constant normal) or of a linear
 ramp read inside its texels (a constant slope), on a flat quad, whose
-frame is known: the reference within 1e-12, the kernels within 1e-5
-(fp32's rounding of the frame and the texel's blend). The kernels against
+frame is known: the reference within 1e-12 (1e-6 where a file's float32
+TANGENT enters). The kernels against
 the reference: as test_maps.py, fp32 PSNR >= 60 dB with at most 0.1 % of
 pixels off by 1/255 (a lookup on a texel edge may fall to either side in
 fp32, and a bump's slope changes there), fp64 within 1e-9.
@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from conftest import (
     CHECKER,
-    fraction_off,
-    psnr,
+    check_surface_image,
     requires_device,
+    skip_without_fp64,
     surfaces_build,
     uniform_png,
     write_gltf_quad,
@@ -363,14 +363,6 @@ def test_odd_normal_maps_render_finite(tmp_path, image):
 # The kernels against the reference
 
 
-def check(image, ref, precision):
-    assert np.isfinite(image).all() and (image >= 0).all()
-    if precision == "fp64":
-        assert np.abs(image - ref).max() < 1e-9
-    else:
-        assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
-
-
 def normal_texture(size: int) -> np.ndarray:
     """A size x size normal map of random tilts up to about 45 degrees, as
     bakers write them (z up, blue)."""
@@ -396,18 +388,15 @@ def test_normal_and_bump_maps_match_on_every_device_and_path(path_renderer, tmp_
     scene = sphere_scene(tmp_path)
     assert features_for(scene).maps == ("normal", "bump")
     image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check(image, render_reference(scene), "fp32")
+    check_surface_image(image, render_reference(scene), "fp32")
 
 
 @requires_device
 def test_normal_and_bump_maps_match_in_fp64(first_renderer, tmp_path):
-    from pycl_render.opencl.devices import has_fp64
-
-    if not has_fp64(first_renderer.device):
-        pytest.skip("the device has no fp64")
+    skip_without_fp64(first_renderer)
     scene = sphere_scene(tmp_path, "fp64")
-    check(first_renderer.render(scene, surfaces_build(scene)).image, render_reference(scene),
-          "fp64")
+    image = first_renderer.render(scene, surfaces_build(scene)).image
+    check_surface_image(image, render_reference(scene), "fp64")
 
 
 @requires_device
@@ -429,5 +418,5 @@ def test_a_gltf_normal_texture_on_its_tangents_in_its_own_build(pocl_renderer, t
     assert features_for(scene).maps == ("normal",)
     ref, passes = render_reference_passes(scene)
     out = pocl_renderer.render(scene)  # its own build: the normal map alone
-    check(out.image.astype(np.float64), ref, "fp32")
+    check_surface_image(out.image.astype(np.float64), ref, "fp32")
     assert len(np.unique(on_quad(passes).round(4), axis=0)) > 5  # the map shows
