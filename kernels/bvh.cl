@@ -208,11 +208,111 @@ PR_INLINE real pr_hmin(realN v)
 #endif
 }
 
+#if !PR_RAYS
+/* The greatest of a packet value's lanes. */
+PR_INLINE real pr_hmax(realN v)
+{
+#if PR_LANES == 16
+    const PR_VEC(PR_REAL_T, 8) v8 = pr_select(v.lo, v.hi, v.hi > v.lo);
+#else
+    const PR_VEC(PR_REAL_T, 8) v8 = v;
+#endif
+    const PR_VEC(PR_REAL_T, 4) v4 = pr_select(v8.lo, v8.hi, v8.hi > v8.lo);
+    const PR_VEC(PR_REAL_T, 2) v2 = pr_select(v4.lo, v4.hi, v4.hi > v4.lo);
+    return pr_max(v2.x, v2.y);
+}
+
+/* The bound of a packet's or a tile's rays, and its test against a node's
+ * eight boxes at once (one real8 test: interval arithmetic on the rays'
+ * origins and finite inverse directions). It never culls a box that some
+ * lane's own test (pr_box_hit) accepts: along an axis where every lane's
+ * inverse direction has one sign, a lane's slab distances are
+ * fl(fl(plane - o) * inv), monotone in o and in inv, so the same operations
+ * on the extreme origin and inverse bound every lane's computed values, not
+ * only the exact ones; an axis of mixed signs, or with a lane moving
+ * parallel to it, is not bounded at all. The final compare still widens by
+ * PR_TILE_SLACK, so that a compiler that contracts or reorders one side's
+ * arithmetic (fast math) cannot turn the last ulp against a lane. */
+#if PR_FP64
+#define PR_TILE_SLACK 1.0000000000000018
+#else
+#define PR_TILE_SLACK 1.000001f
+#endif
+
+typedef PR_VEC(PR_REAL_T, 8) real8_t;
+#define convert_real8_t PR_CAT(convert_, PR_VEC(PR_REAL_T, 8))
+
+/* One axis of a tile's bound: the sign its lanes' inverse directions share
+ * (0: none, the axis bounds nothing), their range, and the origins' range. */
+typedef struct {
+    int sign;
+    real inv_lo, inv_hi, o_lo, o_hi;
+} pr_tile_axis;
+
+PR_INLINE pr_tile_axis pr_tile_axis_of(const realN* o, const realN* inv, const maskN* flat,
+                                       int packets)
+{
+    pr_tile_axis a;
+    a.inv_lo = a.o_lo = (real)PR_FAR;
+    a.inv_hi = a.o_hi = (real)-PR_FAR;
+    bool any_flat = false;
+    for (int p = 0; p < packets; ++p) {
+        a.inv_lo = pr_min(a.inv_lo, pr_hmin(inv[p]));
+        a.inv_hi = pr_max(a.inv_hi, pr_hmax(inv[p]));
+        a.o_lo = pr_min(a.o_lo, pr_hmin(o[p]));
+        a.o_hi = pr_max(a.o_hi, pr_hmax(o[p]));
+        any_flat |= pr_any(flat[p]);
+    }
+    a.sign = any_flat ? 0 : a.inv_lo > (real)0 ? 1 : a.inv_hi < (real)0 ? -1 : 0;
+    return a;
+}
+
+/* Lower bounds of the lanes' entry distances and upper bounds of their exit
+ * distances through the eight slabs [lo, hi] of one axis. For a positive
+ * axis a lane enters at (lo - o) inv, least at the greatest o, and at the
+ * least inv where lo - o >= 0, else the greatest; it leaves at (hi - o) inv,
+ * greatest at the least o. A negative axis swaps the planes and the
+ * origin's ends. */
+PR_INLINE void pr_tile_slab(float8 lo, float8 hi, pr_tile_axis a,
+                            real8_t* t_in, real8_t* t_out)
+{
+    if (a.sign == 0) {
+        *t_in = (real8_t)-PR_FAR;
+        *t_out = (real8_t)PR_FAR;
+        return;
+    }
+    const real8_t l = convert_real8_t(lo), h = convert_real8_t(hi);
+    const real8_t d_in = (a.sign > 0 ? l : h) - (real8_t)(a.sign > 0 ? a.o_hi : a.o_lo);
+    const real8_t d_out = (a.sign > 0 ? h : l) - (real8_t)(a.sign > 0 ? a.o_lo : a.o_hi);
+    *t_in = d_in * select((real8_t)a.inv_hi, (real8_t)a.inv_lo, d_in >= (real8_t)0);
+    *t_out = d_out * select((real8_t)a.inv_lo, (real8_t)a.inv_hi, d_out >= (real8_t)0);
+}
+
+/* Per child of the node, whether some ray of the tile may meet its box
+ * within (0, tmax) (tmax: the tile's greatest). */
+PR_INLINE mask8_t pr_tile_children(__global const pr_node8* n, const pr_tile_axis* axes, real tmax)
+{
+    real8_t x0, x1, y0, y1, z0, z1;
+    pr_tile_slab(n->lo_x, n->hi_x, axes[0], &x0, &x1);
+    pr_tile_slab(n->lo_y, n->hi_y, axes[1], &y0, &y1);
+    pr_tile_slab(n->lo_z, n->hi_z, axes[2], &z0, &z1);
+    const real8_t t_in = fmax(fmax(x0, y0), fmax(z0, (real8_t)0));
+    const real8_t t_out = fmin(fmin(x1, y1), fmin(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
+    return t_in <= t_out * (real)PR_TILE_SLACK;
+}
+
+#endif
+
 /* Nearest hits of the packet over the tree, merged into *hit. */
 PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
                               pr_hits* hit PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
+#if PR_PACKET_BOUND
+    const pr_tile_axis axes[3] = {pr_tile_axis_of(&rays->o.x, &br.inv.x, &br.flat_x, 1),
+                                  pr_tile_axis_of(&rays->o.y, &br.inv.y, &br.flat_y, 1),
+                                  pr_tile_axis_of(&rays->o.z, &br.inv.z, &br.flat_z, 1)};
+#endif
     int stack_node[PR_BVH_STACK];
     real stack_t[PR_BVH_STACK];
 #if PR_COUNTERS
@@ -225,10 +325,17 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
         __global const pr_bvh_node* n = scene->bvh_nodes + node;
         const int base = top;
         PR_COUNT(nodes, want);
+#if PR_PACKET_BOUND
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, pr_hmax(hit->t))};
+#endif
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
             if (c == 0)
                 break;  /* slots are filled from the front */
+#if PR_PACKET_BOUND
+            if (!survive.s[k])
+                continue;
+#endif
             realN near;
             PR_COUNT(boxes, want);
             const maskN m = pr_child_hit(n, k, rays, &br, hit->t, &near);
@@ -268,6 +375,12 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
+#if PR_PACKET_BOUND
+    const pr_tile_axis axes[3] = {pr_tile_axis_of(&rays->o.x, &br.inv.x, &br.flat_x, 1),
+                                  pr_tile_axis_of(&rays->o.y, &br.inv.y, &br.flat_y, 1),
+                                  pr_tile_axis_of(&rays->o.z, &br.inv.z, &br.flat_z, 1)};
+    const real bound_tmax = pr_hmax(tmax);
+#endif
     int stack_node[PR_BVH_STACK];
 #if PR_COUNTERS
     maskN stack_want[PR_BVH_STACK];
@@ -278,10 +391,17 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     for (;;) {
         __global const pr_bvh_node* n = scene->bvh_nodes + node;
         PR_COUNT(nodes, want & pr_not(blocked));
+#if PR_PACKET_BOUND
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, bound_tmax)};
+#endif
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
             if (c == 0)
                 break;
+#if PR_PACKET_BOUND
+            if (!survive.s[k])
+                continue;
+#endif
             realN near;
             PR_COUNT(boxes, want & pr_not(blocked));
             /* blocked == 0 rather than ~blocked: a comparison, so the mask
@@ -313,6 +433,109 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
 }
 
 #endif /* !PR_RAYS || PR_RAY_WIDE */
+
+#if !PR_RAYS && PR_TILE_PACKETS > 1
+/* Tiles of primary rays: PR_TILE_PACKETS packets of one work-item walk the
+ * tree together. Each node's eight boxes are first tested against the bound
+ * of all the tile's rays; only the children that survive are tested per
+ * packet, and only for the packets that reached the node. A leaf is
+ * intersected for each packet some lane of which meets its box, and no
+ * packet goes where none of its lanes could, so each packet's hits are the
+ * packet walk's (the same distances; a tie between two primitives at one
+ * distance may go to the other). */
+#if PR_COUNTERS
+#error "tiles of primary rays do not count traversal steps (the host builds counting programs with one packet a tile)"
+#endif
+
+/* Nearest hits of the tile's packets over the tree, merged into hits[]. */
+PR_INLINE void pr_bvh_tile_nearest(const pr_scene* scene, const pr_rays* rays,
+                                   const pr_tri_rays* tr, pr_hits* hits)
+{
+    pr_box_rays br[PR_TILE_PACKETS];
+    real packet_tmax[PR_TILE_PACKETS];
+    realN ox[PR_TILE_PACKETS], oy[PR_TILE_PACKETS], oz[PR_TILE_PACKETS];
+    realN ix[PR_TILE_PACKETS], iy[PR_TILE_PACKETS], iz[PR_TILE_PACKETS];
+    maskN fx[PR_TILE_PACKETS], fy[PR_TILE_PACKETS], fz[PR_TILE_PACKETS];
+    real tmax = (real)0;
+    for (int p = 0; p < PR_TILE_PACKETS; ++p) {
+        br[p] = pr_box_setup(rays + p);
+        packet_tmax[p] = pr_hmax(hits[p].t);
+        tmax = pr_max(tmax, packet_tmax[p]);
+        ox[p] = rays[p].o.x; oy[p] = rays[p].o.y; oz[p] = rays[p].o.z;
+        ix[p] = br[p].inv.x; iy[p] = br[p].inv.y; iz[p] = br[p].inv.z;
+        fx[p] = br[p].flat_x; fy[p] = br[p].flat_y; fz[p] = br[p].flat_z;
+    }
+    const pr_tile_axis axes[3] = {pr_tile_axis_of(ox, ix, fx, PR_TILE_PACKETS),
+                                  pr_tile_axis_of(oy, iy, fy, PR_TILE_PACKETS),
+                                  pr_tile_axis_of(oz, iz, fz, PR_TILE_PACKETS)};
+    int stack_node[PR_BVH_STACK];
+    uint stack_packets[PR_BVH_STACK];
+    real stack_t[PR_BVH_STACK];
+    int top = 0;
+    int node = 0;
+    uint active = (1u << PR_TILE_PACKETS) - 1u;  /* the packets that reached the node */
+    for (;;) {
+        __global const pr_bvh_node* n = scene->bvh_nodes + node;
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, tmax)};
+        const int base = top;
+        for (int k = 0; k < 8; ++k) {
+            const int c = ((__global const int*)&n->child)[k];
+            if (c == 0)
+                break;
+            if (!survive.s[k])
+                continue;
+            /* The packets that go on: for a leaf, those some lane of which
+             * meets its box; for an inner node, the first active packet
+             * that meets it and every active one after (they are tested at
+             * its children: Wald, Boulos and Shirley's first active ray, a
+             * packet at a time; measured faster than testing each). */
+            uint reach = 0u;
+            real t = (real)PR_FAR;
+            for (int p = 0; p < PR_TILE_PACKETS; ++p) {
+                if (!((active >> p) & 1u))
+                    continue;
+                realN near;
+                const maskN m = pr_child_hit(n, k, rays + p, br + p, hits[p].t, &near);
+                if (!pr_any(m))
+                    continue;
+                t = pr_hmin(pr_select((realN)PR_FAR, near, m));
+                if (c > 0) {
+                    reach = active & ~((1u << p) - 1u);
+                    break;
+                }
+                reach |= 1u << p;
+            }
+            if (!reach)
+                continue;
+            if (c < 0) {
+                tmax = (real)0;
+                for (int p = 0; p < PR_TILE_PACKETS; ++p) {
+                    if ((reach >> p) & 1u) {
+                        pr_leaf_nearest(scene, rays + p, tr + p, c, hits + p);
+                        packet_tmax[p] = pr_hmax(hits[p].t);
+                    }
+                    tmax = pr_max(tmax, packet_tmax[p]);
+                }
+                continue;
+            }
+            int j = top++;
+            for (; j > base && stack_t[j - 1] < t; --j) {
+                stack_t[j] = stack_t[j - 1];
+                stack_node[j] = stack_node[j - 1];
+                stack_packets[j] = stack_packets[j - 1];
+            }
+            stack_t[j] = t;
+            stack_node[j] = c;
+            stack_packets[j] = reach;
+        }
+        if (top == 0)
+            return;
+        --top;
+        node = stack_node[top];
+        active = stack_packets[top];
+    }
+}
+#endif /* !PR_RAYS && PR_TILE_PACKETS > 1 */
 
 #endif /* PR_HAS_BVH */
 

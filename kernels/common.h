@@ -20,7 +20,8 @@
     !defined(PR_RAY_WIDE) || !defined(PR_MAP_AMBIENT) || !defined(PR_MAP_SPECULAR) || \
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
     !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1) || \
-    !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP) || !defined(PR_MAP_SPECULAR_WEIGHT)
+    !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP) || !defined(PR_MAP_SPECULAR_WEIGHT) || \
+    !defined(PR_PACKET_BOUND) || (PR_PACKET_BOUND && PR_LANES == 1)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
@@ -180,6 +181,12 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 #if !defined(PR_TILE_PIXELS) || PR_TILE_PIXELS % PR_TILE_W != 0 || \
     PR_TILE_PIXELS % PR_LANES != 0
 #error "PR_TILE_PIXELS must be a multiple of PR_TILE_W and of PR_LANES"
+#endif
+/* Packets path: a primary-ray work-item traces PR_TILE_PACKETS packets,
+ * the whole tile, walking the tree together (bvh.cl). */
+#if !defined(PR_TILE_PACKETS) || PR_TILE_PACKETS < 1 || PR_TILE_PACKETS > 8 || \
+    (PR_TILE_PACKETS > 1 && (PR_RAYS || !PR_HAS_BVH || PR_TILE_PIXELS != PR_TILE_PACKETS * PR_LANES))
+#error "PR_TILE_PACKETS must be set by the host: 1, or up to 8 packets of a packets-path tile through a tree"
 #endif
 #define PR_CAT_(a, b) a##b
 #define PR_CAT(a, b) PR_CAT_(a, b)  /* expands a and b first */

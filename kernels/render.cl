@@ -128,20 +128,13 @@ PR_INLINE void pr_store_hits(pr_hits packet, __global pr_hit* hits, int first, i
     }
 }
 
-PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
-                               __global pr_hit *restrict hits PR_COUNTERS_OUT)
+/* The packet of primary rays at positions at ... at + PR_LANES - 1 of the
+ * tile whose corner is `corner`. Unrolled, so lanes are assembled in
+ * registers: a vector load after eight scalar stores would stall on store
+ * forwarding. */
+PR_INLINE pr_rays pr_primary_packet(__global const pr_frame* frame, int2 corner, int at, int sample)
 {
-    const int first = get_global_id(0) * PR_LANES;
-    if (first >= count)
-        return;
-    const pr_scene scene = PR_MAKE_SCENE;
-    /* Bands and passes hold whole tiles, so a packet is exactly one tile
-     * (at = 0); a ray is one position of its tile. */
-    const int2 corner = pr_tile_corner(frame, first_pixel + first);
-    const int at = (first_pixel + first) % PR_TILE_PIXELS;
     pr_lanes ox, oy, oz, dx, dy, dz;
-    /* Unrolled, so lanes are assembled in registers: a vector load after
-     * eight scalar stores would stall on store forwarding. */
 #pragma unroll
     for (int lane = 0; lane < PR_LANES; ++lane) {
         const int2 pixel = pr_tile_pixel(frame, corner, at + lane);
@@ -150,12 +143,55 @@ PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int cou
         dx.s[lane] = ray.d.x; dy.s[lane] = ray.d.y; dz.s[lane] = ray.d.z;
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    return rays;
+}
+
+/* The packet of a caller's rays from `first` (lanes past `count` repeat the last). */
+PR_INLINE pr_rays pr_given_packet(__global const real4* origins, __global const real4* directions,
+                                  int first, int count)
+{
+    pr_lanes ox, oy, oz, dx, dy, dz;
+#pragma unroll
+    for (int lane = 0; lane < PR_LANES; ++lane) {
+        const int i = pr_lane_pixel(first, lane, count);
+        ox.s[lane] = origins[i].x; oy.s[lane] = origins[i].y; oz.s[lane] = origins[i].z;
+        dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
+    }
+    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    return rays;
+}
+
+/* With tiles (PR_TILE_PACKETS > 1), a work-item traces a whole tile, its
+ * packets walking the tree together (bvh.cl, pr_bvh_tile_nearest): packet
+ * p is positions p * PR_LANES ... of the tile, the packet pr_shade then
+ * takes. Else a work-item traces one packet: bands and passes hold whole
+ * tiles, so its first ray is position `at` of its tile. */
+PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
+                               __global pr_hit *restrict hits PR_COUNTERS_OUT)
+{
+    const int first = get_global_id(0) * PR_LANES * PR_TILE_PACKETS;
+    if (first >= count)
+        return;
+    const pr_scene scene = PR_MAKE_SCENE;
+    const int2 corner = pr_tile_corner(frame, first_pixel + first);
+#if PR_TILE_PACKETS > 1
+    pr_rays rays[PR_TILE_PACKETS];
+    pr_hits tile_hits[PR_TILE_PACKETS];
+    for (int p = 0; p < PR_TILE_PACKETS; ++p)
+        rays[p] = pr_primary_packet(frame, corner, p * PR_LANES, sample);
+    pr_nearest_hits_tile(&scene, rays, tile_hits);
+    for (int p = 0; p < PR_TILE_PACKETS; ++p)
+        pr_store_hits(tile_hits[p], hits, first + p * PR_LANES, count);
+#else
+    const pr_rays rays = pr_primary_packet(frame, corner, (first_pixel + first) % PR_TILE_PIXELS,
+                                           sample);
     PR_COUNTERS_BEGIN;
     pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
 #if PR_COUNTERS
     /* per sample pass, the band's rays in order */
     pr_store_counters(counters, (maskN)-1, count - first,
                       counters_out + 4 * (sample * count + first), 1);
+#endif
 #endif
 }
 
@@ -293,22 +329,27 @@ PR_PACKET_KERNEL void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const r
                             __global const real4 *restrict directions, __global pr_hit *restrict hits
                             PR_COUNTERS_OUT)
 {
-    const int first = get_global_id(0) * PR_LANES;
+    const int first = get_global_id(0) * PR_LANES * PR_TILE_PACKETS;
     if (first >= count)
         return;
     const pr_scene scene = PR_MAKE_SCENE;
-    pr_lanes ox, oy, oz, dx, dy, dz;
-#pragma unroll
-    for (int lane = 0; lane < PR_LANES; ++lane) {
-        const int i = pr_lane_pixel(first, lane, count);
-        ox.s[lane] = origins[i].x; oy.s[lane] = origins[i].y; oz.s[lane] = origins[i].z;
-        dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
-    }
-    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+#if PR_TILE_PACKETS > 1
+    /* Consecutive packets as a tile: its bound holds whatever the rays are,
+     * and culls the more, the more coherent the caller's order makes them. */
+    pr_rays rays[PR_TILE_PACKETS];
+    pr_hits tile_hits[PR_TILE_PACKETS];
+    for (int p = 0; p < PR_TILE_PACKETS; ++p)
+        rays[p] = pr_given_packet(origins, directions, first + p * PR_LANES, count);
+    pr_nearest_hits_tile(&scene, rays, tile_hits);
+    for (int p = 0; p < PR_TILE_PACKETS; ++p)
+        pr_store_hits(tile_hits[p], hits, first + p * PR_LANES, count);
+#else
+    const pr_rays rays = pr_given_packet(origins, directions, first, count);
     PR_COUNTERS_BEGIN;
     pr_store_hits(pr_nearest_hit(&scene, &rays PR_COUNTERS_ARG), hits, first, count);
 #if PR_COUNTERS
     pr_store_counters(counters, (maskN)-1, count - first, counters_out + 4 * first, 1);
+#endif
 #endif
 }
 

@@ -9,8 +9,8 @@
 #include "bvh.cl"
 #include "bvh_ray.cl"
 
-/* The nearest hit of every lane over every primitive. */
-PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_COUNTERS_PARAM)
+/* The nearest hit of every lane over the primitives outside the tree. */
+PR_INLINE pr_hits pr_nearest_untreed(const pr_scene* scene, const pr_rays* rays PR_COUNTERS_PARAM)
 {
     pr_hits hit;
     hit.t = (realN)PR_FAR;
@@ -33,6 +33,13 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_C
         hit.prim = pr_select(hit.prim, (maskN)(scene->n_spheres + i), closer);
     }
 #endif
+    return hit;
+}
+
+/* The nearest hit of every lane over every primitive. */
+PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_COUNTERS_PARAM)
+{
+    pr_hits hit = pr_nearest_untreed(scene, rays PR_COUNTERS_ARG);
 #if PR_HAS_BVH
     const pr_tri_rays tr = pr_triangle_setup(rays);
     pr_bvh_nearest(scene, rays, &tr, &hit PR_COUNTERS_ARG);
@@ -43,6 +50,20 @@ PR_INLINE pr_hits pr_nearest_hit(const pr_scene* scene, const pr_rays* rays PR_C
 #endif
     return hit;
 }
+
+#if !PR_RAYS && PR_TILE_PACKETS > 1
+/* The nearest hits of a tile's packets, rays[0 .. PR_TILE_PACKETS - 1],
+ * over every primitive: the tree walked by the whole tile (bvh.cl). */
+PR_INLINE void pr_nearest_hits_tile(const pr_scene* scene, const pr_rays* rays, pr_hits* hits)
+{
+    pr_tri_rays tr[PR_TILE_PACKETS];
+    for (int p = 0; p < PR_TILE_PACKETS; ++p) {
+        hits[p] = pr_nearest_untreed(scene, rays + p);
+        tr[p] = pr_triangle_setup(rays + p);
+    }
+    pr_bvh_tile_nearest(scene, rays, tr, hits);
+}
+#endif
 
 /* Per lane, whether anything lies on the ray within (0, tmax), ignoring
  * the lane's primitive `skip` (the surface the ray leaves: a plane or

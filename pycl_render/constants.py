@@ -34,6 +34,12 @@ RAY_TILE_PIXELS = 64
 # (measured: docs/performance.md, "Constants and their figures").
 TILE_WIDTH = 4
 
+# Packets a primary-ray work-item traces together on the packets path, its
+# tile then TILE_PACKETS x lanes pixels, walking the tree culled by the
+# tile's bound (kernels/bvh.cl, pr_bvh_tile_nearest); 1 is the packet walk
+# (measured: docs/performance.md, "Tiles of primary rays").
+TILE_PACKETS = 4
+
 # Shadow-ray origins (Waechter & Binder, Ray Tracing Gems ch. 6): OFFSET_ULPS
 # ulps along the normal, or, where a coordinate is below NEAR_ORIGIN_ZONE of
 # the primitive's scale (ulps vanish near the origin), OFFSET_NEAR_ORIGIN of

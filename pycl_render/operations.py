@@ -1,10 +1,12 @@
 """The timeline of a render's device operations: each kernel launch and
 copy as plain data (no OpenCL object survives pickling), so a render's
 result can travel from a worker process, and the stage times summed from
-it."""
+it; and the host's side of the same render, as named steps."""
 
 from __future__ import annotations
 
+import contextlib
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,4 +48,43 @@ def stage_seconds(timeline: tuple[Operation, ...] | list[Operation]) -> dict[str
     for op in timeline:
         if op.kind == "kernel":
             out[op.stage] = out.get(op.stage, 0.0) + op.seconds
+    return out
+
+
+# The host's steps of a render (Renderer.render), in the order they first
+# run: `profile` reports each, and what the wall holds beyond them.
+HOST_STAGES = ("checks", "scene packing and upload", "program lookup", "frame buffers",
+               "launches", "waiting for kernels", "read-back", "post-processing",
+               "event timing")
+
+
+@dataclass(frozen=True)
+class HostStep:
+    """One step of the host's, on time.perf_counter (seconds)."""
+
+    name: str
+    start: float
+    end: float
+
+
+class HostClock:
+    """The host's steps of one render, in order: `with clock.step(name):`."""
+
+    def __init__(self):
+        self.steps: list[HostStep] = []
+
+    @contextlib.contextmanager
+    def step(self, name: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.steps.append(HostStep(name, start, time.perf_counter()))
+
+
+def step_seconds(steps) -> dict[str, float]:
+    """Seconds per host stage over `steps` (HostStep), stages in HOST_STAGES order."""
+    out = dict.fromkeys(HOST_STAGES, 0.0)
+    for s in steps:
+        out[s.name] = out.get(s.name, 0.0) + s.end - s.start
     return out

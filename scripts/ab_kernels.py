@@ -3,12 +3,15 @@
     python scripts/ab_kernels.py --b=-DNAME=VALUE[,-DOTHER=1] SCENE... [--runs 15]
     python scripts/ab_kernels.py --b= --b-lanes 8 SCENE...
     python scripts/ab_kernels.py --b= --b-tile-width 8 SCENE...
+    python scripts/ab_kernels.py --b= --a-tile-packets 1 --a-packet-bound off SCENE...
     python scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device 0:0 SCENE...
 
-A is the build the scene needs; B is the same Features with the given -D
+A is the build the scene needs (with --a-tile-packets and --a-packet-bound,
+another walk of the tree); B is the same Features with the given -D
 options added (Features.extra_defines, for code an experiment switches in
 the kernels) and, with --b-lanes / --b-tile-width, packets of that many rays
-or tiles of that width. Renders alternate A, B / B, A so both see the same
+or tiles of that width (--b-tile-packets, --b-packet-bound: B's walk).
+Renders alternate A, B / B, A so both see the same
 machine load; the ratio B/A is the median of the per-pair ratios (with its
 quartiles), which is what docs/performance.md's A/B figures are. Options that no
 source reads give two equal builds: a check of the noise.
@@ -44,6 +47,13 @@ def main() -> None:
     parser.add_argument("scenes", nargs="+")
     parser.add_argument("--b-lanes", type=int, choices=PACKET_LANES, help="rays per packet in B")
     parser.add_argument("--b-tile-width", type=int, help="primary-ray tile width in B")
+    for side in ("a", "b"):
+        parser.add_argument(f"--{side}-tile-packets", type=int,
+                            help=f"packets a primary-ray work-item traces together in "
+                                 f"{side.upper()} (1: the packet walk)")
+        parser.add_argument(f"--{side}-packet-bound", choices=("on", "off"),
+                            help=f"the packets' bound in {side.upper()} (off: every box "
+                                 "tested lane by lane)")
     parser.add_argument("--runs", type=int, default=15)
     parser.add_argument("--device", help="a --device spec (default: as render chooses)")
     parser.add_argument("--kernels", choices=("packets", "rays"),
@@ -55,8 +65,13 @@ def main() -> None:
 
     for path in args.scenes:
         scene = load_scene(path).at_frame(1)
-        a = renderer.resolve(features_for(scene))
-        b = dataclasses.replace(a, extra_defines=parse_defines(args.defines),
+        own = renderer.resolve(features_for(scene))
+        a, b = (dataclasses.replace(own, tile_packets=packets or own.tile_packets,
+                                    packet_bound=own.packet_bound if bound is None
+                                    else bound == "on")
+                for packets, bound in ((args.a_tile_packets, args.a_packet_bound),
+                                       (args.b_tile_packets, args.b_packet_bound)))
+        b = dataclasses.replace(b, extra_defines=parse_defines(args.defines),
                                 lanes=args.b_lanes or a.lanes,
                                 tile_width=args.b_tile_width or a.tile_width)
         times = {"A": [], "B": []}

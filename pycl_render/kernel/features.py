@@ -24,8 +24,16 @@ from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest,
 # Spheres and triangles go through a BVH from this many on; below it a
 # linear loop is as fast and needs no build.
 BVH_MIN_PRIMITIVES = 8
+# The packets' bound and primary-ray tiles from this many on: a tree of
+# fewer is one node, whose boxes the bound culls no cheaper than the lanes'
+# own tests (a 12-triangle scene shaded 1.09-1.13x slower with the bound:
+# docs/performance.md, "Tiles of primary rays").
+BOUND_MIN_PRIMITIVES = 65
 
 PACKET_LANES = (8, 16)
+# The most packets a primary-ray tile may hold (one bit each of the tile
+# walk's packet masks; each costs the work-item its rays' private state).
+MAX_TILE_PACKETS = 8
 # The shading maps beyond the diffuse one (Features.textures); the alpha
 # map is the cutout's (Features.alpha).
 OTHER_MAPS = tuple(slot for slot in MAP_SLOTS if slot not in ("diffuse", "alpha"))
@@ -93,6 +101,14 @@ class Features:
     # Primary-ray tiles are tile_width pixels wide and tile_pixels / tile_width
     # high (tile_pixels: a packet's lanes, or a work-group of the rays path).
     tile_width: int = constants.TILE_WIDTH
+    # Packets a primary-ray work-item traces together, culling the tree by
+    # their tile's bound (packets path with a tree; see primary_packets).
+    tile_packets: int = constants.TILE_PACKETS
+    # The packet walks (shadow rays, arbitrary rays, primary rays one packet
+    # a work-item) test each node's eight boxes against a bound of the
+    # packet's rays first (kernels/bvh.cl): PR_PACKET_BOUND, on the packets
+    # path in builds that count nothing (counts are each ray's own boxes).
+    packet_bound: bool = True
     # Further -D NAME=VALUE options, for experiments that switch code in the
     # kernels (scripts/ab_kernels.py); they may not set a name set above.
     extra_defines: tuple[tuple[str, str], ...] = ()
@@ -108,6 +124,9 @@ class Features:
         if tuple(self.passes) != normalise_passes(self.passes):
             raise ValueError(f"passes must be names of {PASSES} in that order, "
                              f"got {self.passes!r}")
+        if not 1 <= self.tile_packets <= MAX_TILE_PACKETS:
+            raise ValueError(f"tile_packets must be 1 to {MAX_TILE_PACKETS}, "
+                             f"got {self.tile_packets}")
         if self.lanes is not None:
             if self.kernels is None:  # the lanes say the path
                 object.__setattr__(self, "kernels",
@@ -130,7 +149,24 @@ class Features:
     def tile_pixels(self) -> int:
         """Pixels of a primary-ray tile: a packet's lanes, or in the rays
         path a work-group's rays (lanes must be resolved)."""
-        return constants.RAY_TILE_PIXELS if self.kernels == "rays" else self.lanes
+        if self.kernels == "rays":
+            return constants.RAY_TILE_PIXELS
+        return None if self.lanes is None else self.lanes * self.primary_packets
+
+    @property
+    def primary_packets(self) -> int:
+        """Packets one primary-ray work-item traces: tile_packets on the
+        packets path through a tree, else 1 (the tile walk needs the tree,
+        and counting builds count the packet walk)."""
+        if self.kernels == "rays" or not self.bvh or self.counters:
+            return 1
+        return self.tile_packets
+
+    @property
+    def primary_rays(self) -> int:
+        """Rays one pr_trace_primary or pr_trace_rays work-item traces
+        (lanes resolved)."""
+        return self.lanes * self.primary_packets
 
     def for_device(self, kernels: KernelPath, lanes: int, ray_bvh: RayBvh | None = None
                    ) -> Features:
@@ -173,6 +209,7 @@ class Features:
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
             "PR_RAY_WIDE": self.tree_layout == "wide_quantised",
+            "PR_PACKET_BOUND": self.packet_bound and self.kernels != "rays" and not self.counters,
             **{f"PR_MAP_{slot.upper()}": slot in self.maps for slot in OTHER_MAPS},
             "PR_TEXTURE_TRANSFORM": self.texture_transform,
             "PR_VERTEX_COLOURS": self.vertex_colours,
@@ -185,6 +222,7 @@ class Features:
             "PR_LANES": str(self.lanes),
             "PR_TILE_W": str(self.tile_width),
             "PR_TILE_PIXELS": str(self.tile_pixels),
+            "PR_TILE_PACKETS": str(self.primary_packets),
             "PR_BVH_STACK": str(constants.BVH_STACK),
             "PR_RAY_LEVELS": str(constants.RAY_LEVELS),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
@@ -214,10 +252,13 @@ class Features:
     def generic(self) -> Features:
         """The same render settings with every primitive, light kind, smooth
         normals and the BVH compiled in: a superset of the scene's geometry
-        and lights (the baseline of the specialisation gain); textures and
-        passes stay as the scene needs them."""
-        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh")
-        return dataclasses.replace(self, **dict.fromkeys(kinds, True))
+        and lights (the baseline of the specialisation gain), walked as any
+        tree (the packets' bound and tiles, as Features() has them); textures
+        and passes stay as the scene needs them."""
+        kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh",
+                 "packet_bound")
+        return dataclasses.replace(self, **dict.fromkeys(kinds, True),
+                                   tile_packets=constants.TILE_PACKETS)
 
 
 def _triangle_materials(scene: Scene) -> set[int]:
@@ -260,6 +301,8 @@ def features_for(scene: Scene) -> Features:
         kernels=r.kernels,
         ray_bvh=r.ray_bvh,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
+        packet_bound=bounded >= BOUND_MIN_PRIMITIVES,
+        tile_packets=constants.TILE_PACKETS if bounded >= BOUND_MIN_PRIMITIVES else 1,
         textures="diffuse" in slots,
         maps=tuple(slot for slot in OTHER_MAPS if slot in slots),
         texture_transform=moved,

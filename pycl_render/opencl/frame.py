@@ -18,6 +18,7 @@ from ..kernel.features import Features
 from ..kernel.layout import real_dtype, struct_dtype
 from ..kernel.packing import PackedScene
 from ..kernel.tiles import Tiles
+from ..operations import HostClock
 from ..scene import passes
 from ..scene.model import Scene
 from .counters import CounterBuffers, counters_band
@@ -103,9 +104,10 @@ class Frame:
         self.shadow_rays = 0
         self.output_s = 0.0
 
-    def run(self, measured: dict[tuple, int]) -> None:
+    def run(self, measured: dict[tuple, int], clock: HostClock) -> None:
         """Every band, the first sized by `measured` (the renderer's band
-        sizes of scenes it has rendered), which learns this one's."""
+        sizes of scenes it has rendered), which learns this one's; the host's
+        steps noted on `clock`."""
         tiles, row = self.tiles, self.tiles.row_pixels
         pixels = tiles.padded_pixels  # whole tiles; the padding is cropped
         key = (self.features, self.scene.geometry_fingerprint, self.scene.render.samples)
@@ -113,17 +115,24 @@ class Frame:
         first, next_count = 0, min(self.band, max(1, next_count // row) * row)
         while first < pixels:
             count = min(next_count, pixels - first)
-            launched = self._launch(first, count)
-            self.recorder.read("image", self.readback[:count], self.accum, "readback")
-            self.pass_out.read(self.recorder, count)
-            seconds = sum(e.profile.end - e.profile.start for e in launched) * 1e-9
-            next_count = next_band(seconds, count, self.band, row)
-            if len(measured) > 256:  # a long batch of distinct scenes
-                measured.clear()
-            measured[key] = next_count
-            self.recorder.read("shadow-ray counts", self.counts, self.counter, "readback")
-            self.shadow_rays += int(self.counts.astype(np.int64).sum())
-            self._deliver(first // row, count)
+            with clock.step("launches"):
+                launched = self._launch(first, count)
+            # The kernels' end, apart from the copies after them: the read's
+            # own wait would hide which of the two the host waited for.
+            with clock.step("waiting for kernels"):
+                cl.wait_for_events(launched)
+            with clock.step("read-back"):
+                self.recorder.read("image", self.readback[:count], self.accum, "readback")
+                self.pass_out.read(self.recorder, count)
+                self.recorder.read("shadow-ray counts", self.counts, self.counter, "readback")
+            with clock.step("post-processing"):
+                seconds = sum(e.profile.end - e.profile.start for e in launched) * 1e-9
+                next_count = next_band(seconds, count, self.band, row)
+                if len(measured) > 256:  # a long batch of distinct scenes
+                    measured.clear()
+                measured[key] = next_count
+                self.shadow_rays += int(self.counts.astype(np.int64).sum())
+                self._deliver(first // row, count)
             first += count
 
     def _launch(self, first: int, count: int) -> list[cl.Event]:
@@ -135,13 +144,14 @@ class Frame:
             tally.clear(recorder)
         local_size = self.session.local_size
         size = global_size(count, self.features.lanes, local_size)
+        trace_size = global_size(count, self.features.primary_rays, local_size)
         local = (local_size,) if local_size else None
         launched = []
         for sample in range(self.scene.render.samples):
             tail = (np.int32(first), np.int32(count), np.int32(sample))
             self.trace.set_args(*self.scene_buffers, *tail, self.hits,
                                 *([tally.primary] if tally else []))
-            launched.append(recorder.launch(self.trace, size, local, "primary"))
+            launched.append(recorder.launch(self.trace, trace_size, local, "primary"))
             self.shade.set_args(*self.scene_buffers, *tail, self.hits, self.accum, self.counter,
                                 *self.pass_out.buffers, *([tally.shadow] if tally else []))
             launched.append(recorder.launch(self.shade, size, local, "shade"))

@@ -56,7 +56,9 @@ class RayQueries(DeviceSession):
                      if counts is not None else [])
             kernel = cl.Kernel(program, entry)
             kernel.set_args(*buffers, np.int32(count), *rays, out, *tally)
-            recorder.launch(kernel, global_size(count, features.lanes, self.local_size),
+            # A nearest-hit work-item traces a tile of packets (Features.primary_rays).
+            per_item = features.primary_rays if entry == "pr_trace_rays" else features.lanes
+            recorder.launch(kernel, global_size(count, per_item, self.local_size),
                             (self.local_size,) if self.local_size else None, "rays")
             recorder.read("results", array, out, "readback")
             if counts is not None:

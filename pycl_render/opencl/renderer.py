@@ -16,6 +16,7 @@ from ..errors import UserError
 from ..kernel.bands import LOCAL_SIZE
 from ..kernel.bvh import BvhParams
 from ..kernel.features import Features, features_for
+from ..operations import HostClock
 from ..output.result import RenderResult
 from ..scene.extent import check_extent
 from ..scene.model import Scene
@@ -85,30 +86,40 @@ class Renderer(RayQueries):
 
     def _render(self, scene: Scene, features: Features | None, bvh_params: BvhParams | None,
                 rows: Rows | None) -> RenderResult:
-        features = self.resolve(features or features_for(scene))
-        check_extent(scene, features.precision)
-        self._check_precision(features)
-        # A new program builds (and its kernels compile) on the build thread
-        # while this one packs the scene: the driver's compiler releases the GIL.
-        building = (None if self.programs.has("render.cl", self.build_options(features))
-                    else self._builder.submit(self.program, features))
+        clock = HostClock()
+        with clock.step("checks"):
+            features = self.resolve(features or features_for(scene))
+            check_extent(scene, features.precision)
+            self._check_precision(features)
+            # A new program builds (and its kernels compile) on the build
+            # thread while this one packs the scene: the driver's compiler
+            # releases the GIL.
+            building = (None if self.programs.has("render.cl", self.build_options(features))
+                        else self._builder.submit(self.program, features))
         with self._lock:
             start = time.perf_counter()
             recorder = Recorder(self.context, self.queue)
             # (should the upload fail, its error is the one raised; a build in
             # flight finishes on its thread and is cached for the next render)
-            packed, scene_buffers, fresh = self._upload(scene, features, bvh_params, recorder)
+            with clock.step("scene packing and upload"):
+                packed, scene_buffers, fresh = self._upload(scene, features, bvh_params,
+                                                            recorder)
             waiting = time.perf_counter()
-            program, build_s = building.result() if building is not None else \
-                self.program(features)
+            with clock.step("program lookup"):
+                program, build_s = building.result() if building is not None else \
+                    self.program(features)
             start += time.perf_counter() - waiting  # the build's time, not the render's
-            frame = Frame(self, scene, features, program, packed, scene_buffers, recorder, rows)
-            frame.run(self._band_pixels)
-            timeline = recorder.operations()
+            with clock.step("frame buffers"):
+                frame = Frame(self, scene, features, program, packed, scene_buffers, recorder,
+                              rows)
+            frame.run(self._band_pixels, clock)
+            with clock.step("event timing"):
+                timeline = recorder.operations()
             render_s = time.perf_counter() - start - frame.output_s
         settings = scene.render
         rays = {"primary": settings.width * settings.height * settings.samples,
                 "shadow": frame.shadow_rays}
         return RenderResult(frame.image, build_s, packed.accel_s if fresh else 0.0, render_s,
                             timeline, rays, features,
-                            frame.tally.counts() if frame.tally else None, frame.passes, scene)
+                            frame.tally.counts() if frame.tally else None, frame.passes, scene,
+                            tuple(clock.steps))

@@ -47,6 +47,10 @@ class RenderResult:
     # The static scene rendered (its camera and gamma are the outputs'); None
     # for a result made by hand.
     scene: Scene | None = field(default=None, repr=False, compare=False)
+    # The host's steps of the render (operations.HostStep: checks, packing
+    # and upload, launches, waiting, read-back, post-processing...; profile
+    # reports them); () for a result made by hand or by the reference.
+    host_steps: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def stage_s(self) -> dict[str, float]:

@@ -24,6 +24,7 @@ from ..opencl import counters as traversal
 from ..opencl.devices import device_spec, version_line, versions
 from ..opencl.program import build_program
 from ..opencl.renderer import Renderer
+from ..operations import step_seconds
 from ..scene.load import load_with_overrides
 from .stats import Throughput, mrays_per_s, path_text, plain
 
@@ -76,6 +77,22 @@ class TransferRow:
     gb_per_s: float
 
 
+# The wall of a render beyond the host's named steps.
+UNNAMED = "unnamed (between steps)"
+
+
+@dataclass(frozen=True)
+class HostStageRow:
+    """One of the host's steps of a render (operations.HOST_STAGES), over
+    the timed renders: its seconds a render and its share of the wall."""
+
+    name: str
+    median_s: float
+    min_s: float
+    max_s: float
+    share: float  # median_s / the median wall
+
+
 @dataclass(frozen=True)
 class ProfileResult:
     """One scene's `profile` on one device; `to_json()` is its object in --json."""
@@ -97,6 +114,11 @@ class ProfileResult:
     device_s: float         # the kernels and copies of it
     host_s: float           # the rest: Python, launches, waiting
     covered: float          # device_s / wall_s
+    # The host's steps of a render, HOST_STAGES in order, then "unnamed":
+    # the wall beyond them (Python between the steps). The host waits for
+    # the device in "waiting for kernels" and "read-back".
+    host_stages: list[HostStageRow]
+    named: float            # the named steps' share of the wall (median over renders)
     rays: dict[str, int]    # "primary", "shadow"
     mrays_per_s: Throughput
     # --counters: per ray kind, "rays" and per count (counters.FIELDS) its
@@ -181,6 +203,7 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         walls.append(step(f"render {k + 1}", begin) - begin)
         runs.append((begin, result))
     wall_s = float(statistics.median(walls))
+    host_stages, named = _host_stage_rows([r.host_steps for _, r in runs], walls)
     kernels = _kernel_rows([r.timeline for _, r in runs])
     transfers = _transfer_rows([r.timeline for _, r in runs])
     device_s = sum(k.median_s for k in kernels) + sum(t.median_s for t in transfers)
@@ -201,11 +224,29 @@ def profile_scene(renderer: Renderer, path: str, repeat: int, changes: dict | No
         build_s=ProfileBuilds(cold_s, warm_s, accel_s, max(first_s - wall_s, 0.0)),
         kernels=kernels, transfers=transfers,
         wall_s=wall_s, device_s=device_s, host_s=max(wall_s - device_s, 0.0),
-        covered=device_s / wall_s if wall_s > 0 else 0.0, rays=rays,
+        covered=device_s / wall_s if wall_s > 0 else 0.0, host_stages=host_stages,
+        named=named, rays=rays,
         mrays_per_s=mrays_per_s(rays, stage["primary"], stage["shade"],
                                 stage["primary"] + stage["shade"]),
         counters=counts,
-        trace=trace_events(host, upload_ops, trace_begin, trace_result.timeline))
+        trace=trace_events(host, upload_ops, trace_begin, trace_result.timeline,
+                           trace_result.host_steps))
+
+
+def _host_stage_rows(steps: list[tuple], walls: list[float]) -> tuple[list[HostStageRow], float]:
+    """Per host stage over the renders (each render's steps and wall), and
+    the median share of the wall the named stages hold."""
+    per_render = [step_seconds(s) for s in steps]
+    wall = statistics.median(walls)
+    rows = []
+    for name in [*per_render[0], UNNAMED]:
+        values = [max(w - sum(p.values()), 0.0) if name == UNNAMED else p.get(name, 0.0)
+                  for p, w in zip(per_render, walls, strict=True)]
+        stats = _stats(values)
+        rows.append(HostStageRow(name, **stats, share=stats["median_s"] / wall if wall else 0.0))
+    named = statistics.median(sum(p.values()) / w for p, w in zip(per_render, walls, strict=True)
+                              if w > 0) if any(w > 0 for w in walls) else 0.0
+    return rows, float(named)
 
 
 def _kernel_rows(timelines: list[tuple]) -> list[KernelRow]:
@@ -239,10 +280,11 @@ def _transfer_rows(timelines: list[tuple]) -> list[TransferRow]:
 
 
 def trace_events(host: list[tuple[str, float, float]], upload_ops: tuple, render_begin: float,
-                 timeline: tuple) -> list[dict[str, Any]]:
+                 timeline: tuple, render_steps: tuple = ()) -> list[dict[str, Any]]:
     """Trace Event Format events (what Perfetto and chrome://tracing open):
-    the host steps on one track, the device's uploads of the scene and one
-    render's kernels and copies on another, in microseconds from the first
+    the host steps on one track, the host's steps inside one render on a
+    second (operations.HostStep), the device's uploads of the scene and that
+    render's kernels and copies on a third, in microseconds from the first
     host step. Device times are placed by their own clock, the first
     operation of each group at the host moment it was queued."""
     origin = host[0][1]
@@ -254,9 +296,14 @@ def trace_events(host: list[tuple[str, float, float]], upload_ops: tuple, render
                     "args": {"sort_index": pid}},
                    {"ph": "M", "name": "thread_name", "pid": pid, "tid": 1,
                     "args": {"name": thread}}]
+    events.append({"ph": "M", "name": "thread_name", "pid": 1, "tid": 2,
+                   "args": {"name": "inside one render"}})
     for name, start, end in host:
         events.append({"ph": "X", "name": name, "cat": "host", "pid": 1, "tid": 1,
                        "ts": (start - origin) * 1e6, "dur": (end - start) * 1e6})
+    for s in render_steps:
+        events.append({"ph": "X", "name": s.name, "cat": "host stage", "pid": 1, "tid": 2,
+                       "ts": (s.start - origin) * 1e6, "dur": (s.end - s.start) * 1e6})
     upload_begin = next(s for n, s, _ in host if n == "upload")
     for ops, begin in ((upload_ops, upload_begin), (timeline, render_begin)):
         if not ops:
@@ -298,6 +345,9 @@ def format_profile(r: ProfileResult) -> list[str]:
     lines.append(f"  wall      {r.wall_s * 1e3:.3f} ms per render (build excluded): device "
                  f"{r.device_s * 1e3:.3f} ms ({r.covered:.0%}), host "
                  f"{r.host_s * 1e3:.3f} ms")
+    lines.append(f"  host      the wall by the host's steps ({r.named:.0%} named):")
+    for h in r.host_stages:
+        lines.append(f"    {h.name:<26} {h.median_s * 1e3:>9.3f} ms {h.share:>5.0%}")
     lines.append(f"  Mrays/s   primary {m.primary:.1f}  shadow {m.shadow:.1f}  "
                  f"total {m.total:.1f}")
     if r.counters:

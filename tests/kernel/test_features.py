@@ -13,7 +13,7 @@ from conftest import SCENES, base_scene, surfaces_build
 
 from pycl_render import constants, load_scene, scene_from_dict
 from pycl_render.errors import BuildError
-from pycl_render.kernel.features import Features, features_for
+from pycl_render.kernel.features import MAX_TILE_PACKETS, Features, features_for
 from pycl_render.opencl.program import build_program, kernel_dir
 
 
@@ -24,7 +24,8 @@ def test_flags_follow_the_scene():
     assert not showcase.smooth
     spheres_only = features_for(scene_from_dict(base_scene()))
     assert spheres_only == Features(planes=False, triangles=False, smooth=False, spot=False,
-                                    directional=False, bvh=False)
+                                    directional=False, bvh=False, packet_bound=False,
+                                    tile_packets=1)
     options = dataclasses.replace(spheres_only, lanes=8).build_options()
     assert "-DPR_HAS_SPOT=0" in options and "-DPR_HAS_PLANES=0" in options
     assert "-cl-fast-relaxed-math" not in options
@@ -78,6 +79,33 @@ def test_features_check_their_knobs():
     assert "-DPR_EXP=1" in extra.build_options()
     with pytest.raises(ValueError, match="ray_bvh"):
         Features(ray_bvh="wide4")
+    for packets in (0, MAX_TILE_PACKETS + 1):
+        with pytest.raises(ValueError, match="tile_packets"):
+            Features(tile_packets=packets)
+
+
+def test_the_bound_and_tiles_come_with_a_tree_of_more_than_one_node():
+    small = features_for(load_scene(SCENES / "mtl_textures.toml"))  # 12 triangles
+    assert small.bvh and (small.packet_bound, small.tile_packets) == (False, 1)
+    big = features_for(load_scene(SCENES / "mesh_smooth.toml"))
+    assert big.bvh and (big.packet_bound, big.tile_packets) == (True, constants.TILE_PACKETS)
+
+
+def test_primary_tiles_are_packets_through_a_tree_without_counters():
+    # The tile walk needs the tree and counts nothing; the rays path has no packets.
+    tiled = Features(lanes=8, tile_packets=4)
+    assert (tiled.primary_packets, tiled.primary_rays, tiled.tile_pixels) == (4, 32, 32)
+    defines = tiled.defines()
+    assert (defines["PR_TILE_PACKETS"], defines["PR_TILE_PIXELS"]) == ("4", "32")
+    for other in (dataclasses.replace(tiled, bvh=False), dataclasses.replace(tiled, counters=True),
+                  tiled.for_device("rays", 1)):
+        assert (other.primary_packets, other.defines()["PR_TILE_PACKETS"]) == (1, "1")
+        assert other.tile_pixels == (64 if other.kernels == "rays" else 8)
+    # The packets' bound is the packets path's alone.
+    assert tiled.defines()["PR_PACKET_BOUND"] == "1"
+    assert tiled.for_device("rays", 1).defines()["PR_PACKET_BOUND"] == "0"
+    assert dataclasses.replace(tiled, packet_bound=False).defines()["PR_PACKET_BOUND"] == "0"
+    assert dataclasses.replace(tiled, counters=True).defines()["PR_PACKET_BOUND"] == "0"
 
 
 def test_the_rays_tree_is_the_scenes_else_the_renderers_else_binary():

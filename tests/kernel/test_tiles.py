@@ -10,7 +10,8 @@ from pycl_render.kernel.tiles import Tiles
 
 @pytest.mark.parametrize("width,height,lanes,tile_width", [(7, 5, 16, 4), (16, 8, 16, 4),
                                                            (9, 3, 8, 4), (1, 1, 8, 4),
-                                                           (13, 6, 16, 8), (5, 9, 8, 2)])
+                                                           (13, 6, 16, 8), (5, 9, 8, 2),
+                                                           (13, 6, 32, 4), (9, 10, 64, 8)])
 def test_tile_order_round_trips(width, height, lanes, tile_width):
     tiles = Tiles(width, height, lanes, tile_width)
     order = tiles.pixel_order()

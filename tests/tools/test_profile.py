@@ -6,13 +6,14 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import DEVICES, POCL_FIRST, base_scene, requires_device
+from conftest import DEVICES, POCL_FIRST, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
-from pycl_render.tools.profile import profile_scene
+from pycl_render.operations import HOST_STAGES
+from pycl_render.tools.profile import UNNAMED, format_profile, profile_scene
 
 KEYS = {"scene", "device", "versions", "path", "build_s", "kernels", "transfers", "wall_s",
-        "host_s", "mrays_per_s"}
+        "host_s", "host_stages", "named", "mrays_per_s"}
 
 
 @pytest.fixture
@@ -41,7 +42,7 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     trace = r.trace
     launches = [e for e in trace if e.get("cat") == "kernel"]
     assert len(launches) == sum(k.launches for k in r.kernels)
-    assert {e["name"] for e in trace if e.get("pid") == 1 and e["ph"] == "X"} == {
+    assert {e["name"] for e in trace if (e.get("pid"), e.get("tid"), e["ph"]) == (1, 1, "X")} == {
         "load", "build", "pack", "bvh", "upload", "first render",
         "render 1", "render 2", "render 3"}
     # The traced render's operations lie inside its host span (render 2 of 3).
@@ -49,6 +50,28 @@ def test_the_profile_accounts_for_the_wall_time(renderer, scene_file):
     first = min(e["ts"] for e in launches)
     assert span["ts"] <= first <= span["ts"] + span["dur"]
     assert all(e["dur"] >= 0 and e["ts"] >= 0 for e in trace if e["ph"] == "X")
+    # The host's steps inside the traced render, on their own track within its span.
+    steps = [e for e in trace if e.get("cat") == "host stage"]
+    assert {e["name"] for e in steps} == set(HOST_STAGES) and {e["tid"] for e in steps} == {2}
+    assert all(span["ts"] <= e["ts"] and e["ts"] + e["dur"] <= span["ts"] + span["dur"] + 1
+               for e in steps)
+
+
+@pytest.mark.parametrize("size", [(320, 240), (1280, 720)])
+def test_the_host_s_named_steps_hold_the_wall(pocl_renderer, size):
+    # The wall of a render is the host's named steps (the waits for the
+    # device among them) and nothing else worth naming: at least 90% named.
+    width, height = size
+    r = profile_scene(pocl_renderer, str(SCENES / "showcase.toml"), repeat=3, cold=False,
+                      changes={"width": width, "height": height, "samples": 1})
+    assert [h.name for h in r.host_stages] == [*HOST_STAGES, UNNAMED]
+    assert r.named >= 0.9, format_profile(r)
+    for h in r.host_stages:
+        assert 0 <= h.min_s <= h.median_s <= h.max_s and 0 <= h.share <= 1
+    waits = sum(h.median_s for h in r.host_stages
+                if h.name in ("waiting for kernels", "read-back"))
+    assert waits >= 0.5 * sum(k.median_s for k in r.kernels)  # the host waits out the kernels
+    assert "waiting for kernels" in "\n".join(format_profile(r))
 
 
 @requires_device
@@ -73,7 +96,7 @@ def test_the_command_writes_json_and_a_trace(tmp_path, scene_file, capsys):
     events = json.loads(trace.read_text())["traceEvents"]
     assert {e["args"]["name"] for e in events if e["name"] == "process_name"} == {"host",
                                                                                   "device"}
-    assert len([e for e in events if e["name"] == "thread_name"]) == 2
+    assert len([e for e in events if e["name"] == "thread_name"]) == 3
     assert "cold build (another process)" in {e["name"] for e in events}
     assert main(["profile", str(scene_file), "--repeat", "0"]) == 2
 

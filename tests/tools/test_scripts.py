@@ -74,6 +74,24 @@ def test_make_mesh_writes_the_benchmark_scenes(tmp_path, lights):
     assert (specular == (0.0, 0.0, 0.0)) == (lights == 4)
 
 
+def test_make_mesh_scatters_separate_tori_at_many_depths(tmp_path):
+    import numpy as np
+
+    from pycl_render.meshes.load import read_mesh
+
+    obj = tmp_path / "s.obj"
+    run("scripts/make_mesh.py", "scatter", "4000", str(obj), "--seed", "3")
+    mesh = read_mesh(obj)
+    assert len(mesh.faces) == 4000  # 20 tori of 200 triangles
+    corners = mesh.positions[mesh.faces]
+    assert np.isfinite(corners).all() and (np.abs(corners) < 1.3).all()
+    # each torus is its own closed grid: no face uses two tori's vertices
+    piece = mesh.faces // (len(mesh.positions) // 20)
+    assert (piece == piece[:, :1]).all() and len(np.unique(piece)) == 20
+    depths = corners.reshape(-1, 3)[:, 2]
+    assert depths.max() - depths.min() > 1.5
+
+
 @pytest.mark.slow
 @requires_device
 def test_ab_passes(spheres):
