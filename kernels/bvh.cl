@@ -242,6 +242,17 @@ PR_INLINE real pr_hmax(realN v)
 typedef PR_VEC(PR_REAL_T, 8) real8_t;
 #define convert_real8_t PR_CAT(convert_, PR_VEC(PR_REAL_T, 8))
 
+/* Lane by lane, as pr_vmin and pr_vmax (no library call on any target). */
+PR_INLINE real8_t pr_min8(real8_t a, real8_t b)
+{
+    return pr_select(b, a, a < b);
+}
+
+PR_INLINE real8_t pr_max8(real8_t a, real8_t b)
+{
+    return pr_select(b, a, a > b);
+}
+
 /* One axis of a tile's bound: the sign its lanes' inverse directions share
  * (0: none, the axis bounds nothing), their range, and the origins' range. */
 typedef struct {
@@ -284,8 +295,8 @@ PR_INLINE void pr_tile_slab(float8 lo, float8 hi, pr_tile_axis a,
     const real8_t l = convert_real8_t(lo), h = convert_real8_t(hi);
     const real8_t d_in = (a.sign > 0 ? l : h) - (real8_t)(a.sign > 0 ? a.o_hi : a.o_lo);
     const real8_t d_out = (a.sign > 0 ? h : l) - (real8_t)(a.sign > 0 ? a.o_lo : a.o_hi);
-    *t_in = d_in * select((real8_t)a.inv_hi, (real8_t)a.inv_lo, d_in >= (real8_t)0);
-    *t_out = d_out * select((real8_t)a.inv_lo, (real8_t)a.inv_hi, d_out >= (real8_t)0);
+    *t_in = d_in * pr_select((real8_t)a.inv_hi, (real8_t)a.inv_lo, d_in >= (real8_t)0);
+    *t_out = d_out * pr_select((real8_t)a.inv_lo, (real8_t)a.inv_hi, d_out >= (real8_t)0);
 }
 
 /* Per child of the node, whether some ray of the tile may meet its box
@@ -296,8 +307,8 @@ PR_INLINE mask8_t pr_tile_children(__global const pr_node8* n, const pr_tile_axi
     pr_tile_slab(n->lo_x, n->hi_x, axes[0], &x0, &x1);
     pr_tile_slab(n->lo_y, n->hi_y, axes[1], &y0, &y1);
     pr_tile_slab(n->lo_z, n->hi_z, axes[2], &z0, &z1);
-    const real8_t t_in = fmax(fmax(x0, y0), fmax(z0, (real8_t)0));
-    const real8_t t_out = fmin(fmin(x1, y1), fmin(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
+    const real8_t t_in = pr_max8(pr_max8(x0, y0), pr_max8(z0, (real8_t)0));
+    const real8_t t_out = pr_min8(pr_min8(x1, y1), pr_min8(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
     return t_in <= t_out * (real)PR_TILE_SLACK;
 }
 

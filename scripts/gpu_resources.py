@@ -88,7 +88,11 @@ def compile_to(target: str, options: list[str], out: Path) -> str:
 
 def amd_rows(assembly: str) -> dict[str, dict]:
     """Per kernel, the metadata clang writes (the YAML note at the end)."""
-    if re.search(r"\bs_swappc_b64\b|\bs_setpc_b64\b", assembly):
+    # A call is s_swappc_b64 into a function of its own; s_setpc_b64 alone
+    # is also a long branch inside a large kernel (the tile walk's).
+    functions = set(re.findall(r"^(\w+):\s*; @\1", assembly, re.M))
+    kernels = set(re.findall(r"\.symbol:\s+(\w+)\.kd", assembly))
+    if re.search(r"\bs_swappc_b64\b", assembly) or functions - kernels:
         raise SystemExit("a call is left in the assembly: a builtin is missing from "
                          "scripts/gpu_builtins.h (it would hide registers)")
     occupancy = dict(zip(re.findall(r"^(\w+):\s*; @\1", assembly, re.M),
