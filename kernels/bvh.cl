@@ -450,10 +450,12 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
  * tree together. Each node's eight boxes are first tested against the bound
  * of all the tile's rays; only the children that survive are tested per
  * packet, and only for the packets that reached the node. A leaf is
- * intersected for each packet some lane of which meets its box, and no
- * packet goes where none of its lanes could, so each packet's hits are the
- * packet walk's (the same distances; a tie between two primitives at one
- * distance may go to the other). */
+ * intersected only for the packets some lane of which meets its box, and
+ * every packet reaches every leaf its lanes meet, so each packet's hits are
+ * the packet walk's (the same distances; a tie between two primitives at
+ * one distance may go to the other). The stack holds, as the packet walk's
+ * does, the pending children of the nodes on one path: the tree's bound on
+ * that (kernel/bvh.py) holds here too. */
 #if PR_COUNTERS
 #error "tiles of primary rays do not count traversal steps (the host builds counting programs with one packet a tile)"
 #endif
