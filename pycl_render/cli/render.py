@@ -119,6 +119,11 @@ def run(args: argparse.Namespace) -> int:
         changes["passes"] = pass_list(args.passes)
     if args.reference:  # float64 NumPy: the scene is checked against fp64's range of scales
         changes["precision"] = "fp64"
+    if not args.reference and not (args.scheduler or args.workers is not None):
+        # The device probe of a first run overlaps the scenes' loading.
+        from ..opencl.choice import probe_ahead
+
+        probe_ahead(args.device)
     frames = parse_frames(args.frames) if args.frames is not None else None
     timings_path = options.output_file(args.timings, "--timings")
     limit = options.max_memory(args)

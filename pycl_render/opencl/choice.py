@@ -10,6 +10,7 @@ here), refused in one line when named, and listed with its reason.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 
 import pyopencl as cl
@@ -91,6 +92,25 @@ def device_candidates(spec: str | None = None) -> list[cl.Device]:
     if not why.usable:
         raise _refused(entry, why, origin)
     return [entry[2]]
+
+
+def probe_ahead(spec: str | None) -> threading.Thread:
+    """Probe the devices device_candidates(spec) will ask for, on a thread
+    of its own, so that a first run's probe (a child process, about a
+    second) overlaps what the caller does before it needs a device (the
+    scenes' loading). Its answers are remembered as device_candidates'
+    would be, which then finds them (or waits for the probe under way);
+    its errors are left for device_candidates to raise."""
+
+    def probe() -> None:
+        try:
+            device_candidates(spec)
+        except Exception:  # said again, with its context, by the caller's own call
+            pass
+
+    thread = threading.Thread(target=probe, name="pycl-render-probe", daemon=True)
+    thread.start()
+    return thread
 
 
 def _named(devices: list[Entry], spec: str, origin: str) -> Entry:

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import pytest
 from conftest import ALL_DEVICES, DEVICES, SCENES, requires_device
 
-from pycl_render.errors import BuildError
+from pycl_render.errors import BuildError, UserError
 from pycl_render.opencl import calibration
 from pycl_render.opencl import probe as device_probe
 from pycl_render.opencl.probe import Health
@@ -147,6 +147,26 @@ def test_a_probe_runs_once_per_device_and_driver_then_is_remembered(probe_cache,
     probe_cache.write_text(json.dumps(saved))
     monkeypatch.setattr(device_probe, "_answers", {})
     assert device_probe.health_of([(DEVICES[0], device)])[0].reason == "remembered reason"
+
+
+@requires_device
+def test_a_probe_ahead_is_the_one_the_device_choice_then_uses(probe_cache, monkeypatch):
+    # render starts the probe while it loads its scenes; choosing the device
+    # afterwards waits for that probe, and probes nothing itself.
+    from pycl_render.opencl import choice
+
+    probed = []
+    real_child = device_probe._probe_in_child
+    monkeypatch.setattr(device_probe, "_probe_in_child",
+                        lambda spec, device: probed.append(spec) or real_child(spec, device))
+    choice.probe_ahead(DEVICES[0]).join(timeout=120)
+    assert probed == [DEVICES[0]] and probe_cache.exists()
+    assert choice.device_candidates(DEVICES[0])
+    assert probed == [DEVICES[0]]
+    # a spec that names no device is the later call's one-line error, not the thread's
+    choice.probe_ahead("99:99").join(timeout=60)
+    with pytest.raises(UserError, match="no OpenCL device 99:99"):
+        choice.device_candidates("99:99")
 
 
 def test_a_probe_that_crashes_or_hangs_is_unusable_not_fatal(monkeypatch):
