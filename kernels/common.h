@@ -176,8 +176,8 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 #define PR_RAYS (PR_LANES == 1)
 /* Primary rays and their shading run over the image in tiles of
  * PR_TILE_PIXELS pixels, PR_TILE_W wide (pycl_render/kernel/tiles.py): a
- * packet's lanes are one tile; in the rays path, a tile is one work-group's
- * rays. */
+ * tile is PR_TILE_PACKETS packets' lanes; in the rays path, one
+ * work-group's rays. */
 #if !defined(PR_TILE_PIXELS) || PR_TILE_PIXELS % PR_TILE_W != 0 || \
     PR_TILE_PIXELS % PR_LANES != 0
 #error "PR_TILE_PIXELS must be a multiple of PR_TILE_W and of PR_LANES"

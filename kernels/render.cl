@@ -81,10 +81,11 @@ PR_INLINE pr_scene pr_make_scene(PR_SCENE_PARAMS)
 
 /* Primary rays run over the image in tiles of PR_TILE_W x PR_TILE_H pixels
  * (PR_TILE_W and PR_TILE_PIXELS from the host: pycl_render/kernel/tiles.py
- * maps pixels the same way): a packet is one tile (a tile's rays stay closer
- * together through the BVH than a row's: docs/performance.md, "Constants and
- * their figures"); in the rays path a tile is 64 work-items, one
- * work-group. Sample index i of a pass is position i % PR_TILE_PIXELS of
+ * maps pixels the same way): on the packets path a tile is PR_TILE_PACKETS
+ * packets, each PR_LANES consecutive positions of it (a block of the
+ * tile's rows: a block's rays stay closer together through the BVH than a
+ * row's, docs/performance.md, "Constants and their figures"); in the rays
+ * path a tile is 64 work-items, one work-group. Sample index i of a pass is position i % PR_TILE_PIXELS of
  * tile i / PR_TILE_PIXELS, tiles row by row over the image padded to whole
  * tiles; the host crops the padding. */
 #define PR_TILE_H (PR_TILE_PIXELS / PR_TILE_W)

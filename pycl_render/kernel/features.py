@@ -99,7 +99,8 @@ class Features:
     # vector width), 1 for rays; filled in by Renderer.resolve before a build.
     lanes: int | None = None
     # Primary-ray tiles are tile_width pixels wide and tile_pixels / tile_width
-    # high (tile_pixels: a packet's lanes, or a work-group of the rays path).
+    # high (tile_pixels: the lanes of a primary-ray work-item's packets, or a
+    # work-group of the rays path).
     tile_width: int = constants.TILE_WIDTH
     # Packets a primary-ray work-item traces together, culling the tree by
     # their tile's bound (packets path with a tree; see primary_packets).
@@ -147,8 +148,9 @@ class Features:
 
     @property
     def tile_pixels(self) -> int:
-        """Pixels of a primary-ray tile: a packet's lanes, or in the rays
-        path a work-group's rays (lanes must be resolved)."""
+        """Pixels of a primary-ray tile: the lanes of the packets one
+        work-item traces, or in the rays path a work-group's rays (None
+        while the lanes are unresolved)."""
         if self.kernels == "rays":
             return constants.RAY_TILE_PIXELS
         return None if self.lanes is None else self.lanes * self.primary_packets

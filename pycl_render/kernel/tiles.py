@@ -12,9 +12,10 @@ from ..constants import TILE_WIDTH
 @dataclass(frozen=True)
 class Tiles:
     """Tiles of tile_width x (tile_pixels / tile_width) pixels, row by row
-    over the image padded to whole tiles: a packet's lanes, or in the rays
-    path a work-group's rays (the kernels get the same sizes as PR_TILE_W
-    and PR_TILE_PIXELS, from Features)."""
+    over the image padded to whole tiles: the lanes of a primary-ray
+    work-item's packets, or in the rays path a work-group's rays (the
+    kernels get the same sizes as PR_TILE_W and PR_TILE_PIXELS, from
+    Features)."""
 
     width: int
     height: int
