@@ -162,6 +162,19 @@ PR_INLINE pr_rays pr_given_packet(__global const real4* origins, __global const 
     return rays;
 }
 
+#if PR_TILE_PACKETS > 1
+/* The nearest hits of a tile's packets, stored from hits[first] on (those
+ * below `count`). */
+PR_INLINE void pr_trace_tile(const pr_scene* scene, const pr_rays* rays, __global pr_hit* hits,
+                             int first, int count)
+{
+    pr_hits tile_hits[PR_TILE_PACKETS];
+    pr_nearest_hits_tile(scene, rays, tile_hits);
+    for (int p = 0; p < PR_TILE_PACKETS; ++p)
+        pr_store_hits(tile_hits[p], hits, first + p * PR_LANES, count);
+}
+#endif
+
 /* With tiles (PR_TILE_PACKETS > 1), a work-item traces a whole tile, its
  * packets walking the tree together (bvh.cl, pr_bvh_tile_nearest): packet
  * p is positions p * PR_LANES ... of the tile, the packet pr_shade then
@@ -177,12 +190,9 @@ PR_PACKET_KERNEL void pr_trace_primary(PR_SCENE_PARAMS, int first_pixel, int cou
     const int2 corner = pr_tile_corner(frame, first_pixel + first);
 #if PR_TILE_PACKETS > 1
     pr_rays rays[PR_TILE_PACKETS];
-    pr_hits tile_hits[PR_TILE_PACKETS];
     for (int p = 0; p < PR_TILE_PACKETS; ++p)
         rays[p] = pr_primary_packet(frame, corner, p * PR_LANES, sample);
-    pr_nearest_hits_tile(&scene, rays, tile_hits);
-    for (int p = 0; p < PR_TILE_PACKETS; ++p)
-        pr_store_hits(tile_hits[p], hits, first + p * PR_LANES, count);
+    pr_trace_tile(&scene, rays, hits, first, count);
 #else
     const pr_rays rays = pr_primary_packet(frame, corner, (first_pixel + first) % PR_TILE_PIXELS,
                                            sample);
@@ -338,12 +348,9 @@ PR_PACKET_KERNEL void pr_trace_rays(PR_SCENE_PARAMS, int count, __global const r
     /* Consecutive packets as a tile: its bound holds whatever the rays are,
      * and culls the more, the more coherent the caller's order makes them. */
     pr_rays rays[PR_TILE_PACKETS];
-    pr_hits tile_hits[PR_TILE_PACKETS];
     for (int p = 0; p < PR_TILE_PACKETS; ++p)
         rays[p] = pr_given_packet(origins, directions, first + p * PR_LANES, count);
-    pr_nearest_hits_tile(&scene, rays, tile_hits);
-    for (int p = 0; p < PR_TILE_PACKETS; ++p)
-        pr_store_hits(tile_hits[p], hits, first + p * PR_LANES, count);
+    pr_trace_tile(&scene, rays, hits, first, count);
 #else
     const pr_rays rays = pr_given_packet(origins, directions, first, count);
     PR_COUNTERS_BEGIN;

@@ -165,6 +165,15 @@ def check_surface_image(image, ref, precision: str) -> None:
         assert psnr(image, ref) >= 60.0 and fraction_off(image, ref) <= 0.001
 
 
+def check_surface_render(renderer, scene, precision: str) -> None:
+    """The scene through the surface tests' shared build (surfaces_build),
+    held to the reference by check_surface_image."""
+    from pycl_render.reference.renderer import render_reference
+
+    image = renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
+    check_surface_image(image, render_reference(scene), precision)
+
+
 def skip_without_fp64(renderer) -> None:
     """Skip (saying so) on a device without fp64, which renders fp32 only."""
     from pycl_render.opencl.devices import has_fp64

@@ -26,8 +26,7 @@ from ..scene.settings import KernelPath, Model, Precision, RayBvh, TriangleTest,
 BVH_MIN_PRIMITIVES = 8
 # The packets' bound and primary-ray tiles from this many on: a tree of
 # fewer is one node, whose boxes the bound culls no cheaper than the lanes'
-# own tests (a 12-triangle scene shaded 1.09-1.13x slower with the bound:
-# docs/performance.md, "Tiles of primary rays").
+# own tests (docs/performance.md, "Tiles of primary rays").
 BOUND_MIN_PRIMITIVES = 65
 
 PACKET_LANES = (8, 16)

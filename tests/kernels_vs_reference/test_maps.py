@@ -25,9 +25,9 @@ import pytest
 from conftest import (
     CHECKER,
     check_surface_image,
+    check_surface_render,
     requires_device,
     skip_without_fp64,
-    surfaces_build,
     uniform_png,
     write_gltf_quad,
 )
@@ -285,16 +285,14 @@ def test_every_map_with_transforms_matches_on_every_device_and_path(path_rendere
     scene = all_maps_scene(tmp_path, "fp32")
     f = features_for(scene)
     assert f.textures and f.maps == MTL_MAPS and f.texture_transform
-    image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check_surface_image(image, render_reference(scene), "fp32")
+    check_surface_render(path_renderer, scene, "fp32")
 
 
 @requires_device
 def test_every_map_with_transforms_matches_in_fp64(first_renderer, tmp_path):
     skip_without_fp64(first_renderer)
     scene = all_maps_scene(tmp_path, "fp64")
-    image = first_renderer.render(scene, surfaces_build(scene)).image
-    check_surface_image(image, render_reference(scene), "fp64")
+    check_surface_render(first_renderer, scene, "fp64")
 
 
 @requires_device
@@ -313,8 +311,7 @@ def test_a_gltf_with_every_map_and_a_rotation_matches(first_renderer, tmp_path):
     scene = _gltf_scene(tmp_path, material, {"checker.png": checker, "weights.png": iio.imwrite(
         "<bytes>", weights, extension=".png")})
     assert features_for(scene).maps == ("specular", "shininess", "emission", "specular_weight")
-    image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check_surface_image(image, render_reference(scene), "fp32")
+    check_surface_render(first_renderer, scene, "fp32")
 
 
 def _two_sets_quad(folder, info: dict, second_shift) -> None:
@@ -355,8 +352,7 @@ def test_a_texture_on_texcoord_1_reads_the_second_set(tmp_path):
 @requires_device
 def test_texcoord_1_matches_the_reference(first_renderer, tmp_path):
     scene = _two_sets_scene(tmp_path, {"index": 0, "texCoord": 1})
-    image = first_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check_surface_image(image, render_reference(scene), "fp32")
+    check_surface_render(first_renderer, scene, "fp32")
     own = first_renderer.render(scene).image.astype(np.float64)  # its own build: TEXCOORD_1 alone
     check_surface_image(own, render_reference(scene), "fp32")
 

@@ -23,9 +23,9 @@ import pytest
 from conftest import (
     CHECKER,
     check_surface_image,
+    check_surface_render,
     requires_device,
     skip_without_fp64,
-    surfaces_build,
     uniform_png,
     write_gltf_quad,
 )
@@ -36,7 +36,6 @@ from pycl_render.kernel.features import features_for
 from pycl_render.meshes.tangents import mesh_tangents
 from pycl_render.reference.renderer import (
     primary_ray,
-    render_reference,
     render_reference_passes,
 )
 
@@ -387,16 +386,14 @@ def sphere_scene(folder, precision="fp32", passes=()):
 def test_normal_and_bump_maps_match_on_every_device_and_path(path_renderer, tmp_path):
     scene = sphere_scene(tmp_path)
     assert features_for(scene).maps == ("normal", "bump")
-    image = path_renderer.render(scene, surfaces_build(scene)).image.astype(np.float64)
-    check_surface_image(image, render_reference(scene), "fp32")
+    check_surface_render(path_renderer, scene, "fp32")
 
 
 @requires_device
 def test_normal_and_bump_maps_match_in_fp64(first_renderer, tmp_path):
     skip_without_fp64(first_renderer)
     scene = sphere_scene(tmp_path, "fp64")
-    image = first_renderer.render(scene, surfaces_build(scene)).image
-    check_surface_image(image, render_reference(scene), "fp64")
+    check_surface_render(first_renderer, scene, "fp64")
 
 
 @requires_device
