@@ -39,3 +39,9 @@ class OutputError(OSError):
 
 
 __all__ = ["BuildError", "DeviceError", "OutputError", "SceneError", "UserError"]
+
+
+class DeviceWarning(UserWarning):
+    """A device could not run something and the render goes on without it
+    (a tile size its build or launch refused): one line naming the device;
+    the CLI prints it as a warning."""

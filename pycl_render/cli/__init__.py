@@ -11,8 +11,8 @@ import sys
 import threading
 import warnings
 
-from ..errors import BuildError, DeviceError, OutputError, SceneError, UserError
-from ..jobs.batch import STOP_SIGNALS, discard, raise_interrupted
+from ..errors import BuildError, DeviceError, DeviceWarning, OutputError, SceneError, UserError
+from ..jobs.batch import STOP_SIGNALS, discard, raise_interrupted, write_line
 from . import bench, devices, info, profile, render, tradeoff, validate
 from .options import error_text
 
@@ -71,6 +71,17 @@ def _stop_on_signals() -> dict:
     return replaced
 
 
+_python_show_warning = warnings.showwarning
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A DeviceWarning as the CLI's other warnings are, one line; others as Python shows them."""
+    if issubclass(category, DeviceWarning):
+        write_line(f"warning: {message}", sys.stderr)
+    else:
+        _python_show_warning(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     replaced = _stop_on_signals()
@@ -82,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
             # is checked and said in one line, and images are checked finite
             # before they are written. They are for the tests, not a terminal.
             warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.showwarning = _show_warning
             return COMMANDS[args.command].run(args)
     except (SceneError, UserError) as exc:
         _report(exc, args.verbose)

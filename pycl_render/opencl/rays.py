@@ -41,6 +41,7 @@ class RayQueries(DeviceSession):
         features = self.resolve(features or features_for(scene))
         with self._device_errors():
             program, _ = self.program(features)
+            features = self.resolve(features)  # one-packet tiles, if the device refused more
         real = real_dtype(features.precision)
         count = len(origins)
         with self._lock, self._device_errors():

@@ -108,6 +108,7 @@ class Renderer(RayQueries):
             with clock.step("program lookup"):
                 program, build_s = building.result() if building is not None else \
                     self.program(features)
+                features = self.resolve(features)  # one-packet tiles, if the device refused more
             start += time.perf_counter() - waiting  # the build's time, not the render's
             with clock.step("frame buffers"):
                 frame = Frame(self, scene, features, program, packed, scene_buffers, recorder,

@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import dataclasses
 import threading
+import warnings
 
 import numpy as np
 import pyopencl as cl
 
-from ..errors import DeviceError, UserError
+from ..errors import BuildError, DeviceError, DeviceWarning, UserError
 from ..kernel import memory
 from ..kernel.bands import LOCAL_SIZE, band_pixels, launch_items
 from ..kernel.bvh import BvhParams
@@ -68,6 +70,8 @@ class DeviceSession:
         # the interpreter waits for a build in progress rather than exit under it).
         self._builder = concurrent.futures.ThreadPoolExecutor(
             1, thread_name_prefix="pycl-render-build")
+        # Why the device refused tiles of several packets (program), else None.
+        self.tiles_refused: str | None = None
         self._warm_queue: cl.CommandQueue | None = None  # for warm_up's launches
         self._warm_buffer: cl.Buffer | None = None
         self._uploaded = None  # (scene, key, packed, buffers) of the last upload
@@ -81,12 +85,15 @@ class DeviceSession:
     def resolve(self, features: Features) -> Features:
         """`features` with the kernel path and the lanes filled in where they
         are not set: one ray per work-item on a GPU, else packets of the
-        device's native vector width."""
-        if features.lanes is not None:
-            return features
-        kernels = features.kernels or self.kernels or default_kernels(self.device)
-        return features.for_device(kernels, packet_lanes(self.device, features.precision),
-                                   self.ray_bvh)
+        device's native vector width; and with one-packet tiles on a device
+        that refused larger ones (see program)."""
+        if features.lanes is None:
+            kernels = features.kernels or self.kernels or default_kernels(self.device)
+            features = features.for_device(kernels, packet_lanes(self.device, features.precision),
+                                           self.ray_bvh)
+        if self.tiles_refused and features.primary_packets > 1:
+            features = dataclasses.replace(features, tile_packets=1)
+        return features
 
     def tiles_and_band(self, scene: Scene, features: Features) -> tuple[Tiles, int]:
         """The image's tiles for `features` (resolved) and the pixels of a band."""
@@ -132,8 +139,22 @@ class DeviceSession:
         and the seconds count it."""
         self._check_precision(features)
         features = self.resolve(features)
-        return self.programs.get("render.cl", self.build_options(features),
-                                 lambda program: self.warm_up(program, features))
+        try:
+            return self.programs.get("render.cl", self.build_options(features),
+                                     lambda program: self.warm_up(program, features))
+        except (BuildError, cl.Error) as exc:
+            # A tile's packets are one work-item's private arrays: a device
+            # whose private memory they exceed fails the build or its first
+            # launch. It renders with one packet a work-item from then on
+            # (resolve), said once; a failure of that build is the device's.
+            if features.primary_packets == 1:
+                raise
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            self.tiles_refused = reason
+            warnings.warn(f"device {self.label}: its build of {features.primary_packets}-packet "
+                          f"tiles failed ({reason}); rendering one packet a work-item",
+                          DeviceWarning, stacklevel=2)
+            return self.program(features)
 
     def warm_up(self, program: cl.Program, features: Features) -> None:
         """Launch pr_trace_primary and pr_shade of `program` (built for

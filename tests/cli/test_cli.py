@@ -215,3 +215,27 @@ def test_triangle_test_flag(tmp_path):
         images[test] = np.load(out)
     assert np.isfinite(images["moller"]).all()
     assert np.mean(np.abs(images["moller"] - images["watertight"]) > 1 / 255) < 0.01
+
+
+@requires_device
+def test_a_device_refusing_tiles_is_one_warning_line(tmp_path, capsys, monkeypatch):
+    """The CLI says a device's refused tile size as its other warnings,
+    `warning: ...` on one line, and renders (kernels/opencl
+    test_tile_walk.py holds the image to the one-packet build's)."""
+    from pycl_render.errors import BuildError
+    from pycl_render.opencl import program as program_module
+
+    built = program_module.build_program
+
+    def refusing(context, entry, options):
+        if "-DPR_TILE_PACKETS=4" in options:
+            raise BuildError("device X: building render.cl failed: private memory exceeded")
+        return built(context, entry, options)
+
+    monkeypatch.setattr(program_module, "build_program", refusing)
+    out = tmp_path / "torus.png"
+    assert main(["render", str(SCENES / "mesh_torus.toml"), "-o", str(out), "--width", "40",
+                 "--height", "30", "--device", DEVICES[0], "--kernels", "packets"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "tiles failed" in line]
+    assert len(warned) == 1 and warned[0].startswith("warning: device ")
+    assert "private memory exceeded" in warned[0] and out.is_file()

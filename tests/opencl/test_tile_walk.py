@@ -13,6 +13,7 @@ the contract."""
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -126,3 +127,44 @@ def load_scene_with_camera(scene, changes: dict):
     if "fov" in changes:
         camera = dataclasses.replace(camera, fov=float(changes["fov"]))
     return dataclasses.replace(scene, camera=camera)
+
+
+def test_a_device_refusing_tiles_renders_one_packet_a_work_item(monkeypatch, pocl_renderer):
+    """A build of several-packet tiles that fails (as on a device whose
+    private memory a tile's packets exceed) is said once, in one line, and
+    the device renders one packet a work-item from then on: the image that
+    build gives."""
+    from conftest import POCL_FIRST
+
+    from pycl_render.errors import BuildError, DeviceWarning
+    from pycl_render.opencl import program as program_module
+    from pycl_render.opencl.renderer import Renderer
+
+    scene = SCENES_BY_NAME["meshes"]
+    expected = pocl_renderer.render(scene, dataclasses.replace(
+        pocl_renderer.resolve(features_for(scene)), tile_packets=1))
+    built = program_module.build_program
+
+    def refusing(context, entry, options):
+        if any(o.startswith("-DPR_TILE_PACKETS=") and o != "-DPR_TILE_PACKETS=1"
+               for o in options):
+            raise BuildError("device X: building render.cl failed: uses too much private memory")
+        return built(context, entry, options)
+
+    monkeypatch.setattr(program_module, "build_program", refusing)
+    renderer = Renderer(POCL_FIRST)
+    assert renderer.resolve(features_for(scene)).primary_packets > 1
+    with pytest.warns(DeviceWarning) as said:
+        result = renderer.render(scene)
+    assert len(said) == 1 and "\n" not in str(said[0].message)
+    assert "4-packet tiles failed" in str(said[0].message)
+    assert "too much private memory" in str(said[0].message)
+    assert result.features.primary_packets == 1
+    np.testing.assert_array_equal(result.image, expected.image)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once: the next render asks for no tiles
+        again = renderer.render(scene)
+        rays_hits = renderer.trace_rays(scene, np.array([[0.0, 2.0, 3.0]]),
+                                        np.array([[0.0, -0.55, -0.83]]))
+    np.testing.assert_array_equal(again.image, expected.image)
+    assert rays_hits[1][0] >= 0
