@@ -129,31 +129,13 @@ PR_INLINE void pr_leaf_nearest(const pr_scene* scene, const pr_rays* rays, const
 #endif
 }
 
-#if PR_SHADOW_SHAFTS
-PR_INLINE uint pr_shaft_leaf(const pr_scene* scene, const struct pr_shaft* sh, int first, int end);
-#endif
-
 /* Lanes blocked by a primitive of a leaf other than their own `skip`. */
 PR_INLINE maskN pr_leaf_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr, int code,
-                            realN tmax, maskN skip, maskN blocked PR_SHAFT_PARAM PR_COUNTERS_PARAM)
+                            realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     int first, end;
-#if PR_SHADOW_SHAFTS && defined(PR_EXP_LEAF_CULL)
-    if (!pr_leaf_range(code, &first, &end)) {
-        if (!shaft)
-            return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
-        const uint meet = pr_shaft_leaf(scene, shaft, first, end);
-        for (int i = first; i < end && (meet >> (i - first)); ++i) {
-            if ((meet >> (i - first)) & 1u)
-                blocked = pr_triangles_any(scene, tr, i, i + 1, tmax, skip, blocked
-                                           PR_COUNTERS_ARG);
-        }
-        return blocked;
-    }
-#else
     if (!pr_leaf_range(code, &first, &end))
         return pr_triangles_any(scene, tr, first, end, tmax, skip, blocked PR_COUNTERS_ARG);
-#endif
 #if PR_HAS_SPHERES
     for (int k = first; k < end; ++k) {
         PR_COUNT(spheres, counters->want & pr_not(blocked));
@@ -296,27 +278,6 @@ PR_INLINE pr_tile_axis pr_tile_axis_of(const realN* o, const realN* inv, const m
     return a;
 }
 
-/* The same over the lanes not yet `blocked` (those that may still meet a
- * node); some lane of some packet must be. */
-PR_INLINE pr_tile_axis pr_live_axis_of(const realN* o, const realN* inv, const maskN* flat,
-                                       const maskN* blocked, int packets)
-{
-    pr_tile_axis a;
-    a.inv_lo = a.o_lo = (real)PR_FAR;
-    a.inv_hi = a.o_hi = (real)-PR_FAR;
-    bool any_flat = false;
-    for (int p = 0; p < packets; ++p) {
-        const maskN live = blocked[p] == (maskN)0;
-        a.inv_lo = pr_min(a.inv_lo, pr_hmin(pr_select((realN)PR_FAR, inv[p], live)));
-        a.inv_hi = pr_max(a.inv_hi, pr_hmax(pr_select((realN)-PR_FAR, inv[p], live)));
-        a.o_lo = pr_min(a.o_lo, pr_hmin(pr_select((realN)PR_FAR, o[p], live)));
-        a.o_hi = pr_max(a.o_hi, pr_hmax(pr_select((realN)-PR_FAR, o[p], live)));
-        any_flat |= pr_any(flat[p] & live);
-    }
-    a.sign = any_flat ? 0 : a.inv_lo > (real)0 ? 1 : a.inv_hi < (real)0 ? -1 : 0;
-    return a;
-}
-
 /* Lower bounds of the lanes' entry distances and upper bounds of their exit
  * distances through the eight slabs [lo, hi] of one axis. For a positive
  * axis a lane enters at (lo - o) inv, least at the greatest o, and at the
@@ -350,209 +311,6 @@ PR_INLINE mask8_t pr_tile_children(__global const pr_node8* n, const pr_tile_axi
     const real8_t t_out = pr_min8(pr_min8(x1, y1), pr_min8(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
     return t_in <= t_out * (real)PR_TILE_SLACK;
 }
-
-#if PR_SHADOW_SHAFTS
-/* The shaft of a group of shadow rays toward one light (Haines and
- * Wallace, "Shaft Culling for Efficient Ray-Traced Radiosity", 1991, for a
- * box and a point): every ray starts in the box of their origins and ends
- * at the light, or for a directional light goes along the one direction,
- * so each lies in the convex hull of that box and the light's position (or
- * the box swept along the direction). The hull lies inside the box around
- * both and, for each pair of axes, inside the planes through the light and
- * each silhouette edge of the origins' box, an edge between a face the
- * light is in front of and one it is not (at most two a pair; parallel to
- * the direction for a directional light). A node's box outside one of them
- * is culled.
- *
- * Rounding: the rays' own arithmetic ends them within a few ulps of the
- * light, and a triangle test accepts a hit within a few ulps of its
- * triangle; the box and planes are widened by PR_SHAFT_SLACK of the
- * coordinates' magnitude, many times that, and each node's side of a plane
- * by PR_SHAFT_SLACK of its own terms. A plane through a corner that is the
- * light itself has no normal (a = b = 0) and culls nothing. */
-#if PR_FP64
-#define PR_SHAFT_SLACK 1e-12
-#else
-#define PR_SHAFT_SLACK 1e-5f
-#endif
-
-typedef struct pr_shaft {
-    real lo[3], hi[3];           /* the box around the origins and the light, widened */
-    real a[6], b[6], c[6];       /* planes 2p, 2p + 1 of axis pair p (xy, xz, yz): a x_i + b x_j <= c */
-    real leaf_c[6];              /* c widened for any point of the scene (a triangle's corners) */
-    int pairs;                   /* bit p: pair p has planes */
-} pr_shaft;
-
-/* The shaft from the box [lo, hi] of ray origins to the point `light`, or
- * with `parallel`, along the direction `light`. */
-PR_INLINE void pr_shaft_of(pr_shaft* sh, const real* lo, const real* hi, real3 light,
-                           bool parallel, real scene_m)
-{
-    const real t[3] = {light.x, light.y, light.z};
-    real m = (real)0;  /* the coordinates' magnitude */
-    for (int i = 0; i < 3; ++i) {
-        m = pr_max(m, pr_max(pr_abs(lo[i]), pr_abs(hi[i])));
-        if (!parallel)
-            m = pr_max(m, pr_abs(t[i]));
-    }
-    const real pad = (real)PR_SHAFT_SLACK * m;
-    bool front_lo[3], front_hi[3];  /* whether the light is in front of each face */
-    for (int i = 0; i < 3; ++i) {
-        if (parallel) {
-            sh->lo[i] = t[i] < (real)0 ? (real)-PR_FAR : lo[i] - pad;
-            sh->hi[i] = t[i] > (real)0 ? (real)PR_FAR : hi[i] + pad;
-            front_lo[i] = t[i] < (real)0;
-            front_hi[i] = t[i] > (real)0;
-        } else {
-            sh->lo[i] = pr_min(lo[i], t[i]) - pad;
-            sh->hi[i] = pr_max(hi[i], t[i]) + pad;
-            front_lo[i] = t[i] < lo[i];
-            front_hi[i] = t[i] > hi[i];
-        }
-    }
-#ifdef PR_EXP_NO_PLANES
-    sh->pairs = 0; return;
-#endif
-    sh->pairs = 0;
-    for (int k = 0; k < 6; ++k) {  /* a plane that culls nothing */
-        sh->a[k] = sh->b[k] = (real)0;
-        sh->c[k] = sh->leaf_c[k] = (real)1;
-    }
-    for (int p = 0; p < 3; ++p) {
-        const int i = p == 2 ? 1 : 0, j = p == 0 ? 1 : 2;
-        int k = 2 * p;
-        for (int corner = 0; corner < 4; ++corner) {
-            const bool side_i = corner & 1, side_j = corner >> 1;  /* hi faces */
-            if ((side_i ? front_hi[i] : front_lo[i]) == (side_j ? front_hi[j] : front_lo[j]))
-                continue;
-            const real ci = side_i ? hi[i] : lo[i], cj = side_j ? hi[j] : lo[j];
-            const real di = parallel ? t[i] : t[i] - ci, dj = parallel ? t[j] : t[j] - cj;
-            /* the normal of the line through the corner along (di, dj),
-             * turned away from the box's centre */
-            real a = dj, b = -di;
-            if (a * ((lo[i] + hi[i]) * (real)0.5 - ci) + b * ((lo[j] + hi[j]) * (real)0.5 - cj)
-                > (real)0) {
-                a = -a;
-                b = -b;
-            }
-            sh->a[k] = a;
-            sh->b[k] = b;
-            sh->c[k] = a * ci + b * cj + (pr_abs(a) + pr_abs(b)) * pad;
-            sh->leaf_c[k] = sh->c[k] + (pr_abs(a) + pr_abs(b)) * (real)PR_SHAFT_SLACK * scene_m;
-            sh->pairs |= 1 << p;
-            ++k;
-        }
-    }
-}
-
-PR_INLINE real8_t pr_abs8(real8_t v)
-{
-    return pr_select(v, -v, v < (real8_t)0);
-}
-
-/* The shaft of the rays of `packets` packets toward `light`, over the
- * lanes not `blocked` (some lane must be live). */
-PR_INLINE void pr_shaft_of_rays(pr_shaft* sh, const pr_scene* scene, const pr_rays* rays,
-                                const maskN* blocked, int packets, __global const pr_light* light)
-{
-    real lo[3] = {(real)PR_FAR, (real)PR_FAR, (real)PR_FAR};
-    real hi[3] = {(real)-PR_FAR, (real)-PR_FAR, (real)-PR_FAR};
-    for (int p = 0; p < packets; ++p) {
-        const maskN live = blocked[p] == (maskN)0;
-        lo[0] = pr_min(lo[0], pr_hmin(pr_select((realN)PR_FAR, rays[p].o.x, live)));
-        lo[1] = pr_min(lo[1], pr_hmin(pr_select((realN)PR_FAR, rays[p].o.y, live)));
-        lo[2] = pr_min(lo[2], pr_hmin(pr_select((realN)PR_FAR, rays[p].o.z, live)));
-        hi[0] = pr_max(hi[0], pr_hmax(pr_select((realN)-PR_FAR, rays[p].o.x, live)));
-        hi[1] = pr_max(hi[1], pr_hmax(pr_select((realN)-PR_FAR, rays[p].o.y, live)));
-        hi[2] = pr_max(hi[2], pr_hmax(pr_select((realN)-PR_FAR, rays[p].o.z, live)));
-    }
-    /* the scene's magnitude: its root's boxes bound every corner */
-    __global const pr_bvh_node* root = scene->bvh_nodes;
-    real scene_m = (real)0;
-    for (int k = 0; k < 8 && ((__global const int*)&root->child)[k] != 0; ++k) {
-        scene_m = pr_max(scene_m, pr_max(pr_abs(pr_node_float(root, lo_x, k)),
-                                         pr_abs(pr_node_float(root, hi_x, k))));
-        scene_m = pr_max(scene_m, pr_max(pr_abs(pr_node_float(root, lo_y, k)),
-                                         pr_abs(pr_node_float(root, hi_y, k))));
-        scene_m = pr_max(scene_m, pr_max(pr_abs(pr_node_float(root, lo_z, k)),
-                                         pr_abs(pr_node_float(root, hi_z, k))));
-    }
-    const bool parallel = light->kind == PR_LIGHT_DIRECTIONAL;
-    pr_shaft_of(sh, lo, hi, parallel ? -light->direction.xyz : light->position.xyz, parallel,
-                scene_m);
-}
-
-/* The children whose boxes are inside the planes of one pair of axes. */
-PR_INLINE mask8_t pr_shaft_pair(const pr_shaft* sh, int k, real8_t lo_i, real8_t hi_i,
-                                real8_t lo_j, real8_t hi_j)
-{
-    mask8_t keep = (mask8_t)-1;
-    for (int q = k; q < k + 2; ++q) {
-        /* the box's least a x_i + b x_j, at its corner against the normal */
-        const real a = sh->a[q], b = sh->b[q];
-        const real8_t ax = (real8_t)a * (a > (real)0 ? lo_i : hi_i);
-        const real8_t by = (real8_t)b * (b > (real)0 ? lo_j : hi_j);
-        keep &= ax + by <= (real8_t)sh->c[q] + (real8_t)PR_SHAFT_SLACK * (pr_abs8(ax) + pr_abs8(by));
-    }
-    return keep;
-}
-
-/* Per child of the node, whether its box may meet the shaft. */
-PR_INLINE mask8_t pr_shaft_children(__global const pr_node8* n, const pr_shaft* sh)
-{
-    const real8_t lx = convert_real8_t(n->lo_x), ly = convert_real8_t(n->lo_y),
-                  lz = convert_real8_t(n->lo_z), hx = convert_real8_t(n->hi_x),
-                  hy = convert_real8_t(n->hi_y), hz = convert_real8_t(n->hi_z);
-    mask8_t keep = (lx <= (real8_t)sh->hi[0]) & (hx >= (real8_t)sh->lo[0]) &
-                   (ly <= (real8_t)sh->hi[1]) & (hy >= (real8_t)sh->lo[1]) &
-                   (lz <= (real8_t)sh->hi[2]) & (hz >= (real8_t)sh->lo[2]);
-    if (sh->pairs & 1)
-        keep &= pr_shaft_pair(sh, 0, lx, hx, ly, hy);
-    if (sh->pairs & 2)
-        keep &= pr_shaft_pair(sh, 2, lx, hx, lz, hz);
-    if (sh->pairs & 4)
-        keep &= pr_shaft_pair(sh, 4, ly, hy, lz, hz);
-    return keep;
-}
-
-/* Which triangles of [first, end) (at most PR_LANES, one a lane) may meet
- * the shaft, as bits from `first` on: a triangle whose corners all lie
- * beyond one side of the shaft's box or one of its planes cannot. */
-PR_INLINE uint pr_shaft_leaf(const pr_scene* scene, const pr_shaft* sh, int first, int end)
-{
-    pr_lanes x0, y0, z0, x1, y1, z1, x2, y2, z2;
-#pragma unroll
-    for (int k = 0; k < PR_LANES; ++k) {
-        __global const pr_triangle* t = scene->triangles + (first + k < end ? first + k : end - 1);
-        x0.s[k] = t->v0.x; y0.s[k] = t->v0.y; z0.s[k] = t->v0.z;
-        x1.s[k] = t->v1.x; y1.s[k] = t->v1.y; z1.s[k] = t->v1.z;
-        x2.s[k] = t->v2.x; y2.s[k] = t->v2.y; z2.s[k] = t->v2.z;
-    }
-    const realN v[3][3] = {{x0.v, x1.v, x2.v}, {y0.v, y1.v, y2.v}, {z0.v, z1.v, z2.v}};
-    maskN keep = (maskN)-1;
-#pragma unroll
-    for (int i = 0; i < 3; ++i) {
-        const realN lo = pr_vmin(pr_vmin(v[i][0], v[i][1]), v[i][2]);
-        const realN hi = pr_vmax(pr_vmax(v[i][0], v[i][1]), v[i][2]);
-        keep &= (lo <= (realN)sh->hi[i]) & (hi >= (realN)sh->lo[i]);
-    }
-#pragma unroll
-    for (int q = 0; q < 6; ++q) {
-        const int i = q < 4 ? 0 : 1, j = q < 2 ? 1 : 2;
-        if (!((sh->pairs >> (q / 2)) & 1))
-            continue;
-        const realN a = (realN)sh->a[q], b = (realN)sh->b[q], c = (realN)sh->leaf_c[q];
-        keep &= (a * v[i][0] + b * v[j][0] <= c) | (a * v[i][1] + b * v[j][1] <= c) |
-                (a * v[i][2] + b * v[j][2] <= c);
-    }
-    const pr_mask_lanes m = {keep};
-    uint bits = 0u;
-#pragma unroll
-    for (int k = 0; k < PR_LANES; ++k)
-        bits |= (m.s[k] != 0 ? 1u : 0u) << k;
-    return bits & ((1u << (end - first)) - 1u);
-}
-#endif /* PR_SHADOW_SHAFTS */
 
 #endif
 
@@ -625,7 +383,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
 
 /* Lanes blocked by a primitive of the tree other than their own `skip`. */
 PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                           realN tmax, maskN skip, maskN blocked PR_SHAFT_PARAM PR_COUNTERS_PARAM)
+                           realN tmax, maskN skip, maskN blocked PR_COUNTERS_PARAM)
 {
     const pr_box_rays br = pr_box_setup(rays);
 #if PR_PACKET_BOUND
@@ -646,10 +404,6 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
         PR_COUNT(nodes, want & pr_not(blocked));
 #if PR_PACKET_BOUND
         union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, bound_tmax)};
-#if PR_SHADOW_SHAFTS && !defined(PR_EXP_NO_NODE_SHAFT)
-        if (shaft)
-            survive.v &= pr_shaft_children(n, shaft);
-#endif
 #endif
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
@@ -676,8 +430,7 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
                 continue;
             }
             PR_COUNT_WANT(m & want);
-            blocked = pr_leaf_any(scene, rays, tr, c, tmax, skip, blocked PR_SHAFT_ARG
-                                  PR_COUNTERS_ARG);
+            blocked = pr_leaf_any(scene, rays, tr, c, tmax, skip, blocked PR_COUNTERS_ARG);
             if (pr_all(blocked))
                 return blocked;
         }
@@ -796,96 +549,6 @@ PR_INLINE void pr_bvh_tile_nearest(const pr_scene* scene, const pr_rays* rays,
     }
 }
 #endif /* !PR_RAYS && PR_TILE_PACKETS > 1 */
-
-#if !PR_RAYS && PR_SHADE_PACKETS > 1
-/* Shadow rays of a tile's packets toward one light, walking the tree
- * together (as pr_bvh_tile_nearest: the tile's bound of its live lanes and
- * its shaft first, then the packets that reached the node, from the first
- * one meeting an inner node's box). Each packet reaches every leaf its live
- * lanes meet, so each gets the packet walk's answer. */
-PR_INLINE void pr_bvh_tile_any(const pr_scene* scene, const pr_rays* rays, const pr_tri_rays* tr,
-                               const realN* tmax, const maskN* skip, maskN* blocked, uint live
-                               PR_SHAFT_PARAM)
-{
-    pr_box_rays br[PR_SHADE_PACKETS];
-    realN ox[PR_SHADE_PACKETS], oy[PR_SHADE_PACKETS], oz[PR_SHADE_PACKETS];
-    realN ix[PR_SHADE_PACKETS], iy[PR_SHADE_PACKETS], iz[PR_SHADE_PACKETS];
-    maskN fx[PR_SHADE_PACKETS], fy[PR_SHADE_PACKETS], fz[PR_SHADE_PACKETS];
-    real bound_tmax = (real)0;
-    for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-        br[p] = pr_box_setup(rays + p);
-        bound_tmax = pr_max(bound_tmax, pr_hmax(pr_select((realN)0, tmax[p],
-                                                          blocked[p] == (maskN)0)));
-        ox[p] = rays[p].o.x; oy[p] = rays[p].o.y; oz[p] = rays[p].o.z;
-        ix[p] = br[p].inv.x; iy[p] = br[p].inv.y; iz[p] = br[p].inv.z;
-        fx[p] = br[p].flat_x; fy[p] = br[p].flat_y; fz[p] = br[p].flat_z;
-    }
-    const pr_tile_axis axes[3] = {pr_live_axis_of(ox, ix, fx, blocked, PR_SHADE_PACKETS),
-                                  pr_live_axis_of(oy, iy, fy, blocked, PR_SHADE_PACKETS),
-                                  pr_live_axis_of(oz, iz, fz, blocked, PR_SHADE_PACKETS)};
-    int stack_node[PR_BVH_STACK];
-    uint stack_packets[PR_BVH_STACK];
-    int top = 0;
-    int node = 0;
-    uint active = live;  /* the live packets that reached the node */
-    for (;;) {
-        __global const pr_bvh_node* n = scene->bvh_nodes + node;
-        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, bound_tmax)};
-#if PR_SHADOW_SHAFTS
-        survive.v &= pr_shaft_children(n, shaft);
-#endif
-        for (int k = 0; k < 8; ++k) {
-            const int c = ((__global const int*)&n->child)[k];
-            if (c == 0)
-                break;
-            if (!survive.s[k])
-                continue;
-            uint reach = 0u;
-            for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-                if (!((active >> p) & 1u))
-                    continue;
-                realN near;
-                const maskN m = pr_child_hit(n, k, rays + p, br + p, tmax[p], &near) &
-                                (blocked[p] == (maskN)0);
-                if (!pr_any(m))
-                    continue;
-#ifndef PR_EXP_EXACT_REACH
-                if (c > 0) {
-                    reach = active & ~((1u << p) - 1u);
-                    break;
-                }
-#endif
-                reach |= 1u << p;
-            }
-            if (!reach)
-                continue;
-            if (c > 0) {
-                stack_node[top] = c;
-                stack_packets[top++] = reach;
-                continue;
-            }
-            for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-                if (!((reach >> p) & 1u))
-                    continue;
-                blocked[p] = pr_leaf_any(scene, rays + p, tr + p, c, tmax[p], skip[p], blocked[p]
-                                         PR_SHAFT_ARG);
-                if (pr_all(blocked[p]))
-                    live &= ~(1u << p);
-            }
-            if (!live)
-                return;
-            active &= live;
-        }
-        do {
-            if (top == 0)
-                return;
-            --top;
-            node = stack_node[top];
-            active = stack_packets[top] & live;
-        } while (!active);
-    }
-}
-#endif /* !PR_RAYS && PR_SHADE_PACKETS > 1 */
 
 #endif /* PR_HAS_BVH */
 

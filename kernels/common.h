@@ -21,12 +21,11 @@
     !defined(PR_MAP_SHININESS) || !defined(PR_MAP_EMISSION) || !defined(PR_TEXTURE_TRANSFORM) || \
     !defined(PR_VERTEX_COLOURS) || !defined(PR_ALPHA) || !defined(PR_TEXCOORD_1) || \
     !defined(PR_MAP_NORMAL) || !defined(PR_MAP_BUMP) || !defined(PR_MAP_SPECULAR_WEIGHT) || \
-    !defined(PR_PACKET_BOUND) || (PR_PACKET_BOUND && PR_LANES == 1) || \
-    !defined(PR_SHADOW_SHAFTS) || (PR_SHADOW_SHAFTS && !(PR_PACKET_BOUND && PR_HAS_BVH))
+    !defined(PR_PACKET_BOUND) || (PR_PACKET_BOUND && PR_LANES == 1)
 #error "a PR_ feature flag is missing from the build options"
 #endif
 #if !defined(PR_BVH_STACK) || !defined(PR_RAY_LEVELS) || !defined(PR_LEAF_COUNT_BITS) || \
-    !defined(PR_TILE_W) || !defined(PR_TILE_PIXELS) || !defined(PR_SHADE_PACKETS)
+    !defined(PR_TILE_W) || !defined(PR_TILE_PIXELS)
 #error "PR_BVH_STACK, PR_RAY_LEVELS, PR_LEAF_COUNT_BITS, PR_TILE_W and PR_TILE_PIXELS must be set by the host"
 #endif
 #if !defined(PR_FAR) || !defined(PR_OFFSET_ULPS) || !defined(PR_OFFSET_NEAR_ORIGIN) || \
@@ -188,11 +187,6 @@ PR_INLINE real3 pr_cross(real3 a, real3 b)
 #if !defined(PR_TILE_PACKETS) || PR_TILE_PACKETS < 1 || PR_TILE_PACKETS > 8 || \
     (PR_TILE_PACKETS > 1 && (PR_RAYS || !PR_HAS_BVH || PR_TILE_PIXELS != PR_TILE_PACKETS * PR_LANES))
 #error "PR_TILE_PACKETS must be set by the host: 1, or up to 8 packets of a packets-path tile through a tree"
-#endif
-/* pr_shade shades PR_SHADE_PACKETS packets a work-item: 1, or a whole tile
- * (shadow tiles). */
-#if PR_SHADE_PACKETS != 1 && PR_SHADE_PACKETS != PR_TILE_PACKETS
-#error "PR_SHADE_PACKETS must be 1 or PR_TILE_PACKETS"
 #endif
 #define PR_CAT_(a, b) a##b
 #define PR_CAT(a, b) PR_CAT_(a, b)  /* expands a and b first */
@@ -422,17 +416,6 @@ PR_INLINE void pr_store_counters(const pr_counters* c, maskN lanes, int left,
 #define PR_COUNT(field, lanes) ((void)0)
 #define PR_COUNT_WANT(lanes) ((void)0)
 #define PR_COUNTERS_BEGIN (void)0
-#endif
-
-/* Shadow rays' shafts (kernels/bvh.cl, pr_shaft): the any-hit walks take
- * the shaft of their rays, or 0 for rays without one. */
-#if PR_SHADOW_SHAFTS
-struct pr_shaft;
-#define PR_SHAFT_PARAM , const struct pr_shaft* shaft
-#define PR_SHAFT_ARG , shaft
-#else
-#define PR_SHAFT_PARAM
-#define PR_SHAFT_ARG
 #endif
 
 typedef struct {

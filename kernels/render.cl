@@ -213,14 +213,16 @@ typedef struct {
     int prim, active;
 } pr_lane_input;
 
-/* The shading inputs of the packet of hits[first ...], and its colour
- * before the lights (emission and ambient; the background where nothing
- * was hit); the passes' values of its pixels stored as it goes. */
-PR_INLINE void pr_gather_packet(const pr_scene* scene, __global const pr_frame* frame,
-                                __global const pr_hit* hits, int first_pixel, int first,
-                                int count, int sample, pr_shading* shading, pr_vec* color
-                                PR_PASS_SUMS_PARAM PR_PASS_IDS_PARAM)
+PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
+                       __global const pr_hit *restrict hits, __global real4 *restrict accum,
+                       __global int *restrict shadow_rays PR_PASS_SUMS_PARAM PR_PASS_IDS_PARAM
+                       PR_COUNTERS_OUT)
 {
+    const int first = get_global_id(0) * PR_LANES;
+    if (first >= count)
+        return;
+    const pr_scene scene = PR_MAKE_SCENE;
+
     /* Gather each lane's surface and material; lanes that hit nothing take
      * the background (no ambient, no emission) and a harmless dummy surface.
      * In two loops: the per-lane work in a rolled loop into private memory
@@ -254,8 +256,8 @@ PR_INLINE void pr_gather_packet(const pr_scene* scene, __global const pr_frame* 
         } else {
             const int2 pixel = pr_tile_pixel(frame, corner, at + lane);
             const pr_ray ray = pr_primary_ray(frame, pixel.x, pixel.y, sample);
-            const pr_surface s = pr_surface_at(scene, ray, hit);
-            const pr_material_values m = pr_material_at(scene, scene->materials + s.material, &s);
+            const pr_surface s = pr_surface_at(&scene, ray, hit);
+            const pr_material_values m = pr_material_at(&scene, scene.materials + s.material, &s);
             const real3 kd = m.kd;
             o->color = m.ke + frame->ambient.xyz * m.ka;
             o->p = s.p;
@@ -307,45 +309,15 @@ PR_INLINE void pr_gather_packet(const pr_scene* scene, __global const pr_frame* 
         prim.s[lane] = o.prim;
         active.s[lane] = o.active;
     }
+
+    pr_vec color = {cr.v, cg.v, cb.v};
     const pr_shading s = {{px.v, py.v, pz.v}, {qx.v, qy.v, qz.v}, {nx.v, ny.v, nz.v},
                           {gx.v, gy.v, gz.v},
                           {vx.v, vy.v, vz.v}, {sx.v, sy.v, sz.v}, radius.v, {kdr.v, kdg.v, kdb.v},
                           {ksr.v, ksg.v, ksb.v}, shininess.v, prim.v, active.v};
-    const pr_vec c = {cr.v, cg.v, cb.v};
-    *shading = s;
-    *color = c;
-}
-
-/* A work-item shades PR_SHADE_PACKETS packets: with shadow tiles, the
- * packets of one primary-ray tile, whose shadow rays toward each light walk
- * the tree together (bvh.cl, pr_bvh_tile_any); else one. */
-PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int sample,
-                       __global const pr_hit *restrict hits, __global real4 *restrict accum,
-                       __global int *restrict shadow_rays PR_PASS_SUMS_PARAM PR_PASS_IDS_PARAM
-                       PR_COUNTERS_OUT)
-{
-    const int first = get_global_id(0) * PR_LANES * PR_SHADE_PACKETS;
-    if (first >= count)
-        return;
-    const pr_scene scene = PR_MAKE_SCENE;
-    pr_shading s[PR_SHADE_PACKETS];
-    pr_vec color[PR_SHADE_PACKETS];
-    bool any = false;
-    for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-        pr_gather_packet(&scene, frame, hits, first_pixel, first + p * PR_LANES, count, sample,
-                         s + p, color + p
-#if PR_PASS_SUMS
-                         , pass_sums
-#endif
-#if PR_PASS_IDS
-                         , pass_ids
-#endif
-                         );
-        any |= pr_any(s[p].active);
-    }
     int traced = 0;
-    if (any)
-        pr_add_lights(&scene, s, color, &traced
+    if (pr_any(s.active))
+        pr_add_lights(&scene, &s, &color, &traced
 #if PR_COUNTERS
                       , counters_out + 4 * scene.n_lights * (sample * count + first), count - first
 #endif
@@ -353,13 +325,12 @@ PR_PACKET_KERNEL void pr_shade(PR_SCENE_PARAMS, int first_pixel, int count, int 
     if (traced)
         atomic_add(shadow_rays + sample, traced);  /* one counter per sample pass */
 
-    for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-        const int at = first + p * PR_LANES;
-        const pr_lanes cr = {color[p].x}, cg = {color[p].y}, cb = {color[p].z};
-        for (int lane = 0; lane < PR_LANES && at + lane < count; ++lane) {
-            const real4 previous = sample == 0 ? (real4)((real)0) : accum[at + lane];
-            accum[at + lane] = previous + (real4)(cr.s[lane], cg.s[lane], cb.s[lane], (real)0);
-        }
+    cr.v = color.x;
+    cg.v = color.y;
+    cb.v = color.z;
+    for (int lane = 0; lane < PR_LANES && first + lane < count; ++lane) {
+        const real4 previous = sample == 0 ? (real4)((real)0) : accum[first + lane];
+        accum[first + lane] = previous + (real4)(cr.s[lane], cg.s[lane], cb.s[lane], (real)0);
     }
 }
 
@@ -410,11 +381,8 @@ PR_PACKET_KERNEL void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global cons
     }
     const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
     PR_COUNTERS_BEGIN;
-#if PR_SHADOW_SHAFTS
-    const struct pr_shaft* shaft = 0;  /* arbitrary rays share no light */
-#endif
     const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1
-                                              PR_SHAFT_ARG PR_COUNTERS_ARG)};
+                                              PR_COUNTERS_ARG)};
 #if PR_COUNTERS
     pr_store_counters(counters, (maskN)-1, count - first, counters_out + 4 * first, 1);
 #endif

@@ -408,106 +408,7 @@ typedef struct {
     maskN active;             /* lanes with a hit to shade */
 } pr_shading;
 
-/* One packet's view of a light: the unit directions toward it, the
- * distance to it (PR_FAR for a directional light), spot_i * fat_i, N.L,
- * and the lanes it lights before shadows (a hit, N.L > 0, inside a
- * spot's cone); whether any lane is lit. */
-typedef struct {
-    pr_vec l;
-    realN dist, factor, ndotl;
-    maskN lit;
-} pr_light_lanes;
-
-PR_INLINE bool pr_light_at(__global const pr_light* light, const pr_shading* s,
-                           pr_light_lanes* out)
-{
-    pr_vec l;
-    realN dist = (realN)PR_FAR;
-    realN factor = (realN)1;
-    maskN lit = s->active;
-    out->lit = lit;
-    if (!pr_any(lit))
-        return false;
-#if PR_HAS_DIRECTIONAL
-    if (light->kind == PR_LIGHT_DIRECTIONAL) {
-        l.x = (realN)-light->direction.x;
-        l.y = (realN)-light->direction.y;
-        l.z = (realN)-light->direction.z;
-    } else
-#endif
-    {
-        pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
-        realN dd = pr_vdot(to_light, to_light);
-        realN up = (realN)1;  /* the power of two to_light was scaled down by */
-        if (!pr_all(((dd >= (realN)PR_SQUARE_MIN) & (dd <= (realN)PR_SQUARE_MAX)) | pr_not(lit))) {
-            /* a distance whose square under- or overflows: see common.h */
-            const realN big = pr_vmax(pr_vmax(pr_vabs(to_light.x), pr_vabs(to_light.y)),
-                                      pr_vabs(to_light.z));
-            realN down;
-            pr_pow2_lanes(big, &down, &up);
-            to_light.x *= down;
-            to_light.y *= down;
-            to_light.z *= down;
-            dd = pr_vdot(to_light, to_light);
-        }
-        const realN len = sqrt(dd);
-        dist = len * up;
-        lit &= len > (realN)0;  /* a light on the surface point has no direction */
-        const realN inv = (realN)1 / pr_select((realN)1, len, lit);
-        l.x = to_light.x * inv;
-        l.y = to_light.y * inv;
-        l.z = to_light.z * inv;
-        /* fat = min(1, 1/(c + l d + q d^2)), with 1/0 read as infinity:
-         * written without inf, which fast math may not honour. */
-        const real4 att = light->attenuation;
-        const realN denom = (realN)att.x + ((realN)att.y + (realN)att.z * dist) * dist;
-        factor = pr_select((realN)1, (realN)1 / pr_select((realN)1, denom, denom > (realN)1),
-                           denom > (realN)1);
-#if PR_HAS_SPOT
-        if (light->kind == PR_LIGHT_SPOT) {
-            const realN cos_angle = -pr_vdot_u(l, light->direction.xyz);
-            const maskN inside = cos_angle > (realN)light->spot.x;
-            lit &= inside;
-            factor *= pr_power(pr_select((realN)1, cos_angle, inside), (realN)light->spot.y);
-        }
-#endif
-    }
-    const realN ndotl = pr_vdot(s->n, l);
-    lit &= ndotl > (realN)0;  /* no diffuse, and lum = 0 gates the specular */
-#if PR_SHADOWS && PR_HAS_SPHERES
-    /* Seen from inside, a sphere shadows itself: the ray toward the light
-     * crosses it again after the chord -2 r (Ng.L) (Ng outward), so a
-     * light beyond that is outside the sphere and blocked. Decided in
-     * closed form, not by re-intersecting the surface the ray leaves. */
-    const realN ngdotl = pr_vdot(s->ng, l);
-    lit &= pr_not((ngdotl < (realN)0) & (s->radius > (realN)0) &
-                  (dist > (realN)-2 * s->radius * ngdotl));
-#endif
-    out->l = l;
-    out->dist = dist;
-    out->factor = factor;
-    out->ndotl = ndotl;
-    out->lit = lit;
-    return pr_any(lit);
-}
-
-#if PR_SHADOWS
-/* The shadow rays of a packet's lit lanes: from the surface, moved off it
- * toward the light's side of the geometric normal, toward the light. */
-PR_INLINE pr_rays pr_shadow_rays(const pr_shading* s, const pr_light_lanes* ll)
-{
-    const maskN flip = pr_vdot(s->ng, ll->l) < (realN)0;
-    const pr_vec side = {pr_select(s->ng.x, -s->ng.x, flip), pr_select(s->ng.y, -s->ng.y, flip),
-                         pr_select(s->ng.z, -s->ng.z, flip)};
-    pr_rays shadow;
-    shadow.o = pr_offset_origin(s->ps, side, s->scale);
-    shadow.d = ll->l;
-    return shadow;
-}
-#endif
-
-/* Adds every light's term of the contract to the colours of the
- * PR_SHADE_PACKETS packets s[]:
+/* Adds every light's term of the contract to `color`:
  *   sum_i S_i * spot_i * fat_i * Isource_i * [kd max(L.N, 0) + lum_i ks spec_i]
  * and the number of shadow rays traced to *shadow_rays. */
 PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec* color,
@@ -515,71 +416,104 @@ PR_INLINE void pr_add_lights(const pr_scene* scene, const pr_shading* s, pr_vec*
 {
     for (int i = 0; i < scene->n_lights; ++i) {
         __global const pr_light* light = scene->lights + i;
-#if !PR_HAS_DIRECTIONAL
-        if (light->kind == PR_LIGHT_DIRECTIONAL)
-            continue;  /* this build has no directional code */
-#endif
-#if !PR_HAS_SPOT
-        if (light->kind == PR_LIGHT_SPOT)
+        pr_vec l;
+        realN dist = (realN)PR_FAR;
+        realN factor = (realN)1;  /* spot_i * fat_i */
+        maskN lit = s->active;
+
+        if (light->kind == PR_LIGHT_DIRECTIONAL) {
+#if PR_HAS_DIRECTIONAL
+            l.x = (realN)-light->direction.x;
+            l.y = (realN)-light->direction.y;
+            l.z = (realN)-light->direction.z;
+#else
             continue;
+#endif
+        } else {
+#if !PR_HAS_SPOT
+            if (light->kind == PR_LIGHT_SPOT)
+                continue;  /* this build has no spot code */
 #endif
 #if !PR_HAS_POINT
-        if (light->kind == PR_LIGHT_POINT)
-            continue;
+            if (light->kind == PR_LIGHT_POINT)
+                continue;
 #endif
-        pr_light_lanes ll[PR_SHADE_PACKETS];
-        bool any = false;
-        for (int p = 0; p < PR_SHADE_PACKETS; ++p)
-            any |= pr_light_at(light, s + p, ll + p);
-        if (!any)
+            pr_vec to_light = pr_vfrom(light->position.xyz, s->p);
+            realN dd = pr_vdot(to_light, to_light);
+            realN up = (realN)1;  /* the power of two to_light was scaled down by */
+            if (!pr_all(((dd >= (realN)PR_SQUARE_MIN) & (dd <= (realN)PR_SQUARE_MAX)) | pr_not(lit))) {
+                /* a distance whose square under- or overflows: see common.h */
+                const realN big = pr_vmax(pr_vmax(pr_vabs(to_light.x), pr_vabs(to_light.y)),
+                                          pr_vabs(to_light.z));
+                realN down;
+                pr_pow2_lanes(big, &down, &up);
+                to_light.x *= down;
+                to_light.y *= down;
+                to_light.z *= down;
+                dd = pr_vdot(to_light, to_light);
+            }
+            const realN len = sqrt(dd);
+            dist = len * up;
+            lit &= len > (realN)0;  /* a light on the surface point has no direction */
+            const realN inv = (realN)1 / pr_select((realN)1, len, lit);
+            l.x = to_light.x * inv;
+            l.y = to_light.y * inv;
+            l.z = to_light.z * inv;
+            /* fat = min(1, 1/(c + l d + q d^2)), with 1/0 read as infinity:
+             * written without inf, which fast math may not honour. */
+            const real4 att = light->attenuation;
+            const realN denom = (realN)att.x + ((realN)att.y + (realN)att.z * dist) * dist;
+            factor = pr_select((realN)1, (realN)1 / pr_select((realN)1, denom, denom > (realN)1),
+                            denom > (realN)1);
+#if PR_HAS_SPOT
+            if (light->kind == PR_LIGHT_SPOT) {
+                const realN cos_angle = -pr_vdot_u(l, light->direction.xyz);
+                const maskN inside = cos_angle > (realN)light->spot.x;
+                lit &= inside;
+                factor *= pr_power(pr_select((realN)1, cos_angle, inside), (realN)light->spot.y);
+            }
+#endif
+        }
+
+        const realN ndotl = pr_vdot(s->n, l);
+        lit &= ndotl > (realN)0;  /* no diffuse, and lum = 0 gates the specular */
+        if (!pr_any(lit))
             continue;
+
 #if PR_SHADOWS
-        pr_rays shadow[PR_SHADE_PACKETS];
-        for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-            shadow[p] = pr_shadow_rays(s + p, ll + p);
-            *shadow_rays += pr_count(ll[p].lit);
-        }
-#if PR_SHADE_PACKETS > 1
-        maskN lit[PR_SHADE_PACKETS], prim[PR_SHADE_PACKETS];
-        realN dist[PR_SHADE_PACKETS];
-        for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-            lit[p] = ll[p].lit;
-            prim[p] = s[p].prim;
-            dist[p] = ll[p].dist;
-        }
-        pr_any_hit_tile(scene, shadow, dist, prim, lit, light);
-        for (int p = 0; p < PR_SHADE_PACKETS; ++p)
-            ll[p].lit = lit[p];
-#else
-#if PR_SHADOW_SHAFTS
-        pr_shaft packet_shaft;
-        const maskN unlit = pr_not(ll[0].lit);
-        pr_shaft_of_rays(&packet_shaft, scene, shadow, &unlit, 1, light);
-        const struct pr_shaft* shaft = &packet_shaft;
+        const realN ngdotl = pr_vdot(s->ng, l);
+        const maskN flip = ngdotl < (realN)0;
+#if PR_HAS_SPHERES
+        /* Seen from inside, a sphere shadows itself: the ray toward the light
+         * crosses it again after the chord -2 r (Ng.L) (Ng outward), so a
+         * light beyond that is outside the sphere and blocked. Decided in
+         * closed form, not by re-intersecting the surface the ray leaves. */
+        lit &= pr_not(flip & (s->radius > (realN)0) & (dist > (realN)-2 * s->radius * ngdotl));
+        if (!pr_any(lit))
+            continue;
 #endif
+        const pr_vec side = {pr_select(s->ng.x, -s->ng.x, flip), pr_select(s->ng.y, -s->ng.y, flip),
+                             pr_select(s->ng.z, -s->ng.z, flip)};
+        *shadow_rays += pr_count(lit);
+        pr_rays shadow;
+        shadow.o = pr_offset_origin(s->ps, side, s->scale);
+        shadow.d = l;
         PR_COUNTERS_BEGIN;
 #if PR_COUNTERS
-        const maskN traced = ll[0].lit;
+        const maskN traced = lit;
 #endif
-        if (pr_any(ll[0].lit))
-            ll[0].lit &= pr_not(pr_any_hit(scene, shadow, ll[0].dist, s->prim, ll[0].lit
-                                           PR_SHAFT_ARG PR_COUNTERS_ARG));
+        lit &= pr_not(pr_any_hit(scene, &shadow, dist, s->prim, lit PR_COUNTERS_ARG));
 #if PR_COUNTERS
         pr_store_counters(counters, traced, counters_left, counters_out + 4 * i, scene->n_lights);
 #endif
+        if (!pr_any(lit))
+            continue;
 #endif
-#endif
-        for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-            const maskN lit = ll[p].lit;
-            if (!pr_any(lit))
-                continue;
-            const realN spec = pr_specular(s[p].n, ll[p].l, s[p].v, ll[p].ndotl, s[p].shininess);
-            const realN w = pr_select((realN)0, ll[p].factor, lit);
-            const realN ndotl = ll[p].ndotl;
-            color[p].x += w * (realN)light->intensity.x * (s[p].kd.x * ndotl + s[p].ks.x * spec);
-            color[p].y += w * (realN)light->intensity.y * (s[p].kd.y * ndotl + s[p].ks.y * spec);
-            color[p].z += w * (realN)light->intensity.z * (s[p].kd.z * ndotl + s[p].ks.z * spec);
-        }
+        const realN spec = pr_specular(s->n, l, s->v, ndotl, s->shininess);
+        const realN w = pr_select((realN)0, factor, lit);
+        color->x += w * (realN)light->intensity.x * (s->kd.x * ndotl + s->ks.x * spec);
+        color->y += w * (realN)light->intensity.y * (s->kd.y * ndotl + s->ks.y * spec);
+        color->z += w * (realN)light->intensity.z * (s->kd.z * ndotl + s->ks.z * spec);
     }
 }
 

@@ -65,11 +65,15 @@ PR_INLINE void pr_nearest_hits_tile(const pr_scene* scene, const pr_rays* rays, 
 }
 #endif
 
-/* `blocked` with the lanes blocked by a primitive outside the tree (other
- * than their `skip`; see pr_any_hit). */
-PR_INLINE maskN pr_any_untreed(const pr_scene* scene, const pr_rays* rays, realN tmax,
-                               maskN skip, maskN blocked PR_COUNTERS_PARAM)
+/* Per lane, whether anything lies on the ray within (0, tmax), ignoring
+ * the lane's primitive `skip` (the surface the ray leaves: a plane or
+ * triangle cannot shadow a point of itself, nor a sphere from outside; a
+ * sphere seen from inside, which can, is decided by the caller). Lanes
+ * outside `active` count as blocked; the search stops once every lane is. */
+PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
+                           maskN active PR_COUNTERS_PARAM)
 {
+    maskN blocked = pr_not(active);
 #if PR_HAS_SPHERES && !PR_HAS_BVH
     for (int i = 0; i < scene->n_spheres; ++i) {
         PR_COUNT(spheres, pr_not(blocked));
@@ -87,23 +91,9 @@ PR_INLINE maskN pr_any_untreed(const pr_scene* scene, const pr_rays* rays, realN
             return blocked;
     }
 #endif
-    return blocked;
-}
-
-/* Per lane, whether anything lies on the ray within (0, tmax), ignoring
- * the lane's primitive `skip` (the surface the ray leaves: a plane or
- * triangle cannot shadow a point of itself, nor a sphere from outside; a
- * sphere seen from inside, which can, is decided by the caller). Lanes
- * outside `active` count as blocked; the search stops once every lane is. */
-PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tmax, maskN skip,
-                           maskN active PR_SHAFT_PARAM PR_COUNTERS_PARAM)
-{
-    maskN blocked = pr_any_untreed(scene, rays, tmax, skip, pr_not(active) PR_COUNTERS_ARG);
-    if (pr_all(blocked))
-        return blocked;
 #if PR_HAS_BVH
     const pr_tri_rays tr = pr_triangle_setup(rays);
-    blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked PR_SHAFT_ARG PR_COUNTERS_ARG);
+    blocked = pr_bvh_any(scene, rays, &tr, tmax, skip, blocked PR_COUNTERS_ARG);
 #elif PR_HAS_TRIANGLES
     const pr_tri_rays tr = pr_triangle_setup(rays);
     PR_COUNT_WANT((maskN)-1);
@@ -115,38 +105,5 @@ PR_INLINE maskN pr_any_hit(const pr_scene* scene, const pr_rays* rays, realN tma
 #endif
     return blocked;
 }
-
-#if !PR_RAYS && PR_SHADE_PACKETS > 1
-#if !PR_HAS_BVH
-#error "shadow tiles walk the tree (the host builds them only with one)"
-#endif
-/* The shadow rays of a tile's packets toward `light`, rays[p] within
- * (0, tmax[p]): lit[p] loses the lanes something blocks (pr_any_hit's
- * rule, each packet's answer the same), the tree walked by the whole tile. */
-PR_INLINE void pr_any_hit_tile(const pr_scene* scene, const pr_rays* rays, const realN* tmax,
-                               const maskN* skip, maskN* lit, __global const pr_light* light)
-{
-    maskN blocked[PR_SHADE_PACKETS];
-    pr_tri_rays tr[PR_SHADE_PACKETS];
-    uint live = 0u;
-    for (int p = 0; p < PR_SHADE_PACKETS; ++p) {
-        blocked[p] = pr_any_untreed(scene, rays + p, tmax[p], skip[p], pr_not(lit[p]));
-        if (!pr_all(blocked[p])) {
-            live |= 1u << p;
-            tr[p] = pr_triangle_setup(rays + p);
-        }
-    }
-    if (live) {
-#if PR_SHADOW_SHAFTS
-        pr_shaft tile_shaft;
-        pr_shaft_of_rays(&tile_shaft, scene, rays, blocked, PR_SHADE_PACKETS, light);
-        const struct pr_shaft* shaft = &tile_shaft;
-#endif
-        pr_bvh_tile_any(scene, rays, tr, tmax, skip, blocked, live PR_SHAFT_ARG);
-    }
-    for (int p = 0; p < PR_SHADE_PACKETS; ++p)
-        lit[p] &= pr_not(blocked[p]);
-}
-#endif
 
 #endif

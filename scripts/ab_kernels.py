@@ -4,11 +4,10 @@
     python scripts/ab_kernels.py --b= --b-lanes 8 SCENE...
     python scripts/ab_kernels.py --b= --b-tile-width 8 SCENE...
     python scripts/ab_kernels.py --b= --a-tile-packets 1 --a-packet-bound off SCENE...
-    python scripts/ab_kernels.py --b= --a-shadow-tiles off --a-shadow-shafts off SCENE...
     python scripts/ab_kernels.py --b=-DPR_RAY_STACKED=1 --kernels rays --device 0:0 SCENE...
 
-A is the build the scene needs (with --a-tile-packets, --a-packet-bound,
---a-shadow-shafts and --a-shadow-tiles, another walk of the tree); B is the same Features with the given -D
+A is the build the scene needs (with --a-tile-packets and --a-packet-bound,
+another walk of the tree); B is the same Features with the given -D
 options added (Features.extra_defines, for code an experiment switches in
 the kernels) and, with --b-lanes / --b-tile-width, packets of that many rays
 or tiles of that width (--b-tile-packets, --b-packet-bound: B's walk).
@@ -55,11 +54,6 @@ def main() -> None:
         parser.add_argument(f"--{side}-packet-bound", choices=("on", "off"),
                             help=f"the packets' bound in {side.upper()} (off: every box "
                                  "tested lane by lane)")
-        parser.add_argument(f"--{side}-shadow-shafts", choices=("on", "off"),
-                            help=f"shadow rays culled by their shaft in {side.upper()}")
-        parser.add_argument(f"--{side}-shadow-tiles", choices=("on", "off"),
-                            help=f"a tile's shadow rays walking the tree together in "
-                                 f"{side.upper()} (off: a packet at a time)")
     parser.add_argument("--runs", type=int, default=15)
     parser.add_argument("--device", help="a --device spec (default: as render chooses)")
     parser.add_argument("--kernels", choices=("packets", "rays"),
@@ -72,12 +66,11 @@ def main() -> None:
     for path in args.scenes:
         scene = load_scene(path).at_frame(1)
         own = renderer.resolve(features_for(scene))
-        a, b = (dataclasses.replace(
-                    own, tile_packets=getattr(args, f"{side}_tile_packets") or own.tile_packets,
-                    **{name: getattr(own, name) if getattr(args, f"{side}_{name}") is None
-                       else getattr(args, f"{side}_{name}") == "on"
-                       for name in ("packet_bound", "shadow_shafts", "shadow_tiles")})
-                for side in ("a", "b"))
+        a, b = (dataclasses.replace(own, tile_packets=packets or own.tile_packets,
+                                    packet_bound=own.packet_bound if bound is None
+                                    else bound == "on")
+                for packets, bound in ((args.a_tile_packets, args.a_packet_bound),
+                                       (args.b_tile_packets, args.b_packet_bound)))
         b = dataclasses.replace(b, extra_defines=parse_defines(args.defines),
                                 lanes=args.b_lanes or a.lanes,
                                 tile_width=args.b_tile_width or a.tile_width)

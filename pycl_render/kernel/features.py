@@ -28,7 +28,6 @@ BVH_MIN_PRIMITIVES = 8
 # fewer is one node, whose boxes the bound culls no cheaper than the lanes'
 # own tests (docs/performance.md, "Tiles of primary rays").
 BOUND_MIN_PRIMITIVES = 65
-import os; EXP = bool(os.environ.get("PR_EXP"))
 
 PACKET_LANES = (8, 16)
 # The most packets a primary-ray tile may hold (one bit each of the tile
@@ -110,15 +109,6 @@ class Features:
     # packet's rays first (kernels/bvh.cl): PR_PACKET_BOUND, on the packets
     # path in builds that count nothing (counts are each ray's own boxes).
     packet_bound: bool = True
-    # Shadow rays toward a light cull the tree by their shaft (the box of
-    # their origins joined to the light; kernels/bvh.cl, pr_shaft) besides
-    # the packet's bound: PR_SHADOW_SHAFTS, where the bound is on and there
-    # is a tree.
-    shadow_shafts: bool = True
-    # A pr_shade work-item shades a whole primary-ray tile, and the tile's
-    # shadow rays toward each light walk the tree together
-    # (PR_SHADE_PACKETS = primary_packets; see shade_packets).
-    shadow_tiles: bool = True
     # Further -D NAME=VALUE options, for experiments that switch code in the
     # kernels (scripts/ab_kernels.py); they may not set a name set above.
     extra_defines: tuple[tuple[str, str], ...] = ()
@@ -174,12 +164,6 @@ class Features:
         return self.tile_packets
 
     @property
-    def shade_packets(self) -> int:
-        """Packets one pr_shade work-item shades: a primary-ray tile's with
-        shadow tiles and shadows, else 1."""
-        return self.primary_packets if self.shadow_tiles and self.shadows else 1
-
-    @property
     def primary_rays(self) -> int:
         """Rays one pr_trace_primary or pr_trace_rays work-item traces
         (lanes resolved)."""
@@ -204,11 +188,6 @@ class Features:
             return "wide"
         return "wide_quantised" if self.ray_bvh == "wide8" else "binary"
 
-    @property
-    def _bound(self) -> bool:
-        """Whether the build has the packets' bound (PR_PACKET_BOUND)."""
-        return self.packet_bound and self.kernels != "rays" and (not self.counters or EXP)
-
     def _own_defines(self) -> dict[str, str]:
         real = "" if self.precision == "fp64" else "f"  # C literal suffix of a `real`
 
@@ -231,8 +210,7 @@ class Features:
             "PR_COUNTERS": self.counters,
             "PR_HAS_TEXTURES": self.textures,
             "PR_RAY_WIDE": self.tree_layout == "wide_quantised",
-            "PR_PACKET_BOUND": self._bound,
-            "PR_SHADOW_SHAFTS": self.shadow_shafts and self._bound and self.bvh and self.shadows,
+            "PR_PACKET_BOUND": self.packet_bound and self.kernels != "rays" and not self.counters,
             **{f"PR_MAP_{slot.upper()}": slot in self.maps for slot in OTHER_MAPS},
             "PR_TEXTURE_TRANSFORM": self.texture_transform,
             "PR_VERTEX_COLOURS": self.vertex_colours,
@@ -246,7 +224,6 @@ class Features:
             "PR_TILE_W": str(self.tile_width),
             "PR_TILE_PIXELS": str(self.tile_pixels),
             "PR_TILE_PACKETS": str(self.primary_packets),
-            "PR_SHADE_PACKETS": str(self.shade_packets),
             "PR_BVH_STACK": str(constants.BVH_STACK),
             "PR_RAY_LEVELS": str(constants.RAY_LEVELS),
             "PR_LEAF_COUNT_BITS": str(constants.LEAF_COUNT_BITS),
@@ -280,7 +257,7 @@ class Features:
         tree (the packets' bound and tiles, as Features() has them); textures
         and passes stay as the scene needs them."""
         kinds = ("spheres", "planes", "triangles", "smooth", "point", "spot", "directional", "bvh",
-                 "packet_bound", "shadow_shafts")
+                 "packet_bound")
         return dataclasses.replace(self, **dict.fromkeys(kinds, True),
                                    tile_packets=constants.TILE_PACKETS)
 
@@ -326,7 +303,6 @@ def features_for(scene: Scene) -> Features:
         ray_bvh=r.ray_bvh,
         bvh=bounded >= BVH_MIN_PRIMITIVES,
         packet_bound=bounded >= BOUND_MIN_PRIMITIVES,
-        shadow_shafts=bounded >= BOUND_MIN_PRIMITIVES,
         tile_packets=constants.TILE_PACKETS if bounded >= BOUND_MIN_PRIMITIVES else 1,
         textures="diffuse" in slots,
         maps=tuple(slot for slot in OTHER_MAPS if slot in slots),

@@ -143,7 +143,7 @@ class Frame:
         if tally is not None:
             tally.clear(recorder)
         local_size = self.session.local_size
-        size = global_size(count, self.features.lanes * self.features.shade_packets, local_size)
+        size = global_size(count, self.features.lanes, local_size)
         trace_size = global_size(count, self.features.primary_rays, local_size)
         local = (local_size,) if local_size else None
         launched = []
