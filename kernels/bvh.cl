@@ -301,87 +301,16 @@ PR_INLINE void pr_tile_slab(float8 lo, float8 hi, pr_tile_axis a,
 
 /* Per child of the node, whether some ray of the tile may meet its box
  * within (0, tmax) (tmax: the tile's greatest). */
-#if PR_RAY_WIDE
-/* The node's eight decoded bounds of one field, as pr_node_bound decodes each. */
-#define pr_node_bounds8(node, field, origin, step) \
-    ((float8)((node)->origin) + convert_float8((node)->field) * (float8)(step))
-
-PR_INLINE mask8_t pr_tile_children(__global const pr_node8q* n, const pr_tile_axis* axes,
-                                   real tmax)
-{
-    const uint e = n->exponents;
-    const float sx = pr_grid_step(e, 0), sy = pr_grid_step(e, 8), sz = pr_grid_step(e, 16);
-    real8_t x0, x1, y0, y1, z0, z1;
-    pr_tile_slab(pr_node_bounds8(n, lo_x, origin_x, sx), pr_node_bounds8(n, hi_x, origin_x, sx),
-                 axes[0], &x0, &x1);
-    pr_tile_slab(pr_node_bounds8(n, lo_y, origin_y, sy), pr_node_bounds8(n, hi_y, origin_y, sy),
-                 axes[1], &y0, &y1);
-    pr_tile_slab(pr_node_bounds8(n, lo_z, origin_z, sz), pr_node_bounds8(n, hi_z, origin_z, sz),
-                 axes[2], &z0, &z1);
-#else
 PR_INLINE mask8_t pr_tile_children(__global const pr_node8* n, const pr_tile_axis* axes, real tmax)
 {
     real8_t x0, x1, y0, y1, z0, z1;
     pr_tile_slab(n->lo_x, n->hi_x, axes[0], &x0, &x1);
     pr_tile_slab(n->lo_y, n->hi_y, axes[1], &y0, &y1);
     pr_tile_slab(n->lo_z, n->hi_z, axes[2], &z0, &z1);
-#endif
     const real8_t t_in = pr_max8(pr_max8(x0, y0), pr_max8(z0, (real8_t)0));
     const real8_t t_out = pr_min8(pr_min8(x1, y1), pr_min8(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
     return t_in <= t_out * (real)PR_TILE_SLACK;
 }
-
-#if PR_RAY_WIDE
-/* The packets' walks decode a quantised node's boxes once (pr_node8's
- * floats, each as pr_node_bound decodes it) and test them from there. */
-typedef struct {
-    float8 lo_x, hi_x, lo_y, hi_y, lo_z, hi_z;
-} pr_node_boxes;
-
-PR_INLINE pr_node_boxes pr_node_decode(__global const pr_node8q* n)
-{
-    const uint e = n->exponents;
-    const float sx = pr_grid_step(e, 0), sy = pr_grid_step(e, 8), sz = pr_grid_step(e, 16);
-    pr_node_boxes b;
-    b.lo_x = pr_node_bounds8(n, lo_x, origin_x, sx);
-    b.hi_x = pr_node_bounds8(n, hi_x, origin_x, sx);
-    b.lo_y = pr_node_bounds8(n, lo_y, origin_y, sy);
-    b.hi_y = pr_node_bounds8(n, hi_y, origin_y, sy);
-    b.lo_z = pr_node_bounds8(n, lo_z, origin_z, sz);
-    b.hi_z = pr_node_bounds8(n, hi_z, origin_z, sz);
-    return b;
-}
-
-#define pr_box_float(b, field, k) (((const float*)&(b)->field)[k])
-
-PR_INLINE maskN pr_child_hit_boxes(const pr_node_boxes* b, int k, const pr_rays* rays,
-                                   const pr_box_rays* br, realN tmax, realN* near)
-{
-    return pr_box_hit(pr_box_float(b, lo_x, k), pr_box_float(b, hi_x, k),
-                      pr_box_float(b, lo_y, k), pr_box_float(b, hi_y, k),
-                      pr_box_float(b, lo_z, k), pr_box_float(b, hi_z, k), rays, br,
-                      tmax, near);
-}
-
-PR_INLINE mask8_t pr_tile_children_boxes(const pr_node_boxes* b, const pr_tile_axis* axes,
-                                         real tmax)
-{
-    real8_t x0, x1, y0, y1, z0, z1;
-    pr_tile_slab(b->lo_x, b->hi_x, axes[0], &x0, &x1);
-    pr_tile_slab(b->lo_y, b->hi_y, axes[1], &y0, &y1);
-    pr_tile_slab(b->lo_z, b->hi_z, axes[2], &z0, &z1);
-    const real8_t t_in = pr_max8(pr_max8(x0, y0), pr_max8(z0, (real8_t)0));
-    const real8_t t_out = pr_min8(pr_min8(x1, y1), pr_min8(z1, (real8_t)tmax)) * (real)PR_BOX_GROW;
-    return t_in <= t_out * (real)PR_TILE_SLACK;
-}
-#define PR_NODE_DECODE(n) const pr_node_boxes nb = pr_node_decode(n)
-#define PR_CHILD_HIT(n, ...) pr_child_hit_boxes(&nb, __VA_ARGS__)
-#define PR_TILE_CHILDREN(n, ...) pr_tile_children_boxes(&nb, __VA_ARGS__)
-#else
-#define PR_NODE_DECODE(n) (void)0
-#define PR_CHILD_HIT(n, ...) pr_child_hit(n, __VA_ARGS__)
-#define PR_TILE_CHILDREN(n, ...) pr_tile_children(n, __VA_ARGS__)
-#endif
 
 #endif
 
@@ -405,11 +334,10 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
     int node = 0;
     for (;;) {
         __global const pr_bvh_node* n = scene->bvh_nodes + node;
-        PR_NODE_DECODE(n);
         const int base = top;
         PR_COUNT(nodes, want);
 #if PR_PACKET_BOUND
-        union { mask8_t v; mask_t s[8]; } survive = {PR_TILE_CHILDREN(n, axes, pr_hmax(hit->t))};
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, pr_hmax(hit->t))};
 #endif
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
@@ -421,7 +349,7 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
 #endif
             realN near;
             PR_COUNT(boxes, want);
-            const maskN m = PR_CHILD_HIT(n, k, rays, &br, hit->t, &near);
+            const maskN m = pr_child_hit(n, k, rays, &br, hit->t, &near);
             if (!pr_any(m))
                 continue;
             if (c < 0) {  /* leaves at once (measured faster than ordering them too) */
@@ -473,10 +401,9 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
     int node = 0;
     for (;;) {
         __global const pr_bvh_node* n = scene->bvh_nodes + node;
-        PR_NODE_DECODE(n);
         PR_COUNT(nodes, want & pr_not(blocked));
 #if PR_PACKET_BOUND
-        union { mask8_t v; mask_t s[8]; } survive = {PR_TILE_CHILDREN(n, axes, bound_tmax)};
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, bound_tmax)};
 #endif
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
@@ -492,21 +419,12 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
              * and its test stay in mask registers (measured faster, the same
              * lanes: docs/performance.md, "Kernel ideas measured against the
              * frame"). */
-            const maskN m = PR_CHILD_HIT(n, k, rays, &br, tmax, &near) & (blocked == (maskN)0);
+            const maskN m = pr_child_hit(n, k, rays, &br, tmax, &near) & (blocked == (maskN)0);
             if (!pr_any(m))
                 continue;
             if (c > 0) {
 #if PR_COUNTERS
                 stack_want[top] = m & want;
-#endif
-#ifdef PR_EXP_PREFETCH
-                {
-                    __global const char* a = (__global const char*)(scene->bvh_nodes + c);
-                    __builtin_prefetch(a);
-                    __builtin_prefetch(a + 64);
-                    __builtin_prefetch(a + 128);
-                    __builtin_prefetch(a + 192);
-                }
 #endif
                 stack_node[top++] = c;
                 continue;
@@ -571,8 +489,7 @@ PR_INLINE void pr_bvh_tile_nearest(const pr_scene* scene, const pr_rays* rays,
     uint active = (1u << PR_TILE_PACKETS) - 1u;  /* the packets that reached the node */
     for (;;) {
         __global const pr_bvh_node* n = scene->bvh_nodes + node;
-        PR_NODE_DECODE(n);
-        union { mask8_t v; mask_t s[8]; } survive = {PR_TILE_CHILDREN(n, axes, tmax)};
+        union { mask8_t v; mask_t s[8]; } survive = {pr_tile_children(n, axes, tmax)};
         const int base = top;
         for (int k = 0; k < 8; ++k) {
             const int c = ((__global const int*)&n->child)[k];
@@ -591,7 +508,7 @@ PR_INLINE void pr_bvh_tile_nearest(const pr_scene* scene, const pr_rays* rays,
                 if (!((active >> p) & 1u))
                     continue;
                 realN near;
-                const maskN m = PR_CHILD_HIT(n, k, rays + p, br + p, hits[p].t, &near);
+                const maskN m = pr_child_hit(n, k, rays + p, br + p, hits[p].t, &near);
                 if (!pr_any(m))
                     continue;
                 t = pr_hmin(pr_select((realN)PR_FAR, near, m));

@@ -519,7 +519,7 @@ typedef struct {
 
 /* The tree of the build's path: 8-wide for packets, binary for rays (or
  * 8-wide and quantised, PR_RAY_WIDE). */
-#if PR_RAY_WIDE
+#if PR_RAYS && PR_RAY_WIDE
 typedef pr_node8q pr_bvh_node;
 #elif PR_RAYS
 typedef pr_node2 pr_bvh_node;

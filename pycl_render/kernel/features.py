@@ -28,7 +28,6 @@ BVH_MIN_PRIMITIVES = 8
 # fewer is one node, whose boxes the bound culls no cheaper than the lanes'
 # own tests (docs/performance.md, "Tiles of primary rays").
 BOUND_MIN_PRIMITIVES = 65
-import os; EXP = bool(os.environ.get("PR_EXP"))
 
 PACKET_LANES = (8, 16)
 # The most packets a primary-ray tile may hold (one bit each of the tile
@@ -179,14 +178,14 @@ class Features:
             return dataclasses.replace(self, kernels=kernels, lanes=1,
                                        tile_width=constants.RAY_TILE_WIDTH,
                                        ray_bvh=self.ray_bvh or ray_bvh or RayBvh.BINARY)
-        return dataclasses.replace(self, kernels=kernels, lanes=lanes, ray_bvh=self.ray_bvh if EXP else None)
+        return dataclasses.replace(self, kernels=kernels, lanes=lanes, ray_bvh=None)
 
     @property
     def tree_layout(self) -> str:
         """The BVH layout the build reads (bvh.LAYOUTS): "wide" for packets,
         "binary" or "wide_quantised" for rays (the path must be resolved)."""
         if self.kernels != "rays":
-            return "wide_quantised" if self.ray_bvh == "wide8" else "wide"
+            return "wide"
         return "wide_quantised" if self.ray_bvh == "wide8" else "binary"
 
     def _own_defines(self) -> dict[str, str]:
