@@ -163,7 +163,7 @@ def _file_warnings(parsed: MeshArrays) -> tuple[str, ...]:
 
 
 def _build(parsed: MeshArrays, name: str, transform, smooth) -> PlacedMesh:
-    world_from_object = _matrix(transform)
+    world_from_object = transform_matrix(transform)
     positions = parsed.positions
     if not np.array_equal(world_from_object, np.eye(4)):
         positions = positions @ world_from_object[:3, :3].T + world_from_object[:3, 3]
@@ -393,7 +393,13 @@ def crease_plan(sizes: np.ndarray) -> np.ndarray:
     return compared
 
 
-def _matrix(transform) -> np.ndarray:
+def transform_matrix(transform) -> np.ndarray:
+    """The 4x4 float64 world-from-object matrix of a model.Transform (scale,
+    then rotate, then translate) or a model.MatrixTransform."""
+    if hasattr(transform, "rows"):
+        m = np.eye(4)
+        m[:3] = np.array(transform.rows, np.float64)
+        return m
     rx, ry, rz = (math.radians(a) for a in transform.rotate)
     cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
                               math.cos(rz), math.sin(rz))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SceneError
-from .model import Mesh, Plane, Scene, Sphere, Triangle
+from .model import Mesh, Plane, Scene, Sphere, Triangle, object_keys
 from .reads import shown
 
 # The largest coordinate magnitude of a scene each precision renders
@@ -54,29 +54,29 @@ def _holder(scene: Scene, extent: float) -> str:
     for i, light in enumerate(scene.lights):
         if light.position and max(map(abs, light.position)) == extent:
             return f"lights[{i}].position"
-    for i, obj in enumerate(scene.objects):
+    for key, obj in zip(object_keys(scene.objects), scene.objects, strict=True):
         if isinstance(obj, Mesh):
             if obj.extent == extent:
-                return f"objects[{i}], {obj.file.name}"
+                return f"{key}, {obj.file.name}"
         elif isinstance(obj, Sphere):
             if max(abs(c) + obj.radius for c in obj.center) == extent:
-                return f"objects[{i}]"
+                return key
         elif isinstance(obj, Plane):
             if max(map(abs, obj.point)) == extent:
-                return f"objects[{i}].point"
+                return f"{key}.point"
         elif isinstance(obj, Triangle):
             if max(abs(c) for v in obj.vertices for c in v) == extent:
-                return f"objects[{i}].vertices"
+                return f"{key}.vertices"
     return "an animation key" if scene.animation is not None else ""
 
 
 def _check_fp32_texcoords(scene: Scene) -> None:
     """SceneError when a mesh's texture coordinates (as packed: reduced per
     face) overflow float32: an infinite coordinate has no texel."""
-    for i, obj in enumerate(scene.objects):
+    for key, obj in zip(object_keys(scene.objects), scene.objects, strict=True):
         if isinstance(obj, Mesh) and obj.texcoords is not None and len(obj.texcoords):
             largest = float(np.max(np.abs(obj.texcoords)))
             if largest > FLOAT32_MAX:
-                raise SceneError(f"{scene.source}: objects[{i}].file: texture coordinates up to "
+                raise SceneError(f"{scene.source}: {key}.file: texture coordinates up to "
                                  f"{largest:.4g} are beyond fp32's range ({FLOAT32_MAX:.4g}); "
                                  "use --precision fp64 (render.precision = \"fp64\")")

@@ -42,20 +42,22 @@ class MeshFiles:
         when placing them all would take more memory than is available."""
         from ..meshes.load import PEAK_BYTES_PER_TRIANGLE, placed_bytes
 
-        held, peak, triangles = 0, 0, 0
+        held, peak, triangles, placements = 0, 0, 0, 0
         for path, table in tables:
             file = table.get("file")
             if not isinstance(file, str) or not file:
                 continue  # the object's own reading says why
             parsed = self.parsed(file, path)
-            self._uses[self.key(file)] = self._uses.get(self.key(file), 0) + 1
-            held += placed_bytes(parsed, table.get("smooth"))
+            placed = len(table["transforms"]) if isinstance(table.get("transforms"), list) else 1
+            self._uses[self.key(file)] = self._uses.get(self.key(file), 0) + placed
+            held += placed_bytes(parsed, table.get("smooth")) * placed
             peak = max(peak, PEAK_BYTES_PER_TRIANGLE * len(parsed.faces))
-            triangles += len(parsed.faces)
+            triangles += len(parsed.faces) * placed
+            placements += placed
         files = sum(_array_bytes(parsed) for parsed in self._parsed.values())
         need, available = held + peak + files, available_host_bytes()
         if available is not None and need > available:
-            raise self.reader.fail("objects", f"its {len(tables):,} meshes place {triangles:,} "
+            raise self.reader.fail("objects", f"its {placements:,} meshes place {triangles:,} "
                                               f"triangles, which need about {gib(need)} once "
                                               f"loaded, more than the {gib(available)} of "
                                               "memory available")

@@ -129,12 +129,21 @@ class Transform:
     translate: Vec3 = (0.0, 0.0, 0.0)
 
 
+@dataclass(frozen=True)
+class MatrixTransform:
+    """An affine placement by its matrix's top three rows (world = M [x y z
+    1]): an instance's 4x4 matrix, or its placement after its object's
+    `transform` (docs/scene-format.md, "Instances")."""
+
+    rows: tuple[tuple[float, float, float, float], ...]
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     file: Path
     material: int  # of faces without a material of their own (and all, when the scene says)
     smooth: bool | float | None = None  # the `smooth` key: unset, flat/smooth, crease angle
-    transform: Transform = Transform()
+    transform: Transform | MatrixTransform = Transform()
     # Filled by the loader: float64 (T, 3, 3) world-space corners, (T, 3, 3)
     # unit vertex normals when smooth shading applies, each face's material
     # index when the file brings materials (else None: `material` for all),
@@ -158,6 +167,9 @@ class Mesh:
     # +-1) where a face's material has a normal map (the file's TANGENT, else
     # computed: meshes/tangents.py); zeros elsewhere; None when no face has one
     tangents: Any = None
+    # An instance of a mesh object with `transforms`: (its [[objects]]
+    # table's index, the instance's index); None for a mesh placed once.
+    instance: tuple[int, int] | None = None
 
     @property
     def shaded_smooth(self) -> bool:
@@ -191,6 +203,22 @@ class Mesh:
                 digest.update(f"{array.dtype}{array.shape}".encode())
                 digest.update(memoryview(array).cast("B"))
         return digest.digest()
+
+
+def object_keys(objects) -> list[str]:
+    """Each object's key in its scene file, for messages: `objects[i]`, i
+    its [[objects]] table, and `objects[i].transforms[k]` for instance k
+    of a mesh with transforms (which stands for one object an instance)."""
+    keys, table = [], 0
+    for obj in objects:
+        instance = getattr(obj, "instance", None)
+        if instance is not None:
+            table = instance[0]
+            keys.append(f"objects[{table}].transforms[{instance[1]}]")
+        else:
+            keys.append(f"objects[{table}]")
+        table += 1
+    return keys
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,6 +25,7 @@ from .model import (
     Camera,
     Light,
     Material,
+    MatrixTransform,
     Mesh,
     Plane,
     Scene,
@@ -36,6 +37,13 @@ from .reads import KeyReads, Vec3, is_number, shown, type_name
 from .settings import RenderSettings, read_render
 
 MAX_FRAMES = 100000
+# Instances a scene may hold (mesh objects' `transforms`, all together):
+# each is a placed copy of its mesh today (docs/scene-format.md, "Instances").
+MAX_INSTANCES = 100_000
+# An instance matrix's 3x3 part must be this well conditioned: 1 / the
+# float64 epsilon, past which its inverse (which places normals) has no
+# correct digit.
+MAX_CONDITION = 1 / np.finfo(np.float64).eps
 
 
 class SceneReader(KeyReads):
@@ -161,26 +169,30 @@ class SceneReader(KeyReads):
             "sphere": ("type", "center", "radius", "material"),
             "plane": ("type", "point", "normal", "material"),
             "triangle": ("type", "vertices", "material"),
-            "mesh": ("type", "file", "smooth", "transform", "material"),
+            "mesh": ("type", "file", "smooth", "transform", "transforms", "materials",
+                     "material"),
         }
         out = []
         tables = list(self.typed_tables(value, "objects", keys))
+        instances = sum(len(t["transforms"]) if isinstance(t.get("transforms"), list) else 1
+                        for _, kind, t in tables if kind == "mesh")
+        if instances > MAX_INSTANCES:
+            raise self.fail("objects", f"its meshes' transforms place {instances:,} instances, "
+                                       f"more than the {MAX_INSTANCES:,} a scene may hold")
         self.mesh_files.plan([(path, t) for path, kind, t in tables if kind == "mesh"])
-        for path, kind, t in tables:
+        # The first object of each [[objects]] table: a mesh with transforms
+        # is one object an instance (animation keys name the tables).
+        self.object_index: list[int] = []
+        for table, (path, kind, t) in enumerate(tables):
+            self.object_index.append(len(out))
+            if kind == "mesh" and ("transforms" in t or "materials" in t):
+                out.extend(self.instances(t, path, table, materials))
+                continue
             if kind == "mesh" and "material" not in t:  # its file may bring materials
                 out.append(self.mesh(t, path, None))
                 continue
-            name = self.require(t, "material", path)
-            if not isinstance(name, str):
-                raise self.fail(f"{path}.material",
-                                f"must be a material name, got {type_name(name)}")
-            if name not in materials:
-                names = sorted(materials)
-                known = ", ".join(map(display, names[:12])) + (", ..." if len(names) > 12 else "") \
-                    or "none defined"
-                raise self.fail(f"{path}.material",
-                                f"unknown material {quoted(name)} (materials: {known})")
-            material = materials[name]
+            material = self.material_ref(self.require(t, "material", path), f"{path}.material",
+                                         materials)
             if kind == "sphere":
                 out.append(Sphere(
                     center=self.vec3(self.require(t, "center", path), f"{path}.center"),
@@ -200,6 +212,88 @@ class SceneReader(KeyReads):
                 out.append(self.mesh(t, path, material))
         return tuple(out)
 
+    def material_ref(self, name: Any, path: str, materials: dict[str, int]) -> int:
+        """The index of the material an object's key at `path` names."""
+        if not isinstance(name, str):
+            raise self.fail(path, f"must be a material name, got {type_name(name)}")
+        if name not in materials:
+            names = sorted(materials)
+            known = ", ".join(map(display, names[:12])) + (", ..." if len(names) > 12 else "") \
+                or "none defined"
+            raise self.fail(path, f"unknown material {quoted(name)} (materials: {known})")
+        return materials[name]
+
+    def instances(self, t: dict, path: str, table: int, materials: dict[str, int]) -> list[Mesh]:
+        """The instances of a mesh object with `transforms` (and perhaps
+        `materials`, one an instance): each a Mesh placed by its transform
+        after the object's own `transform`."""
+        from ..meshes.load import transform_matrix
+
+        if "transforms" not in t:
+            raise self.fail(f"{path}.materials", "needs transforms: it gives one material per "
+                                                 "instance")
+        placements = self.placements(t["transforms"], f"{path}.transforms")
+        overrides: list[int | None] = [None] * len(placements)
+        if "materials" in t:
+            names = t["materials"]
+            if not isinstance(names, list) or len(names) != len(placements):
+                got = f"{len(names)} items" if isinstance(names, list) else type_name(names)
+                raise self.fail(f"{path}.materials", f"must be an array of {len(placements)} "
+                                                     f"material names, one per instance, got {got}")
+            overrides = [self.material_ref(name, f"{path}.materials[{k}]", materials)
+                         for k, name in enumerate(names)]
+        base_material = (self.material_ref(t["material"], f"{path}.material", materials)
+                         if "material" in t else None)
+        base = self.transform(t.get("transform", {}), f"{path}.transform")
+        base_matrix = None if base == Transform() else transform_matrix(base)
+        out = []
+        for k, (placement, material) in enumerate(zip(placements, overrides, strict=True)):
+            if base_matrix is not None:  # the object's transform first, then the instance's
+                rows = (transform_matrix(placement) @ base_matrix)[:3]
+                placement = MatrixTransform(tuple(tuple(float(x) for x in r) for r in rows))
+            mesh = self.mesh(t, path, base_material if material is None else material,
+                             placement)
+            out.append(dataclasses.replace(mesh, instance=(table, k)))
+        return out
+
+    def placements(self, value: Any, path: str) -> list[Transform | MatrixTransform]:
+        """A mesh's `transforms`: each a {scale, rotate, translate} table, as
+        `transform` is, or a 4x4 matrix (rows; the last [0, 0, 0, 1])."""
+        if not isinstance(value, list) or not value:
+            raise self.fail(path, "must be a non-empty array of transforms ({scale, rotate, "
+                                  f"translate}} tables or 4x4 matrices), got {shown(value)}")
+        out: list[Transform | MatrixTransform] = []
+        for k, item in enumerate(value):
+            where = f"{path}[{k}]"
+            if isinstance(item, dict):
+                out.append(self.transform(item, where))
+            elif isinstance(item, list):
+                out.append(self.matrix(item, where))
+            else:
+                raise self.fail(where, "must be a {scale, rotate, translate} table or a 4x4 "
+                                       f"matrix, got {type_name(item)}")
+        return out
+
+    def matrix(self, value: list, path: str) -> MatrixTransform:
+        """A 4x4 affine matrix, rows of numbers, its 3x3 part invertible."""
+        if len(value) != 4 or not all(isinstance(r, list) and len(r) == 4 for r in value):
+            raise self.fail(path, "must be a 4x4 matrix: 4 rows of 4 numbers")
+        rows = [[self.number(x, f"{path}[{i}][{j}]") for j, x in enumerate(r)]
+                for i, r in enumerate(value)]
+        if rows[3] != [0.0, 0.0, 0.0, 1.0]:
+            raise self.fail(f"{path}[3]", f"must be [0, 0, 0, 1] (an affine placement), "
+                                          f"got {shown(value[3])}")
+        linear = np.array(rows, np.float64)[:3, :3]
+        size = float(np.abs(linear).max())
+        # Judged at unit size: a uniform scale of 1e-300 or 1e300 is not singular.
+        with np.errstate(all="ignore"):
+            condition = float(np.linalg.cond(linear / size)) if size > 0 else math.inf
+        if not condition < MAX_CONDITION:
+            raise self.fail(path, "is singular or nearly: its 3x3 part has no stable inverse "
+                                  f"(condition number {condition:.3g}; an instance must keep its "
+                                  "volume)")
+        return MatrixTransform(tuple(tuple(r) for r in rows[:3]))
+
     def triangle(self, value: Any, path: str) -> tuple[Vec3, Vec3, Vec3]:
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise self.fail(path, "must be a list of 3 vertices [[x,y,z], [x,y,z], [x,y,z]]")
@@ -208,9 +302,11 @@ class SceneReader(KeyReads):
             raise self.fail(path, "degenerate triangle (its corners are collinear: no area)")
         return tuple(v)  # type: ignore[return-value]
 
-    def mesh(self, t: dict, path: str, material: int | None) -> Mesh:
-        """A mesh object; `material` None when the scene names none (the
-        file's materials then apply, and the default where it has none)."""
+    def mesh(self, t: dict, path: str, material: int | None,
+             placement: Transform | MatrixTransform | None = None) -> Mesh:
+        """A mesh object, placed by its `transform` or by `placement` (an
+        instance's); `material` None when the scene names none (the file's
+        materials then apply, and the default where it has none)."""
         from ..meshes.arrays import MeshError  # mesh parsing is only needed by mesh scenes
         from ..meshes.load import place_mesh
 
@@ -218,7 +314,7 @@ class SceneReader(KeyReads):
         if not isinstance(file, str) or not file:
             raise self.fail(f"{path}.file", f"must be a file path, got {type_name(file)}")
         smooth = self.smooth(t.get("smooth"), f"{path}.smooth")
-        transform = self.transform(t.get("transform", {}), f"{path}.transform")
+        transform = placement or self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         parsed = self.mesh_files.parsed(file, path)  # read once, however many objects name it
         try:
@@ -336,7 +432,11 @@ class SceneReader(KeyReads):
                 if name == "frame":
                     continue
                 shown = f'"{name}"' if display(name) == name else display(name)
-                values.append((name, self.animated_value(scene, name, v, f"{kpath}.{shown}")))
+                value = self.animated_value(scene, name, v, f"{kpath}.{shown}")
+                key = parse_path(name)
+                if key.group == "objects":  # its table's object (instances before it count)
+                    name = f"objects[{self.object_index[key.index]}].{key.attr}"
+                values.append((name, value))
             out[frame] = tuple(values)
         return Animation(frames, tuple(sorted(out.items())))
 
@@ -350,9 +450,10 @@ class SceneReader(KeyReads):
             return self.vec3(value, path)
         group, index, attr = key.group, key.index, key.attr
         items = scene.lights if group == "lights" else scene.objects
-        if index >= len(items):
-            raise self.fail(path, f"no {group}[{index}]: the scene has {len(items)}")
-        item = items[index]
+        count = len(items) if group == "lights" else len(self.object_index)
+        if index >= count:
+            raise self.fail(path, f"no {group}[{index}]: the scene has {count}")
+        item = items[index] if group == "lights" else items[self.object_index[index]]
         if group == "lights":
             if attr not in ("position", "direction", "intensity") or getattr(item, attr) is None:
                 raise self.fail(path, f"a {item.kind} light has no animated {quoted(attr)}")

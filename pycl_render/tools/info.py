@@ -49,6 +49,8 @@ def object_info(scene: Scene, index: int) -> dict[str, Any]:
                  texcoords=obj.texcoords is not None,
                  materials={scene.materials[k].name: n for k, n in sorted(counts.items())},
                  material_ids=dict(sorted(counts.items())))
+    if obj.instance is not None:
+        entry["instance"] = list(obj.instance)  # its [[objects]] table, its index there
     return entry
 
 
@@ -64,6 +66,8 @@ def scene_info(scene: Scene) -> dict[str, Any]:
     estimate = memory.estimate(scene, features.precision, band_pixels=band_pixels(tiles, LANES))
     bounds = scene_bounds(scene.objects)
     objects = [object_info(scene, i) for i in range(len(scene.objects))]
+    meshes = [o for o in scene.objects if isinstance(o, Mesh)]
+    instances = [o for o in meshes if o.instance is not None]
     return {
         "scene": scene.source,
         "objects": objects,
@@ -71,7 +75,11 @@ def scene_info(scene: Scene) -> dict[str, Any]:
                   "triangles": sum(o.get("triangles", 0) for o in objects),
                   "vertices": sum(o.get("vertices", 0) for o in objects),
                   "bounds": None if bounds is None else [_vec(bounds[0]), _vec(bounds[1])],
-                  "materials": len(scene.materials), "lights": len(scene.lights)},
+                  "materials": len(scene.materials), "lights": len(scene.lights),
+                  # distinct mesh files, the instances of mesh objects with
+                  # transforms, and the triangles those place
+                  "meshes": len({o.file for o in meshes}), "instances": len(instances),
+                  "instanced_triangles": sum(len(o.corners) for o in instances)},
         "materials": [m.name for m in scene.materials],  # the table: the material pass's ids
         "device_bytes": estimate.device_bytes, "host_bytes": estimate.host_bytes,
         "features": _features(features),
@@ -97,17 +105,49 @@ def _box(bounds) -> str:
 MATERIALS_LISTED = 20  # per object: a mesh may name thousands
 
 
+def _grouped(objects: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The object entries with each mesh object's instances as one entry:
+    the first's, with `instances` (how many), `instanced` (the triangles
+    they place), the bounds around all and the faces of each material
+    summed."""
+    out: list[dict[str, Any]] = []
+    for o in objects:
+        last = out[-1] if out else None
+        if "instance" in o and last is not None and last.get("instance", [None])[0] == \
+                o["instance"][0]:
+            last["instances"] += 1
+            last["instanced"] += o["triangles"]
+            if "bounds" in o:
+                lo, hi = last["bounds"]
+                last["bounds"] = [[min(a, b) for a, b in zip(lo, o["bounds"][0], strict=True)],
+                                  [max(a, b) for a, b in zip(hi, o["bounds"][1], strict=True)]]
+            for k, n in o["material_ids"].items():
+                last["material_ids"][k] = last["material_ids"].get(k, 0) + n
+            continue
+        o = dict(o, material_ids=dict(o["material_ids"]))
+        if "instance" in o:
+            o.update(instances=1, instanced=o["triangles"])
+        out.append(o)
+    for o in out:
+        o["material_ids"] = dict(sorted(o["material_ids"].items()))
+    return out
+
+
 def format_info(info: dict[str, Any]) -> list[str]:
     """The text `info` prints. Every name that comes from a file (the
     scene's, a mesh's, MTL material names) is escaped: none may reach the
     terminal as a control sequence."""
     lines = [display(info["scene"], 200)]
-    for o in info["objects"]:
+    for o in _grouped(info["objects"]):
         head = f"  objects[{o['index']}] {o['type']}"
+        if "instances" in o:
+            head = f"  objects[{o['index']}..{o['index'] + o['instances'] - 1}] {o['type']}"
         if o["type"] == "mesh":
             head += (f" {display(o['file'], 200)} ({o['format']}): {o['triangles']:,} triangles, "
                      f"{o['vertices']:,} vertices, "
                      f"{o['shading']}{', texture coordinates' if o['texcoords'] else ''}")
+        if "instances" in o:
+            head += f"; {o['instances']:,} instances, {o['instanced']:,} triangles placed"
         lines.append(head)
         lines.append(f"    bounds     {_box(o.get('bounds'))}")
         # By their index in the material table: the `material` pass's ids
@@ -121,6 +161,9 @@ def format_info(info: dict[str, Any]) -> list[str]:
     lines.append(f"  total      {t['objects']} objects, {t['triangles']:,} triangles, "
                  f"{t['vertices']:,} mesh vertices, {t['materials']} materials, "
                  f"{t['lights']} lights")
+    if t["instances"]:
+        lines.append(f"  instances  {t['meshes']} mesh files, {t['instances']:,} instances "
+                     f"placing {t['instanced_triangles']:,} triangles")
     lines.append(f"  bounds     {_box(t['bounds'])}")
     c = info["camera"]
     lines.append(f"  camera     position [{', '.join(f'{x:.4g}' for x in c['position'])}], "
