@@ -38,10 +38,11 @@ class OutputError(OSError):
     message names the path and the OS error. The CLI exits 1."""
 
 
-__all__ = ["BuildError", "DeviceError", "OutputError", "SceneError", "UserError"]
-
-
 class DeviceWarning(UserWarning):
     """A device could not run something and the render goes on without it
     (a tile size its build or launch refused): one line naming the device;
     the CLI prints it as a warning."""
+
+
+__all__ = ["BuildError", "DeviceError", "DeviceWarning", "OutputError", "SceneError",
+           "UserError"]
