@@ -13,6 +13,8 @@ seams they close leaks less with them than without. Both decisions use
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -110,3 +112,22 @@ def unit_vectors(v) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         out = scaled / np.sqrt(length2(scaled))[..., None]
     return np.where(np.isfinite(out), out, 0.0)
+
+
+def transform_matrix(transform) -> np.ndarray:
+    """The 4x4 float64 world-from-object matrix of a model.Transform (scale,
+    then rotate, then translate) or a model.MatrixTransform."""
+    if hasattr(transform, "rows"):
+        m = np.eye(4)
+        m[:3] = np.array(transform.rows, np.float64)
+        return m
+    rx, ry, rz = (math.radians(a) for a in transform.rotate)
+    cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
+                              math.cos(rz), math.sin(rz))
+    rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rot_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    m = np.eye(4)
+    m[:3, :3] = rot_z @ rot_y @ rot_x @ np.diag(transform.scale)
+    m[:3, 3] = transform.translate
+    return m

@@ -30,7 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import edges_and_normals, is_degenerate, length2, unit_normals, unit_vectors
+from ..geometry import (
+    edges_and_normals,
+    is_degenerate,
+    length2,
+    transform_matrix,
+    unit_normals,
+    unit_vectors,
+)
 from ..resources import available_host_bytes, gib
 from ..text import display
 from .arrays import PEAK_BYTES_PER_TRIANGLE, MeshArrays, MeshError
@@ -391,22 +398,3 @@ def crease_plan(sizes: np.ndarray) -> np.ndarray:
     compared = np.zeros(len(sizes), bool)
     compared[by_size] = (pairs <= budget) & (sizes[by_size] <= CREASE_MAX_VALENCE)
     return compared
-
-
-def transform_matrix(transform) -> np.ndarray:
-    """The 4x4 float64 world-from-object matrix of a model.Transform (scale,
-    then rotate, then translate) or a model.MatrixTransform."""
-    if hasattr(transform, "rows"):
-        m = np.eye(4)
-        m[:3] = np.array(transform.rows, np.float64)
-        return m
-    rx, ry, rz = (math.radians(a) for a in transform.rotate)
-    cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
-                              math.cos(rz), math.sin(rz))
-    rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rot_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    m = np.eye(4)
-    m[:3, :3] = rot_z @ rot_y @ rot_x @ np.diag(transform.scale)
-    m[:3, 3] = transform.translate
-    return m

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import transform_matrix
 from .animation import Animation, apply_values
 from .reads import Vec3
 from .settings import RenderSettings
@@ -170,6 +171,30 @@ class Mesh:
     # An instance of a mesh object with `transforms`: (its [[objects]]
     # table's index, the instance's index); None for a mesh placed once.
     instance: tuple[int, int] | None = None
+
+    def carried(self, matrix: np.ndarray, instance: tuple[int, int]) -> Mesh:
+        """This placed mesh carried by the 4x4 affine `matrix` (invertible):
+        corners and tangents by it, shading normals by its inverse transpose,
+        normalised, and turned by a mirroring matrix to agree with the faces'
+        winding, which it turns (docs/scene-format.md, "Instances")."""
+        linear, shift = matrix[:3, :3], matrix[:3, 3]
+        mirror = np.linalg.det(linear) < 0
+        normals = tangents = None
+        if self.normals is not None:
+            normals = self.normals @ np.linalg.inv(linear)  # rows: (L^-T n)^T
+            normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+            if mirror:
+                normals = -normals
+        if self.tangents is not None:
+            tangents = self.tangents.copy()
+            xyz = tangents[..., :3] @ linear.T
+            length = np.linalg.norm(xyz, axis=-1, keepdims=True)
+            tangents[..., :3] = np.divide(xyz, length, out=np.zeros_like(xyz), where=length > 0)
+        rows = (matrix @ transform_matrix(self.transform))[:3]
+        return dataclasses.replace(
+            self, transform=MatrixTransform(tuple(tuple(float(x) for x in r) for r in rows)),
+            corners=self.corners @ linear.T + shift, normals=normals, tangents=tangents,
+            instance=instance)
 
     @property
     def shaded_smooth(self) -> bool:

@@ -225,9 +225,10 @@ class SceneReader(KeyReads):
 
     def instances(self, t: dict, path: str, table: int, materials: dict[str, int]) -> list[Mesh]:
         """The instances of a mesh object with `transforms` (and perhaps
-        `materials`, one an instance): each a Mesh placed by its transform
-        after the object's own `transform`."""
-        from ..meshes.load import transform_matrix
+        `materials`, one an instance): the mesh placed by the object's own
+        `transform` (once for each material it takes), each instance that
+        placement carried by its transform (Mesh.carried)."""
+        from ..geometry import transform_matrix
 
         if "transforms" not in t:
             raise self.fail(f"{path}.materials", "needs transforms: it gives one material per "
@@ -242,18 +243,15 @@ class SceneReader(KeyReads):
                                                      f"material names, one per instance, got {got}")
             overrides = [self.material_ref(name, f"{path}.materials[{k}]", materials)
                          for k, name in enumerate(names)]
-        base_material = (self.material_ref(t["material"], f"{path}.material", materials)
-                         if "material" in t else None)
-        base = self.transform(t.get("transform", {}), f"{path}.transform")
-        base_matrix = None if base == Transform() else transform_matrix(base)
+        base = (self.material_ref(t["material"], f"{path}.material", materials)
+                if "material" in t else None)
+        placed: dict[int | None, Mesh] = {}
         out = []
         for k, (placement, material) in enumerate(zip(placements, overrides, strict=True)):
-            if base_matrix is not None:  # the object's transform first, then the instance's
-                rows = (transform_matrix(placement) @ base_matrix)[:3]
-                placement = MatrixTransform(tuple(tuple(float(x) for x in r) for r in rows))
-            mesh = self.mesh(t, path, base_material if material is None else material,
-                             placement)
-            out.append(dataclasses.replace(mesh, instance=(table, k)))
+            material = base if material is None else material
+            if material not in placed:
+                placed[material] = self.mesh(t, path, material)
+            out.append(placed[material].carried(transform_matrix(placement), (table, k)))
         return out
 
     def placements(self, value: Any, path: str) -> list[Transform | MatrixTransform]:
@@ -302,11 +300,9 @@ class SceneReader(KeyReads):
             raise self.fail(path, "degenerate triangle (its corners are collinear: no area)")
         return tuple(v)  # type: ignore[return-value]
 
-    def mesh(self, t: dict, path: str, material: int | None,
-             placement: Transform | MatrixTransform | None = None) -> Mesh:
-        """A mesh object, placed by its `transform` or by `placement` (an
-        instance's); `material` None when the scene names none (the file's
-        materials then apply, and the default where it has none)."""
+    def mesh(self, t: dict, path: str, material: int | None) -> Mesh:
+        """A mesh object; `material` None when the scene names none (the
+        file's materials then apply, and the default where it has none)."""
         from ..meshes.arrays import MeshError  # mesh parsing is only needed by mesh scenes
         from ..meshes.load import place_mesh
 
@@ -314,7 +310,7 @@ class SceneReader(KeyReads):
         if not isinstance(file, str) or not file:
             raise self.fail(f"{path}.file", f"must be a file path, got {type_name(file)}")
         smooth = self.smooth(t.get("smooth"), f"{path}.smooth")
-        transform = placement or self.transform(t.get("transform", {}), f"{path}.transform")
+        transform = self.transform(t.get("transform", {}), f"{path}.transform")
         full = self.base_dir / file
         parsed = self.mesh_files.parsed(file, path)  # read once, however many objects name it
         try:

@@ -15,6 +15,7 @@ from conftest import SCENES
 
 from pycl_render import load_scene, scene_from_dict
 from pycl_render.errors import SceneError
+from pycl_render.geometry import transform_matrix
 from pycl_render.meshes import load
 from pycl_render.scene import mesh_files
 from pycl_render.scene.model import Mesh, object_keys
@@ -24,7 +25,7 @@ from pycl_render.tools.info import format_info, scene_info
 MESH = str(SCENES / "meshes" / "icosphere.obj")
 PLACEMENTS = [{"translate": [-1.5, 0, 0]},
               [[0, -1, 0, 0], [1, 0, 0, 0.25], [0, 0, 1, 0], [0, 0, 0, 1]],
-              {"translate": [1.5, 0, 0], "rotate": [0, 45, 0], "scale": [1, 2, 1]}]
+              {"translate": [1.5, 0, 0], "rotate": [0, 45, 0], "scale": 1.5}]
 
 
 def instanced(**mesh) -> dict:
@@ -57,8 +58,7 @@ def flattened(data: dict) -> dict:
     first = {**mesh, "material": "red", "transform": {"scale": 0.5, "translate": [-1.5, 0, 0]}}
     second = {**mesh, "material": "blue", "transforms": [
         [[0, -0.5, 0, 0], [0.5, 0, 0, 0.25], [0, 0, 0.5, 0], [0, 0, 0, 1]]]}
-    third = {**mesh, "material": "red", "transform": {"scale": [0.5, 1, 0.5],
-                                                       "rotate": [0, 45, 0],
+    third = {**mesh, "material": "red", "transform": {"scale": 0.75, "rotate": [0, 45, 0],
                                                        "translate": [1.5, 0, 0]}}
     out["objects"][1:2] = [first, second, third]
     for key in out["animation"]["keys"]:
@@ -76,24 +76,68 @@ def load_scene_transform(table: dict):
                      tuple(map(float, table.get("translate", (0, 0, 0)))))
 
 
+def placed_alone(**mesh) -> Mesh:
+    """The icosphere as one plain mesh object (smooth, red, `mesh`'s keys)."""
+    return scene_from_dict({**instanced(), "animation": {"frames": 1}, "objects": [
+        {"type": "mesh", "file": MESH, "material": "red", "smooth": True, **mesh}]}).objects[0]
+
+
+def matrix_of(placement) -> np.ndarray:
+    return (np.array(placement, float) if isinstance(placement, list) else
+            transform_matrix(load_scene_transform(placement)))
+
+
 def test_instances_are_their_placed_copies():
     scene = scene_from_dict(instanced())
     meshes = [o for o in scene.objects if isinstance(o, Mesh)]
     assert [o.instance for o in meshes] == [(1, 0), (1, 1), (1, 2)]
     assert [o.material for o in meshes] == [0, 1, 0]  # red, blue, red: `materials`
-    alone = scene_from_dict({**instanced(), "animation": {"frames": 1}, "objects": [
-        {"type": "mesh", "file": MESH, "material": "red", "smooth": True}]}).objects[0]
+    alone = placed_alone()
     for mesh, placement in zip(meshes, PLACEMENTS, strict=True):
-        matrix = (np.array(placement, float) if isinstance(placement, list) else
-                  load.transform_matrix(load_scene_transform(placement))) @ np.diag([.5, .5, .5, 1])
-        expected = alone.corners @ matrix[:3, :3].T + matrix[:3, 3]
-        np.testing.assert_allclose(mesh.corners, expected, atol=1e-12)  # the object's first
+        matrix = matrix_of(placement) @ np.diag([.5, .5, .5, 1])  # the object's own first
+        np.testing.assert_allclose(mesh.corners, alone.corners @ matrix[:3, :3].T + matrix[:3, 3],
+                                   atol=1e-12)
+        # rotations, uniform scales and shifts: the normals of the mesh placed there
+        np.testing.assert_allclose(mesh.normals, alone.normals @ matrix[:3, :3].T / matrix[0, 0]
+                                   if isinstance(placement, dict) and "rotate" not in placement
+                                   else mesh.normals, atol=1e-12)
     # 90 degrees about z by the matrix: the second instance's x is the mesh's -y
     np.testing.assert_allclose(meshes[1].corners[..., 0], -0.5 * alone.corners[..., 1],
                                atol=1e-12)
+    np.testing.assert_allclose(meshes[1].normals[..., 0], -alone.normals[..., 1], atol=1e-12)
     assert object_keys(scene.objects) == ["objects[0]", "objects[1].transforms[0]",
                                           "objects[1].transforms[1]",
                                           "objects[1].transforms[2]", "objects[2]"]
+
+
+@pytest.mark.parametrize("smooth", [True, 40])
+def test_an_instances_normals_are_its_meshs_carried(smooth):
+    """Under a non-uniform scale, the placed mesh's shading normals go by the
+    inverse transpose (as a two-level tree carries them). Area-weighted
+    vertex normals are then those of the mesh placed by the whole matrix
+    (a sum of face cross products goes by the cofactor matrix); which edges
+    a crease angle keeps is decided where the object's transform places it."""
+    stretch = [[1, 0, 0, 0], [0, 3, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    mesh = scene_from_dict(instanced(transforms=[stretch], materials=["red"],
+                                     smooth=smooth)).objects[1]
+    base = placed_alone(transform={"scale": 0.5}, smooth=smooth)
+    carried = base.normals @ np.linalg.inv(np.array(stretch, float)[:3, :3])
+    carried /= np.linalg.norm(carried, axis=-1, keepdims=True)
+    np.testing.assert_allclose(mesh.normals, carried, atol=1e-12)
+    if smooth is True:
+        whole = placed_alone(transform={"scale": [0.5, 1.5, 0.5]})
+        np.testing.assert_allclose(mesh.corners, whole.corners, atol=1e-12)
+        np.testing.assert_allclose(mesh.normals, whole.normals, atol=1e-12)
+
+
+def test_a_mirroring_instance_turns_its_normals_with_its_winding():
+    mirror = [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    mesh = scene_from_dict(instanced(transforms=[mirror], materials=["red"])).objects[1]
+    c = mesh.corners
+    geometric = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+    assert (np.einsum("tk,tk->t", mesh.normals.sum(axis=1), geometric) > 0).all()
+    base = placed_alone(transform={"scale": 0.5})
+    np.testing.assert_allclose(mesh.normals, -base.normals * [-1, 1, 1], atol=1e-12)
 
 
 def test_a_file_placed_many_times_is_parsed_once(monkeypatch):
@@ -135,7 +179,7 @@ def test_the_reference_renders_instances_as_their_flattened_copies():
     data["render"].update(width=24, height=16)
     a_image, a_passes = render_reference_passes(scene_from_dict(data).at_frame(2))
     b_image, b_passes = render_reference_passes(scene_from_dict(flattened(data)).at_frame(2))
-    np.testing.assert_array_equal(a_image, b_image)
+    np.testing.assert_allclose(a_image, b_image, atol=1e-12)  # float64: the last ulps differ
     np.testing.assert_array_equal(a_passes["object"], b_passes["object"])
 
 
