@@ -171,6 +171,11 @@ class Mesh:
     # An instance of a mesh object with `transforms`: (its [[objects]]
     # table's index, the instance's index); None for a mesh placed once.
     instance: tuple[int, int] | None = None
+    # What an instance was carried from: (the placed mesh, its 4x4 matrix as
+    # nested tuples). It pickles as those, so a scene of N instances is sent
+    # to a worker with one copy of its mesh (pickle shares the placed mesh);
+    # a replace() of an instance's arrays must set it to None.
+    carried_from: tuple | None = field(default=None, repr=False, compare=False)
 
     def carried(self, matrix: np.ndarray, instance: tuple[int, int]) -> Mesh:
         """This placed mesh carried by the 4x4 affine `matrix` (invertible):
@@ -194,7 +199,13 @@ class Mesh:
         return dataclasses.replace(
             self, transform=MatrixTransform(tuple(tuple(float(x) for x in r) for r in rows)),
             corners=self.corners @ linear.T + shift, normals=normals, tangents=tangents,
-            instance=instance)
+            instance=instance, carried_from=(self, tuple(map(tuple, matrix.tolist()))))
+
+    def __reduce__(self):
+        if self.carried_from is None:
+            return super().__reduce__()
+        placed, matrix = self.carried_from
+        return _carried, (placed, matrix, self.instance)
 
     @property
     def shaded_smooth(self) -> bool:
@@ -228,6 +239,11 @@ class Mesh:
                 digest.update(f"{array.dtype}{array.shape}".encode())
                 digest.update(memoryview(array).cast("B"))
         return digest.digest()
+
+
+def _carried(placed: Mesh, matrix: tuple, instance: tuple[int, int]) -> Mesh:
+    """An instance, made again where it is unpickled (Mesh.__reduce__)."""
+    return placed.carried(np.array(matrix, np.float64), instance)
 
 
 def object_keys(objects) -> list[str]:

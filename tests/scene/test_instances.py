@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -276,3 +277,20 @@ def test_a_message_about_one_instance_names_it():
 
     with pytest.raises(SceneError, match=r"at objects\[1\]\.transforms\[1\], icosphere\.obj"):
         check_extent(scene, "fp32")
+
+
+def test_instances_pickle_as_their_mesh_once():
+    """A scene goes to Dask workers pickled: its instances as one copy of
+    the placed mesh and a matrix each, made again bit for bit."""
+    data = instanced(transforms=[{"translate": [k, 0, 0]} for k in range(200)])
+    del data["objects"][1]["materials"]
+    scene = scene_from_dict(data)
+    sent = pickle.dumps(scene)
+    placed = sum(o.corners.nbytes + o.normals.nbytes for o in scene.objects[1:-1])
+    assert len(sent) < placed / 20
+    again = pickle.loads(sent)
+    for a, b in zip(scene.objects, again.objects, strict=True):
+        assert type(a) is type(b)
+        if isinstance(a, Mesh):
+            assert a.instance == b.instance and a.fingerprint == b.fingerprint
+            np.testing.assert_array_equal(a.corners, b.corners)
