@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry import transform_matrix
+from ..geometry import transform_matrix, unit_vectors
 from .animation import Animation, apply_values
 from .reads import Vec3
 from .settings import RenderSettings
@@ -183,18 +183,16 @@ class Mesh:
         normalised, and turned by a mirroring matrix to agree with the faces'
         winding, which it turns (docs/scene-format.md, "Instances")."""
         linear, shift = matrix[:3, :3], matrix[:3, 3]
-        mirror = np.linalg.det(linear) < 0
+        mirror = np.linalg.slogdet(linear)[0] < 0  # the sign, without the 1e900 of a 1e300 scale
         normals = tangents = None
         if self.normals is not None:
-            normals = self.normals @ np.linalg.inv(linear)  # rows: (L^-T n)^T
-            normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+            # rows: (L^-T n)^T; unit_vectors: a 1e300 scale's 1e-300 normals too
+            normals = unit_vectors(self.normals @ np.linalg.inv(linear))
             if mirror:
                 normals = -normals
         if self.tangents is not None:
             tangents = self.tangents.copy()
-            xyz = tangents[..., :3] @ linear.T
-            length = np.linalg.norm(xyz, axis=-1, keepdims=True)
-            tangents[..., :3] = np.divide(xyz, length, out=np.zeros_like(xyz), where=length > 0)
+            tangents[..., :3] = unit_vectors(tangents[..., :3] @ linear.T)  # zeros stay zeros
         rows = (matrix @ transform_matrix(self.transform))[:3]
         return dataclasses.replace(
             self, transform=MatrixTransform(tuple(tuple(float(x) for x in r) for r in rows)),

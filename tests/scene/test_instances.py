@@ -9,6 +9,7 @@ import copy
 import json
 import math
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -294,3 +295,16 @@ def test_instances_pickle_as_their_mesh_once():
         if isinstance(a, Mesh):
             assert a.instance == b.instance and a.fingerprint == b.fingerprint
             np.testing.assert_array_equal(a.corners, b.corners)
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e300, -1e300])
+def test_extreme_instance_scales_keep_finite_unit_normals(scale):
+    """Not singular at unit size (the render's range check judges them); the
+    normals carried by a 1e300 scale's inverse (1e-300) still normalise."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow on the way
+        mesh = scene_from_dict(instanced(transforms=[[[scale, 0, 0, 0], [0, abs(scale), 0, 0],
+                                                      [0, 0, abs(scale), 0], [0, 0, 0, 1]]],
+                                         materials=["red"])).objects[1]
+    assert np.isfinite(mesh.corners).all()
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=-1), 1, atol=1e-12)
