@@ -1,7 +1,9 @@
 """Instances (docs/scene-format.md, "Instances"): a mesh object's
-`transforms` place its mesh many times, each instance exactly its
-flattened copy: the mesh placed by its transform after the object's own,
-with its material from `materials`, numbered as one object each."""
+`transforms` place its mesh many times, each instance the object's placed
+mesh carried by its matrix (corners and tangents by it, normals by its
+inverse transpose), with its material from `materials`, numbered as one
+object each; rendered as the same scene written out one object an
+instance."""
 
 from __future__ import annotations
 
