@@ -278,6 +278,14 @@ PR_INLINE pr_tile_axis pr_tile_axis_of(const realN* o, const realN* inv, const m
     return a;
 }
 
+/* The bound of one packet's rays, per axis (the packet walks'). */
+PR_INLINE void pr_packet_bound(const pr_rays* rays, const pr_box_rays* br, pr_tile_axis* axes)
+{
+    axes[0] = pr_tile_axis_of(&rays->o.x, &br->inv.x, &br->flat_x, 1);
+    axes[1] = pr_tile_axis_of(&rays->o.y, &br->inv.y, &br->flat_y, 1);
+    axes[2] = pr_tile_axis_of(&rays->o.z, &br->inv.z, &br->flat_z, 1);
+}
+
 /* Lower bounds of the lanes' entry distances and upper bounds of their exit
  * distances through the eight slabs [lo, hi] of one axis. For a positive
  * axis a lane enters at (lo - o) inv, least at the greatest o, and at the
@@ -320,9 +328,8 @@ PR_INLINE void pr_bvh_nearest(const pr_scene* scene, const pr_rays* rays, const 
 {
     const pr_box_rays br = pr_box_setup(rays);
 #if PR_PACKET_BOUND
-    const pr_tile_axis axes[3] = {pr_tile_axis_of(&rays->o.x, &br.inv.x, &br.flat_x, 1),
-                                  pr_tile_axis_of(&rays->o.y, &br.inv.y, &br.flat_y, 1),
-                                  pr_tile_axis_of(&rays->o.z, &br.inv.z, &br.flat_z, 1)};
+    pr_tile_axis axes[3];
+    pr_packet_bound(rays, &br, axes);
 #endif
     int stack_node[PR_BVH_STACK];
     real stack_t[PR_BVH_STACK];
@@ -387,9 +394,8 @@ PR_INLINE maskN pr_bvh_any(const pr_scene* scene, const pr_rays* rays, const pr_
 {
     const pr_box_rays br = pr_box_setup(rays);
 #if PR_PACKET_BOUND
-    const pr_tile_axis axes[3] = {pr_tile_axis_of(&rays->o.x, &br.inv.x, &br.flat_x, 1),
-                                  pr_tile_axis_of(&rays->o.y, &br.inv.y, &br.flat_y, 1),
-                                  pr_tile_axis_of(&rays->o.z, &br.inv.z, &br.flat_z, 1)};
+    pr_tile_axis axes[3];
+    pr_packet_bound(rays, &br, axes);
     const real bound_tmax = pr_hmax(tmax);
 #endif
     int stack_node[PR_BVH_STACK];
@@ -501,7 +507,8 @@ PR_INLINE void pr_bvh_tile_nearest(const pr_scene* scene, const pr_rays* rays,
              * meets its box; for an inner node, the first active packet
              * that meets it and every active one after (they are tested at
              * its children: Wald, Boulos and Shirley's first active ray, a
-             * packet at a time; measured faster than testing each). */
+             * packet at a time, which spares each inner child's tests per
+             * packet; docs/performance.md, perf-tiles). */
             uint reach = 0u;
             real t = (real)PR_FAR;
             for (int p = 0; p < PR_TILE_PACKETS; ++p) {

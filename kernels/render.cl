@@ -371,15 +371,11 @@ PR_PACKET_KERNEL void pr_occluded_rays(PR_SCENE_PARAMS, int count, __global cons
     if (first >= count)
         return;
     const pr_scene scene = PR_MAKE_SCENE;
-    pr_lanes ox, oy, oz, dx, dy, dz, far;
+    const pr_rays rays = pr_given_packet(origins, directions, first, count);
+    pr_lanes far;
 #pragma unroll
-    for (int lane = 0; lane < PR_LANES; ++lane) {
-        const int i = pr_lane_pixel(first, lane, count);
-        ox.s[lane] = origins[i].x; oy.s[lane] = origins[i].y; oz.s[lane] = origins[i].z;
-        dx.s[lane] = directions[i].x; dy.s[lane] = directions[i].y; dz.s[lane] = directions[i].z;
-        far.s[lane] = tmax[i];
-    }
-    const pr_rays rays = {{ox.v, oy.v, oz.v}, {dx.v, dy.v, dz.v}};
+    for (int lane = 0; lane < PR_LANES; ++lane)
+        far.s[lane] = tmax[pr_lane_pixel(first, lane, count)];
     PR_COUNTERS_BEGIN;
     const pr_mask_lanes blocked = {pr_any_hit(&scene, &rays, far.v, (maskN)-1, (maskN)-1
                                               PR_COUNTERS_ARG)};

@@ -36,8 +36,9 @@ TILE_WIDTH = 4
 
 # Packets a primary-ray work-item traces together on the packets path, its
 # tile then TILE_PACKETS x lanes pixels, walking the tree culled by the
-# tile's bound (kernels/bvh.cl, pr_bvh_tile_nearest); 1 is the packet walk
-# (measured: docs/performance.md, "Tiles of primary rays").
+# tile's bound (kernels/bvh.cl, pr_bvh_tile_nearest); 1 is the packet walk.
+# More packets share more node tests but hold more private state per
+# work-item (the sizes tried: docs/performance.md, "Tiles of primary rays").
 TILE_PACKETS = 4
 
 # Shadow-ray origins (Waechter & Binder, Ray Tracing Gems ch. 6): OFFSET_ULPS

@@ -22,6 +22,14 @@ if TYPE_CHECKING:
     from ..meshes.arrays import MeshArrays
 
 
+def placement_count(table: dict) -> int:
+    """How many times a mesh object's table places its mesh: one an entry of
+    its `transforms` (instances), else once (a bad `transforms` is the
+    object's own reading's to say)."""
+    transforms = table.get("transforms")
+    return len(transforms) if isinstance(transforms, list) else 1
+
+
 class MeshFiles:
     """The mesh files of one scene being read by `reader`."""
 
@@ -48,7 +56,7 @@ class MeshFiles:
             if not isinstance(file, str) or not file:
                 continue  # the object's own reading says why
             parsed = self.parsed(file, path)
-            placed = len(table["transforms"]) if isinstance(table.get("transforms"), list) else 1
+            placed = placement_count(table)
             self._uses[self.key(file)] = self._uses.get(self.key(file), 0) + placed
             held += placed_bytes(parsed, table.get("smooth")) * placed
             peak = max(peak, PEAK_BYTES_PER_TRIANGLE * len(parsed.faces))

@@ -13,14 +13,14 @@ from typing import Any
 import numpy as np
 
 from ..files import ReadPolicy
-from ..geometry import degenerate_triangles
+from ..geometry import degenerate_triangles, transform_matrix
 from ..limits import MAX_EXPONENT
 from ..text import display, quoted
 from .access import SceneFiles
 from .animation import PATHS_HELP, Animation, apply_values, parse_path
 from .file_materials import FileMaterials
 from .framing import DEFAULT_FIT_MARGIN, MAX_FIT_MARGIN, fit_camera, scene_bounds
-from .mesh_files import MeshFiles
+from .mesh_files import MeshFiles, placement_count
 from .model import (
     Camera,
     Light,
@@ -174,8 +174,7 @@ class SceneReader(KeyReads):
         }
         out = []
         tables = list(self.typed_tables(value, "objects", keys))
-        instances = sum(len(t["transforms"]) if isinstance(t.get("transforms"), list) else 1
-                        for _, kind, t in tables if kind == "mesh")
+        instances = sum(placement_count(t) for _, kind, t in tables if kind == "mesh")
         if instances > MAX_INSTANCES:
             raise self.fail("objects", f"its meshes' transforms place {instances:,} instances, "
                                        f"more than the {MAX_INSTANCES:,} a scene may hold")
@@ -228,8 +227,6 @@ class SceneReader(KeyReads):
         `materials`, one an instance): the mesh placed by the object's own
         `transform` (once for each material it takes), each instance that
         placement carried by its transform (Mesh.carried)."""
-        from ..geometry import transform_matrix
-
         if "transforms" not in t:
             raise self.fail(f"{path}.materials", "needs transforms: it gives one material per "
                                                  "instance")
