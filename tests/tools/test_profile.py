@@ -68,9 +68,12 @@ def test_the_host_s_named_steps_hold_the_wall(pocl_renderer, size):
     assert r.named >= 0.9, format_profile(r)
     for h in r.host_stages:
         assert 0 <= h.min_s <= h.median_s <= h.max_s and 0 <= h.share <= 1
-    waits = sum(h.median_s for h in r.host_stages
-                if h.name in ("waiting for kernels", "read-back"))
-    assert waits >= 0.5 * sum(k.median_s for k in r.kernels)  # the host waits out the kernels
+    # The kernels run between their launch and the wait for them (one
+    # in-order queue), so those two steps hold their time, however much of
+    # it a loaded machine spends in the launches rather than the wait.
+    around = sum(h.median_s for h in r.host_stages
+                 if h.name in ("launches", "waiting for kernels"))
+    assert around >= 0.8 * sum(k.median_s for k in r.kernels), format_profile(r)
     assert "waiting for kernels" in "\n".join(format_profile(r))
 
 
