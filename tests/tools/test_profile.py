@@ -10,6 +10,7 @@ from conftest import DEVICES, POCL_FIRST, SCENES, base_scene, requires_device
 
 from pycl_render.cli import main
 from pycl_render.operations import HOST_STAGES
+from pycl_render.scene.load import load_scene
 from pycl_render.tools.profile import UNNAMED, format_profile, profile_scene
 
 KEYS = {"scene", "device", "versions", "path", "build_s", "kernels", "transfers", "wall_s",
@@ -68,13 +69,19 @@ def test_the_host_s_named_steps_hold_the_wall(pocl_renderer, size):
     assert r.named >= 0.9, format_profile(r)
     for h in r.host_stages:
         assert 0 <= h.min_s <= h.median_s <= h.max_s and 0 <= h.share <= 1
-    # The kernels run between their launch and the wait for them (one
-    # in-order queue), so those two steps hold their time, however much of
-    # it a loaded machine spends in the launches rather than the wait.
-    around = sum(h.median_s for h in r.host_stages
-                 if h.name in ("launches", "waiting for kernels"))
-    assert around >= 0.8 * sum(k.median_s for k in r.kernels), format_profile(r)
     assert "waiting for kernels" in "\n".join(format_profile(r))
+    # The kernels run between their launch and the wait for them (one
+    # in-order queue), so in each render those two steps hold their time,
+    # however a loaded machine splits it between the two (per render: the
+    # medians of the two steps may come from different renders).
+    scene = load_scene(SCENES / "showcase.toml").with_render(width=width, height=height,
+                                                             samples=1)
+    for _ in range(3):
+        result = pocl_renderer.render(scene)
+        around = sum(s.end - s.start for s in result.host_steps
+                     if s.name in ("launches", "waiting for kernels"))
+        kernels = sum(op.seconds for op in result.timeline if op.kind == "kernel")
+        assert around >= 0.9 * kernels
 
 
 @requires_device
